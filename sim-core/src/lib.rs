@@ -1,0 +1,12 @@
+//! sim-core: the pure, deterministic simulator of heavy-duty trucks.
+//!
+//! Everything here is a function of its inputs: no I/O, no async, no global
+//! state. Cycles and component maps come in as data, parameters are validated
+//! when a component is built, and the per-step loops cannot fail afterwards.
+//! Quantities are SI and carry their unit in their name (`speed_mps`,
+//! `power_w`); conversion to mph, hp and gallons happens at the edges.
+
+pub mod error;
+pub mod map;
+
+pub use error::ParamError;
