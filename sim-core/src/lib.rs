@@ -7,6 +7,7 @@
 //! `power_w`); conversion to mph, hp and gallons happens at the edges.
 
 pub mod error;
+pub mod machine;
 pub mod map;
 
 pub use error::ParamError;
