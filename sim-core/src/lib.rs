@@ -9,5 +9,6 @@
 pub mod error;
 pub mod machine;
 pub mod map;
+pub mod ress;
 
 pub use error::ParamError;
