@@ -702,36 +702,49 @@ impl Ress {
         if !(stored_j.is_finite() && dt_s > 0.0 && dt_s.is_finite()) {
             return (0.0, 0.0);
         }
-        let pt = self.point(stored_j);
-        let voc = pt.voc_v;
-        let (i_dis, j_chg) = self.current_limits(stored_j, dt_s, &pt);
-        (
-            voc * i_dis - pt.r_dis_ohm * i_dis * i_dis,
-            voc * j_chg + pt.r_chg_ohm * j_chg * j_chg,
-        )
+        self.power_limits_at(stored_j, dt_s, &self.point(stored_j))
     }
 
     #[inline]
-    fn current_limits(&self, stored_j: f64, dt_s: f64, pt: &Point) -> (f64, f64) {
+    fn power_limits_at(&self, stored_j: f64, dt_s: f64, pt: &Point) -> (f64, f64) {
+        (
+            self.discharge_limit_w(stored_j, dt_s, pt),
+            self.charge_limit_w(stored_j, dt_s, pt),
+        )
+    }
+
+    /// Largest discharge power: the tightest of the current bounds, then
+    /// `P = Voc I - R I²`.
+    #[inline]
+    fn discharge_limit_w(&self, stored_j: f64, dt_s: f64, pt: &Point) -> f64 {
         let voc = pt.voc_v;
-        let mut i_dis = self
+        if voc <= 0.0 {
+            return 0.0;
+        }
+        let i = self
             .max_current_a
             .min(voc / (2.0 * pt.r_dis_ohm))
-            .min((voc - self.min_terminal_v) / pt.r_dis_ohm);
-        // The stored energy falls at Voc·I: it may reach the window floor.
-        i_dis = if voc > 0.0 {
-            i_dis.min((stored_j - self.window_min_j) / (voc * dt_s))
-        } else {
-            0.0
-        };
-        let mut j_chg = self
+            .min((voc - self.min_terminal_v) / pt.r_dis_ohm)
+            // The stored energy falls at Voc·I: it may reach the window floor.
+            .min((stored_j - self.window_min_j) / (voc * dt_s))
+            .max(0.0);
+        voc * i - pt.r_dis_ohm * i * i
+    }
+
+    /// Largest charge power: the tightest of the current bounds, then
+    /// `|P| = Voc |I| + R I²`.
+    #[inline]
+    fn charge_limit_w(&self, stored_j: f64, dt_s: f64, pt: &Point) -> f64 {
+        let voc = pt.voc_v;
+        let mut j = self
             .max_current_a
             .min((self.max_terminal_v - voc) / pt.r_chg_ohm);
         // The stored energy rises at η·Voc·|I|: it may reach the window top.
         if voc > 0.0 {
-            j_chg = j_chg.min((self.window_max_j - stored_j) / (pt.eta_chg * voc * dt_s));
+            j = j.min((self.window_max_j - stored_j) / (pt.eta_chg * voc * dt_s));
         }
-        (i_dis.max(0.0), j_chg.max(0.0))
+        let j = j.max(0.0);
+        voc * j + pt.r_chg_ohm * j * j
     }
 
     /// One step of `dt_s` at a requested terminal power (positive =
@@ -740,15 +753,24 @@ impl Ress {
     /// above zero changes nothing.
     #[inline]
     pub fn step(&self, stored_j: f64, terminal_power_w: f64, dt_s: f64) -> RessStep {
-        let (p_dis, p_chg) = self.power_limits_w(stored_j, dt_s);
+        let usable = stored_j.is_finite() && dt_s > 0.0 && dt_s.is_finite();
+        let pt = self.point(stored_j);
         let requested = if terminal_power_w.is_finite() {
             terminal_power_w
         } else {
             0.0
         };
-        let p = requested.min(p_dis).max(-p_chg);
+        // Only the limit on the requested side is needed.
+        let p = if !usable {
+            0.0
+        } else if requested > 0.0 {
+            requested.min(self.discharge_limit_w(stored_j, dt_s, &pt))
+        } else if requested < 0.0 {
+            requested.max(-self.charge_limit_w(stored_j, dt_s, &pt))
+        } else {
+            0.0
+        };
         let limited = p != terminal_power_w;
-        let pt = self.point(stored_j);
         let voc = pt.voc_v;
         let r = if p >= 0.0 { pt.r_dis_ohm } else { pt.r_chg_ohm };
         // Smaller root of R I² - Voc I + P = 0, in the form that stays
@@ -762,7 +784,7 @@ impl Ress {
         if current_a < 0.0 {
             loss_w += (1.0 - pt.eta_chg) * voc * -current_a;
         }
-        let stored_after_j = if dt_s > 0.0 && dt_s.is_finite() {
+        let stored_after_j = if usable {
             stored_j - (p + loss_w) * dt_s
         } else {
             stored_j
