@@ -300,6 +300,13 @@ impl Machine {
         op.machine_loss_w + op.inverter_loss_w
     }
 
+    /// Total loss at rated (continuous) torque at a speed: the denominator
+    /// of the TMTSF, `P_elec(T_rate(ω), ω) - T_rate(ω) ω`.
+    #[inline]
+    pub fn rated_loss_w(&self, speed_radps: f64) -> f64 {
+        self.total_loss_w(speed_radps, self.rated_torque_nm(speed_radps))
+    }
+
     /// Electrical power delivered to the bus when generating a shaft power
     /// `shaft_input_w >= 0` at `speed_radps` (positive result = delivered),
     /// for the genset optimum search. Zero torque gives the negative of the
@@ -451,6 +458,43 @@ mod tests {
         let op = m.operate(600.0, -0.1);
         assert!(op.dc_power_w > 0.0);
         assert!(op.shaft_power_w < 0.0);
+    }
+
+    #[test]
+    fn rated_loss_for_the_thermal_stress_factor() {
+        // At base speed: machine 0.066 P_r, inverter 0.002 · 1.5 P_r +
+        // 0.015 · 1.066 P_r, total 0.08499 P_r with P_r = 498.67 · 188.50 W.
+        let m = Machine::traction_motor(748.0).unwrap();
+        let wb = m.base_speed_radps();
+        let pr = 748.0 / 1.5 * wb;
+        assert!(close(
+            m.rated_loss_w(wb),
+            (0.066 + 0.003 + 0.015 * 1.066) * pr,
+            1e-12
+        ));
+        let op = m.operate(wb, m.rated_torque_nm(wb));
+        assert!(close(
+            m.rated_loss_w(wb),
+            op.dc_power_w - op.shaft_power_w,
+            1e-12
+        ));
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn energy_identity_holds_for_any_point(
+            peak in 100.0f64..3000.0,
+            w in -700.0f64..700.0,
+            frac in -1.2f64..1.2,
+        ) {
+            for m in [Machine::traction_motor(peak).unwrap(), Machine::generator(peak * 300.0).unwrap()] {
+                let t = frac * m.peak_torque_nm(w);
+                let op = m.operate(w, t);
+                proptest::prop_assert!(op.machine_loss_w >= 0.0 && op.inverter_loss_w >= 0.0);
+                let sum = op.shaft_power_w + op.machine_loss_w + op.inverter_loss_w;
+                proptest::prop_assert!((op.dc_power_w - sum).abs() <= 1e-12 * sum.abs().max(1.0));
+            }
+        }
     }
 
     #[test]

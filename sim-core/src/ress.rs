@@ -280,7 +280,15 @@ impl NimhCell {
             &data.coulombic_eff,
             temperature_c,
         )?;
-        let peak_power_w = positive("peak_power_w", data.peak_power_w.unwrap_or(f64::NAN))?;
+        let peak_power_w = match data.peak_power_w {
+            Some(p) => positive("peak_power_w", p)?,
+            None => {
+                return Err(ParamError::new(
+                    "peak_power_w",
+                    "is missing; it is needed to derive the current limit",
+                ));
+            }
+        };
         let defaults = NimhCell::default();
         let mut cell = Self {
             capacity_ah,
