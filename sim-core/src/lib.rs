@@ -6,7 +6,10 @@
 //! Quantities are SI and carry their unit in their name (`speed_mps`,
 //! `power_w`); conversion to mph, hp and gallons happens at the edges.
 
+pub mod engine;
 pub mod error;
 pub mod map;
+pub mod willans;
 
+pub use engine::{Engine, EngineMapData};
 pub use error::ParamError;
