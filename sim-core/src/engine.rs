@@ -36,8 +36,9 @@ pub const SPECIFIC_MASS_KGPW: f64 = 4.2e-3;
 /// (same source as [`SPECIFIC_MASS_KGPW`]).
 pub const SPECIFIC_INERTIA_M2: f64 = (1.0 / 3.0 + 2.0 / 9.0) * 0.075 * 0.075;
 
-/// Lower heating value of diesel fuel, 43.0 MJ/kg (ADVISOR's `fc_fuel_lhv`;
-/// Heywood's appendix D lists 42.5–43.2 MJ/kg for diesel fuels).
+/// Lower heating value of diesel fuel, 43.0 MJ/kg (ADVISOR's `fc_fuel_lhv`,
+/// the value the FC_CI246 map was converted with, so that our fit of it
+/// returns the map's fuel rates).
 pub const DIESEL_LHV_JPKG: f64 = 43.0e6;
 
 /// Density of diesel fuel, 850 kg/m³ (ADVISOR's `fc_fuel_den`).
@@ -57,6 +58,15 @@ pub const DEFAULT_MAX_SPEED_RADPS: f64 = 2000.0 * PI / 30.0;
 /// Willans line of the default engine, fitted by [`crate::willans::fit_willans`]
 /// to the 170 nodes of the FC_CI246 fuel map (stroke 0.147 m, 10.8 L, LHV
 /// 43 MJ/kg); the test `default_willans_reproduces_its_fit` refits them.
+///
+/// The fit keeps ADVISOR's 650 rpm idle row (the 1100 rpm row divided by
+/// 1.15): it is the only information the map has below 1100 rpm, and without
+/// it the line extrapolated to idle gives a negative fuel rate at zero load. Residuals
+/// of the fuel rate: 4.0 % RMS and 12.5 % at worst relative to each node
+/// (the worst at the 100 N·m column, where the map bends away from a line),
+/// 1.2 % RMS and 3.3 % at worst relative to the map's largest fuel rate.
+/// The marginal efficiency `1/b` runs from 0.29 at idle to 0.47 at
+/// 7.96 m/s (1620 rpm); idle fuel at zero torque is 0.158 g/s.
 pub const DEFAULT_WILLANS: WillansCoefficients = WillansCoefficients {
     intercept_pa: [193875.76895312435, -36620.59554083274, 3819.16931732409],
     slope: [5.843089175339149, -0.930643500246643, 0.058485472149381136],

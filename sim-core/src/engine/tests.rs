@@ -90,6 +90,10 @@ fn default_willans_is_physical_on_the_speed_range() {
         assert!((0.25..0.5).contains(&e), "e({s}) = {e}");
         assert!(DEFAULT_WILLANS.fmep_pa(s) > 0.0);
     }
+    // b(3.185) = 5.84309 − 0.93064·3.185 + 0.058485·3.185² = 3.4723, e = 0.288;
+    // b is least at S = 0.93064/(2·0.058485) = 7.956 m/s, b = 2.1406, e = 0.467.
+    assert!((DEFAULT_WILLANS.marginal_efficiency(s_idle) - 0.288).abs() < 1e-3);
+    assert!((DEFAULT_WILLANS.marginal_efficiency(7.956) - 0.467).abs() < 1e-3);
 }
 
 #[test]
