@@ -23,7 +23,7 @@ use serde::Deserialize;
 
 use crate::error::{ParamError, positive};
 use crate::map::{Table1d, Table2d, check_grid};
-use crate::willans::WillansCoefficients;
+use crate::willans::{WillansCoefficients, quadratic};
 
 /// Engine mass per unit of maximum power, 4.2 kg/kW: ADVISOR's `fc_mass`
 /// rule for its FC_CI246 diesel (2.8 kg/kW base engine + 0.8 accessories +
@@ -207,11 +207,6 @@ pub struct Engine {
     fuel_kgps_per_pa_radps: f64,
     max_power_w: f64,
     speed_at_max_power_radps: f64,
-}
-
-#[inline]
-fn quadratic(c: &[f64; 3], x: f64) -> f64 {
-    c[0] + x * (c[1] + x * c[2])
 }
 
 impl Engine {

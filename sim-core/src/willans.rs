@@ -37,8 +37,9 @@ pub struct WillansCoefficients {
     pub slope: [f64; 3],
 }
 
+/// `c[0] + c[1]·x + c[2]·x²` in Horner form.
 #[inline]
-fn quadratic(c: &[f64; 3], x: f64) -> f64 {
+pub(crate) fn quadratic(c: &[f64; 3], x: f64) -> f64 {
     c[0] + x * (c[1] + x * c[2])
 }
 
