@@ -6,7 +6,10 @@
 //! Quantities are SI and carry their unit in their name (`speed_mps`,
 //! `power_w`); conversion to mph, hp and gallons happens at the edges.
 
+pub mod bekker;
 pub mod error;
 pub mod map;
+pub mod soils;
+pub mod terrain;
 
 pub use error::ParamError;
