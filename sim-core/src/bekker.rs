@@ -107,10 +107,10 @@ pub fn bulldozing_coefficients(soil: &Soil) -> (f64, f64) {
 /// R_b = b sin(α + φ) / (2 sin α cos φ) · (2 z c K_c + γ z² K_γ)
 ///       + l₀³ γ (π/2 − φ) / 3 + c l₀² [1 + tan(π/4 + φ/2)],
 /// with α = acos(1 − 2z/D) the entry angle and l₀ = z tan²(π/4 − φ/2) the
-/// length of the ruptured zone. It grows roughly with z² and is negligible at
-/// small sinkage, so it is always included: it only matters where the
-/// sinkage makes it matter. α is held at or below 90° (z ≤ D/2), past which
-/// the wheel is buried and the formula has no meaning.
+/// length of the ruptured zone. α is held at or below 90° (z ≤ D/2), past
+/// which the wheel is buried and the formula has no meaning. This is the
+/// bare formula; [`wheel_on_soil`] phases it in with sinkage, see
+/// [`bulldozing_share`].
 pub fn bulldozing_resistance_n(soil: &Soil, width_m: f64, diameter_m: f64, sinkage_m: f64) -> f64 {
     let z = sinkage_m.max(0.0);
     if z <= 0.0 {
@@ -130,6 +130,29 @@ pub fn bulldozing_resistance_n(soil: &Soil, width_m: f64, diameter_m: f64, sinka
         * (2.0 * z * c * kc + gamma * z * z * kg)
         + l0.powi(3) * gamma * (FRAC_PI_2 - phi) / 3.0
         + c * l0 * l0 * (1.0 + (FRAC_PI_4 + phi / 2.0).tan())
+}
+
+/// Sinkage, as a fraction of the wheel diameter, below which bulldozing is
+/// left out, and the fraction at which it is counted in full.
+pub const BULLDOZING_ONSET_SINKAGE_RATIO: (f64, f64) = (1.0 / 40.0, 1.0 / 20.0);
+
+/// Share of Bekker's bulldozing resistance a wheel at sinkage z meets: 0 up
+/// to z = D/40, rising linearly to 1 at z = D/20.
+///
+/// Bekker's formula treats the front of the wheel as a blade of height z. At
+/// shallow sinkage its 1/sin α factor makes it fall off only as √z, so on a
+/// cohesive soil (lean clay, c = 69 kPa) it gives several kN per wheel at a
+/// rut of 2 mm, which no tire measurement shows: bulldozing is a deep-rut
+/// effect. The onset band is an assumption (2.5 % to 5 % of the diameter, 3
+/// to 6 cm for a 1.18 m tire); a ramp rather than a step keeps the motion
+/// resistance continuous in the normal force, which changes with grade.
+pub fn bulldozing_share(diameter_m: f64, sinkage_m: f64) -> f64 {
+    let (lo, hi) = BULLDOZING_ONSET_SINKAGE_RATIO;
+    let ratio = sinkage_m / diameter_m;
+    if ratio.is_nan() {
+        return 0.0;
+    }
+    ((ratio - lo) / (hi - lo)).clamp(0.0, 1.0)
 }
 
 /// Janosi-Hanamoto shear stress τ = (c + p tan φ)(1 − e^(−j/K)) at normal
@@ -263,7 +286,8 @@ impl SoilContact {
 /// p_g = p_i + p_c over a flat patch of area W/p_g and length W/(b p_g),
 /// unless that would deflect it past its section height, in which case the
 /// patch stops growing and the pressure rises to W/(b l_max). Sinkage follows
-/// from that pressure through Bekker's law.
+/// from that pressure through Bekker's law. Bulldozing is counted by
+/// [`bulldozing_share`] of the sinkage.
 pub fn wheel_on_soil(soil: &Soil, wheel: &Wheel, load_n: f64) -> SoilContact {
     let load_n = load_n.max(0.0);
     let d = wheel.diameter_m;
@@ -306,7 +330,8 @@ pub fn wheel_on_soil(soil: &Soil, wheel: &Wheel, load_n: f64) -> SoilContact {
         contact_length_m,
         contact_area_m2: area,
         compaction_resistance_n: compaction_resistance_n(soil, b, sinkage_m),
-        bulldozing_resistance_n: bulldozing_resistance_n(soil, b, d, sinkage_m),
+        bulldozing_resistance_n: bulldozing_share(d, sinkage_m)
+            * bulldozing_resistance_n(soil, b, d, sinkage_m),
         max_thrust_n: max_thrust_n(soil, area, load_n),
     }
 }
@@ -532,6 +557,28 @@ mod tests {
             0.01,
         );
         assert_eq!(bulldozing_resistance_n(&linear_soil(), 0.5, 1.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn bulldozing_is_phased_in_between_d_40_and_d_20() {
+        // D = 1.2 m: nothing up to 0.03 m, half at 0.045 m, all from 0.06 m.
+        assert_eq!(bulldozing_share(1.2, 0.0), 0.0);
+        assert_eq!(bulldozing_share(1.2, 0.03), 0.0);
+        close(bulldozing_share(1.2, 0.045), 0.5, 1e-12);
+        assert_eq!(bulldozing_share(1.2, 0.06), 1.0);
+        assert_eq!(bulldozing_share(1.2, 0.5), 1.0);
+        // An FMTV tire at 480 kPa on lean clay sinks about 2 mm: no bulldozing,
+        // where the bare formula would give several kN.
+        let soil = preset("lean_clay_22");
+        let wheel = Wheel {
+            diameter_m: 1.18,
+            width_m: 0.395,
+            tire: None,
+        };
+        let c = wheel_on_soil(&soil, &wheel, 25_833.0);
+        assert!(c.sinkage_m < 0.01, "{}", c.sinkage_m);
+        assert_eq!(c.bulldozing_resistance_n, 0.0);
+        assert!(bulldozing_resistance_n(&soil, 0.395, 1.18, c.sinkage_m) > 1000.0);
     }
 
     #[test]

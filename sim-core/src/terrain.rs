@@ -163,7 +163,9 @@ pub enum GradeProfile {
 }
 
 impl GradeProfile {
-    /// Grade in percent at `distance_m` from the start of the segment.
+    /// Grade in percent at `distance_m` from the start of the segment. A NaN
+    /// distance reads the start of the profile (Table1d's lookup is not
+    /// defined for NaN), and infinite distances on a repeating profile too.
     pub fn grade_pct_at(&self, distance_m: f64) -> f64 {
         match self {
             Self::Level => 0.0,
@@ -171,7 +173,9 @@ impl GradeProfile {
                 let x = grade_pct.x();
                 // Table1d guarantees at least two strictly increasing points.
                 let (first, last) = (x[0], x[x.len() - 1]);
-                let d = if *repeat && distance_m.is_finite() {
+                let d = if distance_m.is_nan() || (*repeat && distance_m.is_infinite()) {
+                    first
+                } else if *repeat {
                     first + (distance_m - first).rem_euclid(last - first)
                 } else {
                     distance_m
@@ -656,5 +660,17 @@ mod tests {
                 .grade_pct_at(900.0),
             0.0
         );
+        // Odd distances read the start of the profile instead of panicking.
+        for d in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert_eq!(hills.grade_pct_at(d), 0.0);
+        }
+        // Without repeat the profile holds its end value past the table.
+        let once = GradeProfile::ByDistance {
+            grade_pct: Table1d::new("g", vec![0.0, 100.0], vec![0.0, 6.0]).unwrap(),
+            repeat: false,
+        };
+        assert_eq!(once.grade_pct_at(150.0), 6.0);
+        assert_eq!(once.grade_pct_at(50.0), 3.0);
+        assert_eq!(once.grade_pct_at(f64::NAN), 0.0);
     }
 }
