@@ -339,3 +339,96 @@ impl TerrainReport {
         lines.join("\n")
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wheel_args() -> TerrainArgs {
+        TerrainArgs {
+            soil: Some("lete_sand".into()),
+            soil_file: None,
+            wheel_load_n: Some(25_000.0),
+            diameter_m: Some(1.18),
+            inflation_kpa: Some(100.0),
+            carcass_kpa: 30.0,
+            section_height_m: None,
+            track_load_n: None,
+            track_length_m: None,
+            clearance_m: None,
+            width_m: 0.395,
+            slip: 0.2,
+            json: false,
+        }
+    }
+
+    #[test]
+    fn kilopascals_become_pascals_and_section_height_defaults_to_half_the_diameter() {
+        let config = wheel_args().into_config().unwrap();
+        let Element::Wheel { wheel, load_n } = config.element else {
+            panic!("expected a wheel")
+        };
+        assert_eq!(load_n, 25_000.0);
+        let tire = wheel.tire.unwrap();
+        assert_eq!(tire.inflation_pressure_pa, 100_000.0);
+        assert_eq!(tire.carcass_pressure_pa, 30_000.0);
+        assert_eq!(tire.section_height_m, 0.59);
+    }
+
+    #[test]
+    fn bad_numbers_name_their_flag() {
+        let field = |args: TerrainArgs| match args.into_config() {
+            Err(TerrainCmdError::Invalid(e)) => e.field,
+            other => panic!("expected a parameter error, got {other:?}"),
+        };
+        assert_eq!(
+            field(TerrainArgs {
+                width_m: 0.0,
+                ..wheel_args()
+            }),
+            "--width-m"
+        );
+        assert_eq!(
+            field(TerrainArgs {
+                inflation_kpa: Some(f64::NAN),
+                ..wheel_args()
+            }),
+            "--inflation-kpa"
+        );
+        assert_eq!(
+            field(TerrainArgs {
+                section_height_m: Some(0.7),
+                ..wheel_args()
+            }),
+            "--section-height-m"
+        );
+        assert_eq!(
+            field(TerrainArgs {
+                slip: -0.1,
+                ..wheel_args()
+            }),
+            "--slip"
+        );
+    }
+
+    #[test]
+    fn report_text_carries_every_required_line() {
+        let report = run(&wheel_args().into_config().unwrap());
+        let text = report.to_text();
+        for label in [
+            "sinkage:",
+            "compaction resistance:",
+            "total motion resistance:",
+            "thrust at slip 0.20:",
+            "maximum thrust:",
+            "drawbar pull:",
+            "immobilized:             no",
+        ] {
+            assert!(text.contains(label), "missing {label:?} in\n{text}");
+        }
+        // Drawbar pull is thrust less motion resistance.
+        assert!(
+            (report.drawbar_pull_n - (report.thrust_n - report.motion_resistance_n)).abs() < 1e-9
+        );
+    }
+}
