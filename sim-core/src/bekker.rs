@@ -321,6 +321,13 @@ pub fn wheel_on_soil(soil: &Soil, wheel: &Wheel, load_n: f64) -> SoilContact {
         }
     };
     let area = b * contact_length_m;
+    // Most shallow ruts meet no bulldozing; skip its dozen trig calls then.
+    let share = bulldozing_share(d, sinkage_m);
+    let bulldozing = if share > 0.0 {
+        share * bulldozing_resistance_n(soil, b, d, sinkage_m)
+    } else {
+        0.0
+    };
     SoilContact {
         load_n,
         tire_mode,
@@ -330,8 +337,7 @@ pub fn wheel_on_soil(soil: &Soil, wheel: &Wheel, load_n: f64) -> SoilContact {
         contact_length_m,
         contact_area_m2: area,
         compaction_resistance_n: compaction_resistance_n(soil, b, sinkage_m),
-        bulldozing_resistance_n: bulldozing_share(d, sinkage_m)
-            * bulldozing_resistance_n(soil, b, d, sinkage_m),
+        bulldozing_resistance_n: bulldozing,
         max_thrust_n: max_thrust_n(soil, area, load_n),
     }
 }

@@ -237,8 +237,10 @@ impl Terrain {
     /// added. Every wheel is treated as running on fresh soil (no rut
     /// following), which overstates the resistance of the rear axles.
     ///
-    /// Cost: one Bekker evaluation per call whatever the number of wheels,
-    /// about ten `powf`/`exp`/trig calls on soil and none on friction ground.
+    /// Cost: one Bekker evaluation per call whatever the number of wheels:
+    /// on soil 4 `powf`, 2 `sqrt`, an `acos` and a `tan`, plus about ten
+    /// trig/`exp` calls when the rut is deep enough for bulldozing; on
+    /// friction ground a few multiplications.
     pub fn contact(&self, gear: &RunningGear, normal_force_n: f64) -> GroundContact {
         let n = if normal_force_n.is_finite() {
             normal_force_n.clamp(0.0, MAX_NORMAL_FORCE_N)
