@@ -6,11 +6,14 @@
 //! Quantities are SI and carry their unit in their name (`speed_mps`,
 //! `power_w`); conversion to mph, hp and gallons happens at the edges.
 
+pub mod bekker;
 pub mod engine;
 pub mod error;
 pub mod machine;
 pub mod map;
 pub mod ress;
+pub mod soils;
+pub mod terrain;
 pub mod willans;
 
 pub use engine::{Engine, EngineMapData};
