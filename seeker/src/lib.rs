@@ -4,4 +4,9 @@
 //! at the edge, and handed to `sim-core` as data; results are converted to the
 //! engineering units users expect (mph, hp, gallons) only here too.
 
+pub mod design;
+pub mod inputs;
+pub mod metrics;
+pub mod simulate;
 pub mod terrain_cmd;
+pub mod units;

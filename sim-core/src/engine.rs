@@ -405,6 +405,22 @@ impl Engine {
         Ok(e.finish())
     }
 
+    /// The same engine with another stroke and the same swept volume and
+    /// normalized maps: since every curve lives in mean piston speed, a
+    /// shorter stroke turns faster (idle and governed speed scale by the
+    /// stroke ratio) and, at the same mean effective pressures, makes the
+    /// same torque at proportionally more power. This is how a map fitted to
+    /// one engine stands for a smaller-stroke, faster-revving one.
+    pub fn with_stroke(&self, stroke_m: f64) -> Result<Engine, ParamError> {
+        positive("stroke_m", stroke_m)?;
+        let ratio = self.stroke_m / stroke_m;
+        let mut e = self.clone();
+        e.stroke_m = stroke_m;
+        e.idle_speed_radps *= ratio;
+        e.max_speed_radps *= ratio;
+        Ok(e.finish())
+    }
+
     /// The same engine scaled so that its maximum power is `max_power_w`.
     pub fn scaled_to_power(&self, max_power_w: f64) -> Result<Engine, ParamError> {
         positive("max_power_w", max_power_w)?;

@@ -6,14 +6,23 @@
 //! Quantities are SI and carry their unit in their name (`speed_mps`,
 //! `power_w`); conversion to mph, hp and gallons happens at the edges.
 
+pub mod accel;
 pub mod bekker;
+pub mod control;
+pub mod conventional;
+pub mod cycle;
+pub mod drive;
 pub mod engine;
 pub mod error;
 pub mod machine;
 pub mod map;
+pub mod powertrain;
 pub mod ress;
+pub mod series;
 pub mod soils;
+pub mod spec;
 pub mod terrain;
+pub mod vehicle;
 pub mod willans;
 
 pub use engine::{Engine, EngineMapData};

@@ -99,22 +99,23 @@ const TRACTION_BASE: Design = Design {
     inertia_kgm2_per_nm: 0.18 / 748.0,
 };
 
-/// Generator base design, direct-coupled to a diesel that runs from about 600
-/// to 2100 rpm: continuous power reached from 1000 rpm (base speed) and held
-/// constant to 2400 rpm (maximum speed, a margin over the governed speed).
-/// The base member is rated 285 kW continuous, i.e. 2722 N·m continuous and
-/// 4082 N·m peak: a large-torque, low-speed machine. Mass 0.15 kg per N·m of
-/// peak (612 kg; an assumption for a PM machine, lighter than a wound-field
-/// industrial alternator). Inertia: a 150 kg rotor of 0.2 m radius,
-/// `½ m r² = 3 kg·m²`.
+/// Generator base design, direct-coupled to a diesel governed at up to about
+/// 2600 rpm: continuous power reached from 1500 rpm (base speed, where a
+/// genset's diesel makes its best efficiency at high load) and held constant
+/// to 2700 rpm (maximum speed, a margin over the governed speed). The base
+/// member is rated 285 kW continuous, i.e. 1814 N·m continuous and 2722 N·m
+/// peak: a large-torque, low-speed machine. Mass 0.15 kg per N·m of peak
+/// (408 kg; an assumption for a PM machine, lighter than a wound-field
+/// industrial alternator). Inertia: a 100 kg rotor of 0.2 m radius,
+/// `½ m r² = 2 kg·m²`.
 const GENERATOR_BASE_RATED_POWER_W: f64 = 285_000.0;
-const GENERATOR_BASE_SPEED_RADPS: f64 = rpm(1000.0);
+const GENERATOR_BASE_SPEED_RADPS: f64 = rpm(1500.0);
 const GENERATOR_BASE: Design = Design {
     peak_torque_nm: PEAK_TO_RATED * GENERATOR_BASE_RATED_POWER_W / GENERATOR_BASE_SPEED_RADPS,
     base_speed_radps: GENERATOR_BASE_SPEED_RADPS,
-    max_speed_radps: rpm(2400.0),
+    max_speed_radps: rpm(2700.0),
     mass_kg_per_nm: 0.15,
-    inertia_kgm2_per_nm: 3.0
+    inertia_kgm2_per_nm: 2.0
         / (PEAK_TO_RATED * GENERATOR_BASE_RATED_POWER_W / GENERATOR_BASE_SPEED_RADPS),
 };
 
@@ -433,15 +434,15 @@ mod tests {
     fn generator_is_rated_at_the_requested_power_over_the_diesel_range() {
         let g = Machine::generator(285_000.0).unwrap();
         assert!(close(g.rated_power_w(), 285_000.0, 1e-12));
-        // Continuous power is available from 1000 rpm to 2100 rpm (and 2400).
-        for rpm in [1000.0, 1500.0, 2100.0] {
+        // Continuous power is available from 1500 rpm to 2700 rpm.
+        for rpm in [1500.0, 2100.0, 2700.0] {
             let w = rpm * std::f64::consts::PI / 30.0;
             assert!(close(g.rated_torque_nm(w) * w, 285_000.0, 1e-12));
         }
-        // Rated torque at 600 rpm: 285 kW / 104.72 rad/s = 2721.5 N·m.
+        // Rated torque below base speed: 285 kW / 157.08 rad/s = 1814.4 N·m.
         assert!(close(
             g.rated_torque_nm(62.83),
-            285_000.0 / (1000.0 * std::f64::consts::PI / 30.0),
+            285_000.0 / (1500.0 * std::f64::consts::PI / 30.0),
             1e-12
         ));
         let g2 = Machine::generator(142_500.0).unwrap();

@@ -1,0 +1,242 @@
+//! Design variables: the names an engineer uses for what a design space
+//! varies (`axle_ratio`, `engine_hp`, `storage_type`, ...), in the units they
+//! think in, and how each one sets the vehicle description.
+//!
+//! `seeker simulate --design` and the design space of `seeker start` share
+//! this one vocabulary, so a design found by the seeker can be re-run by hand.
+
+use sim_core::spec::{StorageType, TruckSpec};
+
+use crate::units::hp_to_w;
+
+/// The value of a design variable: most are numbers, the storage type is a
+/// name.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    Number(f64),
+    Text(String),
+}
+
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Value::Number(x) => write!(f, "{x}"),
+            Value::Text(s) => f.write_str(s),
+        }
+    }
+}
+
+/// What a design variable is, for validation and for tables.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Variable {
+    pub name: &'static str,
+    pub unit: &'static str,
+    pub description: &'static str,
+    /// Names a choice rather than a number.
+    pub textual: bool,
+}
+
+/// Every design variable, in the order tables show them.
+pub const VARIABLES: &[Variable] = &[
+    Variable {
+        name: "axle_ratio",
+        unit: "-",
+        description: "axle ratio (final drive of the conventional truck)",
+        textual: false,
+    },
+    Variable {
+        name: "engine_hp",
+        unit: "hp",
+        description: "engine maximum power",
+        textual: false,
+    },
+    Variable {
+        name: "generator_kw",
+        unit: "kW",
+        description: "generator continuous rating",
+        textual: false,
+    },
+    Variable {
+        name: "storage_type",
+        unit: "",
+        description: "ultracapacitor or nimh",
+        textual: true,
+    },
+    Variable {
+        name: "storage_parallel",
+        unit: "-",
+        description: "parallel strings of storage cells",
+        textual: false,
+    },
+    Variable {
+        name: "storage_series",
+        unit: "-",
+        description: "storage cells in series per string",
+        textual: false,
+    },
+    Variable {
+        name: "cell_resistance_ohm",
+        unit: "ohm",
+        description: "ultracapacitor cell resistance",
+        textual: false,
+    },
+    Variable {
+        name: "motor_peak_torque_nm",
+        unit: "N*m",
+        description: "traction motor peak torque",
+        textual: false,
+    },
+    Variable {
+        name: "payload_kg",
+        unit: "kg",
+        description: "payload",
+        textual: false,
+    },
+];
+
+pub fn variable(name: &str) -> Option<&'static Variable> {
+    VARIABLES.iter().find(|v| v.name == name)
+}
+
+/// A design variable that cannot be applied.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DesignError {
+    #[error("unknown design variable {name:?}; known: {known}")]
+    Unknown { name: String, known: String },
+    #[error("design variable {name} takes a number, got {value:?}")]
+    NotNumber { name: String, value: String },
+    #[error("design variable {name} must be {what}, got {value}")]
+    Invalid {
+        name: String,
+        what: String,
+        value: String,
+    },
+    #[error("malformed design assignment {0:?}; expected name=value")]
+    Malformed(String),
+}
+
+fn known() -> String {
+    VARIABLES
+        .iter()
+        .map(|v| v.name)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Parses `name=value,name=value` as given to `--design`.
+pub fn parse_assignments(text: &str) -> Result<Vec<(String, Value)>, DesignError> {
+    let mut out = vec![];
+    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let (name, value) = part
+            .split_once('=')
+            .ok_or_else(|| DesignError::Malformed(part.to_string()))?;
+        let (name, value) = (name.trim(), value.trim());
+        let var = variable(name).ok_or_else(|| DesignError::Unknown {
+            name: name.to_string(),
+            known: known(),
+        })?;
+        let value = if var.textual {
+            Value::Text(value.to_string())
+        } else {
+            Value::Number(value.parse().map_err(|_| DesignError::NotNumber {
+                name: name.to_string(),
+                value: value.to_string(),
+            })?)
+        };
+        out.push((name.to_string(), value));
+    }
+    Ok(out)
+}
+
+fn number(name: &str, value: &Value) -> Result<f64, DesignError> {
+    match value {
+        Value::Number(x) if x.is_finite() => Ok(*x),
+        other => Err(DesignError::NotNumber {
+            name: name.to_string(),
+            value: other.to_string(),
+        }),
+    }
+}
+
+fn count(name: &str, value: &Value) -> Result<u32, DesignError> {
+    let x = number(name, value)?;
+    if x >= 1.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
+        Ok(x as u32)
+    } else {
+        Err(DesignError::Invalid {
+            name: name.to_string(),
+            what: "a whole number of at least 1".into(),
+            value: value.to_string(),
+        })
+    }
+}
+
+/// Sets one design variable in a vehicle description. Ranges are checked
+/// when the powertrain is built; here only the type and the unit.
+pub fn apply(spec: &mut TruckSpec, name: &str, value: &Value) -> Result<(), DesignError> {
+    let s = &mut spec.series;
+    match name {
+        "axle_ratio" => {
+            let x = number(name, value)?;
+            s.axle_ratio = x;
+            spec.conventional.final_drive_ratio = x;
+        }
+        "engine_hp" => {
+            let w = hp_to_w(number(name, value)?);
+            s.engine_power_w = w;
+            spec.engine.max_power_w = w;
+        }
+        "generator_kw" => s.generator_power_w = number(name, value)? * 1e3,
+        "storage_type" => {
+            s.storage_type = match value {
+                Value::Text(t) if t == "ultracapacitor" || t == "uc" || t == "caps" => {
+                    StorageType::Ultracapacitor
+                }
+                Value::Text(t) if t == "nimh" => StorageType::Nimh,
+                other => {
+                    return Err(DesignError::Invalid {
+                        name: name.into(),
+                        what: "ultracapacitor or nimh".into(),
+                        value: other.to_string(),
+                    });
+                }
+            }
+        }
+        "storage_parallel" => s.storage_parallel = count(name, value)?,
+        "storage_series" => s.storage_series = count(name, value)?,
+        "cell_resistance_ohm" => s.cell_resistance_ohm = number(name, value)?,
+        "motor_peak_torque_nm" => s.motor_peak_torque_nm = number(name, value)?,
+        "payload_kg" => spec.vehicle.payload_kg = number(name, value)?,
+        _ => {
+            return Err(DesignError::Unknown {
+                name: name.to_string(),
+                known: known(),
+            });
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn assignments_parse_with_types() {
+        let a = parse_assignments("axle_ratio=9.8, storage_type=nimh,engine_hp=355").unwrap();
+        assert_eq!(a[0], ("axle_ratio".into(), Value::Number(9.8)));
+        assert_eq!(a[1], ("storage_type".into(), Value::Text("nimh".into())));
+        assert!(matches!(
+            parse_assignments("axle=9"),
+            Err(DesignError::Unknown { .. })
+        ));
+        assert!(matches!(
+            parse_assignments("axle_ratio=high"),
+            Err(DesignError::NotNumber { .. })
+        ));
+        assert!(matches!(
+            parse_assignments("axle_ratio"),
+            Err(DesignError::Malformed(_))
+        ));
+    }
+}

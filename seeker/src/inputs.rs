@@ -1,0 +1,256 @@
+//! Reading the user's files: vehicle descriptions, engine maps and drive
+//! cycles. Every error names the file and, where it can, the line and field,
+//! so that a user can go straight to the mistake.
+
+use std::path::{Path, PathBuf};
+
+use sim_core::cycle::Cycle;
+use sim_core::engine::{Engine, EngineMapData};
+use sim_core::spec::TruckSpec;
+use sim_core::terrain::{Terrain, terrain_by_name};
+
+/// An input file that could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum InputError {
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}, line {line}: {message}")]
+    Line {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+    #[error("{path}: {source}")]
+    Param {
+        path: PathBuf,
+        source: sim_core::ParamError,
+    },
+}
+
+fn read(path: &Path) -> Result<String, InputError> {
+    std::fs::read_to_string(path).map_err(|source| InputError::Read {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Parses TOML into `T`; the toml crate's message already carries the line,
+/// column and key.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    text: &str,
+) -> Result<T, InputError> {
+    toml::from_str(text).map_err(|e| InputError::Parse {
+        path: path.to_path_buf(),
+        message: e.to_string().trim_end().to_string(),
+    })
+}
+
+/// A vehicle file and the engine it names, ready to build powertrains from.
+#[derive(Debug, Clone)]
+pub struct TruckFile {
+    pub path: PathBuf,
+    pub spec: TruckSpec,
+    /// The base engine: the default model, or the file's tabulated map.
+    pub base_engine: Engine,
+}
+
+pub fn load_truck(path: &Path) -> Result<TruckFile, InputError> {
+    let spec: TruckSpec = parse_toml(path, &read(path)?)?;
+    let base_engine = match &spec.engine.map_file {
+        None => Engine::default_diesel(),
+        Some(map) => {
+            // A map path is relative to the vehicle file that names it.
+            let map_path = path.parent().unwrap_or(Path::new(".")).join(map);
+            load_engine_map(&map_path)?
+        }
+    };
+    Ok(TruckFile {
+        path: path.to_path_buf(),
+        spec,
+        base_engine,
+    })
+}
+
+pub fn load_engine_map(path: &Path) -> Result<Engine, InputError> {
+    let data: EngineMapData = parse_toml(path, &read(path)?)?;
+    Engine::from_map_data(&data).map_err(|source| InputError::Param {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Reads a cycle CSV: `time_s,speed_mps,grade_pct[,terrain]`, a header line
+/// first. The optional terrain column names one of the built-in terrains;
+/// without it the whole cycle runs on `default_terrain`.
+pub fn load_cycle(path: &Path, default_terrain: &Terrain) -> Result<Cycle, InputError> {
+    let text = read(path)?;
+    parse_cycle(path, &text, default_terrain)
+}
+
+pub fn parse_cycle(
+    path: &Path,
+    text: &str,
+    default_terrain: &Terrain,
+) -> Result<Cycle, InputError> {
+    let line_err = |line: usize, message: String| InputError::Line {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    let mut lines = text.lines().enumerate();
+    let (_, header) = lines.next().ok_or_else(|| {
+        line_err(
+            1,
+            "the file is empty; expected a header time_s,speed_mps,grade_pct".into(),
+        )
+    })?;
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let has_terrain = match cols.as_slice() {
+        ["time_s", "speed_mps", "grade_pct"] => false,
+        ["time_s", "speed_mps", "grade_pct", "terrain"] => true,
+        _ => {
+            return Err(line_err(
+                1,
+                format!("expected the header time_s,speed_mps,grade_pct[,terrain], got {header:?}"),
+            ));
+        }
+    };
+    let (mut t, mut v, mut g, mut ti) = (vec![], vec![], vec![], vec![]);
+    // The file line of each sample, to turn a sample index back into a line.
+    let mut sample_lines = vec![];
+    let mut terrains: Vec<Terrain> = vec![];
+    for (i, raw) in lines {
+        let line = i + 1;
+        let raw = raw.trim();
+        if raw.is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = raw.split(',').map(str::trim).collect();
+        if fields.len() != cols.len() {
+            return Err(line_err(
+                line,
+                format!("expected {} fields, got {}", cols.len(), fields.len()),
+            ));
+        }
+        let num = |k: usize| -> Result<f64, InputError> {
+            let x: f64 = fields[k].parse().map_err(|_| {
+                line_err(
+                    line,
+                    format!("{} is not a number: {:?}", cols[k], fields[k]),
+                )
+            })?;
+            if !x.is_finite() {
+                return Err(line_err(
+                    line,
+                    format!("{} must be finite, got {}", cols[k], fields[k]),
+                ));
+            }
+            Ok(x)
+        };
+        sample_lines.push(line);
+        t.push(num(0)?);
+        v.push(num(1)?);
+        g.push(num(2)?);
+        if has_terrain {
+            let name = fields[3];
+            let k = match terrains.iter().position(|x| x.name == name) {
+                Some(k) => k,
+                None => {
+                    let terrain = terrain_by_name(name)
+                        .ok_or_else(|| line_err(line, format!("unknown terrain {name:?}")))?;
+                    terrains.push(terrain);
+                    terrains.len() - 1
+                }
+            };
+            ti.push(k as u16);
+        }
+    }
+    if !has_terrain {
+        ti = vec![0; t.len()];
+        terrains.push(default_terrain.clone());
+    }
+    Cycle::with_terrains(t, v, g, ti, terrains).map_err(|e| {
+        // Cycle errors name a sample index: turn it back into a line.
+        match sample_index(&e.field).and_then(|k| sample_lines.get(k)) {
+            Some(&line) => line_err(line, format!("{}: {}", column_of(&e.field), e.reason)),
+            None => InputError::Param {
+                path: path.to_path_buf(),
+                source: e,
+            },
+        }
+    })
+}
+
+fn sample_index(field: &str) -> Option<usize> {
+    let open = field.rfind('[')?;
+    field[open + 1..field.len().checked_sub(1)?].parse().ok()
+}
+
+fn column_of(field: &str) -> &str {
+    let end = field.find('[').unwrap_or(field.len());
+    field[..end].trim_start_matches("cycle.")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn road() -> Terrain {
+        terrain_by_name("hard_road").expect("built-in terrain")
+    }
+
+    #[test]
+    fn a_nan_in_a_cycle_is_refused_with_its_line() {
+        let text = "time_s,speed_mps,grade_pct\n0,0,0\n1,NaN,0\n";
+        let e = parse_cycle(Path::new("c.csv"), text, &road()).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "c.csv, line 3: speed_mps must be finite, got NaN"
+        );
+    }
+
+    #[test]
+    fn time_that_goes_backwards_is_refused_with_its_line() {
+        let text = "time_s,speed_mps,grade_pct\n0,0,0\n2,1,0\n1,1,0\n";
+        let e = parse_cycle(Path::new("c.csv"), text, &road()).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("c.csv, line 4: time_s: time must be strictly increasing"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_wrong_header_and_short_rows_are_refused() {
+        let e = parse_cycle(Path::new("c.csv"), "t,v\n0,0\n", &road()).unwrap_err();
+        assert!(e.to_string().contains("line 1"), "{e}");
+        let e = parse_cycle(
+            Path::new("c.csv"),
+            "time_s,speed_mps,grade_pct\n0,0\n",
+            &road(),
+        )
+        .unwrap_err();
+        assert_eq!(e.to_string(), "c.csv, line 2: expected 3 fields, got 2");
+    }
+
+    #[test]
+    fn a_terrain_column_names_built_in_terrains() {
+        let text = "time_s,speed_mps,grade_pct,terrain\n0,0,0,hard_road\n1,1,0,secondary_mud\n2,1,0,hard_road\n";
+        let c = parse_cycle(Path::new("c.csv"), text, &road()).unwrap();
+        assert_eq!(c.terrains().len(), 2);
+        assert_eq!(c.terrain_index(), &[0, 1, 0]);
+        let e = parse_cycle(
+            Path::new("c.csv"),
+            "time_s,speed_mps,grade_pct,terrain\n0,0,0,moon\n",
+            &road(),
+        )
+        .unwrap_err();
+        assert_eq!(e.to_string(), "c.csv, line 2: unknown terrain \"moon\"");
+    }
+}

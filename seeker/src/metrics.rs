@@ -1,0 +1,99 @@
+//! The named metrics a test produces, in the units users read, with stable
+//! snake_case names that carry their unit (`fuel_gal`, `top_speed_mph`).
+//!
+//! These names are the vocabulary shared by `seeker simulate --json`, the
+//! criteria and constraints of a design space, and every export.
+
+use sim_core::accel::AccelMetrics;
+use sim_core::drive::CycleMetrics;
+
+use crate::units::{gal, gal_per_h, kwh, mi, mph};
+
+/// One metric: name (with unit suffix), value, unit label for tables.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Metric {
+    pub name: &'static str,
+    pub value: f64,
+    pub unit: &'static str,
+}
+
+fn m(name: &'static str, value: f64, unit: &'static str) -> Metric {
+    Metric { name, value, unit }
+}
+
+/// Metrics of a driving-cycle test. Hybrid-only metrics appear only for a
+/// hybrid.
+pub fn cycle_metrics(c: &CycleMetrics) -> Vec<Metric> {
+    let mut out = vec![
+        m("fuel_gal", gal(c.fuel_volume_m3), "gal"),
+        m("fuel_gal_per_h", gal_per_h(c.fuel_rate_m3ps), "gal/h"),
+        m("recovery_potential_pct", c.recovery_potential_pct, "%"),
+        m("max_speed_error_mph", mph(c.max_speed_error_mps), "mph"),
+        m("rms_speed_error_mph", mph(c.rms_speed_error_mps), "mph"),
+        m("distance_error_pct", c.distance_error_pct, "%"),
+        m("saturated_time_pct", c.saturated_time_pct, "%"),
+        m("powertrain_mass_kg", c.powertrain_mass_kg, "kg"),
+        m(
+            "powertrain_mass_increase_kg",
+            c.powertrain_mass_increase_kg,
+            "kg",
+        ),
+        m("distance_mi", mi(c.distance_m), "mi"),
+        m("demanded_distance_mi", mi(c.demanded_distance_m), "mi"),
+        m("duration_s", c.duration_s, "s"),
+    ];
+    if let Some(h) = &c.hybrid {
+        out.extend([
+            m("net_electricity_kwh", kwh(h.net_electricity_j), "kWh"),
+            m(
+                "equivalent_fuel_gal",
+                gal(h.equivalent_fuel_volume_m3),
+                "gal",
+            ),
+            m(
+                "equivalent_gal_per_h",
+                gal_per_h(h.equivalent_fuel_rate_m3ps),
+                "gal/h",
+            ),
+            m("energy_recovered_pct", h.recovered_pct, "%"),
+            m("soe_range_used_pct", h.soe_range_used_pct, "%"),
+            m("tmtsf", h.tmtsf, "-"),
+            m(
+                "motor_over_rated_time_pct",
+                h.motor_over_rated_time_pct,
+                "%",
+            ),
+            m("soe_initial", h.soe_initial, "-"),
+            m("soe_final", h.soe_final, "-"),
+        ]);
+    }
+    out
+}
+
+/// Metrics of an acceleration test. The time to a speed never reached is
+/// left out of the list, and `reached_*` says so, so that no made-up number
+/// enters a comparison.
+pub fn accel_metrics(a: &AccelMetrics) -> Vec<Metric> {
+    let mut out = vec![
+        m("top_speed_mph", mph(a.top_speed_mps), "mph"),
+        m("distance_10s_m", a.distance_10s_m, "m"),
+        m("can_move", if a.can_move { 1.0 } else { 0.0 }, "-"),
+        m(
+            "reached_30mph",
+            a.time_0_30mph_s.is_some() as u8 as f64,
+            "-",
+        ),
+        m(
+            "reached_50mph",
+            a.time_0_50mph_s.is_some() as u8 as f64,
+            "-",
+        ),
+    ];
+    if let Some(t) = a.time_0_30mph_s {
+        out.push(m("time_0_30mph_s", t, "s"));
+    }
+    if let Some(t) = a.time_0_50mph_s {
+        out.push(m("time_0_50mph_s", t, "s"));
+    }
+    out
+}

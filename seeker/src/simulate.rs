@@ -1,0 +1,230 @@
+//! `seeker simulate`: one design, one test, every metric with its unit.
+//!
+//! The vehicle file gives the stock truck and a default hybrid design;
+//! `--design` overrides design variables by the same names a design space
+//! uses. A driving-cycle test prints the cycle metrics (and writes the
+//! per-step trace on request); an acceleration test prints top speed, the
+//! 0–30 and 0–50 mph times, the distance in 10 s and the ability to move.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use sim_core::accel::{AccelTest, accelerate};
+use sim_core::drive::{DriveOutcome, drive};
+use sim_core::powertrain::Powertrain;
+use sim_core::spec::ControllerKind;
+use sim_core::terrain::terrain_by_name;
+
+use crate::design::{self, DesignError, Value};
+use crate::inputs::{InputError, load_cycle, load_truck};
+use crate::metrics::{Metric, accel_metrics, cycle_metrics};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PowertrainKind {
+    Conventional,
+    Series,
+}
+
+/// Which test to run.
+#[derive(Debug, Clone)]
+pub enum TestSpec {
+    Cycle(PathBuf),
+    Accel { grade_pct: f64 },
+}
+
+/// A validated `seeker simulate` request.
+#[derive(Debug, Clone)]
+pub struct SimulateConfig {
+    pub vehicle: PathBuf,
+    pub powertrain: PowertrainKind,
+    pub test: TestSpec,
+    /// Terrain for a cycle without a terrain column, and for the
+    /// acceleration test.
+    pub terrain: String,
+    pub design: Vec<(String, Value)>,
+    pub controller: ControllerKind,
+    pub trace: Option<PathBuf>,
+    pub json: bool,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error(transparent)]
+    Design(#[from] DesignError),
+    #[error("{path}: {source}")]
+    Param {
+        path: PathBuf,
+        source: sim_core::ParamError,
+    },
+    #[error("unknown terrain {0:?}")]
+    UnknownTerrain(String),
+    #[error("cannot write {path}: {source}")]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// What a simulation produced, ready to print.
+#[derive(Debug, Clone)]
+pub struct Report {
+    pub title: String,
+    pub metrics: Vec<Metric>,
+}
+
+impl Report {
+    pub fn table(&self) -> String {
+        let mut out = format!("{}\n", self.title);
+        let width = self.metrics.iter().map(|m| m.name.len()).max().unwrap_or(0);
+        for m in &self.metrics {
+            out.push_str(&format!(
+                "  {:<width$}  {:>14}  {}\n",
+                m.name,
+                format_value(m.value),
+                m.unit
+            ));
+        }
+        out
+    }
+
+    pub fn json(&self) -> String {
+        let mut map = serde_json::Map::new();
+        for m in &self.metrics {
+            map.insert(m.name.to_string(), serde_json::json!(m.value));
+        }
+        serde_json::Value::Object(map).to_string()
+    }
+}
+
+fn format_value(x: f64) -> String {
+    if x == 0.0 || (x.abs() >= 0.01 && x.abs() < 1e6) {
+        format!("{x:.4}")
+    } else {
+        format!("{x:.4e}")
+    }
+}
+
+/// Runs the request and returns its report.
+pub fn simulate(cfg: &SimulateConfig) -> Result<Report, SimulateError> {
+    let mut truck = load_truck(&cfg.vehicle)?;
+    for (name, value) in &cfg.design {
+        design::apply(&mut truck.spec, name, value)?;
+    }
+    let param = |source| SimulateError::Param {
+        path: cfg.vehicle.clone(),
+        source,
+    };
+    let terrain = terrain_by_name(&cfg.terrain)
+        .ok_or_else(|| SimulateError::UnknownTerrain(cfg.terrain.clone()))?;
+    let vehicle = truck.spec.vehicle(&truck.base_engine).map_err(param)?;
+    match cfg.powertrain {
+        PowertrainKind::Conventional => {
+            let pt = truck.spec.conventional(&truck.base_engine).map_err(param)?;
+            run(cfg, &vehicle, &pt, (), &terrain, "conventional truck")
+        }
+        PowertrainKind::Series => {
+            let pt = truck
+                .spec
+                .series(&truck.base_engine, &vehicle, cfg.controller)
+                .map_err(param)?;
+            let v0 = match &cfg.test {
+                TestSpec::Cycle(path) => load_cycle(path, &terrain)?.speed_mps()[0],
+                TestSpec::Accel { .. } => 0.0,
+            };
+            let state = pt.initial_state(v0);
+            let name = match cfg.controller {
+                ControllerKind::Ecms => "series hybrid (ECMS)",
+                ControllerKind::Thermostat => "series hybrid (thermostat)",
+            };
+            run(cfg, &vehicle, &pt, state, &terrain, name)
+        }
+    }
+}
+
+fn run<P: Powertrain>(
+    cfg: &SimulateConfig,
+    vehicle: &sim_core::vehicle::Vehicle,
+    pt: &P,
+    state: P::State,
+    terrain: &sim_core::terrain::Terrain,
+    name: &str,
+) -> Result<Report, SimulateError> {
+    match &cfg.test {
+        TestSpec::Cycle(path) => {
+            let cycle = load_cycle(path, terrain)?;
+            let out = drive(vehicle, pt, state, &cycle, cfg.trace.is_some());
+            if let Some(trace) = &cfg.trace {
+                write_trace(trace, &out).map_err(|source| SimulateError::Write {
+                    path: trace.clone(),
+                    source,
+                })?;
+            }
+            Ok(Report {
+                title: format!("{name} on {}", path.display()),
+                metrics: cycle_metrics(&out.metrics),
+            })
+        }
+        TestSpec::Accel { grade_pct } => {
+            let test = AccelTest::on(terrain.clone(), grade_pct / 100.0);
+            let a = accelerate(vehicle, pt, state, &test);
+            Ok(Report {
+                title: format!(
+                    "{name}, acceleration test on {} at {grade_pct} % grade",
+                    terrain.name
+                ),
+                metrics: accel_metrics(&a),
+            })
+        }
+    }
+}
+
+/// The per-step time series, SI units in every column name.
+fn write_trace(path: &std::path::Path, out: &DriveOutcome) -> std::io::Result<()> {
+    let file = std::fs::File::create(path)?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(
+        w,
+        "time_s,speed_demand_mps,speed_mps,grade_pct,terrain,wheel_force_n,force_limit_n,saturated,soe,\
+fuel_rate_kgps,wheel_power_w,brake_power_w,engine_speed_radps,engine_torque_nm,gear,genset_power_w,\
+ress_terminal_power_w,motor_speed_radps,motor_torque_nm,engine_loss_w,converter_loss_w,driveline_loss_w,\
+generator_loss_w,motor_loss_w,inverter_loss_w,dcdc_loss_w,ress_loss_w,accessory_power_w"
+    )?;
+    for r in &out.trace {
+        let p = &r.powers;
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            r.time_s,
+            r.speed_demand_mps,
+            r.speed_mps,
+            r.grade * 100.0,
+            r.terrain,
+            r.wheel_force_n,
+            r.force_limit_n,
+            r.saturated as u8,
+            r.soe,
+            p.fuel_rate_kgps,
+            p.wheel_power_w,
+            p.brake_power_w,
+            p.engine_speed_radps,
+            p.engine_torque_nm,
+            p.gear,
+            p.genset_power_w,
+            p.ress_terminal_power_w,
+            p.motor_speed_radps,
+            p.motor_torque_nm,
+            p.engine_loss_w,
+            p.converter_loss_w,
+            p.driveline_loss_w,
+            p.generator_loss_w,
+            p.motor_loss_w,
+            p.inverter_loss_w,
+            p.dcdc_loss_w,
+            p.ress_loss_w,
+            p.accessory_power_w
+        )?;
+    }
+    w.flush()
+}

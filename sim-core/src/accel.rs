@@ -1,0 +1,143 @@
+//! Acceleration tests on the forward-facing path: full power from rest on a
+//! terrain and grade, as the paper's "acceleration" outputs define them.
+//!
+//! Top speed is the highest speed the powertrain can hold indefinitely (for
+//! a hybrid, on the genset alone, since storage would run down), reached
+//! continuously from rest; the times and the distance come from stepping the
+//! forward path at full demand from rest with the storage as it starts.
+
+use crate::drive::{StepContext, advance};
+use crate::powertrain::Powertrain;
+use crate::terrain::Terrain;
+use crate::vehicle::Vehicle;
+
+/// 30 mph and 50 mph in m/s, the thresholds of the paper's timed tests.
+pub const SPEED_30_MPH_MPS: f64 = 30.0 * 0.44704;
+pub const SPEED_50_MPH_MPS: f64 = 50.0 * 0.44704;
+
+/// How an acceleration test is run.
+#[derive(Debug, Clone)]
+pub struct AccelTest {
+    /// Grade as rise over run (0.6 for the 60 % gradability test).
+    pub grade: f64,
+    pub terrain: Terrain,
+    /// Longest the timed run lasts.
+    pub duration_s: f64,
+    pub dt_s: f64,
+}
+
+impl AccelTest {
+    pub fn on(terrain: Terrain, grade: f64) -> Self {
+        Self {
+            grade,
+            terrain,
+            duration_s: 120.0,
+            dt_s: 0.1,
+        }
+    }
+}
+
+/// The outcome of an acceleration test. Times are `None` when the speed is
+/// never reached within the test: a result about the design.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AccelMetrics {
+    pub top_speed_mps: f64,
+    pub time_0_30mph_s: Option<f64>,
+    pub time_0_50mph_s: Option<f64>,
+    pub distance_10s_m: f64,
+    pub can_move: bool,
+}
+
+/// Highest sustained speed a search on this grid can tell apart.
+const TOP_SPEED_CAP_MPS: f64 = 60.0;
+
+/// Runs the acceleration test of `test` from `state`.
+pub fn accelerate<P: Powertrain>(
+    vehicle: &Vehicle,
+    pt: &P,
+    state: P::State,
+    test: &AccelTest,
+) -> AccelMetrics {
+    let mass = vehicle.mass_kg(pt.mass_kg());
+    let eq_mass = vehicle.equivalent_mass_kg(mass, pt.reflected_inertia_kgm2());
+    let contact = vehicle.contact(&test.terrain, mass, test.grade);
+    let ctx = StepContext {
+        vehicle,
+        mass_kg: mass,
+        equivalent_mass_kg: eq_mass,
+        grade: test.grade,
+        contact,
+    };
+    let traction = if contact.immobilized {
+        0.0
+    } else {
+        contact.max_traction_n
+    };
+    let surplus = |v: f64| {
+        traction.min(pt.sustained_wheel_force_n(v))
+            - vehicle.steady_force_n(mass, v, test.grade, &contact)
+    };
+
+    // Scan up from a creeping speed for the first speed the truck cannot
+    // hold, then bisect the crossing.
+    let dv = 0.1;
+    let creep = 0.05;
+    let top_speed_mps = if surplus(creep) < 0.0 {
+        0.0
+    } else {
+        let mut v = creep;
+        while v + dv <= TOP_SPEED_CAP_MPS && surplus(v + dv) >= 0.0 {
+            v += dv;
+        }
+        if v + dv > TOP_SPEED_CAP_MPS {
+            TOP_SPEED_CAP_MPS
+        } else {
+            let (mut a, mut b) = (v, v + dv);
+            for _ in 0..30 {
+                let m = 0.5 * (a + b);
+                if surplus(m) >= 0.0 {
+                    a = m;
+                } else {
+                    b = m;
+                }
+            }
+            a
+        }
+    };
+
+    // The timed run: demand far more acceleration than any truck has, so
+    // every step runs at the limit.
+    let mut state = state;
+    let (mut t, mut v, mut x) = (0.0, 0.0_f64, 0.0);
+    let (mut t30, mut t50, mut x10) = (None, None, None);
+    while t < test.duration_s - 1e-9 && (t50.is_none() || x10.is_none()) {
+        let dt = test.dt_s;
+        let step = advance(pt, &ctx, &state, v, v + 20.0 * dt, dt);
+        let v1 = step.speed_next_mps;
+        let cross = |thr: f64| {
+            if v < thr && v1 >= thr {
+                Some(t + dt * (thr - v) / (v1 - v))
+            } else {
+                None
+            }
+        };
+        t30 = t30.or(cross(SPEED_30_MPH_MPS));
+        t50 = t50.or(cross(SPEED_50_MPH_MPS));
+        let dx = 0.5 * (v + v1) * dt;
+        if x10.is_none() && t + dt >= 10.0 - 1e-9 {
+            // The step that ends at 10 s ends the distance measurement.
+            x10 = Some(x + dx);
+        }
+        x += dx;
+        t += dt;
+        v = v1;
+        state = step.state;
+    }
+    AccelMetrics {
+        top_speed_mps,
+        time_0_30mph_s: t30,
+        time_0_50mph_s: t50,
+        distance_10s_m: x10.unwrap_or(x),
+        can_move: top_speed_mps > 0.0,
+    }
+}

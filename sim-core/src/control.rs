@@ -1,0 +1,273 @@
+//! Energy management of the series hybrid: the ECMS of the paper's
+//! equations (3), (10) and (18), and a thermostat baseline.
+//!
+//! At each step the controller picks the genset's operating point among the
+//! levels of its best operating line (or off). The ECMS minimizes the engine's
+//! fuel rate plus the equivalent fuel of the storage's power: a discharge is
+//! charged at `1/η̄_rechg` (the fuel a future recharge will cost), a charge is
+//! credited at `η̄_el,dis/η̄_fc,dis` (the fuel a future discharge will save),
+//! each applied to the power that leaves or enters the store itself, which is
+//! what `P_el/η_el,dis` and `η_el,chg·P_el` are. The mean efficiencies are
+//! those of the paper's remark; they come from the design's own genset
+//! optimum and storage path, so they need no tuning per design.
+//!
+//! Charge sustenance: the equivalence is scaled by a penalty that grows as
+//! the state of energy (SOE) falls below its target and shrinks above it,
+//! steeply near the window's limits. Its cost over a step is integrated over
+//! the SOE the step moves through (evaluated at the mid-point, exact for the
+//! linear part), so a single step cannot overshoot the target the way a
+//! penalty frozen at the step's start would. The target falls with the
+//! truck's kinetic energy, leaving room to recapture braking energy; a cycle
+//! that ends at its starting speed therefore aims at its starting SOE.
+
+use crate::error::{ParamError, in_range, non_negative};
+use crate::ress::Ress;
+use crate::series::Series;
+
+/// The choice of one step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Decision {
+    Off,
+    /// The genset at level `i` of its best operating line.
+    On(usize),
+}
+
+/// Parameters of the ECMS.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EcmsParams {
+    /// Ratio of energy recovered by braking to energy recharged by the
+    /// genset that the designer expects (the paper's R̄_recov/rech).
+    pub recovered_share: f64,
+    /// Mean efficiency of the storage path (converter and storage) in either
+    /// direction, η̄_el.
+    pub storage_path_efficiency: f64,
+    /// Slope of the penalty per half-window of SOE below the target.
+    pub penalty_linear: f64,
+    /// Cubic term that makes the penalty steep near the window's limits.
+    pub penalty_cubic: f64,
+    /// Share of the kinetic energy the target leaves room for.
+    pub kinetic_share: f64,
+    /// Where in the window the target sits when standing still (0 = bottom,
+    /// 1 = top).
+    pub rest_position: f64,
+}
+
+impl Default for EcmsParams {
+    fn default() -> Self {
+        Self {
+            recovered_share: 0.3,
+            storage_path_efficiency: 0.92,
+            penalty_linear: 4.0,
+            penalty_cubic: 8.0,
+            kinetic_share: 0.5,
+            rest_position: 0.7,
+        }
+    }
+}
+
+/// Parameters of the thermostat: the genset turns on at its best point when
+/// the SOE falls below `on_position` of the window and off above
+/// `off_position`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ThermostatParams {
+    pub on_position: f64,
+    pub off_position: f64,
+}
+
+impl Default for ThermostatParams {
+    fn default() -> Self {
+        Self {
+            on_position: 0.4,
+            off_position: 0.8,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Controller {
+    Ecms(EcmsParams),
+    Thermostat(ThermostatParams),
+}
+
+impl Controller {
+    pub fn validate(&self) -> Result<(), ParamError> {
+        match self {
+            Controller::Ecms(e) => {
+                non_negative("ecms.recovered_share", e.recovered_share)?;
+                in_range(
+                    "ecms.storage_path_efficiency",
+                    e.storage_path_efficiency,
+                    0.5,
+                    1.0,
+                )?;
+                non_negative("ecms.penalty_linear", e.penalty_linear)?;
+                non_negative("ecms.penalty_cubic", e.penalty_cubic)?;
+                in_range("ecms.kinetic_share", e.kinetic_share, 0.0, 1.0)?;
+                in_range("ecms.rest_position", e.rest_position, 0.0, 1.0)?;
+            }
+            Controller::Thermostat(t) => {
+                in_range("thermostat.on_position", t.on_position, 0.0, 1.0)?;
+                in_range("thermostat.off_position", t.off_position, 0.0, 1.0)?;
+                if t.off_position <= t.on_position {
+                    return Err(ParamError::new(
+                        "thermostat.off_position",
+                        "must be above on_position",
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// SOE the controller aims at, at a speed.
+    pub fn target_soe(&self, ress: &Ress, speed_mps: f64, vehicle_mass_kg: f64) -> f64 {
+        let (lo, hi) = ress.soe_limits();
+        match self {
+            Controller::Ecms(e) => {
+                let rest = lo + e.rest_position * (hi - lo);
+                let room = e.kinetic_share * 0.5 * vehicle_mass_kg * speed_mps * speed_mps
+                    / ress.max_stored_energy_j();
+                // Never aim into the last tenth of the window at either end.
+                (rest - room).clamp(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
+            }
+            Controller::Thermostat(t) => lo + 0.5 * (t.on_position + t.off_position) * (hi - lo),
+        }
+    }
+
+    /// Picks the genset's level for a step with electric `demand_w` on the
+    /// bus, given what the storage can give (`dis_bus_w`) and take
+    /// (`chg_bus_w`) on the bus side.
+    #[allow(clippy::too_many_arguments)]
+    pub fn decide(
+        &self,
+        pt: &Series,
+        state: &crate::series::SeriesState,
+        demand_w: f64,
+        dis_bus_w: f64,
+        chg_bus_w: f64,
+        speed_mps: f64,
+        dt_s: f64,
+    ) -> Decision {
+        let points = pt.genset().points();
+        // Feasible: the storage covers the rest of the demand within its
+        // limits. `need` is the least the genset must give.
+        let need = demand_w - dis_bus_w;
+        let feasible = |p: f64| p >= need && p <= demand_w + chg_bus_w;
+        match self {
+            Controller::Ecms(e) => ecms(e, pt, state, demand_w, speed_mps, dt_s, &feasible),
+            Controller::Thermostat(t) => {
+                let ress = pt.ress();
+                let (lo, hi) = ress.soe_limits();
+                let soe = ress.soe(state.stored_j);
+                let on = if soe < lo + t.on_position * (hi - lo) {
+                    true
+                } else if soe > lo + t.off_position * (hi - lo) {
+                    false
+                } else {
+                    state.genset_on
+                };
+                if !on && feasible(0.0) {
+                    return Decision::Off;
+                }
+                // On: the best point if the bus and storage allow it,
+                // otherwise the nearest level that is feasible.
+                let best = pt.genset().best_point().electric_power_w;
+                nearest_feasible(points, best, &feasible).map_or(Decision::Off, Decision::On)
+            }
+        }
+    }
+}
+
+fn nearest_feasible(
+    points: &[crate::series::GensetPoint],
+    target_w: f64,
+    feasible: &impl Fn(f64) -> bool,
+) -> Option<usize> {
+    points
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| feasible(p.electric_power_w))
+        .min_by(|a, b| {
+            (a.1.electric_power_w - target_w)
+                .abs()
+                .total_cmp(&(b.1.electric_power_w - target_w).abs())
+        })
+        .map(|(i, _)| i)
+}
+
+fn ecms(
+    e: &EcmsParams,
+    pt: &Series,
+    state: &crate::series::SeriesState,
+    demand_w: f64,
+    speed_mps: f64,
+    dt_s: f64,
+    feasible: &impl Fn(f64) -> bool,
+) -> Decision {
+    let ress = pt.ress();
+    let eta_dcdc = pt.params().dcdc_efficiency;
+    let lhv = pt.params().engine.fuel_lhv_jpkg();
+    let eta_fc = pt.genset().best_efficiency();
+    let eta_el = e.storage_path_efficiency;
+    // Equations (10) and (18) with the mean efficiencies of the remark.
+    let s_dis = 1.0 / (eta_fc * eta_el * (1.0 + e.recovered_share));
+    let s_chg = eta_el / eta_fc;
+    // Charging from the genset only to discharge later loses the storage
+    // path twice, so with the bare factors the ECMS would hold the SOE below
+    // its target until the penalty made up for that round trip. Scaling the
+    // penalty by 1/η̄_el² puts the point where charging from the genset at
+    // its best point breaks even exactly at the target.
+    let neutral = 1.0 / (eta_el * eta_el);
+    let (lo, hi) = ress.soe_limits();
+    let half = 0.5 * (hi - lo);
+    let mass = pt.vehicle_mass_kg();
+    let target = Controller::Ecms(e.clone()).target_soe(ress, speed_mps, mass);
+    let e_max = ress.max_stored_energy_j();
+    let soe0 = ress.soe(state.stored_j);
+    // The storage's loss is nearly quadratic in its power: one probe per
+    // direction gives the coefficient, instead of solving it per candidate.
+    let (dis_max, chg_max) = ress.power_limits_w(state.stored_j, dt_s);
+    let probe = |p: f64| -> f64 {
+        if p == 0.0 {
+            return 0.0;
+        }
+        let s = ress.step(state.stored_j, p, dt_s);
+        let internal = (state.stored_j - s.stored_after_j) / dt_s;
+        (internal - s.terminal_power_w) / (s.terminal_power_w * s.terminal_power_w)
+    };
+    let k_dis = probe(0.5 * dis_max).max(0.0);
+    let k_chg = probe(-0.5 * chg_max).max(0.0);
+    let cost = |genset_w: f64, fuel_kgps: f64| -> f64 {
+        let bus = demand_w - genset_w;
+        let term = if bus >= 0.0 {
+            bus / eta_dcdc
+        } else {
+            bus * eta_dcdc
+        };
+        let internal = term + term * term * if term >= 0.0 { k_dis } else { k_chg };
+        let soe_mid = soe0 - 0.5 * internal * dt_s / e_max;
+        let x = (target - soe_mid) / half;
+        let penalty = neutral * (1.0 + e.penalty_linear * x + e.penalty_cubic * x * x * x).max(0.0);
+        let s = if internal >= 0.0 { s_dis } else { s_chg };
+        fuel_kgps + s * penalty * internal / lhv
+    };
+    let mut best = (Decision::Off, f64::INFINITY);
+    if feasible(0.0) {
+        best = (Decision::Off, cost(0.0, 0.0));
+    }
+    for (i, p) in pt.genset().points().iter().enumerate() {
+        if !feasible(p.electric_power_w) {
+            continue;
+        }
+        let c = cost(p.electric_power_w, p.fuel_rate_kgps);
+        if c < best.1 {
+            best = (Decision::On(i), c);
+        }
+    }
+    if best.1.is_finite() {
+        return best.0;
+    }
+    // Nothing is feasible only when the demand was admitted at the margin;
+    // the level nearest the need is the closest the bus can come.
+    nearest_feasible(pt.genset().points(), demand_w, &|_| true).map_or(Decision::Off, Decision::On)
+}

@@ -1,0 +1,594 @@
+//! The series-hybrid powertrain: an engine-generator set and a rechargeable
+//! energy storage system (RESS) feed an electric bus; one traction motor per
+//! axle drives its wheels through a gearbox and the axle ratio (the paper's
+//! Fig. 6).
+//!
+//! Each step computes the limits first (storage power at its state, genset
+//! range, motor torque), then solves: the motors' operating point from the
+//! wheels back, then the split of the bus demand between the genset and the
+//! storage chosen by the energy management ([`crate::control`]). The genset's
+//! best operating point for each electric power is found once per design
+//! ([`GensetLine`]), not once per step.
+
+use crate::control::{Controller, Decision};
+use crate::engine::Engine;
+use crate::error::{ParamError, in_range, non_negative, positive};
+use crate::machine::Machine;
+use crate::powertrain::{Powertrain, StepPowers};
+use crate::ress::Ress;
+
+/// Plain values for [`Series::new`].
+#[derive(Debug, Clone)]
+pub struct SeriesParams {
+    pub engine: Engine,
+    pub generator: Machine,
+    /// One traction motor; there are `motor_count` of them, one per axle.
+    pub motor: Machine,
+    pub motor_count: u32,
+    /// Axle (final) ratio, a design variable.
+    pub axle_ratio: f64,
+    /// Ratios of the gearbox between each motor and its axle, lowest gear
+    /// (largest ratio) first.
+    pub gearbox_ratios: Vec<f64>,
+    /// Gearbox and axle together.
+    pub driveline_efficiency: f64,
+    pub ress: Ress,
+    /// Efficiency of the converter between the RESS and the bus.
+    pub dcdc_efficiency: f64,
+    /// Electrified accessories, on the bus all the time.
+    pub electric_accessory_power_w: f64,
+    /// Accessories still driven by the engine, only while it runs.
+    pub mechanical_accessory_power_w: f64,
+    /// Inverters, rectifier, converter, cabling.
+    pub electronics_mass_kg: f64,
+    /// One gearbox.
+    pub gearbox_mass_kg: f64,
+    pub wheel_radius_m: f64,
+    pub controller: Controller,
+}
+
+/// One point of the genset's best operating line.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GensetPoint {
+    /// Electric power delivered to the bus.
+    pub electric_power_w: f64,
+    pub engine_speed_radps: f64,
+    pub engine_torque_nm: f64,
+    pub fuel_rate_kgps: f64,
+    pub fuel_power_w: f64,
+    pub engine_loss_w: f64,
+    pub generator_loss_w: f64,
+    pub inverter_loss_w: f64,
+}
+
+/// For a set of electric powers, the engine speed and torque that deliver
+/// each with the least fuel, found by searching the engine's speed range.
+#[derive(Debug, Clone)]
+pub struct GensetLine {
+    points: Vec<GensetPoint>,
+    best_efficiency: f64,
+    best_index: usize,
+}
+
+/// Number of electric power levels on the genset line. Each is a candidate
+/// of the energy management; 32 levels resolve a 300 kW genset to about
+/// 10 kW, which moves a small ultracapacitor pack by well under 1 % of its
+/// window in a second.
+const GENSET_LEVELS: usize = 32;
+const GENSET_SPEEDS: usize = 40;
+
+impl GensetLine {
+    fn build(engine: &Engine, generator: &Machine, mech_acc_w: f64) -> Result<Self, ParamError> {
+        let lo = engine.idle_speed_radps();
+        let hi = engine.max_speed_radps().min(generator.max_speed_radps());
+        if hi <= lo {
+            return Err(ParamError::new(
+                "powertrain.generator",
+                "its speed range does not overlap the engine's",
+            ));
+        }
+        let speeds: Vec<f64> = (0..GENSET_SPEEDS)
+            .map(|i| lo + (hi - lo) * i as f64 / (GENSET_SPEEDS - 1) as f64)
+            .collect();
+        // Electric power at a speed and generator input torque (positive).
+        let output = |w: f64, t: f64| -generator.operate(w, -t).dc_power_w;
+        let torque_cap = |w: f64| {
+            (engine.max_torque_nm(w) - mech_acc_w / w)
+                .min(generator.peak_torque_nm(w))
+                .max(0.0)
+        };
+        let max_power = speeds
+            .iter()
+            .map(|&w| output(w, torque_cap(w)))
+            .fold(0.0_f64, f64::max);
+        if max_power <= 0.0 {
+            return Err(ParamError::new(
+                "powertrain.generator",
+                "the genset cannot deliver electric power at any speed",
+            ));
+        }
+        let mut points = Vec::with_capacity(GENSET_LEVELS);
+        for k in 0..GENSET_LEVELS {
+            let target = max_power * (k + 1) as f64 / GENSET_LEVELS as f64;
+            let mut best: Option<GensetPoint> = None;
+            for &w in &speeds {
+                let cap = torque_cap(w);
+                if output(w, cap) < target * (1.0 - 1e-9) {
+                    continue;
+                }
+                // Output rises with torque over the usable range: bisect.
+                let (mut a, mut b) = (0.0, cap);
+                for _ in 0..50 {
+                    let m = 0.5 * (a + b);
+                    if output(w, m) < target {
+                        a = m;
+                    } else {
+                        b = m;
+                    }
+                }
+                let t_gen = b;
+                let op = generator.operate(w, -t_gen);
+                let t_eng = t_gen + mech_acc_w / w;
+                let fuel = engine.fuel_rate_kgps(w, t_eng);
+                let fuel_power = fuel * engine.fuel_lhv_jpkg();
+                let p = GensetPoint {
+                    electric_power_w: -op.dc_power_w,
+                    engine_speed_radps: w,
+                    engine_torque_nm: t_eng,
+                    fuel_rate_kgps: fuel,
+                    fuel_power_w: fuel_power,
+                    engine_loss_w: fuel_power - t_eng * w,
+                    generator_loss_w: op.machine_loss_w,
+                    inverter_loss_w: op.inverter_loss_w,
+                };
+                if best.is_none_or(|q| p.fuel_rate_kgps < q.fuel_rate_kgps) {
+                    best = Some(p);
+                }
+            }
+            // The top level is reachable by construction; lower ones are too
+            // since output is continuous in torque from zero.
+            if let Some(p) = best {
+                points.push(p);
+            }
+        }
+        let (best_index, best_efficiency) = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                (
+                    i,
+                    p.electric_power_w / p.fuel_power_w.max(f64::MIN_POSITIVE),
+                )
+            })
+            .fold((0, 0.0), |acc, x| if x.1 > acc.1 { x } else { acc });
+        Ok(Self {
+            points,
+            best_efficiency,
+            best_index,
+        })
+    }
+
+    pub fn points(&self) -> &[GensetPoint] {
+        &self.points
+    }
+
+    pub fn max_power_w(&self) -> f64 {
+        self.points.last().map_or(0.0, |p| p.electric_power_w)
+    }
+
+    /// Electric power out over fuel power in at the best point.
+    pub fn best_efficiency(&self) -> f64 {
+        self.best_efficiency
+    }
+
+    pub fn best_point(&self) -> &GensetPoint {
+        &self.points[self.best_index]
+    }
+}
+
+/// A validated series-hybrid powertrain.
+#[derive(Debug, Clone)]
+pub struct Series {
+    p: SeriesParams,
+    genset: GensetLine,
+    n_motors: f64,
+    /// Glider and payload: the controller's SOE target needs the whole
+    /// truck's mass to know its kinetic energy.
+    carried_mass_kg: f64,
+    /// Fuel the genset at its best point burns to put one joule into the
+    /// store through the converter: the price of electricity in
+    /// charge-corrected fuel.
+    fuel_per_stored_joule_kg: f64,
+}
+
+/// What the series powertrain carries from step to step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeriesState {
+    pub stored_j: f64,
+    /// Memory of the thermostat controller; unused by the ECMS.
+    pub genset_on: bool,
+}
+
+/// The operating point of the traction motors for one step.
+#[derive(Debug, Clone, Copy, Default)]
+struct Traction {
+    gear: u8,
+    motor_speed_radps: f64,
+    motor_torque_nm: f64,
+    /// All motors together.
+    dc_power_w: f64,
+    machine_loss_w: f64,
+    inverter_loss_w: f64,
+    driveline_loss_w: f64,
+    brake_power_w: f64,
+}
+
+impl Series {
+    /// Builds the powertrain for a truck whose glider and payload weigh
+    /// `carried_mass_kg`.
+    pub fn new(p: SeriesParams, carried_mass_kg: f64) -> Result<Self, ParamError> {
+        let f = "powertrain";
+        positive("vehicle.mass_kg", carried_mass_kg)?;
+        if p.motor_count == 0 {
+            return Err(ParamError::new(
+                format!("{f}.motor_count"),
+                "needs at least one motor",
+            ));
+        }
+        positive(&format!("{f}.axle_ratio"), p.axle_ratio)?;
+        if p.gearbox_ratios.is_empty() {
+            return Err(ParamError::new(
+                format!("{f}.gearbox_ratios"),
+                "needs at least one gear",
+            ));
+        }
+        for (i, g) in p.gearbox_ratios.iter().enumerate() {
+            positive(&format!("{f}.gearbox_ratios[{i}]"), *g)?;
+            if i > 0 && *g >= p.gearbox_ratios[i - 1] {
+                return Err(ParamError::new(
+                    format!("{f}.gearbox_ratios[{i}]"),
+                    "ratios must decrease from the lowest gear up",
+                ));
+            }
+        }
+        in_range(
+            &format!("{f}.driveline_efficiency"),
+            p.driveline_efficiency,
+            0.5,
+            1.0,
+        )?;
+        in_range(&format!("{f}.dcdc_efficiency"), p.dcdc_efficiency, 0.5, 1.0)?;
+        non_negative(
+            &format!("{f}.electric_accessory_power_w"),
+            p.electric_accessory_power_w,
+        )?;
+        non_negative(
+            &format!("{f}.mechanical_accessory_power_w"),
+            p.mechanical_accessory_power_w,
+        )?;
+        non_negative(&format!("{f}.electronics_mass_kg"), p.electronics_mass_kg)?;
+        non_negative(&format!("{f}.gearbox_mass_kg"), p.gearbox_mass_kg)?;
+        positive(&format!("{f}.wheel_radius_m"), p.wheel_radius_m)?;
+        p.controller.validate().map_err(|e| e.within(f))?;
+        let genset = GensetLine::build(&p.engine, &p.generator, p.mechanical_accessory_power_w)?;
+        if genset.max_power_w() <= p.electric_accessory_power_w {
+            return Err(ParamError::new(
+                format!("{f}.electric_accessory_power_w"),
+                "takes all the genset can deliver",
+            ));
+        }
+        let n_motors = p.motor_count as f64;
+        // The storage's charging efficiency at a moderate power from the
+        // middle of its window, measured on the storage model itself.
+        let (lo, hi) = p.ress.soe_limits();
+        let mid = p.ress.stored_at_soe(0.5 * (lo + hi));
+        let (_, chg) = p.ress.power_limits_w(mid, 1.0);
+        let probe = p.ress.step(mid, -0.2 * chg, 1.0);
+        let stored_gain = probe.stored_after_j - mid;
+        let storage_eff = if probe.terminal_power_w < 0.0 && stored_gain > 0.0 {
+            stored_gain / -probe.terminal_power_w
+        } else {
+            1.0
+        };
+        let fuel_per_stored_joule_kg = 1.0
+            / (genset.best_efficiency()
+                * p.dcdc_efficiency
+                * storage_eff
+                * p.engine.fuel_lhv_jpkg());
+        Ok(Self {
+            p,
+            genset,
+            n_motors,
+            carried_mass_kg,
+            fuel_per_stored_joule_kg,
+        })
+    }
+
+    pub fn params(&self) -> &SeriesParams {
+        &self.p
+    }
+
+    /// Mass of the whole truck with this powertrain.
+    pub fn vehicle_mass_kg(&self) -> f64 {
+        self.carried_mass_kg + self.mass_kg()
+    }
+
+    pub fn genset(&self) -> &GensetLine {
+        &self.genset
+    }
+
+    pub fn ress(&self) -> &Ress {
+        &self.p.ress
+    }
+
+    pub fn mass_kg(&self) -> f64 {
+        let p = &self.p;
+        p.engine.mass_kg()
+            + p.generator.mass_kg()
+            + self.n_motors * (p.motor.mass_kg() + p.gearbox_mass_kg)
+            + p.ress.mass_kg()
+            + p.electronics_mass_kg
+    }
+
+    /// The state a cycle starts from: the controller's target at the
+    /// cycle's first speed, so that a cycle ending as it began can end with
+    /// the storage as it began.
+    pub fn initial_state(&self, speed_mps: f64) -> SeriesState {
+        let soe = self
+            .p
+            .controller
+            .target_soe(&self.p.ress, speed_mps, self.vehicle_mass_kg());
+        SeriesState {
+            stored_j: self.p.ress.stored_at_soe(soe),
+            genset_on: false,
+        }
+    }
+
+    /// The motors' operating point for a wheel force at a (mean) speed,
+    /// with regeneration limited to what the bus can absorb. `None` if the
+    /// motors cannot deliver the force.
+    fn traction(
+        &self,
+        wheel_force_n: f64,
+        speed_mps: f64,
+        absorb_limit_w: f64,
+    ) -> Option<Traction> {
+        let p = &self.p;
+        let r = p.wheel_radius_m;
+        let wheel_radps = speed_mps.max(0.0) / r;
+        let wheel_torque_each = wheel_force_n * r / self.n_motors;
+        let wheel_power_w = wheel_force_n * speed_mps.max(0.0);
+        let eta = p.driveline_efficiency;
+        let mut best: Option<Traction> = None;
+        for (i, g) in p.gearbox_ratios.iter().enumerate() {
+            let ratio = g * p.axle_ratio;
+            let wm = wheel_radps * ratio;
+            if wm > p.motor.max_speed_radps() {
+                continue;
+            }
+            let peak = p.motor.peak_torque_nm(wm);
+            let op_at = |tm: f64| p.motor.operate(wm, tm);
+            let t = if wheel_force_n >= 0.0 {
+                let tm = wheel_torque_each / (ratio * eta);
+                if tm > peak * (1.0 + 1e-12) {
+                    continue;
+                }
+                let op = op_at(tm);
+                let shaft = self.n_motors * op.shaft_power_w;
+                Traction {
+                    gear: i as u8 + 1,
+                    motor_speed_radps: wm,
+                    motor_torque_nm: tm,
+                    dc_power_w: self.n_motors * op.dc_power_w,
+                    machine_loss_w: self.n_motors * op.machine_loss_w,
+                    inverter_loss_w: self.n_motors * op.inverter_loss_w,
+                    driveline_loss_w: shaft - wheel_power_w,
+                    brake_power_w: 0.0,
+                }
+            } else {
+                // Regenerate what the motor's torque and the bus allow; the
+                // friction brakes take the rest.
+                let mut tm = (wheel_torque_each * eta / ratio).max(-peak);
+                if self.n_motors * op_at(tm).dc_power_w < -absorb_limit_w {
+                    let (mut a, mut b) = (tm, 0.0);
+                    for _ in 0..40 {
+                        let m = 0.5 * (a + b);
+                        if self.n_motors * op_at(m).dc_power_w < -absorb_limit_w {
+                            a = m;
+                        } else {
+                            b = m;
+                        }
+                    }
+                    tm = b;
+                }
+                let op = op_at(tm);
+                let shaft = self.n_motors * op.shaft_power_w;
+                let carried_wheel = shaft / eta;
+                Traction {
+                    gear: i as u8 + 1,
+                    motor_speed_radps: wm,
+                    motor_torque_nm: tm,
+                    dc_power_w: self.n_motors * op.dc_power_w,
+                    machine_loss_w: self.n_motors * op.machine_loss_w,
+                    inverter_loss_w: self.n_motors * op.inverter_loss_w,
+                    driveline_loss_w: shaft - carried_wheel,
+                    brake_power_w: (carried_wheel - wheel_power_w).max(0.0),
+                }
+            };
+            // Motoring: the gear that draws least; braking: the one that
+            // returns most.
+            if best.is_none_or(|b| t.dc_power_w < b.dc_power_w) {
+                best = Some(t);
+            }
+        }
+        best
+    }
+
+    /// Bus power the storage can give and take in this state, on the bus
+    /// side of the converter, with a hair of margin so that a decision made
+    /// against these limits is never clamped by the storage itself.
+    fn bus_limits(&self, state: &SeriesState, dt_s: f64) -> (f64, f64) {
+        let (dis, chg) = self.p.ress.power_limits_w(state.stored_j, dt_s);
+        let eta = self.p.dcdc_efficiency;
+        let margin = 1.0 - 1e-9;
+        (dis * eta * margin, chg / eta * margin)
+    }
+
+    fn max_force_for_budget(&self, speed_mps: f64, motor_budget_w: f64) -> f64 {
+        let p = &self.p;
+        let r = p.wheel_radius_m;
+        let wheel_radps = speed_mps.max(0.0) / r;
+        let mut best = 0.0_f64;
+        for g in &p.gearbox_ratios {
+            let ratio = g * p.axle_ratio;
+            let wm = wheel_radps * ratio;
+            if wm > p.motor.max_speed_radps() {
+                continue;
+            }
+            let peak = p.motor.peak_torque_nm(wm);
+            let draw = |t: f64| self.n_motors * p.motor.operate(wm, t).dc_power_w;
+            let tm = if draw(peak) <= motor_budget_w {
+                peak
+            } else if draw(0.0) > motor_budget_w {
+                0.0
+            } else {
+                let (mut a, mut b) = (0.0, peak);
+                for _ in 0..40 {
+                    let m = 0.5 * (a + b);
+                    if draw(m) <= motor_budget_w {
+                        a = m;
+                    } else {
+                        b = m;
+                    }
+                }
+                a
+            };
+            best = best.max(self.n_motors * tm * ratio * p.driveline_efficiency / r);
+        }
+        best
+    }
+}
+
+impl Powertrain for Series {
+    type State = SeriesState;
+
+    fn mass_kg(&self) -> f64 {
+        Series::mass_kg(self)
+    }
+
+    fn reflected_inertia_kgm2(&self) -> f64 {
+        // Motors turn with the wheels through a fixed ratio in top gear; the
+        // low gear is for creeping and climbing, where inertia matters little.
+        let p = &self.p;
+        let ratio = p.axle_ratio * p.gearbox_ratios[p.gearbox_ratios.len() - 1];
+        self.n_motors * p.motor.inertia_kgm2() * ratio * ratio
+    }
+
+    fn max_wheel_force_n(&self, state: &SeriesState, speed_mps: f64, dt_s: f64) -> f64 {
+        let (dis_bus, _) = self.bus_limits(state, dt_s);
+        let budget = self.genset.max_power_w() + dis_bus - self.p.electric_accessory_power_w;
+        self.max_force_for_budget(speed_mps, budget)
+    }
+
+    fn sustained_wheel_force_n(&self, speed_mps: f64) -> f64 {
+        let budget = self.genset.max_power_w() - self.p.electric_accessory_power_w;
+        self.max_force_for_budget(speed_mps, budget)
+    }
+
+    fn step(
+        &self,
+        state: &SeriesState,
+        wheel_force_n: f64,
+        speed_mps: f64,
+        dt_s: f64,
+    ) -> Option<(StepPowers, SeriesState)> {
+        let p = &self.p;
+        let (dis_bus, chg_bus) = self.bus_limits(state, dt_s);
+        let acc = p.electric_accessory_power_w;
+        // Limits first: the bus can absorb what the storage takes plus the
+        // accessories (genset off); it can supply the genset's maximum plus
+        // what the storage gives.
+        let tr = self.traction(wheel_force_n, speed_mps, chg_bus + acc)?;
+        let demand_w = tr.dc_power_w + acc;
+        if demand_w > self.genset.max_power_w() + dis_bus {
+            return None;
+        }
+        let decision = p
+            .controller
+            .decide(self, state, demand_w, dis_bus, chg_bus, speed_mps, dt_s);
+        let (genset, on) = match decision {
+            Decision::Off => (GensetPoint::default(), false),
+            Decision::On(i) => (self.genset.points[i], true),
+        };
+        let ress_bus_w = demand_w - genset.electric_power_w;
+        let terminal_w = if ress_bus_w >= 0.0 {
+            ress_bus_w / p.dcdc_efficiency
+        } else {
+            ress_bus_w * p.dcdc_efficiency
+        };
+        let rs = p.ress.step(state.stored_j, terminal_w, dt_s);
+        let stored_decrease_w = (state.stored_j - rs.stored_after_j) / dt_s;
+        let mech_acc = if on {
+            p.mechanical_accessory_power_w
+        } else {
+            0.0
+        };
+        let rated = p.motor.rated_torque_nm(tr.motor_speed_radps);
+        let rated_op = p.motor.operate(tr.motor_speed_radps, rated);
+        let powers = StepPowers {
+            fuel_rate_kgps: genset.fuel_rate_kgps,
+            fuel_power_w: genset.fuel_power_w,
+            wheel_power_w: wheel_force_n * speed_mps.max(0.0),
+            brake_power_w: tr.brake_power_w,
+            engine_loss_w: genset.engine_loss_w,
+            converter_loss_w: 0.0,
+            driveline_loss_w: tr.driveline_loss_w,
+            generator_loss_w: genset.generator_loss_w + genset.inverter_loss_w,
+            motor_loss_w: tr.machine_loss_w,
+            inverter_loss_w: tr.inverter_loss_w,
+            dcdc_loss_w: terminal_w - ress_bus_w,
+            // The storage's own loss: what it gave up beyond what reached its
+            // terminals.
+            ress_loss_w: stored_decrease_w - rs.terminal_power_w,
+            accessory_power_w: acc + mech_acc,
+            stored_decrease_w,
+            regen_to_bus_w: (-tr.dc_power_w).max(0.0),
+            genset_power_w: genset.electric_power_w,
+            ress_terminal_power_w: rs.terminal_power_w,
+            engine_speed_radps: genset.engine_speed_radps,
+            engine_torque_nm: genset.engine_torque_nm,
+            gear: tr.gear,
+            motor_speed_radps: tr.motor_speed_radps,
+            motor_torque_nm: tr.motor_torque_nm,
+            motor_rated_torque_nm: rated,
+            motor_rated_loss_w: self.n_motors * rated_op.machine_loss_w,
+        };
+        Some((
+            powers,
+            SeriesState {
+                stored_j: rs.stored_after_j,
+                genset_on: on,
+            },
+        ))
+    }
+
+    fn stored_energy_j(&self, state: &SeriesState) -> f64 {
+        state.stored_j
+    }
+
+    fn soe(&self, state: &SeriesState) -> Option<f64> {
+        Some(self.p.ress.soe(state.stored_j))
+    }
+
+    fn soe_limits(&self) -> Option<(f64, f64)> {
+        Some(self.p.ress.soe_limits())
+    }
+
+    fn fuel_density_kgpm3(&self) -> f64 {
+        self.p.engine.fuel_density_kgpm3()
+    }
+
+    fn fuel_per_stored_joule_kg(&self) -> f64 {
+        self.fuel_per_stored_joule_kg
+    }
+}
