@@ -12,10 +12,10 @@ use sim_core::terrain::{Terrain, terrain_by_name};
 /// An input file that could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}: {error}")]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{path}: {message}")]
     Parse { path: PathBuf, message: String },
@@ -25,17 +25,17 @@ pub enum InputError {
         line: usize,
         message: String,
     },
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Param {
         path: PathBuf,
-        source: sim_core::ParamError,
+        error: sim_core::ParamError,
     },
 }
 
 fn read(path: &Path) -> Result<String, InputError> {
-    std::fs::read_to_string(path).map_err(|source| InputError::Read {
+    std::fs::read_to_string(path).map_err(|error| InputError::Read {
         path: path.to_path_buf(),
-        source,
+        error,
     })
 }
 
@@ -79,9 +79,9 @@ pub fn load_truck(path: &Path) -> Result<TruckFile, InputError> {
 
 pub fn load_engine_map(path: &Path) -> Result<Engine, InputError> {
     let data: EngineMapData = parse_toml(path, &read(path)?)?;
-    Engine::from_map_data(&data).map_err(|source| InputError::Param {
+    Engine::from_map_data(&data).map_err(|error| InputError::Param {
         path: path.to_path_buf(),
-        source,
+        error,
     })
 }
 
@@ -181,7 +181,7 @@ pub fn parse_cycle(
             Some(&line) => line_err(line, format!("{}: {}", column_of(&e.field), e.reason)),
             None => InputError::Param {
                 path: path.to_path_buf(),
-                source: e,
+                error: e,
             },
         }
     })

@@ -53,17 +53,17 @@ pub enum SimulateError {
     Input(#[from] InputError),
     #[error(transparent)]
     Design(#[from] DesignError),
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Param {
         path: PathBuf,
-        source: sim_core::ParamError,
+        error: sim_core::ParamError,
     },
     #[error("unknown terrain {0:?}")]
     UnknownTerrain(String),
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}: {error}")]
     Write {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
 }
 
@@ -112,9 +112,9 @@ pub fn simulate(cfg: &SimulateConfig) -> Result<Report, SimulateError> {
     for (name, value) in &cfg.design {
         design::apply(&mut truck.spec, name, value)?;
     }
-    let param = |source| SimulateError::Param {
+    let param = |error| SimulateError::Param {
         path: cfg.vehicle.clone(),
-        source,
+        error,
     };
     let terrain = terrain_by_name(&cfg.terrain)
         .ok_or_else(|| SimulateError::UnknownTerrain(cfg.terrain.clone()))?;
@@ -156,9 +156,9 @@ fn run<P: Powertrain>(
             let cycle = load_cycle(path, terrain)?;
             let out = drive(vehicle, pt, state, &cycle, cfg.trace.is_some());
             if let Some(trace) = &cfg.trace {
-                write_trace(trace, &out).map_err(|source| SimulateError::Write {
+                write_trace(trace, &out).map_err(|error| SimulateError::Write {
                     path: trace.clone(),
-                    source,
+                    error,
                 })?;
             }
             Ok(Report {

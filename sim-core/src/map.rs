@@ -43,7 +43,8 @@ pub fn check_grid(field: &str, grid: &[f64]) -> Result<(), ParamError> {
 #[inline]
 fn locate(grid: &[f64], x: f64) -> (usize, f64) {
     let n = grid.len();
-    if x <= grid[0] {
+    // A NaN clamps to the first node rather than indexing below the grid.
+    if x.is_nan() || x <= grid[0] {
         return (0, 0.0);
     }
     if x >= grid[n - 1] {
@@ -187,9 +188,10 @@ mod tests {
         for x in [0.0, 0.25, 1.0, 2.2, 3.0] {
             assert!((t.eval(x) - (2.0 * x + 1.0)).abs() < 1e-12);
         }
-        // Clamped outside.
+        // Clamped outside, and a NaN lookup clamps instead of panicking.
         assert_eq!(t.eval(-1.0), 1.0);
         assert_eq!(t.eval(10.0), 7.0);
+        assert_eq!(t.eval(f64::NAN), 1.0);
     }
 
     #[test]

@@ -203,3 +203,100 @@ pub fn cos_of_grade(grade: f64) -> f64 {
 pub fn sin_of_grade(grade: f64) -> f64 {
     grade / (1.0 + grade * grade).sqrt()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::terrain::{WheelSet, terrain_by_name};
+
+    fn truck() -> Vehicle {
+        Vehicle::new(VehicleParams {
+            curb_mass_kg: 11280.0,
+            payload_kg: 4536.0,
+            stock_powertrain_mass_kg: 1500.0,
+            drag_coefficient: 0.7,
+            frontal_area_m2: 7.486,
+            air_density_kgpm3: 1.225,
+            wheel_radius_m: 0.59,
+            rotating_inertia_kgm2: 200.0,
+            running_gear: RunningGear::wheels(WheelSet {
+                count: 6,
+                driven: 6,
+                diameter_m: 1.18,
+                width_m: 0.395,
+                section_height_m: 0.336,
+                inflation_pressure_pa: 414e3,
+                carcass_pressure_pa: 30e3,
+            })
+            .unwrap(),
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn constant_speed_road_load_on_the_flat_is_rolling_plus_aero() {
+        let v = truck();
+        let road = terrain_by_name("hard_road").unwrap();
+        let crr = road.rolling_resistance_coeff;
+        let m = v.mass_kg(1500.0);
+        assert_eq!(m, 15816.0);
+        let contact = v.contact(&road, m, 0.0);
+        for speed in [1.0, 13.4, 25.0] {
+            let load = v.road_load(m, v.equivalent_mass_kg(m, 0.0), speed, 0.0, 0.0, &contact);
+            let expected =
+                (m * GRAVITY_MPS2 * crr + 0.5 * 1.225 * 0.7 * 7.486 * speed * speed) * speed;
+            let got = load.tractive_force_n * speed;
+            assert!(
+                (got - expected).abs() <= 1e-9 * expected,
+                "{got} vs {expected}"
+            );
+        }
+    }
+
+    #[test]
+    fn grade_and_inertia_add_their_closed_forms() {
+        let v = truck();
+        let road = terrain_by_name("hard_road").unwrap();
+        let m = v.mass_kg(1500.0);
+        // A 60 % grade: sin = 0.6 / sqrt(1.36) = 0.514496, cos = 0.857493.
+        let contact = v.contact(&road, m, 0.6);
+        let load = v.road_load(m, m, 0.0, 0.0, 0.6, &contact);
+        assert!((load.grade_force_n - m * GRAVITY_MPS2 * 0.514_495_755).abs() < 1e-3);
+        assert!((v.normal_force_n(m, 0.6) - m * GRAVITY_MPS2 * 0.857_492_926).abs() < 1e-3);
+        // The wheels' 200 kg m^2 at 0.59 m weigh like 574.55 kg more.
+        assert!((v.equivalent_mass_kg(m, 0.0) - (m + 200.0 / 0.3481)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bad_vehicle_values_name_their_field() {
+        let mut p = VehicleParams {
+            curb_mass_kg: -1.0,
+            ..truck_params()
+        };
+        assert_eq!(
+            Vehicle::new(p.clone()).unwrap_err().field,
+            "vehicle.curb_mass_kg"
+        );
+        p.curb_mass_kg = 1000.0;
+        p.stock_powertrain_mass_kg = 1200.0;
+        assert_eq!(
+            Vehicle::new(p).unwrap_err().field,
+            "vehicle.stock_powertrain_mass_kg"
+        );
+    }
+
+    fn truck_params() -> VehicleParams {
+        let v = truck();
+        VehicleParams {
+            curb_mass_kg: 11280.0,
+            payload_kg: 4536.0,
+            stock_powertrain_mass_kg: 1500.0,
+            drag_coefficient: 0.7,
+            frontal_area_m2: 7.486,
+            air_density_kgpm3: 1.225,
+            wheel_radius_m: 0.59,
+            rotating_inertia_kgm2: 200.0,
+            running_gear: v.running_gear,
+        }
+    }
+}

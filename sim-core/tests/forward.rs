@@ -1,0 +1,148 @@
+//! The forward-facing path: acceleration tests, saturation of a trace the
+//! powertrain cannot follow, and the force limits it must respect.
+
+mod common;
+
+use common::{Trucks, fmtv, road, shared_cycle};
+use sim_core::accel::{AccelTest, accelerate};
+use sim_core::drive::drive;
+use sim_core::powertrain::Powertrain;
+use sim_core::spec::ControllerKind;
+
+#[test]
+fn conventional_top_speed_is_the_governed_engine_speed_in_top_gear() {
+    let t = Trucks::new(fmtv());
+    let pt = t.conventional();
+    let a = accelerate(&t.vehicle, &pt, (), &AccelTest::on(road(), 0.0));
+    // 2600 rpm governed (272.27 rad/s) through 0.783 * 7.8 = 6.1074 on a
+    // 0.59 m wheel: 26.30 m/s, 58.8 mph. The engine still has power to
+    // spare there, so the governor, not the road load, sets the top speed.
+    let governed = pt.engine().max_speed_radps();
+    // The default map's 2000 rpm at 147 mm stroke, at 113.08 mm.
+    assert!((governed - 2000.0 * 0.147 / 0.11308 * std::f64::consts::PI / 30.0).abs() < 1e-9);
+    let expected = governed * 0.59 / (0.783 * 7.8);
+    assert!(
+        (a.top_speed_mps - expected).abs() < 1e-3,
+        "{} vs {expected}",
+        a.top_speed_mps
+    );
+    assert!(a.can_move);
+    let t30 = a.time_0_30mph_s.expect("reaches 30 mph");
+    let t50 = a.time_0_50mph_s.expect("reaches 50 mph");
+    assert!(t30 > 5.0 && t30 < t50, "0-30 {t30} s, 0-50 {t50} s");
+    // In 10 s from rest the truck cannot have gone farther than at a
+    // constant 0.8 g (the traction limit) nor less than at 0.1 g.
+    assert!(a.distance_10s_m < 0.5 * 0.8 * 9.80665 * 100.0);
+    assert!(a.distance_10s_m > 0.5 * 0.1 * 9.80665 * 100.0);
+}
+
+#[test]
+fn hybrid_top_speed_balances_the_gensets_sustained_force_against_road_load() {
+    let t = Trucks::new(fmtv());
+    let pt = t.series(ControllerKind::Ecms);
+    let a = accelerate(
+        &t.vehicle,
+        &pt,
+        pt.initial_state(0.0),
+        &AccelTest::on(road(), 0.0),
+    );
+    let v = a.top_speed_mps;
+    let m = t.vehicle.mass_kg(pt.mass_kg());
+    let contact = t.vehicle.contact(&road(), m, 0.0);
+    let load = t.vehicle.steady_force_n(m, v, 0.0, &contact);
+    let force = pt.sustained_wheel_force_n(v);
+    // At the top speed the sustained force just meets the road load, or
+    // the motors are at their maximum speed.
+    let motor_limited =
+        v * pt.params().axle_ratio / 0.59 >= pt.params().motor.max_speed_radps() * (1.0 - 1e-6);
+    assert!(
+        motor_limited || (force - load).abs() < 1e-3 * load,
+        "force {force} N, load {load} N at {v} m/s"
+    );
+    assert!(v > 20.0, "the hybrid should exceed 45 mph, got {v} m/s");
+}
+
+#[test]
+fn sixty_percent_grade_separates_strong_designs_from_weak_ones() {
+    let grade = AccelTest::on(road(), 0.6);
+    let t = Trucks::new(fmtv());
+    let conventional = accelerate(&t.vehicle, &t.conventional(), (), &grade);
+    assert!(conventional.can_move);
+    let base = t.series(ControllerKind::Ecms);
+    assert!(accelerate(&t.vehicle, &base, base.initial_state(0.0), &grade).can_move);
+
+    let mut weak = fmtv();
+    weak.series.axle_ratio = 9.0;
+    let w = Trucks::new(weak);
+    let pt = w.series(ControllerKind::Ecms);
+    let a = accelerate(&w.vehicle, &pt, pt.initial_state(0.0), &grade);
+    assert!(!a.can_move, "748 N m at 9.0 should not climb 60 %: {a:?}");
+    assert_eq!(a.top_speed_mps, 0.0);
+    assert!(a.time_0_30mph_s.is_none());
+}
+
+#[test]
+fn an_underpowered_truck_misses_the_trace_and_never_exceeds_its_force_limit() {
+    let mut spec = fmtv();
+    spec.engine.max_power_w = 60_000.0;
+    let t = Trucks::new(spec);
+    let pt = t.conventional();
+    let cycle = shared_cycle("uddshdv");
+    let out = drive(&t.vehicle, &pt, (), &cycle, true);
+    let m = &out.metrics;
+    assert!(
+        m.max_speed_error_mps > 2.0,
+        "max error {} m/s",
+        m.max_speed_error_mps
+    );
+    assert!(m.rms_speed_error_mps > 0.1);
+    assert!(m.distance_error_pct > 1.0);
+    let traction = 0.8
+        * t.vehicle
+            .normal_force_n(t.vehicle.mass_kg(pt.mass_kg()), 0.0);
+    let mut v0 = cycle.speed_mps()[0];
+    for row in &out.trace {
+        let v_mean = 0.5 * (v0 + row.speed_mps);
+        let limit = traction.min(pt.max_wheel_force_n(v_mean));
+        assert!(
+            row.wheel_force_n <= limit * (1.0 + 1e-9) + 1e-9,
+            "t = {} s: force {} N above limit {limit} N",
+            row.time_s,
+            row.wheel_force_n
+        );
+        assert!(row.speed_mps <= row.speed_demand_mps + 1e-12);
+        v0 = row.speed_mps;
+    }
+    // The achieved trace is a result, and its energy still balances.
+    assert!(out.ledger.residual_j().abs() < 1e-9 * out.ledger.fuel_j);
+}
+
+#[test]
+fn bad_parameters_are_refused_naming_the_field() {
+    let t = Trucks::new(fmtv());
+    let mut spec = fmtv();
+    spec.vehicle.curb_mass_kg = -5.0;
+    assert_eq!(
+        spec.vehicle(&t.engine).unwrap_err().field,
+        "vehicle.curb_mass_kg"
+    );
+
+    let mut spec = fmtv();
+    spec.series.storage_series = 0;
+    let e = spec
+        .series(&t.engine, &t.vehicle, ControllerKind::Ecms)
+        .unwrap_err();
+    assert!(e.field.starts_with("series.storage"), "{e}");
+
+    let mut spec = fmtv();
+    spec.conventional.gear_ratios = vec![6.93, 7.0];
+    assert_eq!(
+        spec.conventional(&t.engine).unwrap_err().field,
+        "conventional.gear_ratios[1]"
+    );
+
+    let e =
+        sim_core::cycle::Cycle::new(vec![0.0, 1.0], vec![0.0, f64::NAN], vec![0.0, 0.0], road())
+            .unwrap_err();
+    assert_eq!(e.field, "cycle.speed_mps[1]");
+}
