@@ -171,6 +171,34 @@ fn count(name: &str, value: &Value) -> Result<u32, DesignError> {
     }
 }
 
+fn storage_type(name: &str, value: &Value) -> Result<StorageType, DesignError> {
+    match value {
+        Value::Text(t) if t == "ultracapacitor" || t == "uc" || t == "caps" => {
+            Ok(StorageType::Ultracapacitor)
+        }
+        Value::Text(t) if t == "nimh" => Ok(StorageType::Nimh),
+        other => Err(DesignError::Invalid {
+            name: name.into(),
+            what: "ultracapacitor or nimh".into(),
+            value: other.to_string(),
+        }),
+    }
+}
+
+/// Checks that a value has the type and form its variable takes, without a
+/// vehicle to apply it to (design spaces check every listed value).
+pub fn check(name: &str, value: &Value) -> Result<(), DesignError> {
+    match name {
+        "storage_type" => storage_type(name, value).map(|_| ()),
+        "storage_parallel" | "storage_series" => count(name, value).map(|_| ()),
+        n if variable(n).is_some() => number(name, value).map(|_| ()),
+        _ => Err(DesignError::Unknown {
+            name: name.to_string(),
+            known: known(),
+        }),
+    }
+}
+
 /// Sets one design variable in a vehicle description. Ranges are checked
 /// when the powertrain is built; here only the type and the unit.
 pub fn apply(spec: &mut TruckSpec, name: &str, value: &Value) -> Result<(), DesignError> {

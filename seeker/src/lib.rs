@@ -5,8 +5,10 @@
 //! engineering units users expect (mph, hp, gallons) only here too.
 
 pub mod design;
+pub mod evaluate;
 pub mod inputs;
 pub mod metrics;
 pub mod simulate;
+pub mod space;
 pub mod terrain_cmd;
 pub mod units;

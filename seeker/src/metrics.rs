@@ -5,7 +5,7 @@
 //! criteria and constraints of a design space, and every export.
 
 use sim_core::accel::AccelMetrics;
-use sim_core::drive::CycleMetrics;
+use sim_core::drive::{CycleMetrics, HybridMetrics};
 
 use crate::units::{gal, gal_per_h, kwh, mi, mph};
 
@@ -96,4 +96,48 @@ pub fn accel_metrics(a: &AccelMetrics) -> Vec<Metric> {
         out.push(m("time_0_50mph_s", t, "s"));
     }
     out
+}
+
+/// Names of the metrics a test produces: an acceleration test or a cycle,
+/// with the hybrid-only ones for a hybrid. Derived from the functions above
+/// so the two can never disagree.
+pub fn metric_names(accel: bool, hybrid: bool) -> Vec<&'static str> {
+    let list = if accel {
+        accel_metrics(&AccelMetrics {
+            top_speed_mps: 0.0,
+            time_0_30mph_s: Some(0.0),
+            time_0_50mph_s: Some(0.0),
+            distance_10s_m: 0.0,
+            can_move: false,
+        })
+    } else {
+        cycle_metrics(&CycleMetrics {
+            duration_s: 0.0,
+            distance_m: 0.0,
+            demanded_distance_m: 0.0,
+            fuel_kg: 0.0,
+            fuel_volume_m3: 0.0,
+            fuel_rate_m3ps: 0.0,
+            recovery_potential_pct: 0.0,
+            max_speed_error_mps: 0.0,
+            rms_speed_error_mps: 0.0,
+            distance_error_pct: 0.0,
+            saturated_time_pct: 0.0,
+            powertrain_mass_kg: 0.0,
+            powertrain_mass_increase_kg: 0.0,
+            hybrid: hybrid.then_some(HybridMetrics {
+                net_electricity_j: 0.0,
+                equivalent_fuel_kg: 0.0,
+                equivalent_fuel_volume_m3: 0.0,
+                equivalent_fuel_rate_m3ps: 0.0,
+                recovered_pct: 0.0,
+                soe_range_used_pct: 0.0,
+                soe_initial: 0.0,
+                soe_final: 0.0,
+                tmtsf: 0.0,
+                motor_over_rated_time_pct: 0.0,
+            }),
+        })
+    };
+    list.into_iter().map(|m| m.name).collect()
 }

@@ -1,0 +1,90 @@
+//! A candidate evaluated as a worker does gives the same metrics as
+//! `seeker simulate` of the same design, named `test.metric`.
+
+use std::path::PathBuf;
+
+use seeker::design::Value;
+use seeker::evaluate::Evaluator;
+use seeker::simulate::{PowertrainKind, SimulateConfig, TestSpec, simulate};
+use seeker::space::Space;
+use sim_core::spec::ControllerKind;
+
+fn root() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+}
+
+fn space() -> Space {
+    let cycle = root().join("../shared/data/cycles/cbdtruck.csv");
+    let text = format!(
+        r#"
+vehicle = "{vehicle}"
+powertrain = "series"
+
+[variables]
+axle_ratio = [9.8, 10.6]
+motor_peak_torque_nm = [748, 941]
+
+[[tests]]
+name = "grade60"
+kind = "accel"
+grade_pct = 60
+
+[[tests]]
+name = "cbd"
+kind = "cycle"
+cycle = "{cycle}"
+
+[objectives]
+criteria = ["cbd.fuel_gal:min", "grade60.top_speed_mph:max"]
+constraints = ["grade60.can_move == 1"]
+"#,
+        vehicle = root().join("examples/fmtv.toml").display(),
+        cycle = cycle.display()
+    );
+    Space::parse(&root().join("space.toml"), &text).expect("the space parses")
+}
+
+#[test]
+fn evaluation_matches_simulate_for_the_same_design() {
+    let space = space();
+    let eval = Evaluator::new(&space).unwrap();
+    let candidate = space.candidate(3).unwrap();
+    let metrics = eval.evaluate(&candidate.design).unwrap();
+    let design: Vec<(String, Value)> = candidate
+        .design
+        .iter()
+        .map(|(n, v)| (n.to_string(), v.clone()))
+        .collect();
+    assert_eq!(design[0], ("axle_ratio".to_string(), Value::Number(10.6)));
+
+    let by_hand = simulate(&SimulateConfig {
+        vehicle: root().join("examples/fmtv.toml"),
+        powertrain: PowertrainKind::Series,
+        test: TestSpec::Cycle(root().join("../shared/data/cycles/cbdtruck.csv")),
+        terrain: "hard_road".into(),
+        design: design.clone(),
+        controller: ControllerKind::Ecms,
+        trace: None,
+        json: true,
+    })
+    .unwrap();
+    for m in &by_hand.metrics {
+        let key = format!("cbd.{}", m.name);
+        assert_eq!(metrics.get(&key), Some(&m.value), "{key}");
+    }
+    assert_eq!(metrics.get("grade60.can_move"), Some(&1.0));
+    assert!(
+        metrics
+            .keys()
+            .all(|k| k.starts_with("cbd.") || k.starts_with("grade60."))
+    );
+}
+
+#[test]
+fn an_invalid_design_value_is_an_error_not_a_panic() {
+    let eval = Evaluator::new(&space()).unwrap();
+    let err = eval
+        .evaluate(&[("motor_peak_torque_nm", Value::Number(-5.0))])
+        .unwrap_err();
+    assert!(err.contains("motor_peak_torque_nm"), "{err}");
+}
