@@ -32,8 +32,10 @@ pub enum Decision {
     On(usize),
 }
 
-/// Parameters of the ECMS.
-#[derive(Debug, Clone, PartialEq)]
+/// Parameters of the ECMS, as a vehicle file's `[ecms]` table gives them
+/// (every field optional, defaulting to the values below).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct EcmsParams {
     /// Ratio of energy recovered by braking to energy recharged by the
     /// genset that the designer expects (the paper's R̄_recov/rech).
@@ -68,7 +70,8 @@ impl Default for EcmsParams {
 /// Parameters of the thermostat: the genset turns on at its best point when
 /// the SOE falls below `on_position` of the window and off above
 /// `off_position`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct ThermostatParams {
     pub on_position: f64,
     pub off_position: f64,

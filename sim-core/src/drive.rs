@@ -11,6 +11,7 @@
 
 use crate::cycle::Cycle;
 use crate::powertrain::{Powertrain, StepPowers};
+use crate::solve::bisect;
 use crate::terrain::GroundContact;
 use crate::vehicle::Vehicle;
 
@@ -103,21 +104,9 @@ pub fn advance<P: Powertrain>(
     if found.is_none() {
         // Bisect between the estimate and a speed the powertrain can surely
         // reach: standing still or coasting down.
-        let mut hi = v1;
-        let mut lo = 0.0;
-        let mut lo_result = attempt(lo);
-        if lo_result.is_some() {
-            for _ in 0..40 {
-                let mid = 0.5 * (lo + hi);
-                match attempt(mid) {
-                    Some(r) => {
-                        lo = mid;
-                        lo_result = Some(r);
-                    }
-                    None => hi = mid,
-                }
-            }
-            found = lo_result.map(|r| (lo, r));
+        if attempt(0.0).is_some() {
+            let (lo, _) = bisect(0.0, v1, 40, |v| attempt(v).is_some());
+            found = attempt(lo).map(|r| (lo, r));
         }
     }
     match found {

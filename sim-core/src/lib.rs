@@ -20,6 +20,7 @@ pub mod powertrain;
 pub mod ress;
 pub mod series;
 pub mod soils;
+pub mod solve;
 pub mod spec;
 pub mod terrain;
 pub mod vehicle;

@@ -16,6 +16,7 @@ use crate::error::{ParamError, in_range, non_negative, positive};
 use crate::machine::Machine;
 use crate::powertrain::{Powertrain, StepPowers};
 use crate::ress::Ress;
+use crate::solve::bisect;
 
 /// Plain values for [`Series::new`].
 #[derive(Debug, Clone)]
@@ -116,17 +117,9 @@ impl GensetLine {
                 if output(w, cap) < target * (1.0 - 1e-9) {
                     continue;
                 }
-                // Output rises with torque over the usable range: bisect.
-                let (mut a, mut b) = (0.0, cap);
-                for _ in 0..50 {
-                    let m = 0.5 * (a + b);
-                    if output(w, m) < target {
-                        a = m;
-                    } else {
-                        b = m;
-                    }
-                }
-                let t_gen = b;
+                // Output rises with torque over the usable range: bisect,
+                // keeping the side that delivers at least the target.
+                let t_gen = bisect(cap, 0.0, 50, |t| output(w, t) >= target).0;
                 let op = generator.operate(w, -t_gen);
                 let t_eng = t_gen + mech_acc_w / w;
                 let fuel = engine.fuel_rate_kgps(w, t_eng);
@@ -367,53 +360,34 @@ impl Series {
                 continue;
             }
             let peak = p.motor.peak_torque_nm(wm);
-            let op_at = |tm: f64| p.motor.operate(wm, tm);
-            let t = if wheel_force_n >= 0.0 {
+            let draw = |tm: f64| self.n_motors * p.motor.operate(wm, tm).dc_power_w;
+            let (tm, carried_wheel_w) = if wheel_force_n >= 0.0 {
                 let tm = wheel_torque_each / (ratio * eta);
                 if tm > peak * (1.0 + 1e-12) {
                     continue;
                 }
-                let op = op_at(tm);
-                let shaft = self.n_motors * op.shaft_power_w;
-                Traction {
-                    gear: i as u8 + 1,
-                    motor_speed_radps: wm,
-                    motor_torque_nm: tm,
-                    dc_power_w: self.n_motors * op.dc_power_w,
-                    machine_loss_w: self.n_motors * op.machine_loss_w,
-                    inverter_loss_w: self.n_motors * op.inverter_loss_w,
-                    driveline_loss_w: shaft - wheel_power_w,
-                    brake_power_w: 0.0,
-                }
+                (tm, wheel_power_w)
             } else {
                 // Regenerate what the motor's torque and the bus allow; the
                 // friction brakes take the rest.
                 let mut tm = (wheel_torque_each * eta / ratio).max(-peak);
-                if self.n_motors * op_at(tm).dc_power_w < -absorb_limit_w {
-                    let (mut a, mut b) = (tm, 0.0);
-                    for _ in 0..40 {
-                        let m = 0.5 * (a + b);
-                        if self.n_motors * op_at(m).dc_power_w < -absorb_limit_w {
-                            a = m;
-                        } else {
-                            b = m;
-                        }
-                    }
-                    tm = b;
+                if draw(tm) < -absorb_limit_w {
+                    tm = bisect(0.0, tm, 40, |t| draw(t) >= -absorb_limit_w).0;
                 }
-                let op = op_at(tm);
-                let shaft = self.n_motors * op.shaft_power_w;
-                let carried_wheel = shaft / eta;
-                Traction {
-                    gear: i as u8 + 1,
-                    motor_speed_radps: wm,
-                    motor_torque_nm: tm,
-                    dc_power_w: self.n_motors * op.dc_power_w,
-                    machine_loss_w: self.n_motors * op.machine_loss_w,
-                    inverter_loss_w: self.n_motors * op.inverter_loss_w,
-                    driveline_loss_w: shaft - carried_wheel,
-                    brake_power_w: (carried_wheel - wheel_power_w).max(0.0),
-                }
+                let shaft = self.n_motors * tm * wm;
+                (tm, shaft / eta)
+            };
+            let op = p.motor.operate(wm, tm);
+            let shaft = self.n_motors * op.shaft_power_w;
+            let t = Traction {
+                gear: i as u8 + 1,
+                motor_speed_radps: wm,
+                motor_torque_nm: tm,
+                dc_power_w: self.n_motors * op.dc_power_w,
+                machine_loss_w: self.n_motors * op.machine_loss_w,
+                inverter_loss_w: self.n_motors * op.inverter_loss_w,
+                driveline_loss_w: shaft - carried_wheel_w,
+                brake_power_w: (carried_wheel_w - wheel_power_w).max(0.0),
             };
             // Motoring: the gear that draws least; braking: the one that
             // returns most.
@@ -452,16 +426,7 @@ impl Series {
             } else if draw(0.0) > motor_budget_w {
                 0.0
             } else {
-                let (mut a, mut b) = (0.0, peak);
-                for _ in 0..40 {
-                    let m = 0.5 * (a + b);
-                    if draw(m) <= motor_budget_w {
-                        a = m;
-                    } else {
-                        b = m;
-                    }
-                }
-                a
+                bisect(0.0, peak, 40, |t| draw(t) <= motor_budget_w).0
             };
             best = best.max(self.n_motors * tm * ratio * p.driveline_efficiency / r);
         }

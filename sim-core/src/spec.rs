@@ -26,9 +26,9 @@ pub struct TruckSpec {
     pub conventional: ConventionalSpec,
     pub series: SeriesSpec,
     #[serde(default)]
-    pub ecms: EcmsSpec,
+    pub ecms: EcmsParams,
     #[serde(default)]
-    pub thermostat: ThermostatSpec,
+    pub thermostat: ThermostatParams,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -112,48 +112,6 @@ pub struct SeriesSpec {
     pub mechanical_accessory_power_w: f64,
     pub electronics_mass_kg: f64,
     pub gearbox_mass_kg: f64,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EcmsSpec {
-    pub recovered_share: f64,
-    pub storage_path_efficiency: f64,
-    pub penalty_linear: f64,
-    pub penalty_cubic: f64,
-    pub kinetic_share: f64,
-    pub rest_position: f64,
-}
-
-impl Default for EcmsSpec {
-    fn default() -> Self {
-        let d = EcmsParams::default();
-        Self {
-            recovered_share: d.recovered_share,
-            storage_path_efficiency: d.storage_path_efficiency,
-            penalty_linear: d.penalty_linear,
-            penalty_cubic: d.penalty_cubic,
-            kinetic_share: d.kinetic_share,
-            rest_position: d.rest_position,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ThermostatSpec {
-    pub on_position: f64,
-    pub off_position: f64,
-}
-
-impl Default for ThermostatSpec {
-    fn default() -> Self {
-        let d = ThermostatParams::default();
-        Self {
-            on_position: d.on_position,
-            off_position: d.off_position,
-        }
-    }
 }
 
 /// Which energy management a series hybrid runs.
@@ -268,18 +226,8 @@ impl TruckSpec {
         }
         .map_err(|e| e.within("series.storage"))?;
         let controller = match controller {
-            ControllerKind::Ecms => Controller::Ecms(EcmsParams {
-                recovered_share: self.ecms.recovered_share,
-                storage_path_efficiency: self.ecms.storage_path_efficiency,
-                penalty_linear: self.ecms.penalty_linear,
-                penalty_cubic: self.ecms.penalty_cubic,
-                kinetic_share: self.ecms.kinetic_share,
-                rest_position: self.ecms.rest_position,
-            }),
-            ControllerKind::Thermostat => Controller::Thermostat(ThermostatParams {
-                on_position: self.thermostat.on_position,
-                off_position: self.thermostat.off_position,
-            }),
+            ControllerKind::Ecms => Controller::Ecms(self.ecms.clone()),
+            ControllerKind::Thermostat => Controller::Thermostat(self.thermostat.clone()),
         };
         Series::new(
             SeriesParams {

@@ -209,8 +209,8 @@ mod tests {
     use super::*;
     use crate::terrain::{WheelSet, terrain_by_name};
 
-    fn truck() -> Vehicle {
-        Vehicle::new(VehicleParams {
+    fn truck_params() -> VehicleParams {
+        VehicleParams {
             curb_mass_kg: 11280.0,
             payload_kg: 4536.0,
             stock_powertrain_mass_kg: 1500.0,
@@ -229,8 +229,11 @@ mod tests {
                 carcass_pressure_pa: 30e3,
             })
             .unwrap(),
-        })
-        .unwrap()
+        }
+    }
+
+    fn truck() -> Vehicle {
+        Vehicle::new(truck_params()).unwrap()
     }
 
     #[test]
@@ -283,20 +286,5 @@ mod tests {
             Vehicle::new(p).unwrap_err().field,
             "vehicle.stock_powertrain_mass_kg"
         );
-    }
-
-    fn truck_params() -> VehicleParams {
-        let v = truck();
-        VehicleParams {
-            curb_mass_kg: 11280.0,
-            payload_kg: 4536.0,
-            stock_powertrain_mass_kg: 1500.0,
-            drag_coefficient: 0.7,
-            frontal_area_m2: 7.486,
-            air_density_kgpm3: 1.225,
-            wheel_radius_m: 0.59,
-            rotating_inertia_kgm2: 200.0,
-            running_gear: v.running_gear,
-        }
     }
 }
