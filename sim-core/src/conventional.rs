@@ -189,24 +189,39 @@ impl Conventional {
     /// whose engine speed is in range. This is the forward-facing path.
     pub fn max_wheel_force_n(&self, speed_mps: f64) -> f64 {
         let wheel_radps = speed_mps.max(0.0) / self.p.wheel_radius_m;
+        (0..self.overall.len())
+            .filter_map(|i| self.gear_force_n(i, wheel_radps))
+            .fold(0.0_f64, f64::max)
+    }
+
+    /// The most force the wheels can deliver at a speed in each gear, first
+    /// gear first: engine torque less the accessories, times the converter
+    /// ratio, the gear, the final drive and the driveline efficiency, over the
+    /// tire radius (the paper's seven force values). `None` for a gear whose
+    /// engine speed is out of range at this speed.
+    pub fn gear_max_wheel_forces_n(&self, speed_mps: f64) -> Vec<Option<f64>> {
+        let wheel_radps = speed_mps.max(0.0) / self.p.wheel_radius_m;
+        (0..self.overall.len())
+            .map(|i| self.gear_force_n(i, wheel_radps))
+            .collect()
+    }
+
+    /// Full-load wheel force in gear `i` (0-based) at a wheel speed.
+    #[inline]
+    fn gear_force_n(&self, i: usize, wheel_radps: f64) -> Option<f64> {
         let engine = &self.p.engine;
-        let mut best = 0.0_f64;
-        for (i, ratio) in self.overall.iter().enumerate() {
-            let turbine = wheel_radps * ratio;
-            if turbine > engine.max_speed_radps() {
-                continue;
-            }
-            if i > 0 && turbine < engine.idle_speed_radps() {
-                // Only first gear launches through the converter.
-                continue;
-            }
-            let (we, tr) = self.engine_speed_and_ratio(turbine);
-            let available = engine.max_torque_nm(we) - self.p.accessory_power_w / we;
-            let force =
-                available.max(0.0) * tr * ratio * self.driveline_efficiency / self.p.wheel_radius_m;
-            best = best.max(force);
+        let ratio = self.overall[i];
+        let turbine = wheel_radps * ratio;
+        if turbine > engine.max_speed_radps() {
+            return None;
         }
-        best
+        if i > 0 && turbine < engine.idle_speed_radps() {
+            // Only first gear launches through the converter.
+            return None;
+        }
+        let (we, tr) = self.engine_speed_and_ratio(turbine);
+        let available = engine.max_torque_nm(we) - self.p.accessory_power_w / we;
+        Some(available.max(0.0) * tr * ratio * self.driveline_efficiency / self.p.wheel_radius_m)
     }
 
     /// Solves one step for a wheel force at a (mean) speed. Returns `None`

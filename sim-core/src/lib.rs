@@ -7,6 +7,7 @@
 //! `power_w`); conversion to mph, hp and gallons happens at the edges.
 
 pub mod accel;
+pub mod attainable;
 pub mod bekker;
 pub mod control;
 pub mod conventional;
@@ -16,6 +17,7 @@ pub mod engine;
 pub mod error;
 pub mod machine;
 pub mod map;
+pub mod mission;
 pub mod powertrain;
 pub mod ress;
 pub mod series;

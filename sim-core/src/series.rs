@@ -435,37 +435,62 @@ impl Series {
     }
 
     fn max_force_for_budget(&self, speed_mps: f64, motor_budget_w: f64) -> f64 {
+        let wheel_radps = speed_mps.max(0.0) / self.p.wheel_radius_m;
+        (0..self.p.gearbox_ratios.len())
+            .filter_map(|i| self.gear_force_for_budget(i, wheel_radps, motor_budget_w))
+            .fold(0.0_f64, f64::max)
+    }
+
+    /// Bus power the motors may draw indefinitely: the genset's maximum
+    /// less the electric accessories, which is what sets the top speed.
+    pub fn sustained_motor_budget_w(&self) -> f64 {
+        self.genset.max_power_w() - self.p.electric_accessory_power_w
+    }
+
+    /// The most force all motors together deliver at the wheels in each
+    /// motor gear, lowest gear first, when they may draw `motor_budget_w`
+    /// from the bus: motor torque (peak, or less where the budget binds)
+    /// through the gearbox and axle ratio and the driveline efficiency, over
+    /// the wheel radius. `None` for a gear that would overspeed the motors.
+    pub fn gear_max_wheel_forces_n(&self, speed_mps: f64, motor_budget_w: f64) -> Vec<Option<f64>> {
+        let wheel_radps = speed_mps.max(0.0) / self.p.wheel_radius_m;
+        (0..self.p.gearbox_ratios.len())
+            .map(|i| self.gear_force_for_budget(i, wheel_radps, motor_budget_w))
+            .collect()
+    }
+
+    /// Motor-limited wheel force in gear `i` (0-based) within a bus budget.
+    fn gear_force_for_budget(
+        &self,
+        i: usize,
+        wheel_radps: f64,
+        motor_budget_w: f64,
+    ) -> Option<f64> {
         let p = &self.p;
-        let r = p.wheel_radius_m;
-        let wheel_radps = speed_mps.max(0.0) / r;
-        let mut best = 0.0_f64;
-        for g in &p.gearbox_ratios {
-            let ratio = g * p.axle_ratio;
-            let wm = wheel_radps * ratio;
-            if wm > p.motor.max_speed_radps() {
-                continue;
-            }
-            let peak = p.motor.peak_torque_nm(wm);
-            let draw = |t: f64| self.n_motors * p.motor.operate(wm, t).dc_power_w;
-            let tm = if draw(peak) <= motor_budget_w {
-                peak
-            } else if draw(0.0) > motor_budget_w {
-                0.0
-            } else {
-                let (mut a, mut b) = (0.0, peak);
-                for _ in 0..40 {
-                    let m = 0.5 * (a + b);
-                    if draw(m) <= motor_budget_w {
-                        a = m;
-                    } else {
-                        b = m;
-                    }
-                }
-                a
-            };
-            best = best.max(self.n_motors * tm * ratio * p.driveline_efficiency / r);
+        let ratio = p.gearbox_ratios[i] * p.axle_ratio;
+        let wm = wheel_radps * ratio;
+        if wm > p.motor.max_speed_radps() {
+            return None;
         }
-        best
+        let peak = p.motor.peak_torque_nm(wm);
+        let draw = |t: f64| self.n_motors * p.motor.operate(wm, t).dc_power_w;
+        let tm = if draw(peak) <= motor_budget_w {
+            peak
+        } else if draw(0.0) > motor_budget_w {
+            0.0
+        } else {
+            let (mut a, mut b) = (0.0, peak);
+            for _ in 0..40 {
+                let m = 0.5 * (a + b);
+                if draw(m) <= motor_budget_w {
+                    a = m;
+                } else {
+                    b = m;
+                }
+            }
+            a
+        };
+        Some(self.n_motors * tm * ratio * p.driveline_efficiency / p.wheel_radius_m)
     }
 }
 

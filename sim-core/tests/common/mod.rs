@@ -78,3 +78,35 @@ impl Trucks {
             .expect("series builds")
     }
 }
+
+/// Micro-trips of every public cycle in `../shared/data/cycles`, in file
+/// name order.
+pub fn shared_micro_trips() -> Vec<sim_core::mission::MicroTrip> {
+    let mut trips = vec![];
+    for name in SHARED_CYCLES_SORTED {
+        let c = shared_cycle(name);
+        let grade_pct: Vec<f64> = c.grade().iter().map(|g| g * 100.0).collect();
+        trips.extend(sim_core::mission::split_micro_trips(
+            name,
+            c.time_s(),
+            c.speed_mps(),
+            &grade_pct,
+        ));
+    }
+    trips
+}
+
+pub const SHARED_CYCLES_SORTED: [&str; 5] = [
+    "cbdtruck",
+    "epa_ph2_transient",
+    "epa_ph2_urban_55mph",
+    "manhattan",
+    "uddshdv",
+];
+
+/// The FMTV file with its central tire inflation set to `pressure_pa`.
+pub fn fmtv_at(pressure_pa: f64) -> TruckSpec {
+    let mut spec = fmtv();
+    spec.vehicle.tires.inflation_pressure_pa = pressure_pa;
+    spec
+}
