@@ -86,8 +86,10 @@ pub fn load_engine_map(path: &Path) -> Result<Engine, InputError> {
 }
 
 /// Reads a cycle CSV: `time_s,speed_mps,grade_pct[,terrain]`, a header line
-/// first. The optional terrain column names one of the built-in terrains;
-/// without it the whole cycle runs on `default_terrain`.
+/// first, or a distance-based `distance_m,speed_mps,grade_pct[,stop_s]` one
+/// (see [`crate::cycle_io::parse_distance_cycle`]). The optional terrain
+/// column names one of the built-in terrains; without it the whole cycle
+/// runs on `default_terrain`.
 pub fn load_cycle(path: &Path, default_terrain: &Terrain) -> Result<Cycle, InputError> {
     let text = read(path)?;
     parse_cycle(path, &text, default_terrain)
@@ -111,6 +113,10 @@ pub fn parse_cycle(
         )
     })?;
     let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    if cols.first() == Some(&"distance_m") {
+        // A distance-based cycle, converted to time-based on reading.
+        return crate::cycle_io::parse_distance_cycle(path, text, default_terrain);
+    }
     let has_terrain = match cols.as_slice() {
         ["time_s", "speed_mps", "grade_pct"] => false,
         ["time_s", "speed_mps", "grade_pct", "terrain"] => true,

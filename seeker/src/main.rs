@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
+use seeker::cycle_cmd::{self, CycleArgs};
 use seeker::simulate::{PowertrainKind, SimulateConfig, TestSpec, simulate};
 use seeker::terrain_cmd::{self, TerrainArgs};
 use sim_core::spec::ControllerKind;
@@ -24,6 +25,9 @@ enum Command {
     /// Bekker terramechanics of one wheel or track on a soil: sinkage,
     /// resistances, thrust, drawbar pull and whether it is immobilized.
     Terrain(TerrainArgs),
+    /// Build a driving cycle from a mission profile within the truck's
+    /// attainable speed and acceleration on each terrain.
+    Cycle(CycleArgs),
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -126,6 +130,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Terrain(args) => {
             let config = args.into_config()?;
             let report = terrain_cmd::run(&config);
+            if config.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                println!("{}", report.to_text());
+            }
+        }
+        Command::Cycle(args) => {
+            let config = args.into_config()?;
+            let report = cycle_cmd::run(&config)?;
             if config.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {

@@ -285,16 +285,14 @@ pub struct BuiltCycle {
 pub enum BuildError {
     #[error(transparent)]
     Param(#[from] ParamError),
+    /// No distance can be covered on a terrain: the truck is bogged down
+    /// there, or cannot climb a grade of its profile.
     #[error(
-        "the truck is immobilized on {terrain} (at some grade from {min_grade_pct} to \
-         {max_grade_pct} %), so no distance can be covered there; lower the tire pressure \
-         or leave the terrain out of the mission"
+        "the truck cannot move on {terrain} {at} (bogged down, or the grade is beyond its \
+         reach), so no distance can be covered there; lower the tire pressure or leave the \
+         terrain out of the mission"
     )]
-    Immobilized {
-        terrain: String,
-        min_grade_pct: f64,
-        max_grade_pct: f64,
-    },
+    Immobilized { terrain: String, at: String },
     #[error("a real-world cycle needs micro-trips, and none were given")]
     NoMicroTrips,
 }
@@ -521,11 +519,7 @@ fn linear_piece(env: &Envelope, budget: Budget) -> Result<Piece, BuildError> {
                 return Ok(sample(&[(0.0, 0.0), (LINEAR_IDLE_S, 0.0)]));
             }
             if !mobile {
-                return Err(BuildError::Immobilized {
-                    terrain: env.terrain.clone(),
-                    min_grade_pct: env.min_grade_pct,
-                    max_grade_pct: env.max_grade_pct,
-                });
+                return Err(cannot_move(env));
             }
             let dist_for = |vp: f64| {
                 let a = env.linear_accel_mps2(vp);
@@ -539,11 +533,7 @@ fn linear_piece(env: &Envelope, budget: Budget) -> Result<Piece, BuildError> {
                 dist_for(vp) <= x
             });
             if vp <= 0.0 {
-                return Err(BuildError::Immobilized {
-                    terrain: env.terrain.clone(),
-                    min_grade_pct: env.min_grade_pct,
-                    max_grade_pct: env.max_grade_pct,
-                });
+                return Err(cannot_move(env));
             }
             let a = env.linear_accel_mps2(vp);
             let (ta, td) = (vp / a, vp / d);
@@ -557,6 +547,20 @@ fn linear_piece(env: &Envelope, budget: Budget) -> Result<Piece, BuildError> {
                 (t1 + ta + tc + td, 0.0),
             ]))
         }
+    }
+}
+
+fn cannot_move(env: &Envelope) -> BuildError {
+    BuildError::Immobilized {
+        terrain: env.terrain.clone(),
+        at: if env.max_grade_pct > env.min_grade_pct {
+            format!(
+                "at grades from {} to {} %",
+                env.min_grade_pct, env.max_grade_pct
+            )
+        } else {
+            format!("at {} % grade", env.min_grade_pct)
+        },
     }
 }
 
@@ -672,21 +676,16 @@ fn real_pieces(
         Budget::Time(_) => Budget::Time(left.max(0.0)),
         Budget::Distance(_) => Budget::Distance(left.max(0.0)),
     };
+    // Leftovers below a microsecond or a micrometre are rounding.
     let needed = match rest {
-        Budget::Time(s) => s > 1e-9,
-        Budget::Distance(x) => x > 1e-9 * (1.0 + summary_scale(budget)),
+        Budget::Time(s) => s > 1e-6,
+        Budget::Distance(x) => x > 1e-6,
     };
     if needed || pieces.is_empty() {
         summary.linear_filler = true;
         pieces.push(linear_piece(env, rest)?);
     }
     Ok(pieces)
-}
-
-fn summary_scale(b: Budget) -> f64 {
-    match b {
-        Budget::Time(s) | Budget::Distance(s) => s.abs(),
-    }
 }
 
 /// Clips a measured speed trace to the envelope: first to the top speed,

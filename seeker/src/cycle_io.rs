@@ -1,0 +1,332 @@
+//! Cycle files beyond the plain time-based CSV: distance-based cycles as
+//! heavy-duty regulators publish them (converted to time-based on reading),
+//! the time-based CSV with a terrain column that `seeker cycle` writes, the
+//! mission-profile TOML, and a folder of measured cycles read as micro-trips.
+//! Every reading error names the file and, where there is one, the line.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use sim_core::cycle::Cycle;
+use sim_core::mission::{MicroTrip, MissionProfile, split_micro_trips};
+use sim_core::terrain::{Terrain, terrain_by_name};
+
+use crate::inputs::{InputError, load_cycle, parse_toml};
+
+/// Parses a distance-based cycle, `distance_m,speed_mps,grade_pct[,stop_s]`
+/// with a header line, into a time-based cycle on `terrain`.
+///
+/// Between two rows the speed is taken to change at constant acceleration,
+/// so a stretch of `ds` metres from `v0` to `v1` takes `2 ds / (v0 + v1)`
+/// seconds; that is the rule under which the trapezoidal distance of the
+/// time-based samples gives back every stretch exactly. A row with
+/// `stop_s` > 0 (speed 0 there) holds the truck at rest for that long, as
+/// the stop column of distance-based regulatory cycles does.
+pub fn parse_distance_cycle(
+    path: &Path,
+    text: &str,
+    terrain: &Terrain,
+) -> Result<Cycle, InputError> {
+    let line_err = |line: usize, message: String| InputError::Line {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    let mut lines = text.lines().enumerate();
+    let (_, header) = lines.next().ok_or_else(|| {
+        line_err(
+            1,
+            "the file is empty; expected a header distance_m,speed_mps,grade_pct".into(),
+        )
+    })?;
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let has_stop = match cols.as_slice() {
+        ["distance_m", "speed_mps", "grade_pct"] => false,
+        ["distance_m", "speed_mps", "grade_pct", "stop_s"] => true,
+        _ => {
+            return Err(line_err(
+                1,
+                format!(
+                    "expected the header distance_m,speed_mps,grade_pct[,stop_s], got {header:?}"
+                ),
+            ));
+        }
+    };
+    let (mut t, mut v, mut g) = (vec![], vec![], vec![]);
+    // The previous row's distance and speed.
+    let mut prev: Option<(f64, f64)> = None;
+    for (i, raw) in lines {
+        let line = i + 1;
+        let raw = raw.trim();
+        if raw.is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = raw.split(',').map(str::trim).collect();
+        if fields.len() != cols.len() {
+            return Err(line_err(
+                line,
+                format!("expected {} fields, got {}", cols.len(), fields.len()),
+            ));
+        }
+        let num = |k: usize| -> Result<f64, InputError> {
+            let x: f64 = fields[k].parse().map_err(|_| {
+                line_err(
+                    line,
+                    format!("{} is not a number: {:?}", cols[k], fields[k]),
+                )
+            })?;
+            if !x.is_finite() {
+                return Err(line_err(
+                    line,
+                    format!("{} must be finite, got {}", cols[k], fields[k]),
+                ));
+            }
+            Ok(x)
+        };
+        let (x, speed, grade) = (num(0)?, num(1)?, num(2)?);
+        let stop = if has_stop { num(3)? } else { 0.0 };
+        if speed < 0.0 {
+            return Err(line_err(
+                line,
+                format!("speed_mps must be zero or more, got {speed}"),
+            ));
+        }
+        if grade.abs() > 100.0 {
+            return Err(line_err(
+                line,
+                format!("grade_pct must be between -100 and 100 %, got {grade}"),
+            ));
+        }
+        if stop < 0.0 {
+            return Err(line_err(
+                line,
+                format!("stop_s must be zero or more, got {stop}"),
+            ));
+        }
+        if stop > 0.0 && speed > 0.0 {
+            return Err(line_err(
+                line,
+                format!("a stop of {stop} s needs speed 0, got {speed} m/s"),
+            ));
+        }
+        let time = match prev {
+            None => 0.0,
+            Some((x0, v0)) => {
+                let ds = x - x0;
+                if ds <= 0.0 {
+                    return Err(line_err(
+                        line,
+                        format!("distance must be strictly increasing, but {x} follows {x0}"),
+                    ));
+                }
+                if v0 + speed <= 0.0 {
+                    return Err(line_err(
+                        line,
+                        format!(
+                            "the {ds} m from {x0} m are at speed 0 at both ends and can never be covered"
+                        ),
+                    ));
+                }
+                t.last().copied().unwrap_or(0.0) + 2.0 * ds / (v0 + speed)
+            }
+        };
+        t.push(time);
+        v.push(speed);
+        g.push(grade);
+        if stop > 0.0 {
+            t.push(time + stop);
+            v.push(0.0);
+            g.push(grade);
+        }
+        prev = Some((x, speed));
+    }
+    Cycle::new(t, v, g, terrain.clone()).map_err(|source| InputError::Param {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The time-based CSV with the terrain of each sample, which
+/// [`crate::inputs::parse_cycle`] reads back.
+pub fn cycle_csv(cycle: &Cycle) -> String {
+    let mut out = String::from("time_s,speed_mps,grade_pct,terrain\n");
+    let names: Vec<&str> = cycle.terrains().iter().map(|t| t.name.as_str()).collect();
+    for k in 0..cycle.len() {
+        let name = names
+            .get(cycle.terrain_index()[k] as usize)
+            .copied()
+            .unwrap_or("hard_road");
+        // Rust prints the shortest text that reads back to the same f64, so
+        // the file round-trips exactly.
+        let _ = writeln!(
+            out,
+            "{},{},{},{}",
+            cycle.time_s()[k],
+            cycle.speed_mps()[k],
+            cycle.grade()[k] * 100.0,
+            name
+        );
+    }
+    out
+}
+
+/// Reads a mission profile TOML (`[[segment]]` tables of `terrain` and
+/// `share`), validated.
+pub fn load_mission(path: &Path) -> Result<MissionProfile, InputError> {
+    let text = std::fs::read_to_string(path).map_err(|source| InputError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_toml(path, &text)
+}
+
+/// Reads every `*.csv` cycle in `dir` (in file-name order, so that a seed
+/// always picks the same trips) and splits each into micro-trips.
+pub fn load_micro_trips(dir: &Path) -> Result<Vec<MicroTrip>, InputError> {
+    let read_err = |source| InputError::Read {
+        path: dir.to_path_buf(),
+        source,
+    };
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(read_err)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && p.extension().is_some_and(|x| x.eq_ignore_ascii_case("csv")))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(InputError::Parse {
+            path: dir.to_path_buf(),
+            message: "holds no .csv cycle files to cut micro-trips from".into(),
+        });
+    }
+    // The terrain of a measured cycle does not matter here: only its speed
+    // and grade are kept.
+    let road = terrain_by_name("hard_road").ok_or_else(|| InputError::Parse {
+        path: dir.to_path_buf(),
+        message: "the built-in hard_road terrain is missing".into(),
+    })?;
+    let mut trips = vec![];
+    for file in &files {
+        let cycle = load_cycle(file, &road)?;
+        let name = file.file_stem().map_or_else(
+            || file.display().to_string(),
+            |s| s.to_string_lossy().into_owned(),
+        );
+        let grade_pct: Vec<f64> = cycle.grade().iter().map(|g| g * 100.0).collect();
+        trips.extend(split_micro_trips(
+            &name,
+            cycle.time_s(),
+            cycle.speed_mps(),
+            &grade_pct,
+        ));
+    }
+    if trips.is_empty() {
+        return Err(InputError::Parse {
+            path: dir.to_path_buf(),
+            message: "no cycle here stops and moves off again, so there are no micro-trips".into(),
+        });
+    }
+    Ok(trips)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::inputs::parse_cycle;
+
+    fn road() -> Terrain {
+        terrain_by_name("hard_road").expect("built-in terrain")
+    }
+
+    #[test]
+    fn constant_speed_takes_distance_over_speed() {
+        // 1000 m at 12.5 m/s: 1000 / 12.5 = 80 s, 12.5 m/s throughout.
+        let text = "distance_m,speed_mps,grade_pct\n0,12.5,0\n400,12.5,1.5\n1000,12.5,0\n";
+        let c = parse_distance_cycle(Path::new("d.csv"), text, &road()).unwrap();
+        assert_eq!(c.time_s(), &[0.0, 32.0, 80.0]);
+        assert!((c.duration_s() - 80.0).abs() < 1e-12);
+        assert!((c.distance_m() - 1000.0).abs() < 1e-9);
+        assert!((c.grade()[1] - 0.015).abs() < 1e-15);
+    }
+
+    #[test]
+    fn acceleration_and_stops_convert_in_closed_form() {
+        // From rest to 10 m/s over 50 m at constant acceleration:
+        // t = 2 × 50 / (0 + 10) = 10 s (a = 1 m/s², ½ a t² = 50 m). Then 100 m
+        // at 10 m/s (10 s), down to rest over 25 m (2 × 25 / 10 = 5 s), a
+        // 30 s stop, and off again to 5 m/s over 10 m (2 × 10 / 5 = 4 s).
+        let text = "distance_m,speed_mps,grade_pct,stop_s\n\
+                    0,0,0,0\n50,10,0,0\n150,10,0,0\n175,0,0,30\n185,5,0,0\n";
+        let c = parse_distance_cycle(Path::new("d.csv"), text, &road()).unwrap();
+        assert_eq!(c.time_s(), &[0.0, 10.0, 20.0, 25.0, 55.0, 59.0]);
+        assert_eq!(c.speed_mps(), &[0.0, 10.0, 10.0, 0.0, 0.0, 5.0]);
+        assert!((c.distance_m() - 185.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn malformed_distance_files_name_the_line() {
+        let bad = |text: &str| {
+            parse_distance_cycle(Path::new("d.csv"), text, &road())
+                .unwrap_err()
+                .to_string()
+        };
+        assert_eq!(
+            bad("distance_m,speed_mps,grade_pct\n0,1,0\n10,x,0\n"),
+            "d.csv, line 3: speed_mps is not a number: \"x\""
+        );
+        assert_eq!(
+            bad("distance_m,speed_mps,grade_pct\n0,1,0\n10,1,0\n10,1,0\n"),
+            "d.csv, line 4: distance must be strictly increasing, but 10 follows 10"
+        );
+        assert_eq!(
+            bad("distance_m,speed_mps,grade_pct\n0,0,0\n\n5,0,0\n"),
+            "d.csv, line 4: the 5 m from 0 m are at speed 0 at both ends and can never be covered"
+        );
+        assert_eq!(
+            bad("distance_m,speed_mps,grade_pct,stop_s\n0,2,0,10\n"),
+            "d.csv, line 2: a stop of 10 s needs speed 0, got 2 m/s"
+        );
+        assert_eq!(
+            bad("distance_m,speed_mps,grade_pct\n0,1\n"),
+            "d.csv, line 2: expected 3 fields, got 2"
+        );
+        assert!(
+            bad("distance_m,speed_mps\n0,1\n").starts_with("d.csv, line 1: expected the header")
+        );
+        assert!(bad("").starts_with("d.csv, line 1: the file is empty"));
+        assert_eq!(
+            bad("distance_m,speed_mps,grade_pct\n0,1,0\n5,-1,0\n"),
+            "d.csv, line 3: speed_mps must be zero or more, got -1"
+        );
+    }
+
+    #[test]
+    fn the_time_reader_takes_distance_files_too() {
+        let text = "distance_m,speed_mps,grade_pct\n0,10,0\n100,10,0\n";
+        let c = parse_cycle(Path::new("d.csv"), text, &road()).unwrap();
+        assert_eq!(c.time_s(), &[0.0, 10.0]);
+    }
+
+    #[test]
+    fn written_cycles_read_back_exactly_with_their_terrains() {
+        let mud = terrain_by_name("secondary_mud").unwrap();
+        let c = Cycle::with_terrains(
+            vec![0.0, 1.0, 2.5],
+            vec![0.0, 1.0 / 3.0, 0.0],
+            vec![0.0, 7.1, -2.0],
+            vec![0, 1, 1],
+            vec![road(), mud],
+        )
+        .unwrap();
+        let text = cycle_csv(&c);
+        assert!(text.starts_with("time_s,speed_mps,grade_pct,terrain\n0,0,0,hard_road\n"));
+        let back = parse_cycle(Path::new("c.csv"), &text, &road()).unwrap();
+        assert_eq!(back.time_s(), c.time_s());
+        assert_eq!(back.speed_mps(), c.speed_mps());
+        assert_eq!(back.terrain_index(), c.terrain_index());
+        for (a, b) in back.grade().iter().zip(c.grade()) {
+            assert!((a - b).abs() < 1e-15);
+        }
+        assert_eq!(back.terrains()[1].name, "secondary_mud");
+    }
+}
