@@ -16,6 +16,22 @@
 //! Micro-trips (kinematic sequences: an idle period followed by movement until
 //! the next stop) come in as data, split from measured cycles by
 //! [`split_micro_trips`]; reading the files is the caller's business.
+//!
+//! Choices, each of which the tests hold the builder to:
+//! - The limits of a segment are those of the worst grade its terrain can
+//!   show (the hilly profile's steepest climb, or the steepest grade of the
+//!   micro-trips on a terrain without a profile), so a demand is attainable
+//!   wherever on the profile a sample lands. A truck that cannot climb the
+//!   steepest grade of the hills therefore stands through them.
+//! - Micro-trips are *clipped* to the envelope (top speed, then braking, then
+//!   acceleration, see [`clip_to_envelope`]) and *rejected* when clipping
+//!   would cost them more than [`MAX_CLIP_DISTANCE_LOSS`] of their distance;
+//!   the summary counts both. What the drawn trips cannot fill exactly is
+//!   filled by one linear-mode trip.
+//! - On a terrain where the truck is immobilized a segment built to a
+//!   duration stands still for its share; one built to a distance cannot
+//!   exist and is refused with [`BuildError::Immobilized`].
+//! - Segments meet at rest; the sample they share sits on level ground.
 
 use serde::Deserialize;
 
@@ -39,6 +55,10 @@ pub const LINEAR_CRUISE_SHARE: f64 = 0.9;
 /// Sample period of generated trips, s; every breakpoint of a linear-mode
 /// trip is a sample too, so steps can be shorter.
 pub const SAMPLE_PERIOD_S: f64 = 1.0;
+/// Longest duration a cycle, or one segment of a cycle built to a distance,
+/// may have, s (about 11.6 days, a million samples): a bound on memory
+/// whatever distance is asked on however slow a terrain.
+pub const MAX_CYCLE_DURATION_S: f64 = 1e6;
 /// A measured micro-trip that clipping to the envelope would rob of more
 /// than this share of its distance no longer resembles the driving it was
 /// measured in, and is rejected rather than clipped.
@@ -293,6 +313,11 @@ pub enum BuildError {
          terrain out of the mission"
     )]
     Immobilized { terrain: String, at: String },
+    #[error(
+        "covering the distance on {terrain} would take more than {MAX_CYCLE_DURATION_S} s; \
+         ask for a shorter distance"
+    )]
+    TooLong { terrain: String },
     #[error("a real-world cycle needs micro-trips, and none were given")]
     NoMicroTrips,
 }
@@ -346,7 +371,17 @@ pub fn build_cycle<P: Powertrain>(
     kind: CycleKind<'_>,
 ) -> Result<BuiltCycle, BuildError> {
     let total = match target {
-        Target::DurationS(d) => positive("target.duration_s", d)?,
+        Target::DurationS(d) => {
+            let d = positive("target.duration_s", d)?;
+            if d > MAX_CYCLE_DURATION_S {
+                return Err(ParamError::new(
+                    "target.duration_s",
+                    format!("must be at most {MAX_CYCLE_DURATION_S} s, got {d}"),
+                )
+                .into());
+            }
+            d
+        }
         Target::DistanceM(x) => positive("target.distance_m", x)?,
     };
     let trips: &[MicroTrip] = match kind {
@@ -539,6 +574,11 @@ fn linear_piece(env: &Envelope, budget: Budget) -> Result<Piece, BuildError> {
             let (ta, td) = (vp / a, vp / d);
             let tc = ((x - dist_for(vp)) / vp).max(0.0);
             let t1 = LINEAR_IDLE_S;
+            if t1 + ta + tc + td > MAX_CYCLE_DURATION_S {
+                return Err(BuildError::TooLong {
+                    terrain: env.terrain.clone(),
+                });
+            }
             Ok(sample(&[
                 (0.0, 0.0),
                 (t1, 0.0),
@@ -652,7 +692,13 @@ fn real_pieces(
     let mut left = match budget {
         Budget::Time(s) | Budget::Distance(s) => s,
     };
+    let mut spent_s = 0.0;
     loop {
+        if spent_s > MAX_CYCLE_DURATION_S {
+            return Err(BuildError::TooLong {
+                terrain: env.terrain.clone(),
+            });
+        }
         let fits: Vec<usize> = (0..pool.len())
             .filter(|&i| match budget {
                 Budget::Time(_) => pool[i].2 <= left,
@@ -664,6 +710,7 @@ fn real_pieces(
         }
         let pick = fits[rng.below(fits.len())];
         let (piece, changed, duration, distance) = &pool[pick];
+        spent_s += duration;
         summary.micro_trips_used += 1;
         summary.micro_trips_clipped += usize::from(*changed);
         left -= match budget {

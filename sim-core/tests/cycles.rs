@@ -431,3 +431,69 @@ fn immobilized_terrains_stand_still_or_refuse_a_distance() {
     .unwrap_err();
     assert_eq!(err, BuildError::NoMicroTrips);
 }
+
+mod random_targets {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+        /// Any target from a minute to two hours, or 200 m to 40 km, any
+        /// seed, either kind: attainable, on target, shares within 1 %.
+        #[test]
+        fn any_target_and_seed_gives_an_attainable_cycle(
+            by_time in any::<bool>(),
+            amount in 0.0_f64..1.0,
+            seed in any::<u64>(),
+            real in any::<bool>(),
+        ) {
+            let trucks = Trucks::new(fmtv_at(SOFT_PA));
+            let pt = trucks.conventional();
+            let profile = MissionProfile::table1();
+            let trips = shared_micro_trips();
+            let target = if by_time {
+                Target::DurationS(60.0 + amount * 7140.0)
+            } else {
+                Target::DistanceM(200.0 + amount * 39_800.0)
+            };
+            let kind = if real {
+                CycleKind::RealWorld { trips: &trips, seed }
+            } else {
+                CycleKind::Linear
+            };
+            let built = build_cycle(&trucks.vehicle, &pt, &profile, target, kind).unwrap();
+            assert_meets_mission(&built, &profile, target);
+            assert_attainable(&trucks.vehicle, &pt, &built);
+        }
+    }
+}
+
+#[test]
+fn absurd_targets_are_refused_not_attempted() {
+    let trucks = Trucks::new(fmtv_at(SOFT_PA));
+    let pt = trucks.conventional();
+    let profile = MissionProfile::table1();
+    for target in [
+        Target::DurationS(f64::NAN),
+        Target::DurationS(0.0),
+        Target::DurationS(2e6),
+        Target::DistanceM(-1.0),
+        Target::DistanceM(f64::INFINITY),
+    ] {
+        let err =
+            build_cycle(&trucks.vehicle, &pt, &profile, target, CycleKind::Linear).unwrap_err();
+        assert!(matches!(err, BuildError::Param(_)), "{target:?}: {err}");
+    }
+    // 2e10 m: the hard-road fifth alone, 4e9 m at a cruise of 23.4 m/s,
+    // would take 1.7e8 s, far beyond the 1e6 s bound.
+    let err = build_cycle(
+        &trucks.vehicle,
+        &pt,
+        &profile,
+        Target::DistanceM(2e10),
+        CycleKind::Linear,
+    )
+    .unwrap_err();
+    assert!(matches!(err, BuildError::TooLong { .. }), "{err}");
+}
