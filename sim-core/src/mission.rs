@@ -205,6 +205,54 @@ impl MicroTrip {
     pub fn distance_m(&self) -> f64 {
         trapezoid_distance(&self.time_s, &self.speed_mps)
     }
+
+    /// Checks what the builder relies on: equal columns of at least two
+    /// samples, time from 0 strictly increasing, finite speeds of zero or
+    /// more that start and end at rest, finite grades within ±100 %.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let n = self.time_s.len();
+        let f = |name: &str| name.to_string();
+        if n < 2 || self.speed_mps.len() != n || self.grade_pct.len() != n {
+            return Err(ParamError::new(
+                f("time_s"),
+                format!(
+                    "needs equal columns of at least 2 samples, got {n} times, {} speeds, {} grades",
+                    self.speed_mps.len(),
+                    self.grade_pct.len()
+                ),
+            ));
+        }
+        if self.time_s[0] != 0.0 {
+            return Err(ParamError::new(f("time_s"), "must start at 0"));
+        }
+        for k in 1..n {
+            let (a, b) = (self.time_s[k - 1], self.time_s[k]);
+            if !(b.is_finite() && b > a) {
+                return Err(ParamError::new(
+                    format!("{}[{k}]", f("time_s")),
+                    format!("time must be finite and strictly increasing, but {b} follows {a}"),
+                ));
+            }
+        }
+        for (k, v) in self.speed_mps.iter().enumerate() {
+            if !(v.is_finite() && *v >= 0.0) {
+                return Err(ParamError::new(
+                    format!("{}[{k}]", f("speed_mps")),
+                    format!("must be a finite speed of zero or more, got {v}"),
+                ));
+            }
+        }
+        if self.speed_mps[0] > STOP_SPEED_MPS || self.speed_mps[n - 1] > STOP_SPEED_MPS {
+            return Err(ParamError::new(
+                f("speed_mps"),
+                "must start and end at rest",
+            ));
+        }
+        for (k, g) in self.grade_pct.iter().enumerate() {
+            crate::error::in_range(&format!("{}[{k}]", f("grade_pct")), *g, -100.0, 100.0)?;
+        }
+        Ok(())
+    }
 }
 
 /// Cuts a measured cycle into micro-trips. Each begins where the truck
@@ -389,6 +437,10 @@ pub fn build_cycle<P: Powertrain>(
         CycleKind::RealWorld { trips, .. } => {
             if trips.is_empty() {
                 return Err(BuildError::NoMicroTrips);
+            }
+            for (i, trip) in trips.iter().enumerate() {
+                trip.validate()
+                    .map_err(|e| e.within(&format!("micro_trips[{i}] ({})", trip.source)))?;
             }
             trips
         }
@@ -881,6 +933,37 @@ mod tests {
         assert!((trips[0].distance_m() - 6.0).abs() < 1e-12);
         assert_eq!(trips[1].speed_mps, [0.0, 0.0, 1.0, 0.0]);
         assert!(split_micro_trips("c", &t, &[3.0; 12], &g).is_empty());
+    }
+
+    #[test]
+    fn malformed_micro_trips_are_refused_by_name() {
+        let good = MicroTrip {
+            source: "c@0s".into(),
+            time_s: vec![0.0, 1.0, 2.0],
+            speed_mps: vec![0.0, 1.0, 0.0],
+            grade_pct: vec![0.0; 3],
+        };
+        good.validate().unwrap();
+        let short = MicroTrip {
+            grade_pct: vec![0.0; 2],
+            ..good.clone()
+        };
+        assert_eq!(short.validate().unwrap_err().field, "time_s");
+        let nan = MicroTrip {
+            speed_mps: vec![0.0, f64::NAN, 0.0],
+            ..good.clone()
+        };
+        assert_eq!(nan.validate().unwrap_err().field, "speed_mps[1]");
+        let back = MicroTrip {
+            time_s: vec![0.0, 2.0, 1.0],
+            ..good.clone()
+        };
+        assert_eq!(back.validate().unwrap_err().field, "time_s[2]");
+        let steep = MicroTrip {
+            grade_pct: vec![0.0, 150.0, 0.0],
+            ..good
+        };
+        assert_eq!(steep.validate().unwrap_err().field, "grade_pct[1]");
     }
 
     #[test]
