@@ -572,7 +572,9 @@ fn linear_piece(env: &Envelope, budget: Budget) -> Result<Piece, BuildError> {
     match budget {
         Budget::Time(s) => {
             let moving = s - LINEAR_IDLE_S;
-            if !mobile || moving <= 0.0 {
+            // Less than a sample period of movement would be a blip of
+            // vanishing steps; the truck idles through such a remainder.
+            if !mobile || moving < SAMPLE_PERIOD_S {
                 return Ok(sample(&[(0.0, 0.0), (s, 0.0)]));
             }
             let time_for = |vp: f64| {
