@@ -497,3 +497,19 @@ fn absurd_targets_are_refused_not_attempted() {
     .unwrap_err();
     assert!(matches!(err, BuildError::TooLong { .. }), "{err}");
 }
+
+#[test]
+fn the_example_mission_file_is_table1() {
+    let file: MissionProfile = toml::from_str(include_str!("../../examples/mission.toml"))
+        .expect("examples/mission.toml parses and validates");
+    let table1 = MissionProfile::table1();
+    assert_eq!(file.segments().len(), 6);
+    for (a, b) in file.segments().iter().zip(table1.segments()) {
+        assert_eq!(a.terrain, b.terrain);
+        // 0.1666667 against 1/6: 3.3e-8 apart.
+        assert!((a.share - b.share).abs() < 1e-7, "{} {}", a.share, b.share);
+    }
+    // A mission file with a field the format does not have is refused.
+    let bad = "[[segment]]\nterrain = \"hard_road\"\nshare = 1.0\nspeed = 3\n";
+    assert!(toml::from_str::<MissionProfile>(bad).is_err());
+}
