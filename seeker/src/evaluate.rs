@@ -15,11 +15,14 @@ use sim_core::powertrain::Powertrain;
 use sim_core::spec::ControllerKind;
 use sim_core::terrain::{Terrain, terrain_by_name};
 
+use crate::cycle_io::{load_micro_trips, load_mission};
 use crate::design::{self, Value};
 use crate::inputs::{InputError, TruckFile, load_cycle, load_truck};
 use crate::metrics::{accel_metrics, cycle_metrics};
 use crate::simulate::PowertrainKind;
 use crate::space::{Space, TestKind};
+use sim_core::mission::{CycleKind, build_cycle};
+use sim_core::spec::TruckSpec;
 
 /// A test with its data loaded.
 #[derive(Debug, Clone)]
@@ -28,13 +31,48 @@ enum Loaded {
     Cycle(Cycle),
 }
 
+/// A loaded test with the tire pressure it runs at.
+#[derive(Debug, Clone)]
+struct Test {
+    name: String,
+    loaded: Loaded,
+    inflation_pressure_pa: Option<f64>,
+}
+
 /// Everything an evaluation needs, read once.
 #[derive(Debug, Clone)]
 pub struct Evaluator {
     truck: TruckFile,
     powertrain: PowertrainKind,
     controller: ControllerKind,
-    tests: Vec<(String, Loaded)>,
+    tests: Vec<Test>,
+}
+
+/// Why an evaluator could not be made: a file, or a cycle that cannot be
+/// built for the base vehicle.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    #[error(transparent)]
+    Input(#[from] InputError),
+    #[error("{path}: {error}")]
+    Vehicle {
+        path: std::path::PathBuf,
+        error: sim_core::ParamError,
+    },
+    #[error("test {test}: {error}")]
+    Mission {
+        test: String,
+        error: sim_core::mission::BuildError,
+    },
+}
+
+/// The vehicle file with a test's tire pressure.
+fn with_pressure(spec: &TruckSpec, inflation_pressure_pa: Option<f64>) -> TruckSpec {
+    let mut spec = spec.clone();
+    if let Some(p) = inflation_pressure_pa {
+        spec.vehicle.tires.inflation_pressure_pa = p;
+    }
+    spec
 }
 
 fn terrain(name: &str) -> Terrain {
@@ -44,7 +82,7 @@ fn terrain(name: &str) -> Terrain {
 }
 
 impl Evaluator {
-    pub fn new(space: &Space) -> Result<Self, InputError> {
+    pub fn new(space: &Space) -> Result<Self, SetupError> {
         let truck = load_truck(&space.vehicle)?;
         let mut tests = vec![];
         for t in &space.tests {
@@ -57,8 +95,46 @@ impl Evaluator {
                     path,
                     terrain: name,
                 } => Loaded::Cycle(load_cycle(path, &terrain(name))?),
+                TestKind::Mission {
+                    mission,
+                    target,
+                    micro_trips,
+                    seed,
+                } => {
+                    let profile = load_mission(mission)?;
+                    let trips = match micro_trips {
+                        Some(dir) => load_micro_trips(dir)?,
+                        None => vec![],
+                    };
+                    let kind = if micro_trips.is_some() {
+                        CycleKind::RealWorld {
+                            trips: &trips,
+                            seed: *seed,
+                        }
+                    } else {
+                        CycleKind::Linear
+                    };
+                    let spec = with_pressure(&truck.spec, t.inflation_pressure_pa);
+                    let vehicle_err = |error| SetupError::Vehicle {
+                        path: space.vehicle.clone(),
+                        error,
+                    };
+                    let vehicle = spec.vehicle(&truck.base_engine).map_err(vehicle_err)?;
+                    let stock = spec.conventional(&truck.base_engine).map_err(vehicle_err)?;
+                    let built = build_cycle(&vehicle, &stock, &profile, *target, kind).map_err(
+                        |error| SetupError::Mission {
+                            test: t.name.clone(),
+                            error,
+                        },
+                    )?;
+                    Loaded::Cycle(built.cycle)
+                }
             };
-            tests.push((t.name.clone(), loaded));
+            tests.push(Test {
+                name: t.name.clone(),
+                loaded,
+                inflation_pressure_pa: t.inflation_pressure_pa,
+            });
         }
         Ok(Self {
             truck,
@@ -80,36 +156,47 @@ impl Evaluator {
         }
         let engine = &self.truck.base_engine;
         let vehicle = spec.vehicle(engine).map_err(|e| e.to_string())?;
+        // Tire pressure changes the running gear only, so each test's
+        // vehicle is cheap to make and the powertrain is built once.
+        let mut vehicles = Vec::with_capacity(self.tests.len());
+        for t in &self.tests {
+            vehicles.push(match t.inflation_pressure_pa {
+                None => vehicle.clone(),
+                Some(_) => with_pressure(&spec, t.inflation_pressure_pa)
+                    .vehicle(engine)
+                    .map_err(|e| e.to_string())?,
+            });
+        }
         match self.powertrain {
             PowertrainKind::Conventional => {
                 let pt = spec.conventional(engine).map_err(|e| e.to_string())?;
-                Ok(self.run(&vehicle, &pt, |_| ()))
+                Ok(self.run(&vehicles, &pt, |_| ()))
             }
             PowertrainKind::Series => {
                 let pt = spec
                     .series(engine, &vehicle, self.controller)
                     .map_err(|e| e.to_string())?;
-                Ok(self.run(&vehicle, &pt, |v0| pt.initial_state(v0)))
+                Ok(self.run(&vehicles, &pt, |v0| pt.initial_state(v0)))
             }
         }
     }
 
     fn run<P: Powertrain>(
         &self,
-        vehicle: &sim_core::vehicle::Vehicle,
+        vehicles: &[sim_core::vehicle::Vehicle],
         pt: &P,
         initial: impl Fn(f64) -> P::State,
     ) -> BTreeMap<String, f64> {
         let mut out = BTreeMap::new();
-        for (name, test) in &self.tests {
-            let metrics = match test {
+        for (test, vehicle) in self.tests.iter().zip(vehicles) {
+            let metrics = match &test.loaded {
                 Loaded::Accel(t) => accel_metrics(&accelerate(vehicle, pt, initial(0.0), t)),
                 Loaded::Cycle(c) => {
                     cycle_metrics(&drive(vehicle, pt, initial(c.speed_mps()[0]), c, false).metrics)
                 }
             };
             for m in metrics {
-                out.insert(format!("{name}.{}", m.name), m.value);
+                out.insert(format!("{}.{}", test.name, m.name), m.value);
             }
         }
         out

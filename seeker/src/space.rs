@@ -59,6 +59,18 @@ struct TestSpecFile {
     terrain: Option<String>,
     #[serde(default)]
     cycle: Option<String>,
+    #[serde(default)]
+    mission: Option<String>,
+    #[serde(default)]
+    duration_s: Option<f64>,
+    #[serde(default)]
+    distance_m: Option<f64>,
+    #[serde(default)]
+    micro_trips: Option<String>,
+    #[serde(default)]
+    seed: Option<u64>,
+    #[serde(default)]
+    inflation_kpa: Option<f64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -100,12 +112,26 @@ pub enum TestKind {
         path: PathBuf,
         terrain: String,
     },
+    /// A cycle built once from a mission profile for the base vehicle's
+    /// stock conventional truck, so that every candidate drives the same
+    /// cycle (the paper's way out of its "chicken and egg": a baseline
+    /// powertrain bounds the demands). Real-world cycles draw micro-trips
+    /// from `micro_trips`; linear-mode ones need none.
+    Mission {
+        mission: PathBuf,
+        target: sim_core::mission::Target,
+        micro_trips: Option<PathBuf>,
+        seed: u64,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct TestDef {
     pub name: String,
     pub kind: TestKind,
+    /// Tire pressure for this test (central tire inflation), if not the
+    /// vehicle file's.
+    pub inflation_pressure_pa: Option<f64>,
 }
 
 /// Minimize or maximize.
@@ -569,18 +595,63 @@ impl Space {
                     })?),
                     terrain,
                 },
+                "mission" => {
+                    let mission = t.mission.as_deref().ok_or_else(|| {
+                        err(
+                            Some("tests"),
+                            "kind",
+                            format!("{field}.mission"),
+                            "a mission test needs mission = \"FILE.toml\"".into(),
+                        )
+                    })?;
+                    let target = match (t.duration_s, t.distance_m) {
+                        (Some(d), None) if d.is_finite() && d > 0.0 => {
+                            sim_core::mission::Target::DurationS(d)
+                        }
+                        (None, Some(d)) if d.is_finite() && d > 0.0 => {
+                            sim_core::mission::Target::DistanceM(d)
+                        }
+                        _ => {
+                            return Err(err(
+                                Some("tests"),
+                                "mission",
+                                format!("{field}.duration_s"),
+                                "a mission test needs one positive duration_s or distance_m".into(),
+                            ));
+                        }
+                    };
+                    TestKind::Mission {
+                        mission: dir.join(mission),
+                        target,
+                        micro_trips: t.micro_trips.as_deref().map(|m| dir.join(m)),
+                        seed: t.seed.unwrap_or(1),
+                    }
+                }
                 other => {
                     return Err(err(
                         Some("tests"),
                         "kind",
                         format!("{field}.kind"),
-                        format!("must be accel or cycle, got {other:?}"),
+                        format!("must be accel, cycle or mission, got {other:?}"),
+                    ));
+                }
+            };
+            let inflation_pressure_pa = match t.inflation_kpa {
+                None => None,
+                Some(p) if p.is_finite() && p > 0.0 => Some(p * 1e3),
+                Some(p) => {
+                    return Err(err(
+                        Some("tests"),
+                        "inflation_kpa",
+                        format!("{field}.inflation_kpa"),
+                        format!("must be a positive pressure, got {p}"),
                     ));
                 }
             };
             tests.push(TestDef {
                 name: t.name.clone(),
                 kind,
+                inflation_pressure_pa,
             });
         }
         if tests.is_empty() {

@@ -88,3 +88,23 @@ fn an_invalid_design_value_is_an_error_not_a_panic() {
         .unwrap_err();
     assert!(err.contains("motor_peak_torque_nm"), "{err}");
 }
+
+#[test]
+fn the_example_space_builds_its_mission_cycles_and_evaluates() {
+    let space = Space::load(&root().join("examples/fmtv-space.toml")).unwrap();
+    // 5 axle ratios x 3 motors x 3 strings x 3 engines x (2 + 1) storages.
+    assert_eq!(space.size(), 405);
+    let eval = Evaluator::new(&space).unwrap();
+    let c = space.candidate(0).unwrap();
+    let m = eval.evaluate(&c.design).unwrap();
+    for criterion in &space.criteria {
+        assert!(
+            m.get(&criterion.metric).is_some_and(|v| v.is_finite()),
+            "{} missing from {m:?}",
+            criterion.metric
+        );
+    }
+    // Both mission cycles last what the space asks.
+    assert_eq!(m["on_road.duration_s"], 1800.0);
+    assert_eq!(m["off_road.duration_s"], 1800.0);
+}
