@@ -1,22 +1,123 @@
-# Local services for development. Today: the PostgreSQL server that the
-# database-backed parts of the seeker use when given --db postgres://...
-# (the seeker, its workers and the viewer join this file as they land).
+# A Seeker cluster on one workstation: PostgreSQL as the shared job table,
+# the seeker (coordinator, gRPC on 50051, viewer and /metrics on 8080) and a
+# worker service that scales:
+#
+#     deploy/make-token.sh                      # once: writes deploy/secrets/seeker-token
+#     docker compose up -d                      # database, seeker, one worker
+#     docker compose up -d --scale worker=4     # four workers
+#     docker compose logs -f seeker             # watch the run
+#
+# The token is a compose secret read from a file outside the image (its path
+# can be changed with SEEKER_TOKEN_FILE); nothing secret is written here.
+# Validate this file with `docker-compose -f docker-compose.yml config -q`.
+
+# Both Seeker services run the one image built from deploy/Dockerfile; the
+# second build is a cache hit.
+x-seeker-image: &seeker-image
+  image: seeker:0.1.0
+  build:
+    context: .
+    dockerfile: deploy/Dockerfile
+
 services:
   postgres:
     image: postgres:16
     environment:
-      POSTGRES_USER: postgres
-      POSTGRES_HOST_AUTH_METHOD: trust
+      POSTGRES_USER: seeker
       POSTGRES_DB: seeker
-    ports:
-      - "127.0.0.1:5432:5432"
+      # Trust is acceptable only because the database sits on the internal
+      # `backend` network, which has no route out and no host port: only
+      # the seeker can reach it.
+      POSTGRES_HOST_AUTH_METHOD: trust
     volumes:
       - pgdata:/var/lib/postgresql/data
+    networks:
+      - backend
     healthcheck:
-      test: ["CMD-SHELL", "pg_isready -U postgres -d seeker"]
+      test: ["CMD-SHELL", "pg_isready -U seeker -d seeker"]
       interval: 5s
       timeout: 3s
       retries: 20
+    restart: unless-stopped
+
+  seeker:
+    <<: *seeker-image
+    command:
+      - seeker
+      - start
+      - --space
+      - ${SEEKER_SPACE:-/opt/seeker/examples/fmtv-space.toml}
+      - --db
+      - postgres://seeker@postgres:5432/seeker
+      - --listen
+      - 0.0.0.0:50051
+      - --http
+      - 0.0.0.0:8080
+      # Compose runs the evaluation in the worker service, so the seeker
+      # only coordinates.
+      - --local-workers
+      - "0"
+      - --token-file
+      - /run/secrets/seeker_token
+    secrets:
+      - seeker_token
+    depends_on:
+      postgres:
+        condition: service_healthy
+    networks:
+      - backend
+      - default
+    # Loopback only: the viewer, /metrics and `seeker status` from this
+    # machine, nothing from the network.
+    ports:
+      - "127.0.0.1:50051:50051"
+      - "127.0.0.1:8080:8080"
+    healthcheck:
+      # Standard gRPC health checking (grpc.health.v1, service ""), the same
+      # check Kubernetes makes with its native gRPC probe.
+      test: ["CMD", "grpc-health-probe", "-addr=127.0.0.1:50051", "-connect-timeout=2s", "-rpc-timeout=2s"]
+      interval: 5s
+      timeout: 5s
+      retries: 12
+      start_period: 10s
+    # A finished run exits 0 and stays down; a crash is restarted and the
+    # job table in PostgreSQL lets it resume.
+    restart: on-failure
+
+  worker:
+    <<: *seeker-image
+    # No container_name and no host port, so `--scale worker=N` can start
+    # any number of identical workers.
+    command:
+      - worker
+      - --seeker
+      - http://seeker:50051
+      - --token-file
+      - /run/secrets/seeker_token
+      # One evaluation thread per worker by default, so N workers use N
+      # cores; set WORKER_THREADS for fewer, larger workers.
+      - --threads
+      - ${WORKER_THREADS:-1}
+    secrets:
+      - seeker_token
+    depends_on:
+      seeker:
+        condition: service_healthy
+    networks:
+      - default
+    # Workers drain on SIGTERM: the grace period lets the job in hand finish
+    # and report before compose kills the container.
+    stop_grace_period: 2m
+    restart: unless-stopped
+
+secrets:
+  seeker_token:
+    file: ${SEEKER_TOKEN_FILE:-./deploy/secrets/seeker-token}
+
+networks:
+  default: {}
+  backend:
+    internal: true
 
 volumes:
-  pgdata:
+  pgdata: {}

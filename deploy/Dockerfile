@@ -1,0 +1,61 @@
+# syntax=docker/dockerfile:1
+#
+# One runtime image holding both Seeker binaries (`seeker`, the coordinator,
+# and `worker`), the example design space and grpc-health-probe for
+# container health checks. Build from the repository root:
+#
+#     docker build -f deploy/Dockerfile -t seeker:0.1.0 .
+#
+# No token is baked in: the seeker and the workers read it at run time from
+# --token-file (a compose secret or a Kubernetes Secret mounted as a file) or
+# from the SEEKER_TOKEN environment variable.
+
+# ---- Rust build stage: compiles the workspace's two binaries. ----
+FROM rust:1.95-bookworm AS build
+# protoc for the gRPC code generation and the OpenSSL headers in case a
+# dependency links the system TLS library; both stay in this stage only.
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends protobuf-compiler pkg-config libssl-dev \
+ && rm -rf /var/lib/apt/lists/*
+WORKDIR /src
+COPY . .
+# The cache mounts keep the registry and the target folder between builds, so
+# a rebuild after a source change recompiles only the changed crates. The
+# binaries are copied out of the cached target folder inside the same step,
+# because a cache mount is not part of the image layer.
+RUN --mount=type=cache,target=/usr/local/cargo/registry \
+    --mount=type=cache,target=/src/target \
+    cargo build --release --locked -p seeker -p worker \
+ && mkdir -p /out \
+ && cp target/release/seeker target/release/worker /out/
+
+# ---- Go build stage: grpc-health-probe for the compose health check. ----
+# Built from source at a pinned release; CGO off gives a static binary that
+# runs on any base image.
+FROM golang:1.26 AS probe
+RUN CGO_ENABLED=0 go install github.com/grpc-ecosystem/grpc-health-probe@v0.4.46
+
+# ---- Runtime stage: a slim Debian with the binaries and the examples. ----
+FROM debian:bookworm-slim AS runtime
+# ca-certificates for TLS connections to an external PostgreSQL, libssl3 for
+# a binary linked against the system OpenSSL, tini as PID 1 so SIGTERM
+# reaches the process and workers drain instead of being killed.
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends ca-certificates libssl3 tini \
+ && rm -rf /var/lib/apt/lists/*
+# A fixed numeric uid lets Kubernetes check runAsNonRoot and lets a host
+# make a token file readable to the container user.
+ARG SEEKER_UID=10001
+RUN groupadd --system --gid "${SEEKER_UID}" seeker \
+ && useradd --system --uid "${SEEKER_UID}" --gid seeker --home-dir /var/lib/seeker --create-home --shell /usr/sbin/nologin seeker
+COPY --from=build /out/seeker /out/worker /usr/local/bin/
+COPY --from=probe /go/bin/grpc-health-probe /usr/local/bin/grpc-health-probe
+COPY examples/ /opt/seeker/examples/
+# /var/lib/seeker is the one writable place, for a SQLite job table
+# (--db sqlite:///var/lib/seeker/seeker.db) when no PostgreSQL is used.
+WORKDIR /var/lib/seeker
+USER seeker:seeker
+# gRPC (workers, status, health) and HTTP (viewer, /metrics, /healthz).
+EXPOSE 50051 8080
+ENTRYPOINT ["/usr/bin/tini", "--"]
+CMD ["seeker", "start", "--space", "/opt/seeker/examples/fmtv-space.toml", "--db", "sqlite:///var/lib/seeker/seeker.db", "--listen", "0.0.0.0:50051", "--http", "0.0.0.0:8080"]
