@@ -54,8 +54,11 @@ drain_s="${SEEKER_DRAIN_S:-270}"
 port="${SEEKER_PORT:-$((20000 + (SLURM_JOB_ID % 10000) * 2))}"
 http_port="${SEEKER_HTTP_PORT:-$((port + 1))}"
 
-# The first node of the allocation hosts the seeker.
-head_node="$(scontrol show hostnames "$SLURM_JOB_NODELIST" | head -n 1)"
+# The first node of the allocation hosts the seeker. (Not `| head -n 1`:
+# under pipefail, scontrol killed by SIGPIPE on a long node list would end
+# the script.)
+nodes="$(scontrol show hostnames "$SLURM_JOB_NODELIST")"
+head_node="${nodes%%$'\n'*}"
 seeker_url="http://${head_node}:${port}"
 
 # The token: a shared file if one was named, else a fresh one for this job.
@@ -79,6 +82,39 @@ threads="${SLURM_CPUS_PER_TASK:-${SLURM_CPUS_ON_NODE:-1}}"
 echo "seeker: ${seeker_url} (viewer: ssh -L ${http_port}:127.0.0.1:${http_port} ${head_node})"
 echo "workers: ${SLURM_NTASKS} tasks of ${threads} threads on ${SLURM_JOB_NUM_NODES} nodes"
 
+seeker_pid=""
+workers_pid=""
+# Stops one srun step by SIGTERM (srun forwards it to its tasks) and waits
+# for it at most $2 seconds, then kills it. An empty pid is a step that
+# never started.
+stop_step() {
+  local pid="$1" limit_s="$2" waited_s=0
+  [[ -n "$pid" ]] || return 0
+  kill -TERM "$pid" 2>/dev/null || return 0
+  while kill -0 "$pid" 2>/dev/null && ((waited_s < limit_s)); do
+    sleep 1
+    waited_s=$((waited_s + 1))
+  done
+  if kill -0 "$pid" 2>/dev/null; then
+    echo "step ${pid} did not stop within ${limit_s} s; killing it" >&2
+    kill -KILL "$pid" 2>/dev/null || true
+  fi
+  wait "$pid" 2>/dev/null || true
+}
+
+# The time limit nears (or the job was cancelled): workers first, then the
+# seeker, so every result a worker finishes is received and recorded. The
+# trap is set before any step starts, so a signal at any moment drains.
+# shellcheck disable=SC2317 # reached through the trap, which shellcheck does not follow
+drain() {
+  trap - TERM INT
+  echo "draining: stopping the workers, then the seeker"
+  stop_step "$workers_pid" "$drain_s"
+  stop_step "$seeker_pid" 20
+  exit 0
+}
+trap drain TERM INT
+
 # The seeker shares the first node's CPUs with that node's worker
 # (--overlap); it only coordinates. The viewer stays on the node's loopback.
 srun --overlap --nodes=1 --ntasks=1 --cpus-per-task=1 --nodelist="$head_node" \
@@ -93,34 +129,6 @@ seeker_pid=$!
 srun --ntasks="$SLURM_NTASKS" --cpus-per-task="$threads" --kill-on-bad-exit=0 \
   "$worker_bin" --seeker "$seeker_url" --threads "$threads" ${token_args[@]+"${token_args[@]}"} &
 workers_pid=$!
-
-# Stops one srun step by SIGTERM (srun forwards it to its tasks) and waits
-# for it at most $2 seconds, then kills it.
-stop_step() {
-  local pid="$1" limit_s="$2" waited_s=0
-  kill -TERM "$pid" 2>/dev/null || return 0
-  while kill -0 "$pid" 2>/dev/null && ((waited_s < limit_s)); do
-    sleep 1
-    waited_s=$((waited_s + 1))
-  done
-  if kill -0 "$pid" 2>/dev/null; then
-    echo "step ${pid} did not stop within ${limit_s} s; killing it" >&2
-    kill -KILL "$pid" 2>/dev/null || true
-  fi
-  wait "$pid" 2>/dev/null || true
-}
-
-# The time limit nears (or the job was cancelled): workers first, then the
-# seeker, so every result a worker finishes is received and recorded.
-# shellcheck disable=SC2317 # reached through the trap, which shellcheck does not follow
-drain() {
-  trap - TERM INT
-  echo "draining: stopping the workers, then the seeker"
-  stop_step "$workers_pid" "$drain_s"
-  stop_step "$seeker_pid" 20
-  exit 0
-}
-trap drain TERM INT
 
 # Wait for either step to end by itself. A finished seeker (the run is
 # done) releases the workers; workers that all ended leave the seeker

@@ -53,18 +53,14 @@ worker_bin="${WORKER_BIN:-worker}"
 drain_s="${SEEKER_DRAIN_S:-270}"
 threads="${SLURM_CPUS_PER_TASK:-${SLURM_CPUS_ON_NODE:-1}}"
 
-echo "workers: ${SLURM_NTASKS} tasks of ${threads} threads on ${SLURM_JOB_NUM_NODES} nodes, seeker ${seeker_url}"
-# srun is given the CPUs per task explicitly, because Slurm 22.05 and later
-# no longer pass sbatch's --cpus-per-task on to srun.
-srun --ntasks="$SLURM_NTASKS" --cpus-per-task="$threads" --kill-on-bad-exit=0 \
-  "$worker_bin" --seeker "$seeker_url" --threads "$threads" ${token_args[@]+"${token_args[@]}"} &
-workers_pid=$!
-
+workers_pid=""
 # SIGTERM to srun is forwarded to every worker task; they drain and exit.
+# The trap is set before the step starts, so a signal at any moment drains.
 # shellcheck disable=SC2317 # reached through the trap, which shellcheck does not follow
 drain() {
   trap - TERM INT
   echo "draining: stopping the workers"
+  [[ -n "$workers_pid" ]] || exit 0
   kill -TERM "$workers_pid" 2>/dev/null || true
   local waited_s=0
   while kill -0 "$workers_pid" 2>/dev/null && ((waited_s < drain_s)); do
@@ -79,6 +75,13 @@ drain() {
   exit 0
 }
 trap drain TERM INT
+
+echo "workers: ${SLURM_NTASKS} tasks of ${threads} threads on ${SLURM_JOB_NUM_NODES} nodes, seeker ${seeker_url}"
+# srun is given the CPUs per task explicitly, because Slurm 22.05 and later
+# no longer pass sbatch's --cpus-per-task on to srun.
+srun --ntasks="$SLURM_NTASKS" --cpus-per-task="$threads" --kill-on-bad-exit=0 \
+  "$worker_bin" --seeker "$seeker_url" --threads "$threads" ${token_args[@]+"${token_args[@]}"} &
+workers_pid=$!
 
 status=0
 wait "$workers_pid" || status=$?

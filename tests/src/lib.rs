@@ -1,0 +1,132 @@
+//! Support for the deployment-recipe tests in `tests/tests/`: where the
+//! recipes live, reading and parsing them, small lookups in parsed YAML, and
+//! finding the external validators (docker-compose, kubernetes-validate,
+//! shellcheck) that the tests run.
+
+use std::path::{Path, PathBuf};
+
+use yaml_rust2::{ScanError, Yaml, YamlLoader};
+
+/// Why a recipe could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum RecipeError {
+    #[error("cannot read {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path} is not valid yaml: {source}")]
+    Yaml { path: PathBuf, source: ScanError },
+}
+
+/// The repository root: this crate is the `tests/` folder inside it.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+}
+
+/// The absolute path of a file given relative to the repository root.
+pub fn recipe_path(relative: &str) -> PathBuf {
+    repo_root().join(relative)
+}
+
+/// The text of a recipe file given relative to the repository root.
+pub fn read_recipe(relative: &str) -> Result<String, RecipeError> {
+    let path = recipe_path(relative);
+    std::fs::read_to_string(&path).map_err(|source| RecipeError::Io { path, source })
+}
+
+/// Every YAML document of a recipe file (Kubernetes files may hold several,
+/// separated by `---`).
+pub fn load_yaml(relative: &str) -> Result<Vec<Yaml>, RecipeError> {
+    let text = read_recipe(relative)?;
+    YamlLoader::load_from_str(&text).map_err(|source| RecipeError::Yaml {
+        path: recipe_path(relative),
+        source,
+    })
+}
+
+/// A scalar as text: strings as they are, numbers and booleans written out,
+/// so that `"0"` and `0` in an argument list compare alike.
+pub fn scalar(value: &Yaml) -> Option<String> {
+    match value {
+        Yaml::String(s) | Yaml::Real(s) => Some(s.clone()),
+        Yaml::Integer(i) => Some(i.to_string()),
+        Yaml::Boolean(b) => Some(b.to_string()),
+        _ => None,
+    }
+}
+
+/// The scalars of a YAML sequence, in order; empty for anything else.
+pub fn scalars(value: &Yaml) -> Vec<String> {
+    value
+        .as_vec()
+        .map(|items| items.iter().filter_map(scalar).collect())
+        .unwrap_or_default()
+}
+
+/// The keys of a YAML mapping that are strings; empty for anything else.
+pub fn keys(value: &Yaml) -> Vec<String> {
+    value
+        .as_hash()
+        .map(|hash| {
+            hash.keys()
+                .filter_map(|k| k.as_str().map(str::to_owned))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// The value following `flag` in an argument list (`--flag VALUE` or
+/// `--flag=VALUE`).
+pub fn flag_value<'a>(args: &'a [String], flag: &str) -> Option<&'a str> {
+    let prefix = format!("{flag}=");
+    args.iter().enumerate().find_map(|(i, arg)| {
+        if arg == flag {
+            args.get(i + 1).map(String::as_str)
+        } else {
+            arg.strip_prefix(&prefix)
+        }
+    })
+}
+
+/// The flags (`--name`) of an argument list, in order.
+pub fn flags(args: &[String]) -> Vec<&str> {
+    args.iter()
+        .filter(|a| a.starts_with("--"))
+        .map(|a| a.split('=').next().unwrap_or(a))
+        .collect()
+}
+
+/// Where `program` is on PATH, if it is.
+pub fn on_path(program: &str) -> Option<PathBuf> {
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|dir| dir.join(program))
+        .find(|candidate| candidate.is_file())
+}
+
+/// The path of a required validator, or a panic that says how to install it.
+/// CI installs every one of them; a test that silently skipped without them
+/// would pass while checking nothing.
+pub fn require_tool(program: &str, install: &str) -> PathBuf {
+    match on_path(program) {
+        Some(path) => path,
+        None => panic!("{program} is not on PATH; install it ({install}), as CI does"),
+    }
+}
+
+/// A fresh, empty scratch folder for one test, under the system's temp
+/// folder and named after the test and this process.
+pub fn scratch_dir(test: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("seeker-deploy-tests-{}-{test}", std::process::id()));
+    // A leftover from an earlier process with the same id is stale.
+    let _ = std::fs::remove_dir_all(&dir);
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        panic!("cannot make the scratch folder {}: {e}", dir.display());
+    }
+    dir
+}

@@ -1,0 +1,150 @@
+//! Tests of `deploy/Dockerfile` and `.dockerignore` (no Docker engine runs
+//! where the tests run, so the image is checked by reading its recipe): a
+//! multi-stage build whose final stage is a slim Debian image with both
+//! binaries and the examples, run as a non-root user, with no token in any
+//! instruction; the build context leaves out target/ and .git.
+
+use seeker_deploy_tests::read_recipe;
+
+/// The instructions of a Dockerfile, continuation lines joined and comments
+/// dropped, each as (keyword in upper case, rest of the line).
+fn instructions(text: &str) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let mut current = String::new();
+    for line in text.lines() {
+        let trimmed = line.trim();
+        if trimmed.starts_with('#') || (trimmed.is_empty() && current.is_empty()) {
+            continue;
+        }
+        if let Some(head) = trimmed.strip_suffix('\\') {
+            current.push_str(head);
+            current.push(' ');
+            continue;
+        }
+        current.push_str(trimmed);
+        let joined = std::mem::take(&mut current);
+        if let Some((keyword, rest)) = joined.split_once(char::is_whitespace) {
+            out.push((keyword.to_ascii_uppercase(), rest.trim().to_owned()));
+        }
+    }
+    out
+}
+
+/// The instructions of the last stage (after its FROM).
+fn final_stage(all: &[(String, String)]) -> &[(String, String)] {
+    let last_from = all.iter().rposition(|(k, _)| k == "FROM").expect("a FROM");
+    &all[last_from..]
+}
+
+#[test]
+fn build_is_multi_stage_with_a_slim_debian_runtime() {
+    let text = read_recipe("deploy/Dockerfile").expect("Dockerfile reads");
+    let all = instructions(&text);
+    let froms: Vec<&String> = all
+        .iter()
+        .filter(|(k, _)| k == "FROM")
+        .map(|(_, v)| v)
+        .collect();
+    assert!(
+        froms.len() >= 2,
+        "a build stage and a runtime stage, got {froms:?}"
+    );
+    assert!(
+        froms.iter().any(|f| f.starts_with("rust:")),
+        "a Rust builder stage, got {froms:?}"
+    );
+    let runtime = final_stage(&all);
+    assert!(
+        runtime[0].1.starts_with("debian:") && runtime[0].1.contains("-slim"),
+        "the runtime is a slim Debian, got {}",
+        runtime[0].1
+    );
+    let build = all
+        .iter()
+        .find(|(k, v)| k == "RUN" && v.contains("cargo build"))
+        .map(|(_, v)| v)
+        .expect("a cargo build step");
+    for needed in ["--release", "-p seeker", "-p worker"] {
+        assert!(build.contains(needed), "cargo build has {needed}: {build}");
+    }
+}
+
+#[test]
+fn runtime_holds_both_binaries_the_examples_and_the_health_probe() {
+    let text = read_recipe("deploy/Dockerfile").expect("Dockerfile reads");
+    let all = instructions(&text);
+    let copies: Vec<&String> = final_stage(&all)
+        .iter()
+        .filter(|(k, _)| k == "COPY")
+        .map(|(_, v)| v)
+        .collect();
+    let copied = |what: &str| {
+        copies
+            .iter()
+            .any(|c| c.starts_with("--from=") && c.contains(what))
+    };
+    assert!(
+        copied("/seeker"),
+        "the seeker binary comes from a build stage: {copies:?}"
+    );
+    assert!(
+        copied("/worker"),
+        "the worker binary comes from a build stage: {copies:?}"
+    );
+    assert!(
+        copied("grpc-health-probe"),
+        "the health probe is in the image: {copies:?}"
+    );
+    assert!(
+        copies
+            .iter()
+            .any(|c| c.starts_with("examples/") || c.starts_with("examples ")),
+        "the examples are in the image: {copies:?}"
+    );
+}
+
+#[test]
+fn runtime_runs_as_a_non_root_user() {
+    let text = read_recipe("deploy/Dockerfile").expect("Dockerfile reads");
+    let all = instructions(&text);
+    let user = final_stage(&all)
+        .iter()
+        .rev()
+        .find(|(k, _)| k == "USER")
+        .map(|(_, v)| v.clone())
+        .expect("the runtime stage sets USER");
+    let name = user.split(':').next().unwrap_or_default();
+    assert!(
+        name != "root" && name != "0",
+        "the image runs as a non-root user, got {user}"
+    );
+}
+
+#[test]
+fn no_token_is_baked_into_the_image() {
+    let text = read_recipe("deploy/Dockerfile").expect("Dockerfile reads");
+    for (keyword, rest) in instructions(&text) {
+        let upper = rest.to_ascii_uppercase();
+        if matches!(keyword.as_str(), "ENV" | "ARG" | "LABEL") {
+            assert!(!upper.contains("TOKEN"), "{keyword} {rest} sets a token");
+        }
+        if keyword == "COPY" || keyword == "ADD" {
+            assert!(
+                !upper.contains("TOKEN") && !upper.contains("SECRETS"),
+                "{keyword} {rest} copies a token"
+            );
+        }
+    }
+    let ignore = read_recipe(".dockerignore").expect(".dockerignore reads");
+    let patterns: Vec<&str> = ignore
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .collect();
+    for needed in ["target", ".git", "deploy/secrets"] {
+        assert!(
+            patterns.iter().any(|p| p.trim_end_matches('/') == needed),
+            ".dockerignore leaves out {needed}: {patterns:?}"
+        );
+    }
+}
