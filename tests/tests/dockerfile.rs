@@ -148,3 +148,64 @@ fn no_token_is_baked_into_the_image() {
         );
     }
 }
+
+/// The value of `flag` in a Dockerfile CMD written as a JSON array.
+fn cmd_flag(text: &str, flag: &str) -> Option<String> {
+    let all = instructions(text);
+    let cmd = &final_stage(&all).iter().rev().find(|(k, _)| k == "CMD")?.1;
+    let items: Vec<String> = cmd
+        .trim_matches(|c| c == '[' || c == ']')
+        .split(',')
+        .map(|s| s.trim().trim_matches('"').to_owned())
+        .collect();
+    seeker_deploy_tests::flag_value(&items, flag).map(str::to_owned)
+}
+
+#[test]
+fn recipes_agree_with_the_image_on_the_space_and_the_user() {
+    let dockerfile = read_recipe("deploy/Dockerfile").expect("Dockerfile reads");
+    let all = instructions(&dockerfile);
+    let examples_dest = final_stage(&all)
+        .iter()
+        .find(|(k, v)| k == "COPY" && v.starts_with("examples/"))
+        .and_then(|(_, v)| v.split_whitespace().last())
+        .map(|d| d.trim_end_matches('/').to_owned())
+        .expect("the examples are copied into the image");
+    let image_space = cmd_flag(&dockerfile, "--space").expect("the image's CMD names a space");
+    assert!(
+        image_space.starts_with(&format!("{examples_dest}/")),
+        "the image's default space {image_space} is among the copied examples ({examples_dest})"
+    );
+    // Compose's default and the Kubernetes seeker name the same file.
+    let compose = read_recipe("docker-compose.yml").expect("compose reads");
+    assert!(
+        compose.contains(&format!("${{SEEKER_SPACE:-{image_space}}}")),
+        "compose's default space is the image's {image_space}"
+    );
+    let k8s = read_recipe("deploy/k8s/seeker-deployment.yaml").expect("manifest reads");
+    assert!(
+        k8s.contains(&format!("- {image_space}\n")),
+        "the Kubernetes seeker runs {image_space}"
+    );
+
+    // Kubernetes runs the pods as the image's user, whose group may read the
+    // mounted token.
+    let uid = all
+        .iter()
+        .find_map(|(k, v)| {
+            (k == "ARG")
+                .then(|| v.strip_prefix("SEEKER_UID="))
+                .flatten()
+        })
+        .expect("the image's uid is a build argument")
+        .to_owned();
+    for manifest in ["seeker-deployment.yaml", "worker-deployment.yaml"] {
+        let text = read_recipe(&format!("deploy/k8s/{manifest}")).expect("manifest reads");
+        for field in ["runAsUser", "runAsGroup", "fsGroup"] {
+            assert!(
+                text.contains(&format!("{field}: {uid}\n")),
+                "{manifest}: {field} is the image's uid {uid}"
+            );
+        }
+    }
+}
