@@ -14,6 +14,8 @@
 FROM rust:1.95-bookworm AS build
 # protoc for the gRPC code generation and the OpenSSL headers in case a
 # dependency links the system TLS library; both stay in this stage only.
+# Versions are not pinned: bookworm's own updates are the security fixes.
+# hadolint ignore=DL3008
 RUN apt-get update \
  && apt-get install -y --no-install-recommends protobuf-compiler pkg-config libssl-dev \
  && rm -rf /var/lib/apt/lists/*
@@ -40,6 +42,7 @@ FROM debian:bookworm-slim AS runtime
 # ca-certificates for TLS connections to an external PostgreSQL, libssl3 for
 # a binary linked against the system OpenSSL, tini as PID 1 so SIGTERM
 # reaches the process and workers drain instead of being killed.
+# hadolint ignore=DL3008
 RUN apt-get update \
  && apt-get install -y --no-install-recommends ca-certificates libssl3 tini \
  && rm -rf /var/lib/apt/lists/*
@@ -54,7 +57,8 @@ COPY examples/ /opt/seeker/examples/
 # /var/lib/seeker is the one writable place, for a SQLite job table
 # (--db sqlite:///var/lib/seeker/seeker.db) when no PostgreSQL is used.
 WORKDIR /var/lib/seeker
-USER seeker:seeker
+# Numeric, so that Kubernetes can verify runAsNonRoot from the image.
+USER ${SEEKER_UID}:${SEEKER_UID}
 # gRPC (workers, status, health) and HTTP (viewer, /metrics, /healthz).
 EXPOSE 50051 8080
 ENTRYPOINT ["/usr/bin/tini", "--"]
