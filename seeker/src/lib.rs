@@ -4,6 +4,8 @@
 //! at the edge, and handed to `sim-core` as data; results are converted to the
 //! engineering units users expect (mph, hp, gallons) only here too.
 
+pub mod coordinator;
 pub mod job;
 pub mod proto;
 pub mod store;
+pub mod worker;

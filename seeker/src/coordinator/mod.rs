@@ -1,0 +1,600 @@
+//! The coordinator: the run's rules over the store, shared by the gRPC
+//! services. It validates what workers send, leases jobs, sweeps expired
+//! leases, enforces the attempts limit, applies the constraint verdict and
+//! hands every accepted batch to the incremental archive (the Pareto filter)
+//! whose changes it persists as the surviving set.
+//!
+//! `Admit` (constraints) and `Archive` (the incremental Pareto filter) are the
+//! seams through which the space's constraints and the `seeker-filter` crate
+//! plug in; by default every result is admitted and no archive is kept.
+
+pub mod auth;
+pub mod error;
+pub mod server;
+mod services;
+
+use std::collections::{BTreeSet, HashSet, VecDeque};
+use std::sync::{Mutex, RwLock};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+pub use error::SeekerError;
+pub use server::{ServeError, serve};
+
+use crate::job::{Metrics, design_to_proto};
+use crate::proto;
+use crate::store::{
+    Completion, Counts, ExpireOutcome, FailureOutcome, RunControl, Store, StoreError, Verdict,
+};
+
+/// How long a failure message from a worker may be, in characters; longer
+/// ones are cut so a runaway message cannot bloat the table.
+const MAX_ERROR_CHARS: usize = 4000;
+
+/// The window over which the completion rate is measured.
+const RATE_WINDOW: Duration = Duration::from_secs(10);
+
+/// The coordinator's tunables.
+#[derive(Debug, Clone)]
+pub struct CoordinatorConfig {
+    /// A lease's time to live; workers heartbeat well within it.
+    pub lease_ttl: Duration,
+    /// How often expired leases are swept back into the queue.
+    pub sweep_interval: Duration,
+    /// Failed attempts (failure reports and expired leases) after which a job
+    /// is failed for good.
+    pub max_attempts: u32,
+    /// The most jobs handed out by one lease.
+    pub max_lease_batch: u32,
+    /// The most results accepted in one completion.
+    pub max_complete_batch: usize,
+    /// What a worker is told to wait when nothing is pending.
+    pub retry_after: Duration,
+}
+
+impl Default for CoordinatorConfig {
+    fn default() -> Self {
+        Self {
+            lease_ttl: Duration::from_secs(30),
+            sweep_interval: Duration::from_secs(5),
+            max_attempts: 3,
+            max_lease_batch: 4096,
+            max_complete_batch: 10_000,
+            retry_after: Duration::from_millis(500),
+        }
+    }
+}
+
+/// Decides whether a result satisfies the space's constraints.
+pub trait Admit: Send + Sync + 'static {
+    /// The verdict on one result.
+    fn verdict(&self, metrics: &Metrics) -> Verdict;
+}
+
+/// Admits every result: the behaviour when the space has no constraints.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AdmitAll;
+
+impl Admit for AdmitAll {
+    fn verdict(&self, _metrics: &Metrics) -> Verdict {
+        Verdict::Done
+    }
+}
+
+/// A change of the surviving set.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SurvivorChange {
+    /// Jobs that entered the set.
+    pub insert: Vec<u64>,
+    /// Jobs that left it.
+    pub delete: Vec<u64>,
+}
+
+/// The incremental Pareto archive: offered every batch of newly accepted,
+/// feasible results as it arrives, it answers how the surviving set changed.
+/// Batches are offered one at a time, in the order their changes are
+/// persisted. After a restart the caller rebuilds it from the stored results
+/// (`Store::results_page`) before serving.
+pub trait Archive: Send + 'static {
+    /// Offers a batch of `(job id, metrics)`.
+    fn offer(&mut self, batch: &[(u64, Metrics)]) -> SurvivorChange;
+}
+
+/// Completions counted over the recent window, for the rate in `Status`.
+#[derive(Debug)]
+struct RateWindow {
+    started: Instant,
+    events: VecDeque<(Instant, u64)>,
+}
+
+impl RateWindow {
+    fn record(&mut self, now: Instant, n: u64) {
+        self.events.push_back((now, n));
+        self.prune(now);
+    }
+
+    fn prune(&mut self, now: Instant) {
+        while let Some((t, _)) = self.events.front() {
+            if now.duration_since(*t) > RATE_WINDOW {
+                self.events.pop_front();
+            } else {
+                break;
+            }
+        }
+    }
+
+    fn rate_per_s(&mut self, now: Instant) -> f64 {
+        self.prune(now);
+        let span = now
+            .duration_since(self.started)
+            .min(RATE_WINDOW)
+            .as_secs_f64();
+        if span <= 0.0 {
+            return 0.0;
+        }
+        self.events.iter().map(|(_, n)| *n as f64).sum::<f64>() / span
+    }
+}
+
+/// Milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0)
+}
+
+/// The coordinator of one run.
+pub struct Coordinator<S: Store> {
+    store: S,
+    config: CoordinatorConfig,
+    spec: String,
+    tests: Vec<String>,
+    metric_names: BTreeSet<String>,
+    control: Mutex<RunControl>,
+    enumeration_complete: std::sync::atomic::AtomicBool,
+    known_workers: RwLock<HashSet<u64>>,
+    admit: Box<dyn Admit>,
+    archive: Option<tokio::sync::Mutex<Box<dyn Archive>>>,
+    rate: Mutex<RateWindow>,
+}
+
+/// What `lease` returns: the jobs and what to tell the worker.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LeaseReply {
+    /// The jobs, wire form.
+    pub jobs: Vec<proto::Job>,
+    /// The run's state.
+    pub run_state: proto::RunState,
+    /// How long to wait before asking again when `jobs` is empty.
+    pub retry_after_ms: u32,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    // A poisoned lock only means another handler panicked mid-update of a
+    // counter or cache; the data is still usable.
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl<S: Store> Coordinator<S> {
+    /// A coordinator over the run stored in `store`.
+    pub async fn new(store: S, config: CoordinatorConfig) -> Result<Self, SeekerError> {
+        let info = store.run_info().await?.ok_or(SeekerError::NoRun)?;
+        if config.max_attempts == 0 {
+            return Err(SeekerError::InvalidArgument(
+                "max_attempts must be at least 1".into(),
+            ));
+        }
+        Ok(Self {
+            store,
+            spec: info.meta.spec,
+            tests: info.meta.tests,
+            metric_names: info.meta.metric_names.into_iter().collect(),
+            control: Mutex::new(info.control),
+            enumeration_complete: std::sync::atomic::AtomicBool::new(info.enumeration_complete),
+            known_workers: RwLock::new(HashSet::new()),
+            admit: Box::new(AdmitAll),
+            archive: None,
+            rate: Mutex::new(RateWindow {
+                started: Instant::now(),
+                events: VecDeque::new(),
+            }),
+            config,
+        })
+    }
+
+    /// Uses `admit` for the constraint verdict.
+    pub fn with_admit(mut self, admit: impl Admit) -> Self {
+        self.admit = Box::new(admit);
+        self
+    }
+
+    /// Offers every accepted, feasible batch to `archive` and persists its
+    /// changes as the surviving set.
+    pub fn with_archive(mut self, archive: impl Archive) -> Self {
+        self.archive = Some(tokio::sync::Mutex::new(Box::new(archive)));
+        self
+    }
+
+    /// The store.
+    pub fn store(&self) -> &S {
+        &self.store
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &CoordinatorConfig {
+        &self.config
+    }
+
+    /// Records, after the enumerator has inserted every job, that the run can
+    /// finish once they are all settled.
+    pub async fn mark_enumeration_complete(&self) -> Result<(), SeekerError> {
+        self.store.set_enumeration_complete().await?;
+        self.enumeration_complete
+            .store(true, std::sync::atomic::Ordering::SeqCst);
+        Ok(())
+    }
+
+    fn ttl_ms(&self) -> i64 {
+        i64::try_from(self.config.lease_ttl.as_millis()).unwrap_or(i64::MAX)
+    }
+
+    fn control(&self) -> RunControl {
+        *lock(&self.control)
+    }
+
+    async fn check_worker(&self, worker_id: u64) -> Result<(), SeekerError> {
+        if self
+            .known_workers
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .contains(&worker_id)
+        {
+            return Ok(());
+        }
+        // After a restart the workers are in the table but not the cache.
+        if self.store.worker_exists(worker_id).await? {
+            self.known_workers
+                .write()
+                .unwrap_or_else(|e| e.into_inner())
+                .insert(worker_id);
+            Ok(())
+        } else {
+            Err(SeekerError::UnknownWorker(worker_id))
+        }
+    }
+
+    fn derive_state(&self, counts: Option<&Counts>) -> proto::RunState {
+        match self.control() {
+            RunControl::Cancelled => proto::RunState::Cancelled,
+            _ if self
+                .enumeration_complete
+                .load(std::sync::atomic::Ordering::SeqCst)
+                && counts.is_some_and(Counts::all_settled) =>
+            {
+                proto::RunState::Finished
+            }
+            RunControl::Paused => proto::RunState::Paused,
+            RunControl::Running => proto::RunState::Running,
+        }
+    }
+
+    /// Registers a worker: its id, the lease TTL in ms and the run's spec.
+    pub async fn register(
+        &self,
+        name: &str,
+        threads: u32,
+    ) -> Result<(u64, u32, String), SeekerError> {
+        if threads == 0 {
+            return Err(SeekerError::InvalidArgument(
+                "threads must be at least 1".into(),
+            ));
+        }
+        let name = if name.trim().is_empty() {
+            "unnamed"
+        } else {
+            name.trim()
+        };
+        let name: String = name.chars().take(200).collect();
+        let id = self.store.register_worker(&name, threads, now_ms()).await?;
+        self.known_workers
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(id);
+        let ttl = u32::try_from(self.config.lease_ttl.as_millis()).unwrap_or(u32::MAX);
+        Ok((id, ttl, self.spec.clone()))
+    }
+
+    /// Leases up to `max_jobs` (capped by the configuration) to a worker.
+    pub async fn lease(&self, worker_id: u64, max_jobs: u32) -> Result<LeaseReply, SeekerError> {
+        if max_jobs == 0 {
+            return Err(SeekerError::InvalidArgument(
+                "max_jobs must be at least 1".into(),
+            ));
+        }
+        self.check_worker(worker_id).await?;
+        let retry_after_ms = u32::try_from(self.config.retry_after.as_millis()).unwrap_or(u32::MAX);
+        if self.control() != RunControl::Running {
+            return Ok(LeaseReply {
+                jobs: Vec::new(),
+                run_state: self.derive_state(None),
+                retry_after_ms,
+            });
+        }
+        let max = max_jobs.min(self.config.max_lease_batch);
+        let lease = self
+            .store
+            .lease(worker_id, max, now_ms(), self.ttl_ms())
+            .await?;
+        if lease.jobs.is_empty() {
+            // Only now is it worth counting: the run may be over.
+            let counts = self.store.counts().await?;
+            return Ok(LeaseReply {
+                jobs: Vec::new(),
+                run_state: self.derive_state(Some(&counts)),
+                retry_after_ms,
+            });
+        }
+        let jobs = lease
+            .jobs
+            .iter()
+            .map(|j| proto::Job {
+                job_id: j.job_id,
+                lease_id: lease.lease_id.clone(),
+                design: design_to_proto(&j.design),
+                tests: self.tests.clone(),
+            })
+            .collect();
+        Ok(LeaseReply {
+            jobs,
+            run_state: proto::RunState::Running,
+            retry_after_ms: 0,
+        })
+    }
+
+    /// Extends a worker's leases; returns the lost ones and the run state.
+    pub async fn heartbeat(
+        &self,
+        worker_id: u64,
+        lease_ids: &[String],
+    ) -> Result<(Vec<String>, proto::RunState), SeekerError> {
+        self.check_worker(worker_id).await?;
+        let lost = self
+            .store
+            .heartbeat(worker_id, lease_ids, now_ms(), self.ttl_ms())
+            .await?;
+        Ok((lost, self.derive_state(None)))
+    }
+
+    /// Checks a batch of results before anything is stored: any defect
+    /// refuses the whole batch.
+    fn validate(&self, results: &[proto::JobResult]) -> Result<(), SeekerError> {
+        if results.is_empty() {
+            return Err(SeekerError::InvalidArgument(
+                "a completion must carry at least one result".into(),
+            ));
+        }
+        if results.len() > self.config.max_complete_batch {
+            return Err(SeekerError::InvalidArgument(format!(
+                "a completion may carry at most {} results, this one has {}",
+                self.config.max_complete_batch,
+                results.len()
+            )));
+        }
+        let mut seen = HashSet::with_capacity(results.len());
+        for r in results {
+            let id = r.job_id;
+            if !seen.insert(id) {
+                return Err(SeekerError::InvalidArgument(format!(
+                    "job {id} appears twice in one completion"
+                )));
+            }
+            if r.lease_id.is_empty() {
+                return Err(SeekerError::InvalidArgument(format!(
+                    "the result for job {id} has no lease id"
+                )));
+            }
+            if r.metrics.is_empty() {
+                return Err(SeekerError::InvalidArgument(format!(
+                    "the result for job {id} has no metrics"
+                )));
+            }
+            for (name, value) in &r.metrics {
+                if !value.is_finite() {
+                    return Err(SeekerError::InvalidArgument(format!(
+                        "the result for job {id}: metric `{name}` is {value}, not a finite number"
+                    )));
+                }
+                if !self.metric_names.is_empty() && !self.metric_names.contains(name) {
+                    return Err(SeekerError::InvalidArgument(format!(
+                        "the result for job {id} has metric `{name}`, which the space does not define"
+                    )));
+                }
+            }
+            if let Some(missing) = self
+                .metric_names
+                .iter()
+                .find(|m| !r.metrics.contains_key(*m))
+            {
+                return Err(SeekerError::InvalidArgument(format!(
+                    "the result for job {id} lacks metric `{missing}`"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Records a batch of results. A malformed batch is refused whole; a
+    /// well-formed one has each result accepted if its lease is current. If
+    /// none is accepted the call fails with `NotLeased` (and changed nothing).
+    pub async fn complete(
+        &self,
+        worker_id: u64,
+        results: &[proto::JobResult],
+    ) -> Result<proto::CompleteResponse, SeekerError> {
+        self.check_worker(worker_id).await?;
+        self.validate(results)?;
+        let completions: Vec<Completion> = results
+            .iter()
+            .map(|r| {
+                let metrics: Metrics = r.metrics.iter().map(|(k, v)| (k.clone(), *v)).collect();
+                Completion {
+                    job_id: r.job_id,
+                    lease_id: r.lease_id.clone(),
+                    verdict: self.admit.verdict(&metrics),
+                    metrics,
+                }
+            })
+            .collect();
+        let outcome = self.store.complete(&completions, now_ms()).await?;
+        if let (true, Some((id, why))) = (outcome.accepted.is_empty(), outcome.refused.first()) {
+            let more = outcome.refused.len() - 1;
+            let tail = if more > 0 {
+                format!(" (and {more} more results refused)")
+            } else {
+                String::new()
+            };
+            return Err(SeekerError::NotLeased(format!(
+                "the result for job {id} was refused: {why}{tail}"
+            )));
+        }
+        lock(&self.rate).record(Instant::now(), outcome.accepted.len() as u64);
+        if let Some(archive) = &self.archive {
+            let accepted: HashSet<u64> = outcome.accepted.iter().copied().collect();
+            let batch: Vec<(u64, Metrics)> = completions
+                .into_iter()
+                .filter(|c| c.verdict == Verdict::Done && accepted.contains(&c.job_id))
+                .map(|c| (c.job_id, c.metrics))
+                .collect();
+            if !batch.is_empty() {
+                // Held across the store update so the persisted set follows
+                // the archive's changes in the order they were made.
+                let mut archive = archive.lock().await;
+                let change = archive.offer(&batch);
+                if !change.insert.is_empty() || !change.delete.is_empty() {
+                    self.store
+                        .update_survivors(&change.insert, &change.delete)
+                        .await?;
+                }
+            }
+        }
+        Ok(proto::CompleteResponse {
+            accepted: u32::try_from(outcome.accepted.len()).unwrap_or(u32::MAX),
+            refused: outcome
+                .refused
+                .iter()
+                .map(|(id, why)| proto::Refusal {
+                    job_id: *id,
+                    reason: why.to_string(),
+                })
+                .collect(),
+        })
+    }
+
+    /// Records a failed attempt; true when the job is now failed for good.
+    pub async fn report_failure(
+        &self,
+        worker_id: u64,
+        job_id: u64,
+        lease_id: &str,
+        error: &str,
+    ) -> Result<bool, SeekerError> {
+        self.check_worker(worker_id).await?;
+        if lease_id.is_empty() {
+            return Err(SeekerError::InvalidArgument(format!(
+                "the failure report for job {job_id} has no lease id"
+            )));
+        }
+        let error: String = if error.trim().is_empty() {
+            "the worker reported a failure without a message".to_string()
+        } else {
+            error.chars().take(MAX_ERROR_CHARS).collect()
+        };
+        match self
+            .store
+            .report_failure(job_id, lease_id, &error, self.config.max_attempts)
+            .await?
+        {
+            FailureOutcome::Requeued => Ok(false),
+            FailureOutcome::Failed => Ok(true),
+            FailureOutcome::Refused(why) => Err(SeekerError::NotLeased(format!(
+                "the failure report for job {job_id} was refused: {why}"
+            ))),
+        }
+    }
+
+    /// Returns expired leases to the queue (or fails jobs out of attempts).
+    pub async fn sweep(&self) -> Result<ExpireOutcome, StoreError> {
+        let outcome = self
+            .store
+            .expire_leases(now_ms(), self.config.max_attempts)
+            .await?;
+        if outcome != ExpireOutcome::default() {
+            tracing::info!(
+                requeued = outcome.requeued,
+                failed = outcome.failed,
+                "swept expired leases"
+            );
+        }
+        Ok(outcome)
+    }
+
+    /// The run's status.
+    pub async fn status(&self) -> Result<proto::StatusResponse, SeekerError> {
+        let counts = self.store.counts().await?;
+        let survivors = self.store.survivor_count().await?;
+        let workers = self.store.workers().await?;
+        let rate = lock(&self.rate).rate_per_s(Instant::now());
+        Ok(proto::StatusResponse {
+            run_state: self.derive_state(Some(&counts)) as i32,
+            counts: Some(proto::Counts {
+                pending: counts.pending,
+                leased: counts.leased,
+                done: counts.done,
+                failed: counts.failed,
+                rejected: counts.rejected,
+            }),
+            survivors,
+            rate_per_s: rate,
+            workers: workers
+                .into_iter()
+                .map(|w| proto::WorkerInfo {
+                    worker_id: w.worker_id,
+                    name: w.name,
+                    threads: w.threads,
+                    last_heartbeat_ms: w.last_heartbeat_ms,
+                })
+                .collect(),
+            enumeration_complete: self
+                .enumeration_complete
+                .load(std::sync::atomic::Ordering::SeqCst),
+        })
+    }
+
+    /// The survivors with their designs and metrics.
+    pub async fn survivors(&self) -> Result<proto::SurvivorsResponse, SeekerError> {
+        let rows = self.store.survivors().await?;
+        Ok(proto::SurvivorsResponse {
+            survivors: rows
+                .into_iter()
+                .map(|r| proto::Survivor {
+                    job_id: r.job_id,
+                    design: design_to_proto(&r.design),
+                    metrics: r.metrics.into_iter().collect(),
+                })
+                .collect(),
+        })
+    }
+
+    /// Pauses, resumes or cancels the run. A cancelled run stays cancelled.
+    pub async fn set_control(&self, control: RunControl) -> Result<(), SeekerError> {
+        let current = self.control();
+        if current == RunControl::Cancelled && control != RunControl::Cancelled {
+            return Err(SeekerError::RunState(
+                "the run is cancelled and cannot be paused or resumed".into(),
+            ));
+        }
+        self.store.set_run_control(control).await?;
+        *lock(&self.control) = control;
+        Ok(())
+    }
+}

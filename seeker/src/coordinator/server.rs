@@ -1,0 +1,98 @@
+//! Serving a coordinator: the worker and control services, gRPC health
+//! checking and server reflection (so grpcurl works), all behind the token
+//! check, plus the lease sweeper, on a listener the caller binds (port 0 in
+//! tests) until the caller's shutdown future completes.
+
+use std::future::Future;
+use std::sync::Arc;
+
+use tokio::net::TcpListener;
+use tokio_stream::wrappers::TcpListenerStream;
+use tonic::service::InterceptorLayer;
+use tonic::transport::Server;
+
+use super::Coordinator;
+use super::auth::TokenCheck;
+use super::services::{ControlSvc, WorkerSvc};
+use crate::proto;
+use crate::proto::control_service_server::ControlServiceServer;
+use crate::proto::worker_service_server::WorkerServiceServer;
+use crate::store::Store;
+
+/// Why serving stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// The transport failed.
+    #[error("grpc server failed: {0}")]
+    Transport(#[from] tonic::transport::Error),
+    /// The reflection service could not be built from the descriptor set.
+    #[error("cannot build the reflection service: {0}")]
+    Reflection(#[from] tonic_reflection::server::Error),
+}
+
+/// The largest message accepted: a completion of 10,000 results with a few
+/// metrics each is about 1 MB; 16 MiB leaves room without inviting abuse.
+const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
+
+/// Serves `core` on `listener` until `shutdown` completes, checking `token`
+/// on every RPC when it is `Some`. The lease sweeper runs alongside and stops
+/// with the server.
+pub async fn serve<S: Store>(
+    listener: TcpListener,
+    core: Arc<Coordinator<S>>,
+    token: Option<String>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_serving::<WorkerServiceServer<WorkerSvc<S>>>()
+        .await;
+    health
+        .set_serving::<ControlServiceServer<ControlSvc<S>>>()
+        .await;
+
+    let reflection_v1 = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()?;
+    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()?;
+
+    let worker = WorkerServiceServer::new(WorkerSvc {
+        core: Arc::clone(&core),
+    })
+    .max_decoding_message_size(MAX_MESSAGE_BYTES)
+    .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let control = ControlServiceServer::new(ControlSvc {
+        core: Arc::clone(&core),
+    })
+    .max_encoding_message_size(MAX_MESSAGE_BYTES);
+
+    let sweeper = {
+        let core = Arc::clone(&core);
+        tokio::spawn(async move {
+            let mut ticker = tokio::time::interval(core.config().sweep_interval);
+            loop {
+                ticker.tick().await;
+                if let Err(e) = core.sweep().await {
+                    tracing::error!(error = %e, "sweeping expired leases failed");
+                }
+            }
+        })
+    };
+
+    let result = Server::builder()
+        .layer(InterceptorLayer::new(TokenCheck::new(token.as_deref())))
+        .add_service(health_service)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
+        .add_service(worker)
+        .add_service(control)
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .await;
+    sweeper.abort();
+    result?;
+    Ok(())
+}

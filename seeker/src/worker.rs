@@ -1,0 +1,716 @@
+//! The worker's client loop, used by the `worker` binary (and by any
+//! in-process workers the seeker runs): register, lease batches sized to keep
+//! the evaluation threads busy, evaluate each job on a pool of OS threads (off
+//! the async runtime), heartbeat the held leases, return results in batches,
+//! ride out a seeker that is away with exponential backoff, and on shutdown
+//! finish the jobs in hand and return their results before exiting.
+//!
+//! Also the benchmark evaluator, `BenchEval`, a trivially cheap deterministic
+//! function of the design used to measure the coordinator's throughput.
+
+use std::collections::{HashMap, HashSet};
+use std::future::Future;
+use std::panic::AssertUnwindSafe;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::{Channel, Endpoint};
+use tonic::{Code, Response, Status};
+
+use crate::coordinator::auth::{AttachToken, TokenError};
+use crate::job::{DesignValue, Evaluate, JobSpec, Metrics};
+use crate::proto;
+use crate::proto::worker_service_client::WorkerServiceClient;
+
+type Client = WorkerServiceClient<InterceptedService<Channel, AttachToken>>;
+
+/// How a worker runs.
+#[derive(Debug, Clone)]
+pub struct WorkerOptions {
+    /// The seeker, e.g. `http://127.0.0.1:50051`.
+    pub seeker_url: String,
+    /// The shared token, if the seeker requires one.
+    pub token: Option<String>,
+    /// Evaluation threads.
+    pub threads: usize,
+    /// The name the worker registers under.
+    pub name: String,
+    /// Jobs asked for per lease; the worker leases again once no more than
+    /// `threads` jobs remain in hand, so threads never wait for a lease.
+    pub lease_batch: u32,
+    /// The longest a finished result waits before being sent.
+    pub flush_interval: Duration,
+    /// How long the seeker may be unreachable before the worker gives up.
+    pub max_outage: Duration,
+}
+
+impl WorkerOptions {
+    /// Options with the defaults: a lease batch of twice the threads, results
+    /// sent within 50 ms, and ten minutes' patience with an absent seeker.
+    pub fn new(seeker_url: impl Into<String>, threads: usize) -> Self {
+        let threads = threads.max(1);
+        Self {
+            seeker_url: seeker_url.into(),
+            token: None,
+            threads,
+            name: default_name(),
+            lease_batch: u32::try_from(2 * threads).unwrap_or(u32::MAX),
+            flush_interval: Duration::from_millis(50),
+            max_outage: Duration::from_secs(600),
+        }
+    }
+}
+
+fn default_name() -> String {
+    let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "worker".to_string());
+    format!("{host}:{}", std::process::id())
+}
+
+/// What a worker did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WorkerSummary {
+    /// Jobs evaluated successfully.
+    pub evaluated: u64,
+    /// Jobs whose evaluation failed (reported to the seeker).
+    pub failed: u64,
+    /// Results the seeker accepted.
+    pub accepted: u64,
+    /// Results the seeker refused (their lease had been lost).
+    pub refused: u64,
+    /// Jobs skipped because their lease was lost before they started.
+    pub skipped: u64,
+}
+
+/// Why a worker stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum WorkerError {
+    /// The seeker URL is not usable.
+    #[error("invalid seeker url `{url}`: {reason}")]
+    BadUrl {
+        /// The URL.
+        url: String,
+        /// Why.
+        reason: String,
+    },
+    /// The token cannot be sent.
+    #[error(transparent)]
+    Token(#[from] TokenError),
+    /// The seeker refused the worker's credentials.
+    #[error("the seeker refused this worker's token: {0}")]
+    Unauthenticated(String),
+    /// The seeker stayed unreachable for longer than allowed.
+    #[error("the seeker at {url} was unreachable for {secs} s while trying to {what}: {last}")]
+    Unreachable {
+        /// The seeker.
+        url: String,
+        /// How long.
+        secs: u64,
+        /// What the worker was doing.
+        what: String,
+        /// The last error.
+        last: String,
+    },
+    /// The seeker answered with an error the worker cannot recover from.
+    #[error("the seeker refused to {what}: {status}")]
+    Refused {
+        /// What the worker was doing.
+        what: String,
+        /// The status message.
+        status: String,
+    },
+    /// The evaluation pool broke down.
+    #[error("the evaluation threads stopped unexpectedly")]
+    PoolGone,
+}
+
+/// The benchmark evaluator: a trivially cheap, deterministic function of the
+/// design values, never the default. Its metrics are `bench_sum` (the sum of
+/// the numeric values) and `bench_len` (the total length of the text values),
+/// so a run set up for it declares exactly those two metrics.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct BenchEval;
+
+/// The metric names `BenchEval` produces.
+pub const BENCH_METRICS: [&str; 2] = ["bench_len", "bench_sum"];
+
+impl Evaluate for BenchEval {
+    fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
+        let mut sum = 0.0;
+        let mut len = 0usize;
+        for value in job.design.values() {
+            match value {
+                DesignValue::Number(x) => sum += x,
+                DesignValue::Text(s) => len += s.chars().count(),
+            }
+        }
+        let mut m = Metrics::new();
+        m.insert("bench_sum".to_string(), sum);
+        m.insert("bench_len".to_string(), len as f64);
+        Ok(m)
+    }
+}
+
+/// One finished evaluation.
+struct Finished {
+    job_id: u64,
+    lease_id: String,
+    outcome: Outcome,
+}
+
+enum Outcome {
+    Metrics(Metrics),
+    Failed(String),
+    Skipped,
+}
+
+/// Runs the evaluator on `threads` OS threads fed from a channel, so that
+/// blocking simulation never runs on the async runtime's threads.
+struct Pool {
+    jobs: Option<std::sync::mpsc::Sender<JobSpec>>,
+    handles: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Pool {
+    fn start(
+        threads: usize,
+        evaluator: Arc<dyn Evaluate>,
+        lost: Arc<Mutex<HashSet<String>>>,
+        done: tokio::sync::mpsc::UnboundedSender<Finished>,
+    ) -> Self {
+        let (tx, rx) = std::sync::mpsc::channel::<JobSpec>();
+        let rx = Arc::new(Mutex::new(rx));
+        let handles = (0..threads)
+            .map(|_| {
+                let rx = Arc::clone(&rx);
+                let evaluator = Arc::clone(&evaluator);
+                let lost = Arc::clone(&lost);
+                let done = done.clone();
+                std::thread::spawn(move || {
+                    loop {
+                        let next = rx.lock().unwrap_or_else(|e| e.into_inner()).recv();
+                        let Ok(job) = next else { return };
+                        let skip = lost
+                            .lock()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .contains(&job.lease_id);
+                        let outcome = if skip {
+                            Outcome::Skipped
+                        } else {
+                            evaluate_guarded(evaluator.as_ref(), &job)
+                        };
+                        let finished = Finished {
+                            job_id: job.job_id,
+                            lease_id: job.lease_id,
+                            outcome,
+                        };
+                        if done.send(finished).is_err() {
+                            return;
+                        }
+                    }
+                })
+            })
+            .collect();
+        Self {
+            jobs: Some(tx),
+            handles,
+        }
+    }
+
+    fn submit(&self, job: JobSpec) -> Result<(), WorkerError> {
+        self.jobs
+            .as_ref()
+            .ok_or(WorkerError::PoolGone)?
+            .send(job)
+            .map_err(|_| WorkerError::PoolGone)
+    }
+}
+
+impl Drop for Pool {
+    fn drop(&mut self) {
+        self.jobs.take();
+        for h in self.handles.drain(..) {
+            let _ = h.join();
+        }
+    }
+}
+
+/// Evaluates, turning a panic or a non-finite metric into a failure so that
+/// one bad candidate cannot take the worker down or poison a batch.
+fn evaluate_guarded(evaluator: &dyn Evaluate, job: &JobSpec) -> Outcome {
+    match std::panic::catch_unwind(AssertUnwindSafe(|| evaluator.evaluate(job))) {
+        Ok(Ok(metrics)) => match metrics.iter().find(|(_, v)| !v.is_finite()) {
+            Some((name, v)) => Outcome::Failed(format!(
+                "the evaluator produced a non-finite metric `{name}` = {v}"
+            )),
+            None => Outcome::Metrics(metrics),
+        },
+        Ok(Err(msg)) => Outcome::Failed(msg),
+        Err(_) => Outcome::Failed("the evaluator panicked".to_string()),
+    }
+}
+
+/// Whether a status means "the seeker is not there right now".
+fn transient(status: &Status) -> bool {
+    matches!(
+        status.code(),
+        Code::Unavailable | Code::Unknown | Code::DeadlineExceeded | Code::Cancelled
+    )
+}
+
+/// The connection to the seeker with the worker's identity.
+struct Session {
+    client: Client,
+    url: String,
+    name: String,
+    threads: u32,
+    worker_id: u64,
+    ttl: Duration,
+    max_outage: Duration,
+}
+
+impl Session {
+    async fn connect(opts: &WorkerOptions) -> Result<Self, WorkerError> {
+        let endpoint = Endpoint::from_shared(opts.seeker_url.clone())
+            .map_err(|e| WorkerError::BadUrl {
+                url: opts.seeker_url.clone(),
+                reason: e.to_string(),
+            })?
+            .connect_timeout(Duration::from_secs(5))
+            .tcp_nodelay(true);
+        // A lazy channel reconnects by itself on the next call after the
+        // seeker comes back.
+        let channel = endpoint.connect_lazy();
+        let client = WorkerServiceClient::with_interceptor(
+            channel,
+            AttachToken::new(opts.token.as_deref())?,
+        )
+        .max_decoding_message_size(16 * 1024 * 1024)
+        .max_encoding_message_size(16 * 1024 * 1024);
+        let mut session = Self {
+            client,
+            url: opts.seeker_url.clone(),
+            name: opts.name.clone(),
+            threads: u32::try_from(opts.threads).unwrap_or(u32::MAX),
+            worker_id: 0,
+            ttl: Duration::from_secs(30),
+            max_outage: opts.max_outage,
+        };
+        session.register().await?;
+        Ok(session)
+    }
+
+    async fn register(&mut self) -> Result<(), WorkerError> {
+        let req = proto::RegisterRequest {
+            name: self.name.clone(),
+            threads: self.threads,
+        };
+        let reply = self
+            .call("register", |mut c, _| {
+                let req = req.clone();
+                async move { c.register(req).await }
+            })
+            .await?;
+        self.worker_id = reply.worker_id;
+        self.ttl = Duration::from_millis(u64::from(reply.lease_ttl_ms.max(100)));
+        tracing::info!(worker_id = self.worker_id, "registered with the seeker");
+        Ok(())
+    }
+
+    /// Calls the seeker, retrying with exponential backoff (100 ms doubling
+    /// to 5 s) while it is unreachable, and registering again if the seeker no
+    /// longer knows this worker (a new database).
+    async fn call<T, F, Fut>(&mut self, what: &str, mut f: F) -> Result<T, WorkerError>
+    where
+        F: FnMut(Client, u64) -> Fut,
+        Fut: Future<Output = Result<Response<T>, Status>>,
+    {
+        let started = Instant::now();
+        let mut backoff = Duration::from_millis(100);
+        let mut reregistered = false;
+        loop {
+            match f(self.client.clone(), self.worker_id).await {
+                Ok(r) => return Ok(r.into_inner()),
+                Err(s) if transient(&s) => {
+                    if started.elapsed() >= self.max_outage {
+                        return Err(WorkerError::Unreachable {
+                            url: self.url.clone(),
+                            secs: started.elapsed().as_secs(),
+                            what: what.to_string(),
+                            last: s.message().to_string(),
+                        });
+                    }
+                    tracing::warn!(%what, error = %s.message(), "seeker unreachable; retrying in {:?}", backoff);
+                    tokio::time::sleep(backoff).await;
+                    backoff = (backoff * 2).min(Duration::from_secs(5));
+                }
+                Err(s) if s.code() == Code::Unauthenticated => {
+                    return Err(WorkerError::Unauthenticated(s.message().to_string()));
+                }
+                Err(s) if s.code() == Code::NotFound && what != "register" && !reregistered => {
+                    reregistered = true;
+                    Box::pin(self.register()).await?;
+                }
+                Err(s) => {
+                    return Err(WorkerError::Refused {
+                        what: what.to_string(),
+                        status: format!("{s}"),
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// The leases the worker holds, with how many of their jobs are unfinished;
+/// shared with the heartbeat task.
+type Held = Arc<Mutex<HashMap<String, usize>>>;
+
+fn release(held: &Held, lease_id: &str) {
+    let mut h = held.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(n) = h.get_mut(lease_id) {
+        *n = n.saturating_sub(1);
+        if *n == 0 {
+            h.remove(lease_id);
+        }
+    }
+}
+
+/// Runs a worker until the run is over or `shutdown` completes (then the jobs
+/// in hand are finished and their results returned first).
+pub async fn run_worker(
+    opts: WorkerOptions,
+    evaluator: Arc<dyn Evaluate>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<WorkerSummary, WorkerError> {
+    let mut session = Session::connect(&opts).await?;
+    let held: Held = Arc::new(Mutex::new(HashMap::new()));
+    let lost: Arc<Mutex<HashSet<String>>> = Arc::new(Mutex::new(HashSet::new()));
+    let (done_tx, mut done_rx) = tokio::sync::mpsc::unbounded_channel();
+    let pool = Pool::start(opts.threads.max(1), evaluator, Arc::clone(&lost), done_tx);
+    let heartbeat = spawn_heartbeat(&session, Arc::clone(&held), Arc::clone(&lost));
+
+    let mut summary = WorkerSummary::default();
+    let mut results: Vec<proto::JobResult> = Vec::new();
+    let mut failures: Vec<proto::ReportFailureRequest> = Vec::new();
+    let mut oldest_unsent: Option<Instant> = None;
+    let mut outstanding = 0usize;
+    let mut run_over = false;
+    let mut draining = false;
+    let mut next_lease_at = Instant::now();
+    let low_water = opts.threads.max(1);
+    let flush_max = usize::try_from(opts.lease_batch.max(1)).unwrap_or(usize::MAX);
+    tokio::pin!(shutdown);
+
+    let outcome: Result<(), WorkerError> = async {
+        loop {
+            if !draining && !run_over && outstanding <= low_water && Instant::now() >= next_lease_at
+            {
+                let max_jobs = opts.lease_batch.max(1);
+                let reply = session
+                    .call("lease jobs", |mut c, id| async move {
+                        c.lease(proto::LeaseRequest {
+                            worker_id: id,
+                            max_jobs,
+                        })
+                        .await
+                    })
+                    .await?;
+                let state = proto::RunState::try_from(reply.run_state)
+                    .unwrap_or(proto::RunState::Unspecified);
+                if reply.jobs.is_empty() {
+                    if matches!(
+                        state,
+                        proto::RunState::Finished | proto::RunState::Cancelled
+                    ) {
+                        run_over = true;
+                    } else {
+                        next_lease_at = Instant::now()
+                            + Duration::from_millis(u64::from(reply.retry_after_ms.max(50)));
+                    }
+                }
+                for job in &reply.jobs {
+                    match JobSpec::from_proto(job) {
+                        Ok(spec) => {
+                            *held
+                                .lock()
+                                .unwrap_or_else(|e| e.into_inner())
+                                .entry(spec.lease_id.clone())
+                                .or_insert(0) += 1;
+                            pool.submit(spec)?;
+                            outstanding += 1;
+                        }
+                        Err(msg) => failures.push(proto::ReportFailureRequest {
+                            worker_id: session.worker_id,
+                            job_id: job.job_id,
+                            lease_id: job.lease_id.clone(),
+                            error: format!("malformed job from the seeker: {msg}"),
+                        }),
+                    }
+                }
+            }
+            if (draining || run_over)
+                && outstanding == 0
+                && results.is_empty()
+                && failures.is_empty()
+            {
+                return Ok(());
+            }
+
+            let flush_deadline = oldest_unsent.map(|t| t + opts.flush_interval);
+            let wake = match (
+                flush_deadline,
+                outstanding <= low_water && !draining && !run_over,
+            ) {
+                (Some(f), true) => f.min(next_lease_at),
+                (Some(f), false) => f,
+                (None, true) => next_lease_at,
+                (None, false) => Instant::now() + Duration::from_secs(1),
+            };
+            tokio::select! {
+                finished = done_rx.recv() => {
+                    let Some(first) = finished else { return Err(WorkerError::PoolGone) };
+                    // Take everything already finished, not just one.
+                    let mut batch = vec![first];
+                    while let Ok(more) = done_rx.try_recv() {
+                        batch.push(more);
+                    }
+                    for f in batch {
+                        outstanding -= 1;
+                        release(&held, &f.lease_id);
+                        match f.outcome {
+                            Outcome::Metrics(metrics) => {
+                                summary.evaluated += 1;
+                                results.push(proto::JobResult {
+                                    job_id: f.job_id,
+                                    lease_id: f.lease_id,
+                                    metrics: metrics.into_iter().collect(),
+                                });
+                            }
+                            Outcome::Failed(error) => {
+                                summary.failed += 1;
+                                failures.push(proto::ReportFailureRequest {
+                                    worker_id: session.worker_id,
+                                    job_id: f.job_id,
+                                    lease_id: f.lease_id,
+                                    error,
+                                });
+                            }
+                            Outcome::Skipped => summary.skipped += 1,
+                        }
+                    }
+                    if oldest_unsent.is_none() && (!results.is_empty() || !failures.is_empty()) {
+                        oldest_unsent = Some(Instant::now());
+                    }
+                }
+                _ = tokio::time::sleep_until(wake.into()) => {}
+                _ = &mut shutdown, if !draining => {
+                    tracing::info!(outstanding, "shutting down: finishing the jobs in hand");
+                    draining = true;
+                }
+            }
+
+            let due = oldest_unsent.is_some_and(|t| t.elapsed() >= opts.flush_interval);
+            if results.len() >= flush_max || due || outstanding == 0 || draining {
+                flush(&mut session, &mut results, &mut failures, &mut summary).await?;
+                oldest_unsent = None;
+            }
+        }
+    }
+    .await;
+    heartbeat.abort();
+    drop(pool);
+    outcome.map(|()| summary)
+}
+
+/// Sends the buffered results and failure reports.
+async fn flush(
+    session: &mut Session,
+    results: &mut Vec<proto::JobResult>,
+    failures: &mut Vec<proto::ReportFailureRequest>,
+    summary: &mut WorkerSummary,
+) -> Result<(), WorkerError> {
+    if !results.is_empty() {
+        let batch = std::mem::take(results);
+        match send_results(session, batch.clone()).await {
+            Ok(reply) => {
+                summary.accepted += u64::from(reply.accepted);
+                summary.refused += reply.refused.len() as u64;
+            }
+            Err(WorkerError::Refused { status, .. }) if status.contains("FailedPrecondition") => {
+                summary.refused += batch.len() as u64;
+            }
+            Err(WorkerError::Refused { .. }) if batch.len() > 1 => {
+                // The batch was malformed as a whole (e.g. a metric the space
+                // does not define): send each result alone so the good ones
+                // land and each bad one is reported as that job's failure.
+                for r in batch {
+                    let (job_id, lease_id) = (r.job_id, r.lease_id.clone());
+                    match send_results(session, vec![r]).await {
+                        Ok(reply) => summary.accepted += u64::from(reply.accepted),
+                        Err(WorkerError::Refused { status, .. }) => {
+                            if status.contains("FailedPrecondition") {
+                                summary.refused += 1;
+                            } else {
+                                failures.push(proto::ReportFailureRequest {
+                                    worker_id: session.worker_id,
+                                    job_id,
+                                    lease_id,
+                                    error: format!("the seeker refused the result: {status}"),
+                                });
+                            }
+                        }
+                        Err(e) => return Err(e),
+                    }
+                }
+            }
+            Err(WorkerError::Refused { status, .. }) => {
+                if let Some(r) = batch.into_iter().next() {
+                    failures.push(proto::ReportFailureRequest {
+                        worker_id: session.worker_id,
+                        job_id: r.job_id,
+                        lease_id: r.lease_id,
+                        error: format!("the seeker refused the result: {status}"),
+                    });
+                }
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    for report in std::mem::take(failures) {
+        let outcome = session
+            .call("report a failure", |mut c, id| {
+                let mut req = report.clone();
+                req.worker_id = id;
+                async move { c.report_failure(req).await }
+            })
+            .await;
+        match outcome {
+            Ok(_) => {}
+            // A stale lease: the job is someone else's now.
+            Err(WorkerError::Refused { .. }) => summary.refused += 1,
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(())
+}
+
+async fn send_results(
+    session: &mut Session,
+    batch: Vec<proto::JobResult>,
+) -> Result<proto::CompleteResponse, WorkerError> {
+    session
+        .call("return results", |mut c, id| {
+            let req = proto::CompleteRequest {
+                worker_id: id,
+                results: batch.clone(),
+            };
+            async move { c.complete(req).await }
+        })
+        .await
+}
+
+/// Heartbeats the held leases every third of the TTL; leases the seeker says
+/// are lost are marked so their queued jobs are skipped.
+fn spawn_heartbeat(
+    session: &Session,
+    held: Held,
+    lost: Arc<Mutex<HashSet<String>>>,
+) -> tokio::task::JoinHandle<()> {
+    let mut client = session.client.clone();
+    let worker_id = session.worker_id;
+    let period = (session.ttl / 3).max(Duration::from_millis(20));
+    tokio::spawn(async move {
+        let mut ticker = tokio::time::interval(period);
+        ticker.tick().await;
+        loop {
+            ticker.tick().await;
+            let lease_ids: Vec<String> = held
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .keys()
+                .cloned()
+                .collect();
+            match client
+                .heartbeat(proto::HeartbeatRequest {
+                    worker_id,
+                    lease_ids,
+                })
+                .await
+            {
+                Ok(reply) => {
+                    let reply = reply.into_inner();
+                    if !reply.lost_lease_ids.is_empty() {
+                        tracing::warn!(
+                            count = reply.lost_lease_ids.len(),
+                            "leases lost; skipping their queued jobs"
+                        );
+                        let mut l = lost.lock().unwrap_or_else(|e| e.into_inner());
+                        l.extend(reply.lost_lease_ids);
+                    }
+                }
+                Err(s) => tracing::warn!(error = %s.message(), "heartbeat failed"),
+            }
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::job::Design;
+
+    #[test]
+    fn bench_eval_is_a_deterministic_function_of_the_design() {
+        let mut design = Design::new();
+        design.insert("a".into(), DesignValue::Number(1.5));
+        design.insert("b".into(), DesignValue::Number(2.0));
+        design.insert("storage".into(), DesignValue::Text("nimh".into()));
+        let job = JobSpec {
+            job_id: 3,
+            lease_id: "l".into(),
+            design,
+            tests: vec![],
+        };
+        let m = BenchEval.evaluate(&job).expect("bench eval");
+        // 1.5 + 2.0 = 3.5; "nimh" has 4 characters.
+        assert_eq!(m.get("bench_sum"), Some(&3.5));
+        assert_eq!(m.get("bench_len"), Some(&4.0));
+        assert_eq!(
+            m.keys().map(String::as_str).collect::<Vec<_>>(),
+            BENCH_METRICS
+        );
+    }
+
+    struct Panics;
+    impl Evaluate for Panics {
+        fn evaluate(&self, _job: &JobSpec) -> Result<Metrics, String> {
+            panic!("boom")
+        }
+    }
+
+    struct NotFinite;
+    impl Evaluate for NotFinite {
+        fn evaluate(&self, _job: &JobSpec) -> Result<Metrics, String> {
+            Ok([("fuel_l".to_string(), f64::NAN)].into_iter().collect())
+        }
+    }
+
+    #[test]
+    fn panics_and_non_finite_metrics_become_failures() {
+        let job = JobSpec {
+            job_id: 1,
+            lease_id: "l".into(),
+            design: Design::new(),
+            tests: vec![],
+        };
+        match evaluate_guarded(&Panics, &job) {
+            Outcome::Failed(msg) => assert_eq!(msg, "the evaluator panicked"),
+            _ => panic!("a panic must become a failure"),
+        }
+        match evaluate_guarded(&NotFinite, &job) {
+            Outcome::Failed(msg) => assert!(msg.contains("fuel_l"), "{msg}"),
+            _ => panic!("NaN must become a failure"),
+        }
+    }
+}
