@@ -1,0 +1,909 @@
+//! The coordinator over real gRPC on loopback port 0: lease, complete, expiry
+//! and retry semantics, a stalled worker's late result, a job that always
+//! fails, the token, malformed requests, run control, progress streaming,
+//! health, reflection, the archive seam, reconnection and draining.
+
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use seeker::coordinator::{Archive, Coordinator, CoordinatorConfig, SurvivorChange, serve};
+use seeker::job::{Design, DesignValue, Evaluate, JobSpec, Metrics};
+use seeker::proto;
+use seeker::proto::control_service_client::ControlServiceClient;
+use seeker::proto::worker_service_client::WorkerServiceClient;
+use seeker::store::{Counts, RunMeta, SqliteStore, Store};
+use seeker::worker::{BENCH_METRICS, BenchEval, WorkerOptions, run_worker};
+use tokio::net::TcpListener;
+use tonic::Code;
+use tonic::transport::Channel;
+
+struct Harness {
+    addr: SocketAddr,
+    core: Arc<Coordinator<SqliteStore>>,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    server: tokio::task::JoinHandle<()>,
+}
+
+impl Harness {
+    fn url(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+
+    async fn worker_client(&self) -> WorkerServiceClient<Channel> {
+        WorkerServiceClient::connect(self.url())
+            .await
+            .expect("connect")
+    }
+
+    async fn control_client(&self) -> ControlServiceClient<Channel> {
+        ControlServiceClient::connect(self.url())
+            .await
+            .expect("connect")
+    }
+
+    async fn counts(&self) -> Counts {
+        self.core.store().counts().await.expect("counts")
+    }
+
+    async fn stop(mut self) {
+        if let Some(tx) = self.stop.take() {
+            let _ = tx.send(());
+        }
+        self.server.await.expect("server task");
+    }
+}
+
+fn design(i: u64) -> Design {
+    let mut d = Design::new();
+    d.insert("x".into(), DesignValue::Number(i as f64));
+    d.insert("storage".into(), DesignValue::Text("nimh".into()));
+    d
+}
+
+fn fast_config() -> CoordinatorConfig {
+    CoordinatorConfig {
+        lease_ttl: Duration::from_millis(400),
+        sweep_interval: Duration::from_millis(50),
+        max_attempts: 3,
+        retry_after: Duration::from_millis(50),
+        ..CoordinatorConfig::default()
+    }
+}
+
+async fn prepare(n: u64) -> SqliteStore {
+    let store = SqliteStore::open_in_memory().await.expect("store");
+    let meta = RunMeta {
+        space_digest: "test".into(),
+        spec: "{\"base\":\"test\"}".into(),
+        tests: vec!["grade_60pct".into()],
+        metric_names: BENCH_METRICS.iter().map(|s| s.to_string()).collect(),
+    };
+    store.init_run(&meta, 0).await.expect("init run");
+    store
+        .insert_jobs((0..n).map(|i| (i, design(i))))
+        .await
+        .expect("insert");
+    store.set_enumeration_complete().await.expect("flag");
+    store
+}
+
+async fn start_with(core: Coordinator<SqliteStore>, token: Option<&str>) -> Harness {
+    let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let core = Arc::new(core);
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn({
+        let core = Arc::clone(&core);
+        let token = token.map(str::to_string);
+        async move {
+            serve(listener, core, token, async {
+                let _ = rx.await;
+            })
+            .await
+            .expect("serve");
+        }
+    });
+    Harness {
+        addr,
+        core,
+        stop: Some(tx),
+        server,
+    }
+}
+
+async fn start(n: u64, config: CoordinatorConfig) -> Harness {
+    let core = Coordinator::new(prepare(n).await, config)
+        .await
+        .expect("coordinator");
+    start_with(core, None).await
+}
+
+fn bench_metrics(x: f64) -> HashMap<String, f64> {
+    [("bench_sum".to_string(), x), ("bench_len".to_string(), 4.0)]
+        .into_iter()
+        .collect()
+}
+
+async fn register(c: &mut WorkerServiceClient<Channel>) -> u64 {
+    c.register(proto::RegisterRequest {
+        name: "t".into(),
+        threads: 1,
+    })
+    .await
+    .expect("register")
+    .into_inner()
+    .worker_id
+}
+
+async fn lease(
+    c: &mut WorkerServiceClient<Channel>,
+    worker_id: u64,
+    max_jobs: u32,
+) -> proto::LeaseResponse {
+    c.lease(proto::LeaseRequest {
+        worker_id,
+        max_jobs,
+    })
+    .await
+    .expect("lease")
+    .into_inner()
+}
+
+fn result_for(job: &proto::Job, x: f64) -> proto::JobResult {
+    proto::JobResult {
+        job_id: job.job_id,
+        lease_id: job.lease_id.clone(),
+        metrics: bench_metrics(x),
+    }
+}
+
+#[tokio::test]
+async fn lease_and_complete_over_grpc() {
+    let h = start(3, CoordinatorConfig::default()).await;
+    let mut c = h.worker_client().await;
+    let reg = c
+        .register(proto::RegisterRequest {
+            name: "w".into(),
+            threads: 2,
+        })
+        .await
+        .expect("register")
+        .into_inner();
+    assert_eq!(reg.lease_ttl_ms, 30_000);
+    assert_eq!(reg.run_spec, "{\"base\":\"test\"}");
+    let l = lease(&mut c, reg.worker_id, 10).await;
+    assert_eq!(
+        l.jobs.iter().map(|j| j.job_id).collect::<Vec<_>>(),
+        vec![0, 1, 2]
+    );
+    assert_eq!(l.jobs[1].tests, vec!["grade_60pct".to_string()]);
+    let spec = JobSpec::from_proto(&l.jobs[1]).expect("job");
+    assert_eq!(spec.design, design(1));
+    let results: Vec<_> = l
+        .jobs
+        .iter()
+        .map(|j| result_for(j, j.job_id as f64))
+        .collect();
+    let done = c
+        .complete(proto::CompleteRequest {
+            worker_id: reg.worker_id,
+            results,
+        })
+        .await
+        .expect("complete")
+        .into_inner();
+    assert_eq!(done.accepted, 3);
+    assert!(done.refused.is_empty());
+    let mut ctl = h.control_client().await;
+    let status = ctl
+        .status(proto::StatusRequest {})
+        .await
+        .expect("status")
+        .into_inner();
+    assert_eq!(status.run_state, proto::RunState::Finished as i32);
+    let counts = status.counts.expect("counts");
+    assert_eq!((counts.done, counts.pending, counts.leased), (3, 0, 0));
+    assert_eq!(status.workers.len(), 1);
+    assert_eq!(status.workers[0].threads, 2);
+    // 3 results recorded within the first seconds of the window: rate > 0.
+    assert!(status.rate_per_s > 0.0, "{}", status.rate_per_s);
+    // The run is over: a lease says so.
+    let l = lease(&mut c, reg.worker_id, 10).await;
+    assert!(l.jobs.is_empty());
+    assert_eq!(l.run_state, proto::RunState::Finished as i32);
+    h.stop().await;
+}
+
+#[tokio::test]
+async fn stalled_worker_late_result_is_refused_and_the_job_done_once() {
+    let h = start(1, fast_config()).await;
+    let mut stalled = h.worker_client().await;
+    let sid = register(&mut stalled).await;
+    let l = lease(&mut stalled, sid, 1).await;
+    assert_eq!(l.jobs.len(), 1);
+    let stale_job = l.jobs[0].clone();
+    // The stalled worker neither heartbeats nor completes. A real worker
+    // joins; once the 400 ms lease is swept it takes the job and completes it.
+    let opts = WorkerOptions::new(h.url(), 1);
+    let summary = tokio::time::timeout(
+        Duration::from_secs(20),
+        run_worker(opts, Arc::new(BenchEval), std::future::pending()),
+    )
+    .await
+    .expect("worker finishes the run")
+    .expect("worker ok");
+    assert_eq!(summary.evaluated, 1);
+    assert_eq!(summary.accepted, 1);
+    // Now the stalled worker wakes up with a different (wrong) answer.
+    let late = stalled
+        .complete(proto::CompleteRequest {
+            worker_id: sid,
+            results: vec![result_for(&stale_job, -1.0)],
+        })
+        .await
+        .expect_err("late result must be refused");
+    assert_eq!(late.code(), Code::FailedPrecondition);
+    assert!(late.message().contains("job 0"), "{}", late.message());
+    assert!(late.message().contains("lease"), "{}", late.message());
+    let results = h
+        .core
+        .store()
+        .results_page(None, 100)
+        .await
+        .expect("results");
+    assert_eq!(results.len(), 1, "the job is recorded exactly once");
+    // BenchEval's bench_sum for design(0) is 0.0 (x = 0), not the stale -1.0.
+    assert_eq!(results[0].metrics.get("bench_sum"), Some(&0.0));
+    assert_eq!(
+        h.counts().await,
+        Counts {
+            done: 1,
+            ..Counts::default()
+        }
+    );
+    h.stop().await;
+}
+
+/// Fails every job whose design has x = 2, evaluates the others as BenchEval.
+struct FailsOnTwo {
+    attempts: AtomicU64,
+}
+
+impl Evaluate for FailsOnTwo {
+    fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
+        if job.design.get("x") == Some(&DesignValue::Number(2.0)) {
+            self.attempts.fetch_add(1, Ordering::SeqCst);
+            return Err("the vehicle cannot start the 60 % grade: solver diverged".into());
+        }
+        BenchEval.evaluate(job)
+    }
+}
+
+#[tokio::test]
+async fn a_job_that_always_fails_ends_failed_and_the_run_completes() {
+    let h = start(5, fast_config()).await;
+    let evaluator = Arc::new(FailsOnTwo {
+        attempts: AtomicU64::new(0),
+    });
+    let opts = WorkerOptions::new(h.url(), 2);
+    let summary = tokio::time::timeout(
+        Duration::from_secs(20),
+        run_worker(
+            opts,
+            Arc::clone(&evaluator) as Arc<dyn Evaluate>,
+            std::future::pending(),
+        ),
+    )
+    .await
+    .expect("the run completes")
+    .expect("worker ok");
+    // max_attempts = 3: the job is tried three times, then failed for good.
+    assert_eq!(evaluator.attempts.load(Ordering::SeqCst), 3);
+    assert_eq!(summary.failed, 3);
+    assert_eq!(summary.evaluated, 4);
+    assert_eq!(
+        h.counts().await,
+        Counts {
+            done: 4,
+            failed: 1,
+            ..Counts::default()
+        }
+    );
+    let failed = h.core.store().failed_jobs().await.expect("failed");
+    assert_eq!(failed.len(), 1);
+    assert_eq!(failed[0].job_id, 2);
+    assert_eq!(failed[0].attempts, 3);
+    assert!(
+        failed[0].last_error.contains("solver diverged"),
+        "{}",
+        failed[0].last_error
+    );
+    let status = h
+        .control_client()
+        .await
+        .status(proto::StatusRequest {})
+        .await
+        .expect("status")
+        .into_inner();
+    assert_eq!(status.run_state, proto::RunState::Finished as i32);
+    h.stop().await;
+}
+
+#[tokio::test]
+async fn wrong_token_is_unauthenticated_and_changes_nothing() {
+    let core = Coordinator::new(prepare(2).await, CoordinatorConfig::default())
+        .await
+        .expect("core");
+    let h = start_with(core, Some("s3cret")).await;
+    let channel = Channel::from_shared(h.url())
+        .expect("url")
+        .connect()
+        .await
+        .expect("connect");
+    for token in [None, Some("Bearer wrong"), Some("s3cret")] {
+        let mut c = WorkerServiceClient::with_interceptor(
+            channel.clone(),
+            move |mut r: tonic::Request<()>| {
+                if let Some(t) = token {
+                    r.metadata_mut()
+                        .insert("authorization", t.parse().expect("ascii"));
+                }
+                Ok(r)
+            },
+        );
+        let err = c
+            .register(proto::RegisterRequest {
+                name: "intruder".into(),
+                threads: 1,
+            })
+            .await
+            .expect_err("must be refused");
+        assert_eq!(err.code(), Code::Unauthenticated, "token {token:?}");
+        let err = c
+            .lease(proto::LeaseRequest {
+                worker_id: 1,
+                max_jobs: 5,
+            })
+            .await
+            .expect_err("refused");
+        assert_eq!(err.code(), Code::Unauthenticated);
+        let err = c
+            .complete(proto::CompleteRequest {
+                worker_id: 1,
+                results: vec![proto::JobResult {
+                    job_id: 0,
+                    lease_id: "x".into(),
+                    metrics: bench_metrics(1.0),
+                }],
+            })
+            .await
+            .expect_err("refused");
+        assert_eq!(err.code(), Code::Unauthenticated);
+        let mut ctl = ControlServiceClient::with_interceptor(
+            channel.clone(),
+            move |mut r: tonic::Request<()>| {
+                if let Some(t) = token {
+                    r.metadata_mut()
+                        .insert("authorization", t.parse().expect("ascii"));
+                }
+                Ok(r)
+            },
+        );
+        let err = ctl
+            .cancel(proto::CancelRequest {})
+            .await
+            .expect_err("refused");
+        assert_eq!(err.code(), Code::Unauthenticated);
+    }
+    assert!(h.core.store().workers().await.expect("workers").is_empty());
+    assert_eq!(
+        h.counts().await,
+        Counts {
+            pending: 2,
+            ..Counts::default()
+        }
+    );
+    assert_eq!(
+        h.core
+            .store()
+            .run_info()
+            .await
+            .expect("info")
+            .expect("run")
+            .control,
+        seeker::store::RunControl::Running
+    );
+
+    // With the right token the real worker finishes the run.
+    let mut opts = WorkerOptions::new(h.url(), 1);
+    opts.token = Some("s3cret".into());
+    let summary = tokio::time::timeout(
+        Duration::from_secs(20),
+        run_worker(opts, Arc::new(BenchEval), std::future::pending()),
+    )
+    .await
+    .expect("finishes")
+    .expect("ok");
+    assert_eq!(summary.accepted, 2);
+    // And a worker with the wrong token stops with a clear error.
+    let mut opts = WorkerOptions::new(h.url(), 1);
+    opts.token = Some("wrong".into());
+    let err = run_worker(opts, Arc::new(BenchEval), std::future::pending())
+        .await
+        .expect_err("refused");
+    assert!(
+        err.to_string().contains("refused this worker's token"),
+        "{err}"
+    );
+    h.stop().await;
+}
+
+#[tokio::test]
+async fn malformed_and_wrong_lease_requests_get_clear_statuses_and_change_nothing() {
+    let h = start(3, CoordinatorConfig::default()).await;
+    let mut c = h.worker_client().await;
+    let err = c
+        .register(proto::RegisterRequest {
+            name: "w".into(),
+            threads: 0,
+        })
+        .await
+        .expect_err("threads 0");
+    assert_eq!(err.code(), Code::InvalidArgument);
+    assert!(err.message().contains("threads"), "{}", err.message());
+    let w = register(&mut c).await;
+    let err = c
+        .lease(proto::LeaseRequest {
+            worker_id: w,
+            max_jobs: 0,
+        })
+        .await
+        .expect_err("max 0");
+    assert_eq!(err.code(), Code::InvalidArgument);
+    let err = c
+        .lease(proto::LeaseRequest {
+            worker_id: 999,
+            max_jobs: 1,
+        })
+        .await
+        .expect_err("unknown worker");
+    assert_eq!(err.code(), Code::NotFound);
+    assert_eq!(err.message(), "unknown worker id 999: register first");
+
+    let l = lease(&mut c, w, 2).await;
+    let (j0, j1) = (&l.jobs[0], &l.jobs[1]);
+    let before = h.counts().await;
+    assert_eq!(
+        before,
+        Counts {
+            pending: 1,
+            leased: 2,
+            ..Counts::default()
+        }
+    );
+
+    let mut cases: Vec<(Vec<proto::JobResult>, Code, &str)> = Vec::new();
+    cases.push((vec![], Code::InvalidArgument, "at least one result"));
+    let mut nan = result_for(j0, 1.0);
+    nan.metrics.insert("bench_sum".into(), f64::NAN);
+    // A good result beside a malformed one: the batch is refused whole.
+    cases.push((
+        vec![result_for(j1, 1.0), nan],
+        Code::InvalidArgument,
+        "not a finite number",
+    ));
+    let mut extra = result_for(j0, 1.0);
+    extra.metrics.insert("fuel_gal".into(), 3.0);
+    cases.push((vec![extra], Code::InvalidArgument, "does not define"));
+    let mut missing = result_for(j0, 1.0);
+    missing.metrics.remove("bench_len");
+    cases.push((
+        vec![missing],
+        Code::InvalidArgument,
+        "lacks metric `bench_len`",
+    ));
+    cases.push((
+        vec![result_for(j0, 1.0), result_for(j0, 2.0)],
+        Code::InvalidArgument,
+        "appears twice",
+    ));
+    let mut no_lease = result_for(j0, 1.0);
+    no_lease.lease_id.clear();
+    cases.push((vec![no_lease], Code::InvalidArgument, "no lease id"));
+    let mut wrong_lease = result_for(j0, 1.0);
+    wrong_lease.lease_id = "00000000-0000-0000-0000-000000000000".into();
+    cases.push((
+        vec![wrong_lease],
+        Code::FailedPrecondition,
+        "not held under this lease",
+    ));
+    // Job 2 is pending: nobody leases it.
+    let not_leased = proto::JobResult {
+        job_id: 2,
+        lease_id: j0.lease_id.clone(),
+        metrics: bench_metrics(1.0),
+    };
+    cases.push((
+        vec![not_leased],
+        Code::FailedPrecondition,
+        "it is now pending",
+    ));
+    let unknown = proto::JobResult {
+        job_id: 77,
+        lease_id: j0.lease_id.clone(),
+        metrics: bench_metrics(1.0),
+    };
+    cases.push((vec![unknown], Code::FailedPrecondition, "no such job"));
+
+    for (results, code, needle) in cases {
+        let err = c
+            .complete(proto::CompleteRequest {
+                worker_id: w,
+                results,
+            })
+            .await
+            .expect_err("must be refused");
+        assert_eq!(err.code(), code, "{}", err.message());
+        assert!(
+            err.message().contains(needle),
+            "expected `{needle}` in `{}`",
+            err.message()
+        );
+        assert_eq!(
+            h.counts().await,
+            before,
+            "a refused request changes nothing"
+        );
+        assert!(
+            h.core
+                .store()
+                .results_page(None, 10)
+                .await
+                .expect("results")
+                .is_empty()
+        );
+    }
+
+    let err = c
+        .report_failure(proto::ReportFailureRequest {
+            worker_id: w,
+            job_id: 2,
+            lease_id: j0.lease_id.clone(),
+            error: "x".into(),
+        })
+        .await
+        .expect_err("not leased");
+    assert_eq!(err.code(), Code::FailedPrecondition);
+    assert_eq!(h.counts().await, before);
+
+    // A mixed batch: the current result is kept, the stale one reported.
+    let stale = proto::JobResult {
+        job_id: 2,
+        lease_id: j0.lease_id.clone(),
+        metrics: bench_metrics(1.0),
+    };
+    let reply = c
+        .complete(proto::CompleteRequest {
+            worker_id: w,
+            results: vec![result_for(j0, 5.0), stale],
+        })
+        .await
+        .expect("partly accepted")
+        .into_inner();
+    assert_eq!(reply.accepted, 1);
+    assert_eq!(reply.refused.len(), 1);
+    assert_eq!(reply.refused[0].job_id, 2);
+    assert_eq!(
+        h.counts().await,
+        Counts {
+            pending: 1,
+            leased: 1,
+            done: 1,
+            ..Counts::default()
+        }
+    );
+    h.stop().await;
+}
+
+#[tokio::test]
+async fn pause_resume_and_cancel_steer_leasing() {
+    let h = start(4, CoordinatorConfig::default()).await;
+    let mut c = h.worker_client().await;
+    let mut ctl = h.control_client().await;
+    let w = register(&mut c).await;
+    ctl.pause(proto::PauseRequest {}).await.expect("pause");
+    let l = lease(&mut c, w, 2).await;
+    assert!(l.jobs.is_empty());
+    assert_eq!(l.run_state, proto::RunState::Paused as i32);
+    assert!(l.retry_after_ms > 0);
+    ctl.resume(proto::ResumeRequest {}).await.expect("resume");
+    assert_eq!(lease(&mut c, w, 2).await.jobs.len(), 2);
+    ctl.cancel(proto::CancelRequest {}).await.expect("cancel");
+    let l = lease(&mut c, w, 2).await;
+    assert!(l.jobs.is_empty());
+    assert_eq!(l.run_state, proto::RunState::Cancelled as i32);
+    let err = ctl
+        .resume(proto::ResumeRequest {})
+        .await
+        .expect_err("cancelled for good");
+    assert_eq!(err.code(), Code::FailedPrecondition);
+    let status = ctl
+        .status(proto::StatusRequest {})
+        .await
+        .expect("status")
+        .into_inner();
+    assert_eq!(status.run_state, proto::RunState::Cancelled as i32);
+    h.stop().await;
+}
+
+#[tokio::test]
+async fn progress_streams_until_the_run_finishes() {
+    let h = start(2, CoordinatorConfig::default()).await;
+    let mut ctl = h.control_client().await;
+    let mut stream = ctl
+        .watch_progress(proto::WatchProgressRequest { interval_ms: 100 })
+        .await
+        .expect("watch")
+        .into_inner();
+    let first = stream
+        .message()
+        .await
+        .expect("message")
+        .expect("first update");
+    assert_eq!(first.run_state, proto::RunState::Running as i32);
+    assert_eq!(first.counts.expect("counts").pending, 2);
+    let opts = WorkerOptions::new(h.url(), 1);
+    run_worker(opts, Arc::new(BenchEval), std::future::pending())
+        .await
+        .expect("worker");
+    let mut last = first;
+    while let Some(update) = tokio::time::timeout(Duration::from_secs(5), stream.message())
+        .await
+        .expect("updates keep coming")
+        .expect("stream ok")
+    {
+        last = update;
+    }
+    assert_eq!(last.run_state, proto::RunState::Finished as i32);
+    assert_eq!(last.counts.expect("counts").done, 2);
+    h.stop().await;
+}
+
+#[tokio::test]
+async fn health_and_reflection_answer_generic_clients() {
+    let h = start(1, CoordinatorConfig::default()).await;
+    let channel = Channel::from_shared(h.url())
+        .expect("url")
+        .connect()
+        .await
+        .expect("connect");
+    let mut health = tonic_health::pb::health_client::HealthClient::new(channel.clone());
+    let reply = health
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: "seeker.v1.WorkerService".into(),
+        })
+        .await
+        .expect("health")
+        .into_inner();
+    assert_eq!(
+        reply.status,
+        tonic_health::pb::health_check_response::ServingStatus::Serving as i32
+    );
+
+    use tonic_reflection::pb::v1::ServerReflectionRequest;
+    use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
+    use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
+    use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
+    let mut reflection = ServerReflectionClient::new(channel);
+    let request = ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(MessageRequest::ListServices(String::new())),
+    };
+    let mut replies = reflection
+        .server_reflection_info(tokio_stream::iter(vec![request]))
+        .await
+        .expect("reflection")
+        .into_inner();
+    let reply = replies.message().await.expect("reply").expect("one reply");
+    let Some(MessageResponse::ListServicesResponse(list)) = reply.message_response else {
+        panic!("expected a service list, got {:?}", reply.message_response);
+    };
+    let names: Vec<_> = list.service.into_iter().map(|s| s.name).collect();
+    for expected in [
+        "seeker.v1.WorkerService",
+        "seeker.v1.ControlService",
+        "grpc.health.v1.Health",
+    ] {
+        assert!(
+            names.iter().any(|n| n == expected),
+            "{expected} missing from {names:?}"
+        );
+    }
+    h.stop().await;
+}
+
+/// A one-objective archive for the test: keeps the result with the smallest
+/// `bench_sum` (ties: lowest job id).
+struct KeepMin {
+    best: Option<(u64, f64)>,
+}
+
+impl Archive for KeepMin {
+    fn offer(&mut self, batch: &[(u64, Metrics)]) -> SurvivorChange {
+        let mut change = SurvivorChange::default();
+        for (id, m) in batch {
+            let v = m.get("bench_sum").copied().unwrap_or(f64::INFINITY);
+            if self
+                .best
+                .is_none_or(|(bid, bv)| v < bv || (v == bv && *id < bid))
+            {
+                if let Some((old, _)) = self.best {
+                    change.delete.push(old);
+                    change.insert.retain(|x| *x != old);
+                }
+                change.insert.push(*id);
+                self.best = Some((*id, v));
+            }
+        }
+        change.delete.retain(|d| !change.insert.contains(d));
+        change
+    }
+}
+
+#[tokio::test]
+async fn accepted_batches_reach_the_archive_and_survivors_persist() {
+    let core = Coordinator::new(prepare(6).await, CoordinatorConfig::default())
+        .await
+        .expect("core")
+        .with_archive(KeepMin { best: None });
+    let h = start_with(core, None).await;
+    let mut c = h.worker_client().await;
+    let w = register(&mut c).await;
+    let l = lease(&mut c, w, 6).await;
+    // Two batches; the minimum of x over jobs 0..6 is job 0 (x = 0), which
+    // arrives in the second batch and displaces job 3 (x = 3).
+    let first: Vec<_> = l.jobs[3..]
+        .iter()
+        .map(|j| result_for(j, j.job_id as f64))
+        .collect();
+    c.complete(proto::CompleteRequest {
+        worker_id: w,
+        results: first,
+    })
+    .await
+    .expect("complete");
+    let mut ctl = h.control_client().await;
+    let s = ctl
+        .survivors(proto::SurvivorsRequest {})
+        .await
+        .expect("survivors")
+        .into_inner();
+    assert_eq!(
+        s.survivors.iter().map(|s| s.job_id).collect::<Vec<_>>(),
+        vec![3]
+    );
+    let second: Vec<_> = l.jobs[..3]
+        .iter()
+        .map(|j| result_for(j, j.job_id as f64))
+        .collect();
+    c.complete(proto::CompleteRequest {
+        worker_id: w,
+        results: second,
+    })
+    .await
+    .expect("complete");
+    let s = ctl
+        .survivors(proto::SurvivorsRequest {})
+        .await
+        .expect("survivors")
+        .into_inner();
+    assert_eq!(s.survivors.len(), 1);
+    assert_eq!(s.survivors[0].job_id, 0);
+    assert_eq!(s.survivors[0].metrics.get("bench_sum"), Some(&0.0));
+    let design = seeker::job::design_from_proto(&s.survivors[0].design).expect("design");
+    assert_eq!(design, self::design(0));
+    h.stop().await;
+}
+
+#[tokio::test]
+async fn worker_waits_for_an_absent_seeker_and_finishes_when_it_comes() {
+    let path = std::env::temp_dir().join(format!("seeker-reconnect-{}.db", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    // Reserve a port, free it, and point the worker at it before any seeker
+    // listens there.
+    let port = TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind")
+        .local_addr()
+        .expect("addr")
+        .port();
+    let url = format!("http://127.0.0.1:{port}");
+    let worker = tokio::spawn(run_worker(
+        WorkerOptions::new(url, 2),
+        Arc::new(BenchEval),
+        std::future::pending(),
+    ));
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    assert!(!worker.is_finished(), "the worker must keep retrying");
+
+    let store = SqliteStore::open(&path).await.expect("store");
+    let meta = RunMeta {
+        space_digest: "r".into(),
+        spec: String::new(),
+        tests: vec![],
+        metric_names: BENCH_METRICS.iter().map(|s| s.to_string()).collect(),
+    };
+    store.init_run(&meta, 0).await.expect("init");
+    store
+        .insert_jobs((0..20).map(|i| (i, design(i))))
+        .await
+        .expect("insert");
+    store.set_enumeration_complete().await.expect("flag");
+    let core = Arc::new(
+        Coordinator::new(store, CoordinatorConfig::default())
+            .await
+            .expect("core"),
+    );
+    let listener = TcpListener::bind(("127.0.0.1", port))
+        .await
+        .expect("rebind the reserved port");
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(serve(listener, Arc::clone(&core), None, async {
+        let _ = rx.await;
+    }));
+    let summary = tokio::time::timeout(Duration::from_secs(30), worker)
+        .await
+        .expect("the worker finishes once the seeker is up")
+        .expect("task")
+        .expect("worker ok");
+    assert_eq!(summary.accepted, 20);
+    assert_eq!(
+        core.store().counts().await.expect("counts"),
+        Counts {
+            done: 20,
+            ..Counts::default()
+        }
+    );
+    let _ = tx.send(());
+    server.await.expect("task").expect("serve");
+    for suffix in ["", "-wal", "-shm"] {
+        let mut p = path.clone().into_os_string();
+        p.push(suffix);
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+/// Takes 20 ms a job, so a shutdown lands with jobs in hand.
+struct Slow;
+
+impl Evaluate for Slow {
+    fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
+        std::thread::sleep(Duration::from_millis(20));
+        BenchEval.evaluate(job)
+    }
+}
+
+#[tokio::test]
+async fn shutdown_finishes_the_jobs_in_hand_and_returns_them() {
+    let h = start(200, CoordinatorConfig::default()).await;
+    let mut opts = WorkerOptions::new(h.url(), 2);
+    opts.lease_batch = 6;
+    let summary = run_worker(
+        opts,
+        Arc::new(Slow),
+        tokio::time::sleep(Duration::from_millis(300)),
+    )
+    .await
+    .expect("worker");
+    let counts = h.counts().await;
+    // Every job the worker leased came back: none is left leased, and what it
+    // evaluated is exactly what was recorded.
+    assert_eq!(counts.leased, 0, "{counts:?}");
+    assert!(counts.done > 0 && counts.pending > 0, "{counts:?}");
+    assert_eq!(counts.done, summary.accepted);
+    assert_eq!(summary.evaluated, summary.accepted);
+    h.stop().await;
+}
