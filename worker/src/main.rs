@@ -1,0 +1,122 @@
+//! The `worker` command: parses its arguments, picks the evaluator, and runs
+//! the seeker library's worker loop until the run is over or SIGTERM/SIGINT
+//! asks it to stop (then it finishes the jobs in hand and returns them).
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, bail};
+use clap::Parser;
+use seeker::coordinator::auth::load_token;
+use seeker::job::Evaluate;
+use seeker::worker::{BenchEval, WorkerOptions, run_worker};
+
+/// Leases candidate powertrains from a seeker, evaluates them and returns the
+/// results.
+#[derive(Debug, Parser)]
+#[command(name = "worker", version, about)]
+struct Cli {
+    /// The seeker's gRPC address, e.g. http://10.0.0.5:50051.
+    #[arg(long, value_name = "URL")]
+    seeker: String,
+    /// A file holding the shared token (else SEEKER_TOKEN is used, if set).
+    #[arg(long, value_name = "FILE")]
+    token_file: Option<PathBuf>,
+    /// Evaluation threads [default: the number of CPUs].
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// Jobs per lease [default: twice the threads].
+    #[arg(long, value_name = "N")]
+    batch: Option<u32>,
+    /// The name shown in `seeker status` [default: host:pid].
+    #[arg(long)]
+    name: Option<String>,
+    /// Benchmark mode: evaluate with a trivially cheap function of the design
+    /// instead of the simulator, to measure the coordinator's throughput.
+    #[arg(long)]
+    bench_eval: bool,
+}
+
+/// The simulator evaluator. It is not connected yet: saying so is better
+/// than producing results that do not come from the simulator.
+fn simulator_evaluator() -> anyhow::Result<Arc<dyn Evaluate>> {
+    bail!(
+        "the simulator evaluator is not connected to the worker yet, so this worker cannot evaluate \
+         real candidates; use --bench-eval only to benchmark the coordinator"
+    )
+}
+
+/// Completes on the first SIGTERM or SIGINT.
+async fn stop_signal() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = term.recv() => {}
+                    _ = ctrl_c => {}
+                }
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "cannot listen for SIGTERM; only SIGINT stops the worker cleanly");
+                let _ = ctrl_c.await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = ctrl_c.await;
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+
+    let evaluator: Arc<dyn Evaluate> = if cli.bench_eval {
+        Arc::new(BenchEval)
+    } else {
+        simulator_evaluator()?
+    };
+    let threads = cli.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    if threads == 0 {
+        bail!("--threads must be at least 1");
+    }
+    let mut opts = WorkerOptions::new(cli.seeker.clone(), threads);
+    opts.token = load_token(cli.token_file.as_deref())?;
+    if let Some(batch) = cli.batch {
+        if batch == 0 {
+            bail!("--batch must be at least 1");
+        }
+        opts.lease_batch = batch;
+    }
+    if let Some(name) = cli.name {
+        opts.name = name;
+    }
+
+    // The evaluation runs on the worker's own threads; the runtime only
+    // carries the RPCs, so two runtime threads are plenty.
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    let summary = runtime
+        .block_on(run_worker(opts, evaluator, stop_signal()))
+        .with_context(|| format!("worker for {} stopped", cli.seeker))?;
+    eprintln!(
+        "worker: evaluated {}, failed {}, accepted {}, refused {}, skipped {}",
+        summary.evaluated, summary.failed, summary.accepted, summary.refused, summary.skipped
+    );
+    Ok(())
+}

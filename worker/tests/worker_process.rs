@@ -1,0 +1,201 @@
+//! The `worker` binary as a real process against an in-process seeker on a
+//! loopback port: it refuses to start without an evaluator, three of them
+//! finish a run with every job recorded exactly once even when one is killed
+//! with SIGKILL, and SIGTERM makes one return every job it holds before it
+//! exits.
+
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use seeker::coordinator::{Coordinator, CoordinatorConfig, serve};
+use seeker::job::{Design, DesignValue};
+use seeker::store::{Counts, RunMeta, SqliteStore, Store};
+use seeker::worker::BENCH_METRICS;
+use tokio::net::TcpListener;
+
+const WORKER: &str = env!("CARGO_BIN_EXE_worker");
+
+struct Seeker {
+    url: String,
+    core: Arc<Coordinator<SqliteStore>>,
+    stop: tokio::sync::oneshot::Sender<()>,
+    server: tokio::task::JoinHandle<()>,
+}
+
+async fn start_seeker(n: u64, lease_ttl: Duration) -> Seeker {
+    let store = SqliteStore::open_in_memory().await.expect("store");
+    let meta = RunMeta {
+        space_digest: "p".into(),
+        spec: String::new(),
+        tests: vec![],
+        metric_names: BENCH_METRICS.iter().map(|s| s.to_string()).collect(),
+    };
+    store.init_run(&meta, 0).await.expect("init");
+    store
+        .insert_jobs((0..n).map(|i| {
+            let mut d = Design::new();
+            d.insert("x".into(), DesignValue::Number(i as f64));
+            (i, d)
+        }))
+        .await
+        .expect("insert");
+    store.set_enumeration_complete().await.expect("flag");
+    let config = CoordinatorConfig {
+        lease_ttl,
+        sweep_interval: Duration::from_millis(100),
+        retry_after: Duration::from_millis(50),
+        ..CoordinatorConfig::default()
+    };
+    let core = Arc::new(Coordinator::new(store, config).await.expect("core"));
+    let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let url = format!("http://{}", listener.local_addr().expect("addr"));
+    let (stop, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn({
+        let core = Arc::clone(&core);
+        async move {
+            serve(listener, core, None, async {
+                let _ = rx.await;
+            })
+            .await
+            .expect("serve");
+        }
+    });
+    Seeker {
+        url,
+        core,
+        stop,
+        server,
+    }
+}
+
+fn spawn_worker(url: &str, extra: &[&str]) -> Child {
+    Command::new(WORKER)
+        .args(["--seeker", url, "--threads", "1"])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn worker")
+}
+
+async fn wait_exit(mut child: Child, limit: Duration) -> (std::process::ExitStatus, String) {
+    let deadline = Instant::now() + limit;
+    loop {
+        if let Some(status) = child.try_wait().expect("try_wait") {
+            let mut stderr = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                use std::io::Read;
+                let _ = e.read_to_string(&mut stderr);
+            }
+            return (status, stderr);
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("worker did not exit within {limit:?}");
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+#[tokio::test]
+async fn refuses_to_start_without_an_evaluator() {
+    let child = spawn_worker("http://127.0.0.1:9", &[]);
+    let (status, stderr) = wait_exit(child, Duration::from_secs(20)).await;
+    assert!(!status.success());
+    assert!(
+        stderr.contains("simulator evaluator is not connected"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("--bench-eval"), "{stderr}");
+}
+
+#[tokio::test]
+async fn three_workers_finish_a_run_exactly_once_despite_a_sigkill() {
+    let n = 3000;
+    let s = start_seeker(n, Duration::from_millis(600)).await;
+    let workers: Vec<Child> = (0..3)
+        .map(|_| spawn_worker(&s.url, &["--bench-eval", "--batch", "20"]))
+        .collect();
+    let mut workers = workers.into_iter();
+    let mut victim = workers.next().expect("victim");
+    // Kill one worker as soon as it has something in flight or done.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let c = s.core.store().counts().await.expect("counts");
+        if c.leased + c.done > 0 || Instant::now() > deadline {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    victim.kill().expect("SIGKILL");
+    let _ = victim.wait();
+    for w in workers {
+        let (status, stderr) = wait_exit(w, Duration::from_secs(120)).await;
+        assert!(status.success(), "{stderr}");
+    }
+    let counts = s.core.store().counts().await.expect("counts");
+    assert_eq!(
+        counts,
+        Counts {
+            done: n,
+            ..Counts::default()
+        }
+    );
+    // Exactly once: one result per job, and each is BenchEval's x.
+    let mut after = None;
+    let mut seen = 0u64;
+    loop {
+        let page = s
+            .core
+            .store()
+            .results_page(after, 1000)
+            .await
+            .expect("page");
+        let Some(last) = page.last() else { break };
+        after = Some(last.job_id);
+        for r in &page {
+            assert_eq!(r.metrics.get("bench_sum"), Some(&(r.job_id as f64)));
+        }
+        seen += page.len() as u64;
+    }
+    assert_eq!(seen, n);
+    let _ = s.stop.send(());
+    s.server.await.expect("server");
+}
+
+#[tokio::test]
+async fn sigterm_returns_every_job_in_hand_before_exit() {
+    // Large enough that the run cannot finish before the signal lands.
+    let s = start_seeker(200_000, Duration::from_secs(30)).await;
+    let child = spawn_worker(&s.url, &["--bench-eval", "--batch", "200"]);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let c = s.core.store().counts().await.expect("counts");
+        if c.done > 0 {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the worker never completed a job"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let status = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(status.success());
+    let (status, stderr) = wait_exit(child, Duration::from_secs(30)).await;
+    assert!(status.success(), "{stderr}");
+    let counts = s.core.store().counts().await.expect("counts");
+    // Nothing left leased (so nothing waits for a 30 s expiry), work remains.
+    assert_eq!(counts.leased, 0, "{counts:?}");
+    assert!(counts.pending > 0, "{counts:?}");
+    assert!(
+        stderr.contains(&format!("accepted {}", counts.done)),
+        "{stderr}"
+    );
+    let _ = s.stop.send(());
+    s.server.await.expect("server");
+}
