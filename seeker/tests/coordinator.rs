@@ -907,3 +907,56 @@ async fn shutdown_finishes_the_jobs_in_hand_and_returns_them() {
     assert_eq!(summary.evaluated, summary.accepted);
     h.stop().await;
 }
+
+#[tokio::test]
+async fn status_client_fetches_and_renders_a_running_seeker() {
+    let core = Coordinator::new(prepare(4).await, CoordinatorConfig::default())
+        .await
+        .expect("core");
+    let h = start_with(core, Some("tok")).await;
+    let mut c = WorkerServiceClient::with_interceptor(
+        Channel::from_shared(h.url())
+            .expect("url")
+            .connect()
+            .await
+            .expect("connect"),
+        |mut r: tonic::Request<()>| {
+            r.metadata_mut()
+                .insert("authorization", "Bearer tok".parse().expect("ascii"));
+            Ok(r)
+        },
+    );
+    let w = c
+        .register(proto::RegisterRequest {
+            name: "node-a".into(),
+            threads: 3,
+        })
+        .await
+        .expect("register")
+        .into_inner()
+        .worker_id;
+    c.lease(proto::LeaseRequest {
+        worker_id: w,
+        max_jobs: 1,
+    })
+    .await
+    .expect("lease");
+    let err = seeker::coordinator::client::fetch_status(&h.url(), Some("nope"))
+        .await
+        .expect_err("wrong token");
+    assert!(err.to_string().contains("invalid token"), "{err}");
+    let status = seeker::coordinator::client::fetch_status(&h.url(), Some("tok"))
+        .await
+        .expect("status");
+    let text = seeker::coordinator::client::render_status(&status, seeker::coordinator::now_ms());
+    assert!(
+        text.contains("jobs: 0 / 4 settled: 0 done, 0 rejected, 0 failed, 1 leased, 3 pending"),
+        "{text}"
+    );
+    assert!(text.contains("node-a (3 threads)"), "{text}");
+    let err = seeker::coordinator::client::fetch_status("http://127.0.0.1:9", None)
+        .await
+        .expect_err("nobody");
+    assert!(err.to_string().contains("cannot reach the seeker"), "{err}");
+    h.stop().await;
+}

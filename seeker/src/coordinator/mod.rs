@@ -9,6 +9,7 @@
 //! plug in; by default every result is admitted and no archive is kept.
 
 pub mod auth;
+pub mod client;
 pub mod error;
 pub mod server;
 mod services;

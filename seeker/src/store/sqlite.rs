@@ -3,6 +3,7 @@
 //! is what SQLite wants (concurrent writers only contend for its file lock),
 //! and it makes each single-statement lease atomic by construction.
 
+use std::collections::HashSet;
 use std::path::Path;
 use std::str::FromStr;
 use std::time::Duration;
@@ -64,6 +65,44 @@ impl SqliteStore {
         Ok(Self { pool })
     }
 
+    /// Records results one statement pair at a time, in order.
+    async fn complete_row_by_row(
+        &self,
+        completions: &[Completion],
+        now_ms: i64,
+    ) -> StoreResult<CompleteOutcome> {
+        let mut outcome = CompleteOutcome::default();
+        let mut tx = self.pool.begin().await?;
+        for c in completions {
+            let id = id_to_db(c.job_id)?;
+            let done = sqlx::query(
+                "UPDATE jobs SET state = ?1, lease_expiry_ms = NULL \
+                 WHERE id = ?2 AND state = 'leased' AND lease_id = ?3",
+            )
+            .bind(verdict_state(c.verdict))
+            .bind(id)
+            .bind(&c.lease_id)
+            .execute(&mut *tx)
+            .await?;
+            if done.rows_affected() == 1 {
+                sqlx::query(
+                    "INSERT INTO results (job_id, metrics, recorded_ms) VALUES (?1, ?2, ?3)",
+                )
+                .bind(id)
+                .bind(to_json(&c.metrics)?)
+                .bind(now_ms)
+                .execute(&mut *tx)
+                .await?;
+                outcome.accepted.push(c.job_id);
+            } else {
+                let refusal = self.refusal(&mut tx, id).await?;
+                outcome.refused.push((c.job_id, refusal));
+            }
+        }
+        tx.commit().await?;
+        Ok(outcome)
+    }
+
     /// Why a completion or failure for `job_id` did not match a lease.
     async fn refusal(
         &self,
@@ -81,6 +120,16 @@ impl SqliteStore {
             },
         })
     }
+}
+
+/// One result in the JSON array a batch completion binds as a single
+/// parameter: job id, lease id, new state, metrics as JSON text.
+#[derive(serde::Serialize)]
+struct BatchRow<'a> {
+    j: i64,
+    l: &'a str,
+    s: &'static str,
+    m: String,
 }
 
 fn verdict_state(verdict: Verdict) -> &'static str {
@@ -326,32 +375,65 @@ impl Store for SqliteStore {
         completions: &[Completion],
         now_ms: i64,
     ) -> StoreResult<CompleteOutcome> {
-        let mut outcome = CompleteOutcome::default();
+        let mut seen = HashSet::with_capacity(completions.len());
+        if !completions.iter().all(|c| seen.insert(c.job_id)) {
+            // The set-based statements below cannot tell which of two
+            // results for one job came first; take them one by one.
+            return self.complete_row_by_row(completions, now_ms).await;
+        }
+        let rows = completions
+            .iter()
+            .map(|c| {
+                Ok(BatchRow {
+                    j: id_to_db(c.job_id)?,
+                    l: &c.lease_id,
+                    s: verdict_state(c.verdict),
+                    m: to_json(&c.metrics)?,
+                })
+            })
+            .collect::<StoreResult<Vec<_>>>()?;
+        let batch = to_json(&rows)?;
         let mut tx = self.pool.begin().await?;
-        for c in completions {
-            let id = id_to_db(c.job_id)?;
-            let done = sqlx::query(
-                "UPDATE jobs SET state = ?1, lease_expiry_ms = NULL \
-                 WHERE id = ?2 AND state = 'leased' AND lease_id = ?3",
+        // The whole batch in two statements: one statement per result costs a
+        // round trip to SQLite's thread each, which dominated the seeker's CPU.
+        let accepted: Vec<i64> = sqlx::query_scalar(
+            "UPDATE jobs SET state = b.value ->> '$.s', lease_expiry_ms = NULL \
+             FROM json_each(?1) AS b \
+             WHERE jobs.id = b.value ->> '$.j' AND jobs.state = 'leased' \
+               AND jobs.lease_id = b.value ->> '$.l' \
+             RETURNING jobs.id",
+        )
+        .bind(&batch)
+        .fetch_all(&mut *tx)
+        .await?;
+        let accepted: HashSet<i64> = accepted.into_iter().collect();
+        if !accepted.is_empty() {
+            let ids: Vec<i64> = accepted.iter().copied().collect();
+            let inserted = sqlx::query(
+                "INSERT INTO results (job_id, metrics, recorded_ms) \
+                 SELECT b.value ->> '$.j', b.value ->> '$.m', ?2 FROM json_each(?1) AS b \
+                 WHERE b.value ->> '$.j' IN (SELECT value FROM json_each(?3))",
             )
-            .bind(verdict_state(c.verdict))
-            .bind(id)
-            .bind(&c.lease_id)
+            .bind(&batch)
+            .bind(now_ms)
+            .bind(to_json(&ids)?)
             .execute(&mut *tx)
             .await?;
-            if done.rows_affected() == 1 {
-                sqlx::query(
-                    "INSERT INTO results (job_id, metrics, recorded_ms) VALUES (?1, ?2, ?3)",
-                )
-                .bind(id)
-                .bind(to_json(&c.metrics)?)
-                .bind(now_ms)
-                .execute(&mut *tx)
-                .await?;
-                outcome.accepted.push(c.job_id);
+            if inserted.rows_affected() != accepted.len() as u64 {
+                return Err(StoreError::Corrupt(format!(
+                    "{} jobs were completed but {} results recorded",
+                    accepted.len(),
+                    inserted.rows_affected()
+                )));
+            }
+        }
+        let mut outcome = CompleteOutcome::default();
+        for row in &rows {
+            if accepted.contains(&row.j) {
+                outcome.accepted.push(id_from_db(row.j)?);
             } else {
-                let refusal = self.refusal(&mut tx, id).await?;
-                outcome.refused.push((c.job_id, refusal));
+                let refusal = self.refusal(&mut tx, row.j).await?;
+                outcome.refused.push((id_from_db(row.j)?, refusal));
             }
         }
         tx.commit().await?;

@@ -262,6 +262,39 @@ pub(super) async fn complete_records_once_and_refuses_stale_leases<S: Store>(s: 
     );
 }
 
+pub(super) async fn a_job_twice_in_one_batch_is_recorded_once<S: Store>(s: &S) {
+    setup(s, 2).await;
+    let w = s.register_worker("w", 1, 0).await.expect("worker");
+    let lease = s.lease(w, 2, 0, 10_000).await.expect("lease");
+    let mut second = completion(0, &lease.lease_id);
+    second.metrics.insert("fuel_l".into(), 99.0);
+    let outcome = s
+        .complete(
+            &[
+                completion(0, &lease.lease_id),
+                second,
+                completion(1, &lease.lease_id),
+            ],
+            1,
+        )
+        .await
+        .expect("complete");
+    assert_eq!(outcome.accepted, vec![0, 1]);
+    assert_eq!(
+        outcome.refused,
+        vec![(
+            0,
+            Refusal::NotLeased {
+                state: JobState::Done
+            }
+        )]
+    );
+    let results = all_results(s).await;
+    assert_eq!(results.len(), 2);
+    // The first result for job 0 is the one kept: fuel 10 + 0 = 10 l.
+    assert_eq!(results[0].metrics, metrics(0));
+}
+
 pub(super) async fn expired_lease_is_swept_and_its_late_result_refused<S: Store>(s: &S) {
     setup(s, 2).await;
     let w = s.register_worker("w", 1, 0).await.expect("worker");
@@ -619,6 +652,7 @@ suite!(
     insert_jobs_streams_chunks_and_skips_existing_ids,
     lease_takes_lowest_pending_ids_once,
     complete_records_once_and_refuses_stale_leases,
+    a_job_twice_in_one_batch_is_recorded_once,
     expired_lease_is_swept_and_its_late_result_refused,
     heartbeat_extends_only_current_leases,
     failures_requeue_until_attempts_run_out,

@@ -1,0 +1,151 @@
+//! The control client behind `seeker status --seeker URL`: fetches a running
+//! seeker's status over gRPC and renders it for a terminal.
+
+use std::fmt::Write as _;
+use std::time::Duration;
+
+use tonic::transport::Endpoint;
+
+use super::auth::{AttachToken, TokenError};
+use crate::proto;
+use crate::proto::control_service_client::ControlServiceClient;
+
+/// Why the status could not be fetched.
+#[derive(Debug, thiserror::Error)]
+pub enum ClientError {
+    /// The URL is not usable.
+    #[error("invalid seeker url `{url}`: {reason}")]
+    BadUrl {
+        /// The URL.
+        url: String,
+        /// Why.
+        reason: String,
+    },
+    /// The token cannot be sent.
+    #[error(transparent)]
+    Token(#[from] TokenError),
+    /// No seeker answered.
+    #[error("cannot reach the seeker at {url}: {reason}")]
+    Unreachable {
+        /// The URL.
+        url: String,
+        /// Why.
+        reason: String,
+    },
+    /// The seeker answered with an error.
+    #[error("the seeker at {url} answered: {status}")]
+    Status {
+        /// The URL.
+        url: String,
+        /// Its message.
+        status: String,
+    },
+}
+
+/// Fetches the status of the seeker at `url`.
+pub async fn fetch_status(
+    url: &str,
+    token: Option<&str>,
+) -> Result<proto::StatusResponse, ClientError> {
+    let endpoint = Endpoint::from_shared(url.to_string())
+        .map_err(|e| ClientError::BadUrl {
+            url: url.to_string(),
+            reason: e.to_string(),
+        })?
+        .connect_timeout(Duration::from_secs(5))
+        .timeout(Duration::from_secs(30));
+    let channel = endpoint
+        .connect()
+        .await
+        .map_err(|e| ClientError::Unreachable {
+            url: url.to_string(),
+            reason: e.to_string(),
+        })?;
+    let mut client = ControlServiceClient::with_interceptor(channel, AttachToken::new(token)?);
+    client
+        .status(proto::StatusRequest {})
+        .await
+        .map(tonic::Response::into_inner)
+        .map_err(|s| ClientError::Status {
+            url: url.to_string(),
+            status: s.message().to_string(),
+        })
+}
+
+fn state_name(state: i32) -> &'static str {
+    match proto::RunState::try_from(state) {
+        Ok(proto::RunState::Running) => "running",
+        Ok(proto::RunState::Paused) => "paused",
+        Ok(proto::RunState::Cancelled) => "cancelled",
+        Ok(proto::RunState::Finished) => "finished",
+        _ => "unknown",
+    }
+}
+
+/// Renders a status for a terminal; `now_ms` dates the workers' heartbeats.
+pub fn render_status(s: &proto::StatusResponse, now_ms: i64) -> String {
+    let c = s.counts.unwrap_or_default();
+    let total = c.pending + c.leased + c.done + c.failed + c.rejected;
+    let settled = c.done + c.failed + c.rejected;
+    let mut out = String::new();
+    let enumerating = if s.enumeration_complete {
+        ""
+    } else {
+        " (still enumerating)"
+    };
+    let _ = writeln!(out, "run: {}{enumerating}", state_name(s.run_state));
+    let _ = writeln!(
+        out,
+        "jobs: {settled} / {total} settled: {} done, {} rejected, {} failed, {} leased, {} pending",
+        c.done, c.rejected, c.failed, c.leased, c.pending
+    );
+    let _ = writeln!(out, "rate: {:.1} jobs/s", s.rate_per_s);
+    let _ = writeln!(out, "survivors: {}", s.survivors);
+    let _ = writeln!(out, "workers: {}", s.workers.len());
+    for w in &s.workers {
+        let ago_s = (now_ms - w.last_heartbeat_ms).max(0) as f64 / 1000.0;
+        let _ = writeln!(
+            out,
+            "  #{} {} ({} threads), last heartbeat {ago_s:.1} s ago",
+            w.worker_id, w.name, w.threads
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn renders_counts_and_heartbeat_ages() {
+        let s = proto::StatusResponse {
+            run_state: proto::RunState::Running as i32,
+            counts: Some(proto::Counts {
+                pending: 5,
+                leased: 2,
+                done: 10,
+                failed: 1,
+                rejected: 2,
+            }),
+            survivors: 3,
+            rate_per_s: 12.5,
+            workers: vec![proto::WorkerInfo {
+                worker_id: 7,
+                name: "node-a:41".into(),
+                threads: 4,
+                last_heartbeat_ms: 8_500,
+            }],
+            enumeration_complete: true,
+        };
+        let text = render_status(&s, 10_000);
+        // 10 + 1 + 2 = 13 settled of 5 + 2 + 10 + 1 + 2 = 20; heartbeat 1.5 s ago.
+        assert!(text.contains("run: running\n"), "{text}");
+        assert!(text.contains("jobs: 13 / 20 settled"), "{text}");
+        assert!(text.contains("survivors: 3"), "{text}");
+        assert!(
+            text.contains("#7 node-a:41 (4 threads), last heartbeat 1.5 s ago"),
+            "{text}"
+        );
+    }
+}

@@ -1,0 +1,156 @@
+//! Coordinator-throughput benchmark: a seeker serving from a SQLite file and
+//! `worker --bench-eval` processes on loopback, with the evaluation trivially
+//! cheap so that what is measured is leasing, the RPCs and the database. It
+//! prints the completion rate (target: at least 20,000 jobs/s on this 2-core
+//! machine) and the CPU time of the seeker against that of the workers, plus
+//! the rate of the streamed job insert that precedes the run.
+//!
+//! Knobs (environment): SEEKER_BENCH_JOBS (default 200000),
+//! SEEKER_BENCH_WORKERS (default 2), SEEKER_BENCH_BATCH (jobs per lease,
+//! default 1000).
+
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use seeker::coordinator::{Coordinator, CoordinatorConfig, serve};
+use seeker::job::{Design, DesignValue};
+use seeker::store::{RunMeta, SqliteStore, Store};
+use seeker::worker::BENCH_METRICS;
+use tokio::net::TcpListener;
+
+fn knob(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// This process's CPU seconds: (own, waited-for children), from
+/// /proc/self/stat (utime, stime, cutime, cstime in clock ticks).
+fn cpu_seconds() -> Option<(f64, f64)> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime is field 14 overall.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let tick = 100.0; // USER_HZ on Linux.
+    let get = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok());
+    // rest[0] is field 3 (state), so field n is rest[n - 3].
+    let own = (get(11)? + get(12)?) / tick;
+    let children = (get(13)? + get(14)?) / tick;
+    Some((own, children))
+}
+
+fn design(i: u64) -> Design {
+    // A design of the FMTV study's shape: six variables, one categorical.
+    let mut d = Design::new();
+    d.insert(
+        "axle_ratio".into(),
+        DesignValue::Number(9.0 + 0.4 * (i % 5) as f64),
+    );
+    d.insert(
+        "engine_hp".into(),
+        DesignValue::Number([305.0, 330.0, 355.0][(i % 3) as usize]),
+    );
+    d.insert(
+        "storage".into(),
+        DesignValue::Text(
+            if i.is_multiple_of(2) {
+                "ultracapacitor"
+            } else {
+                "nimh"
+            }
+            .into(),
+        ),
+    );
+    d.insert("strings".into(), DesignValue::Number((1 + i % 3) as f64));
+    d.insert("cell_resistance_ohm".into(), DesignValue::Number(7e-4));
+    d.insert(
+        "motor_peak_torque_nm".into(),
+        DesignValue::Number([748.0, 844.0, 941.0][(i % 3) as usize]),
+    );
+    d
+}
+
+fn main() {
+    let jobs = knob("SEEKER_BENCH_JOBS", 200_000);
+    let workers = knob("SEEKER_BENCH_WORKERS", 2);
+    let batch = knob("SEEKER_BENCH_BATCH", 1000);
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .expect("runtime");
+    runtime.block_on(async move {
+        let path = std::env::temp_dir().join(format!("seeker-bench-{}.db", std::process::id()));
+        let store = SqliteStore::open(&path).await.expect("open sqlite");
+        let meta = RunMeta {
+            space_digest: "bench".into(),
+            spec: String::new(),
+            tests: vec!["bench".into()],
+            metric_names: BENCH_METRICS.iter().map(|s| s.to_string()).collect(),
+        };
+        store.init_run(&meta, 0).await.expect("init");
+        let t = Instant::now();
+        store.insert_jobs((0..jobs).map(|i| (i, design(i)))).await.expect("insert");
+        let insert_s = t.elapsed().as_secs_f64();
+        store.set_enumeration_complete().await.expect("flag");
+        println!(
+            "insert: {jobs} jobs streamed into SQLite in {insert_s:.2} s ({:.0} jobs/s)",
+            jobs as f64 / insert_s
+        );
+
+        let core = Arc::new(
+            Coordinator::new(store, CoordinatorConfig { max_lease_batch: 10_000, ..CoordinatorConfig::default() })
+                .await
+                .expect("core"),
+        );
+        let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let url = format!("http://{}", listener.local_addr().expect("addr"));
+        let (stop, rx) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(serve(listener, Arc::clone(&core), None, async {
+            let _ = rx.await;
+        }));
+
+        let cpu_before = cpu_seconds();
+        let t = Instant::now();
+        let children: Vec<_> = (0..workers)
+            .map(|_| {
+                Command::new(env!("CARGO_BIN_EXE_worker"))
+                    .args(["--seeker", &url, "--bench-eval", "--threads", "1", "--batch", &batch.to_string()])
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::null())
+                    .spawn()
+                    .expect("spawn worker")
+            })
+            .collect();
+        for mut c in children {
+            let status = tokio::task::spawn_blocking(move || c.wait()).await.expect("join").expect("wait");
+            assert!(status.success(), "a worker failed");
+        }
+        let run_s = t.elapsed().as_secs_f64();
+        let cpu_after = cpu_seconds();
+        let counts = core.store().counts().await.expect("counts");
+        assert_eq!(counts.done, jobs, "every job must be done: {counts:?}");
+        println!(
+            "throughput: {jobs} jobs completed through gRPC by {workers} worker processes (lease batch {batch}) \
+             in {run_s:.2} s = {:.0} jobs/s (target >= 20000)",
+            jobs as f64 / run_s
+        );
+        if let (Some((own0, ch0)), Some((own1, ch1))) = (cpu_before, cpu_after) {
+            println!(
+                "cpu: seeker {:.2} s, workers {:.2} s (seeker share {:.0} %)",
+                own1 - own0,
+                ch1 - ch0,
+                100.0 * (own1 - own0) / ((own1 - own0) + (ch1 - ch0)).max(1e-9)
+            );
+        }
+        let _ = stop.send(());
+        server.await.expect("join").expect("serve");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+        for suffix in ["", "-wal", "-shm"] {
+            let mut p = path.clone().into_os_string();
+            p.push(suffix);
+            let _ = std::fs::remove_file(p);
+        }
+    });
+}
