@@ -960,3 +960,93 @@ async fn status_client_fetches_and_renders_a_running_seeker() {
     assert!(err.to_string().contains("cannot reach the seeker"), "{err}");
     h.stop().await;
 }
+
+#[tokio::test]
+async fn worker_rides_out_a_seeker_restart_on_the_same_database() {
+    let path = std::env::temp_dir().join(format!("seeker-restart-{}.db", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let n = 1000;
+    {
+        let store = SqliteStore::open(&path).await.expect("store");
+        let meta = RunMeta {
+            space_digest: "restart".into(),
+            spec: String::new(),
+            tests: vec![],
+            metric_names: BENCH_METRICS.iter().map(|s| s.to_string()).collect(),
+        };
+        store.init_run(&meta, 0).await.expect("init");
+        store
+            .insert_jobs((0..n).map(|i| (i, design(i))))
+            .await
+            .expect("insert");
+        store.set_enumeration_complete().await.expect("flag");
+    }
+    let serve_once = |port: u16| {
+        let path = path.clone();
+        async move {
+            let store = SqliteStore::open(&path).await.expect("reopen");
+            let core = Arc::new(Coordinator::new(store, fast_config()).await.expect("core"));
+            let listener = TcpListener::bind(("127.0.0.1", port)).await.expect("bind");
+            let port = listener.local_addr().expect("addr").port();
+            let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+            let server = tokio::spawn(serve(listener, Arc::clone(&core), None, async {
+                let _ = rx.await;
+            }));
+            (core, port, tx, server)
+        }
+    };
+    let (core, port, stop, server) = serve_once(0).await;
+    let mut opts = WorkerOptions::new(format!("http://127.0.0.1:{port}"), 1);
+    opts.lease_batch = 10;
+    let worker = tokio::spawn(run_worker(opts, Arc::new(Slowish), std::future::pending()));
+    // Let some work land, then take the seeker away mid-run.
+    loop {
+        if core.store().counts().await.expect("counts").done >= 50 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let _ = stop.send(());
+    server.await.expect("task").expect("serve");
+    drop(core);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let (core, _, stop, server) = serve_once(port).await;
+    let summary = tokio::time::timeout(Duration::from_secs(60), worker)
+        .await
+        .expect("the worker finishes after the restart")
+        .expect("task")
+        .expect("worker ok");
+    let counts = core.store().counts().await.expect("counts");
+    assert_eq!(
+        counts,
+        Counts {
+            done: n,
+            ..Counts::default()
+        }
+    );
+    let results = core
+        .store()
+        .results_page(None, 1_000_000)
+        .await
+        .expect("results");
+    assert_eq!(results.len() as u64, n, "no result lost or duplicated");
+    // Whatever the worker sent while the seeker was away was retried, not lost.
+    assert_eq!(summary.accepted + summary.refused, summary.evaluated);
+    let _ = stop.send(());
+    server.await.expect("task").expect("serve");
+    for suffix in ["", "-wal", "-shm"] {
+        let mut p = path.clone().into_os_string();
+        p.push(suffix);
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+/// Takes 1 ms a job, so a run of a thousand spans the restart.
+struct Slowish;
+
+impl Evaluate for Slowish {
+    fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
+        std::thread::sleep(Duration::from_millis(1));
+        BenchEval.evaluate(job)
+    }
+}
