@@ -58,6 +58,11 @@ pub enum StoreError {
         /// The digest of the space being started.
         expected: String,
     },
+    /// A schema name that is not a plain lowercase identifier.
+    #[error(
+        "invalid schema name `{0}`: use lowercase letters, digits and underscores, starting with a letter"
+    )]
+    InvalidName(String),
     /// No run has been initialised in this database.
     #[error("the database holds no run")]
     NoRun,

@@ -3,6 +3,7 @@
 //! with `FOR UPDATE SKIP LOCKED`, so concurrent leases never hand out the same
 //! job and never wait on each other.
 
+use std::collections::HashSet;
 use std::str::FromStr;
 
 use sqlx::postgres::{PgConnectOptions, PgPoolOptions};
@@ -47,9 +48,74 @@ impl PostgresStore {
         Ok(Self { pool })
     }
 
+    /// Connects to `url` with the run confined to `schema` (created if
+    /// missing), so several runs can share one database. The schema name is
+    /// limited to lowercase ASCII letters, digits and underscores, at most 63
+    /// characters, starting with a letter, because it is spliced into SQL.
+    pub async fn connect_in_schema(url: &str, schema: &str) -> StoreResult<Self> {
+        let valid = schema.len() <= 63
+            && schema.starts_with(|c: char| c.is_ascii_lowercase())
+            && schema
+                .chars()
+                .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_');
+        if !valid {
+            return Err(StoreError::InvalidName(schema.to_string()));
+        }
+        let options = PgConnectOptions::from_str(url)?;
+        {
+            use sqlx::Connection;
+            let mut admin = sqlx::PgConnection::connect_with(&options).await?;
+            sqlx::query(sqlx::AssertSqlSafe(format!(
+                "CREATE SCHEMA IF NOT EXISTS {schema}"
+            )))
+            .execute(&mut admin)
+            .await?;
+            admin.close().await?;
+        }
+        Self::connect_with(options.options([("search_path", schema)])).await
+    }
+
     /// Closes the pool's connections, waiting for those in use.
     pub async fn close(&self) {
         self.pool.close().await;
+    }
+
+    /// Records results one statement pair at a time, in order.
+    async fn complete_row_by_row(
+        &self,
+        completions: &[Completion],
+        now_ms: i64,
+    ) -> StoreResult<CompleteOutcome> {
+        let mut outcome = CompleteOutcome::default();
+        let mut tx = self.pool.begin().await?;
+        for c in completions {
+            let id = id_to_db(c.job_id)?;
+            let done = sqlx::query(
+                "UPDATE jobs SET state = $1, lease_expiry_ms = NULL \
+                 WHERE id = $2 AND state = 'leased' AND lease_id = $3",
+            )
+            .bind(verdict_state(c.verdict))
+            .bind(id)
+            .bind(&c.lease_id)
+            .execute(&mut *tx)
+            .await?;
+            if done.rows_affected() == 1 {
+                sqlx::query(
+                    "INSERT INTO results (job_id, metrics, recorded_ms) VALUES ($1, $2, $3)",
+                )
+                .bind(id)
+                .bind(to_json(&c.metrics)?)
+                .bind(now_ms)
+                .execute(&mut *tx)
+                .await?;
+                outcome.accepted.push(c.job_id);
+            } else {
+                let refusal = self.refusal(&mut tx, id).await?;
+                outcome.refused.push((c.job_id, refusal));
+            }
+        }
+        tx.commit().await?;
+        Ok(outcome)
     }
 
     /// Why a completion or failure for `job_id` did not match a lease.
@@ -314,31 +380,61 @@ impl Store for PostgresStore {
         completions: &[Completion],
         now_ms: i64,
     ) -> StoreResult<CompleteOutcome> {
-        let mut outcome = CompleteOutcome::default();
+        let mut seen = HashSet::with_capacity(completions.len());
+        if !completions.iter().all(|c| seen.insert(c.job_id)) {
+            // The set-based statements below cannot tell which of two
+            // results for one job came first; take them one by one.
+            return self.complete_row_by_row(completions, now_ms).await;
+        }
+        let ids = completions
+            .iter()
+            .map(|c| id_to_db(c.job_id))
+            .collect::<StoreResult<Vec<_>>>()?;
+        let leases: Vec<&str> = completions.iter().map(|c| c.lease_id.as_str()).collect();
+        let states: Vec<&str> = completions
+            .iter()
+            .map(|c| verdict_state(c.verdict))
+            .collect();
         let mut tx = self.pool.begin().await?;
-        for c in completions {
-            let id = id_to_db(c.job_id)?;
-            let done = sqlx::query(
-                "UPDATE jobs SET state = $1, lease_expiry_ms = NULL \
-                 WHERE id = $2 AND state = 'leased' AND lease_id = $3",
+        // The whole batch in two statements, arrays bound as parameters: a
+        // statement per result would cost a network round trip each.
+        let accepted: Vec<i64> = sqlx::query_scalar(
+            "UPDATE jobs SET state = b.state, lease_expiry_ms = NULL \
+             FROM UNNEST($1::bigint[], $2::text[], $3::text[]) AS b(id, lease_id, state) \
+             WHERE jobs.id = b.id AND jobs.state = 'leased' AND jobs.lease_id = b.lease_id \
+             RETURNING jobs.id",
+        )
+        .bind(&ids)
+        .bind(&leases)
+        .bind(&states)
+        .fetch_all(&mut *tx)
+        .await?;
+        let accepted: HashSet<i64> = accepted.into_iter().collect();
+        if !accepted.is_empty() {
+            let mut done_ids = Vec::with_capacity(accepted.len());
+            let mut metrics = Vec::with_capacity(accepted.len());
+            for (id, c) in ids.iter().zip(completions) {
+                if accepted.contains(id) {
+                    done_ids.push(*id);
+                    metrics.push(to_json(&c.metrics)?);
+                }
+            }
+            sqlx::query(
+                "INSERT INTO results (job_id, metrics, recorded_ms) \
+                 SELECT id, metrics, $3 FROM UNNEST($1::bigint[], $2::text[]) AS b(id, metrics)",
             )
-            .bind(verdict_state(c.verdict))
-            .bind(id)
-            .bind(&c.lease_id)
+            .bind(&done_ids)
+            .bind(&metrics)
+            .bind(now_ms)
             .execute(&mut *tx)
             .await?;
-            if done.rows_affected() == 1 {
-                sqlx::query(
-                    "INSERT INTO results (job_id, metrics, recorded_ms) VALUES ($1, $2, $3)",
-                )
-                .bind(id)
-                .bind(to_json(&c.metrics)?)
-                .bind(now_ms)
-                .execute(&mut *tx)
-                .await?;
+        }
+        let mut outcome = CompleteOutcome::default();
+        for (id, c) in ids.iter().zip(completions) {
+            if accepted.contains(id) {
                 outcome.accepted.push(c.job_id);
             } else {
-                let refusal = self.refusal(&mut tx, id).await?;
+                let refusal = self.refusal(&mut tx, *id).await?;
                 outcome.refused.push((c.job_id, refusal));
             }
         }

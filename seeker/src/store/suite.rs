@@ -9,10 +9,9 @@
 //! one is a defect to see, not a reason to pass.
 
 use std::collections::BTreeSet;
-use std::str::FromStr;
 
 use sqlx::Connection;
-use sqlx::postgres::{PgConnectOptions, PgConnection};
+use sqlx::postgres::PgConnection;
 
 use super::*;
 use crate::job::DesignValue;
@@ -577,7 +576,7 @@ impl PgTestDb {
     pub(crate) async fn create() -> Self {
         let url = std::env::var("SEEKER_TEST_POSTGRES_URL")
             .unwrap_or_else(|_| DEFAULT_PG_URL.to_string());
-        let mut admin = match tokio::time::timeout(
+        let admin = match tokio::time::timeout(
             std::time::Duration::from_secs(10),
             PgConnection::connect(&url),
         )
@@ -591,16 +590,9 @@ impl PgTestDb {
                 panic!("PostgreSQL at {url} did not answer within 10 s; the store tests need it")
             }
         };
+        admin.close().await.expect("close the probe connection");
         let schema = format!("seeker_test_{}", uuid::Uuid::new_v4().simple());
-        sqlx::query(sqlx::AssertSqlSafe(format!("CREATE SCHEMA {schema}")))
-            .execute(&mut admin)
-            .await
-            .expect("create test schema");
-        admin.close().await.expect("close admin connection");
-        let options = PgConnectOptions::from_str(&url)
-            .expect("valid postgres url")
-            .options([("search_path", schema.as_str())]);
-        let store = PostgresStore::connect_with(options)
+        let store = PostgresStore::connect_in_schema(&url, &schema)
             .await
             .expect("open postgres store");
         Self { store, schema, url }
