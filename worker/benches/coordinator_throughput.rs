@@ -7,7 +7,8 @@
 //!
 //! Knobs (environment): SEEKER_BENCH_JOBS (default 200000),
 //! SEEKER_BENCH_WORKERS (default 2), SEEKER_BENCH_BATCH (jobs per lease,
-//! default 1000).
+//! default 1000), SEEKER_BENCH_DB (a postgres:// URL to measure PostgreSQL,
+//! in a schema of its own that is dropped afterwards; default a SQLite file).
 
 use std::process::{Command, Stdio};
 use std::sync::Arc;
@@ -15,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use seeker::coordinator::{Coordinator, CoordinatorConfig, serve};
 use seeker::job::{Design, DesignValue};
-use seeker::store::{RunMeta, SqliteStore, Store};
+use seeker::store::{AnyStore, PostgresStore, RunMeta, SqliteStore, Store};
 use seeker::worker::BENCH_METRICS;
 use tokio::net::TcpListener;
 
@@ -82,7 +83,15 @@ fn main() {
         .expect("runtime");
     runtime.block_on(async move {
         let path = std::env::temp_dir().join(format!("seeker-bench-{}.db", std::process::id()));
-        let store = SqliteStore::open(&path).await.expect("open sqlite");
+        let pg_url = std::env::var("SEEKER_BENCH_DB").ok().filter(|u| u.starts_with("postgres"));
+        let schema = format!("seeker_bench_{}", std::process::id());
+        let (store, backend) = match &pg_url {
+            Some(url) => (
+                AnyStore::Postgres(PostgresStore::connect_in_schema(url, &schema).await.expect("open postgres")),
+                "PostgreSQL",
+            ),
+            None => (AnyStore::Sqlite(SqliteStore::open(&path).await.expect("open sqlite")), "SQLite"),
+        };
         let meta = RunMeta {
             space_digest: "bench".into(),
             spec: String::new(),
@@ -95,8 +104,15 @@ fn main() {
         let insert_s = t.elapsed().as_secs_f64();
         store.set_enumeration_complete().await.expect("flag");
         println!(
-            "insert: {jobs} jobs streamed into SQLite in {insert_s:.2} s ({:.0} jobs/s)",
+            "insert: {jobs} jobs streamed into {backend} in {insert_s:.2} s ({:.0} jobs/s)",
             jobs as f64 / insert_s
+        );
+        let t = Instant::now();
+        let counts = store.counts().await.expect("counts");
+        println!(
+            "counts: {} pending read in {:.2} ms",
+            counts.pending,
+            t.elapsed().as_secs_f64() * 1e3
         );
 
         let core = Arc::new(
@@ -132,8 +148,8 @@ fn main() {
         let counts = core.store().counts().await.expect("counts");
         assert_eq!(counts.done, jobs, "every job must be done: {counts:?}");
         println!(
-            "throughput: {jobs} jobs completed through gRPC by {workers} worker processes (lease batch {batch}) \
-             in {run_s:.2} s = {:.0} jobs/s (target >= 20000)",
+            "throughput: {jobs} jobs completed through gRPC into {backend} by {workers} worker processes \
+             (lease batch {batch}) in {run_s:.2} s = {:.0} jobs/s (target >= 20000 on SQLite)",
             jobs as f64 / run_s
         );
         if let (Some((own0, ch0)), Some((own1, ch1))) = (cpu_before, cpu_after) {
@@ -147,6 +163,15 @@ fn main() {
         let _ = stop.send(());
         server.await.expect("join").expect("serve");
         tokio::time::sleep(Duration::from_millis(10)).await;
+        if let (Some(url), AnyStore::Postgres(pg)) = (&pg_url, core.store()) {
+            use sqlx::Connection;
+            pg.close().await;
+            let mut admin = sqlx::PgConnection::connect(url).await.expect("reconnect");
+            sqlx::query(sqlx::AssertSqlSafe(format!("DROP SCHEMA {schema} CASCADE")))
+                .execute(&mut admin)
+                .await
+                .expect("drop bench schema");
+        }
         for suffix in ["", "-wal", "-shm"] {
             let mut p = path.clone().into_os_string();
             p.push(suffix);

@@ -475,6 +475,9 @@ impl Store for PostgresStore {
     }
 
     async fn counts(&self) -> StoreResult<Counts> {
+        // A scan, unlike SQLite's maintained counts: under MVCC it blocks no
+        // writer and runs on its own pooled connection, and a single counter
+        // row would instead serialize every lease and completion on its lock.
         let rows = sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state")
             .fetch_all(&self.pool)
             .await?;

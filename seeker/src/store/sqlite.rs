@@ -249,7 +249,14 @@ impl Store for SqliteStore {
                 b.push_bind(id).push_bind(design);
             });
             builder.push(" ON CONFLICT (id) DO NOTHING");
-            inserted += builder.build().execute(&self.pool).await?.rows_affected();
+            let mut tx = self.pool.begin().await?;
+            let added = builder.build().execute(&mut *tx).await?.rows_affected();
+            sqlx::query("UPDATE job_counts SET n = n + ?1 WHERE state = 'pending'")
+                .bind(i64::try_from(added).unwrap_or(i64::MAX))
+                .execute(&mut *tx)
+                .await?;
+            tx.commit().await?;
+            inserted += added;
         }
         Ok(inserted)
     }
@@ -473,7 +480,8 @@ impl Store for SqliteStore {
     }
 
     async fn counts(&self) -> StoreResult<Counts> {
-        let rows = sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state")
+        // Kept by the trigger of migration 0002 and the insert path.
+        let rows = sqlx::query("SELECT state, n FROM job_counts")
             .fetch_all(&self.pool)
             .await?;
         let mut counts = Counts::default();

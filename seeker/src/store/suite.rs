@@ -691,3 +691,56 @@ async fn sqlite_file_is_wal_and_survives_reopening() {
         let _ = std::fs::remove_file(p);
     }
 }
+
+#[tokio::test]
+async fn sqlite_maintained_counts_match_a_recount() {
+    let s = SqliteStore::open_in_memory().await.expect("open");
+    setup(&s, 50).await;
+    // Replayed inserts must not be counted twice.
+    s.insert_jobs((0..60).map(|i| (i, design(i))))
+        .await
+        .expect("replay");
+    let w = s.register_worker("w", 1, 0).await.expect("worker");
+    let a = s.lease(w, 20, 0, 100).await.expect("lease");
+    let done: Vec<_> = a.jobs[..8]
+        .iter()
+        .map(|j| completion(j.job_id, &a.lease_id))
+        .collect();
+    s.complete(&done, 1).await.expect("complete");
+    let mut rejected = completion(a.jobs[8].job_id, &a.lease_id);
+    rejected.verdict = Verdict::Rejected;
+    s.complete(&[rejected], 1).await.expect("complete");
+    s.report_failure(a.jobs[9].job_id, &a.lease_id, "e", 1)
+        .await
+        .expect("fail");
+    s.expire_leases(1000, 3).await.expect("sweep");
+    let b = s.lease(w, 5, 2000, 100).await.expect("lease");
+    assert_eq!(b.jobs.len(), 5);
+    let mut recount = Counts::default();
+    let rows: Vec<(String, i64)> =
+        sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state")
+            .fetch_all(&s.pool)
+            .await
+            .expect("recount");
+    for (state, n) in rows {
+        let n = n as u64;
+        match JobState::parse(&state).expect("state") {
+            JobState::Pending => recount.pending = n,
+            JobState::Leased => recount.leased = n,
+            JobState::Done => recount.done = n,
+            JobState::Failed => recount.failed = n,
+            JobState::Rejected => recount.rejected = n,
+        }
+    }
+    // 60 jobs: 8 done, 1 rejected, 1 failed (max 1 attempt), 5 leased, and
+    // 60 - 15 = 45 pending (the 10 swept back among them).
+    let expected = Counts {
+        pending: 45,
+        leased: 5,
+        done: 8,
+        failed: 1,
+        rejected: 1,
+    };
+    assert_eq!(recount, expected);
+    assert_eq!(s.counts().await.expect("counts"), expected);
+}
