@@ -31,6 +31,10 @@ use crate::store::{
 /// ones are cut so a runaway message cannot bloat the table.
 const MAX_ERROR_CHARS: usize = 4000;
 
+/// The most leases one heartbeat may name: each is a statement, and a worker
+/// holds a handful.
+const MAX_HEARTBEAT_LEASES: usize = 10_000;
+
 /// The window over which the completion rate is measured.
 const RATE_WINDOW: Duration = Duration::from_secs(10);
 
@@ -358,6 +362,12 @@ impl<S: Store> Coordinator<S> {
         worker_id: u64,
         lease_ids: &[String],
     ) -> Result<(Vec<String>, proto::RunState), SeekerError> {
+        if lease_ids.len() > MAX_HEARTBEAT_LEASES {
+            return Err(SeekerError::InvalidArgument(format!(
+                "a heartbeat may name at most {MAX_HEARTBEAT_LEASES} leases, this one names {}",
+                lease_ids.len()
+            )));
+        }
         self.check_worker(worker_id).await?;
         let lost = self
             .store

@@ -58,6 +58,9 @@ pub enum StoreError {
         /// The digest of the space being started.
         expected: String,
     },
+    /// A design that cannot be stored.
+    #[error("invalid design: {0}")]
+    InvalidDesign(String),
     /// A schema name that is not a plain lowercase identifier.
     #[error(
         "invalid schema name `{0}`: use lowercase letters, digits and underscores, starting with a letter"
@@ -470,6 +473,20 @@ pub(crate) fn parse_design(json: &str) -> StoreResult<Design> {
 /// Parses stored metrics.
 pub(crate) fn parse_metrics(json: &str) -> StoreResult<Metrics> {
     serde_json::from_str(json).map_err(|e| StoreError::Corrupt(format!("metrics json: {e}")))
+}
+
+/// Serializes a design for the job table, refusing a non-finite number (JSON
+/// has none, so it would be stored as null and the job could never be read).
+pub(crate) fn design_json(job_id: u64, design: &Design) -> StoreResult<String> {
+    if let Some((name, value)) = design
+        .iter()
+        .find(|(_, v)| matches!(v, crate::job::DesignValue::Number(x) if !x.is_finite()))
+    {
+        return Err(StoreError::InvalidDesign(format!(
+            "job {job_id}: design variable `{name}` is {value:?}, not a finite number"
+        )));
+    }
+    to_json(design)
 }
 
 /// Serializes a value that cannot fail to serialize (maps of strings and

@@ -12,8 +12,8 @@ use sqlx::{PgPool, Postgres, QueryBuilder, Row};
 use super::{
     CompleteOutcome, Completion, Counts, ExpireOutcome, FailedJob, FailureOutcome,
     INSERT_CHUNK_ROWS, JobState, Lease, LeasedJob, Refusal, RunControl, RunInfo, RunMeta, Store,
-    StoreError, StoreResult, StoredResult, Verdict, WorkerRow, id_from_db, id_to_db, new_lease_id,
-    parse_design, parse_metrics, parse_names, to_json,
+    StoreError, StoreResult, StoredResult, Verdict, WorkerRow, design_json, id_from_db, id_to_db,
+    new_lease_id, parse_design, parse_metrics, parse_names, to_json,
 };
 use crate::job::Design;
 
@@ -243,7 +243,7 @@ impl Store for PostgresStore {
         loop {
             chunk.clear();
             for (id, design) in iter.by_ref().take(INSERT_CHUNK_ROWS) {
-                chunk.push((id_to_db(id)?, to_json(&design)?));
+                chunk.push((id_to_db(id)?, design_json(id, &design)?));
             }
             if chunk.is_empty() {
                 break;

@@ -137,6 +137,22 @@ pub(super) async fn insert_jobs_streams_chunks_and_skips_existing_ids<S: Store>(
     assert_eq!(s.counts().await.expect("counts").total(), 3000);
 }
 
+pub(super) async fn a_non_finite_design_value_is_refused<S: Store>(s: &S) {
+    s.init_run(&meta(), 0).await.expect("init");
+    let mut bad = design(1);
+    bad.insert("axle_ratio".into(), DesignValue::Number(f64::NAN));
+    let err = s
+        .insert_jobs([(0, design(0)), (1, bad)])
+        .await
+        .expect_err("NaN refused");
+    assert!(
+        matches!(&err, StoreError::InvalidDesign(m) if m.contains("axle_ratio")),
+        "{err}"
+    );
+    // The chunk holding it was not written.
+    assert_eq!(s.counts().await.expect("counts").total(), 0);
+}
+
 pub(super) async fn lease_takes_lowest_pending_ids_once<S: Store>(s: &S) {
     setup(s, 10).await;
     let w = s.register_worker("w", 4, 0).await.expect("worker");
@@ -643,6 +659,7 @@ suite!(
     run_control_and_enumeration_flag,
     insert_jobs_streams_chunks_and_skips_existing_ids,
     lease_takes_lowest_pending_ids_once,
+    a_non_finite_design_value_is_refused,
     complete_records_once_and_refuses_stale_leases,
     a_job_twice_in_one_batch_is_recorded_once,
     expired_lease_is_swept_and_its_late_result_refused,
