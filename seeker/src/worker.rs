@@ -116,7 +116,9 @@ pub enum WorkerError {
     Refused {
         /// What the worker was doing.
         what: String,
-        /// The status message.
+        /// The status code.
+        code: Code,
+        /// The status, code and message.
         status: String,
     },
     /// The evaluation pool broke down.
@@ -250,11 +252,17 @@ fn evaluate_guarded(evaluator: &dyn Evaluate, job: &JobSpec) -> Outcome {
     }
 }
 
-/// Whether a status means "the seeker is not there right now".
+/// Whether a status means "the seeker is not there right now" or is
+/// failing on its side (a database restarting): worth retrying with backoff
+/// rather than stopping a whole fleet of workers.
 fn transient(status: &Status) -> bool {
     matches!(
         status.code(),
-        Code::Unavailable | Code::Unknown | Code::DeadlineExceeded | Code::Cancelled
+        Code::Unavailable
+            | Code::Unknown
+            | Code::DeadlineExceeded
+            | Code::Cancelled
+            | Code::Internal
     )
 }
 
@@ -354,6 +362,7 @@ impl Session {
                 Err(s) => {
                     return Err(WorkerError::Refused {
                         what: what.to_string(),
+                        code: s.code(),
                         status: format!("{s}"),
                     });
                 }
@@ -537,7 +546,10 @@ async fn flush(
                 summary.accepted += u64::from(reply.accepted);
                 summary.refused += reply.refused.len() as u64;
             }
-            Err(WorkerError::Refused { status, .. }) if status.contains("FailedPrecondition") => {
+            Err(WorkerError::Refused {
+                code: Code::FailedPrecondition,
+                ..
+            }) => {
                 summary.refused += batch.len() as u64;
             }
             Err(WorkerError::Refused { .. }) if batch.len() > 1 => {
@@ -548,8 +560,8 @@ async fn flush(
                     let (job_id, lease_id) = (r.job_id, r.lease_id.clone());
                     match send_results(session, vec![r]).await {
                         Ok(reply) => summary.accepted += u64::from(reply.accepted),
-                        Err(WorkerError::Refused { status, .. }) => {
-                            if status.contains("FailedPrecondition") {
+                        Err(WorkerError::Refused { code, status, .. }) => {
+                            if code == Code::FailedPrecondition {
                                 summary.refused += 1;
                             } else {
                                 failures.push(proto::ReportFailureRequest {

@@ -1050,3 +1050,51 @@ impl Evaluate for Slowish {
         BenchEval.evaluate(job)
     }
 }
+
+/// Adds a metric the space does not define to job 5's result.
+struct ExtraMetricOnFive;
+
+impl Evaluate for ExtraMetricOnFive {
+    fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
+        let mut m = BenchEval.evaluate(job)?;
+        if job.job_id == 5 {
+            m.insert("fuel_gal".into(), 1.0);
+        }
+        Ok(m)
+    }
+}
+
+#[tokio::test]
+async fn one_malformed_result_does_not_sink_its_batch() {
+    let h = start(12, fast_config()).await;
+    let mut opts = WorkerOptions::new(h.url(), 1);
+    // One lease and one flush hold all twelve results together.
+    opts.lease_batch = 12;
+    opts.flush_interval = Duration::from_secs(5);
+    let summary = tokio::time::timeout(
+        Duration::from_secs(30),
+        run_worker(opts, Arc::new(ExtraMetricOnFive), std::future::pending()),
+    )
+    .await
+    .expect("the run completes")
+    .expect("worker ok");
+    // The eleven good results land; job 5's is refused on each of its three
+    // attempts and reported as that job's failure.
+    assert_eq!(summary.accepted, 11);
+    assert_eq!(
+        h.counts().await,
+        Counts {
+            done: 11,
+            failed: 1,
+            ..Counts::default()
+        }
+    );
+    let failed = h.core.store().failed_jobs().await.expect("failed");
+    assert_eq!((failed[0].job_id, failed[0].attempts), (5, 3));
+    assert!(
+        failed[0].last_error.contains("does not define"),
+        "{}",
+        failed[0].last_error
+    );
+    h.stop().await;
+}
