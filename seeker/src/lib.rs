@@ -4,13 +4,18 @@
 //! at the edge, and handed to `sim-core` as data; results are converted to the
 //! engineering units users expect (mph, hp, gallons) only here too.
 
+pub mod coordinator;
 pub mod cycle_cmd;
 pub mod cycle_io;
 pub mod design;
 pub mod evaluate;
 pub mod inputs;
+pub mod job;
 pub mod metrics;
+pub mod proto;
 pub mod simulate;
 pub mod space;
+pub mod store;
 pub mod terrain_cmd;
 pub mod units;
+pub mod worker;
