@@ -47,7 +47,10 @@ pub fn finite(field: &str, value: f64) -> Result<f64, ParamError> {
     if value.is_finite() {
         Ok(value)
     } else {
-        Err(ParamError::new(field, format!("must be finite, got {value}")))
+        Err(ParamError::new(
+            field,
+            format!("must be finite, got {value}"),
+        ))
     }
 }
 
@@ -56,7 +59,10 @@ pub fn positive(field: &str, value: f64) -> Result<f64, ParamError> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
     } else {
-        Err(ParamError::new(field, format!("must be greater than zero, got {value}")))
+        Err(ParamError::new(
+            field,
+            format!("must be greater than zero, got {value}"),
+        ))
     }
 }
 
@@ -65,7 +71,10 @@ pub fn non_negative(field: &str, value: f64) -> Result<f64, ParamError> {
     if value.is_finite() && value >= 0.0 {
         Ok(value)
     } else {
-        Err(ParamError::new(field, format!("must be zero or more, got {value}")))
+        Err(ParamError::new(
+            field,
+            format!("must be zero or more, got {value}"),
+        ))
     }
 }
 

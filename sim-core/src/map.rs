@@ -113,7 +113,12 @@ pub struct Table2d {
 }
 
 impl Table2d {
-    pub fn new(field: &str, x: Vec<f64>, y: Vec<f64>, z: Vec<Vec<f64>>) -> Result<Self, ParamError> {
+    pub fn new(
+        field: &str,
+        x: Vec<f64>,
+        y: Vec<f64>,
+        z: Vec<Vec<f64>>,
+    ) -> Result<Self, ParamError> {
         check_grid(&format!("{field}.x"), &x)?;
         check_grid(&format!("{field}.y"), &y)?;
         if z.len() != x.len() {
@@ -192,7 +197,10 @@ mod tests {
         let x = vec![0.0, 1.0, 2.0];
         let y = vec![0.0, 2.0];
         let f = |x: f64, y: f64| 1.0 + 2.0 * x + 3.0 * y + 0.5 * x * y;
-        let z = x.iter().map(|&xi| y.iter().map(|&yj| f(xi, yj)).collect()).collect();
+        let z = x
+            .iter()
+            .map(|&xi| y.iter().map(|&yj| f(xi, yj)).collect())
+            .collect();
         let t = Table2d::new("t", x, y, z).unwrap();
         for (xi, yi) in [(0.5, 0.5), (1.7, 1.9), (0.0, 2.0), (2.0, 0.0)] {
             assert!((t.eval(xi, yi) - f(xi, yi)).abs() < 1e-12);
@@ -204,8 +212,13 @@ mod tests {
         let e = Table1d::new("engine.speed", vec![0.0, 2.0, 2.0], vec![0.0; 3]).unwrap_err();
         assert_eq!(e.field, "engine.speed.x[2]");
         assert!(e.reason.contains("strictly increasing"));
-        let e = Table2d::new("m", vec![0.0, 1.0], vec![0.0, 1.0], vec![vec![0.0, f64::NAN], vec![0.0, 0.0]])
-            .unwrap_err();
+        let e = Table2d::new(
+            "m",
+            vec![0.0, 1.0],
+            vec![0.0, 1.0],
+            vec![vec![0.0, f64::NAN], vec![0.0, 0.0]],
+        )
+        .unwrap_err();
         assert_eq!(e.field, "m.z[0][1]");
     }
 }

@@ -1,0 +1,443 @@
+//! The incremental non-dominated archive ([`Archive`]) and the constrained [`Filter`] in front
+//! of it: candidates stream in one at a time, each is checked against the hard constraints,
+//! then accepted or rejected by dominance, and the ids it evicts are returned to the caller.
+
+use std::collections::{BTreeMap, HashMap};
+
+use crate::constraint::{Constraint, Violation};
+use crate::criteria::Criteria;
+use crate::error::FilterError;
+use crate::tree::{KdTree, dominates_target};
+
+/// How many recent dominators are remembered and tried before the tree (see [`Archive`]).
+const CACHE: usize = 4;
+
+/// What one insertion did to the archive.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Inserted {
+    /// The candidate is now in the archive (no survivor dominates it).
+    pub accepted: bool,
+    /// Survivors the candidate dominates, removed from the archive (empty when not accepted).
+    pub evicted: Vec<u64>,
+}
+
+/// A small move-to-front list of points that recently dominated a candidate.
+///
+/// On fronts of a few hundred points, most candidates are dominated by one of a handful of
+/// strong survivors; trying those first rejects a candidate in a few comparisons.
+#[derive(Debug)]
+pub(crate) struct DominatorCache {
+    k: usize,
+    ids: Vec<u64>,
+    coords: Vec<f64>,
+}
+
+impl DominatorCache {
+    pub(crate) fn new(k: usize) -> Self {
+        Self {
+            k,
+            ids: Vec::with_capacity(CACHE),
+            coords: Vec::with_capacity(CACHE * k),
+        }
+    }
+
+    /// Whether a cached point dominates the shifted target; a hit moves to the front.
+    #[inline]
+    pub(crate) fn hit(&mut self, t: &[f64]) -> bool {
+        let k = self.k;
+        for j in 0..self.ids.len() {
+            if dominates_target(&self.coords[j * k..(j + 1) * k], t) {
+                if j != 0 {
+                    self.ids.swap(0, j);
+                    for d in 0..k {
+                        self.coords.swap(d, j * k + d);
+                    }
+                }
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Remembers a dominator at the front, forgetting the oldest when full.
+    pub(crate) fn push(&mut self, id: u64, p: &[f64]) {
+        let k = self.k;
+        if self.ids.len() == CACHE {
+            self.ids.pop();
+            self.coords.truncate((CACHE - 1) * k);
+        }
+        self.ids.insert(0, id);
+        self.coords.splice(0..0, p.iter().copied());
+    }
+
+    /// Forgets evicted points, which are no longer survivors.
+    pub(crate) fn forget(&mut self, evicted: &[u64]) {
+        let k = self.k;
+        let mut j = 0;
+        while j < self.ids.len() {
+            if evicted.contains(&self.ids[j]) {
+                self.ids.remove(j);
+                self.coords.drain(j * k..(j + 1) * k);
+            } else {
+                j += 1;
+            }
+        }
+    }
+}
+
+/// An exact, incremental Pareto archive: after any sequence of insertions it holds exactly the
+/// candidates that no inserted candidate dominates (under the criteria's ε, zero by default).
+///
+/// Memory is proportional to the number of survivors: rejected and evicted candidates are not
+/// kept. Ids are the caller's (the coordinator's job ids); the archive does not check that they
+/// are unique, and a repeated id is treated as another candidate.
+#[derive(Debug)]
+pub struct Archive {
+    criteria: Criteria,
+    eps: Vec<f64>,
+    exact: bool,
+    tree: KdTree,
+    cache: DominatorCache,
+    q: Vec<f64>,
+    t: Vec<f64>,
+    found: Vec<f64>,
+}
+
+impl Archive {
+    pub fn new(criteria: Criteria) -> Self {
+        // The index works in k + 1 coordinates: the criteria and their sum (see `augment`).
+        let k = criteria.len() + 1;
+        let mut eps = criteria.tolerances();
+        let exact = eps.iter().all(|&e| e == 0.0);
+        eps.push(0.0);
+        Self {
+            criteria,
+            eps,
+            exact,
+            tree: KdTree::new(k),
+            cache: DominatorCache::new(k),
+            q: vec![0.0; k],
+            t: vec![0.0; k],
+            found: vec![0.0; k],
+        }
+    }
+
+    pub fn criteria(&self) -> &Criteria {
+        &self.criteria
+    }
+
+    /// Number of survivors.
+    pub fn len(&self) -> usize {
+        self.tree.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.tree.len() == 0
+    }
+
+    /// Offers a candidate with one objective value per criterion, in criterion order.
+    ///
+    /// It is accepted when no survivor dominates it; then every survivor it dominates is
+    /// evicted. A NaN or infinite value, or a wrong count, is an error and changes nothing.
+    pub fn insert(&mut self, id: u64, objectives: &[f64]) -> Result<Inserted, FilterError> {
+        let k = self.criteria.len();
+        self.criteria
+            .to_min_form(id, objectives, &mut self.q[..k])?;
+        augment(&mut self.q);
+        if self.exact {
+            self.t.copy_from_slice(&self.q);
+        } else {
+            for ((t, q), e) in self.t.iter_mut().zip(&self.q).zip(&self.eps) {
+                *t = q - e;
+            }
+            augment(&mut self.t);
+        }
+        if self.cache.hit(&self.t) {
+            return Ok(Inserted::default());
+        }
+        if let Some(dominator) = self.tree.find_dominator(&self.t, &mut self.found) {
+            self.cache.push(dominator, &self.found);
+            return Ok(Inserted::default());
+        }
+        let mut evicted = Vec::new();
+        self.tree.remove_dominated(&self.q, &self.eps, &mut evicted);
+        if !evicted.is_empty() {
+            self.cache.forget(&evicted);
+        }
+        self.tree.insert(id, &self.q);
+        Ok(Inserted {
+            accepted: true,
+            evicted,
+        })
+    }
+
+    /// Calls `f(id, objectives)` for every survivor, objectives in the caller's signs and
+    /// criterion order; the order of survivors is unspecified.
+    pub fn for_each(&self, mut f: impl FnMut(u64, &[f64])) {
+        let mut buf = Vec::with_capacity(self.criteria.len());
+        self.tree.for_each(|id, p| {
+            buf.clear();
+            buf.extend(self.criteria.from_min_form(p));
+            f(id, &buf);
+        });
+    }
+
+    /// The survivors as `(id, objectives)`, sorted by id.
+    pub fn survivors(&self) -> Vec<(u64, Vec<f64>)> {
+        let mut out = Vec::with_capacity(self.len());
+        self.for_each(|id, p| out.push((id, p.to_vec())));
+        out.sort_by_key(|(id, _)| *id);
+        out
+    }
+
+    /// The survivors' ids, sorted.
+    pub fn ids(&self) -> Vec<u64> {
+        let mut out = Vec::with_capacity(self.len());
+        self.tree.for_each(|id, _| out.push(id));
+        out.sort_unstable();
+        out
+    }
+
+    #[cfg(test)]
+    pub(crate) fn check_invariants(&self) {
+        self.tree.check_invariants();
+    }
+}
+
+/// Sets the last coordinate of a minimization-form point to the sum of the others.
+///
+/// Floating-point addition is monotone, so `a <= b` in every criterion implies
+/// `sum(a) <= sum(b)`: adding the sum as one more coordinate never changes a dominance answer
+/// (with a zero tolerance on it), but it gives every node of the index a tighter box. On fronts
+/// near a simplex, where the criteria trade off one for one, it prunes roughly half of the
+/// nodes the plain boxes would visit.
+pub(crate) fn augment(p: &mut [f64]) {
+    if let Some((last, rest)) = p.split_last_mut() {
+        *last = rest.iter().fold(0.0, |s, x| s + x);
+    }
+}
+
+/// Named metrics of a candidate, looked up by the [`Filter`] for constraints and criteria.
+pub trait Metrics {
+    fn metric(&self, name: &str) -> Option<f64>;
+}
+
+impl Metrics for HashMap<String, f64> {
+    fn metric(&self, name: &str) -> Option<f64> {
+        self.get(name).copied()
+    }
+}
+
+impl Metrics for BTreeMap<String, f64> {
+    fn metric(&self, name: &str) -> Option<f64> {
+        self.get(name).copied()
+    }
+}
+
+impl Metrics for [(&str, f64)] {
+    fn metric(&self, name: &str) -> Option<f64> {
+        self.iter().find(|(n, _)| *n == name).map(|(_, v)| *v)
+    }
+}
+
+/// What the [`Filter`] did with a candidate.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Offer {
+    /// It failed a hard constraint and never reached the archive.
+    Rejected(Violation),
+    /// It passed the constraints and was offered to the archive.
+    Inserted(Inserted),
+}
+
+/// Hard constraints in front of an [`Archive`]: the first failed constraint rejects a
+/// candidate with its reason; the others are judged by dominance.
+#[derive(Debug)]
+pub struct Filter {
+    constraints: Vec<Constraint>,
+    archive: Archive,
+    objectives: Vec<f64>,
+    read: u64,
+    rejected: u64,
+}
+
+impl Filter {
+    pub fn new(criteria: Criteria, constraints: Vec<Constraint>) -> Self {
+        let k = criteria.len();
+        Self {
+            constraints,
+            archive: Archive::new(criteria),
+            objectives: vec![0.0; k],
+            read: 0,
+            rejected: 0,
+        }
+    }
+
+    /// Checks the constraints, then offers the candidate's criteria metrics to the archive.
+    ///
+    /// A missing metric, or a NaN or infinite one (constraint metric or objective), is an error
+    /// naming the candidate and the metric; the candidate then counts as neither read nor
+    /// rejected.
+    pub fn offer<M: Metrics + ?Sized>(
+        &mut self,
+        id: u64,
+        metrics: &M,
+    ) -> Result<Offer, FilterError> {
+        let lookup = |name: &str| -> Result<f64, FilterError> {
+            let v = metrics
+                .metric(name)
+                .ok_or_else(|| FilterError::MissingMetric {
+                    id,
+                    metric: name.to_string(),
+                })?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(FilterError::NonFinite {
+                    id,
+                    criterion: name.to_string(),
+                    value: v,
+                })
+            }
+        };
+        // Every metric is validated before any decision, so that a bad candidate is reported
+        // whether or not an earlier constraint would have rejected it.
+        let mut violation = None;
+        for c in &self.constraints {
+            let v = lookup(&c.metric)?;
+            if violation.is_none() {
+                violation = c.check(v).err();
+            }
+        }
+        for (o, c) in self.objectives.iter_mut().zip(self.archive.criteria.iter()) {
+            *o = lookup(&c.name)?;
+        }
+        self.read += 1;
+        if let Some(v) = violation {
+            self.rejected += 1;
+            return Ok(Offer::Rejected(v));
+        }
+        let objectives = std::mem::take(&mut self.objectives);
+        let result = self.archive.insert(id, &objectives);
+        self.objectives = objectives;
+        result.map(Offer::Inserted)
+    }
+
+    pub fn archive(&self) -> &Archive {
+        &self.archive
+    }
+
+    /// Candidates offered without error.
+    pub fn read(&self) -> u64 {
+        self.read
+    }
+
+    /// Candidates rejected by a constraint.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Criterion;
+
+    fn crit2() -> Criteria {
+        Criteria::new(vec![
+            Criterion::minimize("fuel_gal"),
+            Criterion::maximize("top_speed_mph"),
+        ])
+        .unwrap()
+    }
+
+    #[test]
+    fn accepts_evicts_and_rejects() {
+        let mut a = Archive::new(crit2());
+        assert_eq!(
+            a.insert(1, &[10.0, 60.0]).unwrap(),
+            Inserted {
+                accepted: true,
+                evicted: vec![]
+            }
+        );
+        // Less fuel, same speed: dominates 1.
+        assert_eq!(a.insert(2, &[9.0, 60.0]).unwrap().evicted, vec![1]);
+        // More fuel and slower: dominated by 2.
+        assert!(!a.insert(3, &[9.5, 59.0]).unwrap().accepted);
+        // Identical to 2: neither dominates, both kept.
+        assert!(a.insert(4, &[9.0, 60.0]).unwrap().accepted);
+        // A trade-off: more fuel but faster.
+        assert!(a.insert(5, &[12.0, 70.0]).unwrap().accepted);
+        assert_eq!(a.ids(), vec![2, 4, 5]);
+        assert_eq!(a.survivors()[2], (5, vec![12.0, 70.0]));
+        a.check_invariants();
+    }
+
+    #[test]
+    fn non_finite_objective_is_an_error_naming_candidate_and_criterion() {
+        let mut a = Archive::new(crit2());
+        let e = a.insert(42, &[f64::INFINITY, 1.0]).unwrap_err();
+        assert_eq!(
+            e,
+            FilterError::NonFinite {
+                id: 42,
+                criterion: "fuel_gal".into(),
+                value: f64::INFINITY
+            }
+        );
+        assert!(a.is_empty());
+    }
+
+    #[test]
+    fn epsilon_keeps_nearly_optimal_designs() {
+        // With a 0.5 gal tolerance on fuel and 1 mph on speed, B = (10.3 gal, 59.5 mph) is
+        // dominated by A = (10 gal, 60 mph) only by 0.3 gal and 0.5 mph, less than the
+        // tolerances, so it stays; C = (11 gal, 58 mph) is worse by 1 gal and 2 mph and goes.
+        let c = Criteria::new(vec![
+            Criterion::minimize("fuel_gal").with_tolerance(0.5),
+            Criterion::maximize("top_speed_mph").with_tolerance(1.0),
+        ])
+        .unwrap();
+        let mut a = Archive::new(c);
+        assert!(a.insert(1, &[10.0, 60.0]).unwrap().accepted);
+        assert!(a.insert(2, &[10.3, 59.5]).unwrap().accepted);
+        assert!(!a.insert(3, &[11.0, 58.0]).unwrap().accepted);
+        assert_eq!(a.ids(), vec![1, 2]);
+        // Without tolerance B is dominated.
+        let mut b = Archive::new(crit2());
+        b.insert(1, &[10.0, 60.0]).unwrap();
+        assert!(!b.insert(2, &[10.3, 59.5]).unwrap().accepted);
+    }
+
+    #[test]
+    fn filter_rejects_on_constraints_before_dominance() {
+        let cons = vec!["can_move_60pct==1".parse().unwrap()];
+        let mut f = Filter::new(crit2(), cons);
+        let good: &[(&str, f64)] = &[
+            ("fuel_gal", 10.0),
+            ("top_speed_mph", 60.0),
+            ("can_move_60pct", 1.0),
+        ];
+        // Better in both criteria but immobile on the 60 % grade: rejected, never archived.
+        let stuck: &[(&str, f64)] = &[
+            ("fuel_gal", 5.0),
+            ("top_speed_mph", 70.0),
+            ("can_move_60pct", 0.0),
+        ];
+        assert!(matches!(f.offer(1, good).unwrap(), Offer::Inserted(_)));
+        match f.offer(2, stuck).unwrap() {
+            Offer::Rejected(v) => assert_eq!(v.actual, 0.0),
+            other => panic!("expected a rejection, got {other:?}"),
+        }
+        assert_eq!(f.archive().ids(), vec![1]);
+        assert_eq!((f.read(), f.rejected()), (2, 1));
+        let missing: &[(&str, f64)] = &[("fuel_gal", 1.0), ("top_speed_mph", 1.0)];
+        assert_eq!(
+            f.offer(3, missing).unwrap_err(),
+            FilterError::MissingMetric {
+                id: 3,
+                metric: "can_move_60pct".into()
+            }
+        );
+    }
+}

@@ -1,0 +1,76 @@
+//! The Filter of the Seeker-Filter-Viewer architecture: keeps the Pareto-optimal subset of the
+//! designs as their results stream in.
+//!
+//! # Semantics
+//!
+//! Each criterion is minimized or maximized ([`Sense`]). Candidate A *dominates* B when A is
+//! better than or equal to B in every criterion and strictly better in at least one; every
+//! dominated candidate is discarded, and the survivors never dominate each other. Two
+//! candidates with identical objective vectors do not dominate each other, so both survive.
+//! NaN or infinite objectives are an error naming the candidate and the criterion
+//! ([`FilterError::NonFinite`]); they are never kept or dropped silently.
+//!
+//! Hard constraints ([`Constraint`], e.g. `can_move_60pct==1`) come before dominance: the
+//! [`Filter`] rejects a candidate that fails one, with the [`Violation`] as the reason, and it
+//! never enters the archive.
+//!
+//! Optional ε-dominance ([`Criterion::tolerance`], zero by default) keeps the nearly optimal
+//! designs too: B is discarded only when some A is better by at least the tolerance in every
+//! criterion, `a[i] <= b[i] - eps[i]` (in minimization form) for all `i`, strictly for one.
+//! The relation is still transitive, so a discarded candidate never needs to be remembered and
+//! the result does not depend on the insertion order; survivors may then dominate each other
+//! by less than the tolerance, which is the point.
+//!
+//! # API
+//!
+//! - [`Archive::insert`]`(id, &objectives) -> Inserted { accepted, evicted }`: one candidate
+//!   at a time; the evicted ids are returned so a coordinator can persist them.
+//! - [`pareto_front`]: the same answer for a whole set at once.
+//! - [`Filter`]: constraints in front of an archive, fed with named [`Metrics`].
+//!
+//! # Data structure, and why
+//!
+//! The archive must be exact and fast on fronts that are large: with four or more criteria
+//! most candidates can be non-dominated (every point of a simplex is), so anything linear in
+//! the front per insertion, such as the sorted linear lists or block-nested loops of classic
+//! archives, becomes quadratic. The options considered:
+//!
+//! - *Quad-trees* (Mostaghim & Teich; Sun & Steuer) branch `2^k` ways per node and need
+//!   subtree reinsertion on deletion, which is costly exactly when evictions are frequent.
+//! - *ND-Tree* (Jaszkiewicz & Lust, 2018) keeps, per node, the ideal and nadir point of its
+//!   subtree and skips a whole node when the candidate cannot be dominated by (or dominate)
+//!   anything in that box. That pruning rule is the core of its speed, but its nodes are
+//!   formed by clustering, are not balanced and are split by a heuristic.
+//! - *Batch methods* (Kung, Luccio & Preparata's divide and conquer; the ENS family and
+//!   Best Order Sort, which sort by one criterion or a sum so that only "earlier" points can
+//!   dominate "later" ones) are fastest when the whole set is known, but cannot evict.
+//!
+//! The archive uses ND-Tree's box pruning on a *bucket k-d tree*: median splits on the widest
+//! criterion, leaves of 16 points scanned as contiguous arrays, every node carrying its ideal
+//! and nadir corners, balance kept by rebuilding the highest subtree in which one child holds
+//! more than 75 % of the points (scapegoat style), so a candidate stream sorted by one
+//! criterion, as CSV files often are, cannot degrade it into a list. A dominance query visits
+//! only nodes whose ideal corner is no worse than the candidate in every criterion; an
+//! eviction query only nodes whose nadir corner is no better. Boxes are tightened on the way
+//! back from every eviction, and the whole tree is rebuilt once as many points were evicted as
+//! remain, so memory stays proportional to the front, not to the candidates seen. In front of
+//! the tree sits a move-to-front list of the last four dominators: when the front is a few
+//! hundred points, a few strong survivors dominate most candidates, and this rejects them in
+//! a handful of comparisons.
+//!
+//! The batch path ([`pareto_front`]) follows the sort-based family (ENS, Best Order Sort):
+//! a pivot pass drops whatever a few low-sum candidates dominate, the rest is sorted by
+//! coordinate sum so dominators come first, and the same tree then only grows.
+
+mod archive;
+mod batch;
+mod constraint;
+mod criteria;
+mod error;
+mod tree;
+
+pub use archive::{Archive, Filter, Inserted, Metrics, Offer};
+pub use batch::pareto_front;
+pub use constraint::{CmpOp, Constraint, Violation};
+pub use criteria::{Criteria, Criterion, Sense};
+pub use error::{ConstraintError, CriteriaError, FilterError};
