@@ -18,7 +18,7 @@ const K: usize = 4;
 const SEED: u64 = 0x5EE6_E7F1_17E2_2026;
 /// Half-width of the noise added to simplex points; chosen so that about 18 % of 1,000,000
 /// points survive.
-const NOISE: f64 = 0.0025;
+const NOISE: f64 = 0.019;
 
 /// splitmix64: tiny, fast and fully reproducible across platforms and crate versions.
 struct SplitMix(u64);

@@ -105,11 +105,9 @@ pub struct Archive {
 
 impl Archive {
     pub fn new(criteria: Criteria) -> Self {
-        // The index works in k + 1 coordinates: the criteria and their sum (see `augment`).
-        let k = criteria.len() + 1;
-        let mut eps = criteria.tolerances();
+        let k = criteria.len();
+        let eps = criteria.tolerances();
         let exact = eps.iter().all(|&e| e == 0.0);
-        eps.push(0.0);
         Self {
             criteria,
             eps,
@@ -140,17 +138,13 @@ impl Archive {
     /// It is accepted when no survivor dominates it; then every survivor it dominates is
     /// evicted. A NaN or infinite value, or a wrong count, is an error and changes nothing.
     pub fn insert(&mut self, id: u64, objectives: &[f64]) -> Result<Inserted, FilterError> {
-        let k = self.criteria.len();
-        self.criteria
-            .to_min_form(id, objectives, &mut self.q[..k])?;
-        augment(&mut self.q);
+        self.criteria.to_min_form(id, objectives, &mut self.q)?;
         if self.exact {
             self.t.copy_from_slice(&self.q);
         } else {
             for ((t, q), e) in self.t.iter_mut().zip(&self.q).zip(&self.eps) {
                 *t = q - e;
             }
-            augment(&mut self.t);
         }
         if self.cache.hit(&self.t) {
             return Ok(Inserted::default());
@@ -177,7 +171,7 @@ impl Archive {
         let mut buf = Vec::with_capacity(self.criteria.len());
         self.tree.for_each(|id, p| {
             buf.clear();
-            buf.extend(self.criteria.from_min_form(p));
+            buf.extend(self.criteria.to_caller_form(p));
             f(id, &buf);
         });
     }
@@ -201,19 +195,6 @@ impl Archive {
     #[cfg(test)]
     pub(crate) fn check_invariants(&self) {
         self.tree.check_invariants();
-    }
-}
-
-/// Sets the last coordinate of a minimization-form point to the sum of the others.
-///
-/// Floating-point addition is monotone, so `a <= b` in every criterion implies
-/// `sum(a) <= sum(b)`: adding the sum as one more coordinate never changes a dominance answer
-/// (with a zero tolerance on it), but it gives every node of the index a tighter box. On fronts
-/// near a simplex, where the criteria trade off one for one, it prunes roughly half of the
-/// nodes the plain boxes would visit.
-pub(crate) fn augment(p: &mut [f64]) {
-    if let Some((last, rest)) = p.split_last_mut() {
-        *last = rest.iter().fold(0.0, |s, x| s + x);
     }
 }
 
@@ -439,5 +420,36 @@ mod tests {
                 metric: "can_move_60pct".into()
             }
         );
+    }
+
+    #[test]
+    fn tree_boxes_and_sizes_stay_consistent_through_evictions_and_rebuilds() {
+        // 2000 points on the line x + y = 1 (all mutually non-dominated), inserted in sorted
+        // order (the worst case for balance), then each point moved by 1e-4 towards the origin
+        // in both criteria. The points are 5e-4 apart, so the moved one dominates exactly its
+        // original (|x' - x| <= 1e-4 is needed); 2000 removals trigger the global rebuild.
+        let c = Criteria::parse_list("x:min,y:min").unwrap();
+        let mut a = Archive::new(c);
+        let n = 2000;
+        for i in 0..n {
+            let x = i as f64 / n as f64;
+            assert!(a.insert(i, &[x, 1.0 - x]).unwrap().accepted);
+        }
+        a.check_invariants();
+        assert_eq!(a.len(), n as usize);
+        let mut evicted = 0;
+        for i in 0..n {
+            let x = i as f64 / n as f64;
+            let r = a.insert(n + i, &[x - 1e-4, 1.0 - x - 1e-4]).unwrap();
+            assert!(r.accepted);
+            assert_eq!(r.evicted, vec![i]);
+            evicted += r.evicted.len();
+            if i % 97 == 0 {
+                a.check_invariants();
+            }
+        }
+        a.check_invariants();
+        assert_eq!(evicted, n as usize);
+        assert_eq!(a.ids(), (n..2 * n).collect::<Vec<u64>>());
     }
 }

@@ -2,7 +2,7 @@
 //! as streaming the set through an [`crate::Archive`], but faster because the order of the
 //! work can be chosen.
 
-use crate::archive::{DominatorCache, augment};
+use crate::archive::DominatorCache;
 use crate::criteria::Criteria;
 use crate::error::FilterError;
 use crate::tree::{KdTree, dominates_target};
@@ -30,95 +30,87 @@ pub fn pareto_front(
     ids: &[u64],
     objectives: &[f64],
 ) -> Result<Vec<usize>, FilterError> {
-    let kc = criteria.len();
+    let k = criteria.len();
     let n = ids.len();
-    if objectives.len() != n * kc {
+    if objectives.len() != n * k {
         return Err(FilterError::Shape {
             ids: n,
-            criteria: kc,
-            expected: n * kc,
+            criteria: k,
+            expected: n * k,
             got: objectives.len(),
         });
     }
-    // Points are stored with their coordinate sum as one more coordinate, as in the archive.
-    let k = kc + 1;
-    let mut q = vec![0.0; n * k];
-    for (i, &id) in ids.iter().enumerate() {
-        let p = &mut q[i * k..(i + 1) * k];
-        criteria.to_min_form(id, &objectives[i * kc..(i + 1) * kc], &mut p[..kc])?;
-        augment(p);
-    }
-    let mut eps = criteria.tolerances();
+    let eps = criteria.tolerances();
     let exact = eps.iter().all(|&e| e == 0.0);
-    eps.push(0.0);
-    let mut t = vec![0.0; k];
-    let row = |i: usize| &q[i * k..(i + 1) * k];
-    let sum = |p: &[f64]| p[kc];
-    let shifted = |p: &[f64], t: &mut [f64]| {
+    let sum = |p: &[f64]| p.iter().fold(0.0, |s, x| s + x);
+    let shift = |p: &[f64], t: &mut [f64]| {
         for ((t, x), e) in t.iter_mut().zip(p).zip(&eps) {
             *t = x - e;
         }
-        augment(t);
     };
 
-    // Step 1: pre-elimination by pivots. A dropped candidate is dominated by a member of the
+    // Step 1: validation, minimization form and pre-elimination by pivots in one pass; only
+    // the candidates that pass are copied. A dropped candidate is dominated by a member of the
     // set, and by transitivity by a survivor, so dropping it early changes no answer.
-    let mut pivots: Vec<(usize, f64)> = Vec::with_capacity(PIVOTS);
-    let mut cand: Vec<usize> = Vec::new();
-    for i in 0..n {
-        let p = row(i);
+    let mut p = vec![0.0; k];
+    let mut t = vec![0.0; k];
+    let mut pivots: Vec<f64> = Vec::with_capacity(PIVOTS * k);
+    let mut pivot_sums: Vec<f64> = Vec::with_capacity(PIVOTS);
+    let mut cand_pos: Vec<usize> = Vec::new();
+    let mut cand: Vec<f64> = Vec::new();
+    for (i, &id) in ids.iter().enumerate() {
+        criteria.to_min_form(id, &objectives[i * k..(i + 1) * k], &mut p)?;
         let target: &[f64] = if exact {
-            p
+            &p
         } else {
-            shifted(p, &mut t);
+            shift(&p, &mut t);
             &t
         };
-        if pivots
-            .iter()
-            .any(|&(j, _)| dominates_target(row(j), target))
-        {
+        if pivots.chunks_exact(k).any(|v| dominates_target(v, target)) {
             continue;
         }
-        cand.push(i);
-        let s = sum(p);
-        if pivots.len() < PIVOTS {
-            pivots.push((i, s));
-        } else if let Some(worst) = pivots
-            .iter_mut()
-            .max_by(|a, b| a.1.total_cmp(&b.1))
-            .filter(|w| s < w.1)
+        cand_pos.push(i);
+        cand.extend_from_slice(&p);
+        let s = sum(&p);
+        if pivot_sums.len() < PIVOTS {
+            pivot_sums.push(s);
+            pivots.extend_from_slice(&p);
+        } else if let Some((w, _)) = pivot_sums
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .filter(|(_, ws)| s < **ws)
         {
-            *worst = (i, s);
+            pivot_sums[w] = s;
+            pivots[w * k..(w + 1) * k].copy_from_slice(&p);
         }
     }
-    // The final pivots are the strongest; a second look with them is cheap.
-    cand.retain(|&i| {
-        let p = row(i);
-        let mut tt = vec![0.0; 0];
-        let target: &[f64] = if exact {
-            p
-        } else {
-            tt.resize(k, 0.0);
-            shifted(p, &mut tt);
-            &tt
-        };
-        !pivots
-            .iter()
-            .any(|&(j, _)| dominates_target(row(j), target))
-    });
+    let row = |j: usize| &cand[j * k..(j + 1) * k];
 
-    // Step 2: order so that dominators come first. No value is NaN or -0 (see `to_min_form`),
-    // so `total_cmp` is the numeric order here.
-    let mut keyed: Vec<(f64, usize)> = cand.iter().map(|&i| (sum(row(i)), i)).collect();
+    // Step 2: the final pivots are the strongest, so they get a second look at the candidates
+    // (cheap), then the rest is ordered so that dominators come first. No value is NaN or -0
+    // (see `to_min_form`), so `total_cmp` is the numeric order here.
+    let mut keyed: Vec<(f64, u32)> = Vec::with_capacity(cand_pos.len());
+    for j in 0..cand_pos.len() {
+        let r = row(j);
+        let target: &[f64] = if exact {
+            r
+        } else {
+            shift(r, &mut t);
+            &t
+        };
+        if !pivots.chunks_exact(k).any(|v| dominates_target(v, target)) {
+            keyed.push((sum(r), j as u32));
+        }
+    }
     keyed.sort_unstable_by(|a, b| {
         a.0.total_cmp(&b.0).then_with(|| {
-            row(a.1)
+            row(a.1 as usize)
                 .iter()
-                .zip(row(b.1))
+                .zip(row(b.1 as usize))
                 .map(|(x, y)| x.total_cmp(y))
                 .find(|o| o.is_ne())
                 .unwrap_or(std::cmp::Ordering::Equal)
-                .then(a.1.cmp(&b.1))
         })
     });
 
@@ -127,12 +119,12 @@ pub fn pareto_front(
     let mut cache = DominatorCache::new(k);
     let mut found = vec![0.0; k];
     let mut keep = Vec::new();
-    for &(_, i) in &keyed {
-        let p = row(i);
+    for &(_, j) in &keyed {
+        let r = row(j as usize);
         let target: &[f64] = if exact {
-            p
+            r
         } else {
-            shifted(p, &mut t);
+            shift(r, &mut t);
             &t
         };
         if cache.hit(target) {
@@ -142,8 +134,8 @@ pub fn pareto_front(
             cache.push(d, &found);
             continue;
         }
-        tree.insert(i as u64, p);
-        keep.push(i);
+        tree.insert(u64::from(j), r);
+        keep.push(cand_pos[j as usize]);
     }
     keep.sort_unstable();
     Ok(keep)

@@ -209,7 +209,7 @@ impl Criteria {
     }
 
     /// Inverse of [`Criteria::to_min_form`] (up to the sign of zero).
-    pub(crate) fn from_min_form(&self, min_form: &[f64]) -> Vec<f64> {
+    pub(crate) fn to_caller_form(&self, min_form: &[f64]) -> Vec<f64> {
         self.list
             .iter()
             .zip(min_form)
@@ -262,7 +262,7 @@ mod tests {
         let mut out = [0.0; 2];
         c.to_min_form(7, &[3.0, 60.0], &mut out).unwrap();
         assert_eq!(out, [3.0, -60.0]);
-        assert_eq!(c.from_min_form(&out), vec![3.0, 60.0]);
+        assert_eq!(c.to_caller_form(&out), vec![3.0, 60.0]);
         let err = c.to_min_form(7, &[3.0, f64::NAN], &mut out).unwrap_err();
         assert_eq!(
             err.to_string(),

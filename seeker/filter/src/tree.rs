@@ -8,9 +8,9 @@
 //! `a[i] <= b[i] - eps[i]` for every `i` and `<` for at least one, evaluated in floating point
 //! exactly as written; with `eps = 0` this is Pareto dominance.
 
-/// Points per leaf: large enough that leaf scans are tight loops over contiguous memory, small
+/// Points per leaf (32 measured a little faster than 8 or 16 on large fronts): large enough that leaf scans are tight loops over contiguous memory, small
 /// enough that a leaf whose box passes the test costs little when no point in it does.
-const BUCKET: usize = 16;
+const BUCKET: usize = 32;
 /// A subtree is rebuilt when one child holds more than this share of it.
 const ALPHA: f64 = 0.75;
 /// Subtrees smaller than this are never rebuilt for balance (a leaf split is enough).
@@ -263,9 +263,9 @@ impl KdTree {
         self.set_empty_box(i);
         if let Node::Leaf { coords, .. } = &self.nodes[i] {
             for p in coords.chunks_exact(k) {
-                for d in 0..k {
-                    self.lo[i * k + d] = self.lo[i * k + d].min(p[d]);
-                    self.hi[i * k + d] = self.hi[i * k + d].max(p[d]);
+                for (d, &x) in p.iter().enumerate() {
+                    self.lo[i * k + d] = self.lo[i * k + d].min(x);
+                    self.hi[i * k + d] = self.hi[i * k + d].max(x);
                 }
             }
         }
@@ -279,11 +279,11 @@ impl KdTree {
         let mut n = self.root;
         loop {
             let i = n as usize;
-            for d in 0..k {
+            for (d, &v) in x.iter().enumerate() {
                 let lo = &mut self.lo[i * k + d];
-                *lo = lo.min(x[d]);
+                *lo = lo.min(v);
                 let hi = &mut self.hi[i * k + d];
-                *hi = hi.max(x[d]);
+                *hi = hi.max(v);
             }
             path.push(n);
             let next = match &mut self.nodes[i] {
