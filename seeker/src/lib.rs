@@ -3,3 +3,5 @@
 //! Input files (vehicles, component maps, cycles) are read and validated here,
 //! at the edge, and handed to `sim-core` as data; results are converted to the
 //! engineering units users expect (mph, hp, gallons) only here too.
+
+pub mod filter_cmd;
