@@ -35,29 +35,29 @@ enum Node {
 /// `a < t` somewhere.
 #[inline(always)]
 pub(crate) fn dominates_target(a: &[f64], t: &[f64]) -> bool {
-    let mut strict = false;
+    // Branch-free on purpose: leaf scans test many points that mostly fail at a random
+    // criterion, and an early exit there is a mispredicted branch per point.
+    let mut le = true;
+    let mut lt = false;
     for (x, y) in a.iter().zip(t) {
-        if x > y {
-            return false;
-        }
-        strict |= x < y;
+        le &= x <= y;
+        lt |= x < y;
     }
-    strict
+    le & lt
 }
 
 /// True when `q` dominates `b` under tolerance `eps`: `q[i] <= b[i] - eps[i]` everywhere and
 /// `<` somewhere.
 #[inline(always)]
 pub(crate) fn dominates_eps(q: &[f64], b: &[f64], eps: &[f64]) -> bool {
-    let mut strict = false;
+    let mut le = true;
+    let mut lt = false;
     for ((x, y), e) in q.iter().zip(b).zip(eps) {
         let t = y - e;
-        if *x > t {
-            return false;
-        }
-        strict |= *x < t;
+        le &= *x <= t;
+        lt |= *x < t;
     }
-    strict
+    le & lt
 }
 
 #[derive(Debug)]
@@ -149,18 +149,29 @@ impl KdTree {
     /// Finds a stored point that dominates the shifted target `t` (that is `q - eps`),
     /// returning its id and a copy of it in `found`.
     pub(crate) fn find_dominator(&self, t: &[f64], found: &mut [f64]) -> Option<u64> {
-        self.find_in(self.root, t, found)
+        match self.k {
+            2 => self.find_in::<2>(self.root, t, found),
+            3 => self.find_in::<3>(self.root, t, found),
+            4 => self.find_in::<4>(self.root, t, found),
+            5 => self.find_in::<5>(self.root, t, found),
+            6 => self.find_in::<6>(self.root, t, found),
+            7 => self.find_in::<7>(self.root, t, found),
+            8 => self.find_in::<8>(self.root, t, found),
+            _ => self.find_in::<0>(self.root, t, found),
+        }
     }
 
-    fn find_in(&self, n: u32, t: &[f64], found: &mut [f64]) -> Option<u64> {
-        let k = self.k;
+    /// `K` is the number of criteria when it is a compile-time constant (2 to 8, the common
+    /// design spaces, for which the compiler unrolls the loops), or 0 for any other count.
+    fn find_in<const K: usize>(&self, n: u32, t: &[f64], found: &mut [f64]) -> Option<u64> {
+        let k = if K == 0 { self.k } else { K };
         let i = n as usize;
         // A node none of whose points can be <= t in every criterion is skipped: its ideal
         // corner is already worse than t somewhere. An empty node has an ideal of +inf.
         if self.lo[i * k..(i + 1) * k]
             .iter()
             .zip(t)
-            .any(|(l, x)| l > x)
+            .fold(false, |out, (l, x)| out | (l > x))
         {
             return None;
         }
@@ -168,8 +179,8 @@ impl KdTree {
             Node::Inner { left, right, .. } => {
                 // The left child holds the smaller values of the split dimension, so it is the
                 // likelier home of a dominator.
-                self.find_in(*left, t, found)
-                    .or_else(|| self.find_in(*right, t, found))
+                self.find_in::<K>(*left, t, found)
+                    .or_else(|| self.find_in::<K>(*right, t, found))
             }
             Node::Leaf { ids, coords } => {
                 for (j, p) in coords.chunks_exact(k).enumerate() {
@@ -185,7 +196,17 @@ impl KdTree {
 
     /// Removes every stored point that `q` dominates under `eps`, appending their ids to `out`.
     pub(crate) fn remove_dominated(&mut self, q: &[f64], eps: &[f64], out: &mut Vec<u64>) {
-        let removed = self.remove_in(self.root, q, eps, out);
+        let root = self.root;
+        let removed = match self.k {
+            2 => self.remove_in::<2>(root, q, eps, out),
+            3 => self.remove_in::<3>(root, q, eps, out),
+            4 => self.remove_in::<4>(root, q, eps, out),
+            5 => self.remove_in::<5>(root, q, eps, out),
+            6 => self.remove_in::<6>(root, q, eps, out),
+            7 => self.remove_in::<7>(root, q, eps, out),
+            8 => self.remove_in::<8>(root, q, eps, out),
+            _ => self.remove_in::<0>(root, q, eps, out),
+        };
         self.len -= removed;
         self.removed_since_rebuild += removed;
         // Removals leave empty leaves and loose boxes behind; a full rebuild once as many
@@ -196,8 +217,15 @@ impl KdTree {
         }
     }
 
-    fn remove_in(&mut self, n: u32, q: &[f64], eps: &[f64], out: &mut Vec<u64>) -> usize {
-        let k = self.k;
+    /// `K` as in [`KdTree::find_in`].
+    fn remove_in<const K: usize>(
+        &mut self,
+        n: u32,
+        q: &[f64],
+        eps: &[f64],
+        out: &mut Vec<u64>,
+    ) -> usize {
+        let k = if K == 0 { self.k } else { K };
         let i = n as usize;
         // No point of the node can be dominated by q when q is worse than the node's nadir
         // (less its tolerance) somewhere.
@@ -205,7 +233,7 @@ impl KdTree {
             .iter()
             .zip(q)
             .zip(eps)
-            .any(|((h, x), e)| *x > h - e)
+            .fold(false, |out, ((h, x), e)| out | (*x > h - e))
         {
             return 0;
         }
@@ -217,7 +245,8 @@ impl KdTree {
                     return 0;
                 }
                 let (l, r) = (*left, *right);
-                let removed = self.remove_in(l, q, eps, out) + self.remove_in(r, q, eps, out);
+                let removed =
+                    self.remove_in::<K>(l, q, eps, out) + self.remove_in::<K>(r, q, eps, out);
                 if removed > 0 {
                     if let Node::Inner { size, .. } = &mut self.nodes[i] {
                         *size -= removed;
