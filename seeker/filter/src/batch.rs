@@ -1,11 +1,12 @@
 //! The batch path: the non-dominated subset of a whole set at once, with the same semantics
-//! as streaming the set through an [`crate::Archive`], but faster because the order of the
-//! work can be chosen.
+//! as streaming the set through an [`crate::Archive`], but faster because the whole set is
+//! known and the order of the work can be chosen.
 
 use crate::archive::DominatorCache;
 use crate::criteria::Criteria;
 use crate::error::FilterError;
-use crate::tree::{KdTree, dominates_target};
+use crate::static_tree::StaticTree;
+use crate::tree::dominates_target;
 
 /// Number of pivots of the pre-elimination pass.
 const PIVOTS: usize = 4;
@@ -16,15 +17,15 @@ const PIVOTS: usize = 4;
 /// `objectives` is row-major: candidate `i` has values `objectives[i*k..(i+1)*k]` for the
 /// `k` criteria, in criterion order; `ids[i]` names it in errors.
 ///
-/// The method, in three steps:
+/// The method, in two steps:
 /// 1. One pass with a few pivots (the candidates of smallest coordinate sum seen so far)
-///    drops every candidate a pivot dominates; on sets with few survivors this removes almost
-///    everything at a few comparisons per candidate.
-/// 2. The rest are sorted by coordinate sum, ties broken lexicographically. A dominator has a
-///    sum no larger than what it dominates (floating-point addition is monotone) and, on equal
-///    sums, comes first lexicographically, so every dominator precedes what it dominates.
-/// 3. In that order each candidate is kept when no kept one dominates it; a kept candidate can
-///    never be dominated later, so the k-d tree only grows and no eviction search is needed.
+///    drops every candidate a pivot dominates, and the final pivots look once more at what
+///    passed; on sets with few survivors this removes almost everything at a few comparisons
+///    per candidate.
+/// 2. A static k-d tree is built over the rest, and each is kept when no point of the tree
+///    dominates it. The candidates are queried in the tree's leaf order, so consecutive
+///    queries are close in space and reuse the cached nodes; this is what makes the batch path
+///    faster than streaming, where the order is the caller's.
 pub fn pareto_front(
     criteria: &Criteria,
     ids: &[u64],
@@ -85,14 +86,10 @@ pub fn pareto_front(
             pivots[w * k..(w + 1) * k].copy_from_slice(&p);
         }
     }
-    let row = |j: usize| &cand[j * k..(j + 1) * k];
-
-    // Step 2: the final pivots are the strongest, so they get a second look at the candidates
-    // (cheap), then the rest is ordered so that dominators come first. No value is NaN or -0
-    // (see `to_min_form`), so `total_cmp` is the numeric order here.
-    let mut keyed: Vec<(f64, u32)> = Vec::with_capacity(cand_pos.len());
+    // The final pivots are the strongest, so they get a second, cheap look at the candidates.
+    let mut kept = 0;
     for j in 0..cand_pos.len() {
-        let r = row(j);
+        let r = &cand[j * k..(j + 1) * k];
         let target: &[f64] = if exact {
             r
         } else {
@@ -100,27 +97,24 @@ pub fn pareto_front(
             &t
         };
         if !pivots.chunks_exact(k).any(|v| dominates_target(v, target)) {
-            keyed.push((sum(r), j as u32));
+            cand_pos[kept] = cand_pos[j];
+            cand.copy_within(j * k..(j + 1) * k, kept * k);
+            kept += 1;
         }
     }
-    keyed.sort_unstable_by(|a, b| {
-        a.0.total_cmp(&b.0).then_with(|| {
-            row(a.1 as usize)
-                .iter()
-                .zip(row(b.1 as usize))
-                .map(|(x, y)| x.total_cmp(y))
-                .find(|o| o.is_ne())
-                .unwrap_or(std::cmp::Ordering::Equal)
-        })
-    });
+    cand_pos.truncate(kept);
+    cand.truncate(kept * k);
 
-    // Step 3: grow the front.
-    let mut tree = KdTree::new(k);
+    // Step 2: one static tree over all remaining candidates; each is kept when no point of the
+    // tree dominates it (the definition itself, so no order is needed for correctness).
+    // Candidates are queried in the tree's own leaf order: neighbours in that order are
+    // neighbours in space, so each query finds the nodes it needs already in cache.
+    let tree = StaticTree::build(k, &cand);
     let mut cache = DominatorCache::new(k);
     let mut found = vec![0.0; k];
     let mut keep = Vec::new();
-    for &(_, j) in &keyed {
-        let r = row(j as usize);
+    for pos in 0..tree.len() {
+        let (r, j) = tree.point(pos);
         let target: &[f64] = if exact {
             r
         } else {
@@ -130,11 +124,10 @@ pub fn pareto_front(
         if cache.hit(target) {
             continue;
         }
-        if let Some(d) = tree.find_dominator(target, &mut found) {
-            cache.push(d, &found);
+        if tree.dominated(target, &mut found) {
+            cache.push(u64::MAX, &found);
             continue;
         }
-        tree.insert(u64::from(j), r);
         keep.push(cand_pos[j as usize]);
     }
     keep.sort_unstable();

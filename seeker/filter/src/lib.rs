@@ -58,15 +58,19 @@
 //! hundred points, a few strong survivors dominate most candidates, and this rejects them in
 //! a handful of comparisons.
 //!
-//! The batch path ([`pareto_front`]) follows the sort-based family (ENS, Best Order Sort):
-//! a pivot pass drops whatever a few low-sum candidates dominate, the rest is sorted by
-//! coordinate sum so dominators come first, and the same tree then only grows.
-
+//! The batch path ([`pareto_front`]) keeps what the sort-based batch methods exploit, that
+//! the whole set is known, but uses it for locality rather than order: a pivot pass drops
+//! whatever a few low-sum candidates dominate, a static k-d tree with the same boxes is built
+//! over the rest, and every candidate asks it for a dominator, in the tree's own leaf order so
+//! that consecutive queries hit the same cached nodes. Its answer is the definition itself
+//! (no candidate of the set dominates it), so no sorting argument is needed for exactness.
+//!
 mod archive;
 mod batch;
 mod constraint;
 mod criteria;
 mod error;
+mod static_tree;
 mod tree;
 
 pub use archive::{Archive, Filter, Inserted, Metrics, Offer};
