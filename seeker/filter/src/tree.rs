@@ -161,26 +161,44 @@ impl KdTree {
         }
     }
 
-    /// `K` is the number of criteria when it is a compile-time constant (2 to 8, the common
-    /// design spaces, for which the compiler unrolls the loops), or 0 for any other count.
-    fn find_in<const K: usize>(&self, n: u32, t: &[f64], found: &mut [f64]) -> Option<u64> {
+    /// Whether node `n`'s ideal corner is no worse than `t` in every criterion, the necessary
+    /// condition for a point of `n` to dominate `t` (an empty node's ideal is +inf).
+    #[inline(always)]
+    fn may_dominate<const K: usize>(&self, n: u32, t: &[f64]) -> bool {
         let k = if K == 0 { self.k } else { K };
         let i = n as usize;
-        // A node none of whose points can be <= t in every criterion is skipped: its ideal
-        // corner is already worse than t somewhere. An empty node has an ideal of +inf.
-        if self.lo[i * k..(i + 1) * k]
+        !self.lo[i * k..(i + 1) * k]
             .iter()
             .zip(t)
             .fold(false, |out, (l, x)| out | (l > x))
-        {
+    }
+
+    /// `K` is the number of criteria when it is a compile-time constant (2 to 8, the common
+    /// design spaces, for which the compiler unrolls the loops), or 0 for any other count.
+    fn find_in<const K: usize>(&self, n: u32, t: &[f64], found: &mut [f64]) -> Option<u64> {
+        if !self.may_dominate::<K>(n, t) {
             return None;
         }
-        match &self.nodes[i] {
+        self.find_below::<K>(n, t, found)
+    }
+
+    /// The search below a node whose box already passed; both children's boxes are tested here
+    /// before descending, so a pruned child costs no call.
+    fn find_below<const K: usize>(&self, n: u32, t: &[f64], found: &mut [f64]) -> Option<u64> {
+        let k = if K == 0 { self.k } else { K };
+        match &self.nodes[n as usize] {
             Node::Inner { left, right, .. } => {
+                let (l, r) = (*left, *right);
+                let (pl, pr) = (self.may_dominate::<K>(l, t), self.may_dominate::<K>(r, t));
                 // The left child holds the smaller values of the split dimension, so it is the
                 // likelier home of a dominator.
-                self.find_in::<K>(*left, t, found)
-                    .or_else(|| self.find_in::<K>(*right, t, found))
+                if pl && let Some(id) = self.find_below::<K>(l, t, found) {
+                    return Some(id);
+                }
+                if pr {
+                    return self.find_below::<K>(r, t, found);
+                }
+                None
             }
             Node::Leaf { ids, coords } => {
                 for (j, p) in coords.chunks_exact(k).enumerate() {
@@ -217,6 +235,19 @@ impl KdTree {
         }
     }
 
+    /// Whether node `n` may hold a point that `q` dominates: `q` is no worse than the node's
+    /// nadir corner (less the tolerance) in every criterion (an empty node's nadir is -inf).
+    #[inline(always)]
+    fn may_be_dominated<const K: usize>(&self, n: u32, q: &[f64], eps: &[f64]) -> bool {
+        let k = if K == 0 { self.k } else { K };
+        let i = n as usize;
+        !self.hi[i * k..(i + 1) * k]
+            .iter()
+            .zip(q)
+            .zip(eps)
+            .fold(false, |out, ((h, x), e)| out | (*x > h - e))
+    }
+
     /// `K` as in [`KdTree::find_in`].
     fn remove_in<const K: usize>(
         &mut self,
@@ -225,28 +256,36 @@ impl KdTree {
         eps: &[f64],
         out: &mut Vec<u64>,
     ) -> usize {
-        let k = if K == 0 { self.k } else { K };
-        let i = n as usize;
-        // No point of the node can be dominated by q when q is worse than the node's nadir
-        // (less its tolerance) somewhere.
-        if self.hi[i * k..(i + 1) * k]
-            .iter()
-            .zip(q)
-            .zip(eps)
-            .fold(false, |out, ((h, x), e)| out | (*x > h - e))
-        {
+        if !self.may_be_dominated::<K>(n, q, eps) {
             return 0;
         }
+        self.remove_below::<K>(n, q, eps, out)
+    }
+
+    /// The removal below a node whose box already passed, children tested before descending.
+    fn remove_below<const K: usize>(
+        &mut self,
+        n: u32,
+        q: &[f64],
+        eps: &[f64],
+        out: &mut Vec<u64>,
+    ) -> usize {
+        let k = if K == 0 { self.k } else { K };
+        let i = n as usize;
         match &mut self.nodes[i] {
-            Node::Inner {
-                left, right, size, ..
-            } => {
-                if *size == 0 {
-                    return 0;
-                }
+            Node::Inner { left, right, .. } => {
                 let (l, r) = (*left, *right);
-                let removed =
-                    self.remove_in::<K>(l, q, eps, out) + self.remove_in::<K>(r, q, eps, out);
+                let (pl, pr) = (
+                    self.may_be_dominated::<K>(l, q, eps),
+                    self.may_be_dominated::<K>(r, q, eps),
+                );
+                let mut removed = 0;
+                if pl {
+                    removed += self.remove_below::<K>(l, q, eps, out);
+                }
+                if pr {
+                    removed += self.remove_below::<K>(r, q, eps, out);
+                }
                 if removed > 0 {
                     if let Node::Inner { size, .. } = &mut self.nodes[i] {
                         *size -= removed;
