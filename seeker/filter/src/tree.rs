@@ -8,28 +8,14 @@
 //! `a[i] <= b[i] - eps[i]` for every `i` and `<` for at least one, evaluated in floating point
 //! exactly as written; with `eps = 0` this is Pareto dominance.
 
-/// Points per leaf (32 measured a little faster than 8 or 16 on large fronts): large enough that leaf scans are tight loops over contiguous memory, small
-/// enough that a leaf whose box passes the test costs little when no point in it does.
+/// Points per leaf (32 measured a little faster than 8, 16 or 64 on large fronts): large
+/// enough that leaf scans are tight loops over contiguous memory, small enough that a leaf
+/// whose box passes the test costs little when no point in it does.
 const BUCKET: usize = 32;
 /// A subtree is rebuilt when one child holds more than this share of it.
 const ALPHA: f64 = 0.75;
 /// Subtrees smaller than this are never rebuilt for balance (a leaf split is enough).
 const MIN_REBUILD: usize = 4 * BUCKET;
-
-#[derive(Debug)]
-enum Node {
-    Inner {
-        dim: usize,
-        split: f64,
-        left: u32,
-        right: u32,
-        size: usize,
-    },
-    Leaf {
-        ids: Vec<u64>,
-        coords: Vec<f64>,
-    },
-}
 
 /// True when `a` dominates the already-shifted target `t = b - eps`: `a <= t` everywhere and
 /// `a < t` somewhere.
@@ -60,16 +46,37 @@ pub(crate) fn dominates_eps(q: &[f64], b: &[f64], eps: &[f64]) -> bool {
     le & lt
 }
 
+/// Marks a `link` as a leaf; the low bits are then the index into `leaves`.
+const LEAF: u32 = 1 << 31;
+
+#[derive(Debug, Default)]
+struct Leaf {
+    ids: Vec<u64>,
+    /// The points, `k` values each, in the order of `ids`.
+    coords: Vec<f64>,
+}
+
+/// The tree, as parallel arrays indexed by node so that the search touches only what it
+/// needs: the box corner it tests and a 4-byte link. Children are allocated in pairs, so an
+/// inner node stores only its left child (the right one is next to it) and the two children's
+/// boxes lie side by side in memory. Node 0 is the root.
 #[derive(Debug)]
 pub(crate) struct KdTree {
     k: usize,
-    nodes: Vec<Node>,
     /// Per-node ideal corner (componentwise minimum), `k` values per node.
     lo: Vec<f64>,
     /// Per-node nadir corner (componentwise maximum), `k` values per node.
     hi: Vec<f64>,
-    free: Vec<u32>,
-    root: u32,
+    /// Inner node: index of its left child. Leaf: `LEAF | index into leaves`.
+    link: Vec<u32>,
+    /// Points below each node.
+    size: Vec<u32>,
+    /// Split criterion and value of inner nodes, used only to route insertions.
+    split_dim: Vec<u32>,
+    split_val: Vec<f64>,
+    leaves: Vec<Leaf>,
+    free_pairs: Vec<u32>,
+    free_leaves: Vec<u32>,
     len: usize,
     /// Points removed since the last full rebuild; bounds the garbage of empty leaves.
     removed_since_rebuild: usize,
@@ -83,11 +90,15 @@ impl KdTree {
     pub(crate) fn new(k: usize) -> Self {
         let mut t = Self {
             k,
-            nodes: Vec::new(),
             lo: Vec::new(),
             hi: Vec::new(),
-            free: Vec::new(),
-            root: 0,
+            link: Vec::new(),
+            size: Vec::new(),
+            split_dim: Vec::new(),
+            split_val: Vec::new(),
+            leaves: Vec::new(),
+            free_pairs: Vec::new(),
+            free_leaves: Vec::new(),
             len: 0,
             removed_since_rebuild: 0,
             path: Vec::new(),
@@ -95,7 +106,9 @@ impl KdTree {
             scratch_coords: Vec::new(),
             scratch_idx: Vec::new(),
         };
-        t.root = t.alloc_leaf();
+        t.push_node();
+        let leaf = t.alloc_leaf();
+        t.link[0] = LEAF | leaf;
         t
     }
 
@@ -103,22 +116,37 @@ impl KdTree {
         self.len
     }
 
-    fn alloc_leaf(&mut self) -> u32 {
-        let leaf = Node::Leaf {
-            ids: Vec::new(),
-            coords: Vec::new(),
-        };
-        if let Some(n) = self.free.pop() {
-            let i = n as usize;
-            self.nodes[i] = leaf;
-            self.set_empty_box(i);
-            n
+    fn push_node(&mut self) -> u32 {
+        self.lo.extend(std::iter::repeat_n(f64::INFINITY, self.k));
+        self.hi
+            .extend(std::iter::repeat_n(f64::NEG_INFINITY, self.k));
+        self.link.push(0);
+        self.size.push(0);
+        self.split_dim.push(0);
+        self.split_val.push(0.0);
+        (self.link.len() - 1) as u32
+    }
+
+    /// Two sibling nodes at consecutive indices; returns the left one.
+    fn alloc_pair(&mut self) -> u32 {
+        if let Some(l) = self.free_pairs.pop() {
+            l
         } else {
-            self.nodes.push(leaf);
-            self.lo.extend(std::iter::repeat_n(f64::INFINITY, self.k));
-            self.hi
-                .extend(std::iter::repeat_n(f64::NEG_INFINITY, self.k));
-            (self.nodes.len() - 1) as u32
+            let l = self.push_node();
+            self.push_node();
+            l
+        }
+    }
+
+    fn alloc_leaf(&mut self) -> u32 {
+        if let Some(i) = self.free_leaves.pop() {
+            i
+        } else {
+            self.leaves.push(Leaf {
+                ids: Vec::with_capacity(BUCKET + 1),
+                coords: Vec::with_capacity((BUCKET + 1) * self.k),
+            });
+            (self.leaves.len() - 1) as u32
         }
     }
 
@@ -129,19 +157,15 @@ impl KdTree {
     }
 
     fn size(&self, n: u32) -> usize {
-        match &self.nodes[n as usize] {
-            Node::Inner { size, .. } => *size,
-            Node::Leaf { ids, .. } => ids.len(),
-        }
+        self.size[n as usize] as usize
     }
 
     /// Calls `f(id, point)` for every stored point.
     pub(crate) fn for_each(&self, mut f: impl FnMut(u64, &[f64])) {
-        for node in &self.nodes {
-            if let Node::Leaf { ids, coords } = node {
-                for (j, &id) in ids.iter().enumerate() {
-                    f(id, &coords[j * self.k..(j + 1) * self.k]);
-                }
+        // Freed leaves are emptied, so every point of `leaves` is live.
+        for leaf in &self.leaves {
+            for (j, &id) in leaf.ids.iter().enumerate() {
+                f(id, &leaf.coords[j * self.k..(j + 1) * self.k]);
             }
         }
     }
@@ -150,14 +174,14 @@ impl KdTree {
     /// returning its id and a copy of it in `found`.
     pub(crate) fn find_dominator(&self, t: &[f64], found: &mut [f64]) -> Option<u64> {
         match self.k {
-            2 => self.find_in::<2>(self.root, t, found),
-            3 => self.find_in::<3>(self.root, t, found),
-            4 => self.find_in::<4>(self.root, t, found),
-            5 => self.find_in::<5>(self.root, t, found),
-            6 => self.find_in::<6>(self.root, t, found),
-            7 => self.find_in::<7>(self.root, t, found),
-            8 => self.find_in::<8>(self.root, t, found),
-            _ => self.find_in::<0>(self.root, t, found),
+            2 => self.find_in::<2>(0, t, found),
+            3 => self.find_in::<3>(0, t, found),
+            4 => self.find_in::<4>(0, t, found),
+            5 => self.find_in::<5>(0, t, found),
+            6 => self.find_in::<6>(0, t, found),
+            7 => self.find_in::<7>(0, t, found),
+            8 => self.find_in::<8>(0, t, found),
+            _ => self.find_in::<0>(0, t, found),
         }
     }
 
@@ -186,51 +210,48 @@ impl KdTree {
     /// before descending, so a pruned child costs no call.
     fn find_below<const K: usize>(&self, n: u32, t: &[f64], found: &mut [f64]) -> Option<u64> {
         let k = if K == 0 { self.k } else { K };
-        match &self.nodes[n as usize] {
-            Node::Inner { left, right, .. } => {
-                let (l, r) = (*left, *right);
-                let (pl, pr) = (self.may_dominate::<K>(l, t), self.may_dominate::<K>(r, t));
-                // The left child holds the smaller values of the split dimension, so it is the
-                // likelier home of a dominator.
-                if pl && let Some(id) = self.find_below::<K>(l, t, found) {
-                    return Some(id);
+        let link = self.link[n as usize];
+        if link & LEAF != 0 {
+            let leaf = &self.leaves[(link & !LEAF) as usize];
+            for (j, p) in leaf.coords.chunks_exact(k).enumerate() {
+                if dominates_target(p, t) {
+                    found.copy_from_slice(p);
+                    return Some(leaf.ids[j]);
                 }
-                if pr {
-                    return self.find_below::<K>(r, t, found);
-                }
-                None
             }
-            Node::Leaf { ids, coords } => {
-                for (j, p) in coords.chunks_exact(k).enumerate() {
-                    if dominates_target(p, t) {
-                        found.copy_from_slice(p);
-                        return Some(ids[j]);
-                    }
-                }
-                None
-            }
+            return None;
         }
+        let (l, r) = (link, link + 1);
+        let (pl, pr) = (self.may_dominate::<K>(l, t), self.may_dominate::<K>(r, t));
+        // The left child holds the smaller values of the split dimension, so it is the
+        // likelier home of a dominator.
+        if pl && let Some(id) = self.find_below::<K>(l, t, found) {
+            return Some(id);
+        }
+        if pr {
+            return self.find_below::<K>(r, t, found);
+        }
+        None
     }
 
     /// Removes every stored point that `q` dominates under `eps`, appending their ids to `out`.
     pub(crate) fn remove_dominated(&mut self, q: &[f64], eps: &[f64], out: &mut Vec<u64>) {
-        let root = self.root;
         let removed = match self.k {
-            2 => self.remove_in::<2>(root, q, eps, out),
-            3 => self.remove_in::<3>(root, q, eps, out),
-            4 => self.remove_in::<4>(root, q, eps, out),
-            5 => self.remove_in::<5>(root, q, eps, out),
-            6 => self.remove_in::<6>(root, q, eps, out),
-            7 => self.remove_in::<7>(root, q, eps, out),
-            8 => self.remove_in::<8>(root, q, eps, out),
-            _ => self.remove_in::<0>(root, q, eps, out),
+            2 => self.remove_in::<2>(0, q, eps, out),
+            3 => self.remove_in::<3>(0, q, eps, out),
+            4 => self.remove_in::<4>(0, q, eps, out),
+            5 => self.remove_in::<5>(0, q, eps, out),
+            6 => self.remove_in::<6>(0, q, eps, out),
+            7 => self.remove_in::<7>(0, q, eps, out),
+            8 => self.remove_in::<8>(0, q, eps, out),
+            _ => self.remove_in::<0>(0, q, eps, out),
         };
         self.len -= removed;
         self.removed_since_rebuild += removed;
         // Removals leave empty leaves and loose boxes behind; a full rebuild once as many
         // points were removed as remain keeps memory and query cost proportional to the front.
         if self.removed_since_rebuild > self.len.max(4 * MIN_REBUILD) {
-            self.rebuild(self.root);
+            self.rebuild(0);
             self.removed_since_rebuild = 0;
         }
     }
@@ -272,50 +293,47 @@ impl KdTree {
     ) -> usize {
         let k = if K == 0 { self.k } else { K };
         let i = n as usize;
-        match &mut self.nodes[i] {
-            Node::Inner { left, right, .. } => {
-                let (l, r) = (*left, *right);
-                let (pl, pr) = (
-                    self.may_be_dominated::<K>(l, q, eps),
-                    self.may_be_dominated::<K>(r, q, eps),
-                );
-                let mut removed = 0;
-                if pl {
-                    removed += self.remove_below::<K>(l, q, eps, out);
-                }
-                if pr {
-                    removed += self.remove_below::<K>(r, q, eps, out);
-                }
-                if removed > 0 {
-                    if let Node::Inner { size, .. } = &mut self.nodes[i] {
-                        *size -= removed;
+        let link = self.link[i];
+        if link & LEAF != 0 {
+            let leaf = &mut self.leaves[(link & !LEAF) as usize];
+            let before = leaf.ids.len();
+            let mut j = 0;
+            while j < leaf.ids.len() {
+                if dominates_eps(q, &leaf.coords[j * k..(j + 1) * k], eps) {
+                    out.push(leaf.ids.swap_remove(j));
+                    let last = leaf.ids.len();
+                    if j != last {
+                        leaf.coords.copy_within(last * k..(last + 1) * k, j * k);
                     }
-                    self.union_box(i, l as usize, r as usize);
+                    leaf.coords.truncate(last * k);
+                } else {
+                    j += 1;
                 }
-                removed
             }
-            Node::Leaf { ids, coords } => {
-                let before = ids.len();
-                let mut j = 0;
-                while j < ids.len() {
-                    if dominates_eps(q, &coords[j * k..(j + 1) * k], eps) {
-                        out.push(ids.swap_remove(j));
-                        let last = ids.len();
-                        if j != last {
-                            coords.copy_within(last * k..(last + 1) * k, j * k);
-                        }
-                        coords.truncate(last * k);
-                    } else {
-                        j += 1;
-                    }
-                }
-                let removed = before - ids.len();
-                if removed > 0 {
-                    self.leaf_box(i);
-                }
-                removed
+            let removed = before - leaf.ids.len();
+            if removed > 0 {
+                self.size[i] -= removed as u32;
+                self.leaf_box(i);
             }
+            return removed;
         }
+        let (l, r) = (link, link + 1);
+        let (pl, pr) = (
+            self.may_be_dominated::<K>(l, q, eps),
+            self.may_be_dominated::<K>(r, q, eps),
+        );
+        let mut removed = 0;
+        if pl {
+            removed += self.remove_below::<K>(l, q, eps, out);
+        }
+        if pr {
+            removed += self.remove_below::<K>(r, q, eps, out);
+        }
+        if removed > 0 {
+            self.size[i] -= removed as u32;
+            self.union_box(i, l as usize, r as usize);
+        }
+        removed
     }
 
     fn union_box(&mut self, i: usize, l: usize, r: usize) {
@@ -326,15 +344,16 @@ impl KdTree {
         }
     }
 
+    /// Recomputes the box of leaf node `i` from its points.
     fn leaf_box(&mut self, i: usize) {
         let k = self.k;
         self.set_empty_box(i);
-        if let Node::Leaf { coords, .. } = &self.nodes[i] {
-            for p in coords.chunks_exact(k) {
-                for (d, &x) in p.iter().enumerate() {
-                    self.lo[i * k + d] = self.lo[i * k + d].min(x);
-                    self.hi[i * k + d] = self.hi[i * k + d].max(x);
-                }
+        let link = self.link[i];
+        let leaf = &self.leaves[(link & !LEAF) as usize];
+        for p in leaf.coords.chunks_exact(k) {
+            for (d, &x) in p.iter().enumerate() {
+                self.lo[i * k + d] = self.lo[i * k + d].min(x);
+                self.hi[i * k + d] = self.hi[i * k + d].max(x);
             }
         }
     }
@@ -344,7 +363,7 @@ impl KdTree {
         let k = self.k;
         let mut path = std::mem::take(&mut self.path);
         path.clear();
-        let mut n = self.root;
+        let mut n = 0u32;
         loop {
             let i = n as usize;
             for (d, &v) in x.iter().enumerate() {
@@ -353,36 +372,28 @@ impl KdTree {
                 let hi = &mut self.hi[i * k + d];
                 *hi = hi.max(v);
             }
+            self.size[i] += 1;
             path.push(n);
-            let next = match &mut self.nodes[i] {
-                Node::Inner {
-                    dim,
-                    split,
-                    left,
-                    right,
-                    size,
-                } => {
-                    *size += 1;
-                    let (d, s, l, r) = (*dim, *split, *left, *right);
-                    if x[d] < s {
-                        l
-                    } else if x[d] > s {
-                        r
-                    } else if self.size(l) <= self.size(r) {
-                        // Ties on the split value go to the smaller side, so runs of equal
-                        // values (flags, duplicates) do not pile up on one side.
-                        l
-                    } else {
-                        r
-                    }
-                }
-                Node::Leaf { ids, coords } => {
-                    ids.push(id);
-                    coords.extend_from_slice(x);
-                    break;
-                }
+            let link = self.link[i];
+            if link & LEAF != 0 {
+                let leaf = &mut self.leaves[(link & !LEAF) as usize];
+                leaf.ids.push(id);
+                leaf.coords.extend_from_slice(x);
+                break;
+            }
+            let (l, r) = (link, link + 1);
+            let (d, s) = (self.split_dim[i] as usize, self.split_val[i]);
+            n = if x[d] < s {
+                l
+            } else if x[d] > s {
+                r
+            } else if self.size(l) <= self.size(r) {
+                // Ties on the split value go to the smaller side, so runs of equal values
+                // (flags, duplicates) do not pile up on one side.
+                l
+            } else {
+                r
             };
-            n = next;
         }
         self.len += 1;
         // Rebuild the highest subtree on the path that is out of balance; a full leaf is split.
@@ -411,7 +422,7 @@ impl KdTree {
         let mut idx = std::mem::take(&mut self.scratch_idx);
         ids.clear();
         coords.clear();
-        self.collect(n, &mut ids, &mut coords, true);
+        self.collect(n, &mut ids, &mut coords);
         idx.clear();
         idx.extend(0..ids.len() as u32);
         self.build(n, &mut idx, &ids, &coords);
@@ -420,26 +431,20 @@ impl KdTree {
         self.scratch_idx = idx;
     }
 
-    /// Moves the points below `n` into the buffers and frees every node below `n` (but not `n`).
-    fn collect(&mut self, n: u32, ids: &mut Vec<u64>, coords: &mut Vec<f64>, top: bool) {
-        let i = n as usize;
-        let children = match &mut self.nodes[i] {
-            Node::Inner { left, right, .. } => Some((*left, *right)),
-            Node::Leaf {
-                ids: lids,
-                coords: lc,
-            } => {
-                ids.append(lids);
-                coords.append(lc);
-                None
-            }
-        };
-        if let Some((l, r)) = children {
-            self.collect(l, ids, coords, false);
-            self.collect(r, ids, coords, false);
-        }
-        if !top {
-            self.free.push(n);
+    /// Moves the points below `n` into the buffers and frees every node below `n` and every
+    /// leaf's storage (node `n` itself stays, to be rebuilt).
+    fn collect(&mut self, n: u32, ids: &mut Vec<u64>, coords: &mut Vec<f64>) {
+        let link = self.link[n as usize];
+        if link & LEAF != 0 {
+            let li = link & !LEAF;
+            let leaf = &mut self.leaves[li as usize];
+            ids.append(&mut leaf.ids);
+            coords.append(&mut leaf.coords);
+            self.free_leaves.push(li);
+        } else {
+            self.collect(link, ids, coords);
+            self.collect(link + 1, ids, coords);
+            self.free_pairs.push(link);
         }
     }
 
@@ -454,18 +459,18 @@ impl KdTree {
                 self.hi[s * k + d] = self.hi[s * k + d].max(coords[p * k + d]);
             }
         }
+        self.size[s] = idx.len() as u32;
         if idx.len() <= BUCKET {
-            let mut lids = Vec::with_capacity(BUCKET + 1);
-            let mut lc = Vec::with_capacity((BUCKET + 1) * k);
+            let li = self.alloc_leaf();
+            let leaf = &mut self.leaves[li as usize];
+            leaf.ids.clear();
+            leaf.coords.clear();
             for &p in idx.iter() {
                 let p = p as usize;
-                lids.push(ids[p]);
-                lc.extend_from_slice(&coords[p * k..(p + 1) * k]);
+                leaf.ids.push(ids[p]);
+                leaf.coords.extend_from_slice(&coords[p * k..(p + 1) * k]);
             }
-            self.nodes[s] = Node::Leaf {
-                ids: lids,
-                coords: lc,
-            };
+            self.link[s] = LEAF | li;
             return;
         }
         // Split the widest dimension at its median so both halves are equal in size whatever
@@ -480,65 +485,59 @@ impl KdTree {
         idx.select_nth_unstable_by(mid, |&a, &b| {
             coords[a as usize * k + dim].total_cmp(&coords[b as usize * k + dim])
         });
-        let split = coords[idx[mid] as usize * k + dim];
-        let size = idx.len();
-        let left = self.alloc_leaf();
-        let right = self.alloc_leaf();
+        self.split_dim[s] = dim as u32;
+        self.split_val[s] = coords[idx[mid] as usize * k + dim];
+        let l = self.alloc_pair();
+        self.link[s] = l;
         let (li, ri) = idx.split_at_mut(mid);
-        self.build(left, li, ids, coords);
-        self.build(right, ri, ids, coords);
-        self.nodes[s] = Node::Inner {
-            dim,
-            split,
-            left,
-            right,
-            size,
-        };
+        self.build(l, li, ids, coords);
+        self.build(l + 1, ri, ids, coords);
     }
 
-    /// Checks the structural invariants (sizes, boxes); used by tests.
+    /// Checks the structural invariants (sizes, boxes, storage accounting); used by tests.
     #[cfg(test)]
     pub(crate) fn check_invariants(&self) {
-        let (count, lo, hi) = self.check_node(self.root);
+        let count = self.check_node(0);
         assert_eq!(count, self.len);
-        let _ = (lo, hi);
+        let stored: usize = self.leaves.iter().map(|l| l.ids.len()).sum();
+        assert_eq!(stored, self.len);
     }
 
     #[cfg(test)]
-    fn check_node(&self, n: u32) -> (usize, Vec<f64>, Vec<f64>) {
+    fn check_node(&self, n: u32) -> usize {
         let k = self.k;
         let i = n as usize;
         let mut lo = vec![f64::INFINITY; k];
         let mut hi = vec![f64::NEG_INFINITY; k];
-        let count = match &self.nodes[i] {
-            Node::Inner {
-                left, right, size, ..
-            } => {
-                let (a, alo, ahi) = self.check_node(*left);
-                let (b, blo, bhi) = self.check_node(*right);
-                assert_eq!(a + b, *size);
+        let link = self.link[i];
+        let count = if link & LEAF != 0 {
+            let leaf = &self.leaves[(link & !LEAF) as usize];
+            assert_eq!(leaf.ids.len() * k, leaf.coords.len());
+            assert!(leaf.ids.len() <= BUCKET);
+            for p in leaf.coords.chunks_exact(k) {
                 for d in 0..k {
-                    lo[d] = alo[d].min(blo[d]);
-                    hi[d] = ahi[d].max(bhi[d]);
+                    lo[d] = lo[d].min(p[d]);
+                    hi[d] = hi[d].max(p[d]);
                 }
-                *size
             }
-            Node::Leaf { ids, coords } => {
-                assert_eq!(ids.len() * k, coords.len());
-                for p in coords.chunks_exact(k) {
-                    for d in 0..k {
-                        lo[d] = lo[d].min(p[d]);
-                        hi[d] = hi[d].max(p[d]);
-                    }
+            leaf.ids.len()
+        } else {
+            let a = self.check_node(link);
+            let b = self.check_node(link + 1);
+            for c in [link as usize, link as usize + 1] {
+                for d in 0..k {
+                    lo[d] = lo[d].min(self.lo[c * k + d]);
+                    hi[d] = hi[d].max(self.hi[c * k + d]);
                 }
-                ids.len()
             }
+            a + b
         };
+        assert_eq!(count, self.size(n));
         // Stored boxes may be looser than the points (never tighter), or the search would miss.
         for d in 0..k {
             assert!(self.lo[i * k + d] <= lo[d]);
             assert!(self.hi[i * k + d] >= hi[d]);
         }
-        (count, lo, hi)
+        count
     }
 }
