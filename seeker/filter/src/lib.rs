@@ -46,17 +46,22 @@
 //!   dominate "later" ones) are fastest when the whole set is known, but cannot evict.
 //!
 //! The archive uses ND-Tree's box pruning on a *bucket k-d tree*: median splits on the widest
-//! criterion, leaves of 16 points scanned as contiguous arrays, every node carrying its ideal
-//! and nadir corners, balance kept by rebuilding the highest subtree in which one child holds
-//! more than 75 % of the points (scapegoat style), so a candidate stream sorted by one
-//! criterion, as CSV files often are, cannot degrade it into a list. A dominance query visits
-//! only nodes whose ideal corner is no worse than the candidate in every criterion; an
-//! eviction query only nodes whose nadir corner is no better. Boxes are tightened on the way
-//! back from every eviction, and the whole tree is rebuilt once as many points were evicted as
-//! remain, so memory stays proportional to the front, not to the candidates seen. In front of
-//! the tree sits a move-to-front list of the last four dominators: when the front is a few
-//! hundred points, a few strong survivors dominate most candidates, and this rejects them in
-//! a handful of comparisons.
+//! criterion, leaves of up to 32 points scanned as contiguous arrays with branch-free tests,
+//! every node carrying its ideal and nadir corners, balance kept by rebuilding the highest
+//! subtree in which one child holds more than 75 % of the points (scapegoat style), so a
+//! candidate stream sorted by one criterion, as CSV files often are, cannot degrade it into a
+//! list. A dominance query visits only nodes whose ideal corner is no worse than the candidate
+//! in every criterion; an eviction query only nodes whose nadir corner is no better. Both test
+//! the two children of a node side by side (children are allocated in pairs, so their boxes
+//! are adjacent in memory) and descend only into those that pass; the loops are specialized
+//! at compile time for 2 to 8 criteria. Boxes are tightened on the way back from every
+//! eviction, and the whole tree is rebuilt once as many points were evicted as remain, so
+//! memory stays proportional to the front, not to the candidates seen. In front of the tree
+//! sits a move-to-front list of the last four dominators: when the front is a few hundred
+//! points, a few strong survivors dominate most candidates, and this rejects them in a handful
+//! of comparisons. Measured alternatives that did not pay: the coordinate sum as an extra
+//! pruning coordinate, criterion-major leaf storage with bit-mask scans, and one combined
+//! dominance-and-eviction traversal.
 //!
 //! The batch path ([`pareto_front`]) keeps what the sort-based batch methods exploit, that
 //! the whole set is known, but uses it for locality rather than order: a pivot pass drops

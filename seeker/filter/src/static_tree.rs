@@ -16,6 +16,13 @@ struct Node {
     right: u32,
 }
 
+/// A point with its index in the input, moved as one during the build.
+#[derive(Debug, Clone, Copy)]
+struct Row<const K: usize> {
+    p: [f64; K],
+    i: u32,
+}
+
 #[derive(Debug)]
 pub(crate) struct StaticTree {
     k: usize,
@@ -31,6 +38,109 @@ pub(crate) struct StaticTree {
 impl StaticTree {
     /// Builds the tree over `n` points given row-major in `coords` (k values each).
     pub(crate) fn build(k: usize, coords: &[f64]) -> Self {
+        match k {
+            2 => Self::build_rows::<2>(coords),
+            3 => Self::build_rows::<3>(coords),
+            4 => Self::build_rows::<4>(coords),
+            5 => Self::build_rows::<5>(coords),
+            6 => Self::build_rows::<6>(coords),
+            7 => Self::build_rows::<7>(coords),
+            8 => Self::build_rows::<8>(coords),
+            _ => Self::build_indexed(k, coords),
+        }
+    }
+
+    /// The build for `K` criteria known at compile time: the points themselves (with their
+    /// input index) are partitioned in place, so every pass runs over contiguous memory and
+    /// the result is already in leaf order.
+    fn build_rows<const K: usize>(coords: &[f64]) -> Self {
+        let mut rows: Vec<Row<K>> = coords
+            .chunks_exact(K)
+            .enumerate()
+            .map(|(i, c)| {
+                let mut p = [0.0; K];
+                p.copy_from_slice(c);
+                Row { p, i: i as u32 }
+            })
+            .collect();
+        let n = rows.len();
+        let mut t = Self {
+            k: K,
+            nodes: Vec::with_capacity(2 * n / BUCKET + 1),
+            lo: Vec::with_capacity((2 * n / BUCKET + 1) * K),
+            pts: Vec::with_capacity(n * K),
+            orig: Vec::with_capacity(n),
+        };
+        if n > 0 {
+            let mut bl = [f64::INFINITY; K];
+            let mut bh = [f64::NEG_INFINITY; K];
+            for r in &rows {
+                for d in 0..K {
+                    bl[d] = bl[d].min(r.p[d]);
+                    bh[d] = bh[d].max(r.p[d]);
+                }
+            }
+            t.build_row_node(&mut rows, 0, bl, bh);
+        }
+        for r in &rows {
+            t.pts.extend_from_slice(&r.p);
+            t.orig.push(r.i);
+        }
+        t
+    }
+
+    /// Builds the node over `rows` (at `start` in leaf order) and returns its exact ideal
+    /// corner. `bl`, `bh` bound the rows (from the ancestors' splits): they only choose the
+    /// split criterion, so no pass over the points is needed above the leaves.
+    fn build_row_node<const K: usize>(
+        &mut self,
+        rows: &mut [Row<K>],
+        start: usize,
+        bl: [f64; K],
+        bh: [f64; K],
+    ) -> [f64; K] {
+        let me = self.nodes.len();
+        self.nodes.push(Node {
+            start: start as u32,
+            end: (start + rows.len()) as u32,
+            right: u32::MAX,
+        });
+        self.lo.extend_from_slice(&[0.0; K]);
+        let lo = if rows.len() <= BUCKET {
+            let mut lo = [f64::INFINITY; K];
+            for r in rows.iter() {
+                for (l, &x) in lo.iter_mut().zip(&r.p) {
+                    *l = l.min(x);
+                }
+            }
+            lo
+        } else {
+            let dim = (0..K)
+                .max_by(|&a, &b| (bh[a] - bl[a]).total_cmp(&(bh[b] - bl[b])))
+                .unwrap_or(0);
+            let mid = rows.len() / 2;
+            rows.select_nth_unstable_by(mid, |a, b| a.p[dim].total_cmp(&b.p[dim]));
+            let split = rows[mid].p[dim];
+            let (l, r) = rows.split_at_mut(mid);
+            let mut lh = bh;
+            lh[dim] = split;
+            let mut rl = bl;
+            rl[dim] = split;
+            let lo_l = self.build_row_node(l, start, bl, lh);
+            self.nodes[me].right = self.nodes.len() as u32;
+            let lo_r = self.build_row_node(r, start + mid, rl, bh);
+            let mut lo = lo_l;
+            for (l, &x) in lo.iter_mut().zip(&lo_r) {
+                *l = l.min(x);
+            }
+            lo
+        };
+        self.lo[me * K..(me + 1) * K].copy_from_slice(&lo);
+        lo
+    }
+
+    /// The build for any number of criteria, through an index array.
+    fn build_indexed(k: usize, coords: &[f64]) -> Self {
         let n = coords.len() / k.max(1);
         let mut idx: Vec<u32> = (0..n as u32).collect();
         let mut t = Self {

@@ -1,6 +1,6 @@
 //! The filter against a brute-force O(n²) oracle: random sets of several families (uniform,
 //! correlated, on a simplex, with duplicates, with ties) in 2 to 8 criteria, mixed senses,
-//! with and without ε; the incremental archive in several insertion orders and the batch path
+//! (and 11, the general code path), with and without ε; the incremental archive in several insertion orders and the batch path
 //! must keep exactly the oracle's survivors. Property tests check the defining invariants.
 
 use proptest::prelude::*;
@@ -126,7 +126,8 @@ fn batch_ids(criteria: &Criteria, pts: &[Vec<f64>]) -> Vec<u64> {
 
 fn check_against_oracle(eps: bool) {
     let mut rng = Rng(if eps { 99 } else { 7 });
-    for k in 2..=8 {
+    // 2 to 8 criteria run the loops specialized at compile time; 11 runs the general ones.
+    for k in (2..=8).chain([11]) {
         for kind in 0..5 {
             for &n in &[1usize, 30, 600] {
                 let criteria = random_criteria(&mut rng, k, eps);
