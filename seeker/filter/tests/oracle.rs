@@ -1,7 +1,8 @@
 //! The filter against a brute-force O(n²) oracle: random sets of several families (uniform,
-//! correlated, on a simplex, with duplicates, with ties) in 2 to 8 criteria, mixed senses,
-//! (and 11, the general code path), with and without ε; the incremental archive in several insertion orders and the batch path
-//! must keep exactly the oracle's survivors. Property tests check the defining invariants.
+//! correlated, on a simplex, with duplicates, with ties) in 2 to 8 criteria (and 11, the
+//! general code path), mixed senses, with and without ε; the incremental archive in several
+//! insertion orders and the batch path must keep exactly the oracle's survivors. Property
+//! tests check the defining invariants.
 
 use proptest::prelude::*;
 use seeker_filter::{Archive, Criteria, Criterion, Filter, Offer, Sense, pareto_front};
