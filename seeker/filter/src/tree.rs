@@ -46,15 +46,11 @@ pub(crate) fn dominates_eps(q: &[f64], b: &[f64], eps: &[f64]) -> bool {
     le & lt
 }
 
-/// Marks a `link` as a leaf; the low bits are then the index into `leaves`.
+/// Marks a `link` as a leaf; the low bits are then its slot in the leaf pool.
 const LEAF: u32 = 1 << 31;
-
-#[derive(Debug, Default)]
-struct Leaf {
-    ids: Vec<u64>,
-    /// The points, `k` values each, in the order of `ids`.
-    coords: Vec<f64>,
-}
+/// Slots per leaf in the pool: a leaf holds at most `BUCKET + 1` points, for the moment
+/// between the insertion that overfills it and its split.
+const CAP: usize = BUCKET + 1;
 
 /// The tree, as parallel arrays indexed by node so that the search touches only what it
 /// needs: the box corner it tests and a 4-byte link. Children are allocated in pairs, so an
@@ -67,14 +63,16 @@ pub(crate) struct KdTree {
     lo: Vec<f64>,
     /// Per-node nadir corner (componentwise maximum), `k` values per node.
     hi: Vec<f64>,
-    /// Inner node: index of its left child. Leaf: `LEAF | index into leaves`.
-    link: Vec<u32>,
-    /// Points below each node.
-    size: Vec<u32>,
+    /// Per node `[link, size]`: the link is the index of the left child of an inner node, or
+    /// `LEAF | slot` for a leaf; the size is the number of points below (for a leaf, in it).
+    meta: Vec<[u32; 2]>,
     /// Split criterion and value of inner nodes, used only to route insertions.
     split_dim: Vec<u32>,
     split_val: Vec<f64>,
-    leaves: Vec<Leaf>,
+    /// Leaf storage in one pool of `CAP`-point slots, so a leaf scan reads the points
+    /// directly: slot `s` holds ids `pool_ids[s * CAP..]` and points `pool_pts[s * CAP * k..]`.
+    pool_ids: Vec<u64>,
+    pool_pts: Vec<f64>,
     free_pairs: Vec<u32>,
     free_leaves: Vec<u32>,
     len: usize,
@@ -92,11 +90,11 @@ impl KdTree {
             k,
             lo: Vec::new(),
             hi: Vec::new(),
-            link: Vec::new(),
-            size: Vec::new(),
+            meta: Vec::new(),
             split_dim: Vec::new(),
             split_val: Vec::new(),
-            leaves: Vec::new(),
+            pool_ids: Vec::new(),
+            pool_pts: Vec::new(),
             free_pairs: Vec::new(),
             free_leaves: Vec::new(),
             len: 0,
@@ -108,7 +106,7 @@ impl KdTree {
         };
         t.push_node();
         let leaf = t.alloc_leaf();
-        t.link[0] = LEAF | leaf;
+        t.meta[0] = [LEAF | leaf, 0];
         t
     }
 
@@ -120,11 +118,10 @@ impl KdTree {
         self.lo.extend(std::iter::repeat_n(f64::INFINITY, self.k));
         self.hi
             .extend(std::iter::repeat_n(f64::NEG_INFINITY, self.k));
-        self.link.push(0);
-        self.size.push(0);
+        self.meta.push([0, 0]);
         self.split_dim.push(0);
         self.split_val.push(0.0);
-        (self.link.len() - 1) as u32
+        (self.meta.len() - 1) as u32
     }
 
     /// Two sibling nodes at consecutive indices; returns the left one.
@@ -142,11 +139,10 @@ impl KdTree {
         if let Some(i) = self.free_leaves.pop() {
             i
         } else {
-            self.leaves.push(Leaf {
-                ids: Vec::with_capacity(BUCKET + 1),
-                coords: Vec::with_capacity((BUCKET + 1) * self.k),
-            });
-            (self.leaves.len() - 1) as u32
+            let slot = self.pool_ids.len() / CAP;
+            self.pool_ids.resize((slot + 1) * CAP, 0);
+            self.pool_pts.resize((slot + 1) * CAP * self.k, 0.0);
+            slot as u32
         }
     }
 
@@ -157,15 +153,31 @@ impl KdTree {
     }
 
     fn size(&self, n: u32) -> usize {
-        self.size[n as usize] as usize
+        self.meta[n as usize][1] as usize
+    }
+
+    /// The ids and points of leaf slot `slot` holding `m` points.
+    fn leaf(&self, slot: u32, m: usize) -> (&[u64], &[f64]) {
+        let s = slot as usize;
+        (
+            &self.pool_ids[s * CAP..s * CAP + m],
+            &self.pool_pts[s * CAP * self.k..(s * CAP + m) * self.k],
+        )
     }
 
     /// Calls `f(id, point)` for every stored point.
     pub(crate) fn for_each(&self, mut f: impl FnMut(u64, &[f64])) {
-        // Freed leaves are emptied, so every point of `leaves` is live.
-        for leaf in &self.leaves {
-            for (j, &id) in leaf.ids.iter().enumerate() {
-                f(id, &leaf.coords[j * self.k..(j + 1) * self.k]);
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let [link, m] = self.meta[n as usize];
+            if link & LEAF != 0 {
+                let (ids, pts) = self.leaf(link & !LEAF, m as usize);
+                for (&id, p) in ids.iter().zip(pts.chunks_exact(self.k)) {
+                    f(id, p);
+                }
+            } else {
+                stack.push(link + 1);
+                stack.push(link);
             }
         }
     }
@@ -210,13 +222,14 @@ impl KdTree {
     /// before descending, so a pruned child costs no call.
     fn find_below<const K: usize>(&self, n: u32, t: &[f64], found: &mut [f64]) -> Option<u64> {
         let k = if K == 0 { self.k } else { K };
-        let link = self.link[n as usize];
+        let [link, m] = self.meta[n as usize];
         if link & LEAF != 0 {
-            let leaf = &self.leaves[(link & !LEAF) as usize];
-            for (j, p) in leaf.coords.chunks_exact(k).enumerate() {
+            let s = (link & !LEAF) as usize;
+            let pts = &self.pool_pts[s * CAP * k..(s * CAP + m as usize) * k];
+            for (j, p) in pts.chunks_exact(k).enumerate() {
                 if dominates_target(p, t) {
                     found.copy_from_slice(p);
-                    return Some(leaf.ids[j]);
+                    return Some(self.pool_ids[s * CAP + j]);
                 }
             }
             return None;
@@ -293,26 +306,27 @@ impl KdTree {
     ) -> usize {
         let k = if K == 0 { self.k } else { K };
         let i = n as usize;
-        let link = self.link[i];
+        let [link, before] = self.meta[i];
         if link & LEAF != 0 {
-            let leaf = &mut self.leaves[(link & !LEAF) as usize];
-            let before = leaf.ids.len();
+            let s = (link & !LEAF) as usize;
+            let ids = &mut self.pool_ids[s * CAP..(s + 1) * CAP];
+            let pts = &mut self.pool_pts[s * CAP * k..(s + 1) * CAP * k];
+            let mut m = before as usize;
             let mut j = 0;
-            while j < leaf.ids.len() {
-                if dominates_eps(q, &leaf.coords[j * k..(j + 1) * k], eps) {
-                    out.push(leaf.ids.swap_remove(j));
-                    let last = leaf.ids.len();
-                    if j != last {
-                        leaf.coords.copy_within(last * k..(last + 1) * k, j * k);
-                    }
-                    leaf.coords.truncate(last * k);
+            while j < m {
+                if dominates_eps(q, &pts[j * k..(j + 1) * k], eps) {
+                    // Swap-remove: the last point takes the place of the removed one.
+                    out.push(ids[j]);
+                    m -= 1;
+                    ids[j] = ids[m];
+                    pts.copy_within(m * k..(m + 1) * k, j * k);
                 } else {
                     j += 1;
                 }
             }
-            let removed = before - leaf.ids.len();
+            let removed = before as usize - m;
             if removed > 0 {
-                self.size[i] -= removed as u32;
+                self.meta[i][1] = m as u32;
                 self.leaf_box(i);
             }
             return removed;
@@ -330,7 +344,7 @@ impl KdTree {
             removed += self.remove_below::<K>(r, q, eps, out);
         }
         if removed > 0 {
-            self.size[i] -= removed as u32;
+            self.meta[i][1] -= removed as u32;
             self.union_box(i, l as usize, r as usize);
         }
         removed
@@ -348,9 +362,9 @@ impl KdTree {
     fn leaf_box(&mut self, i: usize) {
         let k = self.k;
         self.set_empty_box(i);
-        let link = self.link[i];
-        let leaf = &self.leaves[(link & !LEAF) as usize];
-        for p in leaf.coords.chunks_exact(k) {
+        let [link, m] = self.meta[i];
+        let s = (link & !LEAF) as usize;
+        for p in self.pool_pts[s * CAP * k..(s * CAP + m as usize) * k].chunks_exact(k) {
             for (d, &x) in p.iter().enumerate() {
                 self.lo[i * k + d] = self.lo[i * k + d].min(x);
                 self.hi[i * k + d] = self.hi[i * k + d].max(x);
@@ -372,13 +386,15 @@ impl KdTree {
                 let hi = &mut self.hi[i * k + d];
                 *hi = hi.max(v);
             }
-            self.size[i] += 1;
+            let [link, m] = self.meta[i];
+            self.meta[i][1] = m + 1;
             path.push(n);
-            let link = self.link[i];
             if link & LEAF != 0 {
-                let leaf = &mut self.leaves[(link & !LEAF) as usize];
-                leaf.ids.push(id);
-                leaf.coords.extend_from_slice(x);
+                // A leaf has room for BUCKET + 1 points; one that reaches it is split below.
+                let s = (link & !LEAF) as usize;
+                let j = m as usize;
+                self.pool_ids[s * CAP + j] = id;
+                self.pool_pts[(s * CAP + j) * k..(s * CAP + j + 1) * k].copy_from_slice(x);
                 break;
             }
             let (l, r) = (link, link + 1);
@@ -434,12 +450,12 @@ impl KdTree {
     /// Moves the points below `n` into the buffers and frees every node below `n` and every
     /// leaf's storage (node `n` itself stays, to be rebuilt).
     fn collect(&mut self, n: u32, ids: &mut Vec<u64>, coords: &mut Vec<f64>) {
-        let link = self.link[n as usize];
+        let [link, m] = self.meta[n as usize];
         if link & LEAF != 0 {
             let li = link & !LEAF;
-            let leaf = &mut self.leaves[li as usize];
-            ids.append(&mut leaf.ids);
-            coords.append(&mut leaf.coords);
+            let (lids, lpts) = self.leaf(li, m as usize);
+            ids.extend_from_slice(lids);
+            coords.extend_from_slice(lpts);
             self.free_leaves.push(li);
         } else {
             self.collect(link, ids, coords);
@@ -459,18 +475,16 @@ impl KdTree {
                 self.hi[s * k + d] = self.hi[s * k + d].max(coords[p * k + d]);
             }
         }
-        self.size[s] = idx.len() as u32;
         if idx.len() <= BUCKET {
             let li = self.alloc_leaf();
-            let leaf = &mut self.leaves[li as usize];
-            leaf.ids.clear();
-            leaf.coords.clear();
-            for &p in idx.iter() {
+            let base = li as usize * CAP;
+            for (j, &p) in idx.iter().enumerate() {
                 let p = p as usize;
-                leaf.ids.push(ids[p]);
-                leaf.coords.extend_from_slice(&coords[p * k..(p + 1) * k]);
+                self.pool_ids[base + j] = ids[p];
+                self.pool_pts[(base + j) * k..(base + j + 1) * k]
+                    .copy_from_slice(&coords[p * k..(p + 1) * k]);
             }
-            self.link[s] = LEAF | li;
+            self.meta[s] = [LEAF | li, idx.len() as u32];
             return;
         }
         // Split the widest dimension at its median so both halves are equal in size whatever
@@ -488,7 +502,7 @@ impl KdTree {
         self.split_dim[s] = dim as u32;
         self.split_val[s] = coords[idx[mid] as usize * k + dim];
         let l = self.alloc_pair();
-        self.link[s] = l;
+        self.meta[s] = [l, idx.len() as u32];
         let (li, ri) = idx.split_at_mut(mid);
         self.build(l, li, ids, coords);
         self.build(l + 1, ri, ids, coords);
@@ -499,7 +513,8 @@ impl KdTree {
     pub(crate) fn check_invariants(&self) {
         let count = self.check_node(0);
         assert_eq!(count, self.len);
-        let stored: usize = self.leaves.iter().map(|l| l.ids.len()).sum();
+        let mut stored = 0;
+        self.for_each(|_, _| stored += 1);
         assert_eq!(stored, self.len);
     }
 
@@ -509,18 +524,17 @@ impl KdTree {
         let i = n as usize;
         let mut lo = vec![f64::INFINITY; k];
         let mut hi = vec![f64::NEG_INFINITY; k];
-        let link = self.link[i];
+        let [link, m] = self.meta[i];
         let count = if link & LEAF != 0 {
-            let leaf = &self.leaves[(link & !LEAF) as usize];
-            assert_eq!(leaf.ids.len() * k, leaf.coords.len());
-            assert!(leaf.ids.len() <= BUCKET);
-            for p in leaf.coords.chunks_exact(k) {
+            assert!(m as usize <= BUCKET);
+            let (_, pts) = self.leaf(link & !LEAF, m as usize);
+            for p in pts.chunks_exact(k) {
                 for d in 0..k {
                     lo[d] = lo[d].min(p[d]);
                     hi[d] = hi[d].max(p[d]);
                 }
             }
-            leaf.ids.len()
+            m as usize
         } else {
             let a = self.check_node(link);
             let b = self.check_node(link + 1);
