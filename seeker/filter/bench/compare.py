@@ -103,21 +103,27 @@ def main() -> None:
             table.append((fam, ours[fam], (mw, mc), (pw, pc), (sw, sc, m)))
 
     n = args.n
-    print()
-    print(f"| family ({n:,} points, 4 criteria) | survivors | seeker incremental | seeker batch "
-          "| moocore | pymoo | paretoset | best library | incremental vs best | batch vs best |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for fam, o, (mw, mc), (pw, pc), (sw, sc, m) in table:
-        libs = [mw, pw] + ([sw] if m == n else [])
-        best = min(libs)
-        ps = f"{sw:.3f} s" if m == n else f"{sw:.3f} s at {m:,} points"
-        print(f"| {fam} | {o['survivors']:,} ({100 * o['survivors'] / n:.1f} %) "
-              f"| {o['inc_s']:.3f} s | {o['batch_s']:.3f} s | {mw:.3f} s | {pw:.3f} s | {ps} "
-              f"| {best:.3f} s | {best / o['inc_s']:.2f}x | {best / o['batch_s']:.2f}x |")
-    print("\n(wall-clock seconds; the ratios are best library time / ours, > 1 means we are faster)")
-    print("CPU seconds: " + "; ".join(
-        f"{fam}: ours {o['inc_cpu']:.3f}/{o['batch_cpu']:.3f}, moocore {mc:.3f}, pymoo {pc:.3f}"
-        for fam, o, (_, mc), (_, pc), _ in table))
+    # The machine is shared: wall-clock time includes waiting for a core, CPU time does not,
+    # so both are printed and the ratios are given for both.
+    for label, wi in (("wall-clock", 0), ("CPU", 1)):
+        print()
+        print(f"{label} seconds, {n:,} points per family, 4 minimized criteria")
+        print()
+        print("| family | survivors | seeker incremental | seeker batch | moocore | pymoo "
+              "| paretoset | best library | incremental vs best | batch vs best |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
+        for fam, o, m_t, p_t, (sw, sc, m) in table:
+            inc = o["inc_s"] if wi == 0 else o["inc_cpu"]
+            bat = o["batch_s"] if wi == 0 else o["batch_cpu"]
+            s_t = (sw, sc)[wi]
+            libs = [m_t[wi], p_t[wi]] + ([s_t] if m == n else [])
+            best = min(libs)
+            ps = f"{s_t:.3f}" if m == n else f"{s_t:.3f} at {m:,} points"
+            print(f"| {fam} | {o['survivors']:,} ({100 * o['survivors'] / n:.1f} %) "
+                  f"| {inc:.3f} | {bat:.3f} | {m_t[wi]:.3f} | {p_t[wi]:.3f} | {ps} "
+                  f"| {best:.3f} | {best / inc:.2f}x | {best / bat:.2f}x |")
+    print("\nratios are best library time / ours: above 1 we are faster; the best library is "
+          "taken over those run on the full set")
 
 
 if __name__ == "__main__":

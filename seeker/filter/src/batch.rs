@@ -10,6 +10,25 @@ use crate::tree::dominates_target;
 
 /// Number of pivots of the pre-elimination pass.
 const PIVOTS: usize = 4;
+/// Size of the sample that seeds the pivots.
+const SAMPLE: usize = 1024;
+
+/// Makes `p` (with coordinate sum `s`) a pivot if there is room or it beats the pivot of
+/// largest sum; a small sum is a cheap proxy for "dominates much".
+fn offer_pivot(pivots: &mut Vec<f64>, sums: &mut Vec<f64>, p: &[f64], s: f64, k: usize) {
+    if sums.len() < PIVOTS {
+        sums.push(s);
+        pivots.extend_from_slice(p);
+    } else if let Some((w, _)) = sums
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .filter(|(_, ws)| s < **ws)
+    {
+        sums[w] = s;
+        pivots[w * k..(w + 1) * k].copy_from_slice(p);
+    }
+}
 
 /// Returns the positions (ascending, i.e. in input order) of the candidates that no other
 /// candidate of the set dominates.
@@ -57,6 +76,18 @@ pub fn pareto_front(
     let mut t = vec![0.0; k];
     let mut pivots: Vec<f64> = Vec::with_capacity(PIVOTS * k);
     let mut pivot_sums: Vec<f64> = Vec::with_capacity(PIVOTS);
+    // Seed the pivots from an evenly spaced sample, so they are strong from the first
+    // candidate on instead of only after a long stretch of the input. A sample point with a
+    // bad value is skipped here; the main pass reports it in input order.
+    let stride = (n / SAMPLE).max(1);
+    for i in (0..n).step_by(stride) {
+        if criteria
+            .to_min_form(ids[i], &objectives[i * k..(i + 1) * k], &mut p)
+            .is_ok()
+        {
+            offer_pivot(&mut pivots, &mut pivot_sums, &p, sum(&p), k);
+        }
+    }
     let mut cand_pos: Vec<usize> = Vec::new();
     let mut cand: Vec<f64> = Vec::new();
     for (i, &id) in ids.iter().enumerate() {
@@ -72,19 +103,7 @@ pub fn pareto_front(
         }
         cand_pos.push(i);
         cand.extend_from_slice(&p);
-        let s = sum(&p);
-        if pivot_sums.len() < PIVOTS {
-            pivot_sums.push(s);
-            pivots.extend_from_slice(&p);
-        } else if let Some((w, _)) = pivot_sums
-            .iter()
-            .enumerate()
-            .max_by(|a, b| a.1.total_cmp(b.1))
-            .filter(|(_, ws)| s < **ws)
-        {
-            pivot_sums[w] = s;
-            pivots[w * k..(w + 1) * k].copy_from_slice(&p);
-        }
+        offer_pivot(&mut pivots, &mut pivot_sums, &p, sum(&p), k);
     }
     // The final pivots are the strongest, so they get a second, cheap look at the candidates.
     let mut kept = 0;
