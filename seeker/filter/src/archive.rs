@@ -196,6 +196,11 @@ impl Archive {
     pub(crate) fn check_invariants(&self) {
         self.tree.check_invariants();
     }
+
+    #[cfg(test)]
+    pub(crate) fn storage(&self) -> (usize, usize) {
+        self.tree.storage()
+    }
 }
 
 /// Named metrics of a candidate, looked up by the [`Filter`] for constraints and criteria.
@@ -451,5 +456,32 @@ mod tests {
         a.check_invariants();
         assert_eq!(evicted, n as usize);
         assert_eq!(a.ids(), (n..2 * n).collect::<Vec<u64>>());
+    }
+
+    #[test]
+    fn memory_follows_the_front_not_the_candidates_seen() {
+        // Blocks of 1000 points on a line x + y = c with c falling block by block: each block
+        // is a front of 1000 that evicts the whole previous block. After 100 blocks (100,000
+        // candidates) the archive must hold storage for about one block, not for all of them.
+        let c = Criteria::parse_list("x:min,y:min").unwrap();
+        let mut a = Archive::new(c);
+        let mut peak = (0, 0);
+        for b in 0..100u64 {
+            let level = 1000.0 - b as f64;
+            for i in 0..1000u64 {
+                let x = i as f64 / 1000.0;
+                a.insert(b * 1000 + i, &[x + level, 1.0 - x + level])
+                    .unwrap();
+            }
+            assert_eq!(a.len(), 1000);
+            let (nodes, leaves) = a.storage();
+            peak = (peak.0.max(nodes), peak.1.max(leaves));
+        }
+        a.check_invariants();
+        // A front of 1000 fills about 46 leaves (of up to 32 points) and 91 nodes, as measured;
+        // the bound allows four times that for the garbage kept until the next rebuild, while
+        // storage that grew with the candidates seen would be 100 times larger.
+        assert!(peak.1 < 200, "leaf slots {peak:?}");
+        assert!(peak.0 < 400, "nodes {peak:?}");
     }
 }

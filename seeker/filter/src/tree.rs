@@ -508,6 +508,12 @@ impl KdTree {
         self.build(l + 1, ri, ids, coords);
     }
 
+    /// Nodes and leaf slots allocated (live or free), for tests of the memory bound.
+    #[cfg(test)]
+    pub(crate) fn storage(&self) -> (usize, usize) {
+        (self.meta.len(), self.pool_ids.len() / CAP)
+    }
+
     /// Checks the structural invariants (sizes, boxes, storage accounting); used by tests.
     #[cfg(test)]
     pub(crate) fn check_invariants(&self) {
