@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use seeker::cycle_cmd::{self, CycleArgs};
+use seeker::filter_cmd::{self, FilterArgs};
 use seeker::simulate::{PowertrainKind, SimulateConfig, TestSpec, simulate};
 use seeker::terrain_cmd::{self, TerrainArgs};
 use sim_core::spec::ControllerKind;
@@ -22,6 +23,8 @@ struct Cli {
 enum Command {
     /// Simulate one design on a driving cycle or an acceleration test.
     Simulate(SimulateArgs),
+    /// Keep the Pareto-optimal (non-dominated) rows of a CSV of candidates.
+    Filter(FilterArgs),
     /// Bekker terramechanics of one wheel or track on a soil: sinkage,
     /// resistances, thrust, drawbar pull and whether it is immobilized.
     Terrain(TerrainArgs),
@@ -135,6 +138,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             } else {
                 println!("{}", report.to_text());
             }
+        }
+        Command::Filter(args) => {
+            let config = args.into_config()?;
+            let summary = filter_cmd::run(&config)?;
+            filter_cmd::report(&config, &summary);
         }
         Command::Cycle(args) => {
             let config = args.into_config()?;

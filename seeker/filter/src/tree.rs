@@ -1,0 +1,563 @@
+//! The dominance index: a bucket k-d tree over minimization-form points whose every node keeps
+//! the bounding box (ideal and nadir corner) of the points below it, kept balanced by
+//! scapegoat-style subtree rebuilds. It answers the two questions of a non-dominated archive:
+//! "does any stored point dominate this one?" and "remove every stored point this one
+//! dominates".
+//!
+//! Dominance here is the ε-generalized relation of the crate docs: `a` dominates `b` when
+//! `a[i] <= b[i] - eps[i]` for every `i` and `<` for at least one, evaluated in floating point
+//! exactly as written; with `eps = 0` this is Pareto dominance.
+
+/// Points per leaf (32 measured a little faster than 8, 16 or 64 on large fronts): large
+/// enough that leaf scans are tight loops over contiguous memory, small enough that a leaf
+/// whose box passes the test costs little when no point in it does.
+const BUCKET: usize = 32;
+/// A subtree is rebuilt when one child holds more than this share of it.
+const ALPHA: f64 = 0.75;
+/// Subtrees smaller than this are never rebuilt for balance (a leaf split is enough).
+const MIN_REBUILD: usize = 4 * BUCKET;
+
+/// True when `a` dominates the already-shifted target `t = b - eps`: `a <= t` everywhere and
+/// `a < t` somewhere.
+#[inline(always)]
+pub(crate) fn dominates_target(a: &[f64], t: &[f64]) -> bool {
+    // Branch-free on purpose: leaf scans test many points that mostly fail at a random
+    // criterion, and an early exit there is a mispredicted branch per point.
+    let mut le = true;
+    let mut lt = false;
+    for (x, y) in a.iter().zip(t) {
+        le &= x <= y;
+        lt |= x < y;
+    }
+    le & lt
+}
+
+/// True when `q` dominates `b` under tolerance `eps`: `q[i] <= b[i] - eps[i]` everywhere and
+/// `<` somewhere.
+#[inline(always)]
+pub(crate) fn dominates_eps(q: &[f64], b: &[f64], eps: &[f64]) -> bool {
+    let mut le = true;
+    let mut lt = false;
+    for ((x, y), e) in q.iter().zip(b).zip(eps) {
+        let t = y - e;
+        le &= *x <= t;
+        lt |= *x < t;
+    }
+    le & lt
+}
+
+/// Marks a `link` as a leaf; the low bits are then its slot in the leaf pool.
+const LEAF: u32 = 1 << 31;
+/// Slots per leaf in the pool: a leaf holds at most `BUCKET + 1` points, for the moment
+/// between the insertion that overfills it and its split.
+const CAP: usize = BUCKET + 1;
+
+/// The tree, as parallel arrays indexed by node so that the search touches only what it
+/// needs: the box corner it tests and a 4-byte link. Children are allocated in pairs, so an
+/// inner node stores only its left child (the right one is next to it) and the two children's
+/// boxes lie side by side in memory. Node 0 is the root.
+#[derive(Debug)]
+pub(crate) struct KdTree {
+    k: usize,
+    /// Per-node ideal corner (componentwise minimum), `k` values per node.
+    lo: Vec<f64>,
+    /// Per-node nadir corner (componentwise maximum), `k` values per node.
+    hi: Vec<f64>,
+    /// Per node `[link, size]`: the link is the index of the left child of an inner node, or
+    /// `LEAF | slot` for a leaf; the size is the number of points below (for a leaf, in it).
+    meta: Vec<[u32; 2]>,
+    /// Split criterion and value of inner nodes, used only to route insertions.
+    split_dim: Vec<u32>,
+    split_val: Vec<f64>,
+    /// Leaf storage in one pool of `CAP`-point slots, so a leaf scan reads the points
+    /// directly: slot `s` holds ids `pool_ids[s * CAP..]` and points `pool_pts[s * CAP * k..]`.
+    pool_ids: Vec<u64>,
+    pool_pts: Vec<f64>,
+    free_pairs: Vec<u32>,
+    free_leaves: Vec<u32>,
+    len: usize,
+    /// Points removed since the last full rebuild; bounds the garbage of empty leaves.
+    removed_since_rebuild: usize,
+    path: Vec<u32>,
+    scratch_ids: Vec<u64>,
+    scratch_coords: Vec<f64>,
+    scratch_idx: Vec<u32>,
+}
+
+impl KdTree {
+    pub(crate) fn new(k: usize) -> Self {
+        let mut t = Self {
+            k,
+            lo: Vec::new(),
+            hi: Vec::new(),
+            meta: Vec::new(),
+            split_dim: Vec::new(),
+            split_val: Vec::new(),
+            pool_ids: Vec::new(),
+            pool_pts: Vec::new(),
+            free_pairs: Vec::new(),
+            free_leaves: Vec::new(),
+            len: 0,
+            removed_since_rebuild: 0,
+            path: Vec::new(),
+            scratch_ids: Vec::new(),
+            scratch_coords: Vec::new(),
+            scratch_idx: Vec::new(),
+        };
+        t.push_node();
+        let leaf = t.alloc_leaf();
+        t.meta[0] = [LEAF | leaf, 0];
+        t
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.len
+    }
+
+    fn push_node(&mut self) -> u32 {
+        self.lo.extend(std::iter::repeat_n(f64::INFINITY, self.k));
+        self.hi
+            .extend(std::iter::repeat_n(f64::NEG_INFINITY, self.k));
+        self.meta.push([0, 0]);
+        self.split_dim.push(0);
+        self.split_val.push(0.0);
+        (self.meta.len() - 1) as u32
+    }
+
+    /// Two sibling nodes at consecutive indices; returns the left one.
+    fn alloc_pair(&mut self) -> u32 {
+        if let Some(l) = self.free_pairs.pop() {
+            l
+        } else {
+            let l = self.push_node();
+            self.push_node();
+            l
+        }
+    }
+
+    fn alloc_leaf(&mut self) -> u32 {
+        if let Some(i) = self.free_leaves.pop() {
+            i
+        } else {
+            let slot = self.pool_ids.len() / CAP;
+            self.pool_ids.resize((slot + 1) * CAP, 0);
+            self.pool_pts.resize((slot + 1) * CAP * self.k, 0.0);
+            slot as u32
+        }
+    }
+
+    fn set_empty_box(&mut self, i: usize) {
+        let k = self.k;
+        self.lo[i * k..(i + 1) * k].fill(f64::INFINITY);
+        self.hi[i * k..(i + 1) * k].fill(f64::NEG_INFINITY);
+    }
+
+    fn size(&self, n: u32) -> usize {
+        self.meta[n as usize][1] as usize
+    }
+
+    /// The ids and points of leaf slot `slot` holding `m` points.
+    fn leaf(&self, slot: u32, m: usize) -> (&[u64], &[f64]) {
+        let s = slot as usize;
+        (
+            &self.pool_ids[s * CAP..s * CAP + m],
+            &self.pool_pts[s * CAP * self.k..(s * CAP + m) * self.k],
+        )
+    }
+
+    /// Calls `f(id, point)` for every stored point.
+    pub(crate) fn for_each(&self, mut f: impl FnMut(u64, &[f64])) {
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let [link, m] = self.meta[n as usize];
+            if link & LEAF != 0 {
+                let (ids, pts) = self.leaf(link & !LEAF, m as usize);
+                for (&id, p) in ids.iter().zip(pts.chunks_exact(self.k)) {
+                    f(id, p);
+                }
+            } else {
+                stack.push(link + 1);
+                stack.push(link);
+            }
+        }
+    }
+
+    /// Finds a stored point that dominates the shifted target `t` (that is `q - eps`),
+    /// returning its id and a copy of it in `found`.
+    pub(crate) fn find_dominator(&self, t: &[f64], found: &mut [f64]) -> Option<u64> {
+        match self.k {
+            2 => self.find_in::<2>(0, t, found),
+            3 => self.find_in::<3>(0, t, found),
+            4 => self.find_in::<4>(0, t, found),
+            5 => self.find_in::<5>(0, t, found),
+            6 => self.find_in::<6>(0, t, found),
+            7 => self.find_in::<7>(0, t, found),
+            8 => self.find_in::<8>(0, t, found),
+            _ => self.find_in::<0>(0, t, found),
+        }
+    }
+
+    /// Whether node `n`'s ideal corner is no worse than `t` in every criterion, the necessary
+    /// condition for a point of `n` to dominate `t` (an empty node's ideal is +inf).
+    #[inline(always)]
+    fn may_dominate<const K: usize>(&self, n: u32, t: &[f64]) -> bool {
+        let k = if K == 0 { self.k } else { K };
+        let i = n as usize;
+        !self.lo[i * k..(i + 1) * k]
+            .iter()
+            .zip(t)
+            .fold(false, |out, (l, x)| out | (l > x))
+    }
+
+    /// `K` is the number of criteria when it is a compile-time constant (2 to 8, the common
+    /// design spaces, for which the compiler unrolls the loops), or 0 for any other count.
+    fn find_in<const K: usize>(&self, n: u32, t: &[f64], found: &mut [f64]) -> Option<u64> {
+        if !self.may_dominate::<K>(n, t) {
+            return None;
+        }
+        self.find_below::<K>(n, t, found)
+    }
+
+    /// The search below a node whose box already passed; both children's boxes are tested here
+    /// before descending, so a pruned child costs no call.
+    fn find_below<const K: usize>(&self, n: u32, t: &[f64], found: &mut [f64]) -> Option<u64> {
+        let k = if K == 0 { self.k } else { K };
+        let [link, m] = self.meta[n as usize];
+        if link & LEAF != 0 {
+            let s = (link & !LEAF) as usize;
+            let pts = &self.pool_pts[s * CAP * k..(s * CAP + m as usize) * k];
+            for (j, p) in pts.chunks_exact(k).enumerate() {
+                if dominates_target(p, t) {
+                    found.copy_from_slice(p);
+                    return Some(self.pool_ids[s * CAP + j]);
+                }
+            }
+            return None;
+        }
+        let (l, r) = (link, link + 1);
+        let (pl, pr) = (self.may_dominate::<K>(l, t), self.may_dominate::<K>(r, t));
+        // The left child holds the smaller values of the split dimension, so it is the
+        // likelier home of a dominator.
+        if pl && let Some(id) = self.find_below::<K>(l, t, found) {
+            return Some(id);
+        }
+        if pr {
+            return self.find_below::<K>(r, t, found);
+        }
+        None
+    }
+
+    /// Removes every stored point that `q` dominates under `eps`, appending their ids to `out`.
+    pub(crate) fn remove_dominated(&mut self, q: &[f64], eps: &[f64], out: &mut Vec<u64>) {
+        let removed = match self.k {
+            2 => self.remove_in::<2>(0, q, eps, out),
+            3 => self.remove_in::<3>(0, q, eps, out),
+            4 => self.remove_in::<4>(0, q, eps, out),
+            5 => self.remove_in::<5>(0, q, eps, out),
+            6 => self.remove_in::<6>(0, q, eps, out),
+            7 => self.remove_in::<7>(0, q, eps, out),
+            8 => self.remove_in::<8>(0, q, eps, out),
+            _ => self.remove_in::<0>(0, q, eps, out),
+        };
+        self.len -= removed;
+        self.removed_since_rebuild += removed;
+        // Removals leave empty leaves and loose boxes behind; a full rebuild once as many
+        // points were removed as remain keeps memory and query cost proportional to the front.
+        if self.removed_since_rebuild > self.len.max(4 * MIN_REBUILD) {
+            self.rebuild(0);
+            self.removed_since_rebuild = 0;
+        }
+    }
+
+    /// Whether node `n` may hold a point that `q` dominates: `q` is no worse than the node's
+    /// nadir corner (less the tolerance) in every criterion (an empty node's nadir is -inf).
+    #[inline(always)]
+    fn may_be_dominated<const K: usize>(&self, n: u32, q: &[f64], eps: &[f64]) -> bool {
+        let k = if K == 0 { self.k } else { K };
+        let i = n as usize;
+        !self.hi[i * k..(i + 1) * k]
+            .iter()
+            .zip(q)
+            .zip(eps)
+            .fold(false, |out, ((h, x), e)| out | (*x > h - e))
+    }
+
+    /// `K` as in [`KdTree::find_in`].
+    fn remove_in<const K: usize>(
+        &mut self,
+        n: u32,
+        q: &[f64],
+        eps: &[f64],
+        out: &mut Vec<u64>,
+    ) -> usize {
+        if !self.may_be_dominated::<K>(n, q, eps) {
+            return 0;
+        }
+        self.remove_below::<K>(n, q, eps, out)
+    }
+
+    /// The removal below a node whose box already passed, children tested before descending.
+    fn remove_below<const K: usize>(
+        &mut self,
+        n: u32,
+        q: &[f64],
+        eps: &[f64],
+        out: &mut Vec<u64>,
+    ) -> usize {
+        let k = if K == 0 { self.k } else { K };
+        let i = n as usize;
+        let [link, before] = self.meta[i];
+        if link & LEAF != 0 {
+            let s = (link & !LEAF) as usize;
+            let ids = &mut self.pool_ids[s * CAP..(s + 1) * CAP];
+            let pts = &mut self.pool_pts[s * CAP * k..(s + 1) * CAP * k];
+            let mut m = before as usize;
+            let mut j = 0;
+            while j < m {
+                if dominates_eps(q, &pts[j * k..(j + 1) * k], eps) {
+                    // Swap-remove: the last point takes the place of the removed one.
+                    out.push(ids[j]);
+                    m -= 1;
+                    ids[j] = ids[m];
+                    pts.copy_within(m * k..(m + 1) * k, j * k);
+                } else {
+                    j += 1;
+                }
+            }
+            let removed = before as usize - m;
+            if removed > 0 {
+                self.meta[i][1] = m as u32;
+                self.leaf_box(i);
+            }
+            return removed;
+        }
+        let (l, r) = (link, link + 1);
+        let (pl, pr) = (
+            self.may_be_dominated::<K>(l, q, eps),
+            self.may_be_dominated::<K>(r, q, eps),
+        );
+        let mut removed = 0;
+        if pl {
+            removed += self.remove_below::<K>(l, q, eps, out);
+        }
+        if pr {
+            removed += self.remove_below::<K>(r, q, eps, out);
+        }
+        if removed > 0 {
+            self.meta[i][1] -= removed as u32;
+            self.union_box(i, l as usize, r as usize);
+        }
+        removed
+    }
+
+    fn union_box(&mut self, i: usize, l: usize, r: usize) {
+        let k = self.k;
+        for d in 0..k {
+            self.lo[i * k + d] = self.lo[l * k + d].min(self.lo[r * k + d]);
+            self.hi[i * k + d] = self.hi[l * k + d].max(self.hi[r * k + d]);
+        }
+    }
+
+    /// Recomputes the box of leaf node `i` from its points.
+    fn leaf_box(&mut self, i: usize) {
+        let k = self.k;
+        self.set_empty_box(i);
+        let [link, m] = self.meta[i];
+        let s = (link & !LEAF) as usize;
+        for p in self.pool_pts[s * CAP * k..(s * CAP + m as usize) * k].chunks_exact(k) {
+            for (d, &x) in p.iter().enumerate() {
+                self.lo[i * k + d] = self.lo[i * k + d].min(x);
+                self.hi[i * k + d] = self.hi[i * k + d].max(x);
+            }
+        }
+    }
+
+    /// Stores a point (no dominance check: the archive does that first).
+    pub(crate) fn insert(&mut self, id: u64, x: &[f64]) {
+        let k = self.k;
+        let mut path = std::mem::take(&mut self.path);
+        path.clear();
+        let mut n = 0u32;
+        loop {
+            let i = n as usize;
+            for (d, &v) in x.iter().enumerate() {
+                let lo = &mut self.lo[i * k + d];
+                *lo = lo.min(v);
+                let hi = &mut self.hi[i * k + d];
+                *hi = hi.max(v);
+            }
+            let [link, m] = self.meta[i];
+            self.meta[i][1] = m + 1;
+            path.push(n);
+            if link & LEAF != 0 {
+                // A leaf has room for BUCKET + 1 points; one that reaches it is split below.
+                let s = (link & !LEAF) as usize;
+                let j = m as usize;
+                self.pool_ids[s * CAP + j] = id;
+                self.pool_pts[(s * CAP + j) * k..(s * CAP + j + 1) * k].copy_from_slice(x);
+                break;
+            }
+            let (l, r) = (link, link + 1);
+            let (d, s) = (self.split_dim[i] as usize, self.split_val[i]);
+            n = if x[d] < s {
+                l
+            } else if x[d] > s {
+                r
+            } else if self.size(l) <= self.size(r) {
+                // Ties on the split value go to the smaller side, so runs of equal values
+                // (flags, duplicates) do not pile up on one side.
+                l
+            } else {
+                r
+            };
+        }
+        self.len += 1;
+        // Rebuild the highest subtree on the path that is out of balance; a full leaf is split.
+        let mut target = None;
+        for w in path.windows(2) {
+            let (p, c) = (w[0], w[1]);
+            let ps = self.size(p);
+            if ps >= MIN_REBUILD && self.size(c) as f64 > ALPHA * ps as f64 {
+                target = Some(p);
+                break;
+            }
+        }
+        if target.is_none() && self.size(n) > BUCKET {
+            target = Some(n);
+        }
+        self.path = path;
+        if let Some(t) = target {
+            self.rebuild(t);
+        }
+    }
+
+    /// Rebuilds the subtree rooted at `n` as a balanced tree of median splits, in place.
+    fn rebuild(&mut self, n: u32) {
+        let mut ids = std::mem::take(&mut self.scratch_ids);
+        let mut coords = std::mem::take(&mut self.scratch_coords);
+        let mut idx = std::mem::take(&mut self.scratch_idx);
+        ids.clear();
+        coords.clear();
+        self.collect(n, &mut ids, &mut coords);
+        idx.clear();
+        idx.extend(0..ids.len() as u32);
+        self.build(n, &mut idx, &ids, &coords);
+        self.scratch_ids = ids;
+        self.scratch_coords = coords;
+        self.scratch_idx = idx;
+    }
+
+    /// Moves the points below `n` into the buffers and frees every node below `n` and every
+    /// leaf's storage (node `n` itself stays, to be rebuilt).
+    fn collect(&mut self, n: u32, ids: &mut Vec<u64>, coords: &mut Vec<f64>) {
+        let [link, m] = self.meta[n as usize];
+        if link & LEAF != 0 {
+            let li = link & !LEAF;
+            let (lids, lpts) = self.leaf(li, m as usize);
+            ids.extend_from_slice(lids);
+            coords.extend_from_slice(lpts);
+            self.free_leaves.push(li);
+        } else {
+            self.collect(link, ids, coords);
+            self.collect(link + 1, ids, coords);
+            self.free_pairs.push(link);
+        }
+    }
+
+    fn build(&mut self, slot: u32, idx: &mut [u32], ids: &[u64], coords: &[f64]) {
+        let k = self.k;
+        let s = slot as usize;
+        self.set_empty_box(s);
+        for &p in idx.iter() {
+            let p = p as usize;
+            for d in 0..k {
+                self.lo[s * k + d] = self.lo[s * k + d].min(coords[p * k + d]);
+                self.hi[s * k + d] = self.hi[s * k + d].max(coords[p * k + d]);
+            }
+        }
+        if idx.len() <= BUCKET {
+            let li = self.alloc_leaf();
+            let base = li as usize * CAP;
+            for (j, &p) in idx.iter().enumerate() {
+                let p = p as usize;
+                self.pool_ids[base + j] = ids[p];
+                self.pool_pts[(base + j) * k..(base + j + 1) * k]
+                    .copy_from_slice(&coords[p * k..(p + 1) * k]);
+            }
+            self.meta[s] = [LEAF | li, idx.len() as u32];
+            return;
+        }
+        // Split the widest dimension at its median so both halves are equal in size whatever
+        // the distribution of the values (ties included).
+        let dim = (0..k)
+            .max_by(|&a, &b| {
+                (self.hi[s * k + a] - self.lo[s * k + a])
+                    .total_cmp(&(self.hi[s * k + b] - self.lo[s * k + b]))
+            })
+            .unwrap_or(0);
+        let mid = idx.len() / 2;
+        idx.select_nth_unstable_by(mid, |&a, &b| {
+            coords[a as usize * k + dim].total_cmp(&coords[b as usize * k + dim])
+        });
+        self.split_dim[s] = dim as u32;
+        self.split_val[s] = coords[idx[mid] as usize * k + dim];
+        let l = self.alloc_pair();
+        self.meta[s] = [l, idx.len() as u32];
+        let (li, ri) = idx.split_at_mut(mid);
+        self.build(l, li, ids, coords);
+        self.build(l + 1, ri, ids, coords);
+    }
+
+    /// Nodes and leaf slots allocated (live or free), for tests of the memory bound.
+    #[cfg(test)]
+    pub(crate) fn storage(&self) -> (usize, usize) {
+        (self.meta.len(), self.pool_ids.len() / CAP)
+    }
+
+    /// Checks the structural invariants (sizes, boxes, storage accounting); used by tests.
+    #[cfg(test)]
+    pub(crate) fn check_invariants(&self) {
+        let count = self.check_node(0);
+        assert_eq!(count, self.len);
+        let mut stored = 0;
+        self.for_each(|_, _| stored += 1);
+        assert_eq!(stored, self.len);
+    }
+
+    #[cfg(test)]
+    fn check_node(&self, n: u32) -> usize {
+        let k = self.k;
+        let i = n as usize;
+        let mut lo = vec![f64::INFINITY; k];
+        let mut hi = vec![f64::NEG_INFINITY; k];
+        let [link, m] = self.meta[i];
+        let count = if link & LEAF != 0 {
+            assert!(m as usize <= BUCKET);
+            let (_, pts) = self.leaf(link & !LEAF, m as usize);
+            for p in pts.chunks_exact(k) {
+                for d in 0..k {
+                    lo[d] = lo[d].min(p[d]);
+                    hi[d] = hi[d].max(p[d]);
+                }
+            }
+            m as usize
+        } else {
+            let a = self.check_node(link);
+            let b = self.check_node(link + 1);
+            for c in [link as usize, link as usize + 1] {
+                for d in 0..k {
+                    lo[d] = lo[d].min(self.lo[c * k + d]);
+                    hi[d] = hi[d].max(self.hi[c * k + d]);
+                }
+            }
+            a + b
+        };
+        assert_eq!(count, self.size(n));
+        // Stored boxes may be looser than the points (never tighter), or the search would miss.
+        for d in 0..k {
+            assert!(self.lo[i * k + d] <= lo[d]);
+            assert!(self.hi[i * k + d] >= hi[d]);
+        }
+        count
+    }
+}
