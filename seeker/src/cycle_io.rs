@@ -5,13 +5,14 @@
 //! Every reading error names the file and, where there is one, the line.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use sim_core::cycle::Cycle;
 use sim_core::mission::{MicroTrip, MissionProfile, split_micro_trips};
 use sim_core::terrain::{Terrain, terrain_by_name};
 
-use crate::inputs::{InputError, load_cycle, parse_toml};
+use crate::files::{Disk, Files};
+use crate::inputs::{InputError, load_cycle_from, parse_toml};
 
 /// Parses a distance-based cycle, `distance_m,speed_mps,grade_pct[,stop_s]`
 /// with a header line, into a time-based cycle on `terrain`.
@@ -173,26 +174,21 @@ pub fn cycle_csv(cycle: &Cycle) -> String {
 /// Reads a mission profile TOML (`[[segment]]` tables of `terrain` and
 /// `share`), validated.
 pub fn load_mission(path: &Path) -> Result<MissionProfile, InputError> {
-    let text = std::fs::read_to_string(path).map_err(|source| InputError::Read {
-        path: path.to_path_buf(),
-        error: source,
-    })?;
-    parse_toml(path, &text)
+    load_mission_from(&Disk, path)
+}
+
+pub fn load_mission_from(files: &dyn Files, path: &Path) -> Result<MissionProfile, InputError> {
+    parse_toml(path, &files.read(path)?)
 }
 
 /// Reads every `*.csv` cycle in `dir` (in file-name order, so that a seed
 /// always picks the same trips) and splits each into micro-trips.
 pub fn load_micro_trips(dir: &Path) -> Result<Vec<MicroTrip>, InputError> {
-    let read_err = |source| InputError::Read {
-        path: dir.to_path_buf(),
-        error: source,
-    };
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(read_err)?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_file() && p.extension().is_some_and(|x| x.eq_ignore_ascii_case("csv")))
-        .collect();
-    files.sort();
+    load_micro_trips_from(&Disk, dir)
+}
+
+pub fn load_micro_trips_from(source: &dyn Files, dir: &Path) -> Result<Vec<MicroTrip>, InputError> {
+    let files = source.csv_in(dir)?;
     if files.is_empty() {
         return Err(InputError::Parse {
             path: dir.to_path_buf(),
@@ -207,7 +203,7 @@ pub fn load_micro_trips(dir: &Path) -> Result<Vec<MicroTrip>, InputError> {
     })?;
     let mut trips = vec![];
     for file in &files {
-        let cycle = load_cycle(file, &road)?;
+        let cycle = load_cycle_from(source, file, &road)?;
         let name = file.file_stem().map_or_else(
             || file.display().to_string(),
             |s| s.to_string_lossy().into_owned(),

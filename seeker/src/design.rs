@@ -10,12 +10,8 @@ use sim_core::spec::{StorageType, TruckSpec};
 use crate::units::hp_to_w;
 
 /// The value of a design variable: most are numbers, the storage type is a
-/// name.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Value {
-    Number(f64),
-    Text(String),
-}
+/// name. The same type travels in jobs, over the wire and in the store.
+pub use crate::job::DesignValue as Value;
 
 impl std::fmt::Display for Value {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {

@@ -15,9 +15,10 @@ use sim_core::powertrain::Powertrain;
 use sim_core::spec::ControllerKind;
 use sim_core::terrain::{Terrain, terrain_by_name};
 
-use crate::cycle_io::{load_micro_trips, load_mission};
+use crate::cycle_io::{load_micro_trips_from, load_mission_from};
 use crate::design::{self, Value};
-use crate::inputs::{InputError, TruckFile, load_cycle, load_truck};
+use crate::files::{Disk, Files};
+use crate::inputs::{InputError, TruckFile, load_cycle_from, load_truck_from};
 use crate::metrics::{accel_metrics, cycle_metrics};
 use crate::simulate::PowertrainKind;
 use crate::space::{Space, TestKind};
@@ -82,8 +83,15 @@ fn terrain(name: &str) -> Terrain {
 }
 
 impl Evaluator {
+    /// Reads the space's files from disk.
     pub fn new(space: &Space) -> Result<Self, SetupError> {
-        let truck = load_truck(&space.vehicle)?;
+        Self::from_files(space, &Disk)
+    }
+
+    /// Reads the space's files from `files`: the disk, a recording of it
+    /// (to make a run's bundle), or a bundle a seeker sent.
+    pub fn from_files(space: &Space, files: &dyn Files) -> Result<Self, SetupError> {
+        let truck = load_truck_from(files, &space.vehicle)?;
         let mut tests = vec![];
         for t in &space.tests {
             let loaded = match &t.kind {
@@ -94,16 +102,16 @@ impl Evaluator {
                 TestKind::Cycle {
                     path,
                     terrain: name,
-                } => Loaded::Cycle(load_cycle(path, &terrain(name))?),
+                } => Loaded::Cycle(load_cycle_from(files, path, &terrain(name))?),
                 TestKind::Mission {
                     mission,
                     target,
                     micro_trips,
                     seed,
                 } => {
-                    let profile = load_mission(mission)?;
+                    let profile = load_mission_from(files, mission)?;
                     let trips = match micro_trips {
-                        Some(dir) => load_micro_trips(dir)?,
+                        Some(dir) => load_micro_trips_from(files, dir)?,
                         None => vec![],
                     };
                     let kind = if micro_trips.is_some() {

@@ -9,6 +9,8 @@ use sim_core::engine::{Engine, EngineMapData};
 use sim_core::spec::TruckSpec;
 use sim_core::terrain::{Terrain, terrain_by_name};
 
+use crate::files::{Disk, Files};
+
 /// An input file that could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
@@ -32,12 +34,6 @@ pub enum InputError {
     },
 }
 
-fn read(path: &Path) -> Result<String, InputError> {
-    std::fs::read_to_string(path).map_err(|error| InputError::Read {
-        path: path.to_path_buf(),
-        error,
-    })
-}
 
 /// Parses TOML into `T`; the toml crate's message already carries the line,
 /// column and key.
@@ -61,13 +57,17 @@ pub struct TruckFile {
 }
 
 pub fn load_truck(path: &Path) -> Result<TruckFile, InputError> {
-    let spec: TruckSpec = parse_toml(path, &read(path)?)?;
+    load_truck_from(&Disk, path)
+}
+
+pub fn load_truck_from(files: &dyn Files, path: &Path) -> Result<TruckFile, InputError> {
+    let spec: TruckSpec = parse_toml(path, &files.read(path)?)?;
     let base_engine = match &spec.engine.map_file {
         None => Engine::default_diesel(),
         Some(map) => {
             // A map path is relative to the vehicle file that names it.
             let map_path = path.parent().unwrap_or(Path::new(".")).join(map);
-            load_engine_map(&map_path)?
+            load_engine_map_from(files, &map_path)?
         }
     };
     Ok(TruckFile {
@@ -78,7 +78,11 @@ pub fn load_truck(path: &Path) -> Result<TruckFile, InputError> {
 }
 
 pub fn load_engine_map(path: &Path) -> Result<Engine, InputError> {
-    let data: EngineMapData = parse_toml(path, &read(path)?)?;
+    load_engine_map_from(&Disk, path)
+}
+
+pub fn load_engine_map_from(files: &dyn Files, path: &Path) -> Result<Engine, InputError> {
+    let data: EngineMapData = parse_toml(path, &files.read(path)?)?;
     Engine::from_map_data(&data).map_err(|error| InputError::Param {
         path: path.to_path_buf(),
         error,
@@ -91,7 +95,11 @@ pub fn load_engine_map(path: &Path) -> Result<Engine, InputError> {
 /// column names one of the built-in terrains; without it the whole cycle
 /// runs on `default_terrain`.
 pub fn load_cycle(path: &Path, default_terrain: &Terrain) -> Result<Cycle, InputError> {
-    let text = read(path)?;
+    load_cycle_from(&Disk, path, default_terrain)
+}
+
+pub fn load_cycle_from(files: &dyn Files, path: &Path, default_terrain: &Terrain) -> Result<Cycle, InputError> {
+    let text = files.read(path)?;
     parse_cycle(path, &text, default_terrain)
 }
 

@@ -9,6 +9,7 @@ pub mod cycle_cmd;
 pub mod cycle_io;
 pub mod design;
 pub mod evaluate;
+pub mod files;
 pub mod filter_cmd;
 pub mod inputs;
 pub mod job;

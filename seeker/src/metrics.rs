@@ -70,32 +70,21 @@ pub fn cycle_metrics(c: &CycleMetrics) -> Vec<Metric> {
     out
 }
 
-/// Metrics of an acceleration test. The time to a speed never reached is
-/// left out of the list, and `reached_*` says so, so that no made-up number
-/// enters a comparison.
+/// Metrics of an acceleration test. A speed the truck does not reach within
+/// the test gets the test's duration as its time, which is what is known of
+/// it (a lower bound: it takes at least that long), and `reached_*` is 0, so
+/// every result carries the same metrics and a constraint such as
+/// `accel.reached_30mph == 1` can rule such designs out.
 pub fn accel_metrics(a: &AccelMetrics) -> Vec<Metric> {
-    let mut out = vec![
+    vec![
         m("top_speed_mph", mph(a.top_speed_mps), "mph"),
         m("distance_10s_m", a.distance_10s_m, "m"),
         m("can_move", if a.can_move { 1.0 } else { 0.0 }, "-"),
-        m(
-            "reached_30mph",
-            a.time_0_30mph_s.is_some() as u8 as f64,
-            "-",
-        ),
-        m(
-            "reached_50mph",
-            a.time_0_50mph_s.is_some() as u8 as f64,
-            "-",
-        ),
-    ];
-    if let Some(t) = a.time_0_30mph_s {
-        out.push(m("time_0_30mph_s", t, "s"));
-    }
-    if let Some(t) = a.time_0_50mph_s {
-        out.push(m("time_0_50mph_s", t, "s"));
-    }
-    out
+        m("reached_30mph", a.time_0_30mph_s.is_some() as u8 as f64, "-"),
+        m("reached_50mph", a.time_0_50mph_s.is_some() as u8 as f64, "-"),
+        m("time_0_30mph_s", a.time_0_30mph_s.unwrap_or(a.test_duration_s), "s"),
+        m("time_0_50mph_s", a.time_0_50mph_s.unwrap_or(a.test_duration_s), "s"),
+    ]
 }
 
 /// Names of the metrics a test produces: an acceleration test or a cycle,
@@ -109,6 +98,7 @@ pub fn metric_names(accel: bool, hybrid: bool) -> Vec<&'static str> {
             time_0_50mph_s: Some(0.0),
             distance_10s_m: 0.0,
             can_move: false,
+            test_duration_s: 0.0,
         })
     } else {
         cycle_metrics(&CycleMetrics {

@@ -46,6 +46,9 @@ pub struct AccelMetrics {
     pub time_0_50mph_s: Option<f64>,
     pub distance_10s_m: f64,
     pub can_move: bool,
+    /// How long the timed run could last: a time not reached is at least
+    /// this long.
+    pub test_duration_s: f64,
 }
 
 /// Highest sustained speed a search on this grid can tell apart.
@@ -139,5 +142,6 @@ pub fn accelerate<P: Powertrain>(
         time_0_50mph_s: t50,
         distance_10s_m: x10.unwrap_or(x),
         can_move: top_speed_mps > 0.0,
+        test_duration_s: test.duration_s,
     }
 }
