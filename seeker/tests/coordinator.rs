@@ -891,12 +891,27 @@ async fn shutdown_finishes_the_jobs_in_hand_and_returns_them() {
     let h = start(200, CoordinatorConfig::default()).await;
     let mut opts = WorkerOptions::new(h.url(), 2);
     opts.lease_batch = 6;
-    let summary = run_worker(
-        opts,
-        Arc::new(Slow),
-        tokio::time::sleep(Duration::from_millis(300)),
+    // Stop once the first results have landed, so the worker surely holds
+    // jobs when it is told, however loaded the machine is. The watching runs
+    // in its own task: a future that the worker polls only now and then must
+    // not hold the store's single connection between polls.
+    let core = Arc::clone(&h.core);
+    let (tell, told) = tokio::sync::oneshot::channel::<()>();
+    tokio::spawn(async move {
+        while core.store().counts().await.expect("counts").done == 0 {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        let _ = tell.send(());
+    });
+    let first_results = async move {
+        let _ = told.await;
+    };
+    let summary = tokio::time::timeout(
+        Duration::from_secs(30),
+        run_worker(opts, Arc::new(Slow), first_results),
     )
     .await
+    .expect("the worker drains and exits")
     .expect("worker");
     let counts = h.counts().await;
     // Every job the worker leased came back: none is left leased, and what it

@@ -2,6 +2,10 @@
 //! connection, so there is one writer and every statement is serialized. That
 //! is what SQLite wants (concurrent writers only contend for its file lock),
 //! and it makes each single-statement lease atomic by construction.
+//!
+//! The price: a store future that has taken the connection holds it until it
+//! is polled to completion, so a store call must not be left pending inside
+//! a `select!` or a rarely polled future; run such watching in its own task.
 
 use std::collections::HashSet;
 use std::path::Path;
