@@ -1113,3 +1113,49 @@ async fn one_malformed_result_does_not_sink_its_batch() {
     );
     h.stop().await;
 }
+
+#[tokio::test]
+async fn an_enumeration_finished_through_the_store_still_finishes_the_run() {
+    let store = SqliteStore::open_in_memory().await.expect("store");
+    let meta = RunMeta {
+        space_digest: "late".into(),
+        spec: String::new(),
+        tests: vec![],
+        metric_names: vec![],
+    };
+    store.init_run(&meta, 0).await.expect("init");
+    store
+        .insert_jobs((0..2).map(|i| (i, design(i))))
+        .await
+        .expect("insert");
+    let core = Coordinator::new(store, CoordinatorConfig::default())
+        .await
+        .expect("core");
+    let h = start_with(core, None).await;
+    let mut c = h.worker_client().await;
+    let w = register(&mut c).await;
+    let l = lease(&mut c, w, 5).await;
+    let results: Vec<_> = l.jobs.iter().map(|j| result_for(j, 0.0)).collect();
+    c.complete(proto::CompleteRequest {
+        worker_id: w,
+        results,
+    })
+    .await
+    .expect("complete");
+    // All settled but the enumeration is not known to be complete: running.
+    assert_eq!(
+        lease(&mut c, w, 5).await.run_state,
+        proto::RunState::Running as i32
+    );
+    // The enumerator marks it on the store, not the coordinator.
+    h.core
+        .store()
+        .set_enumeration_complete()
+        .await
+        .expect("flag");
+    assert_eq!(
+        lease(&mut c, w, 5).await.run_state,
+        proto::RunState::Finished as i32
+    );
+    h.stop().await;
+}

@@ -7,6 +7,42 @@
 //! `Admit` (constraints) and `Archive` (the incremental Pareto filter) are the
 //! seams through which the space's constraints and the `seeker-filter` crate
 //! plug in; by default every result is admitted and no archive is kept.
+//!
+//! Putting a run together:
+//!
+//! ```no_run
+//! # async fn run() -> Result<(), Box<dyn std::error::Error>> {
+//! use std::sync::Arc;
+//! use seeker::coordinator::{Coordinator, CoordinatorConfig, now_ms, serve};
+//! use seeker::job::{Design, DesignValue};
+//! use seeker::store::{AnyStore, RunMeta, Store};
+//!
+//! let store = AnyStore::open("fmtv-space.db").await?;
+//! let meta = RunMeta {
+//!     space_digest: "sha256 of the space file".into(),
+//!     spec: "the resolved space, for the workers' evaluator".into(),
+//!     tests: vec!["grade_60pct".into()],
+//!     metric_names: vec!["fuel_onroad_l_per_100km".into()],
+//! };
+//! store.init_run(&meta, now_ms()).await?;
+//! // A lazy enumeration: (job id, design) in a stable order, so a restart
+//! // can replay it and only the missing ids are added.
+//! let designs = (0..1_000_000u64).map(|i| {
+//!     let mut d = Design::new();
+//!     d.insert("axle_ratio".into(), DesignValue::Number(9.0 + 0.4 * (i % 5) as f64));
+//!     (i, d)
+//! });
+//! store.insert_jobs(designs).await?;
+//! let core = Arc::new(Coordinator::new(store, CoordinatorConfig::default()).await?);
+//! core.mark_enumeration_complete().await?;
+//! let listener = tokio::net::TcpListener::bind("0.0.0.0:50051").await?;
+//! serve(listener, core, None, async {
+//!     let _ = tokio::signal::ctrl_c().await;
+//! })
+//! .await?;
+//! # Ok(())
+//! # }
+//! ```
 
 pub mod auth;
 pub mod client;
@@ -268,6 +304,23 @@ impl<S: Store> Coordinator<S> {
         }
     }
 
+    /// Picks up an enumeration finished through the store directly rather
+    /// than through `mark_enumeration_complete`; once set the flag never
+    /// clears, so the read stops then.
+    async fn refresh_enumeration_flag(&self) -> Result<(), SeekerError> {
+        use std::sync::atomic::Ordering;
+        if !self.enumeration_complete.load(Ordering::SeqCst)
+            && self
+                .store
+                .run_info()
+                .await?
+                .is_some_and(|r| r.enumeration_complete)
+        {
+            self.enumeration_complete.store(true, Ordering::SeqCst);
+        }
+        Ok(())
+    }
+
     fn derive_state(&self, counts: Option<&Counts>) -> proto::RunState {
         match self.control() {
             RunControl::Cancelled => proto::RunState::Cancelled,
@@ -332,6 +385,7 @@ impl<S: Store> Coordinator<S> {
             .await?;
         if lease.jobs.is_empty() {
             // Only now is it worth counting: the run may be over.
+            self.refresh_enumeration_flag().await?;
             let counts = self.store.counts().await?;
             return Ok(LeaseReply {
                 jobs: Vec::new(),
@@ -551,6 +605,7 @@ impl<S: Store> Coordinator<S> {
 
     /// The run's status.
     pub async fn status(&self) -> Result<proto::StatusResponse, SeekerError> {
+        self.refresh_enumeration_flag().await?;
         let counts = self.store.counts().await?;
         let survivors = self.store.survivor_count().await?;
         let workers = self.store.workers().await?;
