@@ -62,8 +62,15 @@ impl WorkerOptions {
     }
 }
 
+/// `host:pid`, the host from `HOSTNAME` or `/etc/hostname`, so that
+/// `seeker status` tells the machines of a cluster apart.
 fn default_name() -> String {
-    let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "worker".to_string());
+    let host = std::env::var("HOSTNAME")
+        .ok()
+        .or_else(|| std::fs::read_to_string("/etc/hostname").ok())
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "worker".to_string());
     format!("{host}:{}", std::process::id())
 }
 

@@ -42,6 +42,14 @@ fn cpu_seconds() -> Option<(f64, f64)> {
     Some((own, children))
 }
 
+/// The peak resident memory of this process so far, in MiB (VmHWM).
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
 fn design(i: u64) -> Design {
     // A design of the FMTV study's shape: six variables, one categorical.
     let mut d = Design::new();
@@ -107,6 +115,9 @@ fn main() {
             "insert: {jobs} jobs streamed into {backend} in {insert_s:.2} s ({:.0} jobs/s)",
             jobs as f64 / insert_s
         );
+        if let Some(mib) = peak_rss_mib() {
+            println!("memory: peak resident {mib:.0} MiB after the insert");
+        }
         let t = Instant::now();
         let counts = store.counts().await.expect("counts");
         println!(
@@ -152,6 +163,9 @@ fn main() {
              (lease batch {batch}) in {run_s:.2} s = {:.0} jobs/s (target >= 20000 on SQLite)",
             jobs as f64 / run_s
         );
+        if let Some(mib) = peak_rss_mib() {
+            println!("memory: peak resident {mib:.0} MiB after the run (seeker and bench harness)");
+        }
         if let (Some((own0, ch0)), Some((own1, ch1))) = (cpu_before, cpu_after) {
             println!(
                 "cpu: seeker {:.2} s, workers {:.2} s (seeker share {:.0} %)",
