@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::{Channel, Endpoint};
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 use tonic::{Code, Response, Status};
 
 use crate::coordinator::auth::{AttachToken, TokenError};
@@ -32,6 +32,9 @@ pub struct WorkerOptions {
     pub seeker_url: String,
     /// The shared token, if the seeker requires one.
     pub token: Option<String>,
+    /// The PEM certificate of the CA that signed the seeker's TLS
+    /// certificate; required for an `https://` seeker URL.
+    pub tls_ca_pem: Option<Vec<u8>>,
     /// Evaluation threads.
     pub threads: usize,
     /// The name the worker registers under.
@@ -53,6 +56,7 @@ impl WorkerOptions {
         Self {
             seeker_url: seeker_url.into(),
             token: None,
+            tls_ca_pem: None,
             threads,
             name: default_name(),
             lease_batch: u32::try_from(2 * threads).unwrap_or(u32::MAX),
@@ -259,6 +263,23 @@ fn evaluate_guarded(evaluator: &dyn Evaluate, job: &JobSpec) -> Outcome {
     }
 }
 
+/// An endpoint for `url`, over TLS trusting `ca_pem` when given. An
+/// `https://` URL without a CA is refused: this build trusts no system roots,
+/// so the handshake could only fail later with a vaguer message.
+pub(crate) fn tls_endpoint(url: &str, ca_pem: Option<&[u8]>) -> Result<Endpoint, String> {
+    let endpoint = Endpoint::from_shared(url.to_string()).map_err(|e| e.to_string())?;
+    match ca_pem {
+        Some(ca) => endpoint
+            .tls_config(ClientTlsConfig::new().ca_certificate(Certificate::from_pem(ca)))
+            .map_err(|e| format!("cannot use the TLS CA certificate: {e}")),
+        None if url.starts_with("https://") => Err(
+            "an https:// seeker needs the CA certificate that signed its certificate (--tls-ca FILE)"
+                .to_string(),
+        ),
+        None => Ok(endpoint),
+    }
+}
+
 /// Whether a status means "the seeker is not there right now" or is
 /// failing on its side (a database restarting): worth retrying with backoff
 /// rather than stopping a whole fleet of workers.
@@ -286,10 +307,10 @@ struct Session {
 
 impl Session {
     async fn connect(opts: &WorkerOptions) -> Result<Self, WorkerError> {
-        let endpoint = Endpoint::from_shared(opts.seeker_url.clone())
-            .map_err(|e| WorkerError::BadUrl {
+        let endpoint = tls_endpoint(&opts.seeker_url, opts.tls_ca_pem.as_deref())
+            .map_err(|reason| WorkerError::BadUrl {
                 url: opts.seeker_url.clone(),
-                reason: e.to_string(),
+                reason,
             })?
             .connect_timeout(Duration::from_secs(5))
             .tcp_nodelay(true);

@@ -956,11 +956,11 @@ async fn status_client_fetches_and_renders_a_running_seeker() {
     })
     .await
     .expect("lease");
-    let err = seeker::coordinator::client::fetch_status(&h.url(), Some("nope"))
+    let err = seeker::coordinator::client::fetch_status(&h.url(), Some("nope"), None)
         .await
         .expect_err("wrong token");
     assert!(err.to_string().contains("invalid token"), "{err}");
-    let status = seeker::coordinator::client::fetch_status(&h.url(), Some("tok"))
+    let status = seeker::coordinator::client::fetch_status(&h.url(), Some("tok"), None)
         .await
         .expect("status");
     let text = seeker::coordinator::client::render_status(&status, seeker::coordinator::now_ms());
@@ -969,7 +969,7 @@ async fn status_client_fetches_and_renders_a_running_seeker() {
         "{text}"
     );
     assert!(text.contains("node-a (3 threads)"), "{text}");
-    let err = seeker::coordinator::client::fetch_status("http://127.0.0.1:9", None)
+    let err = seeker::coordinator::client::fetch_status("http://127.0.0.1:9", None, None)
         .await
         .expect_err("nobody");
     assert!(err.to_string().contains("cannot reach the seeker"), "{err}");

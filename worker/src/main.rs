@@ -16,12 +16,17 @@ use seeker::worker::{BenchEval, WorkerOptions, run_worker};
 #[derive(Debug, Parser)]
 #[command(name = "worker", version, about)]
 struct Cli {
-    /// The seeker's gRPC address, e.g. http://10.0.0.5:50051.
+    /// The seeker's gRPC address, e.g. http://10.0.0.5:50051 (https:// with
+    /// --tls-ca).
     #[arg(long, value_name = "URL")]
     seeker: String,
     /// A file holding the shared token (else SEEKER_TOKEN is used, if set).
     #[arg(long, value_name = "FILE")]
     token_file: Option<PathBuf>,
+    /// The PEM certificate of the CA that signed the seeker's TLS
+    /// certificate, for an https:// seeker.
+    #[arg(long, value_name = "FILE")]
+    tls_ca: Option<PathBuf>,
     /// Evaluation threads [default: the number of CPUs].
     #[arg(long, value_name = "N")]
     threads: Option<usize>,
@@ -94,6 +99,12 @@ fn main() -> anyhow::Result<()> {
     }
     let mut opts = WorkerOptions::new(cli.seeker.clone(), threads);
     opts.token = load_token(cli.token_file.as_deref())?;
+    if let Some(ca) = &cli.tls_ca {
+        opts.tls_ca_pem = Some(
+            std::fs::read(ca)
+                .with_context(|| format!("cannot read the TLS CA certificate {}", ca.display()))?,
+        );
+    }
     if let Some(batch) = cli.batch {
         if batch == 0 {
             bail!("--batch must be at least 1");

@@ -4,8 +4,6 @@
 use std::fmt::Write as _;
 use std::time::Duration;
 
-use tonic::transport::Endpoint;
-
 use super::auth::{AttachToken, TokenError};
 use crate::proto;
 use crate::proto::control_service_client::ControlServiceClient;
@@ -42,15 +40,17 @@ pub enum ClientError {
     },
 }
 
-/// Fetches the status of the seeker at `url`.
+/// Fetches the status of the seeker at `url`, over TLS trusting `ca_pem`
+/// when given (required for `https://`).
 pub async fn fetch_status(
     url: &str,
     token: Option<&str>,
+    ca_pem: Option<&[u8]>,
 ) -> Result<proto::StatusResponse, ClientError> {
-    let endpoint = Endpoint::from_shared(url.to_string())
-        .map_err(|e| ClientError::BadUrl {
+    let endpoint = crate::worker::tls_endpoint(url, ca_pem)
+        .map_err(|reason| ClientError::BadUrl {
             url: url.to_string(),
-            reason: e.to_string(),
+            reason,
         })?
         .connect_timeout(Duration::from_secs(5))
         .timeout(Duration::from_secs(30));

@@ -1,15 +1,17 @@
 //! Serving a coordinator: the worker and control services, gRPC health
 //! checking and server reflection (so grpcurl works), all behind the token
-//! check, plus the lease sweeper, on a listener the caller binds (port 0 in
-//! tests) until the caller's shutdown future completes.
+//! check, optionally over TLS (rustls), plus the lease sweeper, on a listener
+//! the caller binds (port 0 in tests) until the caller's shutdown future
+//! completes.
 
 use std::future::Future;
+use std::path::Path;
 use std::sync::Arc;
 
 use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
 use tonic::service::InterceptorLayer;
-use tonic::transport::Server;
+use tonic::transport::{Identity, Server, ServerTlsConfig};
 
 use super::Coordinator;
 use super::auth::TokenCheck;
@@ -25,6 +27,9 @@ pub enum ServeError {
     /// The transport failed.
     #[error("grpc server failed: {0}")]
     Transport(#[from] tonic::transport::Error),
+    /// The TLS certificate or key could not be read or used.
+    #[error("cannot set up TLS: {0}")]
+    Tls(String),
     /// The reflection service could not be built from the descriptor set.
     #[error("cannot build the reflection service: {0}")]
     Reflection(#[from] tonic_reflection::server::Error),
@@ -34,15 +39,74 @@ pub enum ServeError {
 /// metrics each is about 1 MB; 16 MiB leaves room without inviting abuse.
 const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
 
+/// The seeker's TLS certificate (chain) and private key, PEM encoded.
+#[derive(Clone)]
+pub struct TlsIdentity {
+    /// The certificate chain.
+    pub cert_pem: Vec<u8>,
+    /// The private key.
+    pub key_pem: Vec<u8>,
+}
+
+impl std::fmt::Debug for TlsIdentity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // Never print the key.
+        f.debug_struct("TlsIdentity")
+            .field("cert_pem_bytes", &self.cert_pem.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl TlsIdentity {
+    /// Reads the certificate and key files.
+    pub fn from_files(cert: &Path, key: &Path) -> Result<Self, ServeError> {
+        let read = |p: &Path| {
+            std::fs::read(p)
+                .map_err(|e| ServeError::Tls(format!("cannot read {}: {e}", p.display())))
+        };
+        Ok(Self {
+            cert_pem: read(cert)?,
+            key_pem: read(key)?,
+        })
+    }
+}
+
+/// How the seeker serves.
+#[derive(Debug, Clone, Default)]
+pub struct ServeOptions {
+    /// The shared token required on every RPC, if any.
+    pub token: Option<String>,
+    /// Serve over TLS with this identity; plaintext when `None`.
+    pub tls: Option<TlsIdentity>,
+}
+
 /// Serves `core` on `listener` until `shutdown` completes, checking `token`
-/// on every RPC when it is `Some`. The lease sweeper runs alongside and stops
-/// with the server.
+/// on every RPC when it is `Some`, in plaintext. The lease sweeper runs
+/// alongside and stops with the server.
 pub async fn serve<S: Store>(
     listener: TcpListener,
     core: Arc<Coordinator<S>>,
     token: Option<String>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
+    serve_with(listener, core, ServeOptions { token, tls: None }, shutdown).await
+}
+
+/// Serves `core` on `listener` with `options` until `shutdown` completes.
+pub async fn serve_with<S: Store>(
+    listener: TcpListener,
+    core: Arc<Coordinator<S>>,
+    options: ServeOptions,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    let mut builder = Server::builder();
+    if let Some(tls) = &options.tls {
+        let identity = Identity::from_pem(&tls.cert_pem, &tls.key_pem);
+        builder = builder
+            .tls_config(ServerTlsConfig::new().identity(identity))
+            .map_err(|e| ServeError::Tls(e.to_string()))?;
+    }
+    let token = options.token;
     let (health, health_service) = tonic_health::server::health_reporter();
     health
         .set_serving::<WorkerServiceServer<WorkerSvc<S>>>()
@@ -83,7 +147,7 @@ pub async fn serve<S: Store>(
         })
     };
 
-    let result = Server::builder()
+    let result = builder
         .layer(InterceptorLayer::new(TokenCheck::new(token.as_deref())))
         .add_service(health_service)
         .add_service(reflection_v1)
