@@ -891,12 +891,27 @@ async fn shutdown_finishes_the_jobs_in_hand_and_returns_them() {
     let h = start(200, CoordinatorConfig::default()).await;
     let mut opts = WorkerOptions::new(h.url(), 2);
     opts.lease_batch = 6;
-    let summary = run_worker(
-        opts,
-        Arc::new(Slow),
-        tokio::time::sleep(Duration::from_millis(300)),
+    // Stop once the first results have landed, so the worker surely holds
+    // jobs when it is told, however loaded the machine is. The watching runs
+    // in its own task: a future that the worker polls only now and then must
+    // not hold the store's single connection between polls.
+    let core = Arc::clone(&h.core);
+    let (tell, told) = tokio::sync::oneshot::channel::<()>();
+    tokio::spawn(async move {
+        while core.store().counts().await.expect("counts").done == 0 {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        let _ = tell.send(());
+    });
+    let first_results = async move {
+        let _ = told.await;
+    };
+    let summary = tokio::time::timeout(
+        Duration::from_secs(30),
+        run_worker(opts, Arc::new(Slow), first_results),
     )
     .await
+    .expect("the worker drains and exits")
     .expect("worker");
     let counts = h.counts().await;
     // Every job the worker leased came back: none is left leased, and what it
@@ -941,11 +956,11 @@ async fn status_client_fetches_and_renders_a_running_seeker() {
     })
     .await
     .expect("lease");
-    let err = seeker::coordinator::client::fetch_status(&h.url(), Some("nope"))
+    let err = seeker::coordinator::client::fetch_status(&h.url(), Some("nope"), None)
         .await
         .expect_err("wrong token");
     assert!(err.to_string().contains("invalid token"), "{err}");
-    let status = seeker::coordinator::client::fetch_status(&h.url(), Some("tok"))
+    let status = seeker::coordinator::client::fetch_status(&h.url(), Some("tok"), None)
         .await
         .expect("status");
     let text = seeker::coordinator::client::render_status(&status, seeker::coordinator::now_ms());
@@ -954,7 +969,7 @@ async fn status_client_fetches_and_renders_a_running_seeker() {
         "{text}"
     );
     assert!(text.contains("node-a (3 threads)"), "{text}");
-    let err = seeker::coordinator::client::fetch_status("http://127.0.0.1:9", None)
+    let err = seeker::coordinator::client::fetch_status("http://127.0.0.1:9", None, None)
         .await
         .expect_err("nobody");
     assert!(err.to_string().contains("cannot reach the seeker"), "{err}");
@@ -1095,6 +1110,52 @@ async fn one_malformed_result_does_not_sink_its_batch() {
         failed[0].last_error.contains("does not define"),
         "{}",
         failed[0].last_error
+    );
+    h.stop().await;
+}
+
+#[tokio::test]
+async fn an_enumeration_finished_through_the_store_still_finishes_the_run() {
+    let store = SqliteStore::open_in_memory().await.expect("store");
+    let meta = RunMeta {
+        space_digest: "late".into(),
+        spec: String::new(),
+        tests: vec![],
+        metric_names: vec![],
+    };
+    store.init_run(&meta, 0).await.expect("init");
+    store
+        .insert_jobs((0..2).map(|i| (i, design(i))))
+        .await
+        .expect("insert");
+    let core = Coordinator::new(store, CoordinatorConfig::default())
+        .await
+        .expect("core");
+    let h = start_with(core, None).await;
+    let mut c = h.worker_client().await;
+    let w = register(&mut c).await;
+    let l = lease(&mut c, w, 5).await;
+    let results: Vec<_> = l.jobs.iter().map(|j| result_for(j, 0.0)).collect();
+    c.complete(proto::CompleteRequest {
+        worker_id: w,
+        results,
+    })
+    .await
+    .expect("complete");
+    // All settled but the enumeration is not known to be complete: running.
+    assert_eq!(
+        lease(&mut c, w, 5).await.run_state,
+        proto::RunState::Running as i32
+    );
+    // The enumerator marks it on the store, not the coordinator.
+    h.core
+        .store()
+        .set_enumeration_complete()
+        .await
+        .expect("flag");
+    assert_eq!(
+        lease(&mut c, w, 5).await.run_state,
+        proto::RunState::Finished as i32
     );
     h.stop().await;
 }
