@@ -15,6 +15,7 @@ pub mod inputs;
 pub mod job;
 pub mod metrics;
 pub mod proto;
+pub mod run;
 pub mod simulate;
 pub mod space;
 pub mod store;

@@ -148,14 +148,10 @@ pub struct Criterion {
     pub sense: Sense,
 }
 
-/// A hard constraint `test.metric op value`, checked before dominance.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Constraint {
-    pub metric: String,
-    pub op: String,
-    pub value: f64,
-    pub text: String,
-}
+/// A hard constraint `test.metric op value`, checked before dominance: the
+/// Filter's own type, so that the space and `seeker filter` read constraints
+/// the same way.
+pub use seeker_filter::Constraint;
 
 /// One axis of the mixed radix: a list of assignments, each setting one or
 /// more variables (more for a coupled group).
@@ -716,14 +712,12 @@ impl Space {
         }
         let mut constraints = vec![];
         for c in &file.objectives.constraints {
-            let parsed = parse_constraint(c).ok_or_else(|| {
+            let parsed: Constraint = c.parse().map_err(|e: seeker_filter::ConstraintError| {
                 err(
                     Some("objectives"),
                     "constraints",
                     "objectives.constraints".into(),
-                    format!(
-                        "{c:?} is not of the form test.metric OP number, OP one of == != < <= > >="
-                    ),
+                    format!("{e} (write test.metric OP number, OP one of == != < <= > >=)"),
                 )
             })?;
             if !produced(&parsed.metric) {
@@ -818,24 +812,6 @@ impl Space {
     }
 }
 
-/// `test.metric OP number`.
-fn parse_constraint(text: &str) -> Option<Constraint> {
-    for op in ["==", "!=", "<=", ">=", "<", ">"] {
-        if let Some((lhs, rhs)) = text.split_once(op) {
-            let value: f64 = rhs.trim().parse().ok()?;
-            if !value.is_finite() {
-                return None;
-            }
-            return Some(Constraint {
-                metric: lhs.trim().to_string(),
-                op: op.to_string(),
-                value,
-                text: text.to_string(),
-            });
-        }
-    }
-    None
-}
 
 #[cfg(test)]
 mod tests {
@@ -973,7 +949,7 @@ constraints = ["grade60.can_move == 1"]
         let (_, field, msg) =
             field_error(&FMTV.replace("grade60.can_move == 1", "grade60.can_move = 1"));
         assert_eq!(field, "objectives.constraints");
-        assert!(msg.contains("not of the form"), "{msg}");
+        assert!(msg.contains("write test.metric OP number"), "{msg}");
 
         // A syntax error gets the toml parser's line and column.
         let e = parse(&FMTV.replace("powertrain = \"series\"", "powertrain = series")).unwrap_err();

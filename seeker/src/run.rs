@@ -1,0 +1,418 @@
+//! `seeker start`: one run of a design space on the embedded default — the
+//! job table in SQLite beside the space, workers in this process on every
+//! core, the gRPC port open for more workers and for `seeker status` — or on
+//! PostgreSQL with remote workers only.
+//!
+//! A run is assembled here from the parts: the space is checked and its
+//! files recorded into the bundle every worker receives; the candidates are
+//! enumerated into the job table in chunks; the coordinator applies the
+//! space's constraints and offers every accepted batch to the incremental
+//! Pareto archive, whose changes it persists; local workers lease, evaluate
+//! and complete over gRPC like any other. Restarting on the same database
+//! resumes: the archive is rebuilt from the stored results, enumeration
+//! continues where it stopped, and expired leases go back to the queue.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+use tokio::net::TcpListener;
+
+use crate::coordinator::{
+    Admit, Archive, Coordinator, CoordinatorConfig, SeekerError, SurvivorChange, serve,
+};
+use crate::evaluate::{Evaluator, SetupError};
+use crate::files::{Bundle, Disk, Files, Recording};
+use crate::job::{Design, Evaluate, JobSpec, Metrics};
+use crate::space::{Sense, Space, SpaceError};
+use crate::store::{AnyStore, RunMeta, Store, StoreError, StoredResult, Verdict};
+use crate::worker::{WorkerOptions, run_worker};
+
+/// How many candidates go into the job table per insert.
+const ENUMERATION_CHUNK: usize = 10_000;
+
+/// What a worker needs to evaluate a run's jobs: the space and every file it
+/// names, so that a worker on another machine needs no shared files.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunSpec {
+    pub space_path: PathBuf,
+    pub space_text: String,
+    pub files: Bundle,
+}
+
+impl RunSpec {
+    /// Reads the space and all its files, checking everything a worker will
+    /// need, and returns the spec with an evaluator built from it.
+    pub fn prepare(space_path: &Path) -> Result<(RunSpec, Space, Evaluator), RunError> {
+        let space_text = Disk.read(space_path).map_err(|e| RunError::Setup(SetupError::Input(e)))?;
+        let space = Space::parse(space_path, &space_text)?;
+        let recording = Recording::new(Disk);
+        let evaluator = Evaluator::from_files(&space, &recording)?;
+        Ok((
+            RunSpec {
+                space_path: space_path.to_path_buf(),
+                space_text,
+                files: recording.into_bundle(),
+            },
+            space,
+            evaluator,
+        ))
+    }
+
+    /// The space and evaluator a worker builds from a spec it received.
+    pub fn evaluator(&self) -> Result<(Space, Evaluator), RunError> {
+        let space = Space::parse(&self.space_path, &self.space_text)?;
+        let evaluator = Evaluator::from_files(&space, &self.files)?;
+        Ok((space, evaluator))
+    }
+}
+
+/// Why a run could not start or finish.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Space(#[from] SpaceError),
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    #[error("the job table: {0}")]
+    Store(#[from] StoreError),
+    #[error(transparent)]
+    Coordinator(#[from] SeekerError),
+    #[error("cannot listen on {addr}: {error}")]
+    Listen { addr: SocketAddr, error: std::io::Error },
+    #[error("the database holds a run of another space (or another version of its files); use a new --db or delete {0}")]
+    OtherRun(String),
+    #[error(transparent)]
+    Token(#[from] crate::coordinator::auth::TokenError),
+    #[error("the grpc server stopped: {0}")]
+    Serve(String),
+    #[error("{0}")]
+    Criteria(String),
+    #[error("cannot encode the run's spec: {0}")]
+    Encode(String),
+}
+
+/// Runs a space's evaluator on a worker's jobs.
+pub struct SpaceEval(pub Evaluator);
+
+impl Evaluate for SpaceEval {
+    fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
+        let design: Vec<(&str, crate::design::Value)> =
+            job.design.iter().map(|(k, v)| (k.as_str(), v.clone())).collect();
+        self.0.evaluate(&design)
+    }
+}
+
+/// The space's constraints as the coordinator's verdict.
+struct SpaceAdmit(Vec<seeker_filter::Constraint>);
+
+impl Admit for SpaceAdmit {
+    fn verdict(&self, metrics: &Metrics) -> Verdict {
+        let ok = self
+            .0
+            .iter()
+            .all(|c| metrics.get(&c.metric).is_some_and(|v| c.holds(*v)));
+        if ok { Verdict::Done } else { Verdict::Rejected }
+    }
+}
+
+/// The space's criteria over seeker-filter's incremental archive.
+struct SpaceArchive {
+    archive: seeker_filter::Archive,
+    metrics: Vec<String>,
+}
+
+impl SpaceArchive {
+    fn new(space: &Space) -> Result<Self, RunError> {
+        let criteria = space
+            .criteria
+            .iter()
+            .map(|c| match c.sense {
+                Sense::Min => seeker_filter::Criterion::minimize(&c.metric),
+                Sense::Max => seeker_filter::Criterion::maximize(&c.metric),
+            })
+            .collect();
+        let criteria = seeker_filter::Criteria::new(criteria)
+            .map_err(|e| RunError::Criteria(format!("{}: {e}", space.path.display())))?;
+        Ok(Self {
+            archive: seeker_filter::Archive::new(criteria),
+            metrics: space.criteria.iter().map(|c| c.metric.clone()).collect(),
+        })
+    }
+}
+
+impl Archive for SpaceArchive {
+    fn offer(&mut self, batch: &[(u64, Metrics)]) -> SurvivorChange {
+        let mut entered = BTreeSet::new();
+        let mut left = BTreeSet::new();
+        for (id, m) in batch {
+            // The coordinator has checked that every result carries the
+            // space's metrics and that they are finite.
+            let objectives: Option<Vec<f64>> = self.metrics.iter().map(|n| m.get(n).copied()).collect();
+            let Some(objectives) = objectives else { continue };
+            let Ok(ins) = self.archive.insert(*id, &objectives) else { continue };
+            if ins.accepted {
+                entered.insert(*id);
+            }
+            for e in ins.evicted {
+                // A candidate that entered and left within this batch was
+                // never persisted.
+                if !entered.remove(&e) {
+                    left.insert(e);
+                }
+            }
+        }
+        SurvivorChange {
+            insert: entered.into_iter().collect(),
+            delete: left.into_iter().collect(),
+        }
+    }
+}
+
+/// A validated `seeker start` request.
+#[derive(Debug, Clone)]
+pub struct StartConfig {
+    pub space: PathBuf,
+    /// `sqlite://PATH` or `postgres://...`; default: a SQLite file beside the
+    /// space.
+    pub db: Option<String>,
+    pub listen: SocketAddr,
+    pub local_workers: usize,
+    pub token_file: Option<PathBuf>,
+    /// Print progress to standard error.
+    pub progress: bool,
+}
+
+/// The default database of a space: `NAME.db` beside `NAME.toml`.
+pub fn default_db(space: &Path) -> String {
+    let stem = space.file_stem().map_or("space".into(), |s| s.to_string_lossy().into_owned());
+    let dir = space.parent().unwrap_or(Path::new("."));
+    format!("sqlite://{}", dir.join(format!("{stem}.db")).display())
+}
+
+/// FNV-1a, 64 bits: a stable digest of the spec, so a restart can tell its
+/// own run from another's. Not a security measure.
+fn digest(text: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("fnv1a64:{h:016x}")
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone)]
+pub struct RunSummary {
+    pub db: String,
+    pub total: u64,
+    pub done: u64,
+    pub rejected: u64,
+    pub failed: u64,
+    pub survivors: Vec<StoredResult>,
+    pub elapsed: Duration,
+}
+
+/// Every metric name a space's results carry: each test's metrics, named
+/// `test.metric`.
+pub fn result_metric_names(space: &Space) -> Vec<String> {
+    let hybrid = space.powertrain == crate::simulate::PowertrainKind::Series;
+    let mut names = vec![];
+    for t in &space.tests {
+        let accel = matches!(t.kind, crate::space::TestKind::Accel { .. });
+        for m in crate::metrics::metric_names(accel, hybrid) {
+            names.push(format!("{}.{m}", t.name));
+        }
+    }
+    names.sort();
+    names
+}
+
+/// Runs `cfg` to the end.
+pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
+    let started = Instant::now();
+    let (spec, space, evaluator) = RunSpec::prepare(&cfg.space)?;
+    let spec_json = serde_json::to_string(&spec).map_err(|e| RunError::Encode(e.to_string()))?;
+    let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
+    let store = AnyStore::open(&db).await?;
+    let meta = RunMeta {
+        space_digest: digest(&spec_json),
+        spec: spec_json,
+        tests: space.tests.iter().map(|t| t.name.clone()).collect(),
+        metric_names: result_metric_names(&space),
+    };
+    let info = match store.run_info().await? {
+        Some(info) if info.meta.space_digest != meta.space_digest => {
+            return Err(RunError::OtherRun(db.clone()));
+        }
+        Some(info) => info,
+        None => store.init_run(&meta, crate::coordinator::now_ms()).await?,
+    };
+    if !info.enumeration_complete {
+        enumerate(&store, &space).await?;
+    }
+
+    let mut archive = SpaceArchive::new(&space)?;
+    rebuild_archive(&store, &mut archive).await?;
+    let core = Coordinator::new(store.clone(), CoordinatorConfig::default())
+        .await?
+        .with_admit(SpaceAdmit(space.constraints.clone()))
+        .with_archive(archive);
+    if !info.enumeration_complete {
+        core.mark_enumeration_complete().await?;
+    }
+    let core = Arc::new(core);
+
+    let token = crate::coordinator::auth::load_token(cfg.token_file.as_deref())?;
+    let listener = TcpListener::bind(cfg.listen).await.map_err(|error| RunError::Listen {
+        addr: cfg.listen,
+        error,
+    })?;
+    let addr = listener.local_addr().map_err(|error| RunError::Listen {
+        addr: cfg.listen,
+        error,
+    })?;
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
+        let _ = rx.wait_for(|s| *s).await;
+    };
+    let server = tokio::spawn(serve(listener, Arc::clone(&core), token.clone(), stopped(stop_rx.clone())));
+    if cfg.progress {
+        eprintln!("seeker: {} candidates, job table {db}, grpc on http://{addr}", space.size());
+    }
+
+    let mut workers = vec![];
+    if cfg.local_workers > 0 {
+        let eval: Arc<dyn Evaluate> = Arc::new(SpaceEval(evaluator));
+        let mut opts = WorkerOptions::new(format!("http://{addr}"), cfg.local_workers);
+        opts.token = token.clone();
+        opts.name = "local".into();
+        workers.push(tokio::spawn(run_worker(opts, eval, stopped(stop_rx.clone()))));
+    }
+
+    let mut last_print = Instant::now() - Duration::from_secs(10);
+    loop {
+        let counts = core.store().counts().await?;
+        if counts.all_settled() {
+            break;
+        }
+        if cfg.progress && last_print.elapsed() >= Duration::from_secs(1) {
+            let survivors = core.store().survivor_count().await.unwrap_or(0);
+            print_progress(&counts, survivors, started.elapsed());
+            last_print = Instant::now();
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    let _ = stop_tx.send(true);
+    for w in workers {
+        let _ = w.await;
+    }
+    match server.await {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => return Err(RunError::Serve(e.to_string())),
+        Err(e) => return Err(RunError::Serve(e.to_string())),
+    }
+    let counts = core.store().counts().await?;
+    if cfg.progress {
+        let survivors = core.store().survivor_count().await.unwrap_or(0);
+        print_progress(&counts, survivors, started.elapsed());
+        eprintln!();
+    }
+    Ok(RunSummary {
+        db,
+        total: counts.total(),
+        done: counts.done,
+        rejected: counts.rejected,
+        failed: counts.failed,
+        survivors: core.store().survivors().await?,
+        elapsed: started.elapsed(),
+    })
+}
+
+fn print_progress(c: &crate::store::Counts, survivors: u64, elapsed: Duration) {
+    let settled = c.done + c.rejected + c.failed;
+    let total = c.total().max(1);
+    let rate = settled as f64 / elapsed.as_secs_f64().max(1e-3);
+    let eta = if rate > 0.0 { (total - settled) as f64 / rate } else { 0.0 };
+    eprint!(
+        "\r{settled}/{total} jobs ({:.0} %), {rate:.1} jobs/s, ETA {eta:.0} s, {survivors} survivors, {} rejected, {} failed   ",
+        100.0 * settled as f64 / total as f64,
+        c.rejected,
+        c.failed
+    );
+}
+
+/// Puts every candidate of the space in the job table, in chunks. Inserting
+/// a job that is already there changes nothing, so an enumeration cut short
+/// by a crash simply runs again.
+async fn enumerate(store: &AnyStore, space: &Space) -> Result<(), RunError> {
+    let mut chunk: Vec<(u64, Design)> = Vec::with_capacity(ENUMERATION_CHUNK);
+    for c in space.candidates() {
+        let design: Design = c.design.into_iter().map(|(n, v)| (n.to_string(), v)).collect();
+        chunk.push((c.index, design));
+        if chunk.len() == ENUMERATION_CHUNK {
+            store.insert_jobs(std::mem::take(&mut chunk)).await?;
+        }
+    }
+    if !chunk.is_empty() {
+        store.insert_jobs(chunk).await?;
+    }
+    Ok(())
+}
+
+/// Offers every stored feasible result to a fresh archive, so that a
+/// restarted run goes on from the survivors it had.
+async fn rebuild_archive(store: &AnyStore, archive: &mut SpaceArchive) -> Result<(), RunError> {
+    let mut after = None;
+    loop {
+        let page = store.results_page(after, 10_000).await?;
+        let Some(last) = page.last() else { break };
+        after = Some(last.job_id);
+        let batch: Vec<(u64, Metrics)> = page
+            .into_iter()
+            .filter(|r| r.state == crate::store::JobState::Done)
+            .map(|r| (r.job_id, r.metrics))
+            .collect();
+        archive.offer(&batch);
+    }
+    Ok(())
+}
+
+/// The survivors as a table: design variables, then the criteria.
+pub fn survivors_table(space: &Space, survivors: &[StoredResult]) -> String {
+    let vars: Vec<&str> = crate::design::VARIABLES
+        .iter()
+        .map(|v| v.name)
+        .filter(|n| survivors.iter().any(|s| s.design.contains_key(*n)))
+        .collect();
+    let crits: Vec<&str> = space.criteria.iter().map(|c| c.metric.as_str()).collect();
+    let mut rows: Vec<Vec<String>> = vec![];
+    let mut header: Vec<String> = vec!["job".into()];
+    header.extend(vars.iter().map(|s| s.to_string()));
+    header.extend(crits.iter().map(|s| s.to_string()));
+    rows.push(header);
+    for s in survivors {
+        let mut row = vec![s.job_id.to_string()];
+        row.extend(vars.iter().map(|v| s.design.get(*v).map_or("-".into(), |x| x.to_string())));
+        row.extend(crits.iter().map(|c| s.metrics.get(*c).map_or("-".into(), |x| format!("{x:.4}"))));
+        rows.push(row);
+    }
+    let widths: Vec<usize> = (0..rows[0].len())
+        .map(|i| rows.iter().map(|r| r[i].len()).max().unwrap_or(0))
+        .collect();
+    let mut out = String::new();
+    for r in &rows {
+        let line: Vec<String> = r.iter().zip(&widths).map(|(c, w)| format!("{c:>w$}")).collect();
+        out.push_str(line.join("  ").trim_end());
+        out.push('\n');
+    }
+    out
+}
+
+/// Each survivor's metrics by name, for exports.
+pub fn as_rows(survivors: &[StoredResult]) -> Vec<(u64, &Design, &BTreeMap<String, f64>)> {
+    survivors.iter().map(|s| (s.job_id, &s.design, &s.metrics)).collect()
+}
