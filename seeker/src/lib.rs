@@ -12,3 +12,4 @@ pub mod simulate;
 pub mod space;
 pub mod terrain_cmd;
 pub mod units;
+pub mod viewer;

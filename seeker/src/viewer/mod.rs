@@ -1,0 +1,751 @@
+//! The Viewer: a web page and a small JSON API for exploring the surviving
+//! designs interactively (the paper's "Seeker-Filter-Viewer architecture").
+//!
+//! The page (scatter-plot grid, linked box/lasso selections, histograms,
+//! narrowing with undo/redo, table and CSV export, live updates) is compiled
+//! into the binary together with plotly.js, which comes from the `plotly`
+//! crate's `plotly_embed_js` feature, so nothing is fetched at run time.
+//!
+//! The data comes through the [`SurvivorSource`] trait: the coordinator's store
+//! implements it, and [`MemorySource`] is an in-memory implementation for
+//! tests and notebooks. [`serve`] runs the server until a shutdown future
+//! resolves; [`router`] gives the same routes to be merged into another server.
+//!
+//! # HTTP API
+//!
+//! Every response body is JSON unless said otherwise; every error is
+//! `{"error": "message"}` with a 4xx/5xx status.
+//!
+//! - `GET /api/meta` — the run: `{"run": name, "status": "running"|"finished"|
+//!   "stopped", "variables": [{"name", "unit", "textual", "description"}],
+//!   "metrics": [{"name", "unit", "sense": "min"|"max"|null}]}`. Names carry
+//!   their unit (`fuel_gal`, `top_speed_mph`).
+//! - `GET /api/survivors` — `{"version": V, "variables": [names], "metrics":
+//!   [names], "survivors": [{"id": u64, "design": [number|string, ...],
+//!   "metrics": [number|null, ...]}]}`; `design` and `metrics` are in the order
+//!   of the name lists. A metric that is not finite is `null`. The response
+//!   carries `ETag: "V"`; a request with `If-None-Match: "V"` or `?since=V`
+//!   for the current version gets `304 Not Modified` with no body, so a page
+//!   or notebook can poll cheaply.
+//! - `GET /api/survivors.csv` — the same survivors as CSV: a header
+//!   `id,<variables>,<metrics>` and one row per survivor; a non-finite metric
+//!   is an empty field.
+//! - `GET /` — the page (`?poll=MS` sets how often it polls, default 2000);
+//!   `GET /assets/{app.js,app.css,plotly.min.js}` — its
+//!   assets.
+//!
+//! Unknown paths get 404, other methods than GET 405, unknown or malformed
+//! query parameters 400. When a token is configured every request (page,
+//! assets and API) must carry it, as `Authorization: Bearer TOKEN` or as the
+//! query parameter `token=TOKEN` (the page passes the one it was opened with
+//! on to its assets and API calls); otherwise the answer is 401. The token is
+//! compared in constant time.
+
+use std::future::Future;
+use std::io;
+use std::sync::{Arc, LazyLock, RwLock};
+
+use axum::Router;
+use axum::extract::{Query, Request, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use serde::{Deserialize, Serialize};
+use subtle::ConstantTimeEq;
+use tokio::net::TcpListener;
+
+const INDEX_HTML: &str = include_str!("assets/index.html");
+const APP_JS: &str = include_str!("assets/app.js");
+const APP_CSS: &str = include_str!("assets/app.css");
+
+/// The placeholder in `index.html` where the token query (`?token=...`) of
+/// the asset URLs goes.
+const TOKEN_QUERY_PLACEHOLDER: &str = "{{TOKEN_QUERY}}";
+
+/// A failure of the data source, reported to the client as 503.
+#[derive(Debug, thiserror::Error)]
+pub enum ViewerError {
+    #[error("survivor source unavailable: {0}")]
+    Unavailable(String),
+    #[error("survivor source inconsistent: {0}")]
+    Inconsistent(String),
+}
+
+/// The state of the run that produces the survivors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunStatus {
+    Running,
+    Finished,
+    Stopped,
+}
+
+/// Whether a smaller or a larger value of a criterion is better.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sense {
+    Min,
+    Max,
+}
+
+/// A design variable as the viewer shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VariableInfo {
+    /// The name with its unit, as in [`crate::design::VARIABLES`].
+    pub name: String,
+    pub unit: String,
+    /// Names a choice (e.g. `storage_type`) rather than a number.
+    pub textual: bool,
+    pub description: String,
+}
+
+impl From<&crate::design::Variable> for VariableInfo {
+    fn from(v: &crate::design::Variable) -> Self {
+        VariableInfo {
+            name: v.name.to_string(),
+            unit: v.unit.to_string(),
+            textual: v.textual,
+            description: v.description.to_string(),
+        }
+    }
+}
+
+/// A metric as the viewer shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MetricInfo {
+    /// The name with its unit, as in [`crate::metrics`].
+    pub name: String,
+    pub unit: String,
+    /// The criterion sense, or `None` for a metric that is only shown.
+    pub sense: Option<Sense>,
+}
+
+/// What the run looks at: its variables, metrics and status.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ViewMeta {
+    pub run: String,
+    pub status: RunStatus,
+    pub variables: Vec<VariableInfo>,
+    pub metrics: Vec<MetricInfo>,
+}
+
+/// The value of a design variable: a number or a name.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum DesignValue {
+    Number(f64),
+    Text(String),
+}
+
+impl From<&crate::design::Value> for DesignValue {
+    fn from(v: &crate::design::Value) -> Self {
+        match v {
+            crate::design::Value::Number(x) => DesignValue::Number(*x),
+            crate::design::Value::Text(s) => DesignValue::Text(s.clone()),
+        }
+    }
+}
+
+impl std::fmt::Display for DesignValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DesignValue::Number(x) => write!(f, "{x}"),
+            DesignValue::Text(s) => f.write_str(s),
+        }
+    }
+}
+
+/// One surviving design: its design values in the order of
+/// [`ViewMeta::variables`] and its metrics in the order of
+/// [`ViewMeta::metrics`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Survivor {
+    pub id: u64,
+    pub design: Vec<DesignValue>,
+    #[serde(serialize_with = "finite_or_null")]
+    pub metrics: Vec<f64>,
+}
+
+/// The survivors at one moment, with a version that changes whenever the set
+/// (or any survivor in it) changes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurvivorSet {
+    pub version: u64,
+    pub survivors: Vec<Survivor>,
+}
+
+/// Where the viewer reads the survivors from. The coordinator's store
+/// implements it; [`MemorySource`] is the in-memory implementation.
+pub trait SurvivorSource: Send + Sync + 'static {
+    /// Describes the run: design variables, metrics and status.
+    fn meta(&self) -> impl Future<Output = Result<ViewMeta, ViewerError>> + Send;
+
+    /// The current survivors and the version of the set.
+    fn survivors(&self) -> impl Future<Output = Result<SurvivorSet, ViewerError>> + Send;
+
+    /// The current version alone, so that polling for changes is cheap. The
+    /// default reads the whole set; a store should override it.
+    fn version(&self) -> impl Future<Output = Result<u64, ViewerError>> + Send {
+        async { Ok(self.survivors().await?.version) }
+    }
+}
+
+impl<T: SurvivorSource> SurvivorSource for Arc<T> {
+    fn meta(&self) -> impl Future<Output = Result<ViewMeta, ViewerError>> + Send {
+        (**self).meta()
+    }
+    fn survivors(&self) -> impl Future<Output = Result<SurvivorSet, ViewerError>> + Send {
+        (**self).survivors()
+    }
+    fn version(&self) -> impl Future<Output = Result<u64, ViewerError>> + Send {
+        (**self).version()
+    }
+}
+
+#[derive(Debug)]
+struct MemoryInner {
+    meta: ViewMeta,
+    version: u64,
+    /// In insertion order; ids are unique.
+    survivors: Vec<Survivor>,
+}
+
+/// An in-memory survivor source that can be changed while it is served:
+/// clones share the same data, so a test keeps one clone and serves another.
+#[derive(Debug, Clone)]
+pub struct MemorySource {
+    inner: Arc<RwLock<MemoryInner>>,
+}
+
+impl MemorySource {
+    /// A source with no survivors, at version 0.
+    pub fn new(meta: ViewMeta) -> Self {
+        MemorySource {
+            inner: Arc::new(RwLock::new(MemoryInner {
+                meta,
+                version: 0,
+                survivors: Vec::new(),
+            })),
+        }
+    }
+
+    fn write<R>(&self, f: impl FnOnce(&mut MemoryInner) -> R) -> R {
+        // A panic while holding the lock cannot leave the data half-changed
+        // (every change is a single push, retain or assignment), so a
+        // poisoned lock is safe to keep using.
+        let mut guard = self.inner.write().unwrap_or_else(|e| e.into_inner());
+        f(&mut guard)
+    }
+
+    fn read<R>(&self, f: impl FnOnce(&MemoryInner) -> R) -> R {
+        let guard = self.inner.read().unwrap_or_else(|e| e.into_inner());
+        f(&guard)
+    }
+
+    /// Adds a survivor, or replaces the one with the same id. Fails when its
+    /// design or metrics do not match the meta's lists in length.
+    pub fn insert(&self, survivor: Survivor) -> Result<(), ViewerError> {
+        self.write(|m| {
+            check_shape(&m.meta, &survivor)?;
+            match m.survivors.iter_mut().find(|s| s.id == survivor.id) {
+                Some(old) => *old = survivor,
+                None => m.survivors.push(survivor),
+            }
+            m.version += 1;
+            Ok(())
+        })
+    }
+
+    /// Removes the survivor with this id; true when there was one.
+    pub fn evict(&self, id: u64) -> bool {
+        self.write(|m| {
+            let before = m.survivors.len();
+            m.survivors.retain(|s| s.id != id);
+            let removed = m.survivors.len() != before;
+            if removed {
+                m.version += 1;
+            }
+            removed
+        })
+    }
+
+    /// Replaces every survivor at once.
+    pub fn replace_all(&self, survivors: Vec<Survivor>) -> Result<(), ViewerError> {
+        self.write(|m| {
+            let mut seen = std::collections::HashSet::new();
+            for s in &survivors {
+                check_shape(&m.meta, s)?;
+                if !seen.insert(s.id) {
+                    return Err(ViewerError::Inconsistent(format!(
+                        "survivor id {} appears twice",
+                        s.id
+                    )));
+                }
+            }
+            m.survivors = survivors;
+            m.version += 1;
+            Ok(())
+        })
+    }
+
+    /// Sets the run status.
+    pub fn set_status(&self, status: RunStatus) {
+        self.write(|m| m.meta.status = status);
+    }
+
+    /// The current version.
+    pub fn current_version(&self) -> u64 {
+        self.read(|m| m.version)
+    }
+
+    /// The number of survivors held.
+    pub fn len(&self) -> usize {
+        self.read(|m| m.survivors.len())
+    }
+
+    /// Whether no survivor is held.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+fn check_shape(meta: &ViewMeta, s: &Survivor) -> Result<(), ViewerError> {
+    if s.design.len() != meta.variables.len() || s.metrics.len() != meta.metrics.len() {
+        return Err(ViewerError::Inconsistent(format!(
+            "survivor {} has {} design values and {} metrics, the run has {} variables and {} metrics",
+            s.id,
+            s.design.len(),
+            s.metrics.len(),
+            meta.variables.len(),
+            meta.metrics.len()
+        )));
+    }
+    Ok(())
+}
+
+impl SurvivorSource for MemorySource {
+    fn meta(&self) -> impl Future<Output = Result<ViewMeta, ViewerError>> + Send {
+        let meta = self.read(|m| m.meta.clone());
+        async move { Ok(meta) }
+    }
+
+    fn survivors(&self) -> impl Future<Output = Result<SurvivorSet, ViewerError>> + Send {
+        let set = self.read(|m| SurvivorSet {
+            version: m.version,
+            survivors: m.survivors.clone(),
+        });
+        async move { Ok(set) }
+    }
+
+    fn version(&self) -> impl Future<Output = Result<u64, ViewerError>> + Send {
+        let v = self.current_version();
+        async move { Ok(v) }
+    }
+}
+
+fn finite_or_null<S: serde::Serializer>(values: &[f64], s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeSeq;
+    let mut seq = s.serialize_seq(Some(values.len()))?;
+    for v in values {
+        if v.is_finite() {
+            seq.serialize_element(v)?;
+        } else {
+            seq.serialize_element(&None::<f64>)?;
+        }
+    }
+    seq.end()
+}
+
+/// The plotly.js source carried by the `plotly` crate. The crate exposes it
+/// only inside the `<script>` tags of [`plotly::Plot::offline_js_sources`]
+/// (together with MathJax, which the page does not need), so the first
+/// script's body is taken out once.
+static PLOTLY_JS: LazyLock<Option<String>> = LazyLock::new(|| {
+    let tags = plotly::Plot::offline_js_sources();
+    let open = "<script type=\"text/javascript\">";
+    let start = tags.find(open)? + open.len();
+    let len = tags.get(start..)?.find("</script>")?;
+    Some(tags.get(start..start + len)?.to_string())
+});
+
+/// The plotly.js source the page uses, or `None` if the `plotly` crate no
+/// longer carries it in the expected form.
+pub fn plotly_js() -> Option<&'static str> {
+    PLOTLY_JS.as_deref()
+}
+
+struct App<S> {
+    source: S,
+    token: Option<String>,
+}
+
+/// The viewer's routes (page, assets, API) over a source, with the token
+/// check when a token is given. `serve` runs exactly this router.
+pub fn router<S: SurvivorSource>(source: S, token: Option<String>) -> Router {
+    let app = Arc::new(App { source, token });
+    Router::new()
+        .route("/", get(index::<S>))
+        .route("/index.html", get(index::<S>))
+        .route("/assets/app.js", get(app_js))
+        .route("/assets/app.css", get(app_css))
+        .route("/assets/plotly.min.js", get(plotly_asset))
+        .route("/api/meta", get(api_meta::<S>))
+        .route("/api/survivors", get(api_survivors::<S>))
+        .route("/api/survivors.csv", get(api_survivors_csv::<S>))
+        .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(middleware::from_fn_with_state(
+            app.clone(),
+            require_token::<S>,
+        ))
+        .with_state(app)
+}
+
+/// Serves the viewer on `listener` from `source` until `shutdown` resolves.
+/// With `token` set, every request must carry it (see the module docs).
+pub async fn serve<S, F>(
+    listener: TcpListener,
+    source: S,
+    token: Option<String>,
+    shutdown: F,
+) -> io::Result<()>
+where
+    S: SurvivorSource,
+    F: Future<Output = ()> + Send + 'static,
+{
+    axum::serve(listener, router(source, token))
+        .with_graceful_shutdown(shutdown)
+        .await
+}
+
+fn json_error(status: StatusCode, message: impl Into<String>) -> Response {
+    let body = serde_json::json!({ "error": message.into() });
+    (
+        status,
+        [(header::CACHE_CONTROL, HeaderValue::from_static("no-store"))],
+        axum::Json(body),
+    )
+        .into_response()
+}
+
+fn source_error(e: ViewerError) -> Response {
+    json_error(StatusCode::SERVICE_UNAVAILABLE, e.to_string())
+}
+
+async fn not_found(req: Request) -> Response {
+    json_error(
+        StatusCode::NOT_FOUND,
+        format!("no such path: {}", req.uri().path()),
+    )
+}
+
+async fn method_not_allowed(req: Request) -> Response {
+    json_error(
+        StatusCode::METHOD_NOT_ALLOWED,
+        format!("method {} is not allowed here, use GET", req.method()),
+    )
+}
+
+/// The token a request carries, from `Authorization: Bearer` or `?token=`.
+fn presented_token(req: &Request) -> Option<String> {
+    if let Some(v) = req.headers().get(header::AUTHORIZATION) {
+        let v = v.to_str().ok()?;
+        return v.strip_prefix("Bearer ").map(|t| t.trim().to_string());
+    }
+    let pairs = Query::<Vec<(String, String)>>::try_from_uri(req.uri())
+        .ok()?
+        .0;
+    pairs
+        .into_iter()
+        .find(|(k, _)| k == "token")
+        .map(|(_, v)| v)
+}
+
+async fn require_token<S: SurvivorSource>(
+    State(app): State<Arc<App<S>>>,
+    req: Request,
+    next: Next,
+) -> Response {
+    let Some(expected) = &app.token else {
+        return next.run(req).await;
+    };
+    let ok = presented_token(&req)
+        .map(|t| bool::from(t.as_bytes().ct_eq(expected.as_bytes())))
+        .unwrap_or(false);
+    if ok {
+        next.run(req).await
+    } else {
+        let mut resp = json_error(
+            StatusCode::UNAUTHORIZED,
+            "a valid token is required: send Authorization: Bearer TOKEN or add ?token=TOKEN",
+        );
+        resp.headers_mut()
+            .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+        resp
+    }
+}
+
+/// Query parameters of the assets, `/api/meta` and the CSV: only the token.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PageQuery {
+    #[allow(dead_code)]
+    token: Option<String>,
+}
+
+/// Query parameters of the page itself: the token and the polling period
+/// in milliseconds, which the page's script reads.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct IndexQuery {
+    #[allow(dead_code)]
+    token: Option<String>,
+    #[allow(dead_code)]
+    poll: Option<u64>,
+}
+
+/// Query parameters of `/api/survivors`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SurvivorsQuery {
+    since: Option<u64>,
+    #[allow(dead_code)]
+    token: Option<String>,
+}
+
+/// Parses the query into `T`, or answers 400 naming what was wrong.
+fn parse_query<T: serde::de::DeserializeOwned>(uri: &axum::http::Uri) -> Result<T, Response> {
+    Query::<T>::try_from_uri(uri).map(|q| q.0).map_err(|e| {
+        json_error(
+            StatusCode::BAD_REQUEST,
+            format!("bad query: {}", e.body_text()),
+        )
+    })
+}
+
+/// Percent-encodes every byte outside the URL-unreserved set.
+fn percent_encode(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for b in s.bytes() {
+        if b.is_ascii_alphanumeric() || matches!(b, b'-' | b'_' | b'.' | b'~') {
+            out.push(b as char);
+        } else {
+            out.push_str(&format!("%{b:02X}"));
+        }
+    }
+    out
+}
+
+async fn index<S: SurvivorSource>(State(app): State<Arc<App<S>>>, req: Request) -> Response {
+    if let Err(resp) = parse_query::<IndexQuery>(req.uri()) {
+        return resp;
+    }
+    // The asset URLs carry the token so that the browser's plain script and
+    // stylesheet requests pass the check; the token here has just been
+    // checked equal to the configured one.
+    let token_query = match &app.token {
+        Some(t) => format!("?token={}", percent_encode(t)),
+        None => String::new(),
+    };
+    let html = INDEX_HTML.replace(TOKEN_QUERY_PLACEHOLDER, &token_query);
+    (
+        [
+            (header::CONTENT_TYPE, "text/html; charset=utf-8"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        html,
+    )
+        .into_response()
+}
+
+fn asset(content_type: &'static str, body: &'static str) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, content_type),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+async fn app_js() -> Response {
+    asset("text/javascript; charset=utf-8", APP_JS)
+}
+
+async fn app_css() -> Response {
+    asset("text/css; charset=utf-8", APP_CSS)
+}
+
+async fn plotly_asset() -> Response {
+    match plotly_js() {
+        Some(js) => asset("text/javascript; charset=utf-8", js),
+        None => json_error(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "the plotly crate did not provide plotly.js in the expected form",
+        ),
+    }
+}
+
+async fn api_meta<S: SurvivorSource>(State(app): State<Arc<App<S>>>, req: Request) -> Response {
+    if let Err(resp) = parse_query::<PageQuery>(req.uri()) {
+        return resp;
+    }
+    match app.source.meta().await {
+        Ok(meta) => ([(header::CACHE_CONTROL, "no-store")], axum::Json(meta)).into_response(),
+        Err(e) => source_error(e),
+    }
+}
+
+fn etag(version: u64) -> String {
+    format!("\"{version}\"")
+}
+
+/// The version a client already has, from `?since=` or `If-None-Match`.
+fn client_version(query: &SurvivorsQuery, headers: &HeaderMap) -> Option<u64> {
+    if query.since.is_some() {
+        return query.since;
+    }
+    let tag = headers.get(header::IF_NONE_MATCH)?.to_str().ok()?;
+    tag.trim()
+        .trim_start_matches("W/")
+        .trim_matches('"')
+        .parse()
+        .ok()
+}
+
+fn not_modified(version: u64) -> Response {
+    let mut resp = StatusCode::NOT_MODIFIED.into_response();
+    if let Ok(v) = HeaderValue::from_str(&etag(version)) {
+        resp.headers_mut().insert(header::ETAG, v);
+    }
+    resp
+}
+
+/// Reads meta and survivors consistently: every survivor must match the
+/// meta's variable and metric lists.
+async fn read_all<S: SurvivorSource>(source: &S) -> Result<(ViewMeta, SurvivorSet), ViewerError> {
+    let meta = source.meta().await?;
+    let set = source.survivors().await?;
+    for s in &set.survivors {
+        check_shape(&meta, s)?;
+    }
+    Ok((meta, set))
+}
+
+#[derive(Serialize)]
+struct SurvivorsBody<'a> {
+    version: u64,
+    variables: Vec<&'a str>,
+    metrics: Vec<&'a str>,
+    survivors: &'a [Survivor],
+}
+
+async fn api_survivors<S: SurvivorSource>(
+    State(app): State<Arc<App<S>>>,
+    req: Request,
+) -> Response {
+    let query = match parse_query::<SurvivorsQuery>(req.uri()) {
+        Ok(q) => q,
+        Err(resp) => return resp,
+    };
+    if let Some(have) = client_version(&query, req.headers()) {
+        match app.source.version().await {
+            Ok(v) if v == have => return not_modified(v),
+            Ok(_) => {}
+            Err(e) => return source_error(e),
+        }
+    }
+    let (meta, set) = match read_all(&app.source).await {
+        Ok(x) => x,
+        Err(e) => return source_error(e),
+    };
+    let body = SurvivorsBody {
+        version: set.version,
+        variables: meta.variables.iter().map(|v| v.name.as_str()).collect(),
+        metrics: meta.metrics.iter().map(|m| m.name.as_str()).collect(),
+        survivors: &set.survivors,
+    };
+    let mut resp = ([(header::CACHE_CONTROL, "no-cache")], axum::Json(body)).into_response();
+    if let Ok(v) = HeaderValue::from_str(&etag(set.version)) {
+        resp.headers_mut().insert(header::ETAG, v);
+    }
+    resp
+}
+
+/// The survivors as CSV: header `id,<variables>,<metrics>`, one row each.
+pub fn survivors_csv(meta: &ViewMeta, set: &SurvivorSet) -> Result<String, ViewerError> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let header: Vec<&str> = std::iter::once("id")
+        .chain(meta.variables.iter().map(|v| v.name.as_str()))
+        .chain(meta.metrics.iter().map(|m| m.name.as_str()))
+        .collect();
+    let fail = |e: csv::Error| ViewerError::Inconsistent(format!("csv: {e}"));
+    w.write_record(&header).map_err(fail)?;
+    for s in &set.survivors {
+        check_shape(meta, s)?;
+        let row: Vec<String> = std::iter::once(s.id.to_string())
+            .chain(s.design.iter().map(|d| d.to_string()))
+            .chain(s.metrics.iter().map(|m| {
+                if m.is_finite() {
+                    m.to_string()
+                } else {
+                    String::new()
+                }
+            }))
+            .collect();
+        w.write_record(&row).map_err(fail)?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| ViewerError::Inconsistent(format!("csv: {e}")))?;
+    String::from_utf8(bytes).map_err(|e| ViewerError::Inconsistent(format!("csv: {e}")))
+}
+
+async fn api_survivors_csv<S: SurvivorSource>(
+    State(app): State<Arc<App<S>>>,
+    req: Request,
+) -> Response {
+    if let Err(resp) = parse_query::<PageQuery>(req.uri()) {
+        return resp;
+    }
+    let csv = match read_all(&app.source).await {
+        Ok((meta, set)) => survivors_csv(&meta, &set),
+        Err(e) => Err(e),
+    };
+    match csv {
+        Ok(text) => (
+            [
+                (header::CONTENT_TYPE, "text/csv; charset=utf-8"),
+                (
+                    header::CONTENT_DISPOSITION,
+                    "attachment; filename=\"survivors.csv\"",
+                ),
+                (header::CACHE_CONTROL, "no-store"),
+            ],
+            text,
+        )
+            .into_response(),
+        Err(e) => source_error(e),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plotly_js_is_extracted_from_the_crate() {
+        let js = plotly_js().expect("plotly.js source");
+        assert!(js.starts_with("/**\n* plotly.js v3"), "{}", &js[..40]);
+        assert!(js.len() > 1_000_000, "plotly.min.js is several MB");
+        assert!(!js.contains("</script>"));
+    }
+
+    #[test]
+    fn percent_encoding_keeps_unreserved_only() {
+        assert_eq!(percent_encode("a-b_c.d~9"), "a-b_c.d~9");
+        assert_eq!(percent_encode("a b&c\"<"), "a%20b%26c%22%3C");
+    }
+}
