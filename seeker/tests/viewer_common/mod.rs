@@ -52,7 +52,11 @@ pub fn meta() -> ViewMeta {
 /// a distinct integer grid point; recovered energy `20 + (7 i mod 50)` %,
 /// mass `1000 + (37 i mod 500)` kg; `tmtsf` is not finite for every 50th.
 pub fn survivor(i: u64) -> Survivor {
-    let storage = if i.is_multiple_of(2) { "ultracapacitor" } else { "nimh" };
+    let storage = if i.is_multiple_of(2) {
+        "ultracapacitor"
+    } else {
+        "nimh"
+    };
     Survivor {
         id: i + 1,
         design: vec![

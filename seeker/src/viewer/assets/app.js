@@ -283,6 +283,10 @@
       height: 60 + rows * 330,
       margin: { l: 60, r: 20, t: 40, b: 50 },
       uirevision: 'viewer',
+      // A new revision on every render drops plotly's own selected points:
+      // its indices would point into the previous traces, and its
+      // "selected" batch would be drawn over the selection colors.
+      selectionrevision: S.renders + 1,
     };
     const lay = layers();
     l.plots.forEach((p, i) => {
