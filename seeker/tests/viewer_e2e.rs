@@ -70,6 +70,18 @@ async fn start_driver() -> Driver {
     Driver { child, port }
 }
 
+/// One browser at a time: the machine is small, and the timings printed
+/// should not include another test's page.
+static ONE_BROWSER: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
+/// A new, empty Chromium profile directory for one test.
+fn fresh_profile(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("viewer-e2e-profile-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
 async fn browser(driver: &Driver, profile: &Path) -> Client {
     let mut caps = serde_json::Map::new();
     caps.insert(
@@ -126,6 +138,80 @@ async fn wait_for(c: &Client, expr: &str, secs: u64) {
 
 async fn counts(c: &Client) -> Value {
     js(c, "return window.seekerViewer.counts()").await
+}
+
+/// The screen position of data values on plot `plot`'s axes: for a linear
+/// axis, screen_x = x0 + kx * x, screen_y = y0 + ky * y.
+async fn axis_map(c: &Client, plot: usize) -> [f64; 4] {
+    let n = if plot == 0 {
+        String::new()
+    } else {
+        (plot + 1).to_string()
+    };
+    let v = js(
+        c,
+        &format!(
+            "const gd = window.seekerViewer.plotDiv();
+             const xa = gd._fullLayout.xaxis{n}, ya = gd._fullLayout.yaxis{n};
+             const r = gd.getBoundingClientRect();
+             const x0 = r.left + xa._offset + xa.l2p(0), y0 = r.top + ya._offset + ya.l2p(0);
+             return [x0, r.left + xa._offset + xa.l2p(1) - x0, y0, r.top + ya._offset + ya.l2p(1) - y0];"
+        ),
+    )
+    .await;
+    let a: Vec<f64> = v
+        .as_array()
+        .expect("axis map")
+        .iter()
+        .map(|x| x.as_f64().expect("number"))
+        .collect();
+    [a[0], a[1], a[2], a[3]]
+}
+
+/// Moves the mouse with the left button down through `path` (screen
+/// pixels), and waits for the page to render the selection it makes.
+async fn drag(c: &Client, path: &[(f64, f64)]) {
+    let before = js(c, "return window.seekerViewer.renders").await;
+    let mut mouse = MouseActions::new("mouse".into())
+        .then(PointerAction::MoveTo {
+            duration: None,
+            x: path[0].0,
+            y: path[0].1,
+        })
+        .then(PointerAction::Down {
+            button: MOUSE_BUTTON_LEFT,
+        });
+    for &(x, y) in &path[1..] {
+        mouse = mouse.then(PointerAction::MoveTo {
+            duration: Some(Duration::from_millis(150)),
+            x,
+            y,
+        });
+    }
+    mouse = mouse.then(PointerAction::Up {
+        button: MOUSE_BUTTON_LEFT,
+    });
+    c.perform_actions(mouse).await.expect("mouse drag");
+    c.release_actions().await.expect("release");
+    wait_for(c, &format!("window.seekerViewer.renders > {before}"), 20).await;
+}
+
+/// Whether screen point `p` lies inside the polygon `poly` (even-odd rule),
+/// and how far in pixels it is from the polygon's boundary.
+fn in_polygon(poly: &[(f64, f64)], p: (f64, f64)) -> (bool, f64) {
+    let mut inside = false;
+    let mut dist = f64::INFINITY;
+    for k in 0..poly.len() {
+        let a = poly[k];
+        let b = poly[(k + 1) % poly.len()];
+        if (a.1 > p.1) != (b.1 > p.1) && p.0 < a.0 + (p.1 - a.1) / (b.1 - a.1) * (b.0 - a.0) {
+            inside = !inside;
+        }
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let t = (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+        dist = dist.min((p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy));
+    }
+    (inside, dist)
 }
 
 /// Drags a selection box with the mouse in plot `plot` from data point
@@ -233,10 +319,9 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
     const TOKEN: &str = "e2e-token";
     let src = source(N);
     let server = start(src.clone(), Some(TOKEN)).await;
+    let _one_browser = ONE_BROWSER.lock().await;
     let driver = start_driver().await;
-    let profile = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("viewer-e2e-profile-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&profile);
+    let profile = fresh_profile("links");
     let c = browser(&driver, &profile).await;
 
     c.goto(&server.url(&format!("/?token={TOKEN}&poll=200")))
@@ -427,4 +512,220 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
     drop(driver);
     let _ = std::fs::remove_dir_all(&profile);
     server.stop().await.expect("server stop");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lasso_and_histogram_brushing_select_what_they_cover() {
+    const N: u64 = 300;
+    let server = start(source(N), None).await;
+    let _one_browser = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("lasso");
+    let c = browser(&driver, &profile).await;
+    // Plot 1: fuel vs top speed; plot 2: a histogram of powertrain mass.
+    let layout = json!({"cols": 2, "plots": [
+        {"type": "scatter", "x": "fuel_gal", "y": "top_speed_mph", "flipX": false, "flipY": false},
+        {"type": "hist", "x": "powertrain_mass_kg"}
+    ]});
+    let hash: String = layout
+        .to_string()
+        .bytes()
+        .map(|b| format!("%{b:02X}"))
+        .collect();
+    c.goto(&server.url(&format!("/?poll=60000#layout={hash}")))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 30).await;
+    assert_eq!(js(&c, "return window.seekerViewer.layout()").await, layout);
+
+    // Lasso a region in plot 1, picked with the page's own mode button.
+    c.execute(
+        "document.querySelector('.modebar-btn[data-val=\"lasso\"]').click(); return null",
+        vec![],
+    )
+    .await
+    .expect("lasso mode");
+    let [x0, kx, y0, ky] = axis_map(&c, 0).await;
+    let to_px = |x: f64, y: f64| ((x0 + kx * x).round(), (y0 + ky * y).round());
+    let screen = |s: &seeker::viewer::Survivor| (x0 + kx * s.metrics[0], y0 + ky * s.metrics[1]);
+    // An L-shaped (concave) lasso with its edges half-way between grid
+    // lines, so that which points are inside does not hang on how the
+    // browser rounds the pointer path.
+    let all = survivors(N);
+    let lasso = [
+        to_px(11.5, 51.5),
+        to_px(26.5, 51.5),
+        to_px(26.5, 55.5),
+        to_px(16.5, 55.5),
+        to_px(16.5, 62.5),
+        to_px(11.5, 62.5),
+    ];
+    for s in &all {
+        let d = in_polygon(&lasso, screen(s)).1;
+        assert!(
+            d > 2.0,
+            "survivor {} lies {d:.1} px from the lasso's edge",
+            s.id
+        );
+    }
+    let mut path = lasso.to_vec();
+    path.push(lasso[0]);
+    drag(&c, &path).await;
+    let want: BTreeSet<u64> = all
+        .iter()
+        .filter(|s| in_polygon(&lasso, screen(s)).0)
+        .map(|s| s.id)
+        .collect();
+    // Fuel 12..=26 by speed 52..=55 (15 x 4), and fuel 12..=16 by speed
+    // 56..=62 (5 x 7): 95 grid points, one survivor each.
+    assert_eq!(want.len(), 95);
+    let got = id_set(&js(&c, "return window.seekerViewer.selectionIds(0)").await);
+    assert_eq!(got, want);
+    let hl = js(&c, "return window.seekerViewer.highlighted(1)").await;
+    assert_eq!(
+        hl["selections"][0],
+        want.len(),
+        "the histogram shows the lasso's candidates: {hl}"
+    );
+
+    // Brush the histogram's bars with their centres between 1100 and 1300 kg
+    // in a new selection. The page bins 1000..=1499 kg into 30 bars of
+    // 499/30 kg starting half a bar below the minimum; no mass (an integer)
+    // falls on a bar edge.
+    js(&c, "window.seekerViewer.newSelection('mass'); return null").await;
+    c.execute(
+        "document.querySelector('.modebar-btn[data-val=\"select\"]').click(); return null",
+        vec![],
+    )
+    .await
+    .expect("box mode");
+    let [x0, kx, y0, ky] = axis_map(&c, 1).await;
+    let yr = js(
+        &c,
+        "return window.seekerViewer.plotDiv()._fullLayout.yaxis2.range",
+    )
+    .await;
+    let (ylo, yhi) = (yr[0].as_f64().expect("y"), yr[1].as_f64().expect("y"));
+    let a = (
+        (x0 + kx * 1100.0).round(),
+        (y0 + ky * (ylo + 0.02 * (yhi - ylo))).round(),
+    );
+    let b = (
+        (x0 + kx * 1300.0).round(),
+        (y0 + ky * (yhi - 0.02 * (yhi - ylo))).round(),
+    );
+    drag(&c, &[a, b]).await;
+    let (lo, hi) = ((a.0 - x0) / kx, (b.0 - x0) / kx);
+    let size = 499.0 / 30.0;
+    let start = 1000.0 - size / 2.0;
+    let want: BTreeSet<u64> = survivors(N)
+        .iter()
+        .filter(|s| {
+            let bin = ((s.metrics[3] - start) / size).floor();
+            let centre = start + (bin + 0.5) * size;
+            lo < centre && centre < hi
+        })
+        .map(|s| s.id)
+        .collect();
+    assert!(want.len() > 50, "{}", want.len());
+    let got = id_set(&js(&c, "return window.seekerViewer.selectionIds(1)").await);
+    assert_eq!(got, want);
+    let hl = js(&c, "return window.seekerViewer.highlighted(0)").await;
+    assert_eq!(hl["selections"][1], want.len(), "{hl}");
+    screenshot(&c, "viewer-lasso-histogram.png").await;
+
+    c.close().await.expect("close browser");
+    drop(driver);
+    let _ = std::fs::remove_dir_all(&profile);
+}
+
+/// 20,000 survivors in a 4 x 4 grid of WebGL scatter plots: a brush still
+/// selects exactly the candidates in its box. Prints how long the page took
+/// to load and to show a brush (figures, not asserted).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn twenty_thousand_survivors_in_a_four_by_four_grid() {
+    const N: u64 = 20_000;
+    let server = start(source(N), None).await;
+    let _one_browser = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("large");
+    let c = browser(&driver, &profile).await;
+    let names = [
+        "fuel_gal",
+        "top_speed_mph",
+        "energy_recovered_pct",
+        "powertrain_mass_kg",
+    ];
+    let mut plots = Vec::new();
+    for y in names {
+        for x in names {
+            plots.push(json!({"type": "scatter", "x": x, "y": if x == y { "tmtsf" } else { y }}));
+        }
+    }
+    let layout = json!({"cols": 4, "plots": plots});
+    let hash: String = layout
+        .to_string()
+        .bytes()
+        .map(|b| format!("%{b:02X}"))
+        .collect();
+    let t0 = Instant::now();
+    c.goto(&server.url(&format!("/?poll=60000#layout={hash}")))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 120).await;
+    let load = t0.elapsed();
+    assert_eq!(counts(&c).await["candidates"], N);
+    let hl = js(&c, "return window.seekerViewer.highlighted(15)").await;
+    assert_eq!(
+        hl["base"],
+        N - N / 50,
+        "every 50th tmtsf is not finite and not drawn"
+    );
+
+    // Plot 2 is top speed (x) against fuel (y): brush 52.5..57.5 mph by
+    // 12.5..17.5 gal, 5 x 5 grid points of 20,000 / 300 survivors each.
+    let [x0, kx, y0, ky] = axis_map(&c, 1).await;
+    let a = ((x0 + kx * 52.5).round(), (y0 + ky * 12.5).round());
+    let b = ((x0 + kx * 57.5).round(), (y0 + ky * 17.5).round());
+    let t1 = Instant::now();
+    drag(&c, &[a, b]).await;
+    let brush = t1.elapsed();
+    let (xs, ys) = (
+        ((a.0 - x0) / kx, (b.0 - x0) / kx),
+        ((a.1 - y0) / ky, (b.1 - y0) / ky),
+    );
+    let span = |r: (f64, f64)| (r.0.min(r.1), r.0.max(r.1));
+    let (xs, ys) = (span(xs), span(ys));
+    let want = ids_where(N, |s| inside(xs, s.metrics[1]) && inside(ys, s.metrics[0]));
+    let k = counts(&c).await;
+    assert_eq!(k["selections"][0]["count"], want.len());
+    let hl = js(&c, "return window.seekerViewer.highlighted(12)").await;
+    assert_eq!(hl["selections"][0], want.len(), "{hl}");
+    // A steady-state redraw of all 16 plots, WebGL only (no data change).
+    let redraw = js(
+        &c,
+        "const gd = window.seekerViewer.plotDiv(); const a = performance.now();
+         return Plotly.relayout(gd, {'xaxis.range': [11, 28]}).then(() => new Promise((res) =>
+           requestAnimationFrame(() => requestAnimationFrame(() => res(performance.now() - a)))));",
+    )
+    .await;
+    let renderer = js(
+        &c,
+        "const gl = document.createElement('canvas').getContext('webgl');
+         const ext = gl && gl.getExtension('WEBGL_debug_renderer_info');
+         return gl ? String(gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER)) : 'no webgl';",
+    )
+    .await;
+    let render_ms = js(&c, "return window.seekerViewer.lastRenderMs").await;
+    println!(
+        "20,000 survivors, 4 x 4 grid, WebGL renderer {renderer}: page ready in {:.1} s; mouse drag (300 ms of moves) to highlighted in all plots {:.2} s; rebuild and react after the brush {:.0} ms; WebGL redraw of all plots {:.0} ms",
+        load.as_secs_f64(),
+        brush.as_secs_f64(),
+        render_ms.as_f64().unwrap_or(f64::NAN),
+        redraw.as_f64().unwrap_or(f64::NAN)
+    );
+    screenshot(&c, "viewer-20000.png").await;
+    c.close().await.expect("close browser");
+    drop(driver);
+    let _ = std::fs::remove_dir_all(&profile);
 }

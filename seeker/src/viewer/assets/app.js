@@ -34,6 +34,7 @@
     renders: 0,
     lastRenderMs: 0,
     polls: 0,
+    timings: {},
   };
 
   const $ = (id) => document.getElementById(id);
@@ -356,7 +357,15 @@
     const f = figure();
     S.traceInfo = f.info;
     rendering = true;
-    const config = { responsive: true, displaylogo: false, modeBarButtonsToAdd: ['select2d', 'lasso2d'] };
+    // WebGL drawn at the screen's own pixel ratio, not plotly's default of
+    // 2: on an ordinary screen that is a quarter of the pixels to draw on
+    // every brush move.
+    const config = {
+      responsive: true,
+      displaylogo: false,
+      modeBarButtonsToAdd: ['select2d', 'lasso2d'],
+      plotGlPixelRatio: Math.min(4, Math.max(1, window.devicePixelRatio || 1)),
+    };
     return Plotly.react($('plots'), f.traces, f.layout, config).then(() => {
       rendering = false;
       S.renders += 1;
@@ -632,6 +641,7 @@
 
   async function start() {
     try {
+      const t0 = performance.now();
       const meta = await getJson('api/meta');
       S.meta = meta;
       S.cols = columnsFrom(meta);
@@ -639,13 +649,16 @@
       $('run').textContent = meta.run;
       $('status').textContent = meta.status;
       setData(await getJson('api/survivors'));
+      S.timings.fetch = performance.now() - t0;
       S.layout = layoutFromHash() || defaultLayout();
       writeHash();
       newSelection();
       options($('constraint-column'), plotColumns(), null);
       renderConstraintInputs();
       bindPlotEvents();
+      S.timings.beforeRender = performance.now() - t0;
       await update();
+      S.timings.ready = performance.now() - t0;
       S.ready = true;
       setTimeout(poll, pollMs);
     } catch (e) {
@@ -701,6 +714,7 @@
     get renders() { return S.renders; },
     get lastRenderMs() { return S.lastRenderMs; },
     get polls() { return S.polls; },
+    get timings() { return Object.assign({}, S.timings); },
     plotDiv: () => $('plots'),
     counts() {
       return {
