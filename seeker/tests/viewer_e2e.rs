@@ -470,6 +470,37 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
         }
     }
 
+    // Sort the table by fuel, twice for descending: the first row then has
+    // the most fuel, 29 gal, and the lowest such id, 20 (i = 19).
+    for _ in 0..2 {
+        c.execute(
+            "document.querySelector('#table th[data-col=\"fuel_gal\"]').click(); return null",
+            vec![],
+        )
+        .await
+        .expect("sort");
+    }
+    let first = js(
+        &c,
+        "const cols = [...document.querySelectorAll('#table th')].map((th) => th.dataset.col);
+         const cells = [...document.querySelectorAll('#table tbody tr:first-child td')].map((td) => td.textContent);
+         return [cells[cols.indexOf('id')], cells[cols.indexOf('fuel_gal')]];",
+    )
+    .await;
+    assert_eq!(first, json!(["20", "29"]));
+    // Rename the active selection through its field.
+    c.execute(
+        "const f = document.getElementById('selection-name'); f.value = 'lightest powertrains';
+         f.dispatchEvent(new Event('change')); return null",
+        vec![],
+    )
+    .await
+    .expect("rename");
+    assert_eq!(
+        counts(&c).await["selections"][1]["name"],
+        "lightest powertrains"
+    );
+
     // Live: a survivor evicted and one added in the source show on the page.
     let v0 = js(&c, "return window.seekerViewer.version").await;
     assert!(src.evict(1));

@@ -469,6 +469,8 @@
       item.onclick = () => { S.active = j; update(); };
       list.appendChild(item);
     });
+    const active = S.selections[S.active];
+    if (active && document.activeElement !== $('selection-name')) $('selection-name').value = active.name;
     const gold = el('div', { className: 'sel-item' }, [el('span', { className: 'swatch' }), el('span', {}, ['intersection: ' + inter])]);
     gold.firstChild.style.background = GOLD;
     list.appendChild(gold);
@@ -680,6 +682,11 @@
       layoutChanged();
     };
     $('new-selection').onclick = () => newSelection();
+    $('selection-name').onchange = () => {
+      const sel = S.selections[S.active];
+      const name = $('selection-name').value.trim();
+      if (sel && name) { sel.name = name; update(); }
+    };
     $('clear-selection').onclick = () => setActiveIds([]);
     $('delete-selection').onclick = () => {
       if (S.selections.length > 1) {
