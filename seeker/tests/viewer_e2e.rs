@@ -143,22 +143,7 @@ async fn counts(c: &Client) -> Value {
 /// The screen position of data values on plot `plot`'s axes: for a linear
 /// axis, screen_x = x0 + kx * x, screen_y = y0 + ky * y.
 async fn axis_map(c: &Client, plot: usize) -> [f64; 4] {
-    let n = if plot == 0 {
-        String::new()
-    } else {
-        (plot + 1).to_string()
-    };
-    let v = js(
-        c,
-        &format!(
-            "const gd = window.seekerViewer.plotDiv();
-             const xa = gd._fullLayout.xaxis{n}, ya = gd._fullLayout.yaxis{n};
-             const r = gd.getBoundingClientRect();
-             const x0 = r.left + xa._offset + xa.l2p(0), y0 = r.top + ya._offset + ya.l2p(0);
-             return [x0, r.left + xa._offset + xa.l2p(1) - x0, y0, r.top + ya._offset + ya.l2p(1) - y0];"
-        ),
-    )
-    .await;
+    let v = js(c, &format!("return window.seekerViewer.axisMap({plot})")).await;
     let a: Vec<f64> = v
         .as_array()
         .expect("axis map")
@@ -221,58 +206,15 @@ fn in_polygon(poly: &[(f64, f64)], p: (f64, f64)) -> (bool, f64) {
 /// low to high, so that the expected selection is computed from what was
 /// drawn.
 async fn brush(c: &Client, plot: usize, x0: f64, y0: f64, x1: f64, y1: f64) -> [(f64, f64); 2] {
-    let n = if plot == 0 {
-        String::new()
-    } else {
-        (plot + 1).to_string()
-    };
-    let px = js(
-        c,
-        &format!(
-            "const gd = window.seekerViewer.plotDiv();
-             const xa = gd._fullLayout.xaxis{n}, ya = gd._fullLayout.yaxis{n};
-             const r = gd.getBoundingClientRect();
-             const p = (x, y) => [Math.round(r.left + xa._offset + xa.l2p(x)), Math.round(r.top + ya._offset + ya.l2p(y))];
-             const d = (q) => [xa.p2l(q[0] - r.left - xa._offset), ya.p2l(q[1] - r.top - ya._offset)];
-             const a = p({x0}, {y0}), b = p({x1}, {y1});
-             return a.concat(b, d(a), d(b));"
-        ),
-    )
-    .await;
-    let p: Vec<f64> = px
-        .as_array()
-        .expect("pixel coordinates")
-        .iter()
-        .map(|v| v.as_f64().expect("number"))
-        .collect();
-    let before = js(c, "return window.seekerViewer.renders").await;
-    let mouse = MouseActions::new("mouse".into())
-        .then(PointerAction::MoveTo {
-            duration: None,
-            x: p[0],
-            y: p[1],
-        })
-        .then(PointerAction::Down {
-            button: MOUSE_BUTTON_LEFT,
-        })
-        .then(PointerAction::MoveTo {
-            duration: Some(Duration::from_millis(150)),
-            x: (p[0] + p[2]) / 2.0,
-            y: (p[1] + p[3]) / 2.0,
-        })
-        .then(PointerAction::MoveTo {
-            duration: Some(Duration::from_millis(150)),
-            x: p[2],
-            y: p[3],
-        })
-        .then(PointerAction::Up {
-            button: MOUSE_BUTTON_LEFT,
-        });
-    c.perform_actions(mouse).await.expect("mouse drag");
-    c.release_actions().await.expect("release");
-    wait_for(c, &format!("window.seekerViewer.renders > {before}"), 10).await;
-    let span = |a: f64, b: f64| (a.min(b), a.max(b));
-    [span(p[4], p[6]), span(p[5], p[7])]
+    let [ox, kx, oy, ky] = axis_map(c, plot).await;
+    let a = ((ox + kx * x0).round(), (oy + ky * y0).round());
+    let b = ((ox + kx * x1).round(), (oy + ky * y1).round());
+    drag(c, &[a, ((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0), b]).await;
+    let span = |p: f64, q: f64| (p.min(q), p.max(q));
+    [
+        span((a.0 - ox) / kx, (b.0 - ox) / kx),
+        span((a.1 - oy) / ky, (b.1 - oy) / ky),
+    ]
 }
 
 fn inside(r: (f64, f64), v: f64) -> bool {
@@ -342,7 +284,7 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
     assert_eq!(layout["plots"][0]["flipX"], false);
     let reversed = js(
         &c,
-        "const r = window.seekerViewer.plotDiv()._fullLayout.xaxis2.range; return r[0] > r[1]",
+        "const r = window.seekerViewer.axisRanges(1).x; return r[0] > r[1]",
     )
     .await;
     assert_eq!(reversed, true, "a flipped axis runs from high to low");
@@ -362,10 +304,11 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
     assert_eq!(hl["base"], N);
 
     // A second selection, in plot 2 on a flipped axis: recovered energy
-    // about 40..=69 % and mass about 1000..=1249 kg (a pixel of the mass
-    // axis spans more than 1 kg, so the exact box is the one drawn).
+    // 40..=69 % and mass 1008..=1240 kg. A pixel of the mass axis spans
+    // about 1.7 kg, so the mass edges sit in gaps of the survivors' masses
+    // (none in 1001..=1007 or 1241..=1248 kg), more than 2 px from any.
     js(&c, "window.seekerViewer.newSelection('light'); return null").await;
-    let [bx, by] = brush(&c, 1, 39.5, 999.5, 69.5, 1249.5).await;
+    let [bx, by] = brush(&c, 1, 39.5, 1004.0, 69.5, 1244.5).await;
     let want_purple = ids_where(N, |s| inside(bx, s.metrics[2]) && inside(by, s.metrics[3]));
     assert!(want_purple.len() > 25, "{}", want_purple.len());
     let got_purple = id_set(&js(&c, "return window.seekerViewer.selectionIds(1)").await);
@@ -534,7 +477,7 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
     assert_eq!(layout["plots"][0]["flipX"], true);
     let reversed = js(
         &c,
-        "const r = window.seekerViewer.plotDiv()._fullLayout.xaxis.range; return r[0] > r[1]",
+        "const r = window.seekerViewer.axisRanges(0).x; return r[0] > r[1]",
     )
     .await;
     assert_eq!(reversed, true, "a flipped axis runs from high to low");
@@ -619,10 +562,14 @@ async fn lasso_and_histogram_brushing_select_what_they_cover() {
         "the histogram shows the lasso's candidates: {hl}"
     );
 
-    // Brush the histogram's bars with their centres between 1100 and 1300 kg
-    // in a new selection. The page bins 1000..=1499 kg into 30 bars of
-    // 499/30 kg starting half a bar below the minimum; no mass (an integer)
-    // falls on a bar edge.
+    // Brush the histogram's bars 7..=17 in a new selection, from the left
+    // edge of bar 7 to the right edge of bar 17, so that every bar centre is
+    // half a bar (about 8 px) from the box. The page bins 1000..=1499 kg into
+    // 30 bars of 499/30 kg starting half a bar below the minimum; no mass
+    // (an integer) falls on a bar edge.
+    let size = 499.0 / 30.0;
+    let start = 1000.0 - size / 2.0;
+    let bin = |m: f64| ((m - start) / size).floor();
     js(&c, "window.seekerViewer.newSelection('mass'); return null").await;
     c.execute(
         "document.querySelector('.modebar-btn[data-val=\"select\"]').click(); return null",
@@ -631,31 +578,20 @@ async fn lasso_and_histogram_brushing_select_what_they_cover() {
     .await
     .expect("box mode");
     let [x0, kx, y0, ky] = axis_map(&c, 1).await;
-    let yr = js(
-        &c,
-        "return window.seekerViewer.plotDiv()._fullLayout.yaxis2.range",
-    )
-    .await;
+    let yr = js(&c, "return window.seekerViewer.axisRanges(1).y").await;
     let (ylo, yhi) = (yr[0].as_f64().expect("y"), yr[1].as_f64().expect("y"));
     let a = (
-        (x0 + kx * 1100.0).round(),
+        (x0 + kx * (start + 7.0 * size)).round(),
         (y0 + ky * (ylo + 0.02 * (yhi - ylo))).round(),
     );
     let b = (
-        (x0 + kx * 1300.0).round(),
+        (x0 + kx * (start + 18.0 * size)).round(),
         (y0 + ky * (yhi - 0.02 * (yhi - ylo))).round(),
     );
     drag(&c, &[a, b]).await;
-    let (lo, hi) = ((a.0 - x0) / kx, (b.0 - x0) / kx);
-    let size = 499.0 / 30.0;
-    let start = 1000.0 - size / 2.0;
     let want: BTreeSet<u64> = survivors(N)
         .iter()
-        .filter(|s| {
-            let bin = ((s.metrics[3] - start) / size).floor();
-            let centre = start + (bin + 0.5) * size;
-            lo < centre && centre < hi
-        })
+        .filter(|s| (7.0..=17.0).contains(&bin(s.metrics[3])))
         .map(|s| s.id)
         .collect();
     assert!(want.len() > 50, "{}", want.len());
@@ -735,8 +671,8 @@ async fn twenty_thousand_survivors_in_a_four_by_four_grid() {
     // A steady-state redraw of all 16 plots, WebGL only (no data change).
     let redraw = js(
         &c,
-        "const gd = window.seekerViewer.plotDiv(); const a = performance.now();
-         return Plotly.relayout(gd, {'xaxis.range': [11, 28]}).then(() => new Promise((res) =>
+        "const a = performance.now();
+         return Promise.all(window.seekerViewer.plotDivs().map((gd) => Plotly.relayout(gd, {'xaxis.range': [11, 28]}))).then(() => new Promise((res) =>
            requestAnimationFrame(() => requestAnimationFrame(() => res(performance.now() - a)))));",
     )
     .await;

@@ -29,7 +29,8 @@
     active: 0,
     sort: { col: 'id', dir: 1 },
     candidates: [],
-    traceInfo: [],
+    rowInfo: [],
+    dragmode: 'select',
     ready: false,
     renders: 0,
     lastRenderMs: 0,
@@ -268,21 +269,22 @@
     return { start: min - size / 2, end: max + size / 2, size };
   }
 
-  function figure() {
+  // One plotly figure per row of the grid: a brush redraws only its own
+  // figure's WebGL canvas, not every plot on the page, and the few figures
+  // stay far below the browser's limit on WebGL contexts.
+  function rowFigure(r, cols) {
     const l = S.layout;
-    const n = l.plots.length;
-    const cols = Math.max(1, Math.min(l.cols, n || 1));
-    const rows = Math.max(1, Math.ceil(n / cols));
     const traces = [];
     const info = [];
+    const top = r === 0 ? 40 : 10;
     const layout = {
-      dragmode: 'select',
+      dragmode: S.dragmode,
       hovermode: 'closest',
       barmode: 'overlay',
-      showlegend: true,
+      showlegend: r === 0,
       legend: { orientation: 'h', y: 1.0, yanchor: 'bottom' },
-      height: 60 + rows * 330,
-      margin: { l: 60, r: 20, t: 40, b: 50 },
+      height: 330 + top,
+      margin: { l: 60, r: 20, t: top, b: 50 },
       uirevision: 'viewer',
       // A new revision on every render drops plotly's own selected points:
       // its indices would point into the previous traces, and its
@@ -290,22 +292,24 @@
       selectionrevision: S.renders + 1,
     };
     const lay = layers();
-    l.plots.forEach((p, i) => {
-      const ax = axisIds(i);
-      const r = Math.floor(i / cols);
-      const c = i % cols;
-      const gx = 0.06 / cols;
-      const gy = 0.12 / rows;
+    for (let c = 0; c < cols; c++) {
+      const i = r * cols + c;
+      const p = l.plots[i];
+      if (!p) break;
+      const ax = axisIds(c);
+      // Room on the left of every plot but the first (which has the
+      // figure's margin) for its y axis' ticks and title.
+      const left = c === 0 ? 0 : 0.16 / cols;
       const xc = S.colByName.get(p.x);
       layout[ax.xKey] = {
-        domain: [c / cols + gx / 2, (c + 1) / cols - gx / 2],
+        domain: [c / cols + left, (c + 1) / cols - 0.02 / cols],
         anchor: ax.y,
         title: { text: p.x },
         autorange: p.type === 'scatter' && p.flipX ? 'reversed' : true,
         uirevision: p.x + (p.flipX ? '-r' : ''),
       };
       layout[ax.yKey] = {
-        domain: [1 - (r + 1) / rows + gy / 2, 1 - r / rows - gy / 2],
+        domain: [0, 1],
         anchor: ax.x,
         title: { text: p.type === 'scatter' ? p.y : 'count' },
         autorange: p.type === 'scatter' && p.flipY ? 'reversed' : true,
@@ -337,7 +341,7 @@
           }
           const t = {
             type: 'histogram', x, xaxis: ax.x, yaxis: ax.y, name: ly.name, legendgroup: ly.name,
-            showlegend: i === 0 && l.plots[0].type === 'hist',
+            showlegend: i === 0,
             marker: { color: ly.color }, opacity: ly.role === 'base' ? 0.6 : 0.9,
             unselected: { marker: { opacity: 0.6 } },
           };
@@ -346,17 +350,34 @@
           info.push({ plot: i, role: ly.role, sel: ly.sel, ids });
         });
       }
-    });
+    }
     return { traces, layout, info };
   }
 
-  let rendering = false;
+  function gridShape() {
+    const n = S.layout.plots.length;
+    const cols = Math.max(1, Math.min(S.layout.cols, n || 1));
+    return { cols, rows: Math.ceil(n / cols) };
+  }
+
+  let rendering = 0;
+
+  function rowDiv(r) {
+    const box = $('plots');
+    while (box.children.length <= r) box.appendChild(el('div', { className: 'plot-row' }));
+    return box.children[r];
+  }
 
   function renderPlots() {
     const t0 = performance.now();
-    const f = figure();
-    S.traceInfo = f.info;
-    rendering = true;
+    const { cols, rows } = gridShape();
+    const box = $('plots');
+    while (box.children.length > rows) {
+      const last = box.lastChild;
+      Plotly.purge(last);
+      last.remove();
+      S.rowInfo.length = Math.min(S.rowInfo.length, box.children.length);
+    }
     // WebGL drawn at the screen's own pixel ratio, not plotly's default of
     // 2: on an ordinary screen that is a quarter of the pixels to draw on
     // every brush move.
@@ -366,18 +387,31 @@
       modeBarButtonsToAdd: ['select2d', 'lasso2d'],
       plotGlPixelRatio: Math.min(4, Math.max(1, window.devicePixelRatio || 1)),
     };
-    return Plotly.react($('plots'), f.traces, f.layout, config).then(() => {
-      rendering = false;
+    const done = [];
+    rendering += 1;
+    for (let r = 0; r < rows; r++) {
+      const f = rowFigure(r, cols);
+      S.rowInfo[r] = f.info;
+      const div = rowDiv(r);
+      done.push(Plotly.react(div, f.traces, f.layout, config));
+      // plotly makes the div an event emitter in its first react.
+      if (!div.dataset.bound) {
+        bindPlotEvents(div, r);
+        div.dataset.bound = 'yes';
+      }
+    }
+    return Promise.all(done).then(() => {
+      rendering -= 1;
       S.renders += 1;
       S.lastRenderMs = performance.now() - t0;
     });
   }
 
-  function idsFromEvent(ev) {
+  function idsFromEvent(ev, info) {
     const ids = new Set();
     if (!ev || !Array.isArray(ev.points)) return ids;
     for (const pt of ev.points) {
-      const inf = S.traceInfo[pt.curveNumber];
+      const inf = info[pt.curveNumber];
       if (!inf) continue;
       const nums = Array.isArray(pt.pointNumbers) ? pt.pointNumbers : [pt.pointNumber];
       for (const k of nums) {
@@ -388,16 +422,31 @@
     return ids;
   }
 
-  function bindPlotEvents() {
-    const gd = $('plots');
-    gd.on('plotly_selected', (ev) => {
-      if (rendering || !ev) return;
-      setActiveIds(idsFromEvent(ev));
+  function bindPlotEvents(div, r) {
+    div.on('plotly_selected', (ev) => {
+      if (rendering > 0 || !ev) return;
+      setActiveIds(idsFromEvent(ev, S.rowInfo[r] || []));
     });
-    gd.on('plotly_deselect', () => {
-      if (rendering) return;
+    div.on('plotly_deselect', () => {
+      if (rendering > 0) return;
       setActiveIds([]);
     });
+    // The box or lasso mode chosen in one row's mode bar holds for all rows.
+    div.on('plotly_relayout', (ev) => {
+      if (ev && (ev.dragmode === 'select' || ev.dragmode === 'lasso') && ev.dragmode !== S.dragmode) {
+        S.dragmode = ev.dragmode;
+        renderPlots();
+      }
+    });
+  }
+
+  // Where plot `i` and its axes are: its figure and plotly's axis names.
+  function plotAxes(i) {
+    const { cols } = gridShape();
+    const div = $('plots').children[Math.floor(i / cols)];
+    const ax = axisIds(i % cols);
+    if (!div || !div._fullLayout) throw new Error('no plot ' + i);
+    return { div, xa: div._fullLayout[ax.xKey], ya: div._fullLayout[ax.yKey] };
   }
 
   // ---- controls ----
@@ -657,7 +706,6 @@
       newSelection();
       options($('constraint-column'), plotColumns(), null);
       renderConstraintInputs();
-      bindPlotEvents();
       S.timings.beforeRender = performance.now() - t0;
       await update();
       S.timings.ready = performance.now() - t0;
@@ -722,7 +770,20 @@
     get lastRenderMs() { return S.lastRenderMs; },
     get polls() { return S.polls; },
     get timings() { return Object.assign({}, S.timings); },
-    plotDiv: () => $('plots'),
+    plotDivs: () => [...$('plots').children],
+    // Screen position of data on plot i's linear axes: screen_x = x0 + kx * x,
+    // screen_y = y0 + ky * y.
+    axisMap(i) {
+      const { div, xa, ya } = plotAxes(i);
+      const b = div.getBoundingClientRect();
+      const x0 = b.left + xa._offset + xa.l2p(0);
+      const y0 = b.top + ya._offset + ya.l2p(0);
+      return [x0, b.left + xa._offset + xa.l2p(1) - x0, y0, b.top + ya._offset + ya.l2p(1) - y0];
+    },
+    axisRanges(i) {
+      const { xa, ya } = plotAxes(i);
+      return { x: xa.range.slice(), y: ya.range.slice() };
+    },
     counts() {
       return {
         survivors: S.survivors.length,
@@ -737,7 +798,7 @@
     // How many points each layer draws in plot `i`: {base, gold, selections: [...]}.
     highlighted(i) {
       const out = { base: 0, gold: 0, selections: [] };
-      S.traceInfo.forEach((inf) => {
+      S.rowInfo.flat().forEach((inf) => {
         if (inf.plot !== i) return;
         if (inf.role === 'base') out.base = inf.ids.length;
         else if (inf.role === 'gold') out.gold = inf.ids.length;
