@@ -34,6 +34,10 @@
 //!   `GET /assets/{app.js,app.css,plotly.min.js}` — its
 //!   assets.
 //!
+//! The page keeps its state in `window.seekerViewer` (counts of survivors,
+//! candidates, selections and intersection; the narrowing history; the
+//! layout; `csv()`), which the browser tests query and drive.
+//!
 //! Unknown paths get 404, other methods than GET 405, unknown or malformed
 //! query parameters 400. When a token is configured every request (page,
 //! assets and API) must carry it, as `Authorization: Bearer TOKEN` or as the
@@ -402,8 +406,27 @@ pub fn router<S: SurvivorSource>(source: S, token: Option<String>) -> Router {
         .with_state(app)
 }
 
-/// Serves the viewer on `listener` from `source` until `shutdown` resolves.
-/// With `token` set, every request must carry it (see the module docs).
+/// Serves the viewer on `listener` from `source` until `shutdown` resolves
+/// (in-flight requests are then finished). With `token` set, every request
+/// must carry it (see the module docs).
+///
+/// ```no_run
+/// use seeker::viewer::{MemorySource, RunStatus, ViewMeta, serve};
+///
+/// # async fn run() -> std::io::Result<()> {
+/// let source = MemorySource::new(ViewMeta {
+///     run: "fmtv".into(),
+///     status: RunStatus::Running,
+///     variables: Vec::new(),
+///     metrics: Vec::new(),
+/// });
+/// let listener = tokio::net::TcpListener::bind("127.0.0.1:8080").await?;
+/// let shutdown = async {
+///     let _ = tokio::signal::ctrl_c().await;
+/// };
+/// serve(listener, source, Some("secret".into()), shutdown).await
+/// # }
+/// ```
 pub async fn serve<S, F>(
     listener: TcpListener,
     source: S,
