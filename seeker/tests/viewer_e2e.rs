@@ -496,10 +496,12 @@ async fn lasso_and_histogram_brushing_select_what_they_cover() {
     let driver = start_driver().await;
     let profile = fresh_profile("lasso");
     let c = browser(&driver, &profile).await;
-    // Plot 1: fuel vs top speed; plot 2: a histogram of powertrain mass.
+    // Plot 1: fuel vs top speed; plots 2 and 3: histograms of powertrain
+    // mass and of storage type.
     let layout = json!({"cols": 2, "plots": [
         {"type": "scatter", "x": "fuel_gal", "y": "top_speed_mph", "flipX": false, "flipY": false},
-        {"type": "hist", "x": "powertrain_mass_kg"}
+        {"type": "hist", "x": "powertrain_mass_kg"},
+        {"type": "hist", "x": "storage_type"}
     ]});
     let hash: String = layout
         .to_string()
@@ -561,6 +563,10 @@ async fn lasso_and_histogram_brushing_select_what_they_cover() {
         want.len(),
         "the histogram shows the lasso's candidates: {hl}"
     );
+    // So does the histogram of a textual variable, one bar per storage type.
+    let hl = js(&c, "return window.seekerViewer.highlighted(2)").await;
+    assert_eq!(hl["selections"][0], want.len(), "{hl}");
+    assert_eq!(hl["base"], N);
 
     // Brush the histogram's bars 7..=17 in a new selection, from the left
     // edge of bar 7 to the right edge of bar 17, so that every bar centre is

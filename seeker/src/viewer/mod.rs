@@ -767,6 +767,45 @@ mod tests {
     }
 
     #[test]
+    fn csv_quotes_names_and_leaves_non_finite_metrics_empty() {
+        let meta = ViewMeta {
+            run: "r".into(),
+            status: RunStatus::Finished,
+            variables: vec![VariableInfo {
+                name: "storage_type".into(),
+                unit: String::new(),
+                textual: true,
+                description: String::new(),
+            }],
+            metrics: vec![MetricInfo {
+                name: "fuel_gal".into(),
+                unit: "gal".into(),
+                sense: Some(Sense::Min),
+            }],
+        };
+        let set = SurvivorSet {
+            version: 1,
+            survivors: vec![
+                Survivor {
+                    id: 7,
+                    design: vec![DesignValue::Text("caps, \"big\"".into())],
+                    metrics: vec![12.5],
+                },
+                Survivor {
+                    id: 8,
+                    design: vec![DesignValue::Text("nimh".into())],
+                    metrics: vec![f64::NAN],
+                },
+            ],
+        };
+        let csv = survivors_csv(&meta, &set).expect("csv");
+        assert_eq!(
+            csv,
+            "id,storage_type,fuel_gal\n7,\"caps, \"\"big\"\"\",12.5\n8,nimh,\n"
+        );
+    }
+
+    #[test]
     fn percent_encoding_keeps_unreserved_only() {
         assert_eq!(percent_encode("a-b_c.d~9"), "a-b_c.d~9");
         assert_eq!(percent_encode("a b&c\"<"), "a%20b%26c%22%3C");

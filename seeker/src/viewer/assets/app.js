@@ -342,7 +342,10 @@
           const t = {
             type: 'histogram', x, xaxis: ax.x, yaxis: ax.y, name: ly.name, legendgroup: ly.name,
             showlegend: i === 0,
-            marker: { color: ly.color }, opacity: ly.role === 'base' ? 0.6 : 0.9,
+            marker: { color: ly.color },
+            // Overlaid bars of several selections blend rather than hide
+            // each other.
+            opacity: ly.role === 'sel' ? 0.55 : ly.role === 'base' ? 0.5 : 0.9,
             unselected: { marker: { opacity: 0.6 } },
           };
           if (bins) { t.xbins = bins; t.autobinx = false; }
