@@ -23,7 +23,9 @@ const CHROMIUM: &str = "/usr/bin/chromium";
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
 const INSTALL: &str = "apt-get update && apt-get install -y chromium chromium-driver";
 
-/// A chromedriver child process, killed on drop.
+/// A chromedriver child process in a process group of its own, which the
+/// browsers it starts join; the whole group is ended on drop, so that a test
+/// that fails before closing its session leaves no browser behind.
 struct Driver {
     child: tokio::process::Child,
     port: u16,
@@ -31,6 +33,12 @@ struct Driver {
 
 impl Drop for Driver {
     fn drop(&mut self) {
+        if let Some(pid) = self.child.id() {
+            let _ = std::process::Command::new("kill")
+                .args(["-TERM", "--", &format!("-{pid}")])
+                .stderr(Stdio::null())
+                .status();
+        }
         let _ = self.child.start_kill();
     }
 }
@@ -53,6 +61,7 @@ async fn start_driver() -> Driver {
         .arg(format!("--port={port}"))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
+        .process_group(0)
         .kill_on_drop(true)
         .spawn()
         .unwrap_or_else(|e| panic!("cannot start {CHROMEDRIVER}: {e}; install with `{INSTALL}`"));
