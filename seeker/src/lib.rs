@@ -21,4 +21,5 @@ pub mod space;
 pub mod store;
 pub mod terrain_cmd;
 pub mod units;
+pub mod viewer;
 pub mod worker;
