@@ -61,10 +61,13 @@ fn key(path: &Path) -> String {
 
 impl Files for Bundle {
     fn read(&self, path: &Path) -> Result<String, InputError> {
-        self.files.get(&key(path)).cloned().ok_or_else(|| InputError::Parse {
-            path: path.to_path_buf(),
-            message: "is not among the files the seeker sent for this run".into(),
-        })
+        self.files
+            .get(&key(path))
+            .cloned()
+            .ok_or_else(|| InputError::Parse {
+                path: path.to_path_buf(),
+                message: "is not among the files the seeker sent for this run".into(),
+            })
     }
 
     fn csv_in(&self, dir: &Path) -> Result<Vec<PathBuf>, InputError> {
@@ -95,11 +98,16 @@ impl<F: Files> Recording<F> {
     }
 
     pub fn into_bundle(self) -> Bundle {
-        self.seen.into_inner().unwrap_or_else(|poisoned| poisoned.into_inner())
+        self.seen
+            .into_inner()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
     }
 
     fn remember(&self, f: impl FnOnce(&mut Bundle)) {
-        let mut seen = self.seen.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let mut seen = self
+            .seen
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
         f(&mut seen);
     }
 }
@@ -116,7 +124,8 @@ impl<F: Files> Files for Recording<F> {
     fn csv_in(&self, dir: &Path) -> Result<Vec<PathBuf>, InputError> {
         let files = self.inner.csv_in(dir)?;
         self.remember(|b| {
-            b.dirs.insert(key(dir), files.iter().map(|p| key(p)).collect());
+            b.dirs
+                .insert(key(dir), files.iter().map(|p| key(p)).collect());
         });
         Ok(files)
     }

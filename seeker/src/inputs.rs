@@ -34,7 +34,6 @@ pub enum InputError {
     },
 }
 
-
 /// Parses TOML into `T`; the toml crate's message already carries the line,
 /// column and key.
 pub fn parse_toml<T: serde::de::DeserializeOwned>(
@@ -98,7 +97,11 @@ pub fn load_cycle(path: &Path, default_terrain: &Terrain) -> Result<Cycle, Input
     load_cycle_from(&Disk, path, default_terrain)
 }
 
-pub fn load_cycle_from(files: &dyn Files, path: &Path, default_terrain: &Terrain) -> Result<Cycle, InputError> {
+pub fn load_cycle_from(
+    files: &dyn Files,
+    path: &Path,
+    default_terrain: &Terrain,
+) -> Result<Cycle, InputError> {
     let text = files.read(path)?;
     parse_cycle(path, &text, default_terrain)
 }

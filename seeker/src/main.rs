@@ -5,8 +5,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
+use seeker::coordinator::auth::load_token;
 use seeker::cycle_cmd::{self, CycleArgs};
 use seeker::filter_cmd::{self, FilterArgs};
+use seeker::results::RunSource;
+use seeker::run::StartConfig;
 use seeker::simulate::{PowertrainKind, SimulateConfig, TestSpec, simulate};
 use seeker::terrain_cmd::{self, TerrainArgs};
 use sim_core::spec::ControllerKind;
@@ -21,6 +24,17 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run a design space: enumerate it into the job table, evaluate every
+    /// candidate on local (and remote) workers, keep the Pareto-optimal ones.
+    Start(StartArgs),
+    /// Counts by state, rate, connected workers and survivors of a running seeker.
+    Status(StatusArgs),
+    /// The surviving designs of a finished or running run.
+    Survivors(SurvivorsArgs),
+    /// Every result of a run, for pandas or a spreadsheet.
+    Export(ExportArgs),
+    /// Serve the viewer of a run's survivors.
+    View(ViewArgs),
     /// Simulate one design on a driving cycle or an acceleration test.
     Simulate(SimulateArgs),
     /// Keep the Pareto-optimal (non-dominated) rows of a CSV of candidates.
@@ -119,8 +133,222 @@ impl SimulateArgs {
     }
 }
 
+/// Where a read command finds its run.
+#[derive(Debug, clap::Args)]
+#[group(required = true, multiple = false)]
+struct SourceArgs {
+    /// The space file: reads its default database beside it.
+    #[arg(long)]
+    space: Option<PathBuf>,
+    /// A database URL: sqlite://PATH or postgres://USER@HOST:PORT/DB.
+    #[arg(long)]
+    db: Option<String>,
+    /// A running seeker's gRPC address, e.g. http://127.0.0.1:50051.
+    #[arg(long)]
+    seeker: Option<String>,
+}
+
+impl SourceArgs {
+    fn into_source(self, token_file: Option<&std::path::Path>) -> anyhow::Result<RunSource> {
+        Ok(match (self.space, self.db, self.seeker) {
+            (Some(p), None, None) => RunSource::Space(p),
+            (None, Some(u), None) => RunSource::Db(u),
+            (None, None, Some(url)) => RunSource::Seeker {
+                url,
+                token: load_token(token_file)?,
+            },
+            _ => anyhow::bail!("give one of --space, --db or --seeker"),
+        })
+    }
+}
+
+#[derive(Debug, clap::Args)]
+struct StartArgs {
+    /// The design space, e.g. examples/fmtv-space.toml.
+    #[arg(long)]
+    space: PathBuf,
+    /// The job table [default: a SQLite file beside the space]; or postgres://...
+    #[arg(long)]
+    db: Option<String>,
+    /// gRPC address for workers and `seeker status`.
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    listen: std::net::SocketAddr,
+    /// HTTP address of the viewer while the run goes on.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    http: std::net::SocketAddr,
+    /// Evaluation threads in this process [default: every core]; 0 serves remote workers only.
+    #[arg(long)]
+    local_workers: Option<usize>,
+    /// A file holding the shared token workers and clients must send (else SEEKER_TOKEN).
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+    /// No progress line.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, clap::Args)]
+struct StatusArgs {
+    #[arg(long, default_value = "http://127.0.0.1:50051")]
+    seeker: String,
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Format {
+    Table,
+    Csv,
+    Json,
+}
+
+#[derive(Debug, clap::Args)]
+struct SurvivorsArgs {
+    #[command(flatten)]
+    source: SourceArgs,
+    #[arg(long, value_enum, default_value = "table")]
+    format: Format,
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+}
+
+#[derive(Debug, clap::Args)]
+struct ExportArgs {
+    #[command(flatten)]
+    source: SourceArgs,
+    /// Every result, not only the survivors.
+    #[arg(long)]
+    all: bool,
+    #[arg(long, value_enum, default_value = "csv")]
+    format: Format,
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+}
+
+#[derive(Debug, clap::Args)]
+struct ViewArgs {
+    /// The space file of the run (its default database beside it).
+    #[arg(long)]
+    space: PathBuf,
+    /// The run's database, if not the space's default.
+    #[arg(long)]
+    db: Option<String>,
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    listen: std::net::SocketAddr,
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?)
+}
+
+fn print_rows(rows: &[seeker::results::Row], format: Format) {
+    match format {
+        Format::Table => print!("{}", seeker::results::to_table(rows, &[])),
+        Format::Csv => print!("{}", seeker::results::to_csv(rows)),
+        Format::Json => println!("{}", seeker::results::to_json(rows)),
+    }
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Start(a) => {
+            let local_workers = match a.local_workers {
+                Some(n) => n,
+                None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            };
+            let cfg = StartConfig {
+                space: a.space,
+                db: a.db,
+                listen: a.listen,
+                http: Some(a.http),
+                local_workers,
+                token_file: a.token_file,
+                progress: !a.quiet,
+            };
+            let summary = runtime()?.block_on(seeker::run::start(&cfg))?;
+            let space = seeker::space::Space::load(&cfg.space)?;
+            let rows: Vec<seeker::results::Row> = summary
+                .survivors
+                .iter()
+                .map(|r| seeker::results::Row {
+                    job_id: r.job_id,
+                    state: "survivor".into(),
+                    design: r.design.clone(),
+                    metrics: r.metrics.clone(),
+                })
+                .collect();
+            let criteria: Vec<String> = space.criteria.iter().map(|c| c.metric.clone()).collect();
+            print!("{}", seeker::results::to_table(&rows, &criteria));
+            println!(
+                "{} candidates: {} done, {} rejected by constraints, {} failed; {} survivors, stored in {} ({:.1} s)",
+                summary.total,
+                summary.done,
+                summary.rejected,
+                summary.failed,
+                summary.survivors.len(),
+                summary.db,
+                summary.elapsed.as_secs_f64()
+            );
+        }
+        Command::Status(a) => {
+            let token = load_token(a.token_file.as_deref())?;
+            let status = runtime()?.block_on(seeker::coordinator::client::fetch_status(
+                &a.seeker,
+                token.as_deref(),
+                None,
+            ))?;
+            if a.json {
+                println!("{}", seeker::coordinator::client::status_json(&status));
+            } else {
+                print!(
+                    "{}",
+                    seeker::coordinator::client::render_status(
+                        &status,
+                        seeker::coordinator::now_ms()
+                    )
+                );
+            }
+        }
+        Command::Survivors(a) => {
+            let source = a.source.into_source(a.token_file.as_deref())?;
+            let rows = runtime()?.block_on(seeker::results::survivors(&source))?;
+            print_rows(&rows, a.format);
+        }
+        Command::Export(a) => {
+            let source = a.source.into_source(a.token_file.as_deref())?;
+            let rt = runtime()?;
+            let rows = if a.all {
+                rt.block_on(seeker::results::all_results(&source))?
+            } else {
+                rt.block_on(seeker::results::survivors(&source))?
+            };
+            print_rows(&rows, a.format);
+        }
+        Command::View(a) => {
+            let space = seeker::space::Space::load(&a.space)?;
+            let db = a.db.unwrap_or_else(|| seeker::run::default_db(&a.space));
+            let token = load_token(a.token_file.as_deref())?;
+            runtime()?.block_on(async {
+                let store = seeker::store::AnyStore::open(&db).await?;
+                let listener = tokio::net::TcpListener::bind(a.listen).await?;
+                eprintln!(
+                    "seeker: viewer of {db} at http://{}/",
+                    listener.local_addr()?
+                );
+                let source = seeker::view_source::StoreSource::new(store, &space);
+                seeker::viewer::serve(listener, source, token, async {
+                    let _ = tokio::signal::ctrl_c().await;
+                })
+                .await?;
+                anyhow::Ok(())
+            })?;
+        }
         Command::Simulate(args) => {
             let cfg = args.into_config()?;
             let report = simulate(&cfg)?;

@@ -80,17 +80,41 @@ pub fn accel_metrics(a: &AccelMetrics) -> Vec<Metric> {
         m("top_speed_mph", mph(a.top_speed_mps), "mph"),
         m("distance_10s_m", a.distance_10s_m, "m"),
         m("can_move", if a.can_move { 1.0 } else { 0.0 }, "-"),
-        m("reached_30mph", a.time_0_30mph_s.is_some() as u8 as f64, "-"),
-        m("reached_50mph", a.time_0_50mph_s.is_some() as u8 as f64, "-"),
-        m("time_0_30mph_s", a.time_0_30mph_s.unwrap_or(a.test_duration_s), "s"),
-        m("time_0_50mph_s", a.time_0_50mph_s.unwrap_or(a.test_duration_s), "s"),
+        m(
+            "reached_30mph",
+            a.time_0_30mph_s.is_some() as u8 as f64,
+            "-",
+        ),
+        m(
+            "reached_50mph",
+            a.time_0_50mph_s.is_some() as u8 as f64,
+            "-",
+        ),
+        m(
+            "time_0_30mph_s",
+            a.time_0_30mph_s.unwrap_or(a.test_duration_s),
+            "s",
+        ),
+        m(
+            "time_0_50mph_s",
+            a.time_0_50mph_s.unwrap_or(a.test_duration_s),
+            "s",
+        ),
     ]
 }
 
 /// Names of the metrics a test produces: an acceleration test or a cycle,
-/// with the hybrid-only ones for a hybrid. Derived from the functions above
-/// so the two can never disagree.
+/// with the hybrid-only ones for a hybrid.
 pub fn metric_names(accel: bool, hybrid: bool) -> Vec<&'static str> {
+    metric_units(accel, hybrid)
+        .into_iter()
+        .map(|(n, _)| n)
+        .collect()
+}
+
+/// Names and units of the metrics a test produces, derived from the
+/// functions above (on a blank result) so that they can never disagree.
+pub fn metric_units(accel: bool, hybrid: bool) -> Vec<(&'static str, &'static str)> {
     let list = if accel {
         accel_metrics(&AccelMetrics {
             top_speed_mps: 0.0,
@@ -129,5 +153,5 @@ pub fn metric_names(accel: bool, hybrid: bool) -> Vec<&'static str> {
             }),
         })
     };
-    list.into_iter().map(|m| m.name).collect()
+    list.into_iter().map(|m| (m.name, m.unit)).collect()
 }

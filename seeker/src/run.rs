@@ -12,7 +12,7 @@
 //! resumes: the archive is rebuilt from the stored results, enumeration
 //! continues where it stopped, and expired leases go back to the queue.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeSet;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -47,7 +47,9 @@ impl RunSpec {
     /// Reads the space and all its files, checking everything a worker will
     /// need, and returns the spec with an evaluator built from it.
     pub fn prepare(space_path: &Path) -> Result<(RunSpec, Space, Evaluator), RunError> {
-        let space_text = Disk.read(space_path).map_err(|e| RunError::Setup(SetupError::Input(e)))?;
+        let space_text = Disk
+            .read(space_path)
+            .map_err(|e| RunError::Setup(SetupError::Input(e)))?;
         let space = Space::parse(space_path, &space_text)?;
         let recording = Recording::new(Disk);
         let evaluator = Evaluator::from_files(&space, &recording)?;
@@ -82,8 +84,13 @@ pub enum RunError {
     #[error(transparent)]
     Coordinator(#[from] SeekerError),
     #[error("cannot listen on {addr}: {error}")]
-    Listen { addr: SocketAddr, error: std::io::Error },
-    #[error("the database holds a run of another space (or another version of its files); use a new --db or delete {0}")]
+    Listen {
+        addr: SocketAddr,
+        error: std::io::Error,
+    },
+    #[error(
+        "the database holds a run of another space (or another version of its files); use a new --db or delete {0}"
+    )]
     OtherRun(String),
     #[error(transparent)]
     Token(#[from] crate::coordinator::auth::TokenError),
@@ -100,8 +107,11 @@ pub struct SpaceEval(pub Evaluator);
 
 impl Evaluate for SpaceEval {
     fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
-        let design: Vec<(&str, crate::design::Value)> =
-            job.design.iter().map(|(k, v)| (k.as_str(), v.clone())).collect();
+        let design: Vec<(&str, crate::design::Value)> = job
+            .design
+            .iter()
+            .map(|(k, v)| (k.as_str(), v.clone()))
+            .collect();
         self.0.evaluate(&design)
     }
 }
@@ -151,9 +161,14 @@ impl Archive for SpaceArchive {
         for (id, m) in batch {
             // The coordinator has checked that every result carries the
             // space's metrics and that they are finite.
-            let objectives: Option<Vec<f64>> = self.metrics.iter().map(|n| m.get(n).copied()).collect();
-            let Some(objectives) = objectives else { continue };
-            let Ok(ins) = self.archive.insert(*id, &objectives) else { continue };
+            let objectives: Option<Vec<f64>> =
+                self.metrics.iter().map(|n| m.get(n).copied()).collect();
+            let Some(objectives) = objectives else {
+                continue;
+            };
+            let Ok(ins) = self.archive.insert(*id, &objectives) else {
+                continue;
+            };
             if ins.accepted {
                 entered.insert(*id);
             }
@@ -180,6 +195,8 @@ pub struct StartConfig {
     /// space.
     pub db: Option<String>,
     pub listen: SocketAddr,
+    /// Where to serve the viewer while the run goes on; none if `None`.
+    pub http: Option<SocketAddr>,
     pub local_workers: usize,
     pub token_file: Option<PathBuf>,
     /// Print progress to standard error.
@@ -188,7 +205,9 @@ pub struct StartConfig {
 
 /// The default database of a space: `NAME.db` beside `NAME.toml`.
 pub fn default_db(space: &Path) -> String {
-    let stem = space.file_stem().map_or("space".into(), |s| s.to_string_lossy().into_owned());
+    let stem = space
+        .file_stem()
+        .map_or("space".into(), |s| s.to_string_lossy().into_owned());
     let dir = space.parent().unwrap_or(Path::new("."));
     format!("sqlite://{}", dir.join(format!("{stem}.db")).display())
 }
@@ -267,10 +286,12 @@ pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
     let core = Arc::new(core);
 
     let token = crate::coordinator::auth::load_token(cfg.token_file.as_deref())?;
-    let listener = TcpListener::bind(cfg.listen).await.map_err(|error| RunError::Listen {
-        addr: cfg.listen,
-        error,
-    })?;
+    let listener = TcpListener::bind(cfg.listen)
+        .await
+        .map_err(|error| RunError::Listen {
+            addr: cfg.listen,
+            error,
+        })?;
     let addr = listener.local_addr().map_err(|error| RunError::Listen {
         addr: cfg.listen,
         error,
@@ -279,9 +300,37 @@ pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
     let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
         let _ = rx.wait_for(|s| *s).await;
     };
-    let server = tokio::spawn(serve(listener, Arc::clone(&core), token.clone(), stopped(stop_rx.clone())));
+    let server = tokio::spawn(serve(
+        listener,
+        Arc::clone(&core),
+        token.clone(),
+        stopped(stop_rx.clone()),
+    ));
+    let viewer = match cfg.http {
+        Some(http) => {
+            let listener = TcpListener::bind(http)
+                .await
+                .map_err(|error| RunError::Listen { addr: http, error })?;
+            let at = listener
+                .local_addr()
+                .map_err(|error| RunError::Listen { addr: http, error })?;
+            let source = crate::view_source::StoreSource::new(store.clone(), &space);
+            let task = tokio::spawn(crate::viewer::serve(
+                listener,
+                source,
+                token.clone(),
+                stopped(stop_rx.clone()),
+            ));
+            Some((at, task))
+        }
+        None => None,
+    };
     if cfg.progress {
-        eprintln!("seeker: {} candidates, job table {db}, grpc on http://{addr}", space.size());
+        eprintln!("seeker: {} candidates, job table {db}", space.size());
+        eprintln!("seeker: workers connect to http://{addr}");
+        if let Some((at, _)) = &viewer {
+            eprintln!("seeker: viewer at http://{at}/");
+        }
     }
 
     let mut workers = vec![];
@@ -290,7 +339,11 @@ pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
         let mut opts = WorkerOptions::new(format!("http://{addr}"), cfg.local_workers);
         opts.token = token.clone();
         opts.name = "local".into();
-        workers.push(tokio::spawn(run_worker(opts, eval, stopped(stop_rx.clone()))));
+        workers.push(tokio::spawn(run_worker(
+            opts,
+            eval,
+            stopped(stop_rx.clone()),
+        )));
     }
 
     let mut last_print = Instant::now() - Duration::from_secs(10);
@@ -309,6 +362,9 @@ pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
     let _ = stop_tx.send(true);
     for w in workers {
         let _ = w.await;
+    }
+    if let Some((_, task)) = viewer {
+        let _ = task.await;
     }
     match server.await {
         Ok(Ok(())) => {}
@@ -336,7 +392,11 @@ fn print_progress(c: &crate::store::Counts, survivors: u64, elapsed: Duration) {
     let settled = c.done + c.rejected + c.failed;
     let total = c.total().max(1);
     let rate = settled as f64 / elapsed.as_secs_f64().max(1e-3);
-    let eta = if rate > 0.0 { (total - settled) as f64 / rate } else { 0.0 };
+    let eta = if rate > 0.0 {
+        (total - settled) as f64 / rate
+    } else {
+        0.0
+    };
     eprint!(
         "\r{settled}/{total} jobs ({:.0} %), {rate:.1} jobs/s, ETA {eta:.0} s, {survivors} survivors, {} rejected, {} failed   ",
         100.0 * settled as f64 / total as f64,
@@ -351,7 +411,11 @@ fn print_progress(c: &crate::store::Counts, survivors: u64, elapsed: Duration) {
 async fn enumerate(store: &AnyStore, space: &Space) -> Result<(), RunError> {
     let mut chunk: Vec<(u64, Design)> = Vec::with_capacity(ENUMERATION_CHUNK);
     for c in space.candidates() {
-        let design: Design = c.design.into_iter().map(|(n, v)| (n.to_string(), v)).collect();
+        let design: Design = c
+            .design
+            .into_iter()
+            .map(|(n, v)| (n.to_string(), v))
+            .collect();
         chunk.push((c.index, design));
         if chunk.len() == ENUMERATION_CHUNK {
             store.insert_jobs(std::mem::take(&mut chunk)).await?;
@@ -381,38 +445,10 @@ async fn rebuild_archive(store: &AnyStore, archive: &mut SpaceArchive) -> Result
     Ok(())
 }
 
-/// The survivors as a table: design variables, then the criteria.
-pub fn survivors_table(space: &Space, survivors: &[StoredResult]) -> String {
-    let vars: Vec<&str> = crate::design::VARIABLES
-        .iter()
-        .map(|v| v.name)
-        .filter(|n| survivors.iter().any(|s| s.design.contains_key(*n)))
-        .collect();
-    let crits: Vec<&str> = space.criteria.iter().map(|c| c.metric.as_str()).collect();
-    let mut rows: Vec<Vec<String>> = vec![];
-    let mut header: Vec<String> = vec!["job".into()];
-    header.extend(vars.iter().map(|s| s.to_string()));
-    header.extend(crits.iter().map(|s| s.to_string()));
-    rows.push(header);
-    for s in survivors {
-        let mut row = vec![s.job_id.to_string()];
-        row.extend(vars.iter().map(|v| s.design.get(*v).map_or("-".into(), |x| x.to_string())));
-        row.extend(crits.iter().map(|c| s.metrics.get(*c).map_or("-".into(), |x| format!("{x:.4}"))));
-        rows.push(row);
-    }
-    let widths: Vec<usize> = (0..rows[0].len())
-        .map(|i| rows.iter().map(|r| r[i].len()).max().unwrap_or(0))
-        .collect();
-    let mut out = String::new();
-    for r in &rows {
-        let line: Vec<String> = r.iter().zip(&widths).map(|(c, w)| format!("{c:>w$}")).collect();
-        out.push_str(line.join("  ").trim_end());
-        out.push('\n');
-    }
-    out
-}
-
-/// Each survivor's metrics by name, for exports.
-pub fn as_rows(survivors: &[StoredResult]) -> Vec<(u64, &Design, &BTreeMap<String, f64>)> {
-    survivors.iter().map(|s| (s.job_id, &s.design, &s.metrics)).collect()
+/// The evaluator a worker makes from the spec it received at registration.
+pub fn evaluator_from_spec(spec: &str) -> Result<Arc<dyn Evaluate>, String> {
+    let spec: RunSpec =
+        serde_json::from_str(spec).map_err(|e| format!("the run's spec is not readable: {e}"))?;
+    let (_, evaluator) = spec.evaluator().map_err(|e| e.to_string())?;
+    Ok(Arc::new(SpaceEval(evaluator)))
 }

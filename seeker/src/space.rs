@@ -812,7 +812,6 @@ impl Space {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -132,6 +132,9 @@ pub enum WorkerError {
         /// The status, code and message.
         status: String,
     },
+    /// The run's spec cannot be evaluated here.
+    #[error("cannot evaluate this run: {0}")]
+    Spec(String),
     /// The evaluation pool broke down.
     #[error("the evaluation threads stopped unexpectedly")]
     PoolGone,
@@ -297,6 +300,8 @@ fn transient(status: &Status) -> bool {
 /// The connection to the seeker with the worker's identity.
 struct Session {
     client: Client,
+    /// The run's spec from the last registration.
+    run_spec: String,
     url: String,
     name: String,
     threads: u32,
@@ -329,6 +334,7 @@ impl Session {
             name: opts.name.clone(),
             threads: u32::try_from(opts.threads).unwrap_or(u32::MAX),
             worker_id: 0,
+            run_spec: String::new(),
             ttl: Duration::from_secs(30),
             max_outage: opts.max_outage,
         };
@@ -348,6 +354,7 @@ impl Session {
             })
             .await?;
         self.worker_id = reply.worker_id;
+        self.run_spec = reply.run_spec;
         self.ttl = Duration::from_millis(u64::from(reply.lease_ttl_ms.max(100)));
         tracing::info!(worker_id = self.worker_id, "registered with the seeker");
         Ok(())
@@ -420,7 +427,19 @@ pub async fn run_worker(
     evaluator: Arc<dyn Evaluate>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<WorkerSummary, WorkerError> {
+    run_worker_for_spec(opts, move |_| Ok(evaluator), shutdown).await
+}
+
+/// Like [`run_worker`], with the evaluator made from the run's spec that the
+/// seeker hands out at registration: how a worker on another machine learns
+/// what to evaluate.
+pub async fn run_worker_for_spec(
+    opts: WorkerOptions,
+    make_evaluator: impl FnOnce(&str) -> Result<Arc<dyn Evaluate>, String>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<WorkerSummary, WorkerError> {
     let mut session = Session::connect(&opts).await?;
+    let evaluator = make_evaluator(&session.run_spec).map_err(WorkerError::Spec)?;
     let held: Held = Arc::new(Mutex::new(HashMap::new()));
     let lost: Arc<Mutex<HashSet<String>>> = Arc::new(Mutex::new(HashSet::new()));
     let (done_tx, mut done_rx) = tokio::sync::mpsc::unbounded_channel();

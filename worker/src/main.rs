@@ -1,4 +1,5 @@
-//! The `worker` command: parses its arguments, picks the evaluator, and runs
+//! The `worker` command: parses its arguments, builds the evaluator from the
+//! run's spec (or the benchmark evaluator), and runs
 //! the seeker library's worker loop until the run is over or SIGTERM/SIGINT
 //! asks it to stop (then it finishes the jobs in hand and returns them).
 
@@ -9,7 +10,8 @@ use anyhow::{Context, bail};
 use clap::Parser;
 use seeker::coordinator::auth::load_token;
 use seeker::job::Evaluate;
-use seeker::worker::{BenchEval, WorkerOptions, run_worker};
+use seeker::run::evaluator_from_spec;
+use seeker::worker::{BenchEval, WorkerOptions, run_worker, run_worker_for_spec};
 
 /// Leases candidate powertrains from a seeker, evaluates them and returns the
 /// results.
@@ -40,15 +42,6 @@ struct Cli {
     /// instead of the simulator, to measure the coordinator's throughput.
     #[arg(long)]
     bench_eval: bool,
-}
-
-/// The simulator evaluator. It is not connected yet: saying so is better
-/// than producing results that do not come from the simulator.
-fn simulator_evaluator() -> anyhow::Result<Arc<dyn Evaluate>> {
-    bail!(
-        "the simulator evaluator is not connected to the worker yet, so this worker cannot evaluate \
-         real candidates; use --bench-eval only to benchmark the coordinator"
-    )
 }
 
 /// Completes on the first SIGTERM or SIGINT.
@@ -84,11 +77,6 @@ fn main() -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .init();
 
-    let evaluator: Arc<dyn Evaluate> = if cli.bench_eval {
-        Arc::new(BenchEval)
-    } else {
-        simulator_evaluator()?
-    };
     let threads = cli.threads.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
@@ -123,7 +111,16 @@ fn main() -> anyhow::Result<()> {
         .build()
         .context("cannot start the async runtime")?;
     let summary = runtime
-        .block_on(run_worker(opts, evaluator, stop_signal()))
+        .block_on(async {
+            if cli.bench_eval {
+                let bench: Arc<dyn Evaluate> = Arc::new(BenchEval);
+                run_worker(opts, bench, stop_signal()).await
+            } else {
+                // The run's spec, handed out at registration, carries the
+                // space and every file it names.
+                run_worker_for_spec(opts, evaluator_from_spec, stop_signal()).await
+            }
+        })
         .with_context(|| format!("worker for {} stopped", cli.seeker))?;
     eprintln!(
         "worker: evaluated {}, failed {}, accepted {}, refused {}, skipped {}",

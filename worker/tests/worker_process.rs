@@ -99,15 +99,18 @@ async fn wait_exit(mut child: Child, limit: Duration) -> (std::process::ExitStat
 }
 
 #[tokio::test]
-async fn refuses_to_start_without_an_evaluator() {
-    let child = spawn_worker("http://127.0.0.1:9", &[]);
+async fn refuses_a_run_whose_spec_it_cannot_evaluate() {
+    // This run's spec is empty, not a design space: a worker without
+    // --bench-eval must say so and leave, not invent results.
+    let s = start_seeker(5, Duration::from_secs(5)).await;
+    let child = spawn_worker(&s.url, &[]);
     let (status, stderr) = wait_exit(child, Duration::from_secs(20)).await;
     assert!(!status.success());
-    assert!(
-        stderr.contains("simulator evaluator is not connected"),
-        "{stderr}"
-    );
-    assert!(stderr.contains("--bench-eval"), "{stderr}");
+    assert!(stderr.contains("cannot evaluate this run"), "{stderr}");
+    let c = s.core.store().counts().await.expect("counts");
+    assert_eq!((c.pending, c.done), (5, 0));
+    let _ = s.stop.send(());
+    let _ = s.server.await;
 }
 
 #[tokio::test]

@@ -47,6 +47,26 @@ pub async fn fetch_status(
     token: Option<&str>,
     ca_pem: Option<&[u8]>,
 ) -> Result<proto::StatusResponse, ClientError> {
+    let mut client = control_client(url, token, ca_pem).await?;
+    client
+        .status(proto::StatusRequest {})
+        .await
+        .map(tonic::Response::into_inner)
+        .map_err(|s| ClientError::Status {
+            url: url.to_string(),
+            status: s.message().to_string(),
+        })
+}
+
+type Control = ControlServiceClient<
+    tonic::service::interceptor::InterceptedService<tonic::transport::Channel, AttachToken>,
+>;
+
+async fn control_client(
+    url: &str,
+    token: Option<&str>,
+    ca_pem: Option<&[u8]>,
+) -> Result<Control, ClientError> {
     let endpoint = crate::worker::tls_endpoint(url, ca_pem)
         .map_err(|reason| ClientError::BadUrl {
             url: url.to_string(),
@@ -61,9 +81,21 @@ pub async fn fetch_status(
             url: url.to_string(),
             reason: e.to_string(),
         })?;
-    let mut client = ControlServiceClient::with_interceptor(channel, AttachToken::new(token)?);
+    Ok(ControlServiceClient::with_interceptor(
+        channel,
+        AttachToken::new(token)?,
+    ))
+}
+
+/// The survivors of a running seeker, over its control service.
+pub async fn fetch_survivors(
+    url: &str,
+    token: Option<&str>,
+    ca_pem: Option<&[u8]>,
+) -> Result<proto::SurvivorsResponse, ClientError> {
+    let mut client = control_client(url, token, ca_pem).await?;
     client
-        .status(proto::StatusRequest {})
+        .survivors(proto::SurvivorsRequest {})
         .await
         .map(tonic::Response::into_inner)
         .map_err(|s| ClientError::Status {
@@ -111,6 +143,29 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64) -> String {
         );
     }
     out
+}
+
+/// A status as one JSON object with stable snake_case names.
+pub fn status_json(s: &proto::StatusResponse) -> String {
+    let c = s.counts.unwrap_or_default();
+    serde_json::json!({
+        "state": state_name(s.run_state),
+        "pending": c.pending,
+        "leased": c.leased,
+        "done": c.done,
+        "failed": c.failed,
+        "rejected": c.rejected,
+        "survivors": s.survivors,
+        "rate_per_s": s.rate_per_s,
+        "enumeration_complete": s.enumeration_complete,
+        "workers": s.workers.iter().map(|w| serde_json::json!({
+            "worker_id": w.worker_id,
+            "name": w.name,
+            "threads": w.threads,
+            "last_heartbeat_ms": w.last_heartbeat_ms,
+        })).collect::<Vec<_>>(),
+    })
+    .to_string()
 }
 
 #[cfg(test)]

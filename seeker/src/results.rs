@@ -1,0 +1,229 @@
+//! Reading a run's results back: the survivors (or, for an export, every
+//! result) of a finished or running run, from the space's default database,
+//! any database URL, or a running seeker over gRPC; written as a table, CSV
+//! or JSON with design variables and metrics in user units.
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+use crate::job::{Design, DesignValue, Metrics};
+use crate::store::{AnyStore, JobState, Store, StoreError};
+
+/// Where a run's results are read from.
+#[derive(Debug, Clone)]
+pub enum RunSource {
+    /// A space file: its default database, beside it.
+    Space(PathBuf),
+    /// A database URL (`sqlite://PATH`, `postgres://...`).
+    Db(String),
+    /// A running seeker's gRPC address, with the token if one is needed.
+    Seeker { url: String, token: Option<String> },
+}
+
+/// One result as the read commands show it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    pub job_id: u64,
+    /// `done`, `rejected` (by a constraint) or `survivor`.
+    pub state: String,
+    pub design: Design,
+    pub metrics: Metrics,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ResultsError {
+    #[error("the database: {0}")]
+    Store(#[from] StoreError),
+    #[error(transparent)]
+    Client(#[from] crate::coordinator::client::ClientError),
+    #[error("{0} holds no run")]
+    NoRun(String),
+    #[error("an export of every result reads the database: give --space or --db")]
+    ExportNeedsDb,
+    #[error("a survivor from the seeker has a malformed design: {0}")]
+    Malformed(String),
+}
+
+async fn open(source: &RunSource) -> Result<Option<(AnyStore, String)>, ResultsError> {
+    let url = match source {
+        RunSource::Space(p) => crate::run::default_db(p),
+        RunSource::Db(u) => u.clone(),
+        RunSource::Seeker { .. } => return Ok(None),
+    };
+    // Opening a SQLite file that does not exist would create an empty one.
+    if let Some(path) = url.strip_prefix("sqlite://")
+        && !std::path::Path::new(path).exists()
+    {
+        return Err(ResultsError::NoRun(path.to_string()));
+    }
+    let store = AnyStore::open(&url).await?;
+    if store.run_info().await?.is_none() {
+        return Err(ResultsError::NoRun(url));
+    }
+    Ok(Some((store, url)))
+}
+
+/// The current survivors.
+pub async fn survivors(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
+    match open(source).await? {
+        Some((store, _)) => Ok(store
+            .survivors()
+            .await?
+            .into_iter()
+            .map(|r| Row {
+                job_id: r.job_id,
+                state: "survivor".into(),
+                design: r.design,
+                metrics: r.metrics,
+            })
+            .collect()),
+        None => {
+            let RunSource::Seeker { url, token } = source else {
+                unreachable!("open returns a store for every other source")
+            };
+            let reply =
+                crate::coordinator::client::fetch_survivors(url, token.as_deref(), None).await?;
+            let mut rows = vec![];
+            for s in reply.survivors {
+                let design =
+                    crate::job::design_from_proto(&s.design).map_err(ResultsError::Malformed)?;
+                rows.push(Row {
+                    job_id: s.job_id,
+                    state: "survivor".into(),
+                    design,
+                    metrics: s.metrics.into_iter().collect(),
+                });
+            }
+            rows.sort_by_key(|r| r.job_id);
+            Ok(rows)
+        }
+    }
+}
+
+/// Every stored result, with whether it survives.
+pub async fn all_results(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
+    let Some((store, _)) = open(source).await? else {
+        return Err(ResultsError::ExportNeedsDb);
+    };
+    let survivors: BTreeSet<u64> = store.survivors().await?.iter().map(|r| r.job_id).collect();
+    let mut rows = vec![];
+    let mut after = None;
+    loop {
+        let page = store.results_page(after, 10_000).await?;
+        let Some(last) = page.last() else { break };
+        after = Some(last.job_id);
+        rows.extend(page.into_iter().map(|r| Row {
+            job_id: r.job_id,
+            state: if survivors.contains(&r.job_id) {
+                "survivor".into()
+            } else if r.state == JobState::Rejected {
+                "rejected".into()
+            } else {
+                "done".into()
+            },
+            design: r.design,
+            metrics: r.metrics,
+        }));
+    }
+    Ok(rows)
+}
+
+fn columns(rows: &[Row]) -> (Vec<String>, Vec<String>) {
+    let vars: BTreeSet<&String> = rows.iter().flat_map(|r| r.design.keys()).collect();
+    // Design variables in the order tables show them.
+    let mut vars: Vec<String> = vars.into_iter().cloned().collect();
+    vars.sort_by_key(|n| {
+        crate::design::VARIABLES
+            .iter()
+            .position(|v| v.name == n)
+            .unwrap_or(usize::MAX)
+    });
+    let metrics: BTreeSet<&String> = rows.iter().flat_map(|r| r.metrics.keys()).collect();
+    (vars, metrics.into_iter().cloned().collect())
+}
+
+fn cell(v: Option<&DesignValue>) -> String {
+    v.map_or(String::new(), |v| v.to_string())
+}
+
+/// CSV with a header: `job_id,state,<design variables>,<metrics>`; a
+/// variable a candidate does not set is left empty.
+pub fn to_csv(rows: &[Row]) -> String {
+    let (vars, metrics) = columns(rows);
+    let mut w = csv::Writer::from_writer(vec![]);
+    let mut header = vec!["job_id".to_string(), "state".to_string()];
+    header.extend(vars.iter().cloned());
+    header.extend(metrics.iter().cloned());
+    // Writing into a Vec cannot fail.
+    let _ = w.write_record(&header);
+    for r in rows {
+        let mut rec = vec![r.job_id.to_string(), r.state.clone()];
+        rec.extend(vars.iter().map(|v| cell(r.design.get(v))));
+        rec.extend(
+            metrics
+                .iter()
+                .map(|m| r.metrics.get(m).map_or(String::new(), |x| x.to_string())),
+        );
+        let _ = w.write_record(&rec);
+    }
+    String::from_utf8(w.into_inner().unwrap_or_default()).unwrap_or_default()
+}
+
+/// One JSON object per row, in an array.
+pub fn to_json(rows: &[Row]) -> String {
+    let list: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "job_id": r.job_id,
+                "state": r.state,
+                "design": r.design,
+                "metrics": r.metrics,
+            })
+        })
+        .collect();
+    serde_json::Value::Array(list).to_string()
+}
+
+/// An aligned table of the design variables and the chosen metrics (all
+/// metrics if `metrics` is empty).
+pub fn to_table(rows: &[Row], metrics: &[String]) -> String {
+    let (vars, all) = columns(rows);
+    let metrics = if metrics.is_empty() {
+        all
+    } else {
+        metrics.to_vec()
+    };
+    let mut table: Vec<Vec<String>> = vec![];
+    let mut header = vec!["job".to_string()];
+    header.extend(vars.iter().cloned());
+    header.extend(metrics.iter().cloned());
+    table.push(header);
+    for r in rows {
+        let mut row = vec![r.job_id.to_string()];
+        row.extend(vars.iter().map(|v| {
+            let c = cell(r.design.get(v));
+            if c.is_empty() { "-".into() } else { c }
+        }));
+        row.extend(
+            metrics
+                .iter()
+                .map(|m| r.metrics.get(m).map_or("-".into(), |x| format!("{x:.4}"))),
+        );
+        table.push(row);
+    }
+    let widths: Vec<usize> = (0..table[0].len())
+        .map(|i| table.iter().map(|r| r[i].len()).max().unwrap_or(0))
+        .collect();
+    let mut out = String::new();
+    for r in &table {
+        let line: Vec<String> = r
+            .iter()
+            .zip(&widths)
+            .map(|(c, w)| format!("{c:>w$}"))
+            .collect();
+        out.push_str(line.join("  ").trim_end());
+        out.push('\n');
+    }
+    out
+}
