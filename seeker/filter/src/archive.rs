@@ -484,4 +484,74 @@ mod tests {
         assert!(peak.1 < 200, "leaf slots {peak:?}");
         assert!(peak.0 < 400, "nodes {peak:?}");
     }
+
+    #[test]
+    fn sum_bounds_stay_exact_when_coordinate_sums_overflow() {
+        // The nodes prune with bounds on coordinate sums. With values near f64::MAX those sums
+        // overflow to +-inf or become NaN (inf - inf), and a pruning rule that trusted them
+        // would lose dominators. 600 points drawn from {-1.5e308, -1e308, -1, 0, 1, 1e308,
+        // 1.5e308} in 4 criteria (many overflowing sums, many ties and duplicates), in
+        // minimization form for both senses, with and without a tolerance that makes q - eps
+        // overflow to -inf: the archive and the batch path must keep exactly what the
+        // definition keeps, checked pairwise.
+        const V: [f64; 7] = [-1.5e308, -1e308, -1.0, 0.0, 1.0, 1e308, 1.5e308];
+        let mut state = 0x1234_5678_u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 33) as usize
+        };
+        let pts: Vec<Vec<f64>> = (0..600)
+            .map(|_| (0..4).map(|_| V[next() % V.len()]).collect())
+            .collect();
+        for eps in [0.0, 1e308] {
+            let c = Criteria::new(vec![
+                Criterion::minimize("a").with_tolerance(eps),
+                Criterion::maximize("b"),
+                Criterion::minimize("c"),
+                Criterion::maximize("d"),
+            ])
+            .unwrap();
+            // The definition, in minimization form: x dominates y when x[i] <= y[i] - eps[i]
+            // everywhere and < somewhere.
+            let tol = c.tolerances();
+            let min_form = |p: &[f64]| -> Vec<f64> {
+                let mut out = vec![0.0; 4];
+                c.to_min_form(0, p, &mut out).unwrap();
+                out
+            };
+            let m: Vec<Vec<f64>> = pts.iter().map(|p| min_form(p)).collect();
+            let dom = |x: &[f64], y: &[f64]| {
+                let mut strict = false;
+                for i in 0..4 {
+                    let t = y[i] - tol[i];
+                    if x[i] > t {
+                        return false;
+                    }
+                    strict |= x[i] < t;
+                }
+                strict
+            };
+            let expected: Vec<u64> = (0..m.len())
+                .filter(|&i| !m.iter().any(|x| dom(x, &m[i])))
+                .map(|i| i as u64)
+                .collect();
+            assert!(!expected.is_empty() && expected.len() < pts.len());
+            let mut a = Archive::new(c.clone());
+            for (i, p) in pts.iter().enumerate() {
+                a.insert(i as u64, p).unwrap();
+            }
+            a.check_invariants();
+            assert_eq!(a.ids(), expected, "incremental, eps {eps:e}");
+            let ids: Vec<u64> = (0..pts.len() as u64).collect();
+            let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+            let batch: Vec<u64> = crate::pareto_front(&c, &ids, &flat)
+                .unwrap()
+                .into_iter()
+                .map(|i| i as u64)
+                .collect();
+            assert_eq!(batch, expected, "batch, eps {eps:e}");
+        }
+    }
 }

@@ -7,6 +7,13 @@
 //! Dominance here is the ε-generalized relation of the crate docs: `a` dominates `b` when
 //! `a[i] <= b[i] - eps[i]` for every `i` and `<` for at least one, evaluated in floating point
 //! exactly as written; with `eps = 0` this is Pareto dominance.
+//!
+//! Every node's box is *extended* by the range of its points' coordinate sums, and the two
+//! pruning tests combine the box with that range (see [`box_may_dominate`]): a node can hold a
+//! dominator of `t` only if the largest sum a point of the box could have while staying below
+//! `t` reaches the node's smallest sum. On fronts where the points lie near a hyperplane (a
+//! simplex) this prunes every node whose box does not contain the query, where the corner test
+//! alone keeps all the boxes that touch the query's orthant.
 
 /// Points per leaf (32 measured a little faster than 8, 16 or 64 on large fronts): large
 /// enough that leaf scans are tight loops over contiguous memory, small enough that a leaf
@@ -46,23 +53,112 @@ pub(crate) fn dominates_eps(q: &[f64], b: &[f64], eps: &[f64]) -> bool {
     le & lt
 }
 
+/// `a < b ? a : b`; every value in the tree is finite or an infinite box sentinel, never NaN,
+/// so the NaN handling of `f64::min` is not needed in the hot loops.
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if a < b { a } else { b }
+}
+
+#[inline(always)]
+fn fmax(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
+/// The sum of `f(0), .., f(k-1)`, evaluated always in the same order (even and odd positions
+/// in two running sums, then added), so that it is the same function of its terms wherever it
+/// is used. Rounded addition is monotone, so `x <= y` componentwise gives `sum(x) <= sum(y)`
+/// in floating point too, as long as no NaN arises: that is what makes the sum bounds exact.
+#[inline(always)]
+fn sum_by(k: usize, f: impl Fn(usize) -> f64) -> f64 {
+    let (mut even, mut odd) = (0.0, 0.0);
+    let mut d = 0;
+    while d + 1 < k {
+        even += f(d);
+        odd += f(d + 1);
+        d += 2;
+    }
+    if d < k {
+        even += f(d);
+    }
+    even + odd
+}
+
+/// The range `(low, high)` a point's coordinate sum contributes to its nodes' sum bounds. The
+/// sum of finite values can still be NaN (`inf - inf` after an overflow); such a point gets
+/// the range of all reals, so no bound ever excludes it.
+#[inline(always)]
+pub(crate) fn sum_range(p: &[f64]) -> (f64, f64) {
+    let s = sum_by(p.len(), |d| p[d]);
+    if s.is_nan() {
+        (f64::NEG_INFINITY, f64::INFINITY)
+    } else {
+        (s, s)
+    }
+}
+
+/// Values per node box for `k` criteria: the ideal corner, the smallest coordinate sum, the
+/// nadir corner, the largest coordinate sum.
+pub(crate) const fn box_width(k: usize) -> usize {
+    2 * k + 2
+}
+
+/// Whether a node with extended box `b` (see [`box_width`]) may hold a point that dominates
+/// the shifted target `t`.
+///
+/// A dominator `a` lies in the box and below `t`: `lo <= t` is needed, and `a <= min(hi, t)`
+/// componentwise, so `sum(a) <= sum(min(hi, t))`, while `sum(a) >= smin` by construction. The
+/// node is pruned when either fails. On a simplex `sum(min(hi, t))` falls short of the sums
+/// near `sum(t)` as soon as `t` is above the box in some criterion, so only boxes that contain
+/// the target pass. An empty box (`lo = +inf`) always fails.
+#[inline(always)]
+pub(crate) fn box_may_dominate(b: &[f64], t: &[f64], k: usize) -> bool {
+    let (lo, smin, hi, t) = (&b[..k], b[k], &b[k + 1..2 * k + 1], &t[..k]);
+    let above = lo.iter().zip(t).fold(false, |o, (l, x)| o | (l > x));
+    let cap = sum_by(k, |d| fmin(hi[d], t[d]));
+    // Written as "not pruned" so that a NaN bound (an overflowed sum) prunes nothing.
+    let pruned = above | (cap < smin);
+    !pruned
+}
+
+/// Whether a node with extended box `b` may hold a point that `q` dominates under `eps`.
+///
+/// A dominated `b` has `q <= b - eps <= b` (the tolerances are non-negative), so `q` must be
+/// no worse than the nadir corner less the tolerance, and `sum(b) >= sum(max(lo, q))` must be
+/// reachable: at most `smax`. An empty box (`hi = -inf`) always fails.
+#[inline(always)]
+fn box_may_be_dominated(b: &[f64], q: &[f64], eps: &[f64], k: usize) -> bool {
+    let (lo, hi, smax) = (&b[..k], &b[k + 1..2 * k + 1], b[2 * k + 1]);
+    let (q, eps) = (&q[..k], &eps[..k]);
+    let below = hi
+        .iter()
+        .zip(q)
+        .zip(eps)
+        .fold(false, |o, ((h, x), e)| o | (*x > h - e));
+    let floor = sum_by(k, |d| fmax(lo[d], q[d]));
+    let pruned = below | (floor > smax);
+    !pruned
+}
+
 /// Marks a `link` as a leaf; the low bits are then its slot in the leaf pool.
 const LEAF: u32 = 1 << 31;
 /// Slots per leaf in the pool: a leaf holds at most `BUCKET + 1` points, for the moment
 /// between the insertion that overfills it and its split.
 const CAP: usize = BUCKET + 1;
+/// Criteria counts up to which a point is copied to the stack rather than the heap.
+const MAX_STACK_K: usize = 16;
 
 /// The tree, as parallel arrays indexed by node so that the search touches only what it
-/// needs: the box corner it tests and a 4-byte link. Children are allocated in pairs, so an
+/// needs: the extended box it tests and a 4-byte link. Children are allocated in pairs, so an
 /// inner node stores only its left child (the right one is next to it) and the two children's
 /// boxes lie side by side in memory. Node 0 is the root.
 #[derive(Debug)]
 pub(crate) struct KdTree {
     k: usize,
-    /// Per-node ideal corner (componentwise minimum), `k` values per node.
-    lo: Vec<f64>,
-    /// Per-node nadir corner (componentwise maximum), `k` values per node.
-    hi: Vec<f64>,
+    /// Per-node extended box, [`box_width`]`(k)` values per node: ideal corner (componentwise
+    /// minimum), smallest coordinate sum, nadir corner (componentwise maximum), largest sum.
+    /// Both searches read all of it, so it is one contiguous run per node.
+    bx: Vec<f64>,
     /// Per node `[link, size]`: the link is the index of the left child of an inner node, or
     /// `LEAF | slot` for a leaf; the size is the number of points below (for a leaf, in it).
     meta: Vec<[u32; 2]>,
@@ -88,8 +184,7 @@ impl KdTree {
     pub(crate) fn new(k: usize) -> Self {
         let mut t = Self {
             k,
-            lo: Vec::new(),
-            hi: Vec::new(),
+            bx: Vec::new(),
             meta: Vec::new(),
             split_dim: Vec::new(),
             split_val: Vec::new(),
@@ -115,9 +210,8 @@ impl KdTree {
     }
 
     fn push_node(&mut self) -> u32 {
-        self.lo.extend(std::iter::repeat_n(f64::INFINITY, self.k));
-        self.hi
-            .extend(std::iter::repeat_n(f64::NEG_INFINITY, self.k));
+        self.bx.extend(std::iter::repeat_n(0.0, box_width(self.k)));
+        self.set_empty_box(self.meta.len());
         self.meta.push([0, 0]);
         self.split_dim.push(0);
         self.split_val.push(0.0);
@@ -146,10 +240,30 @@ impl KdTree {
         }
     }
 
+    /// The extended box of node `i`.
+    #[cfg(test)]
+    fn node_box(&self, i: usize) -> &[f64] {
+        let w = box_width(self.k);
+        &self.bx[i * w..(i + 1) * w]
+    }
+
     fn set_empty_box(&mut self, i: usize) {
-        let k = self.k;
-        self.lo[i * k..(i + 1) * k].fill(f64::INFINITY);
-        self.hi[i * k..(i + 1) * k].fill(f64::NEG_INFINITY);
+        let (k, w) = (self.k, box_width(self.k));
+        self.bx[i * w..i * w + k + 1].fill(f64::INFINITY);
+        self.bx[i * w + k + 1..(i + 1) * w].fill(f64::NEG_INFINITY);
+    }
+
+    /// Widens the box of node `i` to cover point `p`.
+    fn grow_box(&mut self, i: usize, p: &[f64]) {
+        let (k, w) = (self.k, box_width(self.k));
+        let (slo, shi) = sum_range(p);
+        let b = &mut self.bx[i * w..(i + 1) * w];
+        for (d, &x) in p.iter().enumerate() {
+            b[d] = fmin(b[d], x);
+            b[k + 1 + d] = fmax(b[k + 1 + d], x);
+        }
+        b[k] = fmin(b[k], slo);
+        b[2 * k + 1] = fmax(b[2 * k + 1], shi);
     }
 
     fn size(&self, n: u32) -> usize {
@@ -197,16 +311,13 @@ impl KdTree {
         }
     }
 
-    /// Whether node `n`'s ideal corner is no worse than `t` in every criterion, the necessary
-    /// condition for a point of `n` to dominate `t` (an empty node's ideal is +inf).
+    /// Whether node `n` may hold a point that dominates `t` ([`box_may_dominate`]).
     #[inline(always)]
     fn may_dominate<const K: usize>(&self, n: u32, t: &[f64]) -> bool {
         let k = if K == 0 { self.k } else { K };
+        let w = box_width(k);
         let i = n as usize;
-        !self.lo[i * k..(i + 1) * k]
-            .iter()
-            .zip(t)
-            .fold(false, |out, (l, x)| out | (l > x))
+        box_may_dominate(&self.bx[i * w..(i + 1) * w], t, k)
     }
 
     /// `K` is the number of criteria when it is a compile-time constant (2 to 8, the common
@@ -269,17 +380,13 @@ impl KdTree {
         }
     }
 
-    /// Whether node `n` may hold a point that `q` dominates: `q` is no worse than the node's
-    /// nadir corner (less the tolerance) in every criterion (an empty node's nadir is -inf).
+    /// Whether node `n` may hold a point that `q` dominates ([`box_may_be_dominated`]).
     #[inline(always)]
     fn may_be_dominated<const K: usize>(&self, n: u32, q: &[f64], eps: &[f64]) -> bool {
         let k = if K == 0 { self.k } else { K };
+        let w = box_width(k);
         let i = n as usize;
-        !self.hi[i * k..(i + 1) * k]
-            .iter()
-            .zip(q)
-            .zip(eps)
-            .fold(false, |out, ((h, x), e)| out | (*x > h - e))
+        box_may_be_dominated(&self.bx[i * w..(i + 1) * w], q, eps, k)
     }
 
     /// `K` as in [`KdTree::find_in`].
@@ -351,10 +458,10 @@ impl KdTree {
     }
 
     fn union_box(&mut self, i: usize, l: usize, r: usize) {
-        let k = self.k;
-        for d in 0..k {
-            self.lo[i * k + d] = self.lo[l * k + d].min(self.lo[r * k + d]);
-            self.hi[i * k + d] = self.hi[l * k + d].max(self.hi[r * k + d]);
+        let (k, w) = (self.k, box_width(self.k));
+        for d in 0..w {
+            let (a, b) = (self.bx[l * w + d], self.bx[r * w + d]);
+            self.bx[i * w + d] = if d <= k { fmin(a, b) } else { fmax(a, b) };
         }
     }
 
@@ -364,10 +471,15 @@ impl KdTree {
         self.set_empty_box(i);
         let [link, m] = self.meta[i];
         let s = (link & !LEAF) as usize;
-        for p in self.pool_pts[s * CAP * k..(s * CAP + m as usize) * k].chunks_exact(k) {
-            for (d, &x) in p.iter().enumerate() {
-                self.lo[i * k + d] = self.lo[i * k + d].min(x);
-                self.hi[i * k + d] = self.hi[i * k + d].max(x);
+        for j in 0..m as usize {
+            let at = (s * CAP + j) * k;
+            let mut p = [0.0; MAX_STACK_K];
+            if k <= MAX_STACK_K {
+                p[..k].copy_from_slice(&self.pool_pts[at..at + k]);
+                self.grow_box(i, &p[..k]);
+            } else {
+                let p = self.pool_pts[at..at + k].to_vec();
+                self.grow_box(i, &p);
             }
         }
     }
@@ -380,12 +492,7 @@ impl KdTree {
         let mut n = 0u32;
         loop {
             let i = n as usize;
-            for (d, &v) in x.iter().enumerate() {
-                let lo = &mut self.lo[i * k + d];
-                *lo = lo.min(v);
-                let hi = &mut self.hi[i * k + d];
-                *hi = hi.max(v);
-            }
+            self.grow_box(i, x);
             let [link, m] = self.meta[i];
             self.meta[i][1] = m + 1;
             path.push(n);
@@ -465,15 +572,12 @@ impl KdTree {
     }
 
     fn build(&mut self, slot: u32, idx: &mut [u32], ids: &[u64], coords: &[f64]) {
-        let k = self.k;
+        let (k, w) = (self.k, box_width(self.k));
         let s = slot as usize;
         self.set_empty_box(s);
         for &p in idx.iter() {
             let p = p as usize;
-            for d in 0..k {
-                self.lo[s * k + d] = self.lo[s * k + d].min(coords[p * k + d]);
-                self.hi[s * k + d] = self.hi[s * k + d].max(coords[p * k + d]);
-            }
+            self.grow_box(s, &coords[p * k..(p + 1) * k]);
         }
         if idx.len() <= BUCKET {
             let li = self.alloc_leaf();
@@ -491,8 +595,8 @@ impl KdTree {
         // the distribution of the values (ties included).
         let dim = (0..k)
             .max_by(|&a, &b| {
-                (self.hi[s * k + a] - self.lo[s * k + a])
-                    .total_cmp(&(self.hi[s * k + b] - self.lo[s * k + b]))
+                let b0 = &self.bx[s * w..(s + 1) * w];
+                (b0[k + 1 + a] - b0[a]).total_cmp(&(b0[k + 1 + b] - b0[b]))
             })
             .unwrap_or(0);
         let mid = idx.len() / 2;
@@ -528,35 +632,52 @@ impl KdTree {
     fn check_node(&self, n: u32) -> usize {
         let k = self.k;
         let i = n as usize;
-        let mut lo = vec![f64::INFINITY; k];
-        let mut hi = vec![f64::NEG_INFINITY; k];
+        let w = box_width(k);
+        // The exact extended box of the points below, recomputed from scratch.
+        let mut exact = vec![f64::INFINITY; w];
+        exact[k + 1..].fill(f64::NEG_INFINITY);
         let [link, m] = self.meta[i];
+        let (_, pts) = if link & LEAF != 0 {
+            self.leaf(link & !LEAF, m as usize)
+        } else {
+            (&[][..], &[][..])
+        };
         let count = if link & LEAF != 0 {
             assert!(m as usize <= BUCKET);
-            let (_, pts) = self.leaf(link & !LEAF, m as usize);
             for p in pts.chunks_exact(k) {
+                let (slo, shi) = sum_range(p);
                 for d in 0..k {
-                    lo[d] = lo[d].min(p[d]);
-                    hi[d] = hi[d].max(p[d]);
+                    exact[d] = exact[d].min(p[d]);
+                    exact[k + 1 + d] = exact[k + 1 + d].max(p[d]);
                 }
+                exact[k] = exact[k].min(slo);
+                exact[w - 1] = exact[w - 1].max(shi);
             }
             m as usize
         } else {
             let a = self.check_node(link);
             let b = self.check_node(link + 1);
             for c in [link as usize, link as usize + 1] {
-                for d in 0..k {
-                    lo[d] = lo[d].min(self.lo[c * k + d]);
-                    hi[d] = hi[d].max(self.hi[c * k + d]);
+                let cb = self.node_box(c);
+                for d in 0..w {
+                    exact[d] = if d <= k {
+                        exact[d].min(cb[d])
+                    } else {
+                        exact[d].max(cb[d])
+                    };
                 }
             }
             a + b
         };
         assert_eq!(count, self.size(n));
         // Stored boxes may be looser than the points (never tighter), or the search would miss.
-        for d in 0..k {
-            assert!(self.lo[i * k + d] <= lo[d]);
-            assert!(self.hi[i * k + d] >= hi[d]);
+        let stored = self.node_box(i);
+        for d in 0..w {
+            if d <= k {
+                assert!(stored[d] <= exact[d]);
+            } else {
+                assert!(stored[d] >= exact[d]);
+            }
         }
         count
     }
