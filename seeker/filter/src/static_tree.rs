@@ -2,7 +2,7 @@
 //! splits, laid out flat (nodes in depth-first order, points gathered in leaf order), and
 //! queried in leaf order so that consecutive queries touch the same, already cached, nodes.
 
-use crate::tree::dominates_target;
+use crate::tree::{box_may_dominate, box_width, dominates_target, sum_range};
 
 /// Points per leaf, as in the dynamic tree.
 const BUCKET: usize = 32;
@@ -23,12 +23,52 @@ struct Row<const K: usize> {
     i: u32,
 }
 
+/// The extended box of a node while it is built, for `K` known at compile time.
+#[derive(Debug, Clone, Copy)]
+struct ExtBox<const K: usize> {
+    lo: [f64; K],
+    slo: f64,
+    hi: [f64; K],
+    shi: f64,
+}
+
+impl<const K: usize> ExtBox<K> {
+    const EMPTY: Self = Self {
+        lo: [f64::INFINITY; K],
+        slo: f64::INFINITY,
+        hi: [f64::NEG_INFINITY; K],
+        shi: f64::NEG_INFINITY,
+    };
+
+    fn grow(&mut self, p: &[f64; K]) {
+        for (d, &x) in p.iter().enumerate() {
+            self.lo[d] = self.lo[d].min(x);
+            self.hi[d] = self.hi[d].max(x);
+        }
+        let (a, b) = sum_range(p);
+        self.slo = self.slo.min(a);
+        self.shi = self.shi.max(b);
+    }
+
+    fn union(&self, o: &Self) -> Self {
+        let mut out = *self;
+        for d in 0..K {
+            out.lo[d] = out.lo[d].min(o.lo[d]);
+            out.hi[d] = out.hi[d].max(o.hi[d]);
+        }
+        out.slo = out.slo.min(o.slo);
+        out.shi = out.shi.max(o.shi);
+        out
+    }
+}
+
 #[derive(Debug)]
 pub(crate) struct StaticTree {
     k: usize,
     nodes: Vec<Node>,
-    /// Ideal corner of every node, `k` values per node.
-    lo: Vec<f64>,
+    /// Extended box of every node, as in the dynamic tree: ideal corner, smallest coordinate
+    /// sum, nadir corner, largest sum ([`box_width`] values per node).
+    bx: Vec<f64>,
     /// The points in leaf order, `k` values each.
     pts: Vec<f64>,
     /// For each point in leaf order, its index in the input.
@@ -67,7 +107,7 @@ impl StaticTree {
         let mut t = Self {
             k: K,
             nodes: Vec::with_capacity(2 * n / BUCKET + 1),
-            lo: Vec::with_capacity((2 * n / BUCKET + 1) * K),
+            bx: Vec::with_capacity((2 * n / BUCKET + 1) * box_width(K)),
             pts: Vec::with_capacity(n * K),
             orig: Vec::with_capacity(n),
         };
@@ -89,31 +129,30 @@ impl StaticTree {
         t
     }
 
-    /// Builds the node over `rows` (at `start` in leaf order) and returns its exact ideal
-    /// corner. `bl`, `bh` bound the rows (from the ancestors' splits): they only choose the
-    /// split criterion, so no pass over the points is needed above the leaves.
+    /// Builds the node over `rows` (at `start` in leaf order) and returns its exact extended
+    /// box. `bl`, `bh` bound the rows (from the ancestors' splits): they only choose the split
+    /// criterion, so no pass over the points is needed above the leaves.
     fn build_row_node<const K: usize>(
         &mut self,
         rows: &mut [Row<K>],
         start: usize,
         bl: [f64; K],
         bh: [f64; K],
-    ) -> [f64; K] {
+    ) -> ExtBox<K> {
         let me = self.nodes.len();
         self.nodes.push(Node {
             start: start as u32,
             end: (start + rows.len()) as u32,
             right: u32::MAX,
         });
-        self.lo.extend_from_slice(&[0.0; K]);
-        let lo = if rows.len() <= BUCKET {
-            let mut lo = [f64::INFINITY; K];
+        let w = box_width(K);
+        self.bx.extend(std::iter::repeat_n(0.0, w));
+        let b = if rows.len() <= BUCKET {
+            let mut b = ExtBox::<K>::EMPTY;
             for r in rows.iter() {
-                for (l, &x) in lo.iter_mut().zip(&r.p) {
-                    *l = l.min(x);
-                }
+                b.grow(&r.p);
             }
-            lo
+            b
         } else {
             let dim = (0..K)
                 .max_by(|&a, &b| (bh[a] - bl[a]).total_cmp(&(bh[b] - bl[b])))
@@ -126,17 +165,17 @@ impl StaticTree {
             lh[dim] = split;
             let mut rl = bl;
             rl[dim] = split;
-            let lo_l = self.build_row_node(l, start, bl, lh);
+            let b_l = self.build_row_node(l, start, bl, lh);
             self.nodes[me].right = self.nodes.len() as u32;
-            let lo_r = self.build_row_node(r, start + mid, rl, bh);
-            let mut lo = lo_l;
-            for (l, &x) in lo.iter_mut().zip(&lo_r) {
-                *l = l.min(x);
-            }
-            lo
+            let b_r = self.build_row_node(r, start + mid, rl, bh);
+            b_l.union(&b_r)
         };
-        self.lo[me * K..(me + 1) * K].copy_from_slice(&lo);
-        lo
+        let out = &mut self.bx[me * w..(me + 1) * w];
+        out[..K].copy_from_slice(&b.lo);
+        out[K] = b.slo;
+        out[K + 1..2 * K + 1].copy_from_slice(&b.hi);
+        out[2 * K + 1] = b.shi;
+        b
     }
 
     /// The build for any number of criteria, through an index array.
@@ -146,7 +185,7 @@ impl StaticTree {
         let mut t = Self {
             k,
             nodes: Vec::with_capacity(2 * n / BUCKET + 1),
-            lo: Vec::new(),
+            bx: Vec::new(),
             pts: Vec::with_capacity(n * k),
             orig: Vec::with_capacity(n),
         };
@@ -171,14 +210,21 @@ impl StaticTree {
         });
         let mut lo = vec![f64::INFINITY; k];
         let mut hi = vec![f64::NEG_INFINITY; k];
+        let (mut slo, mut shi) = (f64::INFINITY, f64::NEG_INFINITY);
         for &p in idx.iter() {
             let p = &coords[p as usize * k..(p as usize + 1) * k];
             for d in 0..k {
                 lo[d] = lo[d].min(p[d]);
                 hi[d] = hi[d].max(p[d]);
             }
+            let (a, b) = sum_range(p);
+            slo = slo.min(a);
+            shi = shi.max(b);
         }
-        self.lo.extend_from_slice(&lo);
+        self.bx.extend_from_slice(&lo);
+        self.bx.push(slo);
+        self.bx.extend_from_slice(&hi);
+        self.bx.push(shi);
         if idx.len() <= BUCKET {
             return;
         }
@@ -226,11 +272,8 @@ impl StaticTree {
     /// `K` is the number of criteria when known at compile time, or 0 (see the dynamic tree).
     fn find<const K: usize>(&self, n: usize, t: &[f64], found: &mut [f64]) -> bool {
         let k = if K == 0 { self.k } else { K };
-        if self.lo[n * k..(n + 1) * k]
-            .iter()
-            .zip(t)
-            .fold(false, |out, (l, x)| out | (l > x))
-        {
+        let w = box_width(k);
+        if !box_may_dominate(&self.bx[n * w..(n + 1) * w], t, k) {
             return false;
         }
         let node = self.nodes[n];
