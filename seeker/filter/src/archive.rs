@@ -5,7 +5,7 @@
 use std::collections::{BTreeMap, HashMap};
 
 use crate::constraint::{Constraint, Violation};
-use crate::criteria::Criteria;
+use crate::criteria::{Criteria, Sense};
 use crate::error::FilterError;
 use crate::tree::{KdTree, dominates_target};
 
@@ -41,10 +41,12 @@ impl DominatorCache {
         }
     }
 
-    /// Whether a cached point dominates the shifted target; a hit moves to the front.
+    /// Whether a cached point dominates the shifted target; a hit moves to the front. `K` is
+    /// the number of criteria when known at compile time (the loops are then unrolled), or 0.
     #[inline]
-    pub(crate) fn hit(&mut self, t: &[f64]) -> bool {
-        let k = self.k;
+    pub(crate) fn hit<const K: usize>(&mut self, t: &[f64]) -> bool {
+        let k = if K == 0 { self.k } else { K };
+        let t = &t[..k];
         for j in 0..self.ids.len() {
             if dominates_target(&self.coords[j * k..(j + 1) * k], t) {
                 if j != 0 {
@@ -94,6 +96,8 @@ impl DominatorCache {
 #[derive(Debug)]
 pub struct Archive {
     criteria: Criteria,
+    /// Per criterion 1 (minimized) or -1 (maximized): the minimization form is `x * sign`.
+    sign: Vec<f64>,
     eps: Vec<f64>,
     exact: bool,
     tree: KdTree,
@@ -108,8 +112,16 @@ impl Archive {
         let k = criteria.len();
         let eps = criteria.tolerances();
         let exact = eps.iter().all(|&e| e == 0.0);
+        let sign = criteria
+            .iter()
+            .map(|c| match c.sense {
+                Sense::Minimize => 1.0,
+                Sense::Maximize => -1.0,
+            })
+            .collect();
         Self {
             criteria,
+            sign,
             eps,
             exact,
             tree: KdTree::new(k),
@@ -138,15 +150,47 @@ impl Archive {
     /// It is accepted when no survivor dominates it; then every survivor it dominates is
     /// evicted. A NaN or infinite value, or a wrong count, is an error and changes nothing.
     pub fn insert(&mut self, id: u64, objectives: &[f64]) -> Result<Inserted, FilterError> {
-        self.criteria.to_min_form(id, objectives, &mut self.q)?;
+        match self.q.len() {
+            2 => self.insert_k::<2>(id, objectives),
+            3 => self.insert_k::<3>(id, objectives),
+            4 => self.insert_k::<4>(id, objectives),
+            5 => self.insert_k::<5>(id, objectives),
+            6 => self.insert_k::<6>(id, objectives),
+            7 => self.insert_k::<7>(id, objectives),
+            8 => self.insert_k::<8>(id, objectives),
+            _ => self.insert_k::<0>(id, objectives),
+        }
+    }
+
+    /// [`Archive::insert`] with `K` criteria known at compile time (or 0 for any count), so
+    /// that the small per-candidate loops and copies are unrolled instead of calls.
+    fn insert_k<const K: usize>(
+        &mut self,
+        id: u64,
+        objectives: &[f64],
+    ) -> Result<Inserted, FilterError> {
+        let k = if K == 0 { self.q.len() } else { K };
+        // The minimization form of `to_min_form` (negation is exact, `+ 0.0` turns -0 into
+        // +0); a wrong count or a non-finite value goes to `to_min_form` for its error.
+        let mut ok = objectives.len() == k;
+        if ok {
+            let (q, sign, x) = (&mut self.q[..k], &self.sign[..k], &objectives[..k]);
+            for d in 0..k {
+                ok &= x[d].is_finite();
+                q[d] = x[d] * sign[d] + 0.0;
+            }
+        }
+        if !ok {
+            self.criteria.to_min_form(id, objectives, &mut self.q)?;
+        }
         if self.exact {
-            self.t.copy_from_slice(&self.q);
+            self.t[..k].copy_from_slice(&self.q[..k]);
         } else {
-            for ((t, q), e) in self.t.iter_mut().zip(&self.q).zip(&self.eps) {
+            for ((t, q), e) in self.t[..k].iter_mut().zip(&self.q[..k]).zip(&self.eps[..k]) {
                 *t = q - e;
             }
         }
-        if self.cache.hit(&self.t) {
+        if self.cache.hit::<K>(&self.t) {
             return Ok(Inserted::default());
         }
         if let Some(dominator) = self.tree.find_dominator(&self.t, &mut self.found) {
@@ -371,6 +415,24 @@ mod tests {
                 value: f64::INFINITY
             }
         );
+        // A wrong count is an error too, longer or shorter, and a NaN in the second
+        // criterion is named as such; none of them changes the archive.
+        assert_eq!(
+            a.insert(43, &[1.0, 2.0, 3.0]).unwrap_err(),
+            FilterError::WrongArity {
+                id: 43,
+                expected: 2,
+                got: 3
+            }
+        );
+        assert!(matches!(
+            a.insert(44, &[1.0]).unwrap_err(),
+            FilterError::WrongArity { got: 1, .. }
+        ));
+        assert!(matches!(
+            a.insert(45, &[1.0, f64::NAN]).unwrap_err(),
+            FilterError::NonFinite { id: 45, ref criterion, .. } if criterion == "top_speed_mph"
+        ));
         assert!(a.is_empty());
     }
 
