@@ -253,9 +253,12 @@ impl KdTree {
         self.bx[i * w + k + 1..(i + 1) * w].fill(f64::NEG_INFINITY);
     }
 
-    /// Widens the box of node `i` to cover point `p`.
-    fn grow_box(&mut self, i: usize, p: &[f64]) {
-        let (k, w) = (self.k, box_width(self.k));
+    /// Widens the box of node `i` to cover point `p`; `K` as in [`KdTree::find_in`].
+    #[inline(always)]
+    fn grow_box<const K: usize>(&mut self, i: usize, p: &[f64]) {
+        let k = if K == 0 { self.k } else { K };
+        let w = box_width(k);
+        let p = &p[..k];
         let (slo, shi) = sum_range(p);
         let b = &mut self.bx[i * w..(i + 1) * w];
         for (d, &x) in p.iter().enumerate() {
@@ -476,23 +479,38 @@ impl KdTree {
             let mut p = [0.0; MAX_STACK_K];
             if k <= MAX_STACK_K {
                 p[..k].copy_from_slice(&self.pool_pts[at..at + k]);
-                self.grow_box(i, &p[..k]);
+                self.grow_box::<0>(i, &p[..k]);
             } else {
                 let p = self.pool_pts[at..at + k].to_vec();
-                self.grow_box(i, &p);
+                self.grow_box::<0>(i, &p);
             }
         }
     }
 
     /// Stores a point (no dominance check: the archive does that first).
     pub(crate) fn insert(&mut self, id: u64, x: &[f64]) {
-        let k = self.k;
+        match self.k {
+            2 => self.insert_k::<2>(id, x),
+            3 => self.insert_k::<3>(id, x),
+            4 => self.insert_k::<4>(id, x),
+            5 => self.insert_k::<5>(id, x),
+            6 => self.insert_k::<6>(id, x),
+            7 => self.insert_k::<7>(id, x),
+            8 => self.insert_k::<8>(id, x),
+            _ => self.insert_k::<0>(id, x),
+        }
+    }
+
+    /// `K` as in [`KdTree::find_in`].
+    fn insert_k<const K: usize>(&mut self, id: u64, x: &[f64]) {
+        let k = if K == 0 { self.k } else { K };
+        let x = &x[..k];
         let mut path = std::mem::take(&mut self.path);
         path.clear();
         let mut n = 0u32;
         loop {
             let i = n as usize;
-            self.grow_box(i, x);
+            self.grow_box::<K>(i, x);
             let [link, m] = self.meta[i];
             self.meta[i][1] = m + 1;
             path.push(n);
@@ -577,7 +595,7 @@ impl KdTree {
         self.set_empty_box(s);
         for &p in idx.iter() {
             let p = p as usize;
-            self.grow_box(s, &coords[p * k..(p + 1) * k]);
+            self.grow_box::<0>(s, &coords[p * k..(p + 1) * k]);
         }
         if idx.len() <= BUCKET {
             let li = self.alloc_leaf();
