@@ -342,7 +342,7 @@ impl KdTree {
             let pts = &self.pool_pts[s * CAP * k..(s * CAP + m as usize) * k];
             for (j, p) in pts.chunks_exact(k).enumerate() {
                 if dominates_target(p, t) {
-                    found.copy_from_slice(p);
+                    found[..k].copy_from_slice(p);
                     return Some(self.pool_ids[s * CAP + j]);
                 }
             }
@@ -350,10 +350,18 @@ impl KdTree {
         }
         let (l, r) = (link, link + 1);
         let (pl, pr) = (self.may_dominate::<K>(l, t), self.may_dominate::<K>(r, t));
-        // The left child holds the smaller values of the split dimension, so it is the
-        // likelier home of a dominator.
-        if pl && let Some(id) = self.find_below::<K>(l, t, found) {
-            return Some(id);
+        if pl && pr {
+            // The child with the smaller least coordinate sum is the likelier home of a
+            // dominator (its best point is better on average), so it is searched first.
+            let w = box_width(k);
+            let (sl, sr) = (self.bx[l as usize * w + k], self.bx[r as usize * w + k]);
+            let (a, b) = if sr < sl { (r, l) } else { (l, r) };
+            return self
+                .find_below::<K>(a, t, found)
+                .or_else(|| self.find_below::<K>(b, t, found));
+        }
+        if pl {
+            return self.find_below::<K>(l, t, found);
         }
         if pr {
             return self.find_below::<K>(r, t, found);
