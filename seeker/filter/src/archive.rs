@@ -99,7 +99,6 @@ pub struct Archive {
     /// Per criterion 1 (minimized) or -1 (maximized): the minimization form is `x * sign`.
     sign: Vec<f64>,
     eps: Vec<f64>,
-    exact: bool,
     tree: KdTree,
     cache: DominatorCache,
     q: Vec<f64>,
@@ -111,7 +110,6 @@ impl Archive {
     pub fn new(criteria: Criteria) -> Self {
         let k = criteria.len();
         let eps = criteria.tolerances();
-        let exact = eps.iter().all(|&e| e == 0.0);
         let sign = criteria
             .iter()
             .map(|c| match c.sense {
@@ -123,7 +121,6 @@ impl Archive {
             criteria,
             sign,
             eps,
-            exact,
             tree: KdTree::new(k),
             cache: DominatorCache::new(k),
             q: vec![0.0; k],
@@ -158,55 +155,81 @@ impl Archive {
             6 => self.insert_k::<6>(id, objectives),
             7 => self.insert_k::<7>(id, objectives),
             8 => self.insert_k::<8>(id, objectives),
-            _ => self.insert_k::<0>(id, objectives),
+            _ => self.insert_any(id, objectives),
         }
     }
 
-    /// [`Archive::insert`] with `K` criteria known at compile time (or 0 for any count), so
-    /// that the small per-candidate loops and copies are unrolled instead of calls.
+    /// [`Archive::insert`] with `K` criteria known at compile time: the candidate and its
+    /// target live in local arrays (registers, mostly), and the small loops are unrolled.
     fn insert_k<const K: usize>(
         &mut self,
         id: u64,
         objectives: &[f64],
     ) -> Result<Inserted, FilterError> {
-        let k = if K == 0 { self.q.len() } else { K };
+        let mut q = [0.0; K];
+        let mut t = [0.0; K];
         // The minimization form of `to_min_form` (negation is exact, `+ 0.0` turns -0 into
-        // +0); a wrong count or a non-finite value goes to `to_min_form` for its error.
-        let mut ok = objectives.len() == k;
+        // +0) and the shifted target `q - eps` (equal to `q` when `eps` is 0). `x * 0` is 0
+        // for a finite value and NaN otherwise. A wrong count or a non-finite value goes to
+        // `to_min_form` for its error.
+        let mut ok = objectives.len() == K;
         if ok {
-            let (q, sign, x) = (&mut self.q[..k], &self.sign[..k], &objectives[..k]);
-            for d in 0..k {
-                ok &= x[d].is_finite();
-                q[d] = x[d] * sign[d] + 0.0;
+            let (sign, eps) = (&self.sign[..K], &self.eps[..K]);
+            let mut nonfinite = 0.0;
+            for d in 0..K {
+                let x = objectives[d];
+                nonfinite += x * 0.0;
+                q[d] = x * sign[d] + 0.0;
+                t[d] = q[d] - eps[d];
             }
+            ok = nonfinite == 0.0;
         }
         if !ok {
-            self.criteria.to_min_form(id, objectives, &mut self.q)?;
-        }
-        if self.exact {
-            self.t[..k].copy_from_slice(&self.q[..k]);
-        } else {
-            for ((t, q), e) in self.t[..k].iter_mut().zip(&self.q[..k]).zip(&self.eps[..k]) {
-                *t = q - e;
+            self.criteria.to_min_form(id, objectives, &mut q)?;
+            for d in 0..K {
+                t[d] = q[d] - self.eps[d];
             }
         }
-        if self.cache.hit::<K>(&self.t) {
-            return Ok(Inserted::default());
+        Ok(self.place::<K>(id, &q, &t))
+    }
+
+    /// [`Archive::insert`] for any number of criteria.
+    fn insert_any(&mut self, id: u64, objectives: &[f64]) -> Result<Inserted, FilterError> {
+        let mut q = std::mem::take(&mut self.q);
+        let mut t = std::mem::take(&mut self.t);
+        let out = self.criteria.to_min_form(id, objectives, &mut q).map(|()| {
+            for ((t, q), e) in t.iter_mut().zip(&q).zip(&self.eps) {
+                *t = q - e;
+            }
+            self.place::<0>(id, &q, &t)
+        });
+        self.q = q;
+        self.t = t;
+        out
+    }
+
+    /// Offers the validated candidate `q` (minimization form) with its target `t = q - eps`:
+    /// rejected when a survivor dominates `t`, else stored after evicting what it dominates.
+    /// `K` as in [`DominatorCache::hit`].
+    #[inline(always)]
+    fn place<const K: usize>(&mut self, id: u64, q: &[f64], t: &[f64]) -> Inserted {
+        if self.cache.hit::<K>(t) {
+            return Inserted::default();
         }
-        if let Some(dominator) = self.tree.find_dominator(&self.t, &mut self.found) {
+        if let Some(dominator) = self.tree.find_dominator(t, &mut self.found) {
             self.cache.push(dominator, &self.found);
-            return Ok(Inserted::default());
+            return Inserted::default();
         }
         let mut evicted = Vec::new();
-        self.tree.remove_dominated(&self.q, &self.eps, &mut evicted);
+        self.tree.remove_dominated(q, &self.eps, &mut evicted);
         if !evicted.is_empty() {
             self.cache.forget(&evicted);
         }
-        self.tree.insert(id, &self.q);
-        Ok(Inserted {
+        self.tree.insert(id, q);
+        Inserted {
             accepted: true,
             evicted,
-        })
+        }
     }
 
     /// Calls `f(id, objectives)` for every survivor, objectives in the caller's signs and
