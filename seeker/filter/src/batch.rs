@@ -136,12 +136,14 @@ fn pre_eliminate<const K: usize>(
     // for the error that names it.
     let load = |row: &[f64]| -> ([f64; K], bool) {
         let mut p = [0.0; K];
-        let mut ok = true;
+        // `x * 0` is 0 for a finite value and NaN otherwise; in floating point, unlike
+        // `is_finite`, it stays in vector registers.
+        let mut nonfinite = 0.0;
         for d in 0..K {
-            ok &= row[d].is_finite();
+            nonfinite += row[d] * 0.0;
             p[d] = row[d] * sign[d] + 0.0;
         }
-        (p, ok)
+        (p, nonfinite == 0.0)
     };
     let target = |p: &[f64; K]| -> [f64; K] {
         if exact {
