@@ -351,11 +351,12 @@ impl KdTree {
         let (l, r) = (link, link + 1);
         let (pl, pr) = (self.may_dominate::<K>(l, t), self.may_dominate::<K>(r, t));
         if pl && pr {
-            // The child with the smaller least coordinate sum is the likelier home of a
-            // dominator (its best point is better on average), so it is searched first.
-            let w = box_width(k);
-            let (sl, sr) = (self.bx[l as usize * w + k], self.bx[r as usize * w + k]);
-            let (a, b) = if sr < sl { (r, l) } else { (l, r) };
+            // A dominator is likeliest among the points nearest the target, so the child on
+            // the target's side of the split is searched first (measured faster than always
+            // left first, or the child of smaller least coordinate sum first).
+            let i = n as usize;
+            let (d, s) = (self.split_dim[i] as usize, self.split_val[i]);
+            let (a, b) = if t[d] >= s { (r, l) } else { (l, r) };
             return self
                 .find_below::<K>(a, t, found)
                 .or_else(|| self.find_below::<K>(b, t, found));
