@@ -47,27 +47,43 @@
 //!
 //! The archive uses ND-Tree's box pruning on a *bucket k-d tree*: median splits on the widest
 //! criterion, leaves of up to 32 points scanned as contiguous arrays with branch-free tests,
-//! every node carrying its ideal and nadir corners, balance kept by rebuilding the highest
-//! subtree in which one child holds more than 75 % of the points (scapegoat style), so a
-//! candidate stream sorted by one criterion, as CSV files often are, cannot degrade it into a
-//! list. A dominance query visits only nodes whose ideal corner is no worse than the candidate
-//! in every criterion; an eviction query only nodes whose nadir corner is no better. Both test
-//! the two children of a node side by side (children are allocated in pairs, so their boxes
-//! are adjacent in memory) and descend only into those that pass; the loops are specialized
-//! at compile time for 2 to 8 criteria. Boxes are tightened on the way back from every
-//! eviction, and the whole tree is rebuilt once as many points were evicted as remain, so
-//! memory stays proportional to the front, not to the candidates seen. In front of the tree
-//! sits a move-to-front list of the last four dominators: when the front is a few hundred
-//! points, a few strong survivors dominate most candidates, and this rejects them in a handful
-//! of comparisons. Measured alternatives that did not pay: the coordinate sum as an extra
-//! pruning coordinate, criterion-major leaf storage with bit-mask scans, and one combined
-//! dominance-and-eviction traversal.
+//! every node carrying its ideal and nadir corners and the range of its points' coordinate
+//! sums, balance kept by rebuilding the highest subtree in which one child holds more than
+//! 75 % of the points (scapegoat style), so a candidate stream sorted by one criterion, as CSV
+//! files often are, cannot degrade it into a list.
+//!
+//! A dominance query for a target `t` visits only nodes whose ideal corner is no worse than
+//! `t` in every criterion *and* whose box can hold a point below `t` with a sum as small as the
+//! node's: a dominator `a` satisfies `a <= min(nadir, t)` componentwise, so its sum is at most
+//! `sum(min(nadir, t))`, and the node is pruned when that falls short of the node's least sum.
+//! For 4 criteria this is a 4-D orthant emptiness query, and the corner test alone keeps every
+//! box that touches the orthant; with the sum test, on a front that lies on a simplex (where no
+//! point dominates another) only the box that contains `t` passes, so proving that nothing
+//! dominates a newcomer costs about one root-to-leaf path. An eviction query is the mirror
+//! image (nadir corner no better than the candidate, `sum(max(ideal, q))` at most the node's
+//! largest sum). Rounded addition is monotone, so the sums bound exactly in floating point
+//! too, in one fixed order of evaluation; a point whose sum overflows to NaN gets an unbounded
+//! range. The sum *alone* (least sum no greater than the target's) prunes almost nothing on a
+//! simplex, where all sums are equal; it is the combination with the box that works.
+//!
+//! Both queries test the two children of a node side by side (children are allocated in
+//! pairs, so their boxes are adjacent in memory, each node's box one contiguous run) and
+//! descend only into those that pass, the dominance query first into the child on the
+//! target's side of the split, where a dominator is likeliest; the loops are specialized at
+//! compile time for 2 to 8 criteria. Boxes are tightened on the way back from every eviction,
+//! and the whole tree is rebuilt once as many points were evicted as remain, so memory stays
+//! proportional to the front, not to the candidates seen. In front of the tree sits a
+//! move-to-front list of the last four dominators: when the front is a few hundred points, a
+//! few strong survivors dominate most candidates, and this rejects them in a handful of
+//! comparisons. Measured alternatives that did not pay: criterion-major leaf storage with
+//! bit-mask scans, one combined dominance-and-eviction traversal, and (with the sum test)
+//! leaves of 16 points.
 //!
 //! The batch path ([`pareto_front`]) keeps what the sort-based batch methods exploit, that
 //! the whole set is known, but uses it for locality rather than order: a pivot pass drops
-//! whatever a few low-sum candidates dominate, a static k-d tree with the same boxes is built
-//! over the rest, and every candidate asks it for a dominator, in the tree's own leaf order so
-//! that consecutive queries hit the same cached nodes. Its answer is the definition itself
+//! whatever a few low-sum candidates dominate, a static k-d tree with the same extended boxes
+//! and pruning test is built over the rest, and every candidate asks it for a dominator, in
+//! the tree's own leaf order so that consecutive queries hit the same cached nodes. Its answer is the definition itself
 //! (no candidate of the set dominates it), so no sorting argument is needed for exactness.
 //!
 mod archive;

@@ -1,5 +1,6 @@
 //! The dominance index: a bucket k-d tree over minimization-form points whose every node keeps
-//! the bounding box (ideal and nadir corner) of the points below it, kept balanced by
+//! the bounding box (ideal and nadir corner) of the points below it and the range of their
+//! coordinate sums, kept balanced by
 //! scapegoat-style subtree rebuilds. It answers the two questions of a non-dominated archive:
 //! "does any stored point dominate this one?" and "remove every stored point this one
 //! dominates".
@@ -15,9 +16,10 @@
 //! simplex) this prunes every node whose box does not contain the query, where the corner test
 //! alone keeps all the boxes that touch the query's orthant.
 
-/// Points per leaf (32 measured a little faster than 8, 16 or 64 on large fronts): large
-/// enough that leaf scans are tight loops over contiguous memory, small enough that a leaf
-/// whose box passes the test costs little when no point in it does.
+/// Points per leaf (32 measured a little faster than 8, 16 or 64 on large fronts, and still
+/// faster than 16 with the sum bounds): large enough that leaf scans are tight loops over
+/// contiguous memory, small enough that a leaf whose box passes the test costs little when no
+/// point in it does.
 const BUCKET: usize = 32;
 /// A subtree is rebuilt when one child holds more than this share of it.
 const ALPHA: f64 = 0.75;
