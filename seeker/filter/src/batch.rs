@@ -182,18 +182,19 @@ fn pre_eliminate<const K: usize>(
     let mut cand_pos: Vec<usize> = Vec::new();
     let mut cand: Vec<f64> = Vec::new();
     let mut scratch = [0.0; K];
+    let mut last = 0;
     for (i, row) in objectives.chunks_exact(K).enumerate() {
         let (p, ok) = load(row);
         if !ok {
             criteria.to_min_form(ids[i], row, &mut scratch)?;
         }
         let t = target(&p);
-        // All pivots are tested without an early exit: a handful of branch-free comparisons
-        // cost less than a mispredicted branch.
-        let hit = pivots
-            .iter()
-            .fold(false, |h, v| h | dominates_target(v, &t));
-        if hit {
+        // The pivot that last hit is tried first, alone: it catches most candidates.
+        if dominates_target(&pivots[last], &t) {
+            continue;
+        }
+        if let Some(j) = pivots.iter().position(|v| dominates_target(v, &t)) {
+            last = j;
             continue;
         }
         cand_pos.push(i);
