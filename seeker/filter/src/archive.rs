@@ -9,8 +9,10 @@ use crate::criteria::{Criteria, Sense};
 use crate::error::FilterError;
 use crate::tree::{KdTree, dominates_target};
 
-/// How many recent dominators are remembered and tried before the tree (see [`Archive`]).
-const CACHE: usize = 4;
+/// How many recent dominators are remembered and tried before the tree (see [`Archive`]);
+/// 8 measured a little faster than 4 on a front of a few hundred points, and no slower on
+/// large fronts, where the list rarely hits.
+const CACHE: usize = 8;
 
 /// What one insertion did to the archive.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]

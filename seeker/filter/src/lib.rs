@@ -73,7 +73,7 @@
 //! compile time for 2 to 8 criteria. Boxes are tightened on the way back from every eviction,
 //! and the whole tree is rebuilt once as many points were evicted as remain, so memory stays
 //! proportional to the front, not to the candidates seen. In front of the tree sits a
-//! move-to-front list of the last four dominators: when the front is a few hundred points, a
+//! move-to-front list of the last eight dominators: when the front is a few hundred points, a
 //! few strong survivors dominate most candidates, and this rejects them in a handful of
 //! comparisons. Measured alternatives that did not pay: criterion-major leaf storage with
 //! bit-mask scans, one combined dominance-and-eviction traversal, and (with the sum test)
