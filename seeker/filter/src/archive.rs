@@ -641,4 +641,74 @@ mod tests {
             assert_eq!(batch, expected, "batch, eps {eps:e}");
         }
     }
+
+    #[test]
+    fn sum_bounds_see_one_ulp_dominance_on_a_simplex() {
+        // On an exact simplex no point dominates another and all coordinate sums are 1 up to
+        // rounding, which is where the sum bounds prune hardest. Mixed in: for every third
+        // point a copy one ulp lower in one criterion (it dominates the original, with a sum
+        // that may round to the same value) and for every fifth one a copy one ulp lower in
+        // one criterion and one ulp higher in another (incomparable with it). The archive, in
+        // input and reverse order, and the batch path must keep exactly what the definition
+        // keeps, checked pairwise.
+        let k = 4;
+        let mut state = 0x5EED_u64;
+        let mut unit = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+        };
+        let mut pts: Vec<Vec<f64>> = Vec::new();
+        for i in 0..1500 {
+            let e: Vec<f64> = (0..k).map(|_| -unit().ln()).collect();
+            let s: f64 = e.iter().sum();
+            let p: Vec<f64> = e.iter().map(|x| x / s).collect();
+            if i % 3 == 0 {
+                let mut d = p.clone();
+                d[i % k] = d[i % k].next_down();
+                pts.push(d);
+            }
+            if i % 5 == 0 {
+                let mut d = p.clone();
+                d[i % k] = d[i % k].next_down();
+                d[(i + 1) % k] = d[(i + 1) % k].next_up();
+                pts.push(d);
+            }
+            pts.push(p);
+        }
+        let dom = |x: &[f64], y: &[f64]| {
+            x.iter().zip(y).all(|(a, b)| a <= b) && x.iter().zip(y).any(|(a, b)| a < b)
+        };
+        let expected: Vec<u64> = (0..pts.len())
+            .filter(|&i| !pts.iter().any(|x| dom(x, &pts[i])))
+            .map(|i| i as u64)
+            .collect();
+        // Dominated: the 500 originals with a one-ulp-lower copy, and for the 100 points with
+        // both copies (every fifteenth) also the mixed copy, which the lower copy dominates
+        // (equal in one criterion, one ulp lower in the other).
+        assert_eq!(pts.len() - expected.len(), 600);
+        let c = Criteria::parse_list("a:min,b:min,c:min,d:min").unwrap();
+        for reverse in [false, true] {
+            let mut a = Archive::new(c.clone());
+            let order: Vec<usize> = if reverse {
+                (0..pts.len()).rev().collect()
+            } else {
+                (0..pts.len()).collect()
+            };
+            for i in order {
+                a.insert(i as u64, &pts[i]).unwrap();
+            }
+            a.check_invariants();
+            assert_eq!(a.ids(), expected, "incremental, reverse {reverse}");
+        }
+        let ids: Vec<u64> = (0..pts.len() as u64).collect();
+        let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+        let batch: Vec<u64> = crate::pareto_front(&c, &ids, &flat)
+            .unwrap()
+            .into_iter()
+            .map(|i| i as u64)
+            .collect();
+        assert_eq!(batch, expected, "batch");
+    }
 }
