@@ -58,12 +58,13 @@
 //! `sum(min(nadir, t))`, and the node is pruned when that falls short of the node's least sum.
 //! For 4 criteria this is a 4-D orthant emptiness query, and the corner test alone keeps every
 //! box that touches the orthant; with the sum test, on a front that lies on a simplex (where no
-//! point dominates another) only the box that contains `t` passes, so proving that nothing
-//! dominates a newcomer costs about one root-to-leaf path. An eviction query is the mirror
-//! image (nadir corner no better than the candidate, `sum(max(ideal, q))` at most the node's
-//! largest sum). Rounded addition is monotone, so the sums bound exactly in floating point
-//! too, in one fixed order of evaluation; a point whose sum overflows to NaN gets an unbounded
-//! range. The sum *alone* (least sum no greater than the target's) prunes almost nothing on a
+//! point dominates another) only the boxes that contain `t` (up to rounding) pass, so proving
+//! that nothing dominates a newcomer follows little more than the paths to those boxes (on
+//! the exact simplex benchmark it cut the incremental time from 5.6 s to 1.3 s of CPU). An
+//! eviction query is the mirror image (nadir corner no better than the candidate,
+//! `sum(max(ideal, q))` at most the node's largest sum). Rounded addition is monotone, so the
+//! sums bound exactly in floating point too, in one fixed order of evaluation; a point whose
+//! sum overflows to NaN gets an unbounded range. The sum *alone* (least sum no greater than the target's) prunes almost nothing on a
 //! simplex, where all sums are equal; it is the combination with the box that works.
 //!
 //! Both queries test the two children of a node side by side (children are allocated in
@@ -83,8 +84,9 @@
 //! the whole set is known, but uses it for locality rather than order: a pivot pass drops
 //! whatever a few low-sum candidates dominate, a static k-d tree with the same extended boxes
 //! and pruning test is built over the rest, and every candidate asks it for a dominator, in
-//! the tree's own leaf order so that consecutive queries hit the same cached nodes. Its answer is the definition itself
-//! (no candidate of the set dominates it), so no sorting argument is needed for exactness.
+//! the tree's own leaf order so that consecutive queries hit the same cached nodes. Its
+//! answer is the definition itself (no candidate of the set dominates it), so no sorting
+//! argument is needed for exactness.
 //!
 mod archive;
 mod batch;

@@ -13,8 +13,8 @@
 //! pruning tests combine the box with that range (see [`box_may_dominate`]): a node can hold a
 //! dominator of `t` only if the largest sum a point of the box could have while staying below
 //! `t` reaches the node's smallest sum. On fronts where the points lie near a hyperplane (a
-//! simplex) this prunes every node whose box does not contain the query, where the corner test
-//! alone keeps all the boxes that touch the query's orthant.
+//! simplex) this prunes every node whose box does not contain the query (up to rounding),
+//! where the corner test alone keeps all the boxes that touch the query's orthant.
 
 /// Points per leaf (32 measured a little faster than 8, 16 or 64 on large fronts, and still
 /// faster than 16 with the sum bounds): large enough that leaf scans are tight loops over
