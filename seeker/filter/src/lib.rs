@@ -64,8 +64,9 @@
 //! eviction query is the mirror image (nadir corner no better than the candidate,
 //! `sum(max(ideal, q))` at most the node's largest sum). Rounded addition is monotone, so the
 //! sums bound exactly in floating point too, in one fixed order of evaluation; a point whose
-//! sum overflows to NaN gets an unbounded range. The sum *alone* (least sum no greater than the target's) prunes almost nothing on a
-//! simplex, where all sums are equal; it is the combination with the box that works.
+//! sum overflows to NaN gets an unbounded range. The sum *alone* (least sum no greater than
+//! the target's) prunes almost nothing on a simplex, where all sums are equal, and was
+//! measured not to pay; it is the combination with the box that works.
 //!
 //! Both queries test the two children of a node side by side (children are allocated in
 //! pairs, so their boxes are adjacent in memory, each node's box one contiguous run) and
