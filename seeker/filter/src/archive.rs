@@ -5,12 +5,14 @@
 use std::collections::{BTreeMap, HashMap};
 
 use crate::constraint::{Constraint, Violation};
-use crate::criteria::Criteria;
+use crate::criteria::{Criteria, Sense};
 use crate::error::FilterError;
 use crate::tree::{KdTree, dominates_target};
 
-/// How many recent dominators are remembered and tried before the tree (see [`Archive`]).
-const CACHE: usize = 4;
+/// How many recent dominators are remembered and tried before the tree (see [`Archive`]);
+/// 8 measured a little faster than 4 on a front of a few hundred points, and no slower on
+/// large fronts, where the list rarely hits.
+const CACHE: usize = 8;
 
 /// What one insertion did to the archive.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -41,10 +43,12 @@ impl DominatorCache {
         }
     }
 
-    /// Whether a cached point dominates the shifted target; a hit moves to the front.
+    /// Whether a cached point dominates the shifted target; a hit moves to the front. `K` is
+    /// the number of criteria when known at compile time (the loops are then unrolled), or 0.
     #[inline]
-    pub(crate) fn hit(&mut self, t: &[f64]) -> bool {
-        let k = self.k;
+    pub(crate) fn hit<const K: usize>(&mut self, t: &[f64]) -> bool {
+        let k = if K == 0 { self.k } else { K };
+        let t = &t[..k];
         for j in 0..self.ids.len() {
             if dominates_target(&self.coords[j * k..(j + 1) * k], t) {
                 if j != 0 {
@@ -94,8 +98,9 @@ impl DominatorCache {
 #[derive(Debug)]
 pub struct Archive {
     criteria: Criteria,
+    /// Per criterion 1 (minimized) or -1 (maximized): the minimization form is `x * sign`.
+    sign: Vec<f64>,
     eps: Vec<f64>,
-    exact: bool,
     tree: KdTree,
     cache: DominatorCache,
     q: Vec<f64>,
@@ -107,11 +112,17 @@ impl Archive {
     pub fn new(criteria: Criteria) -> Self {
         let k = criteria.len();
         let eps = criteria.tolerances();
-        let exact = eps.iter().all(|&e| e == 0.0);
+        let sign = criteria
+            .iter()
+            .map(|c| match c.sense {
+                Sense::Minimize => 1.0,
+                Sense::Maximize => -1.0,
+            })
+            .collect();
         Self {
             criteria,
+            sign,
             eps,
-            exact,
             tree: KdTree::new(k),
             cache: DominatorCache::new(k),
             q: vec![0.0; k],
@@ -138,31 +149,89 @@ impl Archive {
     /// It is accepted when no survivor dominates it; then every survivor it dominates is
     /// evicted. A NaN or infinite value, or a wrong count, is an error and changes nothing.
     pub fn insert(&mut self, id: u64, objectives: &[f64]) -> Result<Inserted, FilterError> {
-        self.criteria.to_min_form(id, objectives, &mut self.q)?;
-        if self.exact {
-            self.t.copy_from_slice(&self.q);
-        } else {
-            for ((t, q), e) in self.t.iter_mut().zip(&self.q).zip(&self.eps) {
-                *t = q - e;
+        match self.q.len() {
+            2 => self.insert_k::<2>(id, objectives),
+            3 => self.insert_k::<3>(id, objectives),
+            4 => self.insert_k::<4>(id, objectives),
+            5 => self.insert_k::<5>(id, objectives),
+            6 => self.insert_k::<6>(id, objectives),
+            7 => self.insert_k::<7>(id, objectives),
+            8 => self.insert_k::<8>(id, objectives),
+            _ => self.insert_any(id, objectives),
+        }
+    }
+
+    /// [`Archive::insert`] with `K` criteria known at compile time: the candidate and its
+    /// target live in local arrays (registers, mostly), and the small loops are unrolled.
+    fn insert_k<const K: usize>(
+        &mut self,
+        id: u64,
+        objectives: &[f64],
+    ) -> Result<Inserted, FilterError> {
+        let mut q = [0.0; K];
+        let mut t = [0.0; K];
+        // The minimization form of `to_min_form` (negation is exact, `+ 0.0` turns -0 into
+        // +0) and the shifted target `q - eps` (equal to `q` when `eps` is 0). `x * 0` is 0
+        // for a finite value and NaN otherwise. A wrong count or a non-finite value goes to
+        // `to_min_form` for its error.
+        let mut ok = objectives.len() == K;
+        if ok {
+            let (sign, eps) = (&self.sign[..K], &self.eps[..K]);
+            let mut nonfinite = 0.0;
+            for d in 0..K {
+                let x = objectives[d];
+                nonfinite += x * 0.0;
+                q[d] = x * sign[d] + 0.0;
+                t[d] = q[d] - eps[d];
+            }
+            ok = nonfinite == 0.0;
+        }
+        if !ok {
+            self.criteria.to_min_form(id, objectives, &mut q)?;
+            for d in 0..K {
+                t[d] = q[d] - self.eps[d];
             }
         }
-        if self.cache.hit(&self.t) {
-            return Ok(Inserted::default());
+        Ok(self.place::<K>(id, &q, &t))
+    }
+
+    /// [`Archive::insert`] for any number of criteria.
+    fn insert_any(&mut self, id: u64, objectives: &[f64]) -> Result<Inserted, FilterError> {
+        let mut q = std::mem::take(&mut self.q);
+        let mut t = std::mem::take(&mut self.t);
+        let out = self.criteria.to_min_form(id, objectives, &mut q).map(|()| {
+            for ((t, q), e) in t.iter_mut().zip(&q).zip(&self.eps) {
+                *t = q - e;
+            }
+            self.place::<0>(id, &q, &t)
+        });
+        self.q = q;
+        self.t = t;
+        out
+    }
+
+    /// Offers the validated candidate `q` (minimization form) with its target `t = q - eps`:
+    /// rejected when a survivor dominates `t`, else stored after evicting what it dominates.
+    /// `K` as in [`DominatorCache::hit`].
+    #[inline(always)]
+    fn place<const K: usize>(&mut self, id: u64, q: &[f64], t: &[f64]) -> Inserted {
+        if self.cache.hit::<K>(t) {
+            return Inserted::default();
         }
-        if let Some(dominator) = self.tree.find_dominator(&self.t, &mut self.found) {
+        if let Some(dominator) = self.tree.find_dominator(t, &mut self.found) {
             self.cache.push(dominator, &self.found);
-            return Ok(Inserted::default());
+            return Inserted::default();
         }
         let mut evicted = Vec::new();
-        self.tree.remove_dominated(&self.q, &self.eps, &mut evicted);
+        self.tree.remove_dominated(q, &self.eps, &mut evicted);
         if !evicted.is_empty() {
             self.cache.forget(&evicted);
         }
-        self.tree.insert(id, &self.q);
-        Ok(Inserted {
+        self.tree.insert(id, q);
+        Inserted {
             accepted: true,
             evicted,
-        })
+        }
     }
 
     /// Calls `f(id, objectives)` for every survivor, objectives in the caller's signs and
@@ -371,6 +440,24 @@ mod tests {
                 value: f64::INFINITY
             }
         );
+        // A wrong count is an error too, longer or shorter, and a NaN in the second
+        // criterion is named as such; none of them changes the archive.
+        assert_eq!(
+            a.insert(43, &[1.0, 2.0, 3.0]).unwrap_err(),
+            FilterError::WrongArity {
+                id: 43,
+                expected: 2,
+                got: 3
+            }
+        );
+        assert!(matches!(
+            a.insert(44, &[1.0]).unwrap_err(),
+            FilterError::WrongArity { got: 1, .. }
+        ));
+        assert!(matches!(
+            a.insert(45, &[1.0, f64::NAN]).unwrap_err(),
+            FilterError::NonFinite { id: 45, ref criterion, .. } if criterion == "top_speed_mph"
+        ));
         assert!(a.is_empty());
     }
 
@@ -483,5 +570,145 @@ mod tests {
         // storage that grew with the candidates seen would be 100 times larger.
         assert!(peak.1 < 200, "leaf slots {peak:?}");
         assert!(peak.0 < 400, "nodes {peak:?}");
+    }
+
+    #[test]
+    fn sum_bounds_stay_exact_when_coordinate_sums_overflow() {
+        // The nodes prune with bounds on coordinate sums. With values near f64::MAX those sums
+        // overflow to +-inf or become NaN (inf - inf), and a pruning rule that trusted them
+        // would lose dominators. 600 points drawn from {-1.5e308, -1e308, -1, 0, 1, 1e308,
+        // 1.5e308} in 4 criteria (many overflowing sums, many ties and duplicates), in
+        // minimization form for both senses, with and without a tolerance that makes q - eps
+        // overflow to -inf: the archive and the batch path must keep exactly what the
+        // definition keeps, checked pairwise.
+        const V: [f64; 7] = [-1.5e308, -1e308, -1.0, 0.0, 1.0, 1e308, 1.5e308];
+        let mut state = 0x1234_5678_u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 33) as usize
+        };
+        let pts: Vec<Vec<f64>> = (0..600)
+            .map(|_| (0..4).map(|_| V[next() % V.len()]).collect())
+            .collect();
+        for eps in [0.0, 1e308] {
+            let c = Criteria::new(vec![
+                Criterion::minimize("a").with_tolerance(eps),
+                Criterion::maximize("b"),
+                Criterion::minimize("c"),
+                Criterion::maximize("d"),
+            ])
+            .unwrap();
+            // The definition, in minimization form: x dominates y when x[i] <= y[i] - eps[i]
+            // everywhere and < somewhere.
+            let tol = c.tolerances();
+            let min_form = |p: &[f64]| -> Vec<f64> {
+                let mut out = vec![0.0; 4];
+                c.to_min_form(0, p, &mut out).unwrap();
+                out
+            };
+            let m: Vec<Vec<f64>> = pts.iter().map(|p| min_form(p)).collect();
+            let dom = |x: &[f64], y: &[f64]| {
+                let mut strict = false;
+                for i in 0..4 {
+                    let t = y[i] - tol[i];
+                    if x[i] > t {
+                        return false;
+                    }
+                    strict |= x[i] < t;
+                }
+                strict
+            };
+            let expected: Vec<u64> = (0..m.len())
+                .filter(|&i| !m.iter().any(|x| dom(x, &m[i])))
+                .map(|i| i as u64)
+                .collect();
+            assert!(!expected.is_empty() && expected.len() < pts.len());
+            let mut a = Archive::new(c.clone());
+            for (i, p) in pts.iter().enumerate() {
+                a.insert(i as u64, p).unwrap();
+            }
+            a.check_invariants();
+            assert_eq!(a.ids(), expected, "incremental, eps {eps:e}");
+            let ids: Vec<u64> = (0..pts.len() as u64).collect();
+            let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+            let batch: Vec<u64> = crate::pareto_front(&c, &ids, &flat)
+                .unwrap()
+                .into_iter()
+                .map(|i| i as u64)
+                .collect();
+            assert_eq!(batch, expected, "batch, eps {eps:e}");
+        }
+    }
+
+    #[test]
+    fn sum_bounds_see_one_ulp_dominance_on_a_simplex() {
+        // On an exact simplex no point dominates another and all coordinate sums are 1 up to
+        // rounding, which is where the sum bounds prune hardest. Mixed in: for every third
+        // point a copy one ulp lower in one criterion (it dominates the original, with a sum
+        // that may round to the same value) and for every fifth one a copy one ulp lower in
+        // one criterion and one ulp higher in another (incomparable with it). The archive, in
+        // input and reverse order, and the batch path must keep exactly what the definition
+        // keeps, checked pairwise.
+        let k = 4;
+        let mut state = 0x5EED_u64;
+        let mut unit = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 11) as f64 + 1.0) / (1u64 << 53) as f64
+        };
+        let mut pts: Vec<Vec<f64>> = Vec::new();
+        for i in 0..1500 {
+            let e: Vec<f64> = (0..k).map(|_| -unit().ln()).collect();
+            let s: f64 = e.iter().sum();
+            let p: Vec<f64> = e.iter().map(|x| x / s).collect();
+            if i % 3 == 0 {
+                let mut d = p.clone();
+                d[i % k] = d[i % k].next_down();
+                pts.push(d);
+            }
+            if i % 5 == 0 {
+                let mut d = p.clone();
+                d[i % k] = d[i % k].next_down();
+                d[(i + 1) % k] = d[(i + 1) % k].next_up();
+                pts.push(d);
+            }
+            pts.push(p);
+        }
+        let dom = |x: &[f64], y: &[f64]| {
+            x.iter().zip(y).all(|(a, b)| a <= b) && x.iter().zip(y).any(|(a, b)| a < b)
+        };
+        let expected: Vec<u64> = (0..pts.len())
+            .filter(|&i| !pts.iter().any(|x| dom(x, &pts[i])))
+            .map(|i| i as u64)
+            .collect();
+        // Dominated: the 500 originals with a one-ulp-lower copy, and for the 100 points with
+        // both copies (every fifteenth) also the mixed copy, which the lower copy dominates
+        // (equal in one criterion, one ulp lower in the other).
+        assert_eq!(pts.len() - expected.len(), 600);
+        let c = Criteria::parse_list("a:min,b:min,c:min,d:min").unwrap();
+        for reverse in [false, true] {
+            let mut a = Archive::new(c.clone());
+            let order: Vec<usize> = if reverse {
+                (0..pts.len()).rev().collect()
+            } else {
+                (0..pts.len()).collect()
+            };
+            for i in order {
+                a.insert(i as u64, &pts[i]).unwrap();
+            }
+            a.check_invariants();
+            assert_eq!(a.ids(), expected, "incremental, reverse {reverse}");
+        }
+        let ids: Vec<u64> = (0..pts.len() as u64).collect();
+        let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+        let batch: Vec<u64> = crate::pareto_front(&c, &ids, &flat)
+            .unwrap()
+            .into_iter()
+            .map(|i| i as u64)
+            .collect();
+        assert_eq!(batch, expected, "batch");
     }
 }
