@@ -31,6 +31,10 @@ use crate::space::{Sense, Space, SpaceError};
 use crate::store::{AnyStore, RunMeta, Store, StoreError, StoredResult, Verdict};
 use crate::worker::{WorkerOptions, run_worker};
 
+/// How long a finished run keeps serving before it exits: a few of the
+/// workers' polling intervals.
+const FINISH_GRACE: Duration = Duration::from_secs(2);
+
 /// How many candidates go into the job table per insert.
 const ENUMERATION_CHUNK: usize = 10_000;
 
@@ -359,6 +363,10 @@ pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
         }
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
+    // Keep answering for a moment, so that remote workers asking for more
+    // work hear that the run has finished and leave, instead of finding the
+    // seeker gone and waiting for it to come back.
+    tokio::time::sleep(FINISH_GRACE).await;
     let _ = stop_tx.send(true);
     for w in workers {
         let _ = w.await;
