@@ -416,7 +416,7 @@ fn print_progress(c: &crate::store::Counts, survivors: u64, elapsed: Duration) {
 /// Puts every candidate of the space in the job table, in chunks. Inserting
 /// a job that is already there changes nothing, so an enumeration cut short
 /// by a crash simply runs again.
-async fn enumerate(store: &AnyStore, space: &Space) -> Result<(), RunError> {
+pub async fn enumerate(store: &AnyStore, space: &Space) -> Result<(), RunError> {
     let mut chunk: Vec<(u64, Design)> = Vec::with_capacity(ENUMERATION_CHUNK);
     for c in space.candidates() {
         let design: Design = c

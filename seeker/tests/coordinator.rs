@@ -1159,3 +1159,36 @@ async fn an_enumeration_finished_through_the_store_still_finishes_the_run() {
     );
     h.stop().await;
 }
+
+#[tokio::test]
+async fn health_answers_without_the_token_and_reflection_does_not() {
+    let core = Coordinator::new(prepare(1).await, CoordinatorConfig::default())
+        .await
+        .expect("core");
+    let h = start_with(core, Some("s3cret")).await;
+    let channel = Channel::from_shared(h.url())
+        .expect("url")
+        .connect()
+        .await
+        .expect("connect");
+    // Orchestrators' probes send no token.
+    let mut health = tonic_health::pb::health_client::HealthClient::new(channel.clone());
+    let reply = health
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: String::new(),
+        })
+        .await
+        .expect("health without a token")
+        .into_inner();
+    assert_eq!(
+        reply.status,
+        tonic_health::pb::health_check_response::ServingStatus::Serving as i32
+    );
+    let mut control = ControlServiceClient::new(channel.clone());
+    let err = control
+        .status(proto::StatusRequest {})
+        .await
+        .expect_err("status needs the token");
+    assert_eq!(err.code(), tonic::Code::Unauthenticated);
+    h.stop().await;
+}

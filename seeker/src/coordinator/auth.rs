@@ -66,9 +66,9 @@ pub fn load_token(file: Option<&Path>) -> Result<Option<String>, TokenError> {
     Ok(Some(token))
 }
 
-/// The server-side check, applied as a layer to every service the seeker
-/// serves (its own, health and reflection). With no token configured it lets
-/// everything through.
+/// The server-side check, applied to every service the seeker serves but
+/// health checking (its own and reflection). With no token configured it
+/// lets everything through.
 #[derive(Clone, Debug)]
 pub struct TokenCheck {
     expected: Option<Arc<[u8]>>,

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
-use tonic::service::InterceptorLayer;
+use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 
 use super::Coordinator;
@@ -147,13 +147,16 @@ pub async fn serve_with<S: Store>(
         })
     };
 
+    // Every service but health checking needs the token. Health stays open
+    // because orchestrators' probes (Kubernetes, grpc-health-probe in
+    // compose) cannot send one, and it tells nothing beyond "serving".
+    let check = TokenCheck::new(token.as_deref());
     let result = builder
-        .layer(InterceptorLayer::new(TokenCheck::new(token.as_deref())))
         .add_service(health_service)
-        .add_service(reflection_v1)
-        .add_service(reflection_v1alpha)
-        .add_service(worker)
-        .add_service(control)
+        .add_service(InterceptedService::new(reflection_v1, check.clone()))
+        .add_service(InterceptedService::new(reflection_v1alpha, check.clone()))
+        .add_service(InterceptedService::new(worker, check.clone()))
+        .add_service(InterceptedService::new(control, check))
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
         .await;
     sweeper.abort();
