@@ -12,7 +12,7 @@ use sim_core::mission::{MicroTrip, MissionProfile, split_micro_trips};
 use sim_core::terrain::{Terrain, terrain_by_name};
 
 use crate::files::{Disk, Files};
-use crate::inputs::{InputError, load_cycle_from, parse_toml};
+use crate::inputs::{InputError, csv_rows, load_cycle_from, parse_toml};
 
 /// Parses a distance-based cycle, `distance_m,speed_mps,grade_pct[,stop_s]`
 /// with a header line, into a time-based cycle on `terrain`.
@@ -56,34 +56,10 @@ pub fn parse_distance_cycle(
     let (mut t, mut v, mut g) = (vec![], vec![], vec![]);
     // The previous row's distance and speed.
     let mut prev: Option<(f64, f64)> = None;
-    for (i, raw) in lines {
-        let line = i + 1;
-        let raw = raw.trim();
-        if raw.is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = raw.split(',').map(str::trim).collect();
-        if fields.len() != cols.len() {
-            return Err(line_err(
-                line,
-                format!("expected {} fields, got {}", cols.len(), fields.len()),
-            ));
-        }
-        let num = |k: usize| -> Result<f64, InputError> {
-            let x: f64 = fields[k].parse().map_err(|_| {
-                line_err(
-                    line,
-                    format!("{} is not a number: {:?}", cols[k], fields[k]),
-                )
-            })?;
-            if !x.is_finite() {
-                return Err(line_err(
-                    line,
-                    format!("{} must be finite, got {}", cols[k], fields[k]),
-                ));
-            }
-            Ok(x)
-        };
+    for row in csv_rows(path, lines, &cols) {
+        let row = row?;
+        let line = row.line;
+        let num = |k: usize| row.number(k);
         let (x, speed, grade) = (num(0)?, num(1)?, num(2)?);
         let stop = if has_stop { num(3)? } else { 0.0 };
         if speed < 0.0 {

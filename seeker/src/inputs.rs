@@ -142,34 +142,11 @@ pub fn parse_cycle(
     // The file line of each sample, to turn a sample index back into a line.
     let mut sample_lines = vec![];
     let mut terrains: Vec<Terrain> = vec![];
-    for (i, raw) in lines {
-        let line = i + 1;
-        let raw = raw.trim();
-        if raw.is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = raw.split(',').map(str::trim).collect();
-        if fields.len() != cols.len() {
-            return Err(line_err(
-                line,
-                format!("expected {} fields, got {}", cols.len(), fields.len()),
-            ));
-        }
-        let num = |k: usize| -> Result<f64, InputError> {
-            let x: f64 = fields[k].parse().map_err(|_| {
-                line_err(
-                    line,
-                    format!("{} is not a number: {:?}", cols[k], fields[k]),
-                )
-            })?;
-            if !x.is_finite() {
-                return Err(line_err(
-                    line,
-                    format!("{} must be finite, got {}", cols[k], fields[k]),
-                ));
-            }
-            Ok(x)
-        };
+    for row in csv_rows(path, lines, &cols) {
+        let row = row?;
+        let line = row.line;
+        let fields = &row.fields;
+        let num = |k: usize| row.number(k);
         sample_lines.push(line);
         t.push(num(0)?);
         v.push(num(1)?);
@@ -212,6 +189,68 @@ fn sample_index(field: &str) -> Option<usize> {
 fn column_of(field: &str) -> &str {
     let end = field.find('[').unwrap_or(field.len());
     field[..end].trim_start_matches("cycle.")
+}
+
+/// One data row of a small CSV file: its line number and trimmed fields.
+pub(crate) struct CsvRow<'a> {
+    path: &'a Path,
+    cols: &'a [&'a str],
+    pub line: usize,
+    pub fields: Vec<&'a str>,
+}
+
+impl CsvRow<'_> {
+    /// Field `k` as a finite number; the error names the line and column.
+    pub fn number(&self, k: usize) -> Result<f64, InputError> {
+        let err = |message: String| InputError::Line {
+            path: self.path.to_path_buf(),
+            line: self.line,
+            message,
+        };
+        let x: f64 = self.fields[k].parse().map_err(|_| {
+            err(format!(
+                "{} is not a number: {:?}",
+                self.cols[k], self.fields[k]
+            ))
+        })?;
+        if !x.is_finite() {
+            return Err(err(format!(
+                "{} must be finite, got {}",
+                self.cols[k], self.fields[k]
+            )));
+        }
+        Ok(x)
+    }
+}
+
+/// The data rows after the header (`lines` numbered from 0), skipping blank
+/// lines and refusing a row whose field count differs from the header's.
+pub(crate) fn csv_rows<'a>(
+    path: &'a Path,
+    lines: impl Iterator<Item = (usize, &'a str)> + 'a,
+    cols: &'a [&'a str],
+) -> impl Iterator<Item = Result<CsvRow<'a>, InputError>> + 'a {
+    lines.filter_map(move |(i, raw)| {
+        let raw = raw.trim();
+        if raw.is_empty() {
+            return None;
+        }
+        let line = i + 1;
+        let fields: Vec<&str> = raw.split(',').map(str::trim).collect();
+        if fields.len() != cols.len() {
+            return Some(Err(InputError::Line {
+                path: path.to_path_buf(),
+                line,
+                message: format!("expected {} fields, got {}", cols.len(), fields.len()),
+            }));
+        }
+        Some(Ok(CsvRow {
+            path,
+            cols,
+            line,
+            fields,
+        }))
+    })
 }
 
 #[cfg(test)]
