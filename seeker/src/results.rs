@@ -38,8 +38,6 @@ pub enum ResultsError {
     Client(#[from] crate::coordinator::client::ClientError),
     #[error("{0} holds no run")]
     NoRun(String),
-    #[error("an export of every result reads the database: give --space or --db")]
-    ExportNeedsDb,
     #[error("a survivor from the seeker has a malformed design: {0}")]
     Malformed(String),
 }
@@ -103,7 +101,27 @@ pub async fn survivors(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
 /// Every stored result, with whether it survives.
 pub async fn all_results(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
     let Some((store, _)) = open(source).await? else {
-        return Err(ResultsError::ExportNeedsDb);
+        let RunSource::Seeker { url, token } = source else {
+            unreachable!("open returns a store for every other source")
+        };
+        let survivors: BTreeSet<u64> = survivors(source).await?.iter().map(|r| r.job_id).collect();
+        let results =
+            crate::coordinator::client::fetch_results(url, token.as_deref(), None).await?;
+        let mut rows = vec![];
+        for r in results {
+            rows.push(Row {
+                job_id: r.job_id,
+                state: if survivors.contains(&r.job_id) {
+                    "survivor".into()
+                } else {
+                    r.state
+                },
+                design: crate::job::design_from_proto(&r.design)
+                    .map_err(ResultsError::Malformed)?,
+                metrics: r.metrics.into_iter().collect(),
+            });
+        }
+        return Ok(rows);
     };
     let survivors: BTreeSet<u64> = store.survivors().await?.iter().map(|r| r.job_id).collect();
     let mut rows = vec![];

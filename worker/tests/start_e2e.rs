@@ -250,6 +250,26 @@ fn runs_with_local_workers_remote_workers_and_restarts_agree() {
     let mut victim = worker(port);
     let mut others = vec![worker(port), worker(port)];
     wait_until_settled(&space, 5);
+    // A running seeker answers the read commands over gRPC too.
+    let url = format!("http://127.0.0.1:{port}");
+    let out = Command::new(seeker_bin())
+        .args(["export", "--all", "--seeker", &url, "--format", "csv"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut seen = std::collections::BTreeSet::new();
+    for line in text.lines().skip(1) {
+        let mut f = line.split(',');
+        let id: u64 = f.next().unwrap().parse().unwrap();
+        assert!(id < 72 && seen.insert(id), "job {id} out of range or twice");
+        assert!(["done", "rejected", "survivor"].contains(&f.next().unwrap()));
+    }
+    assert!(seen.len() >= 5);
     victim.kill().unwrap();
     let _ = victim.wait();
     assert!(wait(&mut s, Duration::from_secs(300)).success());

@@ -104,6 +104,37 @@ pub async fn fetch_survivors(
         })
 }
 
+/// Every recorded result of a running seeker, page by page.
+pub async fn fetch_results(
+    url: &str,
+    token: Option<&str>,
+    ca_pem: Option<&[u8]>,
+) -> Result<Vec<proto::StoredResult>, ClientError> {
+    let mut client = control_client(url, token, ca_pem).await?;
+    let mut out = vec![];
+    let mut after = None;
+    loop {
+        let page = client
+            .results(proto::ResultsRequest {
+                after_job_id: after.unwrap_or(0),
+                has_after: after.is_some(),
+                limit: 10_000,
+            })
+            .await
+            .map(tonic::Response::into_inner)
+            .map_err(|s| ClientError::Status {
+                url: url.to_string(),
+                status: s.message().to_string(),
+            })?;
+        let Some(last) = page.results.last() else {
+            break;
+        };
+        after = Some(last.job_id);
+        out.extend(page.results);
+    }
+    Ok(out)
+}
+
 fn state_name(state: i32) -> &'static str {
     match proto::RunState::try_from(state) {
         Ok(proto::RunState::Running) => "running",

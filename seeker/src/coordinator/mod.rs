@@ -651,6 +651,29 @@ impl<S: Store> Coordinator<S> {
         })
     }
 
+    /// A page of every recorded result after `after`, at most 10,000.
+    pub async fn results(
+        &self,
+        after: Option<u64>,
+        limit: u32,
+    ) -> Result<proto::ResultsResponse, SeekerError> {
+        let rows = self
+            .store
+            .results_page(after, limit.clamp(1, 10_000))
+            .await?;
+        Ok(proto::ResultsResponse {
+            results: rows
+                .into_iter()
+                .map(|r| proto::StoredResult {
+                    job_id: r.job_id,
+                    design: design_to_proto(&r.design),
+                    metrics: r.metrics.into_iter().collect(),
+                    state: r.state.as_str().to_string(),
+                })
+                .collect(),
+        })
+    }
+
     /// Pauses, resumes or cancels the run. A cancelled run stays cancelled.
     pub async fn set_control(&self, control: RunControl) -> Result<(), SeekerError> {
         let current = self.control();

@@ -139,6 +139,15 @@ impl<S: Store> ControlService for ControlSvc<S> {
         Ok(Response::new(self.core.survivors().await?))
     }
 
+    async fn results(
+        &self,
+        request: Request<proto::ResultsRequest>,
+    ) -> Result<Response<proto::ResultsResponse>, Status> {
+        let r = request.into_inner();
+        let after = r.has_after.then_some(r.after_job_id);
+        Ok(Response::new(self.core.results(after, r.limit).await?))
+    }
+
     async fn cancel(
         &self,
         _request: Request<proto::CancelRequest>,
