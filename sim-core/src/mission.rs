@@ -519,7 +519,14 @@ pub fn build_cycle<P: Powertrain>(
                     (GradeProfile::Level, Some(gr)) => gr[k],
                     (GradeProfile::Level, None) => 0.0,
                 };
-                t.push(t0 + seg_t + p.time_s[k]);
+                let time = t0 + seg_t + p.time_s[k];
+                // A step shorter than the clock can resolve this late in the
+                // cycle (a filler piece of almost no length) adds nothing
+                // and would repeat a time: leave its sample out.
+                if t.last().is_some_and(|&last| time <= last) {
+                    continue;
+                }
+                t.push(time);
                 v.push(p.speed_mps[k]);
                 g.push(grade);
                 ti.push(j as u16);

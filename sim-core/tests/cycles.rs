@@ -513,3 +513,19 @@ fn the_example_mission_file_is_table1() {
     let bad = "[[segment]]\nterrain = \"hard_road\"\nshare = 1.0\nspeed = 3\n";
     assert!(toml::from_str::<MissionProfile>(bad).is_err());
 }
+
+/// Short distance targets leave filler pieces of almost no length; the cycle
+/// must still have strictly increasing times (a property-test failure once
+/// found a repeated time at 205.7 m).
+#[test]
+fn short_distance_targets_never_repeat_a_time() {
+    let trucks = Trucks::new(fmtv_at(SOFT_PA));
+    let pt = trucks.conventional();
+    let profile = MissionProfile::table1();
+    for i in 0..400 {
+        let target = Target::DistanceM(200.0 + 0.0371 * f64::from(i));
+        let built = build_cycle(&trucks.vehicle, &pt, &profile, target, CycleKind::Linear)
+            .unwrap_or_else(|e| panic!("{target:?}: {e:?}"));
+        assert_meets_mission(&built, &profile, target);
+    }
+}
