@@ -1,5 +1,5 @@
 # A Seeker cluster on one workstation: PostgreSQL as the shared job table,
-# the seeker (coordinator, gRPC on 50051, viewer on 8080) and a
+# the seeker (coordinator, gRPC on 50051, viewer and /metrics on 8080) and a
 # worker service that scales:
 #
 #     deploy/make-token.sh                      # once: writes deploy/secrets/seeker-token
@@ -67,7 +67,7 @@ services:
     networks:
       - backend
       - default
-    # Loopback only: the viewer and `seeker status` from this
+    # Loopback only: the viewer, /metrics and `seeker status` from this
     # machine, nothing from the network.
     ports:
       - "127.0.0.1:50051:50051"

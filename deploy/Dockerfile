@@ -59,7 +59,7 @@ COPY examples/ /opt/seeker/examples/
 WORKDIR /var/lib/seeker
 # Numeric, so that Kubernetes can verify runAsNonRoot from the image.
 USER ${SEEKER_UID}:${SEEKER_UID}
-# gRPC (workers, status, health) and HTTP (the viewer).
+# gRPC (workers, status, health) and HTTP (the viewer, /metrics).
 EXPOSE 50051 8080
 ENTRYPOINT ["/usr/bin/tini", "--"]
 CMD ["seeker", "start", "--space", "/opt/seeker/examples/fmtv-space.toml", "--db", "sqlite:///var/lib/seeker/seeker.db", "--listen", "0.0.0.0:50051", "--http", "0.0.0.0:8080"]

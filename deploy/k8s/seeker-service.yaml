@@ -1,5 +1,5 @@
 # The coordinator's in-cluster address: workers dial seeker:50051 (gRPC);
-# the viewer answers on seeker:8080.
+# the viewer and the Prometheus /metrics endpoint answer on seeker:8080.
 apiVersion: v1
 kind: Service
 metadata:

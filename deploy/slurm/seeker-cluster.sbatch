@@ -18,7 +18,7 @@
 #                      tasks in the environment (SEEKER_TOKEN)
 #   SEEKER_PORT        gRPC port on the first node (default derived from the
 #                      job id so two jobs sharing a node do not collide)
-#   SEEKER_HTTP_PORT   viewer port, on the first node's loopback
+#   SEEKER_HTTP_PORT   viewer and /metrics port, on the first node's loopback
 #   SEEKER_BIN, WORKER_BIN  the binaries (default: seeker and worker on PATH)
 #   SEEKER_DRAIN_S     seconds the workers get to drain when the time limit
 #                      nears; keep it at most the --signal lead time below

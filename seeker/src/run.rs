@@ -319,12 +319,14 @@ pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
                 .local_addr()
                 .map_err(|error| RunError::Listen { addr: http, error })?;
             let source = crate::view_source::StoreSource::new(store.clone(), &space);
-            let task = tokio::spawn(crate::viewer::serve(
-                listener,
-                source,
-                token.clone(),
-                stopped(stop_rx.clone()),
-            ));
+            let app = crate::viewer::router(source, token.clone())
+                .merge(metrics_route(Arc::clone(&core)));
+            let shutdown = stopped(stop_rx.clone());
+            let task = tokio::spawn(async move {
+                axum::serve(listener, app)
+                    .with_graceful_shutdown(shutdown)
+                    .await
+            });
             Some((at, task))
         }
         None => None,
@@ -394,6 +396,35 @@ pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
         survivors: core.store().survivors().await?,
         elapsed: started.elapsed(),
     })
+}
+
+/// `GET /metrics`: the coordinator's counters for Prometheus. Like gRPC
+/// health it needs no token, since scrapers are configured per target and it
+/// tells only counts.
+pub fn metrics_route(core: Arc<Coordinator<AnyStore>>) -> axum::Router {
+    axum::Router::new().route(
+        "/metrics",
+        axum::routing::get(move || {
+            let core = Arc::clone(&core);
+            async move {
+                match core.prometheus().await {
+                    Ok(text) => (
+                        axum::http::StatusCode::OK,
+                        [(
+                            axum::http::header::CONTENT_TYPE,
+                            "text/plain; version=0.0.4",
+                        )],
+                        text,
+                    ),
+                    Err(e) => (
+                        axum::http::StatusCode::SERVICE_UNAVAILABLE,
+                        [(axum::http::header::CONTENT_TYPE, "text/plain")],
+                        format!("{e}\n"),
+                    ),
+                }
+            }
+        }),
+    )
 }
 
 fn print_progress(c: &crate::store::Counts, survivors: u64, elapsed: Duration) {

@@ -1192,3 +1192,60 @@ async fn health_answers_without_the_token_and_reflection_does_not() {
     assert_eq!(err.code(), tonic::Code::Unauthenticated);
     h.stop().await;
 }
+
+/// The value of a line `name value` (or `name{labels} value`) of a
+/// Prometheus text page.
+fn prom(text: &str, series: &str) -> f64 {
+    text.lines()
+        .find_map(|l| l.strip_prefix(series).and_then(|r| r.strip_prefix(' ')))
+        .unwrap_or_else(|| panic!("{series} missing from\n{text}"))
+        .parse()
+        .expect("a number")
+}
+
+#[tokio::test]
+async fn the_metrics_page_agrees_with_the_database() {
+    let h = start(5, CoordinatorConfig::default()).await;
+    let mut c = h.worker_client().await;
+    let w = register(&mut c).await;
+    let l = lease(&mut c, w, 5).await;
+    c.complete(proto::CompleteRequest {
+        worker_id: w,
+        results: l.jobs[..3].iter().map(|j| result_for(j, 1.0)).collect(),
+    })
+    .await
+    .expect("complete");
+    c.report_failure(proto::ReportFailureRequest {
+        worker_id: w,
+        job_id: l.jobs[3].job_id,
+        lease_id: l.jobs[3].lease_id.clone(),
+        error: "boom".into(),
+    })
+    .await
+    .expect("failure report");
+    let text = h.core.prometheus().await.expect("metrics");
+    let counts = h.counts().await;
+    assert_eq!(
+        prom(&text, "seeker_jobs{state=\"done\"}"),
+        counts.done as f64
+    );
+    assert_eq!(
+        prom(&text, "seeker_jobs{state=\"pending\"}"),
+        counts.pending as f64
+    );
+    assert_eq!(
+        prom(&text, "seeker_jobs{state=\"leased\"}"),
+        counts.leased as f64
+    );
+    assert_eq!((counts.done, counts.pending, counts.leased), (3, 1, 1));
+    assert_eq!(prom(&text, "seeker_completions_total"), 3.0);
+    // The failed attempt went back to the queue: one retry, no expiry yet.
+    assert_eq!(prom(&text, "seeker_retries_total"), 1.0);
+    assert_eq!(prom(&text, "seeker_lease_expiries_total"), 0.0);
+    assert_eq!(prom(&text, "seeker_connected_workers"), 1.0);
+    assert_eq!(
+        prom(&text, "seeker_archive_size"),
+        h.core.store().survivor_count().await.expect("count") as f64
+    );
+    h.stop().await;
+}

@@ -51,6 +51,7 @@ pub mod server;
 mod services;
 
 use std::collections::{BTreeSet, HashSet, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, RwLock};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -197,6 +198,10 @@ pub struct Coordinator<S: Store> {
     admit: Box<dyn Admit>,
     archive: Option<tokio::sync::Mutex<Box<dyn Archive>>>,
     rate: Mutex<RateWindow>,
+    /// Counters since this process started, for the metrics endpoint.
+    completions_total: AtomicU64,
+    lease_expiries_total: AtomicU64,
+    retries_total: AtomicU64,
 }
 
 /// What `lease` returns: the jobs and what to tell the worker.
@@ -239,6 +244,9 @@ impl<S: Store> Coordinator<S> {
                 started: Instant::now(),
                 events: VecDeque::new(),
             }),
+            completions_total: AtomicU64::new(0),
+            lease_expiries_total: AtomicU64::new(0),
+            retries_total: AtomicU64::new(0),
             config,
         })
     }
@@ -523,6 +531,8 @@ impl<S: Store> Coordinator<S> {
             )));
         }
         lock(&self.rate).record(Instant::now(), outcome.accepted.len() as u64);
+        self.completions_total
+            .fetch_add(outcome.accepted.len() as u64, Ordering::Relaxed);
         if let Some(archive) = &self.archive {
             let accepted: HashSet<u64> = outcome.accepted.iter().copied().collect();
             let batch: Vec<(u64, Metrics)> = completions
@@ -579,7 +589,10 @@ impl<S: Store> Coordinator<S> {
             .report_failure(job_id, lease_id, &error, self.config.max_attempts)
             .await?
         {
-            FailureOutcome::Requeued => Ok(false),
+            FailureOutcome::Requeued => {
+                self.retries_total.fetch_add(1, Ordering::Relaxed);
+                Ok(false)
+            }
             FailureOutcome::Failed => Ok(true),
             FailureOutcome::Refused(why) => Err(SeekerError::NotLeased(format!(
                 "the failure report for job {job_id} was refused: {why}"
@@ -593,6 +606,10 @@ impl<S: Store> Coordinator<S> {
             .store
             .expire_leases(now_ms(), self.config.max_attempts)
             .await?;
+        self.lease_expiries_total
+            .fetch_add(outcome.requeued + outcome.failed, Ordering::Relaxed);
+        self.retries_total
+            .fetch_add(outcome.requeued, Ordering::Relaxed);
         if outcome != ExpireOutcome::default() {
             tracing::info!(
                 requeued = outcome.requeued,
@@ -601,6 +618,97 @@ impl<S: Store> Coordinator<S> {
             );
         }
         Ok(outcome)
+    }
+
+    /// The run's metrics in the Prometheus text format: jobs by state, the
+    /// archive's size and connected workers from the database (with the
+    /// time the query took), completions, lease expiries and retries counted
+    /// by this process since it started, and the recent completion rate.
+    pub async fn prometheus(&self) -> Result<String, SeekerError> {
+        let started = Instant::now();
+        let counts = self.store.counts().await?;
+        let db_latency = started.elapsed().as_secs_f64();
+        let survivors = self.store.survivor_count().await?;
+        let workers = self.store.workers().await?;
+        let now = now_ms();
+        let ttl = self.ttl_ms();
+        let connected = workers
+            .iter()
+            .filter(|w| now.saturating_sub(w.last_heartbeat_ms) <= 2 * ttl)
+            .count();
+        let rate = lock(&self.rate).rate_per_s(Instant::now());
+        let mut out = String::new();
+        let mut metric = |name: &str, kind: &str, help: &str, lines: &[(String, f64)]| {
+            out.push_str(&format!("# HELP {name} {help}\n# TYPE {name} {kind}\n"));
+            for (labels, v) in lines {
+                out.push_str(&format!("{name}{labels} {v}\n"));
+            }
+        };
+        metric(
+            "seeker_jobs",
+            "gauge",
+            "Jobs in the table by state.",
+            &[
+                ("pending", counts.pending),
+                ("leased", counts.leased),
+                ("done", counts.done),
+                ("rejected", counts.rejected),
+                ("failed", counts.failed),
+            ]
+            .map(|(s, n)| (format!("{{state=\"{s}\"}}"), n as f64)),
+        );
+        metric(
+            "seeker_completions_total",
+            "counter",
+            "Results accepted by this seeker process.",
+            &[(
+                String::new(),
+                self.completions_total.load(Ordering::Relaxed) as f64,
+            )],
+        );
+        metric(
+            "seeker_completions_per_second",
+            "gauge",
+            "Results accepted per second over the recent window.",
+            &[(String::new(), rate)],
+        );
+        metric(
+            "seeker_lease_expiries_total",
+            "counter",
+            "Leased jobs whose lease ran out, swept by this process.",
+            &[(
+                String::new(),
+                self.lease_expiries_total.load(Ordering::Relaxed) as f64,
+            )],
+        );
+        metric(
+            "seeker_retries_total",
+            "counter",
+            "Jobs put back in the queue after a failure or an expired lease.",
+            &[(
+                String::new(),
+                self.retries_total.load(Ordering::Relaxed) as f64,
+            )],
+        );
+        metric(
+            "seeker_connected_workers",
+            "gauge",
+            "Workers heard from within two lease lifetimes.",
+            &[(String::new(), connected as f64)],
+        );
+        metric(
+            "seeker_archive_size",
+            "gauge",
+            "Candidates in the surviving (Pareto) set.",
+            &[(String::new(), survivors as f64)],
+        );
+        metric(
+            "seeker_db_latency_seconds",
+            "gauge",
+            "Time the job-count query took.",
+            &[(String::new(), db_latency)],
+        );
+        Ok(out)
     }
 
     /// The run's status.
