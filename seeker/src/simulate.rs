@@ -122,23 +122,25 @@ pub fn simulate(cfg: &SimulateConfig) -> Result<Report, SimulateError> {
     match cfg.powertrain {
         PowertrainKind::Conventional => {
             let pt = truck.spec.conventional(&truck.base_engine).map_err(param)?;
-            run(cfg, &vehicle, &pt, (), &terrain, "conventional truck")
+            run(cfg, &vehicle, &pt, |_| (), &terrain, "conventional truck")
         }
         PowertrainKind::Series => {
             let pt = truck
                 .spec
                 .series(&truck.base_engine, &vehicle, cfg.controller)
                 .map_err(param)?;
-            let v0 = match &cfg.test {
-                TestSpec::Cycle(path) => load_cycle(path, &terrain)?.speed_mps()[0],
-                TestSpec::Accel { .. } => 0.0,
-            };
-            let state = pt.initial_state(v0);
             let name = match cfg.controller {
                 ControllerKind::Ecms => "series hybrid (ECMS)",
                 ControllerKind::Thermostat => "series hybrid (thermostat)",
             };
-            run(cfg, &vehicle, &pt, state, &terrain, name)
+            run(
+                cfg,
+                &vehicle,
+                &pt,
+                |v0| pt.initial_state(v0),
+                &terrain,
+                name,
+            )
         }
     }
 }
@@ -147,13 +149,14 @@ fn run<P: Powertrain>(
     cfg: &SimulateConfig,
     vehicle: &sim_core::vehicle::Vehicle,
     pt: &P,
-    state: P::State,
+    initial: impl Fn(f64) -> P::State,
     terrain: &sim_core::terrain::Terrain,
     name: &str,
 ) -> Result<Report, SimulateError> {
     match &cfg.test {
         TestSpec::Cycle(path) => {
             let cycle = load_cycle(path, terrain)?;
+            let state = initial(cycle.speed_mps()[0]);
             let out = drive(vehicle, pt, state, &cycle, cfg.trace.is_some());
             if let Some(trace) = &cfg.trace {
                 write_trace(trace, &out).map_err(|error| SimulateError::Write {
@@ -168,7 +171,7 @@ fn run<P: Powertrain>(
         }
         TestSpec::Accel { grade_pct } => {
             let test = AccelTest::on(terrain.clone(), grade_pct / 100.0);
-            let a = accelerate(vehicle, pt, state, &test);
+            let a = accelerate(vehicle, pt, initial(0.0), &test);
             Ok(Report {
                 title: format!(
                     "{name}, acceleration test on {} at {grade_pct} % grade",

@@ -13,7 +13,7 @@
 //! candidates in chunks without holding them, and a restart finds candidate
 //! `i` again. Exclusions are skipped during enumeration.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -762,6 +762,25 @@ impl Space {
         })
     }
 
+    /// The design variables some candidate of the space sets.
+    pub fn variables(&self) -> BTreeSet<&'static str> {
+        let axis_names = |a: &Axis| {
+            a.choices
+                .iter()
+                .flatten()
+                .map(|(n, _)| *n)
+                .collect::<Vec<_>>()
+        };
+        let mut names: BTreeSet<&'static str> = self.axes.iter().flat_map(axis_names).collect();
+        for b in &self.branchings {
+            names.insert(b.name);
+            for (_, extra, _) in &b.arms {
+                names.extend(extra.iter().flat_map(axis_names));
+            }
+        }
+        names
+    }
+
     /// Number of candidates before exclusions.
     pub fn size(&self) -> u64 {
         self.size
@@ -869,6 +888,7 @@ constraints = ["grade60.can_move == 1"]
         // 5 axle ratios x 3 motors x 3 strings x 3 engine/generator pairs x
         // (2 ultracapacitor resistances + 1 NiMH) = 405.
         assert_eq!(s.size(), 405);
+        assert_eq!(s.variables().len(), 7, "{:?}", s.variables());
         let all: Vec<Candidate> = s.candidates().collect();
         assert_eq!(all.len(), 405);
         // Coupled: every engine goes with its own generator only.

@@ -56,9 +56,10 @@ impl StoreSource {
                 }
             }
         }
+        let set = space.variables();
         let variables = VARIABLES
             .iter()
-            .filter(|v| space_sets(space, v.name))
+            .filter(|v| set.contains(v.name))
             .map(VariableInfo::from)
             .collect();
         Self {
@@ -71,14 +72,6 @@ impl StoreSource {
             },
         }
     }
-}
-
-/// Whether some candidate of the space sets the variable.
-fn space_sets(space: &Space, name: &str) -> bool {
-    space
-        .candidates()
-        .take(100_000)
-        .any(|c| c.design.iter().any(|(n, _)| *n == name))
 }
 
 fn unavailable(e: impl std::fmt::Display) -> ViewerError {

@@ -32,6 +32,19 @@ pub enum Decision {
     On(usize),
 }
 
+impl EcmsParams {
+    /// The SOE the ECMS aims at: its rest position, less room for the
+    /// kinetic energy it expects to recover.
+    fn target_soe(&self, ress: &Ress, speed_mps: f64, vehicle_mass_kg: f64) -> f64 {
+        let (lo, hi) = ress.soe_limits();
+        let rest = lo + self.rest_position * (hi - lo);
+        let room = self.kinetic_share * 0.5 * vehicle_mass_kg * speed_mps * speed_mps
+            / ress.max_stored_energy_j();
+        // Never aim into the last tenth of the window at either end.
+        (rest - room).clamp(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
+    }
+}
+
 /// Parameters of the ECMS, as a vehicle file's `[ecms]` table gives them
 /// (every field optional, defaulting to the values below).
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
@@ -126,13 +139,7 @@ impl Controller {
     pub fn target_soe(&self, ress: &Ress, speed_mps: f64, vehicle_mass_kg: f64) -> f64 {
         let (lo, hi) = ress.soe_limits();
         match self {
-            Controller::Ecms(e) => {
-                let rest = lo + e.rest_position * (hi - lo);
-                let room = e.kinetic_share * 0.5 * vehicle_mass_kg * speed_mps * speed_mps
-                    / ress.max_stored_energy_j();
-                // Never aim into the last tenth of the window at either end.
-                (rest - room).clamp(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
-            }
+            Controller::Ecms(e) => e.target_soe(ress, speed_mps, vehicle_mass_kg),
             Controller::Thermostat(t) => lo + 0.5 * (t.on_position + t.off_position) * (hi - lo),
         }
     }
@@ -224,7 +231,7 @@ fn ecms(
     let (lo, hi) = ress.soe_limits();
     let half = 0.5 * (hi - lo);
     let mass = pt.vehicle_mass_kg();
-    let target = Controller::Ecms(e.clone()).target_soe(ress, speed_mps, mass);
+    let target = e.target_soe(ress, speed_mps, mass);
     let e_max = ress.max_stored_energy_j();
     let soe0 = ress.soe(state.stored_j);
     // The storage's loss is nearly quadratic in its power: one probe per
