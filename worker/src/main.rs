@@ -44,12 +44,17 @@ struct Cli {
     bench_eval: bool,
 }
 
-/// Completes on the first SIGTERM or SIGINT.
-async fn stop_signal() {
-    let ctrl_c = tokio::signal::ctrl_c();
+/// Completes on the first SIGTERM or SIGINT. The handlers are installed
+/// when this is called, not when the future is first polled, so that a
+/// signal arriving while the worker is busy with its first batch cannot fall
+/// through to the default action and kill it with its jobs in hand.
+fn stop_signal() -> impl std::future::Future<Output = ()> + Send {
     #[cfg(unix)]
-    {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+    let term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate());
+    async move {
+        let ctrl_c = tokio::signal::ctrl_c();
+        #[cfg(unix)]
+        match term {
             Ok(mut term) => {
                 tokio::select! {
                     _ = term.recv() => {}
@@ -61,10 +66,10 @@ async fn stop_signal() {
                 let _ = ctrl_c.await;
             }
         }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = ctrl_c.await;
+        #[cfg(not(unix))]
+        {
+            let _ = ctrl_c.await;
+        }
     }
 }
 
@@ -112,13 +117,15 @@ fn main() -> anyhow::Result<()> {
         .context("cannot start the async runtime")?;
     let summary = runtime
         .block_on(async {
+            // Inside the runtime, before any work starts (see stop_signal).
+            let stop = stop_signal();
             if cli.bench_eval {
                 let bench: Arc<dyn Evaluate> = Arc::new(BenchEval);
-                run_worker(opts, bench, stop_signal()).await
+                run_worker(opts, bench, stop).await
             } else {
                 // The run's spec, handed out at registration, carries the
                 // space and every file it names.
-                run_worker_for_spec(opts, evaluator_from_spec, stop_signal()).await
+                run_worker_for_spec(opts, evaluator_from_spec, stop).await
             }
         })
         .with_context(|| format!("worker for {} stopped", cli.seeker))?;
