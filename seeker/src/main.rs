@@ -8,8 +8,9 @@ use clap::{Parser, Subcommand, ValueEnum};
 use seeker::coordinator::auth::load_token;
 use seeker::cycle_cmd::{self, CycleArgs};
 use seeker::filter_cmd::{self, FilterArgs};
+use seeker::logging::LogFormat;
 use seeker::results::RunSource;
-use seeker::run::StartConfig;
+use seeker::run::{Progress, StartConfig};
 use seeker::simulate::{PowertrainKind, SimulateConfig, TestSpec, simulate};
 use seeker::terrain_cmd::{self, TerrainArgs};
 use sim_core::spec::ControllerKind;
@@ -20,6 +21,16 @@ use sim_core::spec::ControllerKind;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Log lines as `text`, or `json` (one object per line) for a log
+    /// collector; with `json`, `start` logs its progress as events too.
+    #[arg(
+        long,
+        global = true,
+        value_name = "FORMAT",
+        default_value = "text",
+        env = "SEEKER_LOG_FORMAT"
+    )]
+    log_format: LogFormat,
 }
 
 #[derive(Debug, Subcommand)]
@@ -185,6 +196,10 @@ struct StartArgs {
     /// No progress line.
     #[arg(long)]
     quiet: bool,
+    /// Seconds a lease lasts without a heartbeat before its jobs go back to
+    /// the queue (workers heartbeat every third of it).
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
+    lease_ttl: f64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -256,11 +271,30 @@ fn print_rows(rows: &[seeker::results::Row], format: Format) {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
+    // At a terminal the progress line tells the story and only warnings
+    // belong beside it; a log collector wants the events.
+    let level = match cli.log_format {
+        LogFormat::Text => "warn",
+        LogFormat::Json => "info",
+    };
+    seeker::logging::init(cli.log_format, level);
     match cli.command {
         Command::Start(a) => {
             let local_workers = match a.local_workers {
                 Some(n) => n,
                 None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            };
+            if !(1.0..=3600.0).contains(&a.lease_ttl) {
+                anyhow::bail!(
+                    "--lease-ttl must be between 1 and 3600 seconds, not {}",
+                    a.lease_ttl
+                );
+            }
+            let lease_ttl = std::time::Duration::from_secs_f64(a.lease_ttl);
+            let progress = match (a.quiet, cli.log_format) {
+                (true, _) => Progress::Off,
+                (false, LogFormat::Text) => Progress::Line,
+                (false, LogFormat::Json) => Progress::Log,
             };
             let cfg = StartConfig {
                 space: a.space,
@@ -269,9 +303,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 http: Some(a.http),
                 local_workers,
                 token_file: a.token_file,
-                progress: !a.quiet,
+                progress,
+                lease_ttl,
             };
-            let summary = runtime()?.block_on(seeker::run::start(&cfg))?;
+            let rt = runtime()?;
+            let summary = rt.block_on(async {
+                let stop = seeker::shutdown::stop_signal();
+                seeker::run::start(&cfg, stop).await
+            })?;
+            if !summary.finished {
+                let settled = summary.done + summary.rejected + summary.failed;
+                eprintln!(
+                    "seeker: stopped with {settled} of {} jobs settled, all kept in {}; the same command resumes the run",
+                    summary.total, summary.db
+                );
+                return Ok(());
+            }
             let space = seeker::space::Space::load(&cfg.space)?;
             let rows: Vec<seeker::results::Row> = summary
                 .survivors

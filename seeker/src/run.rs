@@ -104,6 +104,8 @@ pub enum RunError {
     Criteria(String),
     #[error("cannot encode the run's spec: {0}")]
     Encode(String),
+    #[error("the lease ttl must be between 1 s and 1 h, not {0:?}")]
+    LeaseTtl(Duration),
 }
 
 /// Runs a space's evaluator on a worker's jobs.
@@ -203,8 +205,23 @@ pub struct StartConfig {
     pub http: Option<SocketAddr>,
     pub local_workers: usize,
     pub token_file: Option<PathBuf>,
-    /// Print progress to standard error.
-    pub progress: bool,
+    /// How progress is reported.
+    pub progress: Progress,
+    /// How long a lease lasts without a heartbeat before its jobs go back to
+    /// the queue.
+    pub lease_ttl: Duration,
+}
+
+/// How `seeker start` reports its progress.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Progress {
+    /// Nothing.
+    Off,
+    /// One line on standard error, rewritten every second: for a terminal.
+    Line,
+    /// A log event every ten seconds: for a log collector reading JSON logs,
+    /// where a rewritten line would be noise.
+    Log,
 }
 
 /// The default database of a space: `NAME.db` beside `NAME.toml`.
@@ -231,6 +248,9 @@ fn digest(text: &str) -> String {
 #[derive(Debug, Clone)]
 pub struct RunSummary {
     pub db: String,
+    /// False when the shutdown signal stopped the run before every job was
+    /// settled; starting again on the same database resumes it.
+    pub finished: bool,
     pub total: u64,
     pub done: u64,
     pub rejected: u64,
@@ -254,9 +274,18 @@ pub fn result_metric_names(space: &Space) -> Vec<String> {
     names
 }
 
-/// Runs `cfg` to the end.
-pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
+/// Runs `cfg` to the end, or until `shutdown` completes: then it stops
+/// leasing, lets its local workers return the jobs in hand, and returns with
+/// `finished` false. The job table keeps everything, so remote workers ride
+/// out the pause and a new `start` on the same database picks up the run.
+pub async fn start(
+    cfg: &StartConfig,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<RunSummary, RunError> {
     let started = Instant::now();
+    if cfg.lease_ttl < Duration::from_secs(1) || cfg.lease_ttl > Duration::from_secs(3600) {
+        return Err(RunError::LeaseTtl(cfg.lease_ttl));
+    }
     let (spec, space, evaluator) = RunSpec::prepare(&cfg.space)?;
     let spec_json = serde_json::to_string(&spec).map_err(|e| RunError::Encode(e.to_string()))?;
     let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
@@ -280,7 +309,15 @@ pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
 
     let mut archive = SpaceArchive::new(&space)?;
     rebuild_archive(&store, &mut archive).await?;
-    let core = Coordinator::new(store.clone(), CoordinatorConfig::default())
+    // Expired leases are swept at least twice per TTL, so a lost worker's
+    // jobs wait at most one and a half TTLs before going back to the queue.
+    let defaults = CoordinatorConfig::default();
+    let config = CoordinatorConfig {
+        lease_ttl: cfg.lease_ttl,
+        sweep_interval: defaults.sweep_interval.min(cfg.lease_ttl / 2),
+        ..defaults
+    };
+    let core = Coordinator::new(store.clone(), config)
         .await?
         .with_admit(SpaceAdmit(space.constraints.clone()))
         .with_archive(archive);
@@ -331,12 +368,24 @@ pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
         }
         None => None,
     };
-    if cfg.progress {
-        eprintln!("seeker: {} candidates, job table {db}", space.size());
-        eprintln!("seeker: workers connect to http://{addr}");
-        if let Some((at, _)) = &viewer {
-            eprintln!("seeker: viewer at http://{at}/");
+    let viewer_at = viewer.as_ref().map(|(at, _)| format!("http://{at}/"));
+    match cfg.progress {
+        Progress::Line => {
+            eprintln!("seeker: {} candidates, job table {db}", space.size());
+            eprintln!("seeker: workers connect to http://{addr}");
+            if let Some(at) = &viewer_at {
+                eprintln!("seeker: viewer at {at}");
+            }
         }
+        Progress::Log => tracing::info!(
+            candidates = space.size(),
+            db = %db,
+            grpc = %format!("http://{addr}"),
+            viewer = viewer_at.as_deref().unwrap_or("none"),
+            lease_ttl_s = cfg.lease_ttl.as_secs_f64(),
+            "run started"
+        ),
+        Progress::Off => {}
     }
 
     let mut workers = vec![];
@@ -352,23 +401,42 @@ pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
         )));
     }
 
-    let mut last_print = Instant::now() - Duration::from_secs(10);
+    let mut last_print: Option<Instant> = None;
+    let every = match cfg.progress {
+        Progress::Log => Duration::from_secs(10),
+        _ => Duration::from_secs(1),
+    };
+    tokio::pin!(shutdown);
+    let mut finished = true;
     loop {
         let counts = core.store().counts().await?;
         if counts.all_settled() {
             break;
         }
-        if cfg.progress && last_print.elapsed() >= Duration::from_secs(1) {
+        if cfg.progress != Progress::Off && last_print.is_none_or(|t| t.elapsed() >= every) {
             let survivors = core.store().survivor_count().await.unwrap_or(0);
-            print_progress(&counts, survivors, started.elapsed());
-            last_print = Instant::now();
+            report_progress(cfg.progress, &counts, survivors, started.elapsed());
+            last_print = Some(Instant::now());
         }
-        tokio::time::sleep(Duration::from_millis(200)).await;
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_millis(200)) => {}
+            _ = &mut shutdown => {
+                finished = false;
+                break;
+            }
+        }
     }
     // Keep answering for a moment, so that remote workers asking for more
     // work hear that the run has finished and leave, instead of finding the
     // seeker gone and waiting for it to come back.
-    tokio::time::sleep(FINISH_GRACE).await;
+    if finished {
+        tokio::time::sleep(FINISH_GRACE).await;
+    } else if cfg.progress == Progress::Line {
+        eprintln!();
+        eprintln!("seeker: stopping: the local workers return the jobs in hand");
+    } else {
+        tracing::info!("stopping: the local workers return the jobs in hand");
+    }
     let _ = stop_tx.send(true);
     for w in workers {
         let _ = w.await;
@@ -382,13 +450,16 @@ pub async fn start(cfg: &StartConfig) -> Result<RunSummary, RunError> {
         Err(e) => return Err(RunError::Serve(e.to_string())),
     }
     let counts = core.store().counts().await?;
-    if cfg.progress {
+    if cfg.progress != Progress::Off {
         let survivors = core.store().survivor_count().await.unwrap_or(0);
-        print_progress(&counts, survivors, started.elapsed());
-        eprintln!();
+        report_progress(cfg.progress, &counts, survivors, started.elapsed());
+        if cfg.progress == Progress::Line {
+            eprintln!();
+        }
     }
     Ok(RunSummary {
         db,
+        finished,
         total: counts.total(),
         done: counts.done,
         rejected: counts.rejected,
@@ -427,7 +498,7 @@ pub fn metrics_route(core: Arc<Coordinator<AnyStore>>) -> axum::Router {
     )
 }
 
-fn print_progress(c: &crate::store::Counts, survivors: u64, elapsed: Duration) {
+fn report_progress(style: Progress, c: &crate::store::Counts, survivors: u64, elapsed: Duration) {
     let settled = c.done + c.rejected + c.failed;
     let total = c.total().max(1);
     let rate = settled as f64 / elapsed.as_secs_f64().max(1e-3);
@@ -436,12 +507,28 @@ fn print_progress(c: &crate::store::Counts, survivors: u64, elapsed: Duration) {
     } else {
         0.0
     };
-    eprint!(
-        "\r{settled}/{total} jobs ({:.0} %), {rate:.1} jobs/s, ETA {eta:.0} s, {survivors} survivors, {} rejected, {} failed   ",
-        100.0 * settled as f64 / total as f64,
-        c.rejected,
-        c.failed
-    );
+    match style {
+        Progress::Line => eprint!(
+            "\r{settled}/{total} jobs ({:.0} %), {rate:.1} jobs/s, ETA {eta:.0} s, {survivors} survivors, {} rejected, {} failed   ",
+            100.0 * settled as f64 / total as f64,
+            c.rejected,
+            c.failed
+        ),
+        Progress::Log => tracing::info!(
+            settled,
+            total,
+            pending = c.pending,
+            leased = c.leased,
+            done = c.done,
+            rejected = c.rejected,
+            failed = c.failed,
+            survivors,
+            rate_per_s = rate,
+            eta_s = eta,
+            "progress"
+        ),
+        Progress::Off => {}
+    }
 }
 
 /// Puts every candidate of the space in the job table, in chunks. Inserting

@@ -10,7 +10,9 @@ use anyhow::{Context, bail};
 use clap::Parser;
 use seeker::coordinator::auth::load_token;
 use seeker::job::Evaluate;
+use seeker::logging::LogFormat;
 use seeker::run::evaluator_from_spec;
+use seeker::shutdown::stop_signal;
 use seeker::worker::{BenchEval, WorkerOptions, run_worker, run_worker_for_spec};
 
 /// Leases candidate powertrains from a seeker, evaluates them and returns the
@@ -42,45 +44,19 @@ struct Cli {
     /// instead of the simulator, to measure the coordinator's throughput.
     #[arg(long)]
     bench_eval: bool,
-}
-
-/// Completes on the first SIGTERM or SIGINT. The handlers are installed
-/// when this is called, not when the future is first polled, so that a
-/// signal arriving while the worker is busy with its first batch cannot fall
-/// through to the default action and kill it with its jobs in hand.
-fn stop_signal() -> impl std::future::Future<Output = ()> + Send {
-    #[cfg(unix)]
-    let term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate());
-    async move {
-        let ctrl_c = tokio::signal::ctrl_c();
-        #[cfg(unix)]
-        match term {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = term.recv() => {}
-                    _ = ctrl_c => {}
-                }
-            }
-            Err(e) => {
-                tracing::warn!(error = %e, "cannot listen for SIGTERM; only SIGINT stops the worker cleanly");
-                let _ = ctrl_c.await;
-            }
-        }
-        #[cfg(not(unix))]
-        {
-            let _ = ctrl_c.await;
-        }
-    }
+    /// Log lines as `text`, or `json` (one object per line) for a log collector.
+    #[arg(
+        long,
+        value_name = "FORMAT",
+        default_value = "text",
+        env = "SEEKER_LOG_FORMAT"
+    )]
+    log_format: LogFormat,
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    seeker::logging::init(cli.log_format, "info");
 
     let threads = cli.threads.unwrap_or_else(|| {
         std::thread::available_parallelism()
@@ -117,7 +93,7 @@ fn main() -> anyhow::Result<()> {
         .context("cannot start the async runtime")?;
     let summary = runtime
         .block_on(async {
-            // Inside the runtime, before any work starts (see stop_signal).
+            // Inside the runtime, before any work starts (see seeker::shutdown::stop_signal).
             let stop = stop_signal();
             if cli.bench_eval {
                 let bench: Arc<dyn Evaluate> = Arc::new(BenchEval);

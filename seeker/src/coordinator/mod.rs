@@ -366,6 +366,7 @@ impl<S: Store> Coordinator<S> {
             .write()
             .unwrap_or_else(|e| e.into_inner())
             .insert(id);
+        tracing::info!(worker_id = id, name = %name, threads, "worker registered");
         let ttl = u32::try_from(self.config.lease_ttl.as_millis()).unwrap_or(u32::MAX);
         Ok((id, ttl, self.spec.clone()))
     }
