@@ -25,6 +25,15 @@ use crate::proto::worker_service_client::WorkerServiceClient;
 
 type Client = WorkerServiceClient<InterceptedService<Channel, AttachToken>>;
 
+/// The longest one call to the seeker may take before it is retried. Every
+/// call is small (a lease, a batch of results, a heartbeat); one that takes
+/// this long has lost its connection.
+const REQUEST_TIMEOUT: Duration = Duration::from_secs(15);
+
+/// How often an HTTP/2 ping checks the connection, and how long its answer
+/// may take before the connection is dropped and made anew.
+const KEEPALIVE: Duration = Duration::from_secs(5);
+
 /// How a worker runs.
 #[derive(Debug, Clone)]
 pub struct WorkerOptions {
@@ -318,6 +327,14 @@ impl Session {
                 reason,
             })?
             .connect_timeout(Duration::from_secs(5))
+            // A seeker behind a link that went down answers nothing, not
+            // even a reset: without a deadline a call would wait on TCP
+            // retransmissions for many minutes, and without pings the dead
+            // connection would be reused after the link is back.
+            .timeout(REQUEST_TIMEOUT)
+            .http2_keep_alive_interval(KEEPALIVE)
+            .keep_alive_timeout(KEEPALIVE)
+            .keep_alive_while_idle(true)
             .tcp_nodelay(true);
         // A lazy channel reconnects by itself on the next call after the
         // seeker comes back.
@@ -371,9 +388,15 @@ impl Session {
         let started = Instant::now();
         let mut backoff = Duration::from_millis(100);
         let mut reregistered = false;
+        let mut failed_before = false;
         loop {
             match f(self.client.clone(), self.worker_id).await {
-                Ok(r) => return Ok(r.into_inner()),
+                Ok(r) => {
+                    if failed_before {
+                        tracing::info!(%what, after_s = started.elapsed().as_secs_f64(), "the seeker answers again");
+                    }
+                    return Ok(r.into_inner());
+                }
                 Err(s) if transient(&s) => {
                     if started.elapsed() >= self.max_outage {
                         return Err(WorkerError::Unreachable {
@@ -383,6 +406,7 @@ impl Session {
                             last: s.message().to_string(),
                         });
                     }
+                    failed_before = true;
                     tracing::warn!(%what, error = %s.message(), "seeker unreachable; retrying in {:?}", backoff);
                     tokio::time::sleep(backoff).await;
                     backoff = (backoff * 2).min(Duration::from_secs(5));
