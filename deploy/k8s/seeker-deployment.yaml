@@ -58,6 +58,9 @@ spec:
             - --token-file
             - /var/run/secrets/seeker/token
           env:
+            # One JSON object per log line, for the cluster's log collector.
+            - name: SEEKER_LOG_FORMAT
+              value: json
             - name: SEEKER_DB_URL
               valueFrom:
                 configMapKeyRef:

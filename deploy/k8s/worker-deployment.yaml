@@ -58,6 +58,9 @@ spec:
             - --threads
             - $(WORKER_THREADS)
           env:
+            # One JSON object per log line, for the cluster's log collector.
+            - name: SEEKER_LOG_FORMAT
+              value: json
             # One thread per CPU of the limit (rounded up).
             - name: WORKER_THREADS
               valueFrom:
