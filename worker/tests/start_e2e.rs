@@ -14,7 +14,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use common::{
-    WORKER, expected_survivors, free_port, read_back, seeker_bin, settled, wait,
+    WORKER, expected_survivors, finish_and_check, free_port, seeker_bin, settled,
     wait_until_settled, write_space,
 };
 
@@ -70,14 +70,7 @@ fn runs_with_local_workers_remote_workers_and_restarts_agree() {
     // 1. The embedded default: local workers only.
     let space = write_space(&base.join("local"));
     let mut s = start(&space, free_port(), 2);
-    assert!(wait(&mut s, Duration::from_secs(300)).success());
-    let (survivors, all) = read_back(&on(&space));
-    assert_eq!(survivors, expected);
-    assert_eq!(
-        all,
-        (0..72).collect::<Vec<u64>>(),
-        "every job recorded exactly once"
-    );
+    finish_and_check(&mut s, &mut [], &on(&space), &expected, 72);
 
     // 2. Remote workers only; one is killed with SIGKILL mid-run.
     let space = write_space(&base.join("remote"));
@@ -108,16 +101,7 @@ fn runs_with_local_workers_remote_workers_and_restarts_agree() {
     assert!(seen.len() >= 5);
     victim.kill().unwrap();
     let _ = victim.wait();
-    assert!(wait(&mut s, Duration::from_secs(300)).success());
-    for w in &mut others {
-        assert!(
-            wait(w, Duration::from_secs(60)).success(),
-            "a worker did not leave when the run ended"
-        );
-    }
-    let (survivors, all) = read_back(&on(&space));
-    assert_eq!(survivors, expected);
-    assert_eq!(all, (0..72).collect::<Vec<u64>>());
+    finish_and_check(&mut s, &mut others, &on(&space), &expected, 72);
 
     // 3. The seeker killed with SIGKILL mid-run and started again on the
     // same database.
@@ -133,10 +117,7 @@ fn runs_with_local_workers_remote_workers_and_restarts_agree() {
         "the run finished before it could be interrupted"
     );
     let mut s = start(&space, port, 2);
-    assert!(wait(&mut s, Duration::from_secs(300)).success());
-    let (survivors, all) = read_back(&on(&space));
-    assert_eq!(survivors, expected);
-    assert_eq!(all, (0..72).collect::<Vec<u64>>());
+    finish_and_check(&mut s, &mut [], &on(&space), &expected, 72);
 }
 
 /// Rolling restart: the seeker is stopped with SIGTERM (as Docker,
@@ -190,18 +171,5 @@ fn remote_workers_ride_out_a_rolling_restart_of_the_seeker() {
     );
 
     let mut s = start(&space, port, 0);
-    assert!(wait(&mut s, Duration::from_secs(300)).success());
-    for w in &mut workers {
-        assert!(
-            wait(w, Duration::from_secs(60)).success(),
-            "a worker did not finish after the restart"
-        );
-    }
-    let (survivors, all) = read_back(&on(&space));
-    assert_eq!(survivors, expected);
-    assert_eq!(
-        all,
-        (0..72).collect::<Vec<u64>>(),
-        "every job recorded exactly once"
-    );
+    finish_and_check(&mut s, &mut workers, &on(&space), &expected, 72);
 }

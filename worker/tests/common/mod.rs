@@ -213,3 +213,32 @@ impl std::ops::DerefMut for Reaped {
         &mut self.0
     }
 }
+
+/// Waits for the seeker to finish and then for each worker to leave, and
+/// checks the run's answer: the `expected` survivors, and each of the
+/// `jobs` jobs recorded exactly once.
+pub fn finish_and_check(
+    seeker: &mut Child,
+    workers: &mut [Child],
+    source: &[&str],
+    expected: &[u64],
+    jobs: u64,
+) {
+    assert!(
+        wait(seeker, Duration::from_secs(300)).success(),
+        "the seeker failed"
+    );
+    for w in workers {
+        assert!(
+            wait(w, Duration::from_secs(60)).success(),
+            "a worker did not leave when the run ended"
+        );
+    }
+    let (survivors, all) = read_back(source);
+    assert_eq!(survivors, expected);
+    assert_eq!(
+        all,
+        (0..jobs).collect::<Vec<u64>>(),
+        "every job recorded exactly once"
+    );
+}
