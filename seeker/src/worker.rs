@@ -390,13 +390,15 @@ impl Session {
         let mut reregistered = false;
         let mut failed_before = false;
         loop {
-            match f(self.client.clone(), self.worker_id).await {
-                Ok(r) => {
-                    if failed_before {
-                        tracing::info!(%what, after_s = started.elapsed().as_secs_f64(), "the seeker answers again");
-                    }
-                    return Ok(r.into_inner());
-                }
+            let outcome = f(self.client.clone(), self.worker_id).await;
+            // Any answer, even a refusal (a lease lost while away), means
+            // the seeker is reachable again.
+            if failed_before && !matches!(&outcome, Err(s) if transient(s)) {
+                failed_before = false;
+                tracing::info!(%what, after_s = started.elapsed().as_secs_f64(), "the seeker answers again");
+            }
+            match outcome {
+                Ok(r) => return Ok(r.into_inner()),
                 Err(s) if transient(&s) => {
                     if started.elapsed() >= self.max_outage {
                         return Err(WorkerError::Unreachable {

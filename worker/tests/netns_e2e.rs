@@ -3,7 +3,9 @@
 //! namespace is the seeker's host (with PostgreSQL on its loopback), each
 //! namespace a worker host that reaches the seeker only over its link. In
 //! the middle of the run one worker host's link is taken down long enough
-//! for the seeker to expire its leases, then brought back up. The run must
+//! for the seeker to expire its leases (and for the worker to find its
+//! connection dead), then brought back up; the run is paused for the end of
+//! the cut so that work is left however fast the other worker is. The run must
 //! finish with every job recorded exactly once and the survivors of an
 //! uninterrupted single-process evaluation, and the cut-off worker must
 //! rejoin by itself and complete jobs again.
@@ -288,6 +290,25 @@ fn metric(http_port: u16, name: &str) -> Option<f64> {
         .and_then(|v| v.parse().ok())
 }
 
+/// Pauses or resumes the run over the seeker's control service.
+fn set_paused(port: u16, paused: bool) {
+    use seeker::proto::control_service_client::ControlServiceClient;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let mut c = ControlServiceClient::connect(format!("http://127.0.0.1:{port}"))
+            .await
+            .unwrap();
+        if paused {
+            c.pause(seeker::proto::PauseRequest {}).await.unwrap();
+        } else {
+            c.resume(seeker::proto::ResumeRequest {}).await.unwrap();
+        }
+    });
+}
+
 fn log_file(dir: &Path, name: &str) -> std::fs::File {
     std::fs::File::create(dir.join(name)).unwrap()
 }
@@ -379,24 +400,34 @@ fn a_worker_host_cut_off_mid_run_loses_its_leases_then_rejoins() {
         Duration::from_secs(60),
         || settled(&db) >= at_cut + 2,
     );
+    // The run is paused for the rest of the cut, so that however fast
+    // host-a is, work is left for host-b to come back to.
+    set_paused(port, true);
+    let left = JOBS - settled(&db);
+    assert!(
+        left >= 30,
+        "only {left} jobs were left at the pause; the run is too short to see host-b rejoin"
+    );
     std::thread::sleep(CUT.saturating_sub(cut_at.elapsed()));
     assert_eq!(
         settled_by(&db, "host-b"),
         b_at_cut,
         "a cut-off worker completed a job"
     );
-    let left = JOBS - settled(&db);
     eprintln!(
         "link of host-b restored after {:.1} s with {left} of {JOBS} jobs left",
         cut_at.elapsed().as_secs_f64()
     );
-    assert!(
-        left >= 30,
-        "only {left} jobs were left when the link came back; the run is too short to see host-b rejoin"
-    );
 
     let restored_ms = now_ms();
     net.restore(1);
+    // host-b is heard from again before the run goes on.
+    wait_for("host-b heartbeating again", Duration::from_secs(60), || {
+        db.count(&format!(
+            "SELECT count(*) FROM workers WHERE name = 'host-b' AND last_heartbeat_ms > {restored_ms}"
+        )) >= 1
+    });
+    set_paused(port, false);
 
     assert!(
         wait(&mut seeker, Duration::from_secs(300)).success(),
