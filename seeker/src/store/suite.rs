@@ -553,6 +553,47 @@ pub(super) async fn results_page_through_every_result<S: Store>(s: &S) {
     assert_eq!(seen, vec![0, 1, 2, 3, 4]);
 }
 
+/// Metrics come back from the store bit for bit: the archive rebuilt from
+/// them on a restart compares them with fresh results, and a value one ulp
+/// off turns a tie into a win (927.8303187872527 was read back as
+/// ...528 by serde_json's default float parser, which let a dominated
+/// design into the survivors after a restart).
+pub(super) async fn metrics_round_trip_bit_for_bit<S: Store>(s: &S) {
+    setup(s, 1).await;
+    let w = s.register_worker("w", 1, 0).await.expect("worker");
+    let lease = s.lease(w, 1, 0, 1000).await.expect("lease");
+    let values = [
+        927.8303187872527,
+        1.581167627046979,
+        5.093905028524432,
+        0.1 + 0.2,
+        f64::MIN_POSITIVE,
+        f64::MAX,
+        -1.0e-300,
+        std::f64::consts::PI,
+    ];
+    let mut m = Metrics::new();
+    for (i, v) in values.iter().enumerate() {
+        m.insert(format!("m{i}"), *v);
+    }
+    let c = Completion {
+        job_id: 0,
+        lease_id: lease.lease_id.clone(),
+        metrics: m.clone(),
+        verdict: Verdict::Done,
+    };
+    s.complete(&[c], 1).await.expect("complete");
+    let back = &all_results(s).await[0].metrics;
+    for (name, v) in &m {
+        assert_eq!(
+            back[name].to_bits(),
+            v.to_bits(),
+            "{name}: {v:?} came back as {:?}",
+            back[name]
+        );
+    }
+}
+
 pub(super) async fn concurrent_leases_are_disjoint<S: Store + Clone>(s: &S) {
     setup(s, 400).await;
     let w = s.register_worker("w", 8, 0).await.expect("worker");
@@ -668,6 +709,7 @@ suite!(
     expired_leases_count_as_attempts,
     survivors_follow_the_archive,
     results_page_through_every_result,
+    metrics_round_trip_bit_for_bit,
     concurrent_leases_are_disjoint,
 );
 
