@@ -309,6 +309,7 @@ pub async fn start(
 
     let mut archive = SpaceArchive::new(&space)?;
     rebuild_archive(&store, &mut archive).await?;
+    reconcile_survivors(&store, &archive).await?;
     // Expired leases are swept at least twice per TTL, so a lost worker's
     // jobs wait at most one and a half TTLs before going back to the queue.
     let defaults = CoordinatorConfig::default();
@@ -337,7 +338,10 @@ pub async fn start(
         addr: cfg.listen,
         error,
     })?;
+    // The local workers stop first and the servers after them, so that the
+    // results of the jobs the workers hold still have a seeker to go to.
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let (workers_stop_tx, workers_stop_rx) = tokio::sync::watch::channel(false);
     let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
         let _ = rx.wait_for(|s| *s).await;
     };
@@ -397,7 +401,7 @@ pub async fn start(
         workers.push(tokio::spawn(run_worker(
             opts,
             eval,
-            stopped(stop_rx.clone()),
+            stopped(workers_stop_rx.clone()),
         )));
     }
 
@@ -437,10 +441,15 @@ pub async fn start(
     } else {
         tracing::info!("stopping: the local workers return the jobs in hand");
     }
-    let _ = stop_tx.send(true);
+    let _ = workers_stop_tx.send(true);
     for w in workers {
-        let _ = w.await;
+        match w.await {
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => tracing::warn!(error = %e, "a local worker stopped with an error"),
+            Err(e) => tracing::warn!(error = %e, "a local worker panicked"),
+        }
     }
+    let _ = stop_tx.send(true);
     if let Some((_, task)) = viewer {
         let _ = task.await;
     }
@@ -557,6 +566,7 @@ pub async fn enumerate(store: &AnyStore, space: &Space) -> Result<(), RunError> 
 /// restarted run goes on from the survivors it had.
 async fn rebuild_archive(store: &AnyStore, archive: &mut SpaceArchive) -> Result<(), RunError> {
     let mut after = None;
+    let mut offered = 0usize;
     loop {
         let page = store.results_page(after, 10_000).await?;
         let Some(last) = page.last() else { break };
@@ -566,7 +576,37 @@ async fn rebuild_archive(store: &AnyStore, archive: &mut SpaceArchive) -> Result
             .filter(|r| r.state == crate::store::JobState::Done)
             .map(|r| (r.job_id, r.metrics))
             .collect();
+        offered += batch.len();
         archive.offer(&batch);
+    }
+    if offered > 0 {
+        tracing::info!(
+            results = offered,
+            survivors = archive.archive.len(),
+            "the archive is rebuilt from the stored results"
+        );
+    }
+    Ok(())
+}
+
+/// Makes the stored survivors exactly the rebuilt archive's members. A
+/// result and the survivor change it causes are two writes; a seeker killed
+/// between them leaves the table behind the results, and since later
+/// changes only name archive members, the difference would last. The
+/// results are the truth and the archive is rebuilt from them, so the table
+/// follows the archive.
+async fn reconcile_survivors(store: &AnyStore, archive: &SpaceArchive) -> Result<(), RunError> {
+    let front: BTreeSet<u64> = archive.archive.ids().into_iter().collect();
+    let stored: BTreeSet<u64> = store.survivors().await?.iter().map(|r| r.job_id).collect();
+    let insert: Vec<u64> = front.difference(&stored).copied().collect();
+    let delete: Vec<u64> = stored.difference(&front).copied().collect();
+    if !insert.is_empty() || !delete.is_empty() {
+        tracing::warn!(
+            added = insert.len(),
+            removed = delete.len(),
+            "the stored survivors disagreed with the stored results; corrected"
+        );
+        store.update_survivors(&insert, &delete).await?;
     }
     Ok(())
 }

@@ -23,7 +23,14 @@ fn on(space: &Path) -> [&str; 2] {
     ["--space", space.to_str().unwrap()]
 }
 
+/// Starts `seeker start`; its standard error is appended to `seeker.log`
+/// beside the space, where a failing test's run can be read afterwards.
 fn start(space: &Path, port: u16, local_workers: usize) -> Child {
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log_path(space))
+        .unwrap();
     Command::new(seeker_bin())
         .args(["start", "--space", space.to_str().unwrap(), "--quiet"])
         .args([
@@ -33,10 +40,20 @@ fn start(space: &Path, port: u16, local_workers: usize) -> Child {
             "127.0.0.1:0",
         ])
         .args(["--local-workers", &local_workers.to_string()])
+        .env("RUST_LOG", "info,seeker::coordinator=debug")
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(log)
         .spawn()
         .unwrap()
+}
+
+fn log_path(space: &Path) -> PathBuf {
+    space.with_file_name("seeker.log")
+}
+
+/// What the seeker runs of `space` have written to standard error so far.
+fn log_of(space: &Path) -> String {
+    std::fs::read_to_string(log_path(space)).unwrap_or_default()
 }
 
 fn worker(port: u16) -> Child {
@@ -132,7 +149,7 @@ fn remote_workers_ride_out_a_rolling_restart_of_the_seeker() {
     let space = write_space(&base.join("run"));
     let expected = expected_survivors(&space);
     let port = free_port();
-    let s = start(&space, port, 0);
+    let mut s = start(&space, port, 0);
     let mut workers = vec![worker(port), worker(port)];
     wait_until_settled(&on(&space), 8);
 
@@ -141,12 +158,9 @@ fn remote_workers_ride_out_a_rolling_restart_of_the_seeker() {
         .status()
         .unwrap();
     assert!(status.success());
-    let out = s.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        out.status.success(),
-        "a stopped seeker exits cleanly: {stderr}"
-    );
+    let status = common::wait(&mut s, Duration::from_secs(60));
+    let stderr = log_of(&space);
+    assert!(status.success(), "a stopped seeker exits cleanly: {stderr}");
     assert!(
         stderr.contains("the same command resumes the run"),
         "the seeker says how to resume: {stderr}"
@@ -172,4 +186,99 @@ fn remote_workers_ride_out_a_rolling_restart_of_the_seeker() {
 
     let mut s = start(&space, port, 0);
     finish_and_check(&mut s, &mut workers, &on(&space), &expected, 72);
+}
+
+/// The job table of a run on its space's default database, for checks the
+/// read commands do not show (leases, the survivors table itself).
+struct JobTable {
+    rt: tokio::runtime::Runtime,
+    pool: sqlx::SqlitePool,
+}
+
+impl JobTable {
+    fn open(space: &Path) -> JobTable {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let url = format!("sqlite://{}", space.with_extension("db").display());
+        let pool = rt.block_on(sqlx::SqlitePool::connect(&url)).unwrap();
+        JobTable { rt, pool }
+    }
+
+    fn count(&self, query: &'static str) -> i64 {
+        let row: (i64,) = self
+            .rt
+            .block_on(sqlx::query_as(query).fetch_one(&self.pool))
+            .unwrap();
+        row.0
+    }
+
+    fn execute(&self, query: &'static str) {
+        self.rt
+            .block_on(sqlx::query(query).execute(&self.pool))
+            .unwrap();
+    }
+}
+
+/// SIGTERM to a seeker with its own workers: they finish the jobs in hand
+/// and return them before the seeker stops listening, so no lease is left
+/// and nothing waits for a seeker that is gone. Run again, it resumes to the
+/// uninterrupted answer; and a survivors table that disagrees with the
+/// results (as a seeker killed between the two writes would leave it) is
+/// corrected from the results when the seeker starts.
+#[test]
+fn a_stopped_run_keeps_its_results_and_a_restart_mends_the_survivors() {
+    let base =
+        PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("stopped-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let space = write_space(&base.join("run"));
+    let expected = expected_survivors(&space);
+
+    let mut s = start(&space, free_port(), 2);
+    wait_until_settled(&on(&space), 8);
+    let asked = std::time::Instant::now();
+    let status = Command::new("kill")
+        .args(["-TERM", &s.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let status = common::wait(&mut s, Duration::from_secs(60));
+    let stderr = log_of(&space);
+    assert!(status.success(), "{stderr}");
+    assert!(
+        asked.elapsed() < Duration::from_secs(20),
+        "stopping took {:?}: {stderr}",
+        asked.elapsed()
+    );
+    assert!(
+        !stderr.contains("unreachable"),
+        "a local worker was left without a seeker: {stderr}"
+    );
+    let table = JobTable::open(&space);
+    assert_eq!(
+        table.count("SELECT count(*) FROM jobs WHERE state = 'leased'"),
+        0,
+        "every job in hand was returned"
+    );
+    let settled_at_stop =
+        table.count("SELECT count(*) FROM jobs WHERE state IN ('done', 'rejected', 'failed')");
+    assert!(
+        settled_at_stop < 72,
+        "the run finished before it was stopped"
+    );
+
+    let mut s = start(&space, free_port(), 2);
+    finish_and_check(&mut s, &mut [], &on(&space), &expected, 72);
+
+    // Spoil the survivors table: every feasible result a survivor.
+    table.execute("DELETE FROM survivors");
+    table.execute("INSERT INTO survivors (job_id) SELECT id FROM jobs WHERE state = 'done'");
+    let spoiled = table.count("SELECT count(*) FROM survivors");
+    assert!(
+        spoiled as usize > expected.len(),
+        "the spoiled table must differ from the front"
+    );
+    let mut s = start(&space, free_port(), 1);
+    finish_and_check(&mut s, &mut [], &on(&space), &expected, 72);
 }

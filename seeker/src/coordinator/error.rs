@@ -27,6 +27,10 @@ pub enum SeekerError {
     /// The store failed.
     #[error(transparent)]
     Store(#[from] StoreError),
+    /// The task serving the request stopped before it finished (it
+    /// panicked, or the runtime is shutting down).
+    #[error("the task serving the request stopped: {0}")]
+    Task(String),
 }
 
 impl From<SeekerError> for Status {
@@ -44,6 +48,13 @@ impl From<SeekerError> for Status {
                 Status::new(
                     Code::Internal,
                     "internal error in the seeker's database; see the seeker's log",
+                )
+            }
+            SeekerError::Task(e) => {
+                tracing::error!(error = %e, "a request's task stopped before it finished");
+                Status::new(
+                    Code::Internal,
+                    "the seeker could not finish the request; send it again",
                 )
             }
         }

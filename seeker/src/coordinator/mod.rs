@@ -546,6 +546,7 @@ impl<S: Store> Coordinator<S> {
                 // the archive's changes in the order they were made.
                 let mut archive = archive.lock().await;
                 let change = archive.offer(&batch);
+                tracing::debug!(offered = ?batch.iter().map(|(id, _)| *id).collect::<Vec<_>>(), insert = ?change.insert, delete = ?change.delete, "archive change");
                 if !change.insert.is_empty() || !change.delete.is_empty() {
                     self.store
                         .update_survivors(&change.insert, &change.delete)

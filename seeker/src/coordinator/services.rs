@@ -72,9 +72,16 @@ impl<S: Store> WorkerService for WorkerSvc<S> {
         request: Request<proto::CompleteRequest>,
     ) -> Result<Response<proto::CompleteResponse>, Status> {
         let r = request.into_inner();
-        Ok(Response::new(
-            self.core.complete(r.worker_id, &r.results).await?,
-        ))
+        // Recording results and the survivor changes they cause must not
+        // stop halfway: a worker whose call times out, or a connection that
+        // drops, would cancel this future between the two writes. A task
+        // runs to the end whether or not anyone waits for its answer.
+        let core = Arc::clone(&self.core);
+        let task = tokio::spawn(async move { core.complete(r.worker_id, &r.results).await });
+        let reply = task
+            .await
+            .map_err(|e| super::SeekerError::Task(e.to_string()))??;
+        Ok(Response::new(reply))
     }
 
     async fn report_failure(
