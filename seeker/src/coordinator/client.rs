@@ -1,5 +1,7 @@
-//! The control client behind `seeker status --seeker URL`: fetches a running
-//! seeker's status over gRPC and renders it for a terminal.
+//! The control client behind `seeker status`, `seeker survivors --seeker`
+//! and `seeker view --seeker`: calls a running seeker's control service over
+//! gRPC, says clearly why a call failed (unreachable, token refused, an older
+//! seeker), and renders a status for a terminal.
 
 use std::fmt::Write as _;
 use std::time::Duration;
@@ -8,7 +10,7 @@ use super::auth::{AttachToken, TokenError};
 use crate::proto;
 use crate::proto::control_service_client::ControlServiceClient;
 
-/// Why the status could not be fetched.
+/// Why a call to a running seeker failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
     /// The URL is not usable.
@@ -30,6 +32,27 @@ pub enum ClientError {
         /// Why.
         reason: String,
     },
+    /// The seeker refused the token (or its absence).
+    #[error(
+        "the seeker at {url} refused the request: {reason}; give its token with --token-file or {env}",
+        env = super::auth::TOKEN_ENV
+    )]
+    Refused {
+        /// The URL.
+        url: String,
+        /// The seeker's message.
+        reason: String,
+    },
+    /// The seeker does not know the call: it runs an older version.
+    #[error("the seeker at {url} does not offer {call} (it runs an older version): {reason}")]
+    Unsupported {
+        /// The URL.
+        url: String,
+        /// The RPC.
+        call: &'static str,
+        /// The seeker's message.
+        reason: String,
+    },
     /// The seeker answered with an error.
     #[error("the seeker at {url} answered: {status}")]
     Status {
@@ -40,6 +63,159 @@ pub enum ClientError {
     },
 }
 
+/// A connection to a running seeker's control service, sending the token on
+/// every call. Clones share the connection, which reconnects by itself when
+/// the seeker comes back after a restart, so a viewer polling the seeker
+/// keeps one for its whole life.
+#[derive(Clone)]
+pub struct ControlClient {
+    url: String,
+    inner: Control,
+}
+
+impl std::fmt::Debug for ControlClient {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The token stays out of debug output.
+        f.debug_struct("ControlClient")
+            .field("url", &self.url)
+            .finish_non_exhaustive()
+    }
+}
+
+type Control = ControlServiceClient<
+    tonic::service::interceptor::InterceptedService<tonic::transport::Channel, AttachToken>,
+>;
+
+/// The error and its causes in one line: tonic's transport errors say only
+/// "transport error" at the top and the reason (connection refused, a TLS
+/// failure) further down.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !out.contains(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+        cause = c.source();
+    }
+    out
+}
+
+impl ControlClient {
+    /// Connects to the seeker at `url`, over TLS trusting `ca_pem` when given
+    /// (required for `https://`). Fails when nothing answers there.
+    pub async fn connect(
+        url: &str,
+        token: Option<&str>,
+        ca_pem: Option<&[u8]>,
+    ) -> Result<Self, ClientError> {
+        let endpoint = crate::worker::tls_endpoint(url, ca_pem)
+            .map_err(|reason| ClientError::BadUrl {
+                url: url.to_string(),
+                reason,
+            })?
+            .connect_timeout(Duration::from_secs(5))
+            .timeout(Duration::from_secs(30));
+        let channel = endpoint
+            .connect()
+            .await
+            .map_err(|e| ClientError::Unreachable {
+                url: url.to_string(),
+                reason: chain(&e),
+            })?;
+        let inner = ControlServiceClient::with_interceptor(channel, AttachToken::new(token)?)
+            // As large as the seeker sends: a run's spec carries every file
+            // of its space, a survivors reply every survivor.
+            .max_decoding_message_size(super::server::MAX_MESSAGE_BYTES);
+        Ok(Self {
+            url: url.to_string(),
+            inner,
+        })
+    }
+
+    /// The seeker's URL.
+    pub fn url(&self) -> &str {
+        &self.url
+    }
+
+    fn answer_error(&self, call: &'static str, s: tonic::Status) -> ClientError {
+        let url = self.url.clone();
+        let reason = s.message().to_string();
+        match s.code() {
+            tonic::Code::Unauthenticated => ClientError::Refused { url, reason },
+            tonic::Code::Unimplemented => ClientError::Unsupported { url, call, reason },
+            // The connection broke after it was made (the seeker stopped).
+            tonic::Code::Unavailable => ClientError::Unreachable {
+                url,
+                reason: match std::error::Error::source(&s) {
+                    Some(cause) => format!("{reason}: {}", chain(cause)),
+                    None => reason,
+                },
+            },
+            _ => ClientError::Status {
+                url,
+                status: reason,
+            },
+        }
+    }
+
+    /// The run's status.
+    pub async fn status(&self) -> Result<proto::StatusResponse, ClientError> {
+        self.inner
+            .clone()
+            .status(proto::StatusRequest {})
+            .await
+            .map(tonic::Response::into_inner)
+            .map_err(|s| self.answer_error("Status", s))
+    }
+
+    /// The survivors with their designs and metrics.
+    pub async fn survivors(&self) -> Result<proto::SurvivorsResponse, ClientError> {
+        self.inner
+            .clone()
+            .survivors(proto::SurvivorsRequest {})
+            .await
+            .map(tonic::Response::into_inner)
+            .map_err(|s| self.answer_error("Survivors", s))
+    }
+
+    /// The run's spec, as workers receive it.
+    pub async fn spec(&self) -> Result<String, ClientError> {
+        self.inner
+            .clone()
+            .spec(proto::SpecRequest {})
+            .await
+            .map(|r| r.into_inner().run_spec)
+            .map_err(|s| self.answer_error("Spec", s))
+    }
+
+    /// Every recorded result, page by page.
+    pub async fn results(&self) -> Result<Vec<proto::StoredResult>, ClientError> {
+        let mut client = self.inner.clone();
+        let mut out = vec![];
+        let mut after = None;
+        loop {
+            let page = client
+                .results(proto::ResultsRequest {
+                    after_job_id: after.unwrap_or(0),
+                    has_after: after.is_some(),
+                    limit: 10_000,
+                })
+                .await
+                .map(tonic::Response::into_inner)
+                .map_err(|s| self.answer_error("Results", s))?;
+            let Some(last) = page.results.last() else {
+                break;
+            };
+            after = Some(last.job_id);
+            out.extend(page.results);
+        }
+        Ok(out)
+    }
+}
+
 /// Fetches the status of the seeker at `url`, over TLS trusting `ca_pem`
 /// when given (required for `https://`).
 pub async fn fetch_status(
@@ -47,44 +223,10 @@ pub async fn fetch_status(
     token: Option<&str>,
     ca_pem: Option<&[u8]>,
 ) -> Result<proto::StatusResponse, ClientError> {
-    let mut client = control_client(url, token, ca_pem).await?;
-    client
-        .status(proto::StatusRequest {})
+    ControlClient::connect(url, token, ca_pem)
+        .await?
+        .status()
         .await
-        .map(tonic::Response::into_inner)
-        .map_err(|s| ClientError::Status {
-            url: url.to_string(),
-            status: s.message().to_string(),
-        })
-}
-
-type Control = ControlServiceClient<
-    tonic::service::interceptor::InterceptedService<tonic::transport::Channel, AttachToken>,
->;
-
-async fn control_client(
-    url: &str,
-    token: Option<&str>,
-    ca_pem: Option<&[u8]>,
-) -> Result<Control, ClientError> {
-    let endpoint = crate::worker::tls_endpoint(url, ca_pem)
-        .map_err(|reason| ClientError::BadUrl {
-            url: url.to_string(),
-            reason,
-        })?
-        .connect_timeout(Duration::from_secs(5))
-        .timeout(Duration::from_secs(30));
-    let channel = endpoint
-        .connect()
-        .await
-        .map_err(|e| ClientError::Unreachable {
-            url: url.to_string(),
-            reason: e.to_string(),
-        })?;
-    Ok(ControlServiceClient::with_interceptor(
-        channel,
-        AttachToken::new(token)?,
-    ))
 }
 
 /// The survivors of a running seeker, over its control service.
@@ -93,15 +235,10 @@ pub async fn fetch_survivors(
     token: Option<&str>,
     ca_pem: Option<&[u8]>,
 ) -> Result<proto::SurvivorsResponse, ClientError> {
-    let mut client = control_client(url, token, ca_pem).await?;
-    client
-        .survivors(proto::SurvivorsRequest {})
+    ControlClient::connect(url, token, ca_pem)
+        .await?
+        .survivors()
         .await
-        .map(tonic::Response::into_inner)
-        .map_err(|s| ClientError::Status {
-            url: url.to_string(),
-            status: s.message().to_string(),
-        })
 }
 
 /// Every recorded result of a running seeker, page by page.
@@ -110,29 +247,10 @@ pub async fn fetch_results(
     token: Option<&str>,
     ca_pem: Option<&[u8]>,
 ) -> Result<Vec<proto::StoredResult>, ClientError> {
-    let mut client = control_client(url, token, ca_pem).await?;
-    let mut out = vec![];
-    let mut after = None;
-    loop {
-        let page = client
-            .results(proto::ResultsRequest {
-                after_job_id: after.unwrap_or(0),
-                has_after: after.is_some(),
-                limit: 10_000,
-            })
-            .await
-            .map(tonic::Response::into_inner)
-            .map_err(|s| ClientError::Status {
-                url: url.to_string(),
-                status: s.message().to_string(),
-            })?;
-        let Some(last) = page.results.last() else {
-            break;
-        };
-        after = Some(last.job_id);
-        out.extend(page.results);
-    }
-    Ok(out)
+    ControlClient::connect(url, token, ca_pem)
+        .await?
+        .results()
+        .await
 }
 
 fn state_name(state: i32) -> &'static str {

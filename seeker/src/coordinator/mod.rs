@@ -274,6 +274,11 @@ impl<S: Store> Coordinator<S> {
         &self.config
     }
 
+    /// The run's spec, as workers receive it at registration.
+    pub fn spec(&self) -> &str {
+        &self.spec
+    }
+
     /// Records, after the enumerator has inserted every job, that the run can
     /// finish once they are all settled.
     pub async fn mark_enumeration_complete(&self) -> Result<(), SeekerError> {

@@ -37,7 +37,7 @@ pub enum ServeError {
 
 /// The largest message accepted: a completion of 10,000 results with a few
 /// metrics each is about 1 MB; 16 MiB leaves room without inviting abuse.
-const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
+pub(crate) const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
 
 /// The seeker's TLS certificate (chain) and private key, PEM encoded.
 #[derive(Clone)]

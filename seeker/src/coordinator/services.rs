@@ -148,6 +148,15 @@ impl<S: Store> ControlService for ControlSvc<S> {
         Ok(Response::new(self.core.results(after, r.limit).await?))
     }
 
+    async fn spec(
+        &self,
+        _request: Request<proto::SpecRequest>,
+    ) -> Result<Response<proto::SpecResponse>, Status> {
+        Ok(Response::new(proto::SpecResponse {
+            run_spec: self.core.spec().to_string(),
+        }))
+    }
+
     async fn cancel(
         &self,
         _request: Request<proto::CancelRequest>,
