@@ -229,14 +229,11 @@ struct ExportArgs {
 
 #[derive(Debug, clap::Args)]
 struct ViewArgs {
-    /// The space file of the run (its default database beside it).
-    #[arg(long)]
-    space: PathBuf,
-    /// The run's database, if not the space's default.
-    #[arg(long)]
-    db: Option<String>,
+    #[command(flatten)]
+    source: SourceArgs,
     #[arg(long, default_value = "127.0.0.1:8080")]
     listen: std::net::SocketAddr,
+    /// The token the page asks for (else SEEKER_TOKEN); with --seeker, also the one sent to it.
     #[arg(long)]
     token_file: Option<PathBuf>,
 }
@@ -331,18 +328,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print_rows(&rows, a.format);
         }
         Command::View(a) => {
-            let space = seeker::space::Space::load(&a.space)?;
-            let db = a.db.unwrap_or_else(|| seeker::run::default_db(&a.space));
             let token = load_token(a.token_file.as_deref())?;
+            let source = a.source.into_source(a.token_file.as_deref())?;
             runtime()?.block_on(async {
-                let store = seeker::store::AnyStore::open(&db).await?;
+                let (view, what) = seeker::view_source::RunView::open(&source).await?;
                 let listener = tokio::net::TcpListener::bind(a.listen).await?;
                 eprintln!(
-                    "seeker: viewer of {db} at http://{}/",
+                    "seeker: viewer of {what} at http://{}/",
                     listener.local_addr()?
                 );
-                let source = seeker::view_source::StoreSource::new(store, &space);
-                seeker::viewer::serve(listener, source, token, async {
+                seeker::viewer::serve(listener, view, token, async {
                     let _ = tokio::signal::ctrl_c().await;
                 })
                 .await?;

@@ -48,17 +48,22 @@ async fn open(source: &RunSource) -> Result<Option<(AnyStore, String)>, ResultsE
         RunSource::Db(u) => u.clone(),
         RunSource::Seeker { .. } => return Ok(None),
     };
+    Ok(Some((open_db(&url).await?, url)))
+}
+
+/// Opens the database at `url`, which must hold a run.
+pub async fn open_db(url: &str) -> Result<AnyStore, ResultsError> {
     // Opening a SQLite file that does not exist would create an empty one.
     if let Some(path) = url.strip_prefix("sqlite://")
         && !std::path::Path::new(path).exists()
     {
         return Err(ResultsError::NoRun(path.to_string()));
     }
-    let store = AnyStore::open(&url).await?;
+    let store = AnyStore::open(url).await?;
     if store.run_info().await?.is_none() {
-        return Err(ResultsError::NoRun(url));
+        return Err(ResultsError::NoRun(url.to_string()));
     }
-    Ok(Some((store, url)))
+    Ok(store)
 }
 
 /// The current survivors.

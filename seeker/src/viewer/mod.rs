@@ -6,9 +6,10 @@
 //! into the binary together with plotly.js, which comes from the `plotly`
 //! crate's `plotly_embed_js` feature, so nothing is fetched at run time.
 //!
-//! The data comes through the [`SurvivorSource`] trait: the coordinator's store
-//! implements it, and [`MemorySource`] is an in-memory implementation for
-//! tests and notebooks. [`serve`] runs the server until a shutdown future
+//! The data comes through the [`SurvivorSource`] trait: the run's job table
+//! (`crate::view_source::StoreSource`) and a running seeker over gRPC
+//! (`crate::view_source::SeekerSource`) implement it, and [`MemorySource`] is
+//! an in-memory implementation for tests and notebooks. [`serve`] runs the server until a shutdown future
 //! resolves; [`router`] gives the same routes to be merged into another server.
 //!
 //! # HTTP API
