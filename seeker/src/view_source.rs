@@ -308,7 +308,10 @@ impl RunView {
             }
             RunSource::Seeker { url, token } => {
                 let view = SeekerSource::connect(url, token.as_deref(), None).await?;
-                Ok((RunView::Seeker(Box::new(view)), format!("the seeker at {url}")))
+                Ok((
+                    RunView::Seeker(Box::new(view)),
+                    format!("the seeker at {url}"),
+                ))
             }
         }
     }

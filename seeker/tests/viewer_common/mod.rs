@@ -1,7 +1,10 @@
-//! Shared by the viewer tests: a known set of survivors on a grid, a server
-//! on a free port, and a small HTTP client.
+//! Shared by the viewer tests and the brushing benchmark: a known set of
+//! survivors on a grid, a server on a free port, a small HTTP client, and
+//! (in `browser`) headless Chromium.
 
 #![allow(dead_code)]
+
+pub mod browser;
 
 use std::net::SocketAddr;
 

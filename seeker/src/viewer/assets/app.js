@@ -34,6 +34,8 @@
     ready: false,
     renders: 0,
     lastRenderMs: 0,
+    brushes: 0,
+    lastBrush: null,
     polls: 0,
     timings: {},
   };
@@ -188,9 +190,19 @@
 
   function setActiveIds(ids) {
     const sel = S.selections[S.active];
-    if (!sel) return;
+    if (!sel) return Promise.resolve();
     sel.ids = new Set(ids);
-    update();
+    return update();
+  }
+
+  // Records how long a brush took, from plotly's selection event to the
+  // frame that shows its highlight in every plot: the second animation
+  // frame after the plots are drawn comes after the first has been painted.
+  function timeBrush(t0, done) {
+    Promise.resolve(done).then(() => requestAnimationFrame(() => requestAnimationFrame(() => {
+      S.lastBrush = { selectedAt: t0, drawnAt: performance.now() };
+      S.brushes += 1;
+    })));
   }
 
   function narrowTo(ids, label) {
@@ -428,7 +440,8 @@
   function bindPlotEvents(div, r) {
     div.on('plotly_selected', (ev) => {
       if (rendering > 0 || !ev) return;
-      setActiveIds(idsFromEvent(ev, S.rowInfo[r] || []));
+      const t0 = performance.now();
+      timeBrush(t0, setActiveIds(idsFromEvent(ev, S.rowInfo[r] || [])));
     });
     div.on('plotly_deselect', () => {
       if (rendering > 0) return;
@@ -771,6 +784,9 @@
     get version() { return S.version; },
     get renders() { return S.renders; },
     get lastRenderMs() { return S.lastRenderMs; },
+    // Brushes drawn so far, and the last one's times (performance.now()).
+    get brushes() { return S.brushes; },
+    get lastBrush() { return S.lastBrush && Object.assign({}, S.lastBrush); },
     get polls() { return S.polls; },
     get timings() { return Object.assign({}, S.timings); },
     plotDivs: () => [...$('plots').children],
