@@ -21,11 +21,14 @@ use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
 use viewer_common::browser::{axis_map, browser, drag, fresh_profile, js, start_driver, wait_for};
-use viewer_common::{source, start, survivors};
+use viewer_common::{source, survivors};
 
 /// The grid's columns (x) and rows (y): four of the survivors' metrics, by
 /// index; a diagonal plot shows its column against `tmtsf` (metric 4).
 const GRID: [usize; 4] = [0, 1, 2, 3];
+/// How long the scripted mouse moves of one drag take (two moves of 150 ms,
+/// see `browser::drag`): the button is held longer when the page lags.
+const DRAG_MS: u64 = 300;
 const NAMES: [&str; 5] = [
     "fuel_gal",
     "top_speed_mph",
@@ -127,7 +130,7 @@ fn main() {
 
 async fn run(args: Args) {
     let n = args.survivors;
-    let server = start(source(n), None).await;
+    let server = serve(n).await;
     let driver = start_driver().await;
     let profile = fresh_profile("brush-bench");
     let c = browser(&driver, &profile).await;
@@ -153,7 +156,7 @@ async fn run(args: Args) {
         .map(|b| format!("%{b:02X}"))
         .collect();
     let t0 = Instant::now();
-    c.goto(&server.url(&format!("/?poll=600000#layout={hash}")))
+    c.goto(&format!("{server}/?poll=600000#layout={hash}"))
         .await
         .expect("open the page");
     wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 300).await;
@@ -161,10 +164,13 @@ async fn run(args: Args) {
     let timings = js(&c, "return window.seekerViewer.timings").await;
     let k = js(&c, "return window.seekerViewer.counts().candidates").await;
     assert_eq!(k, n, "every survivor is a candidate");
-    // The page's mouse-up time, recorded before plotly handles it.
+    // The page's times of the mouse button going down and up, recorded
+    // before plotly handles them.
     js(
         &c,
-        "document.addEventListener('mouseup', () => { window.benchMouseUp = performance.now(); }, true); return null",
+        "document.addEventListener('mousedown', () => { window.benchMouseDown = performance.now(); }, true);
+         document.addEventListener('mouseup', () => { window.benchMouseUp = performance.now(); }, true);
+         return null",
     )
     .await;
     println!(
@@ -181,6 +187,7 @@ async fn run(args: Args) {
     let data = survivors(n);
     let mut event_ms = Vec::new();
     let mut release_ms = Vec::new();
+    let mut held_ms = Vec::new();
     let mut selection = 0;
     for (k, b) in brushes().iter().take(args.brushes).enumerate() {
         if b.new_selection {
@@ -195,6 +202,10 @@ async fn run(args: Args) {
         let p0 = ((ox + kx * b.x.0).round(), (oy + ky * b.y.0).round());
         let p1 = ((ox + kx * b.x.1).round(), (oy + ky * b.y.1).round());
         let brushes_before = js(&c, "return window.seekerViewer.brushes").await;
+        let previews_before = js(&c, "return window.seekerViewer.previews")
+            .await
+            .as_u64()
+            .unwrap_or(0);
         let wall = Instant::now();
         drag(&c, &[p0, ((p0.0 + p1.0) / 2.0, (p0.1 + p1.1) / 2.0), p1]).await;
         wait_for(
@@ -206,11 +217,13 @@ async fn run(args: Args) {
         let wall = wall.elapsed();
         let t = js(
             &c,
-            "const b = window.seekerViewer.lastBrush; return [b.selectedAt, b.drawnAt, window.benchMouseUp];",
+            "const b = window.seekerViewer.lastBrush; return [b.selectedAt, b.drawnAt, window.benchMouseUp, window.benchMouseDown];",
         )
         .await;
         let num = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
-        let (selected_at, drawn_at, up_at) = (num(&t[0]), num(&t[1]), num(&t[2]));
+        let (selected_at, drawn_at, up_at, down_at) =
+            (num(&t[0]), num(&t[1]), num(&t[2]), num(&t[3]));
+        let previews = js(&c, "return window.seekerViewer.previews").await;
         // What the mouse really drew, after rounding to whole pixels.
         let span = |a: f64, b: f64| (a.min(b), a.max(b));
         let xs = span((p0.0 - ox) / kx, (p1.0 - ox) / kx);
@@ -253,8 +266,9 @@ async fn run(args: Args) {
         );
         let ev = drawn_at - selected_at;
         let rel = drawn_at - up_at;
+        let held = up_at - down_at;
         println!(
-            "brush {} in plot {:>2}: {:>5} selected{}; selection event to drawn {:>6.0} ms, mouse release to drawn {:>6.0} ms (WebDriver round trip {:.2} s)",
+            "brush {} in plot {:>2}: {:>5} selected{}; selection event to drawn {:>4.0} ms, mouse release to drawn {:>4.0} ms; button held {:>4.0} ms for {DRAG_MS} ms of moves, {} highlight redraws while dragging (WebDriver round trip {:.2} s)",
             k + 1,
             b.plot + 1,
             want,
@@ -269,22 +283,58 @@ async fn run(args: Args) {
             },
             ev,
             rel,
+            held,
+            previews.as_u64().unwrap_or(0) - previews_before,
             wall.as_secs_f64()
         );
+        held_ms.push(held);
         event_ms.push(ev);
         release_ms.push(rel);
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
     println!(
-        "selection event to drawn: median {:.0} ms, max {:.0} ms; mouse release to drawn: median {:.0} ms, max {:.0} ms ({} brushes)",
+        "selection event to drawn: median {:.0} ms, max {:.0} ms; mouse release to drawn: median {:.0} ms, max {:.0} ms; button held median {:.0} ms, max {:.0} ms for {DRAG_MS} ms of moves ({} brushes)",
         median(&event_ms),
         max(&event_ms),
         median(&release_ms),
         max(&release_ms),
+        median(&held_ms),
+        max(&held_ms),
         event_ms.len()
     );
     c.close().await.expect("close browser");
     drop(driver);
     let _ = std::fs::remove_dir_all(&profile);
-    server.stop().await.expect("server stop");
+}
+
+/// The viewer on a free port, serving `n` survivors; with
+/// `VIEWER_BENCH_APP_JS=FILE` it serves that file as the page's script
+/// instead of the compiled-in one, so that a change to the script can be
+/// measured without rebuilding.
+async fn serve(n: u64) -> String {
+    let mut app = seeker::viewer::router(source(n), None);
+    if let Some(path) = std::env::var_os("VIEWER_BENCH_APP_JS") {
+        let script = std::fs::read_to_string(&path)
+            .unwrap_or_else(|e| panic!("VIEWER_BENCH_APP_JS {}: {e}", path.to_string_lossy()));
+        app = axum::Router::new()
+            .route(
+                "/assets/app.js",
+                axum::routing::get(move || {
+                    let script = script.clone();
+                    async move {
+                        (
+                            [(axum::http::header::CONTENT_TYPE, "text/javascript")],
+                            script,
+                        )
+                    }
+                }),
+            )
+            .fallback_service(app);
+    }
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    tokio::spawn(async move { axum::serve(listener, app).await });
+    format!("http://{addr}")
 }

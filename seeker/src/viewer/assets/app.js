@@ -29,7 +29,20 @@
     active: 0,
     sort: { col: 'id', dir: 1 },
     candidates: [],
-    rowInfo: [],
+    // Revisions of what the candidates and the selections are computed
+    // from, so that each is recomputed only when it changes.
+    candRev: 0,
+    candFor: -1,
+    selRev: 0,
+    layerCache: null,
+    // Per plot: the candidates it draws (see geometryOf); per row: the ids
+    // of the points of each plotly trace.
+    geom: [],
+    traceIds: [],
+    figureRevision: 0,
+    previews: 0,
+    figures: 0,
+    overlayMs: 0,
     dragmode: 'select',
     ready: false,
     renders: 0,
@@ -145,27 +158,31 @@
   }
 
   function computeCandidates() {
+    if (S.candFor === S.candRev) return;
     const active = S.steps.slice(0, S.pos);
     S.candidates = S.survivors.filter((s) => active.every((st) => stepKeeps(st, s)));
+    S.candFor = S.candRev;
   }
 
   function pushStep(step) {
     S.steps = S.steps.slice(0, S.pos);
     S.steps.push(step);
     S.pos = S.steps.length;
+    S.candRev += 1;
     update();
   }
 
   function undo() {
-    if (S.pos > 0) { S.pos -= 1; update(); }
+    if (S.pos > 0) { S.pos -= 1; S.candRev += 1; update(); }
   }
 
   function redo() {
-    if (S.pos < S.steps.length) { S.pos += 1; update(); }
+    if (S.pos < S.steps.length) { S.pos += 1; S.candRev += 1; update(); }
   }
 
   function goTo(pos) {
     S.pos = Math.max(0, Math.min(S.steps.length, pos));
+    S.candRev += 1;
     update();
   }
 
@@ -175,23 +192,63 @@
     const n = S.selections.length;
     S.selections.push({ name: name || 'Selection ' + (n + 1), color: PALETTE[n % PALETTE.length], ids: new Set() });
     S.active = S.selections.length - 1;
+    S.selRev += 1;
     update();
   }
 
+  // Which current candidates each selection holds, and which are in every
+  // non-empty selection (the gold intersection): a flag per candidate (by
+  // its index in S.candidates) and layer, with the counts.
+  function layerState() {
+    const key = S.candFor + ':' + S.selRev;
+    if (S.layerCache && S.layerCache.key === key) return S.layerCache;
+    const cand = S.candidates;
+    const n = cand.length;
+    const sel = S.selections.map((sl) => {
+      const flags = new Uint8Array(n);
+      let count = 0;
+      if (sl.ids.size > 0) {
+        for (let k = 0; k < n; k++) {
+          if (sl.ids.has(cand[k].id)) { flags[k] = 1; count += 1; }
+        }
+      }
+      return { flags, count };
+    });
+    const nonEmpty = sel.filter((l) => l.count > 0);
+    const gold = new Uint8Array(n);
+    let goldCount = 0;
+    if (nonEmpty.length >= 2) {
+      for (let k = 0; k < n; k++) {
+        if (nonEmpty.every((l) => l.flags[k])) { gold[k] = 1; goldCount += 1; }
+      }
+    }
+    S.layerCache = { key, sel, gold, goldCount };
+    return S.layerCache;
+  }
+
+  function flagged(flags) {
+    return S.candidates.filter((_, k) => flags[k]);
+  }
+
   function members(sel) {
-    return S.candidates.filter((s) => sel.ids.has(s.id));
+    const j = S.selections.indexOf(sel);
+    return j < 0 ? [] : flagged(layerState().sel[j].flags);
+  }
+
+  function memberCount(sel) {
+    const j = S.selections.indexOf(sel);
+    return j < 0 ? 0 : layerState().sel[j].count;
   }
 
   function intersection() {
-    const nonEmpty = S.selections.filter((sel) => members(sel).length > 0);
-    if (nonEmpty.length < 2) return [];
-    return S.candidates.filter((s) => nonEmpty.every((sel) => sel.ids.has(s.id)));
+    return flagged(layerState().gold);
   }
 
   function setActiveIds(ids) {
     const sel = S.selections[S.active];
     if (!sel) return Promise.resolve();
     sel.ids = new Set(ids);
+    S.selRev += 1;
     return update();
   }
 
@@ -240,133 +297,192 @@
   }
 
   // ---- plots ----
+  //
+  // Each row of the grid is two plotly figures stacked, with a canvas
+  // between them:
+  //
+  // - below, the points: every candidate in grey (WebGL for scatter plots),
+  //   with the grid lines, never interactive;
+  // - between, the highlights: each selection in its color and the
+  //   intersection in gold, drawn by this script straight into the
+  //   canvas' pixels;
+  // - on top, the axes and the interaction (box and lasso selection, zoom,
+  //   pan, the mode bar) with no WebGL trace, only invisible histogram bars
+  //   for their hover labels and bar selection.
+  //
+  // So a brush never redraws a WebGL trace. Plotly redraws every WebGL trace
+  // of a figure whenever one changes, and on every mouse move while a
+  // selection is dragged over one; with 20,000 candidates in 16 plots each
+  // redraw takes seconds where WebGL is drawn in software. Here a brush
+  // redraws only the highlight canvases, at a cost that grows with the
+  // highlighted points, also while it is being dragged. Both figures get the
+  // same explicit axis ranges, which the top one owns: a zoom or pan there
+  // is copied to the points below.
 
   function axisIds(i) {
     const n = i === 0 ? '' : String(i + 1);
-    return { x: 'x' + n, y: 'y' + n, xKey: 'xaxis' + n, yKey: 'yaxis' + n };
+    return { n, x: 'x' + n, y: 'y' + n, xKey: 'xaxis' + n, yKey: 'yaxis' + n };
   }
 
-  function pointsOf(list, xc, yc) {
+  // A column's values as positions on an axis: numbers as they are, the
+  // names of a textual column as the index of each in sorted order.
+  function axisOf(col) {
+    if (!col.textual) return { col, categories: null, pos: (v) => (typeof v === 'number' ? v : null) };
+    const names = [...new Set(S.candidates.map((s) => value(s, col)).filter((v) => v !== null).map(String))].sort();
+    const index = new Map(names.map((n, k) => [n, k]));
+    return { col, categories: names, pos: (v) => (v === null ? null : index.has(String(v)) ? index.get(String(v)) : null) };
+  }
+
+  // What plot `p` draws: the index in S.candidates of each candidate it
+  // shows, with its positions; a candidate lacking a value is left out.
+  function geometryOf(p) {
+    const xa = axisOf(S.colByName.get(p.x));
+    const ya = p.type === 'scatter' ? axisOf(S.colByName.get(p.y)) : null;
+    const idx = [];
     const x = [];
     const y = [];
     const ids = [];
-    for (const s of list) {
-      const vx = value(s, xc);
-      const vy = value(s, yc);
-      if (vx === null || vy === null) continue;
+    S.candidates.forEach((s, k) => {
+      const vx = xa.pos(value(s, xa.col));
+      if (vx === null || !Number.isFinite(vx)) return;
+      if (ya) {
+        const vy = ya.pos(value(s, ya.col));
+        if (vy === null || !Number.isFinite(vy)) return;
+        y.push(vy);
+      }
+      idx.push(k);
       x.push(vx);
-      y.push(vy);
       ids.push(s.id);
-    }
-    return { x, y, ids };
+    });
+    const g = { type: p.type, p, xa, ya, idx: Int32Array.from(idx), x: Float64Array.from(x), y: Float64Array.from(y), ids };
+    if (p.type === 'hist') g.bins = histBins(g);
+    return g;
   }
 
-  function layers() {
-    const out = [{ role: 'base', sel: -1, name: 'candidates', color: BASE, list: S.candidates }];
-    S.selections.forEach((sel, j) => out.push({ role: 'sel', sel: j, name: sel.name, color: sel.color, list: members(sel) }));
-    out.push({ role: 'gold', sel: -1, name: 'intersection', color: GOLD, list: intersection() });
-    return out;
-  }
-
-  function histBins(list, col) {
-    if (col.textual) return null;
+  // A histogram's bars: HIST_BINS of them over the values' span (a value's
+  // bar is floor((v - start) / size)), or one per name of a textual column.
+  function histBins(g) {
     let min = Infinity;
     let max = -Infinity;
-    for (const s of list) {
-      const v = value(s, col);
-      if (typeof v === 'number') { min = Math.min(min, v); max = Math.max(max, v); }
+    for (const v of g.x) { if (v < min) min = v; if (v > max) max = v; }
+    let bins;
+    if (g.xa.categories) bins = { start: -0.5, size: 1, count: g.xa.categories.length };
+    else if (!Number.isFinite(min)) bins = { start: -0.5, size: 1, count: 1 };
+    else {
+      const size = max > min ? (max - min) / HIST_BINS : 1;
+      bins = { start: min - size / 2, size, count: max > min ? HIST_BINS + 1 : 1 };
     }
-    if (!Number.isFinite(min)) return null;
-    const size = max > min ? (max - min) / HIST_BINS : 1;
-    return { start: min - size / 2, end: max + size / 2, size };
+    bins.end = bins.start + bins.count * bins.size;
+    bins.of = (v) => Math.min(bins.count - 1, Math.max(0, Math.floor((v - bins.start) / bins.size)));
+    const counts = new Array(bins.count).fill(0);
+    for (const v of g.x) counts[bins.of(v)] += 1;
+    bins.max = Math.max(1, ...counts);
+    return bins;
   }
 
-  // One plotly figure per row of the grid: a brush redraws only its own
-  // figure's WebGL canvas, not every plot on the page, and the few figures
-  // stay far below the browser's limit on WebGL contexts.
-  function rowFigure(r, cols) {
+  // The axis ranges both figures get: the data's span with a margin, high
+  // to low on a flipped axis.
+  function spanOf(values, categories, flip) {
+    let lo = Infinity;
+    let hi = -Infinity;
+    for (const v of values) { if (v < lo) lo = v; if (v > hi) hi = v; }
+    if (categories) { lo = -0.5; hi = Math.max(0, categories.length - 1) + 0.5; }
+    else if (!Number.isFinite(lo)) { lo = 0; hi = 1; }
+    else {
+      const pad = hi > lo ? (hi - lo) * 0.04 : Math.max(1, Math.abs(lo) * 0.04);
+      lo -= pad;
+      hi += pad;
+    }
+    return flip ? [hi, lo] : [lo, hi];
+  }
+
+  function rangesOf(g) {
+    if (g.type === 'scatter') {
+      return { x: spanOf(g.x, g.xa.categories, g.p.flipX), y: spanOf(g.y, g.ya.categories, g.p.flipY) };
+    }
+    return { x: [g.bins.start, g.bins.end], y: [0, g.bins.max * 1.05] };
+  }
+
+  // Tick labels of a textual column: its names at their indices.
+  function categoryTicks(axis) {
+    return axis && axis.categories
+      ? { tickmode: 'array', tickvals: axis.categories.map((_, k) => k), ticktext: axis.categories }
+      : {};
+  }
+
+  // The two figures of row r: `top` with the axes and the interaction,
+  // `points` with the points and the grid.
+  function rowFigures(r, cols) {
     const l = S.layout;
-    const traces = [];
-    const info = [];
-    const top = r === 0 ? 40 : 10;
-    const layout = {
-      dragmode: S.dragmode,
-      hovermode: 'closest',
-      barmode: 'overlay',
-      showlegend: r === 0,
-      legend: { orientation: 'h', y: 1.0, yanchor: 'bottom' },
+    const top = r === 0 ? 20 : 10;
+    const base = {
       height: 330 + top,
       margin: { l: 60, r: 20, t: top, b: 50 },
-      uirevision: 'viewer',
-      // A new revision on every render drops plotly's own selected points:
-      // its indices would point into the previous traces, and its
-      // "selected" batch would be drawn over the selection colors.
-      selectionrevision: S.renders + 1,
+      showlegend: false,
     };
-    const lay = layers();
+    S.figureRevision += 1;
+    const upper = Object.assign({}, base, {
+      dragmode: S.dragmode,
+      hovermode: 'closest',
+      paper_bgcolor: 'rgba(0,0,0,0)',
+      plot_bgcolor: 'rgba(0,0,0,0)',
+      uirevision: 'viewer',
+      // A rebuilt figure drops plotly's own selection: its point indices
+      // would point into the previous traces.
+      selectionrevision: S.figureRevision,
+    });
+    const lower = Object.assign({}, base, { hovermode: false });
+    const upperTraces = [];
+    const lowerTraces = [];
+    const traceIds = [];
     for (let c = 0; c < cols; c++) {
       const i = r * cols + c;
       const p = l.plots[i];
       if (!p) break;
       const ax = axisIds(c);
+      const g = geometryOf(p);
+      S.geom[i] = g;
+      const range = rangesOf(g);
       // Room on the left of every plot but the first (which has the
       // figure's margin) for its y axis' ticks and title.
       const left = c === 0 ? 0 : 0.16 / cols;
-      const xc = S.colByName.get(p.x);
-      layout[ax.xKey] = {
-        domain: [c / cols + left, (c + 1) / cols - 0.02 / cols],
-        anchor: ax.y,
-        title: { text: p.x },
-        autorange: p.type === 'scatter' && p.flipX ? 'reversed' : true,
-        uirevision: p.x + (p.flipX ? '-r' : ''),
-      };
-      layout[ax.yKey] = {
-        domain: [0, 1],
-        anchor: ax.x,
-        title: { text: p.type === 'scatter' ? p.y : 'count' },
-        autorange: p.type === 'scatter' && p.flipY ? 'reversed' : true,
-        uirevision: (p.type === 'scatter' ? p.y : 'count') + (p.flipY ? '-r' : ''),
-      };
+      const domain = [c / cols + left, (c + 1) / cols - 0.02 / cols];
+      const yTitle = p.type === 'scatter' ? p.y : 'count';
+      upper[ax.xKey] = Object.assign({
+        domain, anchor: ax.y, title: { text: p.x }, range: range.x, autorange: false,
+        showgrid: false, zeroline: false, uirevision: p.x + (p.flipX ? '-r' : ''),
+      }, categoryTicks(g.xa));
+      upper[ax.yKey] = Object.assign({
+        domain: [0, 1], anchor: ax.x, title: { text: yTitle }, range: range.y, autorange: false,
+        showgrid: false, zeroline: false, uirevision: yTitle + (p.flipY ? '-r' : ''),
+      }, categoryTicks(g.ya));
+      lower[ax.xKey] = Object.assign({ domain, anchor: ax.y, range: range.x, autorange: false, showticklabels: false, ticks: '' }, categoryTicks(g.xa));
+      lower[ax.yKey] = Object.assign({ domain: [0, 1], anchor: ax.x, range: range.y, autorange: false, showticklabels: false, ticks: '' }, categoryTicks(g.ya));
       if (p.type === 'scatter') {
-        const yc = S.colByName.get(p.y);
-        lay.forEach((ly) => {
-          const pts = pointsOf(ly.list, xc, yc);
-          traces.push({
-            type: 'scattergl', mode: 'markers', x: pts.x, y: pts.y, customdata: pts.ids,
-            xaxis: ax.x, yaxis: ax.y, name: ly.name, legendgroup: ly.name, showlegend: i === 0,
-            marker: { symbol: 'x', size: ly.role === 'base' ? 5 : 6, color: ly.color },
-            unselected: { marker: { opacity: 1 } },
-            hovertemplate: 'id %{customdata}<br>' + p.x + ' %{x}<br>' + p.y + ' %{y}<extra>' + ly.name + '</extra>',
-          });
-          info.push({ plot: i, role: ly.role, sel: ly.sel, ids: pts.ids });
+        lowerTraces.push({
+          type: 'scattergl', mode: 'markers', x: g.x, y: g.y, xaxis: ax.x, yaxis: ax.y,
+          marker: { symbol: 'x', size: 5, color: BASE }, hoverinfo: 'skip',
         });
+        // plotly draws the axes of a subplot only for a trace on them: an
+        // empty one, which costs nothing to select from.
+        upperTraces.push({ type: 'scatter', mode: 'markers', x: [], y: [], xaxis: ax.x, yaxis: ax.y, hoverinfo: 'skip' });
+        traceIds.push({ plot: i, ids: [] });
       } else {
-        const bins = histBins(S.candidates, xc);
-        lay.forEach((ly) => {
-          const x = [];
-          const ids = [];
-          for (const s of ly.list) {
-            const v = value(s, xc);
-            if (v === null) continue;
-            x.push(v);
-            ids.push(s.id);
-          }
-          const t = {
-            type: 'histogram', x, xaxis: ax.x, yaxis: ax.y, name: ly.name, legendgroup: ly.name,
-            showlegend: i === 0,
-            marker: { color: ly.color },
-            // Overlaid bars of several selections blend rather than hide
-            // each other.
-            opacity: ly.role === 'sel' ? 0.55 : ly.role === 'base' ? 0.5 : 0.9,
-            unselected: { marker: { opacity: 0.6 } },
-          };
-          if (bins) { t.xbins = bins; t.autobinx = false; }
-          traces.push(t);
-          info.push({ plot: i, role: ly.role, sel: ly.sel, ids });
+        const bins = { start: g.bins.start, end: g.bins.end, size: g.bins.size };
+        lowerTraces.push({
+          type: 'histogram', x: g.x, xaxis: ax.x, yaxis: ax.y, xbins: bins, autobinx: false,
+          marker: { color: BASE }, opacity: 0.5, hoverinfo: 'skip',
         });
+        upperTraces.push({
+          type: 'histogram', x: g.x, xaxis: ax.x, yaxis: ax.y, xbins: bins, autobinx: false,
+          name: 'candidates', marker: { color: 'rgba(0,0,0,0)' },
+          selected: { marker: { opacity: 1 } }, unselected: { marker: { opacity: 1 } },
+          hoverlabel: { bgcolor: '#444' },
+        });
+        traceIds.push({ plot: i, ids: g.ids });
       }
     }
-    return { traces, layout, info };
+    return { upper, upperTraces, lower, lowerTraces, traceIds };
   }
 
   function gridShape() {
@@ -377,10 +493,35 @@
 
   let rendering = 0;
 
-  function rowDiv(r) {
+  // Row r of the grid: the points figure, the highlight canvas and the top
+  // figure, stacked in that order; the canvas lets the pointer through.
+  function rowBox(r) {
     const box = $('plots');
-    while (box.children.length <= r) box.appendChild(el('div', { className: 'plot-row' }));
+    while (box.children.length <= r) {
+      const row = el('div', { className: 'plot-row' });
+      row.append(
+        el('div', { className: 'plot-points' }),
+        el('canvas', { className: 'plot-overlay' }),
+        el('div', { className: 'plot-figure' }),
+        el('div', { className: 'plot-tip' }),
+      );
+      box.appendChild(row);
+    }
     return box.children[r];
+  }
+
+  const parts = (r) => {
+    const row = $('plots').children[r];
+    return row ? { row, points: row.children[0], canvas: row.children[1], top: row.children[2], tip: row.children[3] } : null;
+  };
+
+  function figureOf(r) {
+    const p = parts(r);
+    return p ? p.top : null;
+  }
+
+  function glPixelRatio() {
+    return Math.min(4, Math.max(1, window.devicePixelRatio || 1));
   }
 
   function renderPlots() {
@@ -389,77 +530,412 @@
     const box = $('plots');
     while (box.children.length > rows) {
       const last = box.lastChild;
-      Plotly.purge(last);
+      Plotly.purge(last.children[0]);
+      Plotly.purge(last.children[2]);
       last.remove();
-      S.rowInfo.length = Math.min(S.rowInfo.length, box.children.length);
     }
+    S.geom.length = S.layout.plots.length;
     // WebGL drawn at the screen's own pixel ratio, not plotly's default of
-    // 2: on an ordinary screen that is a quarter of the pixels to draw on
-    // every brush move.
-    const config = {
+    // 2: on an ordinary screen that is a quarter of the pixels to draw.
+    const ratio = glPixelRatio();
+    const topConfig = {
       responsive: true,
       displaylogo: false,
       modeBarButtonsToAdd: ['select2d', 'lasso2d'],
-      plotGlPixelRatio: Math.min(4, Math.max(1, window.devicePixelRatio || 1)),
+      // The top figure has no data of its own to autoscale to: resetting
+      // goes back to the ranges of the candidates.
+      modeBarButtonsToRemove: ['autoScale2d'],
+      doubleClick: 'reset',
     };
+    const pointsConfig = { responsive: true, staticPlot: true, plotGlPixelRatio: ratio };
     const done = [];
-    rendering += 1;
     for (let r = 0; r < rows; r++) {
-      const f = rowFigure(r, cols);
-      S.rowInfo[r] = f.info;
-      const div = rowDiv(r);
-      done.push(Plotly.react(div, f.traces, f.layout, config));
+      const key = JSON.stringify([S.candFor, cols, S.layout.plots.slice(r * cols, (r + 1) * cols)]);
+      const row = rowBox(r);
+      if (row.dataset.key === key) continue;
+      row.dataset.key = key;
+      const f = rowFigures(r, cols);
+      S.traceIds[r] = f.traceIds;
+      const p = parts(r);
+      rendering += 1;
+      S.figures += 1;
+      // The top figure first: it may keep a zoom the user made (its
+      // uirevision), and the points follow its ranges.
+      done.push(Plotly.react(p.top, f.upperTraces, f.upper, topConfig)
+        .then(() => Plotly.react(p.points, f.lowerTraces, withRanges(f.lower, p.top, cols), pointsConfig))
+        .finally(() => { rendering -= 1; }));
       // plotly makes the div an event emitter in its first react.
-      if (!div.dataset.bound) {
-        bindPlotEvents(div, r);
-        div.dataset.bound = 'yes';
+      if (!p.top.dataset.bound) {
+        bindPlotEvents(p.top, r);
+        p.top.dataset.bound = 'yes';
       }
     }
     return Promise.all(done).then(() => {
-      rendering -= 1;
+      for (let r = 0; r < rows; r++) drawOverlay(r);
       S.renders += 1;
       S.lastRenderMs = performance.now() - t0;
     });
   }
 
-  function idsFromEvent(ev, info) {
+  // The axis ranges of a figure, as a layout update.
+  function rangesFrom(gd, cols) {
+    const out = {};
+    const fl = gd._fullLayout;
+    for (let c = 0; c < cols; c++) {
+      const ax = axisIds(c);
+      for (const k of [ax.xKey, ax.yKey]) {
+        if (fl[k]) out[k + '.range'] = fl[k].range.slice();
+      }
+    }
+    return out;
+  }
+
+  // A layout with the axis ranges of figure `gd`.
+  function withRanges(layout, gd, cols) {
+    const fl = gd._fullLayout;
+    for (let c = 0; c < cols; c++) {
+      const ax = axisIds(c);
+      for (const k of [ax.xKey, ax.yKey]) {
+        if (fl[k] && layout[k]) layout[k].range = fl[k].range.slice();
+      }
+    }
+    return layout;
+  }
+
+  // After a zoom or pan in the top figure of row r: the points follow.
+  function followRanges(r) {
+    const p = parts(r);
+    if (!p || !p.points._fullLayout || !p.top._fullLayout) return;
+    const { cols } = gridShape();
+    const want = rangesFrom(p.top, cols);
+    const have = rangesFrom(p.points, cols);
+    const update = {};
+    for (const k of Object.keys(want)) {
+      if (!have[k] || want[k][0] !== have[k][0] || want[k][1] !== have[k][1]) update[k] = want[k];
+    }
+    drawOverlay(r);
+    if (Object.keys(update).length) Plotly.relayout(p.points, update);
+  }
+
+  // The highlight layers in drawing order: the selections, then their
+  // intersection on top.
+  function highlightLayers() {
+    const L = layerState();
+    const out = L.sel.map((s, j) => ({ flags: s.flags, count: s.count, color: S.selections[j].color, alpha: 0.55 }));
+    out.push({ flags: L.gold, count: L.goldCount, color: GOLD, alpha: 0.9 });
+    return out;
+  }
+
+  // An axis' scale: the figure pixel of a position on it.
+  function scaleOf(ax, vertical) {
+    const r0 = Number(ax.range[0]);
+    const k = ax._length / (Number(ax.range[1]) - r0);
+    const off = ax._offset;
+    const len = ax._length;
+    return vertical ? (c) => off + len - (c - r0) * k : (c) => off + (c - r0) * k;
+  }
+
+  function rgba32(hex) {
+    const n = parseInt(hex.slice(1), 16);
+    // Canvas pixels are RGBA bytes, so one little-endian 32-bit word is ABGR.
+    return ((255 << 24) | ((n & 0xff) << 16) | (n & 0xff00) | ((n >> 16) & 0xff)) >>> 0;
+  }
+
+  // Draws the highlights of row r's plots on its canvas, on the axes of its
+  // top figure.
+  function drawOverlay(r) {
+    const p = parts(r);
+    const fl = p && p.top._fullLayout;
+    if (!fl || !fl._size) return;
+    const t0 = performance.now();
+    const canvas = p.canvas;
+    const ratio = glPixelRatio();
+    const w = Math.round(fl.width * ratio);
+    const h = Math.round(fl.height * ratio);
+    if (canvas.width !== w || canvas.height !== h) {
+      canvas.width = w;
+      canvas.height = h;
+      canvas.style.width = fl.width + 'px';
+      canvas.style.height = fl.height + 'px';
+      p.row.pixels = null;
+    }
+    const ctx = canvas.getContext('2d');
+    const layers = highlightLayers();
+    if (!layers.some((ly) => ly.count > 0)) {
+      ctx.clearRect(0, 0, w, h);
+      S.overlayMs = performance.now() - t0;
+      return;
+    }
+    if (!p.row.pixels) p.row.pixels = ctx.createImageData(w, h);
+    const img = p.row.pixels;
+    const px = new Uint32Array(img.data.buffer);
+    px.fill(0);
+    const { cols } = gridShape();
+    const hists = [];
+    for (let c = 0; c < cols; c++) {
+      const g = S.geom[r * cols + c];
+      if (!g) break;
+      const ax = axisIds(c);
+      const xa = fl[ax.xKey];
+      const ya = fl[ax.yKey];
+      if (!xa || !ya) continue;
+      if (g.type === 'scatter') drawMarks(px, w, h, ratio, g, xa, ya, layers);
+      else hists.push({ g, xa, ya });
+    }
+    ctx.putImageData(img, 0, 0);
+    for (const hs of hists) drawBars(ctx, ratio, hs, layers);
+    S.overlayMs = performance.now() - t0;
+  }
+
+  // Each highlighted point as an "x", 7 px across and 2 px thick, clipped
+  // to its plot's area.
+  function drawMarks(px, w, h, ratio, g, xa, ya, layers) {
+    const sx = scaleOf(xa, false);
+    const sy = scaleOf(ya, true);
+    const left = Math.max(0, Math.floor(xa._offset * ratio));
+    const right = Math.min(w, Math.ceil((xa._offset + xa._length) * ratio));
+    const top = Math.max(0, Math.floor(ya._offset * ratio));
+    const bottom = Math.min(h, Math.ceil((ya._offset + ya._length) * ratio));
+    const half = Math.round(3 * ratio);
+    const thick = Math.max(2, Math.round(1.5 * ratio));
+    const n = g.idx.length;
+    for (const ly of layers) {
+      if (!ly.count) continue;
+      const color = rgba32(ly.color);
+      const f = ly.flags;
+      for (let k = 0; k < n; k++) {
+        if (!f[g.idx[k]]) continue;
+        const cx = Math.round(sx(g.x[k]) * ratio);
+        const cy = Math.round(sy(g.y[k]) * ratio);
+        if (cx + half < left || cx - half >= right || cy + half < top || cy - half >= bottom) continue;
+        for (let t = -half; t <= half; t++) {
+          const y1 = cy + t;
+          const y2 = cy - t;
+          const row1 = y1 >= top && y1 < bottom ? y1 * w : -1;
+          const row2 = y2 >= top && y2 < bottom ? y2 * w : -1;
+          for (let d = 0; d < thick; d++) {
+            const x = cx + t + d - (thick >> 1);
+            if (x < left || x >= right) continue;
+            if (row1 >= 0) px[row1 + x] = color;
+            if (row2 >= 0) px[row2 + x] = color;
+          }
+        }
+      }
+    }
+  }
+
+  // Each layer's count per bar of a histogram, over the grey bar of all
+  // candidates.
+  function drawBars(ctx, ratio, hs, layers) {
+    const { g, xa, ya } = hs;
+    const sx = scaleOf(xa, false);
+    const sy = scaleOf(ya, true);
+    const b = g.bins;
+    ctx.save();
+    ctx.setTransform(ratio, 0, 0, ratio, 0, 0);
+    ctx.beginPath();
+    ctx.rect(xa._offset, ya._offset, xa._length, ya._length);
+    ctx.clip();
+    for (const ly of layers) {
+      if (!ly.count) continue;
+      const counts = new Array(b.count).fill(0);
+      for (let k = 0; k < g.idx.length; k++) if (ly.flags[g.idx[k]]) counts[b.of(g.x[k])] += 1;
+      ctx.globalAlpha = ly.alpha;
+      ctx.fillStyle = ly.color;
+      counts.forEach((n, j) => {
+        if (!n) return;
+        const x0 = sx(b.start + j * b.size);
+        const x1 = sx(b.start + (j + 1) * b.size);
+        const y0 = sy(0);
+        const y1 = sy(n);
+        ctx.fillRect(Math.min(x0, x1), Math.min(y0, y1), Math.abs(x1 - x0), Math.abs(y1 - y0));
+      });
+    }
+    ctx.restore();
+  }
+
+  // ---- brushing ----
+
+  // The plot of row r a selection event came from, by the axes it names.
+  function eventPlot(r, ev) {
+    const { cols } = gridShape();
+    const box = ev.range || ev.lassoPoints;
+    if (!box) return -1;
+    for (let c = 0; c < cols; c++) {
+      const ax = axisIds(c);
+      if (box[ax.x] !== undefined && box[ax.y] !== undefined) return r * cols + c;
+    }
+    return -1;
+  }
+
+  function insidePolygon(xs, ys, x, y) {
+    let inside = false;
+    for (let a = 0, b = xs.length - 1; a < xs.length; b = a++) {
+      if ((ys[a] > y) !== (ys[b] > y) && x < xs[a] + ((y - ys[a]) / (ys[b] - ys[a])) * (xs[b] - xs[a])) inside = !inside;
+    }
+    return inside;
+  }
+
+  // The ids a box or lasso selects: in a scatter plot the candidates inside
+  // it, in a histogram the candidates of the bars plotly selected.
+  function idsFromEvent(r, ev) {
     const ids = new Set();
-    if (!ev || !Array.isArray(ev.points)) return ids;
-    for (const pt of ev.points) {
-      const inf = info[pt.curveNumber];
-      if (!inf) continue;
+    if (!ev) return ids;
+    const i = eventPlot(r, ev);
+    const g = S.geom[i];
+    if (!g) return ids;
+    const ax = axisIds(i % gridShape().cols);
+    if (g.type === 'scatter') {
+      if (ev.range) {
+        const [x0, x1] = ev.range[ax.x].slice().sort((a, b) => a - b);
+        const [y0, y1] = ev.range[ax.y].slice().sort((a, b) => a - b);
+        for (let k = 0; k < g.idx.length; k++) {
+          const x = g.x[k];
+          const y = g.y[k];
+          if (x >= x0 && x <= x1 && y >= y0 && y <= y1) ids.add(g.ids[k]);
+        }
+      } else {
+        const xs = ev.lassoPoints[ax.x].map(Number);
+        const ys = ev.lassoPoints[ax.y].map(Number);
+        for (let k = 0; k < g.idx.length; k++) {
+          if (insidePolygon(xs, ys, g.x[k], g.y[k])) ids.add(g.ids[k]);
+        }
+      }
+      return ids;
+    }
+    const traces = S.traceIds[r] || [];
+    for (const pt of ev.points || []) {
+      const t = traces[pt.curveNumber];
+      if (!t || t.plot !== i) continue;
       const nums = Array.isArray(pt.pointNumbers) ? pt.pointNumbers : [pt.pointNumber];
       for (const k of nums) {
-        const id = inf.ids[k];
+        const id = t.ids[k];
         if (id !== undefined) ids.add(id);
       }
     }
     return ids;
   }
 
-  function bindPlotEvents(div, r) {
-    div.on('plotly_selected', (ev) => {
-      if (rendering > 0 || !ev) return;
-      const t0 = performance.now();
-      timeBrush(t0, setActiveIds(idsFromEvent(ev, S.rowInfo[r] || [])));
-    });
-    div.on('plotly_deselect', () => {
-      if (rendering > 0) return;
-      setActiveIds([]);
-    });
-    // The box or lasso mode chosen in one row's mode bar holds for all rows.
-    div.on('plotly_relayout', (ev) => {
-      if (ev && (ev.dragmode === 'select' || ev.dragmode === 'lasso') && ev.dragmode !== S.dragmode) {
-        S.dragmode = ev.dragmode;
-        renderPlots();
-      }
+  // Plotly keeps the outline of every box or lasso drawn in a figure; only
+  // the last one drawn is the active selection's, so the others go (the
+  // top figures have no WebGL, so this redraws little).
+  function clearOutlines(keepRow, keepAxes) {
+    const { rows } = gridShape();
+    for (let r = 0; r < rows; r++) {
+      const top = figureOf(r);
+      const list = (top && top.layout && top.layout.selections) || [];
+      if (!list.length) continue;
+      const keep = r === keepRow ? list.filter((s) => s && s.xref === keepAxes.x && s.yref === keepAxes.y) : [];
+      if (keep.length === list.length) continue;
+      rendering += 1;
+      Plotly.relayout(top, { selections: keep }).finally(() => { rendering -= 1; });
+    }
+  }
+
+  // While a box or lasso is dragged, the highlights follow it: at most one
+  // redraw per frame, of the overlays only.
+  let preview = null;
+  let previewPending = false;
+
+  function previewBrush(r, ev) {
+    preview = { r, ev };
+    if (previewPending) return;
+    previewPending = true;
+    requestAnimationFrame(() => {
+      previewPending = false;
+      const p = preview;
+      preview = null;
+      if (!p || rendering > 0) return;
+      const sel = S.selections[S.active];
+      if (!sel) return;
+      sel.ids = idsFromEvent(p.r, p.ev);
+      S.selRev += 1;
+      S.previews += 1;
+      const { rows } = gridShape();
+      for (let k = 0; k < rows; k++) drawOverlay(k);
     });
   }
 
-  // Where plot `i` and its axes are: its figure and plotly's axis names.
+  function bindPlotEvents(gd, r) {
+    gd.on('plotly_selecting', (ev) => {
+      if (rendering > 0 || !ev || eventPlot(r, ev) < 0) return;
+      previewBrush(r, ev);
+    });
+    gd.on('plotly_selected', (ev) => {
+      // Without a box or lasso (a click) there is nothing to select.
+      if (rendering > 0 || !ev || eventPlot(r, ev) < 0) return;
+      preview = null;
+      const t0 = performance.now();
+      const i = eventPlot(r, ev);
+      const ax = axisIds(i % gridShape().cols);
+      timeBrush(t0, setActiveIds(idsFromEvent(r, ev)));
+      clearOutlines(r, ax);
+    });
+    gd.on('plotly_deselect', () => {
+      if (rendering > 0) return;
+      preview = null;
+      setActiveIds([]);
+    });
+    gd.on('plotly_relayout', (ev) => {
+      // The box or lasso mode chosen in one row's mode bar holds for all rows.
+      if (ev && (ev.dragmode === 'select' || ev.dragmode === 'lasso') && ev.dragmode !== S.dragmode) {
+        S.dragmode = ev.dragmode;
+        const { rows } = gridShape();
+        for (let k = 0; k < rows; k++) {
+          const top = figureOf(k);
+          if (k !== r && top && top._fullLayout && top._fullLayout.dragmode !== S.dragmode) {
+            Plotly.relayout(top, { dragmode: S.dragmode });
+          }
+        }
+      }
+      followRanges(r);
+    });
+    gd.on('plotly_afterplot', () => drawOverlay(r));
+    gd.addEventListener('mousemove', (ev) => hover(r, ev));
+    gd.addEventListener('mouseleave', () => { parts(r).tip.style.display = 'none'; });
+  }
+
+  // A hover label for the scatter plots, whose points are not in the top
+  // figure: the nearest candidate within 8 px of the pointer.
+  function hover(r, ev) {
+    const p = parts(r);
+    const fl = p.top._fullLayout;
+    if (!fl || ev.buttons) { p.tip.style.display = 'none'; return; }
+    const b = p.top.getBoundingClientRect();
+    const mx = ev.clientX - b.left;
+    const my = ev.clientY - b.top;
+    const { cols } = gridShape();
+    let best = null;
+    for (let c = 0; c < cols; c++) {
+      const g = S.geom[r * cols + c];
+      if (!g || g.type !== 'scatter') continue;
+      const ax = axisIds(c);
+      const xa = fl[ax.xKey];
+      const ya = fl[ax.yKey];
+      if (mx < xa._offset || mx > xa._offset + xa._length || my < ya._offset || my > ya._offset + ya._length) continue;
+      const sx = scaleOf(xa, false);
+      const sy = scaleOf(ya, true);
+      let d2 = 64;
+      for (let k = 0; k < g.idx.length; k++) {
+        const dx = sx(g.x[k]) - mx;
+        const dy = sy(g.y[k]) - my;
+        const d = dx * dx + dy * dy;
+        if (d < d2) { d2 = d; best = { g, k }; }
+      }
+    }
+    if (!best) { p.tip.style.display = 'none'; return; }
+    const s = S.candidates[best.g.idx[best.k]];
+    const show = (axis) => fmt(value(s, axis.col));
+    p.tip.textContent = 'id ' + s.id + '\n' + best.g.p.x + ' ' + show(best.g.xa) + '\n' + best.g.p.y + ' ' + show(best.g.ya);
+    p.tip.style.left = (mx + 12) + 'px';
+    p.tip.style.top = (my + 12) + 'px';
+    p.tip.style.display = 'block';
+  }
+
+  // Where plot `i` and its axes are: its top figure and plotly's axis names.
   function plotAxes(i) {
     const { cols } = gridShape();
-    const div = $('plots').children[Math.floor(i / cols)];
+    const div = figureOf(Math.floor(i / cols));
     const ax = axisIds(i % cols);
     if (!div || !div._fullLayout) throw new Error('no plot ' + i);
     return { div, xa: div._fullLayout[ax.xKey], ya: div._fullLayout[ax.yKey] };
@@ -524,11 +1000,11 @@
 
     const list = $('selection-list');
     list.innerHTML = '';
-    const inter = intersection().length;
+    const inter = layerState().goldCount;
     S.selections.forEach((sel, j) => {
       const item = el('div', { className: 'sel-item' + (j === S.active ? ' active' : '') }, [
         el('span', { className: 'swatch' }),
-        el('span', {}, [sel.name + ': ' + members(sel).length]),
+        el('span', {}, [sel.name + ': ' + memberCount(sel)]),
       ]);
       item.firstChild.style.background = sel.color;
       item.onclick = () => { S.active = j; update(); };
@@ -668,15 +1144,29 @@
   function renderCounts() {
     const sel = S.selections[S.active];
     $('counts').textContent = S.candidates.length + ' of ' + S.survivors.length + ' survivors are candidates'
-      + (sel ? '; ' + sel.name + ': ' + members(sel).length : '');
+      + (sel ? '; ' + sel.name + ': ' + memberCount(sel) : '');
   }
 
+  // Brings the page up to date with the state. The plots come first: the
+  // table waits two frames, until the highlights of a brush have been
+  // painted, so that they are not held up by a thousand table rows.
   function update() {
     computeCandidates();
     renderCounts();
     renderControls();
-    renderTable();
-    return renderPlots();
+    const drawn = renderPlots();
+    scheduleTable();
+    return drawn;
+  }
+
+  let tableTimer = null;
+
+  function scheduleTable() {
+    if (tableTimer !== null) return;
+    tableTimer = requestAnimationFrame(() => requestAnimationFrame(() => setTimeout(() => {
+      tableTimer = null;
+      renderTable();
+    }, 0)));
   }
 
   function setData(body) {
@@ -684,6 +1174,7 @@
     if (!ok) throw new Error('api/survivors: no survivors list');
     S.survivors = body.survivors;
     S.version = body.version;
+    S.candRev += 1;
   }
 
   async function poll() {
@@ -756,6 +1247,7 @@
       if (S.selections.length > 1) {
         S.selections.splice(S.active, 1);
         S.active = Math.max(0, S.active - 1);
+        S.selRev += 1;
         update();
       } else setActiveIds([]);
     };
@@ -789,7 +1281,11 @@
     get lastBrush() { return S.lastBrush && Object.assign({}, S.lastBrush); },
     get polls() { return S.polls; },
     get timings() { return Object.assign({}, S.timings); },
-    plotDivs: () => [...$('plots').children],
+    // Figures built, and highlight redraws while a brush was dragged.
+    get figures() { return S.figures; },
+    get previews() { return S.previews; },
+    get overlayMs() { return S.overlayMs; },
+    plotDivs: () => [...$('plots').children].map((row) => row.children[2]),
     // Screen position of data on plot i's linear axes: screen_x = x0 + kx * x,
     // screen_y = y0 + ky * y.
     axisMap(i) {
@@ -808,21 +1304,26 @@
         survivors: S.survivors.length,
         candidates: S.candidates.length,
         active: S.active,
-        selections: S.selections.map((sel) => ({ name: sel.name, color: sel.color, count: members(sel).length })),
-        intersection: intersection().length,
+        selections: S.selections.map((sel) => ({ name: sel.name, color: sel.color, count: memberCount(sel) })),
+        intersection: layerState().goldCount,
         historyPos: S.pos,
         historyLength: S.steps.length,
       };
     },
     // How many points each layer draws in plot `i`: {base, gold, selections: [...]}.
     highlighted(i) {
+      const g = S.geom[i];
       const out = { base: 0, gold: 0, selections: [] };
-      S.rowInfo.flat().forEach((inf) => {
-        if (inf.plot !== i) return;
-        if (inf.role === 'base') out.base = inf.ids.length;
-        else if (inf.role === 'gold') out.gold = inf.ids.length;
-        else out.selections[inf.sel] = inf.ids.length;
-      });
+      if (!g) return out;
+      const count = (flags) => {
+        let n = 0;
+        for (let k = 0; k < g.idx.length; k++) if (flags[g.idx[k]]) n += 1;
+        return n;
+      };
+      const L = layerState();
+      out.base = g.idx.length;
+      out.selections = L.sel.map((l) => count(l.flags));
+      out.gold = count(L.gold);
       return out;
     },
     candidateIds: () => S.candidates.map((s) => s.id),
