@@ -3,12 +3,23 @@
 //! viewer tests from a `MemorySource`, opens the page, drags selection boxes
 //! with the mouse in several plots (with one and with two named selections,
 //! so that the intersection is drawn too), and prints the page's load time
-//! and, per brush, the time from plotly's selection event to the frame that
-//! shows the linked highlight in all 16 plots, and from the mouse button's
-//! release to that frame; then their median and maximum. Every brush is
-//! checked to select exactly the survivors inside its box.
+//! and, per brush:
+//!
+//! - the time from plotly's selection event (at the end of the drag) to the
+//!   frame that shows the linked highlight in all 16 plots, and from the
+//!   mouse button's release to that frame;
+//! - how long the button was held for the drag's 300 ms of scripted moves,
+//!   which grows when the page cannot keep up while the box is dragged, and
+//!   how often the highlights were redrawn meanwhile;
+//!
+//! then the medians and maxima. Every brush is checked to select exactly the
+//! survivors inside its box and to be highlighted in another plot.
 //!
 //!     cargo bench -p seeker --bench viewer_brush [-- --survivors N --brushes K]
+//!
+//! `VIEWER_BENCH_APP_JS=FILE` serves FILE as the page's script instead of the
+//! compiled-in `app.js`, to measure a change to it (or an older version,
+//! `git show REV:seeker/src/viewer/assets/app.js`) without rebuilding.
 //!
 //! Needs Debian's `chromium` and `chromium-driver` packages. The figures
 //! depend on the browser's renderer, which the bench prints: without a GPU,

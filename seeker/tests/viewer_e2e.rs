@@ -537,7 +537,7 @@ async fn twenty_thousand_survivors_in_a_four_by_four_grid() {
     .await;
     let render_ms = js(&c, "return window.seekerViewer.lastRenderMs").await;
     println!(
-        "20,000 survivors, 4 x 4 grid, WebGL renderer {renderer}: page ready in {:.1} s; mouse drag (300 ms of moves) to highlighted in all plots {:.2} s; rebuild and react after the brush {:.0} ms; WebGL redraw of all plots {:.0} ms",
+        "20,000 survivors, 4 x 4 grid, WebGL renderer {renderer}: page ready in {:.1} s; mouse drag (300 ms of moves) to highlighted in all plots {:.2} s; the page's render pass after the brush {:.0} ms; a zoom of all plots, WebGL redrawn, {:.0} ms (brushing speed: cargo bench -p seeker --bench viewer_brush)",
         load.as_secs_f64(),
         brush.as_secs_f64(),
         render_ms.as_f64().unwrap_or(f64::NAN),

@@ -1,7 +1,8 @@
 // The Viewer page's logic: loads the run and its survivors from the JSON API,
 // keeps the exploration state (plot layout, named selections, narrowing
-// history, table sort), draws the plot grid with plotly.js and polls for new
-// and evicted survivors. `window.seekerViewer` exposes the state so that
+// history, table sort), draws the plot grid with plotly.js and the linked
+// highlights of the selections on canvases over it, and polls for new and
+// evicted survivors. `window.seekerViewer` exposes the state so that
 // notebooks and the browser tests can query and drive it.
 (function () {
   'use strict';
@@ -312,9 +313,10 @@
   //
   // So a brush never redraws a WebGL trace. Plotly redraws every WebGL trace
   // of a figure whenever one changes, and on every mouse move while a
-  // selection is dragged over one; with 20,000 candidates in 16 plots each
-  // redraw takes seconds where WebGL is drawn in software. Here a brush
-  // redraws only the highlight canvases, at a cost that grows with the
+  // selection is dragged over one; with 20,000 candidates in 16 plots, where
+  // WebGL is drawn in software, that is about 0.5 s for one row's figure
+  // and 2 s for the grid (benches/viewer_brush.rs measures the page). Here a
+  // brush redraws only the highlight canvases, at a cost that grows with the
   // highlighted points, also while it is being dragged. Both figures get the
   // same explicit axis ranges, which the top one owns: a zoom or pan there
   // is copied to the points below.
