@@ -2,7 +2,8 @@
 //! brushing a region with the mouse highlights the same candidates in every
 //! plot, two selections intersect, narrowing undoes and redoes, the page's
 //! CSV equals the API's, survivors added and evicted in the source appear
-//! and disappear without a reload, and the layout survives in the URL.
+//! and disappear without a reload, the layout survives in the URL, hovering
+//! labels a point and a zoom reaches the WebGL points under the axes.
 //!
 //! Needs Debian's `chromium` and `chromium-driver` packages; without them the
 //! test fails and says so (CI installs them).
@@ -135,6 +136,25 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
     .await;
     assert_eq!(reversed, true, "a flipped axis runs from high to low");
     screenshot(&c, "viewer-loaded.png").await;
+
+    // Hovering a point of a scatter plot labels it: survivor 1 is alone at
+    // 10 gal and 50 mph.
+    let [hx, kx, hy, ky] = axis_map(&c, 0).await;
+    let over = MouseActions::new("mouse".into()).then(PointerAction::MoveTo {
+        duration: None,
+        x: (hx + kx * 10.0).round(),
+        y: (hy + ky * 50.0).round(),
+    });
+    c.perform_actions(over).await.expect("hover");
+    c.release_actions().await.expect("release");
+    wait_for(
+        &c,
+        "document.querySelector('.plot-tip').style.display === 'block'",
+        10,
+    )
+    .await;
+    let tip = js(&c, "return document.querySelector('.plot-tip').textContent").await;
+    assert_eq!(tip, "id 1\nfuel_gal 10\ntop_speed_mph 50");
 
     // Brush in plot 1 (fuel vs top speed): the box between grid lines holds
     // fuel 13..=17 gal by top speed 53..=57 mph, 5 x 5 = 25 grid points,
@@ -528,6 +548,13 @@ async fn twenty_thousand_survivors_in_a_four_by_four_grid() {
            requestAnimationFrame(() => requestAnimationFrame(() => res(performance.now() - a)))));",
     )
     .await;
+    // The zoom, made in the interactive figures, reaches the points below.
+    let ranges = js(
+        &c,
+        "return [...document.querySelectorAll('.plot-points')].map((gd) => gd._fullLayout.xaxis.range)",
+    )
+    .await;
+    assert_eq!(ranges, json!([[11, 28], [11, 28], [11, 28], [11, 28]]));
     let renderer = js(
         &c,
         "const gl = document.createElement('canvas').getContext('webgl');
