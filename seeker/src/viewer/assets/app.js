@@ -689,34 +689,66 @@
     S.overlayMs = performance.now() - t0;
   }
 
+  // Scratch space of drawMarks, kept between draws so that brushing does
+  // not churn the garbage collector.
+  let lastLayer = new Int32Array(0);
+
   // Each highlighted point as an "x", 7 px across and 2 px thick, clipped
-  // to its plot's area.
+  // to its plot's area, in the color of the last layer that holds it. Each
+  // point is drawn once, layer by layer so that the later layers' marks
+  // cover the earlier ones where they overlap.
   function drawMarks(px, w, h, ratio, g, xa, ya, layers) {
-    const sx = scaleOf(xa, false);
-    const sy = scaleOf(ya, true);
+    // Device pixels of a position: bx + x * mx across, by + y * my down.
+    const rx = Number(xa.range[0]);
+    const ry = Number(ya.range[0]);
+    const mx = (xa._length / (Number(xa.range[1]) - rx)) * ratio;
+    const my = (-ya._length / (Number(ya.range[1]) - ry)) * ratio;
+    const bx = xa._offset * ratio - rx * mx;
+    const by = (ya._offset + ya._length) * ratio - ry * my;
     const left = Math.max(0, Math.floor(xa._offset * ratio));
     const right = Math.min(w, Math.ceil((xa._offset + xa._length) * ratio));
     const top = Math.max(0, Math.floor(ya._offset * ratio));
     const bottom = Math.min(h, Math.ceil((ya._offset + ya._length) * ratio));
     const half = Math.round(3 * ratio);
     const thick = Math.max(2, Math.round(1.5 * ratio));
+    const shift = thick >> 1;
     const n = g.idx.length;
-    for (const ly of layers) {
-      if (!ly.count) continue;
-      const color = rgba32(ly.color);
-      const f = ly.flags;
+    const used = [];
+    layers.forEach((ly, j) => { if (ly.count) used.push(j); });
+    // The last layer that holds each point, or -1.
+    if (lastLayer.length < n) lastLayer = new Int32Array(n);
+    for (let k = 0; k < n; k++) {
+      const c = g.idx[k];
+      lastLayer[k] = -1;
+      for (let a = used.length - 1; a >= 0; a--) {
+        if (layers[used[a]].flags[c]) { lastLayer[k] = used[a]; break; }
+      }
+    }
+    for (const j of used) {
+      const color = rgba32(layers[j].color);
       for (let k = 0; k < n; k++) {
-        if (!f[g.idx[k]]) continue;
-        const cx = Math.round(sx(g.x[k]) * ratio);
-        const cy = Math.round(sy(g.y[k]) * ratio);
-        if (cx + half < left || cx - half >= right || cy + half < top || cy - half >= bottom) continue;
+        if (lastLayer[k] !== j) continue;
+        const cx = Math.round(bx + g.x[k] * mx);
+        const cy = Math.round(by + g.y[k] * my);
+        const x0 = cx - half - shift;
+        const x1 = cx + half - shift + thick;
+        if (x1 <= left || x0 >= right || cy + half < top || cy - half >= bottom) continue;
+        if (x0 >= left && x1 <= right && cy - half >= top && cy + half < bottom) {
+          // Wholly inside: no clipping.
+          for (let t = -half; t <= half; t++) {
+            const a = (cy + t) * w + cx + t - shift;
+            const b = (cy - t) * w + cx + t - shift;
+            for (let d = 0; d < thick; d++) { px[a + d] = color; px[b + d] = color; }
+          }
+          continue;
+        }
         for (let t = -half; t <= half; t++) {
           const y1 = cy + t;
           const y2 = cy - t;
           const row1 = y1 >= top && y1 < bottom ? y1 * w : -1;
           const row2 = y2 >= top && y2 < bottom ? y2 * w : -1;
           for (let d = 0; d < thick; d++) {
-            const x = cx + t + d - (thick >> 1);
+            const x = cx + t + d - shift;
             if (x < left || x >= right) continue;
             if (row1 >= 0) px[row1 + x] = color;
             if (row2 >= 0) px[row2 + x] = color;
