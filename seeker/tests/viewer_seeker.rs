@@ -4,7 +4,8 @@
 //! HTTP API returns exactly the survivors the database holds, describes the
 //! run as the space does, changes its version as results arrive, and every
 //! failure (unreachable seeker, refused token, a spec that is not a space's,
-//! a seeker gone away) is a clear error.
+//! a seeker gone away) is a clear error. `seeker view --db` alone describes
+//! the run by the spec recorded in the database, the same way.
 
 mod viewer_common;
 
