@@ -172,7 +172,6 @@ async fn run(args: Args) {
         .expect("open the page");
     wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 300).await;
     let load = t0.elapsed();
-    let timings = js(&c, "return window.seekerViewer.timings").await;
     let k = js(&c, "return window.seekerViewer.counts().candidates").await;
     assert_eq!(k, n, "every survivor is a candidate");
     // The page's times of the mouse button going down and up, recorded
@@ -188,11 +187,16 @@ async fn run(args: Args) {
         "viewer brushing: {n} survivors, 4 x 4 grid, WebGL renderer {}",
         renderer.as_str().unwrap_or("?")
     );
+    wait_for(&c, "window.seekerViewer.timings.painted !== undefined", 300).await;
+    let timings = js(&c, "return window.seekerViewer.timings").await;
+    let ms = |k: &str| timings[k].as_f64().unwrap_or(f64::NAN);
     println!(
-        "page ready {:.2} s after opening (fetch {:.0} ms, first render done {:.0} ms after the script started)",
+        "page ready {:.2} s after opening; its script started {:.0} ms after navigation began, then had the data in {:.0} ms, the figures built in {:.0} ms and the first frame painted in {:.0} ms",
         load.as_secs_f64(),
-        timings["fetch"].as_f64().unwrap_or(f64::NAN),
-        timings["ready"].as_f64().unwrap_or(f64::NAN)
+        ms("start"),
+        ms("fetch"),
+        ms("ready"),
+        ms("painted"),
     );
 
     let data = survivors(n);

@@ -1233,7 +1233,10 @@
 
   async function start() {
     try {
+      // Times in ms: when the script started after the page's navigation
+      // began, and the steps after that.
       const t0 = performance.now();
+      S.timings.start = t0;
       const meta = await getJson('api/meta');
       S.meta = meta;
       S.cols = columnsFrom(meta);
@@ -1250,6 +1253,7 @@
       S.timings.beforeRender = performance.now() - t0;
       await update();
       S.timings.ready = performance.now() - t0;
+      requestAnimationFrame(() => requestAnimationFrame(() => { S.timings.painted = performance.now() - t0; }));
       S.ready = true;
       setTimeout(poll, pollMs);
     } catch (e) {
