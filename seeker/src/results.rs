@@ -59,7 +59,7 @@ pub async fn open_db(url: &str) -> Result<AnyStore, ResultsError> {
     {
         return Err(ResultsError::NoRun(path.to_string()));
     }
-    let store = AnyStore::open(url).await?;
+    let store = AnyStore::open_existing(url).await?;
     if store.run_info().await?.is_none() {
         return Err(ResultsError::NoRun(url.to_string()));
     }

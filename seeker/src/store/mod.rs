@@ -69,6 +69,17 @@ pub enum StoreError {
     /// No run has been initialised in this database.
     #[error("the database holds no run")]
     NoRun,
+    /// The tables are not (all) there: a seeker is still creating them, or
+    /// another version of the seeker made the file.
+    #[error(
+        "the database's tables are not those of this seeker version ({found} of {expected} migrations applied): it is still being created, or was made by another version"
+    )]
+    NotReady {
+        /// Migrations recorded in the file.
+        found: u64,
+        /// Migrations this build has.
+        expected: u64,
+    },
 }
 
 /// Shorthand for store results.
@@ -517,18 +528,41 @@ pub enum AnyStore {
 impl AnyStore {
     /// Opens `url`: `postgres://…`/`postgresql://…` for PostgreSQL,
     /// `sqlite:PATH` or a plain file path for SQLite (created if missing).
-    pub async fn open(url: &str) -> StoreResult<Self> {
-        if url.starts_with("postgres://") || url.starts_with("postgresql://") {
-            Ok(Self::Postgres(PostgresStore::connect(url).await?))
-        } else {
-            let path = url
-                .strip_prefix("sqlite://")
-                .or_else(|| url.strip_prefix("sqlite:"))
-                .unwrap_or(url);
-            Ok(Self::Sqlite(
-                SqliteStore::open(std::path::Path::new(path)).await?,
-            ))
+    /// Opens the database of a run that already exists, for reading: a
+    /// SQLite file is neither created nor migrated, so that `seeker export`
+    /// or `view` run while a seeker starts cannot race its migrations (SQLite
+    /// migrations take no lock). PostgreSQL's migrations hold an advisory
+    /// lock, so there opening is the same as [`AnyStore::open`].
+    pub async fn open_existing(url: &str) -> StoreResult<Self> {
+        match sqlite_path(url) {
+            None => Ok(Self::Postgres(PostgresStore::connect(url).await?)),
+            Some(path) => Ok(Self::Sqlite(
+                SqliteStore::open_existing(std::path::Path::new(path)).await?,
+            )),
         }
+    }
+
+    pub async fn open(url: &str) -> StoreResult<Self> {
+        match sqlite_path(url) {
+            None => Ok(Self::Postgres(PostgresStore::connect(url).await?)),
+            Some(path) => Ok(Self::Sqlite(
+                SqliteStore::open(std::path::Path::new(path)).await?,
+            )),
+        }
+    }
+}
+
+/// The file of a SQLite URL (a bare path counts as one), or `None` for
+/// PostgreSQL.
+fn sqlite_path(url: &str) -> Option<&str> {
+    if url.starts_with("postgres://") || url.starts_with("postgresql://") {
+        None
+    } else {
+        Some(
+            url.strip_prefix("sqlite://")
+                .or_else(|| url.strip_prefix("sqlite:"))
+                .unwrap_or(url),
+        )
     }
 }
 

@@ -32,27 +32,60 @@ pub struct SqliteStore {
     pub(super) pool: SqlitePool,
 }
 
+/// How a database file is opened, by the seeker and by readers alike.
+fn file_options(path: &Path) -> SqliteConnectOptions {
+    SqliteConnectOptions::new()
+        .filename(path)
+        .journal_mode(SqliteJournalMode::Wal)
+        // In WAL mode NORMAL loses no committed transaction on a process
+        // crash, only possibly the last ones on a power cut, and avoids an
+        // fsync per commit.
+        .synchronous(SqliteSynchronous::Normal)
+        .busy_timeout(Duration::from_secs(10))
+        .foreign_keys(true)
+}
+
 impl SqliteStore {
     /// Opens (creating if missing) the database file at `path` and applies the
     /// migrations.
     pub async fn open(path: &Path) -> StoreResult<Self> {
-        let options = SqliteConnectOptions::new()
-            .filename(path)
-            .create_if_missing(true)
-            .journal_mode(SqliteJournalMode::Wal)
-            // In WAL mode NORMAL loses no committed transaction on a process
-            // crash, only possibly the last ones on a power cut, and avoids an
-            // fsync per commit.
-            .synchronous(SqliteSynchronous::Normal)
-            .busy_timeout(Duration::from_secs(10))
-            .foreign_keys(true);
-        Self::with_options(options).await
+        let options = file_options(path).create_if_missing(true);
+        let store = Self::with_options(options).await?;
+        MIGRATOR.run(&store.pool).await?;
+        Ok(store)
+    }
+
+    /// Opens an existing database file whose tables are all there, without
+    /// creating or migrating anything.
+    pub async fn open_existing(path: &Path) -> StoreResult<Self> {
+        let store = Self::with_options(file_options(path)).await?;
+        let expected = MIGRATOR.iter().count() as u64;
+        // Before the first migration the bookkeeping table itself is absent.
+        let found: i64 = sqlx::query_scalar(
+            "SELECT COUNT(*) FROM sqlite_master WHERE type = 'table' AND name = '_sqlx_migrations'",
+        )
+        .fetch_one(&store.pool)
+        .await?;
+        let found = if found == 0 {
+            0
+        } else {
+            sqlx::query_scalar::<_, i64>("SELECT COUNT(*) FROM _sqlx_migrations WHERE success")
+                .fetch_one(&store.pool)
+                .await?
+        };
+        let found = u64::try_from(found).unwrap_or(0);
+        if found != expected {
+            return Err(StoreError::NotReady { found, expected });
+        }
+        Ok(store)
     }
 
     /// A private in-memory database, for tests.
     pub async fn open_in_memory() -> StoreResult<Self> {
         let options = SqliteConnectOptions::from_str("sqlite::memory:")?.foreign_keys(true);
-        Self::with_options(options).await
+        let store = Self::with_options(options).await?;
+        MIGRATOR.run(&store.pool).await?;
+        Ok(store)
     }
 
     async fn with_options(options: SqliteConnectOptions) -> StoreResult<Self> {
@@ -65,7 +98,6 @@ impl SqliteStore {
             .max_lifetime(None)
             .connect_with(options)
             .await?;
-        MIGRATOR.run(&pool).await?;
         Ok(Self { pool })
     }
 

@@ -803,3 +803,60 @@ async fn sqlite_maintained_counts_match_a_recount() {
     assert_eq!(recount, expected);
     assert_eq!(s.counts().await.expect("counts"), expected);
 }
+
+/// A reader opens a SQLite run without creating or migrating it, so it
+/// cannot race a starting seeker's migrations: a missing file stays missing,
+/// a file whose tables are not made yet is refused, a made one reads.
+#[tokio::test]
+async fn sqlite_readers_neither_create_nor_migrate() {
+    let path = std::env::temp_dir().join(format!(
+        "seeker-reader-{}.db",
+        uuid::Uuid::new_v4().simple()
+    ));
+    assert!(SqliteStore::open_existing(&path).await.is_err());
+    assert!(!path.exists(), "a reader created {}", path.display());
+
+    // A file with no tables yet, as a seeker leaves it before migrating.
+    {
+        let options = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(&path)
+            .create_if_missing(true);
+        let mut c = sqlx::SqliteConnection::connect_with(&options)
+            .await
+            .expect("create");
+        sqlx::query("CREATE TABLE unrelated (x INTEGER)")
+            .execute(&mut c)
+            .await
+            .expect("table");
+        c.close().await.expect("close");
+    }
+    match SqliteStore::open_existing(&path).await {
+        Err(StoreError::NotReady { found: 0, expected }) => assert!(expected >= 1),
+        other => panic!("expected NotReady, got {other:?}"),
+    }
+    let tables: i64 = {
+        let options = sqlx::sqlite::SqliteConnectOptions::new().filename(&path);
+        let mut c = sqlx::SqliteConnection::connect_with(&options)
+            .await
+            .expect("open");
+        let n = sqlx::query_scalar("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table'")
+            .fetch_one(&mut c)
+            .await
+            .expect("count");
+        c.close().await.expect("close");
+        n
+    };
+    assert_eq!(tables, 1, "the reader migrated the file");
+
+    let s = SqliteStore::open(&path).await.expect("open and migrate");
+    setup(&s, 2).await;
+    s.pool.close().await;
+    let r = SqliteStore::open_existing(&path).await.expect("reader");
+    assert_eq!(r.counts().await.expect("counts").pending, 2);
+    r.pool.close().await;
+    for suffix in ["", "-wal", "-shm"] {
+        let mut p = path.clone().into_os_string();
+        p.push(suffix);
+        let _ = std::fs::remove_file(p);
+    }
+}
