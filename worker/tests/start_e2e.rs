@@ -51,6 +51,20 @@ fn log_path(space: &Path) -> PathBuf {
     space.with_file_name("seeker.log")
 }
 
+/// Stops a seeker with SIGTERM, as Docker, Kubernetes and Slurm do, checks
+/// that it exits cleanly, and returns what its runs have logged.
+fn stop(seeker: &mut Child, space: &Path) -> String {
+    let status = Command::new("kill")
+        .args(["-TERM", &seeker.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let status = common::wait(seeker, Duration::from_secs(60));
+    let log = log_of(space);
+    assert!(status.success(), "a stopped seeker exits cleanly: {log}");
+    log
+}
+
 /// What the seeker runs of `space` have written to standard error so far.
 fn log_of(space: &Path) -> String {
     std::fs::read_to_string(log_path(space)).unwrap_or_default()
@@ -153,14 +167,7 @@ fn remote_workers_ride_out_a_rolling_restart_of_the_seeker() {
     let mut workers = vec![worker(port), worker(port)];
     wait_until_settled(&on(&space), 8);
 
-    let status = Command::new("kill")
-        .args(["-TERM", &s.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(status.success());
-    let status = common::wait(&mut s, Duration::from_secs(60));
-    let stderr = log_of(&space);
-    assert!(status.success(), "a stopped seeker exits cleanly: {stderr}");
+    let stderr = stop(&mut s, &space);
     assert!(
         stderr.contains("the same command resumes the run"),
         "the seeker says how to resume: {stderr}"
@@ -238,14 +245,7 @@ fn a_stopped_run_keeps_its_results_and_a_restart_mends_the_survivors() {
     let mut s = start(&space, free_port(), 2);
     wait_until_settled(&on(&space), 8);
     let asked = std::time::Instant::now();
-    let status = Command::new("kill")
-        .args(["-TERM", &s.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(status.success());
-    let status = common::wait(&mut s, Duration::from_secs(60));
-    let stderr = log_of(&space);
-    assert!(status.success(), "{stderr}");
+    let stderr = stop(&mut s, &space);
     assert!(
         asked.elapsed() < Duration::from_secs(20),
         "stopping took {:?}: {stderr}",
