@@ -31,7 +31,9 @@ mod viewer_common;
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
-use viewer_common::browser::{axis_map, browser, drag, fresh_profile, js, start_driver, wait_for};
+use viewer_common::browser::{
+    axis_map, browser, drag, fresh_profile, js, start_driver, wait_for, webgl_renderer,
+};
 use viewer_common::{source, survivors};
 
 /// The grid's columns (x) and rows (y): four of the survivors' metrics, by
@@ -145,13 +147,7 @@ async fn run(args: Args) {
     let driver = start_driver().await;
     let profile = fresh_profile("brush-bench");
     let c = browser(&driver, &profile).await;
-    let renderer = js(
-        &c,
-        "const gl = document.createElement('canvas').getContext('webgl');
-         const ext = gl && gl.getExtension('WEBGL_debug_renderer_info');
-         return gl ? String(gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER)) : 'no webgl';",
-    )
-    .await;
+    let renderer = webgl_renderer(&c).await;
 
     let mut plots = Vec::new();
     for &y in &GRID {

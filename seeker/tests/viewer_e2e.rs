@@ -555,13 +555,7 @@ async fn twenty_thousand_survivors_in_a_four_by_four_grid() {
     )
     .await;
     assert_eq!(ranges, json!([[11, 28], [11, 28], [11, 28], [11, 28]]));
-    let renderer = js(
-        &c,
-        "const gl = document.createElement('canvas').getContext('webgl');
-         const ext = gl && gl.getExtension('WEBGL_debug_renderer_info');
-         return gl ? String(gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER)) : 'no webgl';",
-    )
-    .await;
+    let renderer = webgl_renderer(&c).await;
     let render_ms = js(&c, "return window.seekerViewer.lastRenderMs").await;
     println!(
         "20,000 survivors, 4 x 4 grid, WebGL renderer {renderer}: page ready in {:.1} s; mouse drag (300 ms of moves) to highlighted in all plots {:.2} s; the page's render pass after the brush {:.0} ms; a zoom of all plots, WebGL redrawn, {:.0} ms (brushing speed: cargo bench -p seeker --bench viewer_brush)",

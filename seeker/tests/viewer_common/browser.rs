@@ -116,6 +116,18 @@ pub async fn js(c: &Client, script: &str) -> Value {
 }
 
 /// Waits until `expr` is truthy in the page, or fails naming it.
+/// The WebGL renderer the page draws with (SwiftShader where there is no
+/// GPU), printed beside timings so that they can be read for what they are.
+pub async fn webgl_renderer(c: &Client) -> Value {
+    js(
+        c,
+        "const gl = document.createElement('canvas').getContext('webgl');
+         const ext = gl && gl.getExtension('WEBGL_debug_renderer_info');
+         return gl ? String(gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER)) : 'no webgl';",
+    )
+    .await
+}
+
 pub async fn wait_for(c: &Client, expr: &str, secs: u64) {
     let deadline = Instant::now() + Duration::from_secs(secs);
     loop {
