@@ -11,7 +11,7 @@ use sim_core::terrain::terrain_by_name;
 
 const VEHICLE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/fmtv.toml");
 const MISSION: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/mission.toml");
-const MICRO_TRIPS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/cycles");
+const MICRO_TRIPS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/cycles");
 /// Table 1 shares as examples/mission.toml writes them.
 const SHARES: [f64; 6] = [0.2, 0.1666667, 0.1666667, 0.1666667, 0.15, 0.15];
 const TERRAINS: [&str; 6] = [

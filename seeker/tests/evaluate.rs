@@ -14,7 +14,7 @@ fn root() -> PathBuf {
 }
 
 fn space() -> Space {
-    let cycle = root().join("../shared/data/cycles/cbdtruck.csv");
+    let cycle = root().join("data/cycles/cbdtruck.csv");
     let text = format!(
         r#"
 vehicle = "{vehicle}"
@@ -60,7 +60,7 @@ fn evaluation_matches_simulate_for_the_same_design() {
     let by_hand = simulate(&SimulateConfig {
         vehicle: root().join("examples/fmtv.toml"),
         powertrain: PowertrainKind::Series,
-        test: TestSpec::Cycle(root().join("../shared/data/cycles/cbdtruck.csv")),
+        test: TestSpec::Cycle(root().join("data/cycles/cbdtruck.csv")),
         terrain: "hard_road".into(),
         design: design.clone(),
         controller: ControllerKind::Ecms,

@@ -14,7 +14,7 @@ fn seeker(args: &[&str]) -> Output {
 
 fn shared_cycle(name: &str) -> String {
     format!(
-        "{}/../../shared/data/cycles/{name}.csv",
+        "{}/../data/cycles/{name}.csv",
         env!("CARGO_MANIFEST_DIR")
     )
 }

@@ -4,7 +4,8 @@
 //! `cargo bench -p sim-core`; it prints the figures the README quotes.
 //!
 //! The 3,600 s cycle is the public UDDS-HDV, Manhattan, CBD truck and EPA
-//! transient cycles of `../shared/data/cycles` back to back, cut at 3,600 s.
+//! transient cycles of the repository's `data/cycles` back to back, cut at
+//! 3,600 s.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -20,7 +21,7 @@ fn long_cycle() -> Cycle {
     let mut offset = 0.0;
     for name in ["uddshdv", "manhattan", "cbdtruck", "epa_ph2_transient"] {
         let path = format!(
-            "{}/../../shared/data/cycles/{name}.csv",
+            "{}/../data/cycles/{name}.csv",
             env!("CARGO_MANIFEST_DIR")
         );
         let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));

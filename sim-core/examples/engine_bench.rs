@@ -10,7 +10,7 @@ use sim_core::{Engine, EngineMapData};
 
 const FC_CI246: &str = include_str!(concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/data/components/fc_ci246.toml"
+    "/../data/components/fc_ci246.toml"
 ));
 
 /// Operating points spread over and beyond the map, so that every branch

@@ -28,7 +28,7 @@ use crate::willans::{WillansCoefficients, quadratic};
 /// Engine mass per unit of maximum power, 4.2 kg/kW: ADVISOR's `fc_mass`
 /// rule for its FC_CI246 diesel (2.8 kg/kW base engine + 0.8 accessories +
 /// 0.6 fuel system and tank), as recorded in the notes of
-/// `shared/data/components/fc_ci246.toml`.
+/// `data/components/fc_ci246.toml`.
 pub const SPECIFIC_MASS_KGPW: f64 = 4.2e-3;
 
 /// Rotating inertia per kilogram of engine, `(1/3 + 1/3·2/3)·(0.075 m)² =

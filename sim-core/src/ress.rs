@@ -1076,9 +1076,9 @@ mod tests {
         );
     }
 
-    fn shared(name: &str) -> String {
+    fn component_file(name: &str) -> String {
         let path = format!(
-            "{}/../../shared/data/components/{name}",
+            "{}/../data/components/{name}",
             env!("CARGO_MANIFEST_DIR")
         );
         std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
@@ -1086,7 +1086,7 @@ mod tests {
 
     #[test]
     fn maxwell_ultracap_file_builds_a_pack() {
-        let data: UltracapData = toml::from_str(&shared("ess_uc2_maxwell.toml")).unwrap();
+        let data: UltracapData = toml::from_str(&component_file("ess_uc2_maxwell.toml")).unwrap();
         let cell = UltracapCell::from_data(&data, 25.0).unwrap();
         // Mean of the 25 C capacitance row: 2895.88 F; 2.5 V, window from
         // 1.25 V (the file's min is 0); 225 A largest tested current.
@@ -1108,7 +1108,7 @@ mod tests {
 
     #[test]
     fn ovonic_nimh_file_builds_a_pack() {
-        let data: NimhData = toml::from_str(&shared("ess_nimh45_ovonic.toml")).unwrap();
+        let data: NimhData = toml::from_str(&component_file("ess_nimh45_ovonic.toml")).unwrap();
         let cell = NimhCell::from_data(&data, 25.0).unwrap();
         // Current delivering 3.3 kW at SOC 0.5 (13.4 V, 9.7 milliohm):
         // 6600/(13.4 + sqrt(13.4² - 4·0.0097·3300)) = 320.735 A.

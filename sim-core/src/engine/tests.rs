@@ -7,7 +7,7 @@ use proptest::prelude::*;
 
 const FC_CI246: &str = include_str!(concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/data/components/fc_ci246.toml"
+    "/../data/components/fc_ci246.toml"
 ));
 
 fn ci246() -> EngineMapData {

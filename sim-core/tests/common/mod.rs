@@ -1,5 +1,5 @@
 //! Shared fixtures of the sim-core integration tests: the FMTV example
-//! vehicle of this repository and the public cycles of `../shared/data`.
+//! vehicle of this repository and the public cycles of its `data/`.
 
 #![allow(dead_code)]
 
@@ -27,12 +27,12 @@ pub fn road() -> Terrain {
     terrain_by_name("hard_road").expect("built-in terrain")
 }
 
-/// A public cycle from `../shared/data/cycles`, parsed the simple way: the
-/// files are known to be well formed (the seeker's reader is tested on
+/// A public cycle from the repository's `data/cycles`, parsed the simple
+/// way: the files are known to be well formed (the seeker's reader is tested on
 /// malformed ones).
 pub fn shared_cycle(name: &str) -> Cycle {
     let path = format!(
-        "{}/../../shared/data/cycles/{name}.csv",
+        "{}/../data/cycles/{name}.csv",
         env!("CARGO_MANIFEST_DIR")
     );
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
@@ -79,8 +79,8 @@ impl Trucks {
     }
 }
 
-/// Micro-trips of every public cycle in `../shared/data/cycles`, in file
-/// name order.
+/// Micro-trips of every public cycle in the repository's `data/cycles`, in
+/// file name order.
 pub fn shared_micro_trips() -> Vec<sim_core::mission::MicroTrip> {
     let mut trips = vec![];
     for name in SHARED_CYCLES_SORTED {
