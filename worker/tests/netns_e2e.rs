@@ -10,8 +10,10 @@
 //! uninterrupted single-process evaluation, and the cut-off worker must
 //! rejoin by itself and complete jobs again.
 //!
-//! It needs root (for `ip netns` and veth) and the local PostgreSQL; where
-//! the test does not run as root it says so and passes without running.
+//! It needs root (for `ip netns` and veth) and the local PostgreSQL, so it
+//! is `#[ignore]`d in a plain `cargo test` (listed as ignored, with the
+//! reason) and run by CI, as root, with `cargo test -- --ignored`; run that
+//! way without root it fails.
 
 mod common;
 
@@ -344,14 +346,16 @@ fn start_worker(host: &Host, name: &str, port: u16, dir: &Path) -> Reaped {
     )
 }
 
+/// Ignored in a plain `cargo test`, so that a user who is not root sees it
+/// listed as ignored with its reason instead of a quiet pass; CI runs it
+/// with `cargo test -- --ignored` as root, and there it fails if it cannot.
 #[test]
+#[ignore = "needs root (network namespaces and veth pairs); CI runs it with --ignored"]
 fn a_worker_host_cut_off_mid_run_loses_its_leases_then_rejoins() {
-    if !running_as_root() {
-        eprintln!(
-            "skipped: the multi-host test makes network namespaces and veth pairs, which needs root"
-        );
-        return;
-    }
+    assert!(
+        running_as_root(),
+        "the multi-host test makes network namespaces and veth pairs, which needs root"
+    );
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join(format!("netns-e2e-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
