@@ -81,6 +81,33 @@ impl Files for Bundle {
     }
 }
 
+impl Bundle {
+    /// The files and folder listings, with each path written relative to
+    /// `base` where it lies under it (lexically, as the inputs name them),
+    /// in a fixed order: what identifies a run's inputs whatever folder they
+    /// were read from.
+    pub fn relative_to(&self, base: &Path) -> Vec<(String, String)> {
+        let rel = |k: &str| -> String {
+            let p = Path::new(k);
+            p.strip_prefix(base)
+                .unwrap_or(p)
+                .to_string_lossy()
+                .into_owned()
+        };
+        let mut out: Vec<(String, String)> = self
+            .files
+            .iter()
+            .map(|(k, text)| (format!("file {}", rel(k)), text.clone()))
+            .chain(self.dirs.iter().map(|(k, names)| {
+                let names: Vec<String> = names.iter().map(|n| rel(n)).collect();
+                (format!("dir {}", rel(k)), names.join("\n"))
+            }))
+            .collect();
+        out.sort();
+        out
+    }
+}
+
 /// Reads through another source and remembers everything it read, to make
 /// the bundle of a run.
 #[derive(Debug, Default)]

@@ -219,6 +219,9 @@ pub enum Progress {
     Off,
     /// One line on standard error, rewritten every second: for a terminal.
     Line,
+    /// A plain line on standard error every ten seconds: for a file or a
+    /// pipe, where a rewritten line would pile up carriage returns.
+    Lines,
     /// A log event every ten seconds: for a log collector reading JSON logs,
     /// where a rewritten line would be noise.
     Log,
@@ -233,11 +236,39 @@ pub fn default_db(space: &Path) -> String {
     format!("sqlite://{}", dir.join(format!("{stem}.db")).display())
 }
 
-/// FNV-1a, 64 bits: a stable digest of the spec, so a restart can tell its
-/// own run from another's. Not a security measure.
-fn digest(text: &str) -> String {
+impl RunSpec {
+    /// The run's identity: SHA-256 over the space's text and every file it
+    /// names, each path taken relative to the space's folder. A restart can
+    /// so tell its own run from another's, and a space folder that was
+    /// moved or named by another path is still the same run, while a
+    /// changed file is not.
+    pub fn digest(&self) -> String {
+        use sha2::Digest as _;
+        let base = self.space_path.parent().unwrap_or(Path::new(""));
+        let mut h = sha2::Sha256::new();
+        // Each part is length-prefixed, so no two different lists of parts
+        // hash the same bytes.
+        let mut part = |bytes: &[u8]| {
+            h.update((bytes.len() as u64).to_le_bytes());
+            h.update(bytes);
+        };
+        part(self.space_text.as_bytes());
+        for (name, content) in self.files.relative_to(base) {
+            part(name.as_bytes());
+            part(content.as_bytes());
+        }
+        let bytes = h.finalize();
+        let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+        format!("sha256:{hex}")
+    }
+}
+
+/// The identity runs were stored under before `RunSpec::digest`: FNV-1a
+/// over the spec's JSON, paths included. Still accepted, so that a run
+/// begun by an older seeker resumes from the same command.
+fn legacy_digest(spec_json: &str) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
+    for b in spec_json.bytes() {
         h ^= u64::from(b);
         h = h.wrapping_mul(0x0100_0000_01b3);
     }
@@ -291,13 +322,16 @@ pub async fn start(
     let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
     let store = AnyStore::open(&db).await?;
     let meta = RunMeta {
-        space_digest: digest(&spec_json),
+        space_digest: spec.digest(),
         spec: spec_json,
         tests: space.tests.iter().map(|t| t.name.clone()).collect(),
         metric_names: result_metric_names(&space),
     };
     let info = match store.run_info().await? {
-        Some(info) if info.meta.space_digest != meta.space_digest => {
+        Some(info)
+            if info.meta.space_digest != meta.space_digest
+                && info.meta.space_digest != legacy_digest(&meta.spec) =>
+        {
             return Err(RunError::OtherRun(db.clone()));
         }
         Some(info) => info,
@@ -374,7 +408,7 @@ pub async fn start(
     };
     let viewer_at = viewer.as_ref().map(|(at, _)| format!("http://{at}/"));
     match cfg.progress {
-        Progress::Line => {
+        Progress::Line | Progress::Lines => {
             eprintln!("seeker: {} candidates, job table {db}", space.size());
             eprintln!("seeker: workers connect to http://{addr}");
             if let Some(at) = &viewer_at {
@@ -407,9 +441,12 @@ pub async fn start(
 
     let mut last_print: Option<Instant> = None;
     let every = match cfg.progress {
-        Progress::Log => Duration::from_secs(10),
+        Progress::Log | Progress::Lines => Duration::from_secs(10),
         _ => Duration::from_secs(1),
     };
+    // The rate counts only what this start settles: after a resume, the
+    // jobs settled before it were not done in this process's time.
+    let rate = Rate::new(&core.store().counts().await?);
     tokio::pin!(shutdown);
     let mut finished = true;
     loop {
@@ -419,7 +456,7 @@ pub async fn start(
         }
         if cfg.progress != Progress::Off && last_print.is_none_or(|t| t.elapsed() >= every) {
             let survivors = core.store().survivor_count().await.unwrap_or(0);
-            report_progress(cfg.progress, &counts, survivors, started.elapsed());
+            report_progress(cfg.progress, &counts, survivors, &rate);
             last_print = Some(Instant::now());
         }
         tokio::select! {
@@ -435,11 +472,19 @@ pub async fn start(
     // seeker gone and waiting for it to come back.
     if finished {
         tokio::time::sleep(FINISH_GRACE).await;
-    } else if cfg.progress == Progress::Line {
-        eprintln!();
-        eprintln!("seeker: stopping: the local workers return the jobs in hand");
     } else {
-        tracing::info!("stopping: the local workers return the jobs in hand");
+        match cfg.progress {
+            Progress::Line => {
+                eprintln!();
+                eprintln!("seeker: stopping: the local workers return the jobs in hand");
+            }
+            Progress::Lines => {
+                eprintln!("seeker: stopping: the local workers return the jobs in hand")
+            }
+            Progress::Log | Progress::Off => {
+                tracing::info!("stopping: the local workers return the jobs in hand")
+            }
+        }
     }
     let _ = workers_stop_tx.send(true);
     for w in workers {
@@ -461,7 +506,7 @@ pub async fn start(
     let counts = core.store().counts().await?;
     if cfg.progress != Progress::Off {
         let survivors = core.store().survivor_count().await.unwrap_or(0);
-        report_progress(cfg.progress, &counts, survivors, started.elapsed());
+        report_progress(cfg.progress, &counts, survivors, &rate);
         if cfg.progress == Progress::Line {
             eprintln!();
         }
@@ -507,22 +552,48 @@ pub fn metrics_route(core: Arc<Coordinator<AnyStore>>) -> axum::Router {
     )
 }
 
-fn report_progress(style: Progress, c: &crate::store::Counts, survivors: u64, elapsed: Duration) {
-    let settled = c.done + c.rejected + c.failed;
-    let total = c.total().max(1);
-    let rate = settled as f64 / elapsed.as_secs_f64().max(1e-3);
-    let eta = if rate > 0.0 {
-        (total - settled) as f64 / rate
-    } else {
-        0.0
+/// Jobs per second since this start, counting only the jobs it settled.
+struct Rate {
+    settled_at_start: u64,
+    since: Instant,
+}
+
+impl Rate {
+    fn new(counts: &crate::store::Counts) -> Self {
+        Self {
+            settled_at_start: counts.settled(),
+            since: Instant::now(),
+        }
+    }
+
+    /// The rate at `now`, once there is one: at least a job settled by this
+    /// start, and a second of it gone by.
+    fn per_s(&self, counts: &crate::store::Counts, now: Instant) -> Option<f64> {
+        let elapsed = now.saturating_duration_since(self.since).as_secs_f64();
+        let settled = counts.settled().saturating_sub(self.settled_at_start);
+        (settled > 0 && elapsed >= 1.0).then(|| settled as f64 / elapsed)
+    }
+}
+
+fn report_progress(style: Progress, c: &crate::store::Counts, survivors: u64, rate: &Rate) {
+    let settled = c.settled();
+    let total = c.total();
+    let per_s = rate.per_s(c, Instant::now());
+    let left = total.saturating_sub(settled);
+    let eta_s = per_s.filter(|_| left > 0).map(|r| left as f64 / r);
+    let percent = 100.0 * settled as f64 / total.max(1) as f64;
+    let speed = match (per_s, eta_s) {
+        (Some(r), Some(eta)) => format!("{r:.1} jobs/s, ETA {}", duration_text(eta)),
+        (Some(r), None) => format!("{r:.1} jobs/s"),
+        (None, _) => "measuring the rate".to_string(),
     };
+    let text = format!(
+        "{settled}/{total} jobs ({percent:.0} %), {speed}, {survivors} survivors, {} rejected, {} failed",
+        c.rejected, c.failed
+    );
     match style {
-        Progress::Line => eprint!(
-            "\r{settled}/{total} jobs ({:.0} %), {rate:.1} jobs/s, ETA {eta:.0} s, {survivors} survivors, {} rejected, {} failed   ",
-            100.0 * settled as f64 / total as f64,
-            c.rejected,
-            c.failed
-        ),
+        Progress::Line => eprint!("\r{text}   "),
+        Progress::Lines => eprintln!("seeker: {text}"),
         Progress::Log => tracing::info!(
             settled,
             total,
@@ -532,11 +603,21 @@ fn report_progress(style: Progress, c: &crate::store::Counts, survivors: u64, el
             rejected = c.rejected,
             failed = c.failed,
             survivors,
-            rate_per_s = rate,
-            eta_s = eta,
+            rate_per_s = per_s,
+            eta_s,
             "progress"
         ),
         Progress::Off => {}
+    }
+}
+
+/// A duration for people: `42 s`, `7 min 5 s`, `3 h 20 min`.
+fn duration_text(s: f64) -> String {
+    let s = s.round() as u64;
+    match s {
+        0..60 => format!("{s} s"),
+        60..3600 => format!("{} min {} s", s / 60, s % 60),
+        _ => format!("{} h {} min", s / 3600, (s % 3600) / 60),
     }
 }
 
@@ -617,4 +698,39 @@ pub fn evaluator_from_spec(spec: &str) -> Result<Arc<dyn Evaluate>, String> {
         serde_json::from_str(spec).map_err(|e| format!("the run's spec is not readable: {e}"))?;
     let (_, evaluator) = spec.evaluator().map_err(|e| e.to_string())?;
     Ok(Arc::new(SpaceEval(evaluator)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::Counts;
+
+    fn counts(done: u64, pending: u64) -> Counts {
+        Counts {
+            done,
+            pending,
+            ..Counts::default()
+        }
+    }
+
+    #[test]
+    fn the_rate_counts_only_what_this_start_settled() {
+        // A resumed run: 1,000 jobs settled before this start.
+        let rate = Rate::new(&counts(1000, 500));
+        let at = |s: u64| rate.since + Duration::from_secs(s);
+        // Nothing settled since: no rate, however long it has been.
+        assert_eq!(rate.per_s(&counts(1000, 500), at(30)), None);
+        // Settled, but within the first second: no rate yet.
+        assert_eq!(rate.per_s(&counts(1010, 490), rate.since), None);
+        // 50 jobs in 10 s is 5 jobs/s, not 105.
+        let r = rate.per_s(&counts(1050, 450), at(10)).unwrap();
+        assert!((r - 5.0).abs() < 1e-9, "{r}");
+    }
+
+    #[test]
+    fn durations_read_as_people_write_them() {
+        assert_eq!(duration_text(42.4), "42 s");
+        assert_eq!(duration_text(425.0), "7 min 5 s");
+        assert_eq!(duration_text(12_000.0), "3 h 20 min");
+    }
 }
