@@ -1,6 +1,7 @@
 //! The `seeker` command: parses arguments into a validated config and calls
 //! the library.
 
+use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -17,7 +18,13 @@ use sim_core::spec::ControllerKind;
 
 /// Design-space exploration of heavy-duty truck powertrains.
 #[derive(Debug, Parser)]
-#[command(name = "seeker", version, about)]
+#[command(
+    name = "seeker",
+    version,
+    about,
+    after_help = "Exit status: 0 done; 1 an error; 2 a usage error; 3 `start` stopped \
+                  (Ctrl-C or SIGTERM) before the run finished, resumable with the same command."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -38,11 +45,13 @@ enum Command {
     /// Run a design space: enumerate it into the job table, evaluate every
     /// candidate on local (and remote) workers, keep the Pareto-optimal ones.
     Start(StartArgs),
-    /// Counts by state, rate, connected workers and survivors of a running seeker.
+    /// Counts by state, survivors and workers of a run: live from a running
+    /// seeker (with its rate), or from the run's database.
     Status(StatusArgs),
     /// The surviving designs of a finished or running run.
     Survivors(SurvivorsArgs),
-    /// Every result of a run, for pandas or a spreadsheet.
+    /// A run's survivors, or with --all every result, as CSV or JSON for
+    /// pandas or a spreadsheet.
     Export(ExportArgs),
     /// Serve the viewer of a run's survivors.
     View(ViewArgs),
@@ -81,6 +90,7 @@ struct SimulateArgs {
     /// Vehicle file (TOML), e.g. examples/fmtv.toml.
     #[arg(long)]
     vehicle: PathBuf,
+    /// The stock truck, or the series hybrid the vehicle file describes.
     #[arg(long, value_enum)]
     powertrain: PowertrainArg,
     /// Driving cycle CSV: time_s,speed_mps,grade_pct[,terrain].
@@ -100,6 +110,7 @@ struct SimulateArgs {
     /// motor_peak_torque_nm, payload_kg).
     #[arg(long)]
     design: Option<String>,
+    /// The hybrid's energy management.
     #[arg(long, value_enum, default_value = "ecms")]
     controller: ControllerArg,
     /// Write the per-step time series to this CSV.
@@ -204,10 +215,20 @@ struct StartArgs {
 
 #[derive(Debug, clap::Args)]
 struct StatusArgs {
-    #[arg(long, default_value = "http://127.0.0.1:50051")]
-    seeker: String,
+    /// The space file: reads the run from its default database beside it.
+    #[arg(long, conflicts_with_all = ["db", "seeker"])]
+    space: Option<PathBuf>,
+    /// A database URL: sqlite://PATH or postgres://USER@HOST:PORT/DB.
+    #[arg(long, conflicts_with = "seeker")]
+    db: Option<String>,
+    /// A running seeker's gRPC address [default: http://127.0.0.1:50051
+    /// when neither --space nor --db is given].
+    #[arg(long)]
+    seeker: Option<String>,
+    /// A file holding the token the seeker requires (else SEEKER_TOKEN).
     #[arg(long)]
     token_file: Option<PathBuf>,
+    /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
 }
@@ -223,8 +244,14 @@ enum Format {
 struct SurvivorsArgs {
     #[command(flatten)]
     source: SourceArgs,
+    /// `table` for a terminal, `csv` or `json` for other programs.
     #[arg(long, value_enum, default_value = "table")]
     format: Format,
+    /// In the table, every metric as well as the design variables and the
+    /// run's criteria (CSV and JSON always carry every metric).
+    #[arg(long)]
+    all_columns: bool,
+    /// A file holding the token the seeker requires (else SEEKER_TOKEN).
     #[arg(long)]
     token_file: Option<PathBuf>,
 }
@@ -236,8 +263,10 @@ struct ExportArgs {
     /// Every result, not only the survivors.
     #[arg(long)]
     all: bool,
+    /// `csv` or `json` (or an aligned `table` of every column).
     #[arg(long, value_enum, default_value = "csv")]
     format: Format,
+    /// A file holding the token the seeker requires (else SEEKER_TOKEN).
     #[arg(long)]
     token_file: Option<PathBuf>,
 }
@@ -246,6 +275,7 @@ struct ExportArgs {
 struct ViewArgs {
     #[command(flatten)]
     source: SourceArgs,
+    /// The HTTP address to serve the page on.
     #[arg(long, default_value = "127.0.0.1:8080")]
     listen: std::net::SocketAddr,
     /// The token the page asks for (else SEEKER_TOKEN); with --seeker, also the one sent to it.
@@ -259,15 +289,66 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .build()?)
 }
 
-fn print_rows(rows: &[seeker::results::Row], format: Format) {
+/// Writes to standard output. Unlike `print!`, a reader that went away (a
+/// pipe into `head`) is an error `main` ends on quietly, not a panic.
+fn out(text: &str) -> anyhow::Result<()> {
+    let mut stdout = std::io::stdout().lock();
+    stdout.write_all(text.as_bytes())?;
+    stdout.flush()?;
+    Ok(())
+}
+
+/// Rows as `format`; a table shows the design variables and `columns`
+/// (every metric when `columns` is empty).
+fn print_rows(
+    rows: &[seeker::results::Row],
+    format: Format,
+    columns: &[String],
+) -> anyhow::Result<()> {
     match format {
-        Format::Table => print!("{}", seeker::results::to_table(rows, &[])),
-        Format::Csv => print!("{}", seeker::results::to_csv(rows)),
-        Format::Json => println!("{}", seeker::results::to_json(rows)),
+        Format::Table => out(&seeker::results::to_table(rows, columns)),
+        Format::Csv => out(&seeker::results::to_csv(rows)),
+        Format::Json => out(&format!("{}\n", seeker::results::to_json(rows))),
     }
 }
 
-fn run(cli: Cli) -> anyhow::Result<()> {
+/// What `seeker start` prints at the end: the counts and where to look
+/// next, naming the run the way the user did.
+fn start_summary(
+    summary: &seeker::run::RunSummary,
+    space: &std::path::Path,
+    db: Option<&str>,
+) -> String {
+    let source = match db {
+        Some(url) => format!("--db {url}"),
+        None => format!("--space {}", space.display()),
+    };
+    format!(
+        "{} candidates: {} done, {} rejected by constraints, {} failed; {} survivors ({:.1} s)\n\
+         results in {}\n\
+         \x20 seeker survivors {source}            the Pareto-optimal designs\n\
+         \x20 seeker view {source}                 explore them in a browser\n\
+         \x20 seeker export --all {source} > r.csv every result as CSV\n",
+        summary.total,
+        summary.done,
+        summary.rejected,
+        summary.failed,
+        summary.survivors.len(),
+        summary.elapsed.as_secs_f64(),
+        summary.db,
+    )
+}
+
+/// What a command ended as: done, or (`start` only) stopped early.
+enum Ended {
+    Done,
+    Stopped,
+}
+
+/// The exit status of a `start` that was stopped before the run finished.
+const EXIT_STOPPED: u8 = 3;
+
+fn run(cli: Cli) -> anyhow::Result<Ended> {
     // At a terminal the progress line tells the story and only warnings
     // belong beside it; a log collector wants the events.
     let level = match cli.log_format {
@@ -290,7 +371,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let lease_ttl = std::time::Duration::from_secs_f64(a.lease_ttl);
             let progress = match (a.quiet, cli.log_format) {
                 (true, _) => Progress::Off,
-                (false, LogFormat::Text) => Progress::Line,
+                (false, LogFormat::Text) if std::io::stderr().is_terminal() => Progress::Line,
+                (false, LogFormat::Text) => Progress::Lines,
                 (false, LogFormat::Json) => Progress::Log,
             };
             let cfg = StartConfig {
@@ -309,60 +391,48 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 seeker::run::start(&cfg, stop).await
             })?;
             if !summary.finished {
-                let settled = summary.done + summary.rejected + summary.failed;
                 eprintln!(
-                    "seeker: stopped with {settled} of {} jobs settled, all kept in {}; the same command resumes the run",
-                    summary.total, summary.db
+                    "seeker: stopped with {} of {} jobs settled, all kept in {}; the same command resumes the run",
+                    summary.done + summary.rejected + summary.failed,
+                    summary.total,
+                    summary.db
                 );
-                return Ok(());
+                return Ok(Ended::Stopped);
             }
-            let space = seeker::space::Space::load(&cfg.space)?;
-            let rows: Vec<seeker::results::Row> = summary
-                .survivors
-                .iter()
-                .map(|r| seeker::results::Row {
-                    job_id: r.job_id,
-                    state: "survivor".into(),
-                    design: r.design.clone(),
-                    metrics: r.metrics.clone(),
-                })
-                .collect();
-            let criteria: Vec<String> = space.criteria.iter().map(|c| c.metric.clone()).collect();
-            print!("{}", seeker::results::to_table(&rows, &criteria));
-            println!(
-                "{} candidates: {} done, {} rejected by constraints, {} failed; {} survivors, stored in {} ({:.1} s)",
-                summary.total,
-                summary.done,
-                summary.rejected,
-                summary.failed,
-                summary.survivors.len(),
-                summary.db,
-                summary.elapsed.as_secs_f64()
-            );
+            out(&start_summary(&summary, &cfg.space, cfg.db.as_deref()))?;
         }
         Command::Status(a) => {
-            let token = load_token(a.token_file.as_deref())?;
-            let status = runtime()?.block_on(seeker::coordinator::client::fetch_status(
-                &a.seeker,
-                token.as_deref(),
-                None,
-            ))?;
+            let source = match (a.space, a.db, a.seeker) {
+                (Some(p), _, _) => RunSource::Space(p),
+                (None, Some(url), _) => RunSource::Db(url),
+                (None, None, seeker) => RunSource::Seeker {
+                    url: seeker.unwrap_or_else(|| "http://127.0.0.1:50051".into()),
+                    token: load_token(a.token_file.as_deref())?,
+                },
+            };
+            let (status, live) = runtime()?.block_on(seeker::results::status(&source))?;
             if a.json {
-                println!("{}", seeker::coordinator::client::status_json(&status));
+                out(&format!(
+                    "{}\n",
+                    seeker::coordinator::client::status_json(&status)
+                ))?;
             } else {
-                print!(
-                    "{}",
-                    seeker::coordinator::client::render_status(
-                        &status,
-                        seeker::coordinator::now_ms()
-                    )
-                );
+                out(&seeker::coordinator::client::render_status(
+                    &status,
+                    seeker::coordinator::now_ms(),
+                    live,
+                ))?;
             }
         }
         Command::Survivors(a) => {
             let source = a.source.into_source(a.token_file.as_deref())?;
-            let rows = runtime()?.block_on(seeker::results::survivors(&source))?;
-            print_rows(&rows, a.format);
+            let rt = runtime()?;
+            let rows = rt.block_on(seeker::results::survivors(&source))?;
+            let columns = match (a.format, a.all_columns) {
+                (Format::Table, false) => rt.block_on(seeker::results::criteria(&source))?,
+                _ => vec![],
+            };
+            print_rows(&rows, a.format, &columns)?;
         }
         Command::Export(a) => {
             let source = a.source.into_source(a.token_file.as_deref())?;
@@ -372,7 +442,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             } else {
                 rt.block_on(seeker::results::survivors(&source))?
             };
-            print_rows(&rows, a.format);
+            print_rows(&rows, a.format, &[])?;
         }
         Command::View(a) => {
             let token = load_token(a.token_file.as_deref())?;
@@ -393,18 +463,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let cfg = args.into_config()?;
             let report = simulate(&cfg)?;
             if cfg.json {
-                println!("{}", report.json());
+                out(&format!("{}\n", report.json()))?;
             } else {
-                print!("{}", report.table());
+                out(&report.table())?;
             }
         }
         Command::Terrain(args) => {
             let config = args.into_config()?;
             let report = terrain_cmd::run(&config);
             if config.json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                out(&format!("{}\n", serde_json::to_string_pretty(&report)?))?;
             } else {
-                println!("{}", report.to_text());
+                out(&format!("{}\n", report.to_text()))?;
             }
         }
         Command::Filter(args) => {
@@ -416,18 +486,29 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let config = args.into_config()?;
             let report = cycle_cmd::run(&config)?;
             if config.json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                out(&format!("{}\n", serde_json::to_string_pretty(&report)?))?;
             } else {
-                println!("{}", report.to_text());
+                out(&format!("{}\n", report.to_text()))?;
             }
         }
     }
-    Ok(())
+    Ok(Ended::Done)
+}
+
+/// Whether `e` is a write to a reader that has gone away.
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }
 
 fn main() -> ExitCode {
     match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(Ended::Done) => ExitCode::SUCCESS,
+        Ok(Ended::Stopped) => ExitCode::from(EXIT_STOPPED),
+        // `seeker survivors | head`: the reader has all it wanted.
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

@@ -40,6 +40,8 @@ pub enum ResultsError {
     NoRun(String),
     #[error("a survivor from the seeker has a malformed design: {0}")]
     Malformed(String),
+    #[error("{0}")]
+    Spec(String),
 }
 
 async fn open(source: &RunSource) -> Result<Option<(AnyStore, String)>, ResultsError> {
@@ -64,6 +66,78 @@ pub async fn open_db(url: &str) -> Result<AnyStore, ResultsError> {
         return Err(ResultsError::NoRun(url.to_string()));
     }
     Ok(store)
+}
+
+/// A run's status: from a running seeker over gRPC (`live` true), or from
+/// its database alone, which tells counts, survivors and state but no rate.
+pub async fn status(
+    source: &RunSource,
+) -> Result<(crate::proto::StatusResponse, bool), ResultsError> {
+    let Some((store, url)) = open(source).await? else {
+        let RunSource::Seeker { url, token } = source else {
+            unreachable!("open returns a store for every other source")
+        };
+        let s = crate::coordinator::client::fetch_status(url, token.as_deref(), None).await?;
+        return Ok((s, true));
+    };
+    let info = store.run_info().await?.ok_or(ResultsError::NoRun(url))?;
+    let counts = store.counts().await?;
+    let state =
+        crate::coordinator::run_state(info.control, info.enumeration_complete, Some(&counts));
+    let workers = store.workers().await?;
+    Ok((
+        crate::proto::StatusResponse {
+            run_state: state as i32,
+            counts: Some(crate::proto::Counts {
+                pending: counts.pending,
+                leased: counts.leased,
+                done: counts.done,
+                failed: counts.failed,
+                rejected: counts.rejected,
+            }),
+            survivors: store.survivor_count().await?,
+            rate_per_s: 0.0,
+            workers: workers
+                .into_iter()
+                .map(|w| crate::proto::WorkerInfo {
+                    worker_id: w.worker_id,
+                    name: w.name,
+                    threads: w.threads,
+                    last_heartbeat_ms: w.last_heartbeat_ms,
+                })
+                .collect(),
+            enumeration_complete: info.enumeration_complete,
+        },
+        false,
+    ))
+}
+
+/// The names of the run's criteria (`test.metric`), in the space's order:
+/// the columns a table of survivors shows beside the design variables. They
+/// come from the spec recorded with the run (or served by the seeker), so
+/// they are the run's even if the space file changed since.
+pub async fn criteria(source: &RunSource) -> Result<Vec<String>, ResultsError> {
+    let (spec, origin) = match open(source).await? {
+        Some((store, url)) => {
+            let info = store
+                .run_info()
+                .await?
+                .ok_or_else(|| ResultsError::NoRun(url.clone()))?;
+            (info.meta.spec, url)
+        }
+        None => {
+            let RunSource::Seeker { url, token } = source else {
+                unreachable!("open returns a store for every other source")
+            };
+            let client =
+                crate::coordinator::client::ControlClient::connect(url, token.as_deref(), None)
+                    .await?;
+            (client.spec().await?, url.clone())
+        }
+    };
+    let space = crate::view_source::space_from_spec(&spec, &origin)
+        .map_err(|e| ResultsError::Spec(e.to_string()))?;
+    Ok(space.criteria.iter().map(|c| c.metric.clone()).collect())
 }
 
 /// The current survivors.

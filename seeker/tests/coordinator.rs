@@ -963,7 +963,8 @@ async fn status_client_fetches_and_renders_a_running_seeker() {
     let status = seeker::coordinator::client::fetch_status(&h.url(), Some("tok"), None)
         .await
         .expect("status");
-    let text = seeker::coordinator::client::render_status(&status, seeker::coordinator::now_ms());
+    let text =
+        seeker::coordinator::client::render_status(&status, seeker::coordinator::now_ms(), true);
     assert!(
         text.contains("jobs: 0 / 4 settled: 0 done, 0 rejected, 0 failed, 1 leased, 3 pending"),
         "{text}"

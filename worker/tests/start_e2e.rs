@@ -52,7 +52,8 @@ fn log_path(space: &Path) -> PathBuf {
 }
 
 /// Stops a seeker with SIGTERM, as Docker, Kubernetes and Slurm do, checks
-/// that it exits cleanly, and returns what its runs have logged.
+/// that it exits cleanly with the status of a stopped run (3, which tells a
+/// script it is not finished), and returns what its runs have logged.
 fn stop(seeker: &mut Child, space: &Path) -> String {
     let status = Command::new("kill")
         .args(["-TERM", &seeker.id().to_string()])
@@ -61,7 +62,11 @@ fn stop(seeker: &mut Child, space: &Path) -> String {
     assert!(status.success());
     let status = common::wait(seeker, Duration::from_secs(60));
     let log = log_of(space);
-    assert!(status.success(), "a stopped seeker exits cleanly: {log}");
+    assert_eq!(
+        status.code(),
+        Some(3),
+        "a stopped seeker exits with the status of a resumable run: {log}"
+    );
     log
 }
 

@@ -264,7 +264,11 @@ fn state_name(state: i32) -> &'static str {
 }
 
 /// Renders a status for a terminal; `now_ms` dates the workers' heartbeats.
-pub fn render_status(s: &proto::StatusResponse, now_ms: i64) -> String {
+///
+/// `live` says whether `s` came from a running seeker; one read from a
+/// database alone has no rate and its workers may be long gone, which the
+/// text says instead of showing a rate of zero.
+pub fn render_status(s: &proto::StatusResponse, now_ms: i64, live: bool) -> String {
     let c = s.counts.unwrap_or_default();
     let total = c.pending + c.leased + c.done + c.failed + c.rejected;
     let settled = c.done + c.failed + c.rejected;
@@ -280,7 +284,14 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64) -> String {
         "jobs: {settled} / {total} settled: {} done, {} rejected, {} failed, {} leased, {} pending",
         c.done, c.rejected, c.failed, c.leased, c.pending
     );
-    let _ = writeln!(out, "rate: {:.1} jobs/s", s.rate_per_s);
+    if live {
+        let _ = writeln!(out, "rate: {:.1} jobs/s", s.rate_per_s);
+    } else {
+        let _ = writeln!(
+            out,
+            "read from the database: no rate, and the workers below may have left"
+        );
+    }
     let _ = writeln!(out, "survivors: {}", s.survivors);
     let _ = writeln!(out, "workers: {}", s.workers.len());
     for w in &s.workers {
@@ -342,7 +353,7 @@ mod tests {
             }],
             enumeration_complete: true,
         };
-        let text = render_status(&s, 10_000);
+        let text = render_status(&s, 10_000, true);
         // 10 + 1 + 2 = 13 settled of 5 + 2 + 10 + 1 + 2 = 20; heartbeat 1.5 s ago.
         assert!(text.contains("run: running\n"), "{text}");
         assert!(text.contains("jobs: 13 / 20 settled"), "{text}");

@@ -221,6 +221,23 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// A run's state from what the job table says: cancelled, finished once
+/// every candidate is enumerated and settled, else paused or running.
+pub fn run_state(
+    control: RunControl,
+    enumeration_complete: bool,
+    counts: Option<&Counts>,
+) -> proto::RunState {
+    match control {
+        RunControl::Cancelled => proto::RunState::Cancelled,
+        _ if enumeration_complete && counts.is_some_and(Counts::all_settled) => {
+            proto::RunState::Finished
+        }
+        RunControl::Paused => proto::RunState::Paused,
+        RunControl::Running => proto::RunState::Running,
+    }
+}
+
 impl<S: Store> Coordinator<S> {
     /// A coordinator over the run stored in `store`.
     pub async fn new(store: S, config: CoordinatorConfig) -> Result<Self, SeekerError> {
@@ -335,18 +352,12 @@ impl<S: Store> Coordinator<S> {
     }
 
     fn derive_state(&self, counts: Option<&Counts>) -> proto::RunState {
-        match self.control() {
-            RunControl::Cancelled => proto::RunState::Cancelled,
-            _ if self
-                .enumeration_complete
-                .load(std::sync::atomic::Ordering::SeqCst)
-                && counts.is_some_and(Counts::all_settled) =>
-            {
-                proto::RunState::Finished
-            }
-            RunControl::Paused => proto::RunState::Paused,
-            RunControl::Running => proto::RunState::Running,
-        }
+        run_state(
+            self.control(),
+            self.enumeration_complete
+                .load(std::sync::atomic::Ordering::SeqCst),
+            counts,
+        )
     }
 
     /// Registers a worker: its id, the lease TTL in ms and the run's spec.

@@ -302,6 +302,11 @@ impl Counts {
         self.pending + self.leased + self.done + self.failed + self.rejected
     }
 
+    /// Jobs with an outcome: done, rejected by a constraint, or failed.
+    pub fn settled(&self) -> u64 {
+        self.done + self.rejected + self.failed
+    }
+
     /// Whether no job is waiting or in flight.
     pub fn all_settled(&self) -> bool {
         self.pending == 0 && self.leased == 0
