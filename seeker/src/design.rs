@@ -207,8 +207,10 @@ pub fn apply(spec: &mut TruckSpec, name: &str, value: &Value) -> Result<(), Desi
         }
         "engine_hp" => {
             let w = hp_to_w(number(name, value)?);
+            // The design's engines, conventional and hybrid; `[engine]`
+            // stays the stock truck's, the reference of the mass increase.
             s.engine_power_w = w;
-            spec.engine.max_power_w = w;
+            spec.conventional.engine_power_w = Some(w);
         }
         "generator_kw" => s.generator_power_w = number(name, value)? * 1e3,
         "storage_type" => {

@@ -128,7 +128,9 @@ impl Evaluator {
                         error,
                     };
                     let vehicle = spec.vehicle(&truck.base_engine).map_err(vehicle_err)?;
-                    let stock = spec.conventional(&truck.base_engine).map_err(vehicle_err)?;
+                    let stock = spec
+                        .stock_conventional(&truck.base_engine)
+                        .map_err(vehicle_err)?;
                     let built = build_cycle(&vehicle, &stock, &profile, *target, kind).map_err(
                         |error| SetupError::Mission {
                             test: t.name.clone(),

@@ -42,6 +42,8 @@ pub fn cycle_metrics(c: &CycleMetrics) -> Vec<Metric> {
         m("demanded_distance_mi", mi(c.demanded_distance_m), "mi"),
         m("duration_s", c.duration_s, "s"),
     ];
+    // physics-truck: slip on soil.
+    out.push(m("immobilized_time_pct", c.immobilized_time_pct, "%"));
     if let Some(h) = &c.hybrid {
         out.extend([
             m("net_electricity_kwh", kwh(h.net_electricity_j), "kWh"),
@@ -137,6 +139,7 @@ pub fn metric_units(accel: bool, hybrid: bool) -> Vec<(&'static str, &'static st
             rms_speed_error_mps: 0.0,
             distance_error_pct: 0.0,
             saturated_time_pct: 0.0,
+            immobilized_time_pct: 0.0,
             powertrain_mass_kg: 0.0,
             powertrain_mass_increase_kg: 0.0,
             hybrid: hybrid.then_some(HybridMetrics {

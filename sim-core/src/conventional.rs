@@ -6,7 +6,18 @@
 //! point and fuel rate. When no gear can deliver the force the step says so,
 //! and the caller (the forward path) saturates the trace to
 //! [`Conventional::max_wheel_force_n`].
+//!
+//! The converter ([`crate::converter`]) slips through its K-factor and
+//! torque-ratio characteristic until its lock-up clutch engages, from
+//! `lockup_from_gear` up and above `lockup_speed_radps` of turbine speed.
+//! Locked, the engine turns with the wheels and its inertia is reflected
+//! through the gears (by the square of the overall ratio): accelerating it
+//! takes engine torque, and that power is a ledger entry of its own
+//! (`engine_inertia_w`), returned when the engine slows. Slipping, the
+//! converter sets the engine speed and decouples its inertia from the
+//! wheels (the quasi-static model has no state for the engine speed).
 
+use crate::converter::Converter;
 use crate::engine::Engine;
 use crate::error::{ParamError, in_range, non_negative, positive};
 
@@ -19,8 +30,12 @@ pub struct ConventionalParams {
     pub gearbox_efficiency: f64,
     pub final_drive_ratio: f64,
     pub final_drive_efficiency: f64,
-    /// Torque multiplication of the converter at stall (turbine at rest).
-    pub converter_stall_ratio: f64,
+    /// The torque converter's characteristic.
+    pub converter: Converter,
+    /// Lowest gear (1-based) in which the lock-up clutch engages.
+    pub lockup_from_gear: u8,
+    /// Turbine speed above which the lock-up clutch engages in those gears.
+    pub lockup_speed_radps: f64,
     /// Mechanical accessories (fan, compressor, steering, alternator) carried
     /// by the engine whenever it runs.
     pub accessory_power_w: f64,
@@ -38,6 +53,7 @@ pub struct ConventionalParams {
 /// The power flows between the engine and the road, as the gear solve
 /// found them.
 struct Flows {
+    engine_inertia_w: f64,
     converter_loss_w: f64,
     driveline_loss_w: f64,
     brake_power_w: f64,
@@ -64,6 +80,8 @@ pub struct ConventionalStep {
     pub fuel_rate_kgps: f64,
     pub fuel_power_w: f64,
     pub engine_loss_w: f64,
+    /// Power into the engine's rotating inertia (negative as it slows).
+    pub engine_inertia_w: f64,
     pub converter_loss_w: f64,
     pub driveline_loss_w: f64,
     pub accessory_power_w: f64,
@@ -107,12 +125,18 @@ impl Conventional {
             0.5,
             1.0,
         )?;
-        in_range(
-            &format!("{f}.converter_stall_ratio"),
-            p.converter_stall_ratio,
-            1.0,
-            5.0,
-        )?;
+        if p.lockup_from_gear == 0 || usize::from(p.lockup_from_gear) > p.gear_ratios.len() + 1 {
+            return Err(ParamError::new(
+                format!("{f}.lockup_from_gear"),
+                format!(
+                    "must be a gear from 1 to {} (or {} for no lock-up), got {}",
+                    p.gear_ratios.len(),
+                    p.gear_ratios.len() + 1,
+                    p.lockup_from_gear
+                ),
+            ));
+        }
+        non_negative(&format!("{f}.lockup_speed_radps"), p.lockup_speed_radps)?;
         non_negative(&format!("{f}.accessory_power_w"), p.accessory_power_w)?;
         positive(
             &format!("{f}.min_shift_speed_radps"),
@@ -164,25 +188,49 @@ impl Conventional {
         self.p.engine.mass_kg() + self.p.transmission_mass_kg
     }
 
-    /// Torque ratio of the converter at a turbine/pump speed ratio: the stall
-    /// ratio at rest, falling linearly to 1 at the coupling point (SR = 1),
-    /// the usual linear fit of a converter's characteristic.
+    /// Whether the lock-up clutch is engaged in gear `i` (0-based) at a
+    /// turbine speed: only in the lock-up gears, above the lock-up speed
+    /// and never below idle.
     #[inline]
-    fn converter_torque_ratio(&self, speed_ratio: f64) -> f64 {
-        let s = self.p.converter_stall_ratio;
-        s - (s - 1.0) * speed_ratio.clamp(0.0, 1.0)
+    fn locked(&self, i: usize, turbine_radps: f64) -> bool {
+        i + 1 >= usize::from(self.p.lockup_from_gear)
+            && turbine_radps >= self.p.lockup_speed_radps
+            && turbine_radps >= self.p.engine.idle_speed_radps()
     }
 
-    /// Engine speed and converter torque ratio for a turbine speed: the
-    /// converter slips below idle (launch) and is locked above it.
-    #[inline]
-    fn engine_speed_and_ratio(&self, turbine_radps: f64) -> (f64, f64) {
-        let idle = self.p.engine.idle_speed_radps();
-        if turbine_radps >= idle {
-            (turbine_radps, 1.0)
-        } else {
-            (idle, self.converter_torque_ratio(turbine_radps / idle))
+    /// Full-load turbine torque with the converter slipping: the engine
+    /// settles where the converter absorbs what it can give, above idle
+    /// and up to its governed speed.
+    fn slipping_turbine_torque_nm(&self, turbine_radps: f64) -> f64 {
+        let engine = &self.p.engine;
+        let acc = self.p.accessory_power_w;
+        let available = |w: f64| (engine.max_torque_nm(w) - acc / w).max(0.0);
+        let lo = engine.idle_speed_radps().max(turbine_radps);
+        let hi = engine.max_speed_radps();
+        let surplus = |w: f64| {
+            available(w)
+                - self
+                    .p
+                    .converter
+                    .at_pump_speed(turbine_radps, w)
+                    .pump_torque_nm
+        };
+        if surplus(lo) <= 0.0 {
+            // The converter loads the engine past its torque at the lowest
+            // speed it can turn: the engine pulls down to it.
+            let op = self.p.converter.at_pump_speed(turbine_radps, lo);
+            return op.turbine_torque_nm / op.pump_torque_nm.max(1e-12) * available(lo);
         }
+        if surplus(hi) >= 0.0 {
+            return self
+                .p
+                .converter
+                .at_pump_speed(turbine_radps, hi)
+                .turbine_torque_nm;
+        }
+        let (w, _) = crate::solve::bisect(lo, hi, 30, |w| surplus(w) > 0.0);
+        let op = self.p.converter.at_pump_speed(turbine_radps, w);
+        op.turbine_torque_nm
     }
 
     /// The most force the wheels can deliver at a speed, over every gear
@@ -219,15 +267,37 @@ impl Conventional {
             // Only first gear launches through the converter.
             return None;
         }
-        let (we, tr) = self.engine_speed_and_ratio(turbine);
-        let available = engine.max_torque_nm(we) - self.p.accessory_power_w / we;
-        Some(available.max(0.0) * tr * ratio * self.driveline_efficiency / self.p.wheel_radius_m)
+        let turbine_torque = if self.locked(i, turbine) {
+            (engine.max_torque_nm(turbine) - self.p.accessory_power_w / turbine).max(0.0)
+        } else {
+            self.slipping_turbine_torque_nm(turbine)
+        };
+        Some(turbine_torque * ratio * self.driveline_efficiency / self.p.wheel_radius_m)
     }
 
-    /// Solves one step for a wheel force at a (mean) speed. Returns `None`
-    /// when no gear can deliver the force: the caller saturates the trace.
+    /// Solves one step for a wheel force at a (mean) speed, steadily.
+    /// Returns `None` when no gear can deliver the force: the caller
+    /// saturates the trace.
     pub fn solve(&self, wheel_force_n: f64, speed_mps: f64) -> Option<ConventionalStep> {
+        self.solve_accelerating(wheel_force_n, speed_mps, 0.0)
+    }
+
+    /// Solves one step for a wheel force at a (mean) speed while the truck
+    /// accelerates at `accel_mps2`: in a locked gear the engine's inertia
+    /// takes its share of the engine torque.
+    pub fn solve_accelerating(
+        &self,
+        wheel_force_n: f64,
+        speed_mps: f64,
+        accel_mps2: f64,
+    ) -> Option<ConventionalStep> {
         let r = self.p.wheel_radius_m;
+        let inertia = self.p.engine.inertia_kgm2();
+        let wheel_alpha = if accel_mps2.is_finite() {
+            accel_mps2 / r
+        } else {
+            0.0
+        };
         let wheel_radps = speed_mps.max(0.0) / r;
         let wheel_torque_nm = wheel_force_n * r;
         let wheel_power_w = wheel_force_n * speed_mps.max(0.0);
@@ -235,7 +305,12 @@ impl Conventional {
         let idle = engine.idle_speed_radps();
 
         if wheel_force_n <= 0.0 {
-            return Some(self.coast_or_brake(wheel_torque_nm, wheel_radps, wheel_power_w));
+            return Some(self.coast_or_brake(
+                wheel_torque_nm,
+                wheel_radps,
+                wheel_power_w,
+                wheel_alpha,
+            ));
         }
 
         // Normal shift logic: the highest gear that keeps the engine above
@@ -259,33 +334,66 @@ impl Conventional {
                 {
                     continue;
                 }
-                let (we, tr) = self.engine_speed_and_ratio(turbine);
                 let turbine_torque = wheel_torque_nm / (ratio * self.driveline_efficiency);
-                let pump_torque = turbine_torque / tr;
-                let acc_torque = self.p.accessory_power_w / we;
-                let engine_torque = pump_torque + acc_torque;
-                let limit = engine.max_torque_nm(we)
-                    * if pass == 0 {
-                        self.p.shift_torque_share
-                    } else {
-                        1.0
-                    };
+                let limit_share = if pass == 0 {
+                    self.p.shift_torque_share
+                } else {
+                    1.0
+                };
+                let (we, engine_torque, flows) = if self.locked(i, turbine) {
+                    // Locked: the engine turns with the turbine and its
+                    // inertia, geared by `ratio`, takes its share.
+                    let we = turbine;
+                    let inertia_torque = inertia * wheel_alpha * ratio;
+                    let engine_torque =
+                        turbine_torque + self.p.accessory_power_w / we + inertia_torque;
+                    let turbine_power = turbine_torque * turbine;
+                    (
+                        we,
+                        engine_torque,
+                        Flows {
+                            engine_inertia_w: inertia_torque * we,
+                            converter_loss_w: 0.0,
+                            driveline_loss_w: turbine_power - wheel_power_w,
+                            brake_power_w: 0.0,
+                            wheel_power_w,
+                        },
+                    )
+                } else {
+                    let conv = &self.p.converter;
+                    let mut op = conv.for_turbine_torque(turbine, turbine_torque);
+                    if op.pump_speed_radps < idle {
+                        // The engine cannot idle slower: at idle the
+                        // converter creeps with more torque than needed,
+                        // and the brakes hold the rest.
+                        op = conv.at_pump_speed(turbine, idle);
+                    }
+                    let we = op.pump_speed_radps;
+                    if we > engine.max_speed_radps() {
+                        continue;
+                    }
+                    let engine_torque = op.pump_torque_nm + self.p.accessory_power_w / we;
+                    let pump_power = op.pump_torque_nm * we;
+                    let turbine_power = op.turbine_torque_nm * turbine;
+                    let brake =
+                        (turbine_power * self.driveline_efficiency - wheel_power_w).max(0.0);
+                    (
+                        we,
+                        engine_torque,
+                        Flows {
+                            engine_inertia_w: 0.0,
+                            converter_loss_w: pump_power - turbine_power,
+                            driveline_loss_w: turbine_power - wheel_power_w - brake,
+                            brake_power_w: brake,
+                            wheel_power_w,
+                        },
+                    )
+                };
+                let limit = engine.max_torque_nm(we) * limit_share;
                 if engine_torque > limit * (1.0 + 1e-12) {
                     continue;
                 }
-                let turbine_power = turbine_torque * turbine;
-                let pump_power = pump_torque * we;
-                return Some(self.finish(
-                    i as u8 + 1,
-                    we,
-                    engine_torque,
-                    Flows {
-                        converter_loss_w: pump_power - turbine_power,
-                        driveline_loss_w: turbine_power - wheel_power_w,
-                        brake_power_w: 0.0,
-                        wheel_power_w,
-                    },
-                ));
+                return Some(self.finish(i as u8 + 1, we, engine_torque, flows));
             }
         }
         None
@@ -300,35 +408,46 @@ impl Conventional {
         wheel_torque_nm: f64,
         wheel_radps: f64,
         wheel_power_w: f64,
+        wheel_alpha: f64,
     ) -> ConventionalStep {
         let engine = &self.p.engine;
         let idle = engine.idle_speed_radps();
         let n = self.overall.len();
+        // Engine braking needs the lock-up clutch: a slipping converter
+        // passes next to nothing backwards.
         let gear = (0..n).rev().find(|&i| {
             let t = wheel_radps * self.overall[i];
-            t >= self.p.min_shift_speed_radps && t <= engine.max_speed_radps()
+            t >= self.p.min_shift_speed_radps && t <= engine.max_speed_radps() && self.locked(i, t)
         });
         if let Some(i) = gear {
             let ratio = self.overall[i];
             let we = wheel_radps * ratio;
             let acc_torque = self.p.accessory_power_w / we;
+            let inertia_torque = self.p.engine.inertia_kgm2() * wheel_alpha * ratio;
             // Torque that reaches the engine from the wheels, after the
             // driveline has taken its losses on the way back.
             let back_torque = wheel_torque_nm * self.driveline_efficiency / ratio;
-            let wanted = back_torque + acc_torque;
+            let wanted = back_torque + acc_torque + inertia_torque;
             let engine_torque = wanted.max(engine.closed_throttle_torque_nm(we));
-            // The share of the wheel torque the driveline carried.
-            let carried_back = (engine_torque - acc_torque).min(0.0);
-            let carried_wheel_power = carried_back * we / self.driveline_efficiency;
-            let brake = (carried_wheel_power - wheel_power_w).max(0.0);
-            let turbine_power = carried_back * we;
+            // What the engine shaft passes into the driveline: the wheels'
+            // pull where the engine can absorb it, else what its friction,
+            // accessories and slowing inertia leave.
+            let carried = engine_torque - acc_torque - inertia_torque;
+            let pump_power = carried * we;
+            let at_wheels = if pump_power >= 0.0 {
+                pump_power * self.driveline_efficiency
+            } else {
+                pump_power / self.driveline_efficiency
+            };
+            let brake = (at_wheels - wheel_power_w).max(0.0);
             return self.finish(
                 i as u8 + 1,
                 we,
                 engine_torque,
                 Flows {
+                    engine_inertia_w: inertia_torque * we,
                     converter_loss_w: 0.0,
-                    driveline_loss_w: turbine_power - carried_wheel_power,
+                    driveline_loss_w: pump_power - wheel_power_w - brake,
                     brake_power_w: brake,
                     wheel_power_w,
                 },
@@ -340,6 +459,7 @@ impl Conventional {
             idle,
             acc_torque,
             Flows {
+                engine_inertia_w: 0.0,
                 converter_loss_w: 0.0,
                 driveline_loss_w: 0.0,
                 brake_power_w: -wheel_power_w,
@@ -356,6 +476,7 @@ impl Conventional {
         flows: Flows,
     ) -> ConventionalStep {
         let Flows {
+            engine_inertia_w,
             converter_loss_w,
             driveline_loss_w,
             brake_power_w,
@@ -372,6 +493,7 @@ impl Conventional {
             fuel_rate_kgps,
             fuel_power_w,
             engine_loss_w: fuel_power_w - shaft_power_w,
+            engine_inertia_w,
             converter_loss_w,
             driveline_loss_w,
             accessory_power_w: self.p.accessory_power_w,
@@ -389,9 +511,9 @@ impl crate::powertrain::Powertrain for Conventional {
     }
 
     fn reflected_inertia_kgm2(&self) -> f64 {
-        // The engine's inertia depends on the gear and is left out: over a
-        // cycle it stores and returns energy, and the quasi-static model
-        // keeps the driveline rigid (a documented simplification).
+        // The engine's inertia depends on the gear and the lock-up clutch,
+        // so it is not a fixed inertia at the wheels: each step takes it
+        // into account (`step_accelerating`).
         0.0
     }
 
@@ -405,12 +527,23 @@ impl crate::powertrain::Powertrain for Conventional {
 
     fn step(
         &self,
+        state: &(),
+        wheel_force_n: f64,
+        speed_mps: f64,
+        dt_s: f64,
+    ) -> Option<(crate::powertrain::StepPowers, ())> {
+        self.step_accelerating(state, wheel_force_n, speed_mps, 0.0, dt_s)
+    }
+
+    fn step_accelerating(
+        &self,
         _state: &(),
         wheel_force_n: f64,
         speed_mps: f64,
+        accel_mps2: f64,
         _dt_s: f64,
     ) -> Option<(crate::powertrain::StepPowers, ())> {
-        let s = self.solve(wheel_force_n, speed_mps)?;
+        let s = self.solve_accelerating(wheel_force_n, speed_mps, accel_mps2)?;
         Some((
             crate::powertrain::StepPowers {
                 fuel_rate_kgps: s.fuel_rate_kgps,
@@ -418,6 +551,7 @@ impl crate::powertrain::Powertrain for Conventional {
                 wheel_power_w: s.wheel_power_w,
                 brake_power_w: s.brake_power_w,
                 engine_loss_w: s.engine_loss_w,
+                engine_inertia_w: s.engine_inertia_w,
                 converter_loss_w: s.converter_loss_w,
                 driveline_loss_w: s.driveline_loss_w,
                 accessory_power_w: s.accessory_power_w,

@@ -52,14 +52,31 @@ impl StepContext<'_> {
             .tractive_force_n
     }
 
+    /// The ground cannot give the thrust that moving off takes: grade and
+    /// motion resistance at a standstill exceed the thrust at 100 % slip.
+    fn stuck(&self) -> bool {
+        let load = self.vehicle.road_load(
+            self.mass_kg,
+            self.equivalent_mass_kg,
+            0.0,
+            0.0,
+            self.grade,
+            &self.contact,
+        );
+        self.traction_limit_n() <= load.grade_force_n + self.contact.motion_resistance_n
+    }
+
+    /// The most thrust the ground gives: on soil, Janosi-Hanamoto thrust at
+    /// 100 % slip, which is below the Mohr-Coulomb limit.
     fn traction_limit_n(&self) -> f64 {
-        if self.contact.immobilized {
-            0.0
-        } else {
-            self.contact.max_traction_n
-        }
+        self.contact.thrust_limit_n()
     }
 }
+
+/// Highest wheel slip the drive loop accepts: the wheels' peripheral speed
+/// `v/(1 − i)` grows without bound as the slip nears 1, and past 98 % no
+/// powertrain turns fast enough anyway.
+pub const MAX_SLIP: f64 = 0.98;
 
 /// Moves the truck from `v0_mps` toward `v_demand_mps` over `dt_s`.
 pub fn advance<P: Powertrain>(
@@ -77,7 +94,22 @@ pub fn advance<P: Powertrain>(
         if f > 0.0 && f > traction {
             return None;
         }
-        let (powers, next) = pt.step(state, f, 0.5 * (v0_mps + v1), dt_s)?;
+        let v_mean = 0.5 * (v0_mps + v1);
+        // On soil the wheels slip to develop the thrust (Janosi-Hanamoto):
+        // the powertrain turns them at v/(1 − i), and the difference is
+        // slip loss.
+        let slip = ctx.contact.slip_for_thrust(f)?;
+        if slip > MAX_SLIP {
+            return None;
+        }
+        let v_wheel = v_mean / (1.0 - slip);
+        let (mut powers, next) =
+            pt.step_accelerating(state, f, v_wheel, (v1 - v0_mps) / dt_s, dt_s)?;
+        if slip > 0.0 {
+            let loss = f * (v_wheel - v_mean).max(0.0);
+            powers.slip_loss_w = loss;
+            powers.wheel_power_w -= loss;
+        }
         Some((f, powers, next))
     };
     if let Some((f, powers, next)) = attempt(v_demand_mps) {
@@ -154,6 +186,12 @@ pub struct Ledger {
     pub dcdc_loss_j: f64,
     pub ress_loss_j: f64,
     pub accessory_j: f64,
+    // physics-truck: engine inertia and wheel slip.
+    /// Net energy put into the engine's rotating parts (near zero from
+    /// idle to idle).
+    pub engine_inertia_j: f64,
+    /// Energy lost in wheel slip on soil.
+    pub slip_loss_j: f64,
 }
 
 impl Ledger {
@@ -171,6 +209,8 @@ impl Ledger {
         self.dcdc_loss_j += p.dcdc_loss_w * dt_s;
         self.ress_loss_j += p.ress_loss_w * dt_s;
         self.accessory_j += p.accessory_power_w * dt_s;
+        self.engine_inertia_j += p.engine_inertia_w * dt_s;
+        self.slip_loss_j += p.slip_loss_w * dt_s;
     }
 
     /// Sources minus sinks: zero when every joule is accounted for.
@@ -186,7 +226,9 @@ impl Ledger {
                 + self.inverter_loss_j
                 + self.dcdc_loss_j
                 + self.ress_loss_j
-                + self.accessory_j)
+                + self.accessory_j
+                + self.engine_inertia_j
+                + self.slip_loss_j)
     }
 }
 
@@ -209,6 +251,11 @@ pub struct CycleMetrics {
     pub distance_error_pct: f64,
     /// Share of steps that were saturated, %.
     pub saturated_time_pct: f64,
+    // physics-truck: slip on soil.
+    /// Share of the time the truck stood immobilized, %: it needed thrust
+    /// to move and no slip gave enough (or it was sunk past the model's
+    /// limit).
+    pub immobilized_time_pct: f64,
     pub powertrain_mass_kg: f64,
     pub powertrain_mass_increase_kg: f64,
     pub hybrid: Option<HybridMetrics>,
@@ -288,6 +335,7 @@ pub fn drive<P: Powertrain>(
     let (mut wheel_out_j, mut wheel_in_j, mut regen_j) = (0.0, 0.0, 0.0);
     let (mut max_err, mut sq_err) = (0.0_f64, 0.0);
     let (mut loss_actual, mut loss_rated, mut over_rated_s, mut saturated_s) = (0.0, 0.0, 0.0, 0.0);
+    let mut immobilized_s = 0.0;
 
     for k in 0..n - 1 {
         let dt = t[k + 1] - t[k];
@@ -318,6 +366,9 @@ pub fn drive<P: Powertrain>(
         }
         if step.saturated {
             saturated_s += dt;
+            if step.speed_next_mps <= 0.0 && v[k + 1] > 0.0 && ctx.stuck() {
+                immobilized_s += dt;
+            }
         }
         state = step.state;
         v_now = step.speed_next_mps;
@@ -378,6 +429,7 @@ pub fn drive<P: Powertrain>(
             rms_speed_error_mps: (sq_err / (n - 1) as f64).sqrt(),
             distance_error_pct: pct(demanded - distance, demanded),
             saturated_time_pct: pct(saturated_s, duration),
+            immobilized_time_pct: pct(immobilized_s, duration),
             powertrain_mass_kg: pt_mass,
             powertrain_mass_increase_kg: pt_mass - vehicle.stock_powertrain_mass_kg(),
             hybrid,

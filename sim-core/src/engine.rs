@@ -200,6 +200,10 @@ pub struct Engine {
     fuel_density_kgpm3: f64,
     specific_mass_kgpw: f64,
     specific_inertia_m2: f64,
+    /// Cap on the full-load mean effective pressure, Pa (infinite unless
+    /// [`Engine::with_torque_to_power`] set one): how a curve is made to
+    /// reproduce a rated peak torque, kept when the engine is rescaled.
+    bmep_cap_pa: f64,
     // Derived in `finish`, so that the step functions only multiply.
     piston_speed_per_radps: f64,
     torque_per_pa: f64,
@@ -225,6 +229,7 @@ impl Engine {
             fuel_density_kgpm3: DIESEL_DENSITY_KGPM3,
             specific_mass_kgpw: SPECIFIC_MASS_KGPW,
             specific_inertia_m2: SPECIFIC_INERTIA_M2,
+            bmep_cap_pa: f64::INFINITY,
             piston_speed_per_radps: 0.0,
             torque_per_pa: 0.0,
             pa_per_torque: 0.0,
@@ -377,6 +382,7 @@ impl Engine {
             fuel_density_kgpm3,
             specific_mass_kgpw: SPECIFIC_MASS_KGPW,
             specific_inertia_m2: SPECIFIC_INERTIA_M2,
+            bmep_cap_pa: f64::INFINITY,
             piston_speed_per_radps: 0.0,
             torque_per_pa: 0.0,
             pa_per_torque: 0.0,
@@ -500,6 +506,60 @@ impl Engine {
             FullLoad::Shape(shape) => shape.bmep_max_pa(s_mps),
             FullLoad::Table(t) => t.eval(s_mps),
         }
+        .min(self.bmep_cap_pa)
+    }
+
+    /// Highest full-load torque over the speed range (a dense scan; used
+    /// when an engine is built, never per step).
+    pub fn peak_torque_nm(&self) -> f64 {
+        const N: usize = 2000;
+        let (lo, hi) = (self.idle_speed_radps, self.max_speed_radps);
+        (0..=N)
+            .map(|k| self.max_torque_nm(lo + (hi - lo) * k as f64 / N as f64))
+            .fold(0.0, f64::max)
+    }
+
+    /// The same engine with its full-load curve capped so that its peak
+    /// torque over its maximum power is `torque_per_power` (N·m per W): a
+    /// rated torque and power, such as a table's 246 kW and 1128 N·m, are
+    /// met by capping the curve and then scaling it with
+    /// [`Engine::scaled_to_power`], which keeps the cap in mean effective
+    /// pressure and hence the ratio. The cap can only lower the curve: a
+    /// ratio above the curve's own is refused.
+    pub fn with_torque_to_power(&self, torque_per_power: f64) -> Result<Engine, ParamError> {
+        positive("max_torque_nm", torque_per_power)?;
+        let own = self.peak_torque_nm() / self.max_power_w;
+        if torque_per_power > own * (1.0 + 1e-9) {
+            return Err(ParamError::new(
+                "max_torque_nm",
+                format!(
+                    "asks for {:.1} N·m at {:.1} kW, more than the curve's own {:.1} N·m at that \
+                     power; a full-load curve can only be capped",
+                    torque_per_power * self.max_power_w,
+                    self.max_power_w / 1e3,
+                    own * self.max_power_w
+                ),
+            ));
+        }
+        let ratio = |cap: f64| {
+            let mut e = self.clone();
+            e.bmep_cap_pa = cap;
+            let e = e.finish();
+            (e.peak_torque_nm() / e.max_power_w, e)
+        };
+        // The ratio rises with the cap (torque falls in proportion to it,
+        // power less or not at all), so bisection on the cap finds it.
+        let top = self.peak_torque_nm() * self.pa_per_torque;
+        let (mut lo, mut hi) = (0.0, top);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if ratio(mid).0 < torque_per_power {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Ok(ratio(hi).1)
     }
 
     pub fn displacement_m3(&self) -> f64 {

@@ -11,6 +11,7 @@ pub mod attainable;
 pub mod bekker;
 pub mod control;
 pub mod conventional;
+pub mod converter;
 pub mod cycle;
 pub mod drive;
 pub mod engine;

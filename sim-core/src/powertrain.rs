@@ -41,6 +41,14 @@ pub struct StepPowers {
     /// Loss of one traction motor had it run at its rated torque at this
     /// step's speed: the denominator of the thermal stress factor.
     pub motor_rated_loss_w: f64,
+    // physics-truck: engine inertia and wheel slip in the ledger.
+    /// Power into the kinetic energy of the engine's rotating parts
+    /// (negative as they slow): a store, not a loss, that returns to zero
+    /// over a cycle from idle to idle.
+    pub engine_inertia_w: f64,
+    /// Power lost in wheel slip on deformable soil, set by the drive loop:
+    /// thrust times the slip speed.
+    pub slip_loss_w: f64,
 }
 
 impl StepPowers {
@@ -57,6 +65,8 @@ impl StepPowers {
             + self.dcdc_loss_w
             + self.ress_loss_w
             + self.accessory_power_w
+            + self.engine_inertia_w
+            + self.slip_loss_w
     }
 }
 
@@ -89,6 +99,21 @@ pub trait Powertrain {
         speed_mps: f64,
         dt_s: f64,
     ) -> Option<(StepPowers, Self::State)>;
+
+    /// [`Powertrain::step`] knowing the vehicle's acceleration over the
+    /// step, for powertrains whose rotating inertia is not a fixed inertia
+    /// at the wheels (the conventional truck's engine, geared by the gear
+    /// in use). The drive loop calls this one.
+    fn step_accelerating(
+        &self,
+        state: &Self::State,
+        wheel_force_n: f64,
+        speed_mps: f64,
+        _accel_mps2: f64,
+        dt_s: f64,
+    ) -> Option<(StepPowers, Self::State)> {
+        self.step(state, wheel_force_n, speed_mps, dt_s)
+    }
 
     /// Stored energy in the RESS, for the ledger (zero without one).
     fn stored_energy_j(&self, state: &Self::State) -> f64;

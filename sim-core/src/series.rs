@@ -551,6 +551,8 @@ impl Powertrain for Series {
             motor_torque_nm: tr.motor_torque_nm,
             motor_rated_torque_nm: rated,
             motor_rated_loss_w: self.n_motors * rated_op.machine_loss_w,
+            // Engine inertia (conventional) and slip (drive loop) stay zero.
+            ..StepPowers::default()
         };
         Some((
             powers,

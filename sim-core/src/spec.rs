@@ -9,8 +9,9 @@ use serde::Deserialize;
 
 use crate::control::{Controller, EcmsParams, ThermostatParams};
 use crate::conventional::{Conventional, ConventionalParams};
+use crate::converter::{Converter, default_characteristic};
 use crate::engine::Engine;
-use crate::error::{ParamError, positive};
+use crate::error::{ParamError, in_range, positive};
 use crate::machine::Machine;
 use crate::ress::{NimhCell, Ress, UltracapCell};
 use crate::series::{Series, SeriesParams};
@@ -67,7 +68,15 @@ pub struct EngineSpec {
     /// sets the speed range over which the normalized map is used.
     #[serde(default)]
     pub stroke_m: Option<f64>,
+    /// Rated power of the stock truck's engine.
     pub max_power_w: f64,
+    // physics-truck: Table 2 fidelity.
+    /// Rated peak torque of the stock engine, if the curve's own is not
+    /// it: the full-load curve is capped so that it makes this torque at
+    /// `max_power_w` (paper Table 2: 1128 N·m at 246 kW), and keeps the
+    /// same torque-to-power ratio when a design resizes the engine.
+    #[serde(default)]
+    pub max_torque_nm: Option<f64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -82,6 +91,91 @@ pub struct ConventionalSpec {
     pub min_shift_speed_radps: f64,
     pub shift_torque_share: f64,
     pub transmission_mass_kg: f64,
+    // physics-truck: the stock reference stays the stock truck.
+    /// Engine rating of the conventional truck when a design resizes it
+    /// (`engine_hp`); absent, the stock `[engine] max_power_w`. The stock
+    /// truck, whose powertrain mass is the reference of "increase in
+    /// powertrain mass", always has the stock engine.
+    #[serde(default)]
+    pub engine_power_w: Option<f64>,
+    // physics-truck: torque converter characteristic and lock-up.
+    /// Converter speed ratios (turbine over pump) of the characteristic,
+    /// from 0 (stall), below 1; with the two tables below. Absent, the
+    /// default shape of [`crate::converter`] at `converter_stall_ratio`,
+    /// sized to the engine (an assumption the output names).
+    #[serde(default)]
+    pub converter_speed_ratios: Option<Vec<f64>>,
+    /// Torque ratio at each speed ratio; the first is the stall ratio.
+    #[serde(default)]
+    pub converter_torque_ratios: Option<Vec<f64>>,
+    /// Capacity factor K = pump speed / √(pump torque) at each speed
+    /// ratio, rad/s per √(N·m).
+    #[serde(default)]
+    pub converter_capacity_factors: Option<Vec<f64>>,
+    /// Lowest gear with lock-up (1-based); absent, 2.
+    #[serde(default)]
+    pub lockup_from_gear: Option<u8>,
+    /// Turbine speed above which the lock-up clutch engages; absent,
+    /// 1100 rpm.
+    #[serde(default)]
+    pub lockup_speed_radps: Option<f64>,
+}
+
+/// Lowest lock-up gear when a vehicle file names none (an assumption:
+/// heavy-duty automatics drive first gear through the converter and lock
+/// up from second).
+pub const DEFAULT_LOCKUP_FROM_GEAR: u8 = 2;
+/// Lock-up turbine speed when a vehicle file names none: 1100 rpm, an
+/// assumption above the idle of any heavy-duty diesel.
+pub const DEFAULT_LOCKUP_SPEED_RADPS: f64 = 1100.0 * std::f64::consts::PI / 30.0;
+/// Sizing of the default converter: the engine at full load stalls the
+/// converter at this share of its governed speed (an assumption; 1820 rpm
+/// on a 2600 rpm engine).
+pub const DEFAULT_STALL_SPEED_SHARE: f64 = 0.7;
+
+impl ConventionalSpec {
+    /// The converter the file describes, or the default one sized to
+    /// `engine`.
+    fn converter(&self, engine: &Engine) -> Result<Converter, ParamError> {
+        let f = "conventional";
+        in_range(
+            &format!("{f}.converter_stall_ratio"),
+            self.converter_stall_ratio,
+            1.0,
+            5.0,
+        )?;
+        match (
+            &self.converter_speed_ratios,
+            &self.converter_torque_ratios,
+            &self.converter_capacity_factors,
+        ) {
+            (None, None, None) => {
+                let stall = DEFAULT_STALL_SPEED_SHARE * engine.max_speed_radps();
+                let k = stall / engine.max_torque_nm(stall).sqrt();
+                let (sr, tr, k) = default_characteristic(self.converter_stall_ratio, k);
+                Converter::new(f, &sr, &tr, &k)
+            }
+            (Some(sr), Some(tr), Some(k)) => {
+                if let Some(t0) = tr.first()
+                    && (t0 - self.converter_stall_ratio).abs() > 1e-9
+                {
+                    return Err(ParamError::new(
+                        format!("{f}.converter_torque_ratios[0]"),
+                        format!(
+                            "is the stall ratio and must equal converter_stall_ratio {}, got {t0}",
+                            self.converter_stall_ratio
+                        ),
+                    ));
+                }
+                Converter::new(f, sr, tr, k)
+            }
+            _ => Err(ParamError::new(
+                format!("{f}.converter_speed_ratios"),
+                "converter_speed_ratios, converter_torque_ratios and \
+                 converter_capacity_factors go together: give all three or none",
+            )),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -146,21 +240,64 @@ impl TruckSpec {
         }
     }
 
-    /// The stock conventional powertrain, on the given base engine scaled to
-    /// the file's engine power.
+    /// The base engine with the file's stroke and, if the file gives a
+    /// rated torque, the full-load curve capped to reproduce it at the stock
+    /// rating; then scaled to `power_w` (`field` names where that power
+    /// came from, `scope` where the engine's own errors belong).
+    fn engine_at(
+        &self,
+        base_engine: &Engine,
+        field: &str,
+        scope: &str,
+        power_w: f64,
+    ) -> Result<Engine, ParamError> {
+        let mut engine = self.stroked(base_engine)?;
+        if let Some(torque) = self.engine.max_torque_nm {
+            let stock_w = positive("engine.max_power_w", self.engine.max_power_w)?;
+            positive("engine.max_torque_nm", torque)?;
+            engine = engine
+                .scaled_to_power(stock_w)
+                .and_then(|e| e.with_torque_to_power(torque / stock_w))
+                .map_err(|e| e.within("engine"))?;
+        }
+        engine
+            .scaled_to_power(positive(field, power_w)?)
+            .map_err(|e| e.within(scope))
+    }
+
+    /// The stock conventional truck: the file's `[conventional]` table on
+    /// the stock engine, whatever a design sets. Its mass is the reference
+    /// of "increase in powertrain mass".
+    pub fn stock_conventional(&self, base_engine: &Engine) -> Result<Conventional, ParamError> {
+        let mut stock = self.clone();
+        stock.conventional.engine_power_w = None;
+        stock.conventional(base_engine)
+    }
+
+    /// The conventional powertrain, on the given base engine scaled to the
+    /// design's engine power (`conventional.engine_power_w`) or, without
+    /// one, the stock engine power.
     pub fn conventional(&self, base_engine: &Engine) -> Result<Conventional, ParamError> {
         let c = &self.conventional;
-        let engine = self
-            .stroked(base_engine)?
-            .scaled_to_power(positive("engine.max_power_w", self.engine.max_power_w)?)
-            .map_err(|e| e.within("engine"))?;
+        let engine = match c.engine_power_w {
+            Some(w) => self.engine_at(base_engine, "conventional.engine_power_w", "engine", w)?,
+            None => self.engine_at(
+                base_engine,
+                "engine.max_power_w",
+                "engine",
+                self.engine.max_power_w,
+            )?,
+        };
+        let converter = c.converter(&engine)?;
         Conventional::new(ConventionalParams {
             engine,
             gear_ratios: c.gear_ratios.clone(),
             gearbox_efficiency: c.gearbox_efficiency,
             final_drive_ratio: c.final_drive_ratio,
             final_drive_efficiency: c.final_drive_efficiency,
-            converter_stall_ratio: c.converter_stall_ratio,
+            converter,
+            lockup_from_gear: c.lockup_from_gear.unwrap_or(DEFAULT_LOCKUP_FROM_GEAR),
+            lockup_speed_radps: c.lockup_speed_radps.unwrap_or(DEFAULT_LOCKUP_SPEED_RADPS),
             accessory_power_w: c.accessory_power_w,
             min_shift_speed_radps: c.min_shift_speed_radps,
             shift_torque_share: c.shift_torque_share,
@@ -177,7 +314,7 @@ impl TruckSpec {
     /// reference for "increase in powertrain mass".
     pub fn vehicle(&self, base_engine: &Engine) -> Result<Vehicle, ParamError> {
         let v = &self.vehicle;
-        let stock = self.conventional(base_engine)?;
+        let stock = self.stock_conventional(base_engine)?;
         Vehicle::new(VehicleParams {
             curb_mass_kg: v.curb_mass_kg,
             payload_kg: v.payload_kg,
@@ -204,10 +341,12 @@ impl TruckSpec {
             field: e.field.replacen("powertrain", "series", 1),
             ..e
         };
-        let engine = self
-            .stroked(base_engine)?
-            .scaled_to_power(positive("series.engine_power_w", s.engine_power_w)?)
-            .map_err(|e| e.within("series.engine"))?;
+        let engine = self.engine_at(
+            base_engine,
+            "series.engine_power_w",
+            "series.engine",
+            s.engine_power_w,
+        )?;
         let generator = Machine::generator(s.generator_power_w)
             .map_err(|e| e.within("series.generator_power_w"))?;
         let motor = Machine::traction_motor(s.motor_peak_torque_nm)

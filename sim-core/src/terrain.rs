@@ -224,6 +224,66 @@ pub struct GroundContact {
     /// Stuck: sinkage beyond the model's validity, or thrust that cannot
     /// exceed the motion resistance.
     pub immobilized: bool,
+    // physics-truck: thrust against slip.
+    /// On soil, the contact length over the soil's shear deformation
+    /// modulus, `l/K`, of the driven elements: thrust at slip `i` is
+    /// `max_traction_n · f(i·l/K)` with the Janosi-Hanamoto fraction
+    /// `f(x) = 1 − (1 − e^(−x))/x` (Wong 2.56). `None` on friction ground,
+    /// where the model has no slip.
+    pub slip_length_ratio: Option<f64>,
+}
+
+/// The Janosi-Hanamoto thrust fraction `f(x) = 1 − (1 − e^(−x))/x` at
+/// `x = i·l/K` (see [`bekker::thrust_n`]).
+#[inline]
+pub fn thrust_fraction(x: f64) -> f64 {
+    if x > 1e-12 {
+        1.0 + (-x).exp_m1() / x
+    } else {
+        0.5 * x.max(0.0)
+    }
+}
+
+impl GroundContact {
+    /// The most thrust the ground gives at up to 100 % slip: the Mohr-Coulomb
+    /// limit on friction ground, Janosi-Hanamoto at slip 1 on soil; zero
+    /// when immobilized.
+    pub fn thrust_limit_n(&self) -> f64 {
+        if self.immobilized {
+            return 0.0;
+        }
+        match self.slip_length_ratio {
+            None => self.max_traction_n,
+            Some(r) => self.max_traction_n * thrust_fraction(r),
+        }
+    }
+
+    /// The slip (0..1) at which the driven running gear develops
+    /// `thrust_n`, or `None` where no slip suffices. Zero on friction
+    /// ground and for no thrust.
+    pub fn slip_for_thrust(&self, thrust_n: f64) -> Option<f64> {
+        if thrust_n <= 0.0 {
+            return Some(0.0);
+        }
+        if thrust_n > self.thrust_limit_n() {
+            return None;
+        }
+        let Some(r) = self.slip_length_ratio else {
+            return Some(0.0);
+        };
+        let target = thrust_n / self.max_traction_n;
+        // f rises monotonically with x from 0; bisect on x in [0, l/K].
+        let (mut lo, mut hi) = (0.0, r);
+        for _ in 0..48 {
+            let mid = 0.5 * (lo + hi);
+            if thrust_fraction(mid) < target {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Some((hi / r).min(1.0))
+    }
 }
 
 impl Terrain {
@@ -250,13 +310,13 @@ impl Terrain {
             0.0
         };
         let hysteresis_n = self.rolling_resistance_coeff * n;
-        let (max_traction_n, soil_resistance_n, sunk) = match &self.traction {
+        let (max_traction_n, soil_resistance_n, sunk, slip_length_ratio) = match &self.traction {
             Traction::Friction { mu } => {
                 let driven_share = match gear {
                     RunningGear::Wheels(w) => driven_share(w),
                     RunningGear::Tracks(_) => 1.0,
                 };
-                (mu * n * driven_share, 0.0, false)
+                (mu * n * driven_share, 0.0, false, None)
             }
             Traction::Soil(soil) => {
                 let (per, count, driven) = self.soil_contact(soil, gear, n);
@@ -264,6 +324,7 @@ impl Terrain {
                     driven * per.max_thrust_n,
                     count * per.motion_resistance_n(),
                     per.sinkage_immobilized(),
+                    Some(per.contact_length_m / soil.shear_deformation_modulus_m),
                 )
             }
         };
@@ -272,6 +333,7 @@ impl Terrain {
             max_traction_n,
             motion_resistance_n,
             immobilized: sunk || max_traction_n <= motion_resistance_n,
+            slip_length_ratio,
         }
     }
 

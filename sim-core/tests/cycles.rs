@@ -65,11 +65,27 @@ fn per_gear_forces_follow_the_papers_formula() {
     let road = terrain_by_name("hard_road").unwrap();
     let att = Attainable::new(&trucks.vehicle, &pt, &road, 0.0);
     // At rest only first gear works, through the converter at its stall
-    // ratio, the engine at idle: (T_max(idle) − P_acc/ω_idle) × 2.2 × 6.93
-    // × 7.8 × 0.95 × 0.93 / 0.59.
+    // ratio: the engine runs up to where the converter absorbs all it can
+    // give, (T_max(ω) − P_acc/ω) = (ω/K)² with K = 5.612 rad/s per √(N·m)
+    // (examples/fmtv.toml), and the wheels get 2.2 times that torque ×
+    // 6.93 × 7.8 × 0.95 × 0.93 / 0.59.
     let e = pt.engine();
-    let idle = e.idle_speed_radps();
-    let f1 = (e.max_torque_nm(idle) - 8000.0 / idle) * 2.2 * 6.93 * 7.8 * 0.95 * 0.93 / 0.59;
+    let surplus = |w: f64| e.max_torque_nm(w) - 8000.0 / w - (w / 5.612).powi(2);
+    let (mut lo, mut hi) = (e.idle_speed_radps(), e.max_speed_radps());
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if surplus(mid) > 0.0 {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    // The engine stalls the converter near 1800 rpm, the sizing of K.
+    assert!(
+        (lo * 30.0 / std::f64::consts::PI - 1800.0).abs() < 60.0,
+        "{lo} rad/s"
+    );
+    let f1 = (lo / 5.612).powi(2) * 2.2 * 6.93 * 7.8 * 0.95 * 0.93 / 0.59;
     let gears = att.gear_forces_n(0.0);
     assert_eq!(gears.len(), 7);
     assert!((gears[0].unwrap() - f1).abs() < 1e-6 * f1);

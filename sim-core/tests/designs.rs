@@ -80,7 +80,7 @@ proptest! {
         spec.series.axle_ratio = axle_ratio;
         spec.conventional.final_drive_ratio = axle_ratio;
         spec.series.engine_power_w = engine_kw * 1e3;
-        spec.engine.max_power_w = engine_kw * 1e3;
+        spec.conventional.engine_power_w = Some(engine_kw * 1e3);
         spec.series.generator_power_w = generator_kw * 1e3;
         spec.series.storage_type = if nimh { StorageType::Nimh } else { StorageType::Ultracapacitor };
         spec.series.storage_parallel = parallel;

@@ -84,7 +84,7 @@ fn sixty_percent_grade_separates_strong_designs_from_weak_ones() {
 #[test]
 fn an_underpowered_truck_misses_the_trace_and_never_exceeds_its_force_limit() {
     let mut spec = fmtv();
-    spec.engine.max_power_w = 60_000.0;
+    spec.conventional.engine_power_w = Some(60_000.0);
     let t = Trucks::new(spec);
     let pt = t.conventional();
     let cycle = shared_cycle("uddshdv");
