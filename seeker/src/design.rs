@@ -247,6 +247,33 @@ pub fn apply(spec: &mut TruckSpec, name: &str, value: &Value) -> Result<(), Desi
 mod tests {
     use super::*;
 
+    /// The paper's Figs. 13-15 trade engine power against mass: at 305,
+    /// 330 and 355 hp the vehicle and its powertrain mass increase must
+    /// grow with the engine, against a stock truck that stays the same.
+    #[test]
+    fn engine_hp_reaches_the_mass_increase_and_leaves_the_stock_truck_alone() {
+        use sim_core::spec::ControllerKind;
+        let base: TruckSpec = toml::from_str(include_str!("../../examples/fmtv.toml")).unwrap();
+        let engine = sim_core::Engine::default_diesel();
+        let stock = base.vehicle(&engine).unwrap().stock_powertrain_mass_kg();
+        let mut last: Option<(f64, f64)> = None;
+        for hp in [305.0, 330.0, 355.0] {
+            let mut spec = base.clone();
+            apply(&mut spec, "engine_hp", &Value::Number(hp)).unwrap();
+            let vehicle = spec.vehicle(&engine).unwrap();
+            assert_eq!(vehicle.stock_powertrain_mass_kg(), stock);
+            let pt = spec.series(&engine, &vehicle, ControllerKind::Ecms).unwrap();
+            let mass = vehicle.mass_kg(pt.mass_kg());
+            let increase = pt.mass_kg() - stock;
+            if let Some((m, i)) = last {
+                // 25 hp of engine at 4.2 kg/kW: 78.3 kg.
+                assert!((mass - m - 78.3).abs() < 0.1, "{hp} hp: {mass} after {m}");
+                assert!(increase > i, "{hp} hp: {increase} after {i}");
+            }
+            last = Some((mass, increase));
+        }
+    }
+
     #[test]
     fn assignments_parse_with_types() {
         let a = parse_assignments("axle_ratio=9.8, storage_type=nimh,engine_hp=355").unwrap();

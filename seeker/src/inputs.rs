@@ -53,6 +53,9 @@ pub struct TruckFile {
     pub spec: TruckSpec,
     /// The base engine: the default model, or the file's tabulated map.
     pub base_engine: Engine,
+    /// The file as a TOML table, to tell which keys it set and which
+    /// defaults applied ([`crate::assumptions`]).
+    pub raw: toml::Table,
 }
 
 pub fn load_truck(path: &Path) -> Result<TruckFile, InputError> {
@@ -60,7 +63,9 @@ pub fn load_truck(path: &Path) -> Result<TruckFile, InputError> {
 }
 
 pub fn load_truck_from(files: &dyn Files, path: &Path) -> Result<TruckFile, InputError> {
-    let spec: TruckSpec = parse_toml(path, &files.read(path)?)?;
+    let text = files.read(path)?;
+    let spec: TruckSpec = parse_toml(path, &text)?;
+    let raw: toml::Table = parse_toml(path, &text)?;
     let base_engine = match &spec.engine.map_file {
         None => Engine::default_diesel(),
         Some(map) => {
@@ -73,6 +78,7 @@ pub fn load_truck_from(files: &dyn Files, path: &Path) -> Result<TruckFile, Inpu
         path: path.to_path_buf(),
         spec,
         base_engine,
+        raw,
     })
 }
 

@@ -4,6 +4,7 @@
 //! at the edge, and handed to `sim-core` as data; results are converted to the
 //! engineering units users expect (mph, hp, gallons) only here too.
 
+pub mod assumptions;
 pub mod coordinator;
 pub mod cycle_cmd;
 pub mod cycle_io;

@@ -15,6 +15,7 @@ use sim_core::powertrain::Powertrain;
 use sim_core::spec::ControllerKind;
 use sim_core::terrain::terrain_by_name;
 
+use crate::assumptions::{self, Assumption};
 use crate::design::{self, DesignError, Value};
 use crate::inputs::{InputError, load_cycle, load_truck};
 use crate::metrics::{Metric, accel_metrics, cycle_metrics};
@@ -72,6 +73,8 @@ pub enum SimulateError {
 pub struct Report {
     pub title: String,
     pub metrics: Vec<Metric>,
+    /// Every default applied that the vehicle file did not choose.
+    pub assumptions: Vec<Assumption>,
 }
 
 impl Report {
@@ -86,6 +89,12 @@ impl Report {
                 m.unit
             ));
         }
+        if !self.assumptions.is_empty() {
+            out.push_str("assumptions (defaults the vehicle file did not set):\n");
+            for a in &self.assumptions {
+                out.push_str(&format!("  {} = {} ({})\n", a.name, a.value, a.source));
+            }
+        }
         out
     }
 
@@ -94,6 +103,10 @@ impl Report {
         for m in &self.metrics {
             map.insert(m.name.to_string(), serde_json::json!(m.value));
         }
+        map.insert(
+            "assumptions".to_string(),
+            serde_json::json!(self.assumptions),
+        );
         serde_json::Value::Object(map).to_string()
     }
 }
@@ -119,7 +132,8 @@ pub fn simulate(cfg: &SimulateConfig) -> Result<Report, SimulateError> {
     let terrain = terrain_by_name(&cfg.terrain)
         .ok_or_else(|| SimulateError::UnknownTerrain(cfg.terrain.clone()))?;
     let vehicle = truck.spec.vehicle(&truck.base_engine).map_err(param)?;
-    match cfg.powertrain {
+    let applied = assumptions::applied(&truck.raw, &truck.spec, cfg.powertrain, cfg.controller);
+    let report = match cfg.powertrain {
         PowertrainKind::Conventional => {
             let pt = truck.spec.conventional(&truck.base_engine).map_err(param)?;
             run(cfg, &vehicle, &pt, |_| (), &terrain, "conventional truck")
@@ -142,7 +156,11 @@ pub fn simulate(cfg: &SimulateConfig) -> Result<Report, SimulateError> {
                 name,
             )
         }
-    }
+    }?;
+    Ok(Report {
+        assumptions: applied,
+        ..report
+    })
 }
 
 fn run<P: Powertrain>(
@@ -167,6 +185,7 @@ fn run<P: Powertrain>(
             Ok(Report {
                 title: format!("{name} on {}", path.display()),
                 metrics: cycle_metrics(&out.metrics),
+                assumptions: vec![],
             })
         }
         TestSpec::Accel { grade_pct } => {
@@ -178,6 +197,7 @@ fn run<P: Powertrain>(
                     terrain.name
                 ),
                 metrics: accel_metrics(&a),
+                assumptions: vec![],
             })
         }
     }
@@ -192,13 +212,14 @@ fn write_trace(path: &std::path::Path, out: &DriveOutcome) -> std::io::Result<()
         "time_s,speed_demand_mps,speed_mps,grade_pct,terrain,wheel_force_n,force_limit_n,saturated,soe,\
 fuel_rate_kgps,wheel_power_w,brake_power_w,engine_speed_radps,engine_torque_nm,gear,genset_power_w,\
 ress_terminal_power_w,motor_speed_radps,motor_torque_nm,engine_loss_w,converter_loss_w,driveline_loss_w,\
-generator_loss_w,motor_loss_w,inverter_loss_w,dcdc_loss_w,ress_loss_w,accessory_power_w"
+generator_loss_w,motor_loss_w,inverter_loss_w,dcdc_loss_w,ress_loss_w,accessory_power_w,\
+engine_inertia_w,slip_loss_w"
     )?;
     for r in &out.trace {
         let p = &r.powers;
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.time_s,
             r.speed_demand_mps,
             r.speed_mps,
@@ -226,7 +247,9 @@ generator_loss_w,motor_loss_w,inverter_loss_w,dcdc_loss_w,ress_loss_w,accessory_
             p.inverter_loss_w,
             p.dcdc_loss_w,
             p.ress_loss_w,
-            p.accessory_power_w
+            p.accessory_power_w,
+            p.engine_inertia_w,
+            p.slip_loss_w
         )?;
     }
     w.flush()

@@ -541,25 +541,37 @@ impl Engine {
                 ),
             ));
         }
-        let ratio = |cap: f64| {
+        let capped = |cap: f64| {
             let mut e = self.clone();
             e.bmep_cap_pa = cap;
-            let e = e.finish();
-            (e.peak_torque_nm() / e.max_power_w, e)
+            e.finish()
         };
-        // The ratio rises with the cap (torque falls in proportion to it,
-        // power less or not at all), so bisection on the cap finds it.
-        let top = self.peak_torque_nm() * self.pa_per_torque;
+        // Usually the cap stays below the power peak: the power is kept and
+        // the cap is the rated torque itself, one evaluation.
+        let direct = capped(torque_per_power * self.max_power_w * self.pa_per_torque);
+        if (direct.max_power_w - self.max_power_w).abs() <= 1e-9 * self.max_power_w {
+            return Ok(direct);
+        }
+        // Otherwise the cap cuts into the power peak too. The ratio peak
+        // torque / power rises with the cap (torque falls in proportion to
+        // it, power less), and peak torque under a cap is the lesser of the
+        // cap and the curve's own peak, so bisection on the cap finds it.
+        let own_peak = self.peak_torque_nm();
+        let ratio = |cap: f64| {
+            let e = capped(cap);
+            (cap * e.torque_per_pa).min(own_peak) / e.max_power_w
+        };
+        let top = own_peak * self.pa_per_torque;
         let (mut lo, mut hi) = (0.0, top);
-        for _ in 0..60 {
+        for _ in 0..40 {
             let mid = 0.5 * (lo + hi);
-            if ratio(mid).0 < torque_per_power {
+            if ratio(mid) < torque_per_power {
                 lo = mid;
             } else {
                 hi = mid;
             }
         }
-        Ok(ratio(hi).1)
+        Ok(capped(hi))
     }
 
     pub fn displacement_m3(&self) -> f64 {
