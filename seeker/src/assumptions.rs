@@ -191,9 +191,17 @@ mod tests {
     fn the_example_names_its_converter_so_only_the_model_defaults_are_listed() {
         let text = include_str!("../../examples/fmtv.toml");
         let (spec, raw) = spec_and_raw(text);
-        let conv = applied(&raw, &spec, PowertrainKind::Conventional, ControllerKind::Ecms);
+        let conv = applied(
+            &raw,
+            &spec,
+            PowertrainKind::Conventional,
+            ControllerKind::Ecms,
+        );
         let names: Vec<&str> = conv.iter().map(|a| a.name.as_str()).collect();
-        assert!(!names.iter().any(|n| n.starts_with("conventional.")), "{names:?}");
+        assert!(
+            !names.iter().any(|n| n.starts_with("conventional.")),
+            "{names:?}"
+        );
         assert!(names.contains(&"engine.map_file"));
         let hybrid = applied(&raw, &spec, PowertrainKind::Series, ControllerKind::Ecms);
         let ecms: Vec<_> = hybrid
@@ -201,7 +209,10 @@ mod tests {
             .filter(|a| a.name.starts_with("ecms."))
             .collect();
         assert_eq!(ecms.len(), 6, "{hybrid:?}");
-        assert!(ecms.iter().any(|a| a.name == "ecms.recovered_share" && a.value == "0.3"));
+        assert!(
+            ecms.iter()
+                .any(|a| a.name == "ecms.recovered_share" && a.value == "0.3")
+        );
     }
 
     #[test]
@@ -211,7 +222,12 @@ mod tests {
             include_str!("../../examples/fmtv.toml")
         );
         let (spec, raw) = spec_and_raw(&text);
-        let list = applied(&raw, &spec, PowertrainKind::Series, ControllerKind::Thermostat);
+        let list = applied(
+            &raw,
+            &spec,
+            PowertrainKind::Series,
+            ControllerKind::Thermostat,
+        );
         let names: Vec<&str> = list.iter().map(|a| a.name.as_str()).collect();
         assert!(!names.contains(&"thermostat.on_position"));
         assert!(names.contains(&"thermostat.off_position"));

@@ -262,7 +262,9 @@ mod tests {
             apply(&mut spec, "engine_hp", &Value::Number(hp)).unwrap();
             let vehicle = spec.vehicle(&engine).unwrap();
             assert_eq!(vehicle.stock_powertrain_mass_kg(), stock);
-            let pt = spec.series(&engine, &vehicle, ControllerKind::Ecms).unwrap();
+            let pt = spec
+                .series(&engine, &vehicle, ControllerKind::Ecms)
+                .unwrap();
             let mass = vehicle.mass_kg(pt.mass_kg());
             let increase = pt.mass_kg() - stock;
             if let Some((m, i)) = last {

@@ -216,3 +216,111 @@ fn bad_input_gets_a_clear_error() {
     ]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("cannot read nope.toml"));
 }
+
+#[test]
+fn json_lists_every_default_the_run_applied_under_assumptions() {
+    let cycle = shared_cycle("cbdtruck");
+    let run = |powertrain: &str, vehicle: &str| {
+        json(&seeker(&[
+            "simulate",
+            "--vehicle",
+            vehicle,
+            "--powertrain",
+            powertrain,
+            "--cycle",
+            &cycle,
+            "--json",
+        ]))
+    };
+    let names = |v: &serde_json::Value| -> Vec<String> {
+        v["assumptions"]
+            .as_array()
+            .expect("an assumptions array")
+            .iter()
+            .map(|a| {
+                assert!(a["value"].is_string() && a["source"].is_string(), "{a}");
+                a["name"].as_str().unwrap().to_string()
+            })
+            .collect()
+    };
+    // The example names its converter and lock-up: only model defaults.
+    let conv = names(&run("conventional", "examples/fmtv.toml"));
+    assert!(conv.contains(&"engine.map_file".to_string()), "{conv:?}");
+    assert!(
+        !conv.iter().any(|n| n.starts_with("conventional.")),
+        "{conv:?}"
+    );
+    // It sets no [ecms] table, so the ECMS parameters are defaults.
+    let hybrid = names(&run("series", "examples/fmtv.toml"));
+    for key in [
+        "ecms.recovered_share",
+        "ecms.rest_position",
+        "series storage cell",
+    ] {
+        assert!(
+            hybrid.contains(&key.to_string()),
+            "{key} missing from {hybrid:?}"
+        );
+    }
+    // A file without the converter tables gets the default converter, said.
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("simulate_assumptions");
+    std::fs::create_dir_all(&dir).unwrap();
+    let vehicle = dir.join("v.toml");
+    let text: String = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/fmtv.toml"
+    ))
+    .unwrap()
+    .lines()
+    .filter(|l| !l.starts_with("converter_") || l.starts_with("converter_stall_ratio"))
+    .filter(|l| !l.starts_with("lockup_"))
+    .map(|l| format!("{l}\n"))
+    .collect();
+    std::fs::write(&vehicle, text).unwrap();
+    let conv = names(&run("conventional", vehicle.to_str().unwrap()));
+    for key in [
+        "conventional.lockup_from_gear",
+        "conventional.lockup_speed_radps",
+    ] {
+        assert!(
+            conv.contains(&key.to_string()),
+            "{key} missing from {conv:?}"
+        );
+    }
+    assert!(
+        conv.iter()
+            .any(|n| n.starts_with("conventional.converter_speed_ratios"))
+    );
+}
+
+#[test]
+fn a_converter_that_would_return_more_power_than_it_takes_is_refused_by_field() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("simulate_converter");
+    std::fs::create_dir_all(&dir).unwrap();
+    let vehicle = dir.join("v.toml");
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/fmtv.toml"
+    ))
+    .unwrap()
+    .replace(
+        "converter_torque_ratios = [2.2, 2.0588, 1.9176, 1.7765, 1.6353, 1.4941, 1.3529, 1.2118, 1.0706, 1.0, 1.0, 1.0]",
+        "converter_torque_ratios = [2.2, 2.0588, 1.9176, 1.7765, 1.6353, 1.4941, 1.3529, 1.2118, 1.0706, 1.0, 1.2, 1.0]",
+    );
+    std::fs::write(&vehicle, text).unwrap();
+    let o = seeker(&[
+        "simulate",
+        "--vehicle",
+        vehicle.to_str().unwrap(),
+        "--powertrain",
+        "conventional",
+        "--test",
+        "accel",
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("v.toml") && err.contains("conventional.converter_torque_ratios[10]"),
+        "{err}"
+    );
+}

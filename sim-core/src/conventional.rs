@@ -228,9 +228,37 @@ impl Conventional {
                 .at_pump_speed(turbine_radps, hi)
                 .turbine_torque_nm;
         }
-        let (w, _) = crate::solve::bisect(lo, hi, 30, |w| surplus(w) > 0.0);
-        let op = self.p.converter.at_pump_speed(turbine_radps, w);
-        op.turbine_torque_nm
+        // The surplus falls smoothly from positive to negative: regula
+        // falsi with the Illinois correction converges in a few steps.
+        let (mut a, mut fa, mut b, mut fb) = (lo, surplus(lo), hi, surplus(hi));
+        let mut side = 0;
+        let mut w = a;
+        for _ in 0..40 {
+            w = (a * fb - b * fa) / (fb - fa);
+            let fw = surplus(w);
+            if fw.abs() <= 1e-9 * available(w).max(1.0) || (b - a) < 1e-9 * hi {
+                break;
+            }
+            if (fw > 0.0) == (fa > 0.0) {
+                a = w;
+                fa = fw;
+                if side == -1 {
+                    fb *= 0.5;
+                }
+                side = -1;
+            } else {
+                b = w;
+                fb = fw;
+                if side == 1 {
+                    fa *= 0.5;
+                }
+                side = 1;
+            }
+        }
+        self.p
+            .converter
+            .at_pump_speed(turbine_radps, w)
+            .turbine_torque_nm
     }
 
     /// The most force the wheels can deliver at a speed, over every gear

@@ -192,6 +192,48 @@ impl Converter {
         Ok(Self { sr, tr, c, h })
     }
 
+    /// The speed ratio in segment `i` where `TR·c/SR² = target`. Both TR
+    /// and c are linear in SR on the segment, `(a_t + b_t s)(a_c + b_c s)
+    /// = target s²`, a quadratic with one root in the segment (the function
+    /// is monotonic there and the node values bracket the target).
+    #[inline]
+    fn solve_segment(&self, i: usize, target: f64) -> f64 {
+        let (s0, s1) = (self.sr[i], self.sr[i + 1]);
+        let bt = (self.tr[i + 1] - self.tr[i]) / (s1 - s0);
+        let bc = (self.c[i + 1] - self.c[i]) / (s1 - s0);
+        let at = self.tr[i] - bt * s0;
+        let ac = self.c[i] - bc * s0;
+        let qa = bt * bc - target;
+        let qb = at * bc + bt * ac;
+        let qc = at * ac;
+        let inside = |s: f64| s.is_finite() && s >= s0 - 1e-12 && s <= s1 + 1e-12;
+        let disc = qb * qb - 4.0 * qa * qc;
+        if disc >= 0.0 {
+            // The stable pair of roots, q/qa and qc/q.
+            let q = -0.5 * (qb + qb.signum() * disc.sqrt());
+            for s in [q / qa, qc / q] {
+                if inside(s) {
+                    return s.clamp(s0, s1);
+                }
+            }
+        }
+        // Rounding at a segment end: bisect instead.
+        let h = |s: f64| {
+            let (tr, c) = self.at(s);
+            tr * c / (s * s)
+        };
+        let (mut lo, mut hi) = (s0, s1);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if mid > 0.0 && h(mid) < target {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    }
+
     /// Stall torque ratio.
     pub fn stall_ratio(&self) -> f64 {
         self.tr[0]
@@ -266,23 +308,7 @@ impl Converter {
         while i + 2 < n && self.h[i + 1] > target {
             i += 1;
         }
-        let (mut lo, mut hi) = (self.sr[i], self.sr[i + 1]);
-        let h = |s: f64| {
-            let (tr, c) = self.at(s);
-            tr * c / (s * s)
-        };
-        for _ in 0..40 {
-            let mid = 0.5 * (lo + hi);
-            if mid > 0.0 && h(mid) < target {
-                hi = mid;
-            } else {
-                lo = mid;
-            }
-            if hi - lo < 1e-10 {
-                break;
-            }
-        }
-        let sr = 0.5 * (lo + hi);
+        let sr = self.solve_segment(i, target);
         let (tr, _) = self.at(sr);
         ConverterOp {
             pump_speed_radps: wt / sr,
