@@ -270,6 +270,28 @@ impl Conventional {
             .fold(0.0_f64, f64::max)
     }
 
+    /// [`Conventional::max_wheel_force_n`] and the engine inertia its gear
+    /// reflects to the wheels (`J·ratio²·η`, kg·m²) if that gear is locked,
+    /// which accelerating at that force also accelerates.
+    pub fn max_wheel_force_and_inertia(&self, speed_mps: f64) -> (f64, f64) {
+        let wheel_radps = speed_mps.max(0.0) / self.p.wheel_radius_m;
+        let mut best = (0.0_f64, 0.0);
+        for i in 0..self.overall.len() {
+            if let Some(f) = self.gear_force_n(i, wheel_radps)
+                && f > best.0
+            {
+                let ratio = self.overall[i];
+                let inertia = if self.locked(i, wheel_radps * ratio) {
+                    self.p.engine.inertia_kgm2() * ratio * ratio * self.driveline_efficiency
+                } else {
+                    0.0
+                };
+                best = (f, inertia);
+            }
+        }
+        best
+    }
+
     /// The most force the wheels can deliver at a speed in each gear, first
     /// gear first: engine torque less the accessories, times the converter
     /// ratio, the gear, the final drive and the driveline efficiency, over the
@@ -547,6 +569,10 @@ impl crate::powertrain::Powertrain for Conventional {
 
     fn max_wheel_force_n(&self, _state: &(), speed_mps: f64, _dt_s: f64) -> f64 {
         Conventional::max_wheel_force_n(self, speed_mps)
+    }
+
+    fn max_wheel_force_and_inertia(&self, _state: &(), speed_mps: f64, _dt_s: f64) -> (f64, f64) {
+        Conventional::max_wheel_force_and_inertia(self, speed_mps)
     }
 
     fn sustained_wheel_force_n(&self, speed_mps: f64) -> f64 {

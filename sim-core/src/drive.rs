@@ -126,11 +126,22 @@ pub fn advance<P: Powertrain>(
     // Estimate the saturated speed from the limit and the resistances, a
     // few fixed-point passes since both depend on the mean speed.
     let mut v1 = v_demand_mps;
+    let r2 = ctx.vehicle.wheel_radius_m().powi(2);
     for _ in 0..4 {
         let v_mean = 0.5 * (v0_mps + v1);
         let resist = ctx.force_n(v_mean, v_mean, dt_s);
-        let accel = (limit_at(v_mean) - resist) / ctx.equivalent_mass_kg;
-        v1 = (v0_mps + accel * dt_s).clamp(0.0, v_demand_mps);
+        // Held by the powertrain, the force also spins up what it gears to
+        // the wheels (a locked engine); held by the ground, it does not.
+        let (force_pt, inertia) = pt.max_wheel_force_and_inertia(state, v_mean, dt_s);
+        let accel = if traction < force_pt {
+            (traction - resist) / ctx.equivalent_mass_kg
+        } else {
+            (force_pt - resist) / (ctx.equivalent_mass_kg + inertia / r2)
+        };
+        // A hair inside the limit, so that rounding does not make the
+        // estimate infeasible and send it to the bisection.
+        let dv = accel * dt_s;
+        v1 = (v0_mps + dv - 1e-9 * dv.abs()).clamp(0.0, v_demand_mps);
     }
     let mut found = attempt(v1).map(|r| (v1, r));
     if found.is_none() {

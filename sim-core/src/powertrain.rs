@@ -85,6 +85,20 @@ pub trait Powertrain {
     /// in the given state, for a step of `dt_s`.
     fn max_wheel_force_n(&self, state: &Self::State, speed_mps: f64, dt_s: f64) -> f64;
 
+    /// [`Powertrain::max_wheel_force_n`] and the rotating inertia, seen at
+    /// the wheels (kg·m², to divide by the wheel radius squared), that
+    /// accelerating at that force also accelerates beyond
+    /// [`Powertrain::reflected_inertia_kgm2`]: the forward path's estimate
+    /// of a saturated step uses it. Default: none.
+    fn max_wheel_force_and_inertia(
+        &self,
+        state: &Self::State,
+        speed_mps: f64,
+        dt_s: f64,
+    ) -> (f64, f64) {
+        (self.max_wheel_force_n(state, speed_mps, dt_s), 0.0)
+    }
+
     /// The most force the powertrain can hold at the wheels indefinitely at
     /// a speed: without drawing down storage. This sets the top speed.
     fn sustained_wheel_force_n(&self, speed_mps: f64) -> f64;
