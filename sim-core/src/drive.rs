@@ -138,10 +138,12 @@ pub fn advance<P: Powertrain>(
         } else {
             (force_pt - resist) / (ctx.equivalent_mass_kg + inertia / r2)
         };
-        // A hair inside the limit, so that rounding does not make the
-        // estimate infeasible and send it to the bisection.
+        // 0.01 % of the step's speed change inside the limit (50 µm/s on a
+        // 0.5 m/s step), so that rounding and the powertrain's own solver
+        // tolerances do not make the estimate infeasible and send it to
+        // the 40-step bisection.
         let dv = accel * dt_s;
-        v1 = (v0_mps + dv - 1e-9 * dv.abs()).clamp(0.0, v_demand_mps);
+        v1 = (v0_mps + dv - 1e-4 * dv.abs()).clamp(0.0, v_demand_mps);
     }
     let mut found = attempt(v1).map(|r| (v1, r));
     if found.is_none() {
