@@ -147,6 +147,11 @@ impl Controller {
     /// Picks the genset's level for a step with electric `demand_w` on the
     /// bus, given what the storage can give (`dis_bus_w`) and take
     /// (`chg_bus_w`) on the bus side.
+    ///
+    /// A level's output counts net of its transients (a start's cranking,
+    /// the shaft's speed change), and the minimum on and off times hold
+    /// unless the storage cannot cover the step without the switch: the
+    /// physics of the step comes first.
     #[allow(clippy::too_many_arguments)]
     pub fn decide(
         &self,
@@ -158,13 +163,9 @@ impl Controller {
         speed_mps: f64,
         dt_s: f64,
     ) -> Decision {
-        let points = pt.genset().points();
-        // Feasible: the storage covers the rest of the demand within its
-        // limits. `need` is the least the genset must give.
-        let need = demand_w - dis_bus_w;
-        let feasible = |p: f64| p >= need && p <= demand_w + chg_bus_w;
+        let options = Options::new(pt, state, demand_w, dis_bus_w, chg_bus_w, dt_s);
         match self {
-            Controller::Ecms(e) => ecms(e, pt, state, demand_w, speed_mps, dt_s, &feasible),
+            Controller::Ecms(e) => ecms(e, pt, state, demand_w, speed_mps, dt_s, &options),
             Controller::Thermostat(t) => {
                 let ress = pt.ress();
                 let (lo, hi) = ress.soe_limits();
@@ -176,27 +177,92 @@ impl Controller {
                 } else {
                     state.genset_on
                 };
-                if !on && feasible(0.0) {
+                if !on && options.off {
                     return Decision::Off;
                 }
                 // On: the best point if the bus and storage allow it,
                 // otherwise the nearest level that is feasible.
                 let best = pt.genset().best_point().electric_power_w;
-                nearest_feasible(points, best, &feasible).map_or(Decision::Off, Decision::On)
+                options
+                    .nearest(best)
+                    .map_or(Decision::Off, Decision::On)
             }
         }
     }
 }
 
-fn nearest_feasible(
-    points: &[crate::series::GensetPoint],
-    target_w: f64,
-    feasible: &impl Fn(f64) -> bool,
-) -> Option<usize> {
+/// The decisions open in a step: which are feasible (the storage covers the
+/// rest of the demand within its limits) and allowed by the minimum on and
+/// off times, with each level's output net of its transients.
+struct Options {
+    off: bool,
+    /// Net bus power of each level, `NaN` where the level is not open.
+    net_w: [f64; crate::series::GENSET_LEVELS],
+    len: usize,
+}
+
+impl Options {
+    fn new(
+        pt: &Series,
+        state: &crate::series::SeriesState,
+        demand_w: f64,
+        dis_bus_w: f64,
+        chg_bus_w: f64,
+        dt_s: f64,
+    ) -> Self {
+        let points = pt.genset().points();
+        // `need` is the least the genset must give.
+        let need = demand_w - dis_bus_w;
+        let feasible = |p: f64| p >= need && p <= demand_w + chg_bus_w;
+        let may_switch = pt.may_switch(state);
+        let mut net_w = [f64::NAN; crate::series::GENSET_LEVELS];
+        let mut any_on = false;
+        for (i, p) in points.iter().enumerate() {
+            let net = p.electric_power_w - pt.transition(state, Decision::On(i), dt_s).bus_draw_w;
+            if feasible(net) {
+                net_w[i] = net;
+                any_on = true;
+            }
+        }
+        let off_feasible = feasible(0.0);
+        let (off, keep_on) = if state.genset_on {
+            // Stopping early is allowed only if no level is feasible.
+            (off_feasible && (may_switch || !any_on), true)
+        } else {
+            // Starting early is allowed only if staying off is not.
+            (off_feasible, may_switch || !off_feasible)
+        };
+        if !keep_on {
+            net_w = [f64::NAN; crate::series::GENSET_LEVELS];
+        }
+        Self {
+            off,
+            net_w,
+            len: points.len(),
+        }
+    }
+
+    /// Open levels with their net bus power.
+    fn levels(&self) -> impl Iterator<Item = (usize, f64)> + '_ {
+        self.net_w[..self.len]
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| !p.is_nan())
+            .map(|(i, p)| (i, *p))
+    }
+
+    /// The open level whose net output is nearest `target_w`.
+    fn nearest(&self, target_w: f64) -> Option<usize> {
+        self.levels()
+            .min_by(|a, b| (a.1 - target_w).abs().total_cmp(&(b.1 - target_w).abs()))
+            .map(|(i, _)| i)
+    }
+}
+
+fn nearest_level(points: &[crate::series::GensetPoint], target_w: f64) -> Option<usize> {
     points
         .iter()
         .enumerate()
-        .filter(|(_, p)| feasible(p.electric_power_w))
         .min_by(|a, b| {
             (a.1.electric_power_w - target_w)
                 .abs()
@@ -212,7 +278,7 @@ fn ecms(
     demand_w: f64,
     speed_mps: f64,
     dt_s: f64,
-    feasible: &impl Fn(f64) -> bool,
+    options: &Options,
 ) -> Decision {
     let ress = pt.ress();
     let eta_dcdc = pt.params().dcdc_efficiency;
@@ -262,14 +328,19 @@ fn ecms(
         fuel_kgps + s * penalty * internal / lhv
     };
     let mut best = (Decision::Off, f64::INFINITY);
-    if feasible(0.0) {
+    if options.off {
         best = (Decision::Off, cost(0.0, 0.0));
     }
-    for (i, p) in pt.genset().points().iter().enumerate() {
-        if !feasible(p.electric_power_w) {
-            continue;
-        }
-        let c = cost(p.electric_power_w, p.fuel_rate_kgps);
+    // A start burns its fuel to fire in this step; its cranking and the
+    // shaft's spin-up are in the level's net output.
+    let start_fuel_kgps = if state.genset_on {
+        0.0
+    } else {
+        pt.dynamics().params.start_fuel_kg / dt_s
+    };
+    let points = pt.genset().points();
+    for (i, net_w) in options.levels() {
+        let c = cost(net_w, points[i].fuel_rate_kgps + start_fuel_kgps);
         if c < best.1 {
             best = (Decision::On(i), c);
         }
@@ -279,5 +350,5 @@ fn ecms(
     }
     // Nothing is feasible only when the demand was admitted at the margin;
     // the level nearest the need is the closest the bus can come.
-    nearest_feasible(pt.genset().points(), demand_w, &|_| true).map_or(Decision::Off, Decision::On)
+    nearest_level(points, demand_w).map_or(Decision::Off, Decision::On)
 }

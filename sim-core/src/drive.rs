@@ -154,6 +154,11 @@ pub struct Ledger {
     pub dcdc_loss_j: f64,
     pub ress_loss_j: f64,
     pub accessory_j: f64,
+    // Genset transients (see `crate::genset`).
+    /// Rise of the genset shaft's kinetic energy from start to end: a store.
+    pub genset_kinetic_increase_j: f64,
+    /// Cranking, fuel to fire starts and coast-downs after stops.
+    pub genset_transient_loss_j: f64,
 }
 
 impl Ledger {
@@ -171,6 +176,8 @@ impl Ledger {
         self.dcdc_loss_j += p.dcdc_loss_w * dt_s;
         self.ress_loss_j += p.ress_loss_w * dt_s;
         self.accessory_j += p.accessory_power_w * dt_s;
+        self.genset_kinetic_increase_j += p.genset_kinetic_increase_w * dt_s;
+        self.genset_transient_loss_j += p.genset_transient_loss_w * dt_s;
     }
 
     /// Sources minus sinks: zero when every joule is accounted for.
@@ -186,7 +193,9 @@ impl Ledger {
                 + self.inverter_loss_j
                 + self.dcdc_loss_j
                 + self.ress_loss_j
-                + self.accessory_j)
+                + self.accessory_j
+                + self.genset_kinetic_increase_j
+                + self.genset_transient_loss_j)
     }
 }
 
@@ -234,6 +243,11 @@ pub struct HybridMetrics {
     /// points over losses at rated torque at the same speeds.
     pub tmtsf: f64,
     pub motor_over_rated_time_pct: f64,
+    // Genset transients (see `crate::genset`).
+    /// Number of genset starts.
+    pub genset_starts: u32,
+    /// Fuel burnt to fire those starts (part of the cycle's fuel).
+    pub genset_start_fuel_kg: f64,
 }
 
 /// A row of the per-step time series.
@@ -288,6 +302,7 @@ pub fn drive<P: Powertrain>(
     let (mut wheel_out_j, mut wheel_in_j, mut regen_j) = (0.0, 0.0, 0.0);
     let (mut max_err, mut sq_err) = (0.0_f64, 0.0);
     let (mut loss_actual, mut loss_rated, mut over_rated_s, mut saturated_s) = (0.0, 0.0, 0.0, 0.0);
+    let (mut starts, mut start_fuel_kg) = (0_u32, 0.0);
 
     for k in 0..n - 1 {
         let dt = t[k + 1] - t[k];
@@ -319,6 +334,8 @@ pub fn drive<P: Powertrain>(
         if step.saturated {
             saturated_s += dt;
         }
+        starts += p.genset_started as u32;
+        start_fuel_kg += p.genset_start_fuel_rate_kgps * dt;
         state = step.state;
         v_now = step.speed_next_mps;
         let soe = pt.soe(&state).unwrap_or(0.0);
@@ -362,6 +379,8 @@ pub fn drive<P: Powertrain>(
                 0.0
             },
             motor_over_rated_time_pct: pct(over_rated_s, duration),
+            genset_starts: starts,
+            genset_start_fuel_kg: start_fuel_kg,
         }
     });
     let pt_mass = pt.mass_kg();
@@ -385,4 +404,42 @@ pub fn drive<P: Powertrain>(
         ledger,
         trace,
     }
+}
+
+// Demand of a followed trace, for the optimal-control reference.
+
+/// One step of a cycle followed exactly: the wheel force, the mean speed and
+/// the step length.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FollowedStep {
+    pub wheel_force_n: f64,
+    pub speed_mps: f64,
+    pub dt_s: f64,
+}
+
+/// The wheel force of every step of `cycle` if `pt` in `vehicle` follows
+/// its trace exactly, by the same road load as [`drive`].
+pub fn followed_trace<P: Powertrain>(vehicle: &Vehicle, pt: &P, cycle: &Cycle) -> Vec<FollowedStep> {
+    let mass = vehicle.mass_kg(pt.mass_kg());
+    let eq_mass = vehicle.equivalent_mass_kg(mass, pt.reflected_inertia_kgm2());
+    let (t, v, g) = (cycle.time_s(), cycle.speed_mps(), cycle.grade());
+    let (ti, terrains) = (cycle.terrain_index(), cycle.terrains());
+    (0..cycle.len() - 1)
+        .map(|k| {
+            let dt = t[k + 1] - t[k];
+            let grade = 0.5 * (g[k] + g[k + 1]);
+            let ctx = StepContext {
+                vehicle,
+                mass_kg: mass,
+                equivalent_mass_kg: eq_mass,
+                grade,
+                contact: vehicle.contact(&terrains[ti[k] as usize], mass, grade),
+            };
+            FollowedStep {
+                wheel_force_n: ctx.force_n(v[k], v[k + 1], dt),
+                speed_mps: 0.5 * (v[k] + v[k + 1]),
+                dt_s: dt,
+            }
+        })
+        .collect()
 }

@@ -41,6 +41,15 @@ pub struct StepPowers {
     /// Loss of one traction motor had it run at its rated torque at this
     /// step's speed: the denominator of the thermal stress factor.
     pub motor_rated_loss_w: f64,
+    // Genset transients (series hybrid only; see `crate::genset`).
+    /// Rate of increase of the genset shaft's kinetic energy: a store.
+    pub genset_kinetic_increase_w: f64,
+    /// Cranking, fuel to fire and coast-down after a stop: a loss.
+    pub genset_transient_loss_w: f64,
+    /// The genset started in this step.
+    pub genset_started: bool,
+    /// The part of `fuel_rate_kgps` burnt to fire a start.
+    pub genset_start_fuel_rate_kgps: f64,
 }
 
 impl StepPowers {
@@ -57,6 +66,8 @@ impl StepPowers {
             + self.dcdc_loss_w
             + self.ress_loss_w
             + self.accessory_power_w
+            + self.genset_kinetic_increase_w
+            + self.genset_transient_loss_w
     }
 }
 

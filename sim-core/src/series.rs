@@ -13,6 +13,7 @@
 use crate::control::{Controller, Decision};
 use crate::engine::Engine;
 use crate::error::{ParamError, in_range, non_negative, positive};
+use crate::genset::{GensetDynamics, GensetDynamicsParams, Transition};
 use crate::machine::Machine;
 use crate::powertrain::{Powertrain, StepPowers};
 use crate::ress::Ress;
@@ -46,6 +47,8 @@ pub struct SeriesParams {
     pub gearbox_mass_kg: f64,
     pub wheel_radius_m: f64,
     pub controller: Controller,
+    /// Start cost, shaft inertia and minimum on and off times.
+    pub genset_dynamics: GensetDynamicsParams,
 }
 
 /// One point of the genset's best operating line.
@@ -75,7 +78,7 @@ pub struct GensetLine {
 /// of the energy management; 32 levels resolve a 300 kW genset to about
 /// 10 kW, which moves a small ultracapacitor pack by well under 1 % of its
 /// window in a second.
-const GENSET_LEVELS: usize = 32;
+pub(crate) const GENSET_LEVELS: usize = 32;
 const GENSET_SPEEDS: usize = 40;
 
 impl GensetLine {
@@ -192,14 +195,22 @@ pub struct Series {
     /// store through the converter: the price of electricity in
     /// charge-corrected fuel.
     fuel_per_stored_joule_kg: f64,
+    dynamics: GensetDynamics,
 }
 
 /// What the series powertrain carries from step to step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SeriesState {
     pub stored_j: f64,
-    /// Memory of the thermostat controller; unused by the ECMS.
+    /// Whether the genset runs: its shaft spins, a stop and a restart cost
+    /// energy, and the thermostat remembers it.
     pub genset_on: bool,
+    /// The level of the genset line it runs at (meaningless while off): the
+    /// shaft's speed, hence its kinetic energy.
+    pub genset_level: u16,
+    /// Time since the genset last started or stopped, for the minimum on
+    /// and off times (infinite before the first switch).
+    pub since_switch_s: f64,
 }
 
 /// The operating point of the traction motors for one step.
@@ -263,6 +274,8 @@ impl Series {
         non_negative(&format!("{f}.gearbox_mass_kg"), p.gearbox_mass_kg)?;
         positive(&format!("{f}.wheel_radius_m"), p.wheel_radius_m)?;
         p.controller.validate().map_err(|e| e.within(f))?;
+        // Named as the vehicle file's top-level `[genset]` table names it.
+        p.genset_dynamics.validate()?;
         let genset = GensetLine::build(&p.engine, &p.generator, p.mechanical_accessory_power_w)?;
         if genset.max_power_w() <= p.electric_accessory_power_w {
             return Err(ParamError::new(
@@ -288,12 +301,21 @@ impl Series {
                 * p.dcdc_efficiency
                 * storage_eff
                 * p.engine.fuel_lhv_jpkg());
+        let dynamics = GensetDynamics {
+            inertia_kgm2: p
+                .genset_dynamics
+                .inertia_kgm2
+                .unwrap_or(p.engine.inertia_kgm2() + p.generator.inertia_kgm2()),
+            fuel_lhv_jpkg: p.engine.fuel_lhv_jpkg(),
+            params: p.genset_dynamics.clone(),
+        };
         Ok(Self {
             p,
             genset,
             n_motors,
             carried_mass_kg,
             fuel_per_stored_joule_kg,
+            dynamics,
         })
     }
 
@@ -334,7 +356,62 @@ impl Series {
         SeriesState {
             stored_j: self.p.ress.stored_at_soe(soe),
             genset_on: false,
+            genset_level: 0,
+            since_switch_s: f64::INFINITY,
         }
+    }
+
+    pub fn dynamics(&self) -> &GensetDynamics {
+        &self.dynamics
+    }
+
+    /// Speed of the genset's shaft in a state, `None` at rest.
+    #[inline]
+    fn shaft_speed(&self, on: bool, level: usize) -> Option<f64> {
+        on.then(|| self.genset.points[level].engine_speed_radps)
+    }
+
+    /// What a decision costs in transients from `state` over `dt_s`.
+    #[inline]
+    pub fn transition(&self, state: &SeriesState, decision: Decision, dt_s: f64) -> Transition {
+        let from = self.shaft_speed(state.genset_on, state.genset_level as usize);
+        let to = match decision {
+            Decision::Off => None,
+            Decision::On(i) => Some(self.genset.points[i].engine_speed_radps),
+        };
+        self.dynamics.transition(from, to, dt_s)
+    }
+
+    /// Electric demand on the bus (motors and accessories) for a wheel force
+    /// at a speed, with regeneration unlimited by the storage; `None` if the
+    /// motors cannot deliver the force.
+    pub fn bus_demand_w(&self, wheel_force_n: f64, speed_mps: f64) -> Option<f64> {
+        self.traction(wheel_force_n, speed_mps, f64::INFINITY)
+            .map(|t| t.dc_power_w + self.p.electric_accessory_power_w)
+    }
+
+    /// The most the genset can give the bus over the next step from
+    /// `state`, net of what a start or a speed change takes.
+    pub fn max_genset_bus_w(&self, state: &SeriesState, dt_s: f64) -> f64 {
+        (0..self.genset.points.len())
+            .map(|i| {
+                self.genset.points[i].electric_power_w
+                    - self.transition(state, Decision::On(i), dt_s).bus_draw_w
+            })
+            .fold(0.0_f64, f64::max)
+    }
+
+    /// Whether the minimum on and off times let the genset change its
+    /// on/off state at the start of this step.
+    #[inline]
+    pub fn may_switch(&self, state: &SeriesState) -> bool {
+        let d = &self.dynamics.params;
+        let min = if state.genset_on {
+            d.min_on_time_s
+        } else {
+            d.min_off_time_s
+        };
+        state.since_switch_s >= min
     }
 
     /// The motors' operating point for a wheel force at a (mean) speed,
@@ -401,7 +478,7 @@ impl Series {
     /// Bus power the storage can give and take in this state, on the bus
     /// side of the converter, with a hair of margin so that a decision made
     /// against these limits is never clamped by the storage itself.
-    fn bus_limits(&self, state: &SeriesState, dt_s: f64) -> (f64, f64) {
+    pub(crate) fn bus_limits(&self, state: &SeriesState, dt_s: f64) -> (f64, f64) {
         let (dis, chg) = self.p.ress.power_limits_w(state.stored_j, dt_s);
         let eta = self.p.dcdc_efficiency;
         let margin = 1.0 - 1e-9;
@@ -457,6 +534,100 @@ impl Series {
         };
         Some(self.n_motors * tm * ratio * p.driveline_efficiency / p.wheel_radius_m)
     }
+
+    /// One step as [`Powertrain::step`] solves it, with the genset's
+    /// decision taken by `decide` from the bus demand and the storage's bus
+    /// limits (discharge, charge): the energy management's hook, which the
+    /// optimal-control replay ([`crate::optimal`]) uses too.
+    pub fn step_deciding(
+        &self,
+        state: &SeriesState,
+        wheel_force_n: f64,
+        speed_mps: f64,
+        dt_s: f64,
+        decide: impl FnOnce(f64, f64, f64) -> Decision,
+    ) -> Option<(StepPowers, SeriesState)> {
+        let p = &self.p;
+        let (dis_bus, chg_bus) = self.bus_limits(state, dt_s);
+        let acc = p.electric_accessory_power_w;
+        // Limits first: the bus can absorb what the storage takes plus the
+        // accessories (genset off); it can supply the genset's maximum plus
+        // what the storage gives.
+        let traction = self.traction(wheel_force_n, speed_mps, chg_bus + acc)?;
+        let demand_w = traction.dc_power_w + acc;
+        if demand_w > self.max_genset_bus_w(state, dt_s) + dis_bus {
+            return None;
+        }
+        let decision = decide(demand_w, dis_bus, chg_bus);
+        let (genset, on, level) = match decision {
+            Decision::Off => (GensetPoint::default(), false, state.genset_level),
+            Decision::On(i) => (self.genset.points[i], true, i as u16),
+        };
+        let tr = self.transition(state, decision, dt_s);
+        // The shaft's speed change and the cranking are drawn from the bus
+        // (returned to it as the shaft slows).
+        let ress_bus_w = demand_w + tr.bus_draw_w - genset.electric_power_w;
+        let terminal_w = if ress_bus_w >= 0.0 {
+            ress_bus_w / p.dcdc_efficiency
+        } else {
+            ress_bus_w * p.dcdc_efficiency
+        };
+        let rs = p.ress.step(state.stored_j, terminal_w, dt_s);
+        let stored_decrease_w = (state.stored_j - rs.stored_after_j) / dt_s;
+        let mech_acc = if on {
+            p.mechanical_accessory_power_w
+        } else {
+            0.0
+        };
+        let rated = p.motor.rated_torque_nm(traction.motor_speed_radps);
+        let rated_op = p.motor.operate(traction.motor_speed_radps, rated);
+        let powers = StepPowers {
+            fuel_rate_kgps: genset.fuel_rate_kgps + tr.start_fuel_rate_kgps,
+            fuel_power_w: genset.fuel_power_w + tr.start_fuel_rate_kgps * self.dynamics.fuel_lhv_jpkg,
+            wheel_power_w: wheel_force_n * speed_mps.max(0.0),
+            brake_power_w: traction.brake_power_w,
+            engine_loss_w: genset.engine_loss_w,
+            converter_loss_w: 0.0,
+            driveline_loss_w: traction.driveline_loss_w,
+            generator_loss_w: genset.generator_loss_w + genset.inverter_loss_w,
+            motor_loss_w: traction.machine_loss_w,
+            inverter_loss_w: traction.inverter_loss_w,
+            dcdc_loss_w: terminal_w - ress_bus_w,
+            // The storage's own loss: what it gave up beyond what reached its
+            // terminals.
+            ress_loss_w: stored_decrease_w - rs.terminal_power_w,
+            accessory_power_w: acc + mech_acc,
+            stored_decrease_w,
+            regen_to_bus_w: (-traction.dc_power_w).max(0.0),
+            genset_power_w: genset.electric_power_w,
+            ress_terminal_power_w: rs.terminal_power_w,
+            engine_speed_radps: genset.engine_speed_radps,
+            engine_torque_nm: genset.engine_torque_nm,
+            gear: traction.gear,
+            motor_speed_radps: traction.motor_speed_radps,
+            motor_torque_nm: traction.motor_torque_nm,
+            motor_rated_torque_nm: rated,
+            motor_rated_loss_w: self.n_motors * rated_op.machine_loss_w,
+            genset_kinetic_increase_w: tr.kinetic_increase_w,
+            genset_transient_loss_w: tr.loss_w,
+            genset_started: tr.started,
+            genset_start_fuel_rate_kgps: tr.start_fuel_rate_kgps,
+        };
+        let since_switch_s = if on == state.genset_on {
+            state.since_switch_s + dt_s
+        } else {
+            dt_s
+        };
+        Some((
+            powers,
+            SeriesState {
+                stored_j: rs.stored_after_j,
+                genset_on: on,
+                genset_level: level,
+                since_switch_s,
+            },
+        ))
+    }
 }
 
 impl Powertrain for Series {
@@ -476,7 +647,8 @@ impl Powertrain for Series {
 
     fn max_wheel_force_n(&self, state: &SeriesState, speed_mps: f64, dt_s: f64) -> f64 {
         let (dis_bus, _) = self.bus_limits(state, dt_s);
-        let budget = self.genset.max_power_w() + dis_bus - self.p.electric_accessory_power_w;
+        let budget =
+            self.max_genset_bus_w(state, dt_s) + dis_bus - self.p.electric_accessory_power_w;
         self.max_force_for_budget(speed_mps, budget)
     }
 
@@ -491,74 +663,11 @@ impl Powertrain for Series {
         speed_mps: f64,
         dt_s: f64,
     ) -> Option<(StepPowers, SeriesState)> {
-        let p = &self.p;
-        let (dis_bus, chg_bus) = self.bus_limits(state, dt_s);
-        let acc = p.electric_accessory_power_w;
-        // Limits first: the bus can absorb what the storage takes plus the
-        // accessories (genset off); it can supply the genset's maximum plus
-        // what the storage gives.
-        let tr = self.traction(wheel_force_n, speed_mps, chg_bus + acc)?;
-        let demand_w = tr.dc_power_w + acc;
-        if demand_w > self.genset.max_power_w() + dis_bus {
-            return None;
-        }
-        let decision = p
-            .controller
-            .decide(self, state, demand_w, dis_bus, chg_bus, speed_mps, dt_s);
-        let (genset, on) = match decision {
-            Decision::Off => (GensetPoint::default(), false),
-            Decision::On(i) => (self.genset.points[i], true),
-        };
-        let ress_bus_w = demand_w - genset.electric_power_w;
-        let terminal_w = if ress_bus_w >= 0.0 {
-            ress_bus_w / p.dcdc_efficiency
-        } else {
-            ress_bus_w * p.dcdc_efficiency
-        };
-        let rs = p.ress.step(state.stored_j, terminal_w, dt_s);
-        let stored_decrease_w = (state.stored_j - rs.stored_after_j) / dt_s;
-        let mech_acc = if on {
-            p.mechanical_accessory_power_w
-        } else {
-            0.0
-        };
-        let rated = p.motor.rated_torque_nm(tr.motor_speed_radps);
-        let rated_op = p.motor.operate(tr.motor_speed_radps, rated);
-        let powers = StepPowers {
-            fuel_rate_kgps: genset.fuel_rate_kgps,
-            fuel_power_w: genset.fuel_power_w,
-            wheel_power_w: wheel_force_n * speed_mps.max(0.0),
-            brake_power_w: tr.brake_power_w,
-            engine_loss_w: genset.engine_loss_w,
-            converter_loss_w: 0.0,
-            driveline_loss_w: tr.driveline_loss_w,
-            generator_loss_w: genset.generator_loss_w + genset.inverter_loss_w,
-            motor_loss_w: tr.machine_loss_w,
-            inverter_loss_w: tr.inverter_loss_w,
-            dcdc_loss_w: terminal_w - ress_bus_w,
-            // The storage's own loss: what it gave up beyond what reached its
-            // terminals.
-            ress_loss_w: stored_decrease_w - rs.terminal_power_w,
-            accessory_power_w: acc + mech_acc,
-            stored_decrease_w,
-            regen_to_bus_w: (-tr.dc_power_w).max(0.0),
-            genset_power_w: genset.electric_power_w,
-            ress_terminal_power_w: rs.terminal_power_w,
-            engine_speed_radps: genset.engine_speed_radps,
-            engine_torque_nm: genset.engine_torque_nm,
-            gear: tr.gear,
-            motor_speed_radps: tr.motor_speed_radps,
-            motor_torque_nm: tr.motor_torque_nm,
-            motor_rated_torque_nm: rated,
-            motor_rated_loss_w: self.n_motors * rated_op.machine_loss_w,
-        };
-        Some((
-            powers,
-            SeriesState {
-                stored_j: rs.stored_after_j,
-                genset_on: on,
-            },
-        ))
+        self.step_deciding(state, wheel_force_n, speed_mps, dt_s, |demand, dis, chg| {
+            self.p
+                .controller
+                .decide(self, state, demand, dis, chg, speed_mps, dt_s)
+        })
     }
 
     fn stored_energy_j(&self, state: &SeriesState) -> f64 {

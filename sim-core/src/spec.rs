@@ -11,6 +11,7 @@ use crate::control::{Controller, EcmsParams, ThermostatParams};
 use crate::conventional::{Conventional, ConventionalParams};
 use crate::engine::Engine;
 use crate::error::{ParamError, positive};
+use crate::genset::GensetDynamicsParams;
 use crate::machine::Machine;
 use crate::ress::{NimhCell, Ress, UltracapCell};
 use crate::series::{Series, SeriesParams};
@@ -29,6 +30,10 @@ pub struct TruckSpec {
     pub ecms: EcmsParams,
     #[serde(default)]
     pub thermostat: ThermostatParams,
+    /// Genset transients of the series hybrid: start cost, shaft inertia,
+    /// minimum on and off times (every field optional; see `crate::genset`).
+    #[serde(default)]
+    pub genset: GensetDynamicsParams,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -246,6 +251,7 @@ impl TruckSpec {
                 gearbox_mass_kg: s.gearbox_mass_kg,
                 wheel_radius_m: self.vehicle.wheel_radius_m,
                 controller,
+                genset_dynamics: self.genset.clone(),
             },
             vehicle.glider_mass_kg() + vehicle.payload_kg(),
         )
