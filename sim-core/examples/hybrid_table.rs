@@ -47,6 +47,7 @@ fn row(out: &DriveOutcome) -> String {
 
 fn main() {
     let spec: TruckSpec = toml::from_str(include_str!("../../examples/fmtv.toml")).unwrap();
+    let skip_dp = std::env::var("SKIP_DP").is_ok();
     let engine = Engine::default_diesel();
     let vehicle = spec.vehicle(&engine).unwrap();
     let conventional = spec.conventional(&engine).unwrap();
@@ -66,10 +67,12 @@ fn main() {
             false,
         );
         let started = std::time::Instant::now();
+        println!("{name}: conventional {:.3} kg", conv.metrics.fuel_kg);
+        if !skip_dp {
         let (policy, dp) = optimal_drive(&vehicle, &ecms, &c, DpGrid::DEFAULT, false);
         let dp_s = started.elapsed().as_secs_f64();
-        println!("{name}: conventional {:.3} kg", conv.metrics.fuel_kg);
         println!("  dp         {} ({} points x {} speed classes, {dp_s:.1} s)", row(&dp), policy.grid().soe_points, policy.speed_classes());
+        }
         println!("  thermostat {}", row(&t));
         println!("  ecms       {}", row(&e));
     }

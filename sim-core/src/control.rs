@@ -65,6 +65,9 @@ pub struct EcmsParams {
     /// Where in the window the target sits when standing still (0 = bottom,
     /// 1 = top).
     pub rest_position: f64,
+    /// Time over which a stop's loss of the shaft's kinetic energy is
+    /// spread when the ECMS weighs stopping against running on, s.
+    pub coast_horizon_s: f64,
 }
 
 impl Default for EcmsParams {
@@ -76,6 +79,7 @@ impl Default for EcmsParams {
             penalty_cubic: 8.0,
             kinetic_share: 0.5,
             rest_position: 0.7,
+            coast_horizon_s: 10.0,
         }
     }
 }
@@ -120,6 +124,7 @@ impl Controller {
                 non_negative("ecms.penalty_cubic", e.penalty_cubic)?;
                 in_range("ecms.kinetic_share", e.kinetic_share, 0.0, 1.0)?;
                 in_range("ecms.rest_position", e.rest_position, 0.0, 1.0)?;
+                in_range("ecms.coast_horizon_s", e.coast_horizon_s, 0.0, 3600.0)?;
             }
             Controller::Thermostat(t) => {
                 in_range("thermostat.on_position", t.on_position, 0.0, 1.0)?;
@@ -327,9 +332,20 @@ fn ecms(
         let s = if internal >= 0.0 { s_dis } else { s_chg };
         fuel_kgps + s * penalty * internal / lhv
     };
+    let points = pt.genset().points();
     let mut best = (Decision::Off, f64::INFINITY);
     if options.off {
-        best = (Decision::Off, cost(0.0, 0.0));
+        // A stop lets the shaft coast down, losing its kinetic energy: the
+        // fuel that energy cost at the genset's best point is the price of
+        // stopping now rather than after slowing the shaft through the
+        // generator. This is what makes the ECMS slow down before it stops.
+        let coast_kgps = if state.genset_on {
+            let w = points[state.genset_level as usize].engine_speed_radps;
+            pt.dynamics().kinetic_j(w) / (eta_fc * lhv * e.coast_horizon_s.max(dt_s))
+        } else {
+            0.0
+        };
+        best = (Decision::Off, cost(0.0, 0.0) + coast_kgps);
     }
     // A start burns its fuel to fire in this step; its cranking and the
     // shaft's spin-up are in the level's net output.
@@ -338,7 +354,6 @@ fn ecms(
     } else {
         pt.dynamics().params.start_fuel_kg / dt_s
     };
-    let points = pt.genset().points();
     for (i, net_w) in options.levels() {
         let c = cost(net_w, points[i].fuel_rate_kgps + start_fuel_kgps);
         if c < best.1 {
