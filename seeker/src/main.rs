@@ -68,6 +68,9 @@ enum PowertrainArg {
 enum ControllerArg {
     Ecms,
     Thermostat,
+    /// The dynamic-programming optimum of the cycle (series hybrid on a
+    /// driving cycle only): the reference the controllers are judged by.
+    Dp,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -102,6 +105,10 @@ struct SimulateArgs {
     design: Option<String>,
     #[arg(long, value_enum, default_value = "ecms")]
     controller: ControllerArg,
+    /// Grid points of stored energy across the SOE window for
+    /// `--controller dp`.
+    #[arg(long, default_value_t = sim_core::optimal::DpGrid::DEFAULT.soe_points)]
+    dp_soe_points: usize,
     /// Write the per-step time series to this CSV.
     #[arg(long, requires = "cycle")]
     trace: Option<PathBuf>,
@@ -125,6 +132,30 @@ impl SimulateArgs {
             },
             _ => anyhow::bail!("give either --cycle FILE or --test accel"),
         };
+        let optimal = match self.controller {
+            ControllerArg::Dp => {
+                let (lo, hi) = (
+                    sim_core::optimal::DpGrid::MIN_POINTS,
+                    sim_core::optimal::DpGrid::MAX_POINTS,
+                );
+                if !(lo..=hi).contains(&self.dp_soe_points) {
+                    anyhow::bail!(
+                        "--dp-soe-points must be between {lo} and {hi}, got {}",
+                        self.dp_soe_points
+                    );
+                }
+                if matches!(self.powertrain, PowertrainArg::Conventional) {
+                    anyhow::bail!("--controller dp needs --powertrain series");
+                }
+                if !matches!(test, TestSpec::Cycle(_)) {
+                    anyhow::bail!("--controller dp needs --cycle");
+                }
+                Some(sim_core::optimal::DpGrid {
+                    soe_points: self.dp_soe_points,
+                })
+            }
+            _ => None,
+        };
         Ok(SimulateConfig {
             vehicle: self.vehicle,
             powertrain: match self.powertrain {
@@ -135,9 +166,10 @@ impl SimulateArgs {
             terrain: self.terrain,
             design: seeker::design::parse_assignments(self.design.as_deref().unwrap_or(""))?,
             controller: match self.controller {
-                ControllerArg::Ecms => ControllerKind::Ecms,
+                ControllerArg::Ecms | ControllerArg::Dp => ControllerKind::Ecms,
                 ControllerArg::Thermostat => ControllerKind::Thermostat,
             },
+            optimal,
             trace: self.trace,
             json: self.json,
         })

@@ -66,8 +66,22 @@ pub fn cycle_metrics(c: &CycleMetrics) -> Vec<Metric> {
             m("soe_initial", h.soe_initial, "-"),
             m("soe_final", h.soe_final, "-"),
         ]);
+        // Genset transients (issue #12).
+        out.extend([
+            m("genset_starts", h.genset_starts as f64, "-"),
+            m("genset_start_fuel_kg", h.genset_start_fuel_kg, "kg"),
+        ]);
     }
     out
+}
+
+/// The grid a dynamic-programming optimum was solved on, as metrics of the
+/// `seeker simulate --controller dp` report.
+pub fn dp_grid_metrics(soe_points: usize, speed_classes: usize) -> Vec<Metric> {
+    vec![
+        m("dp_soe_points", soe_points as f64, "-"),
+        m("dp_genset_speed_classes", speed_classes as f64, "-"),
+    ]
 }
 
 /// Metrics of an acceleration test. A speed the truck does not reach within
@@ -150,6 +164,8 @@ pub fn metric_units(accel: bool, hybrid: bool) -> Vec<(&'static str, &'static st
                 soe_final: 0.0,
                 tmtsf: 0.0,
                 motor_over_rated_time_pct: 0.0,
+                genset_starts: 0,
+                genset_start_fuel_kg: 0.0,
             }),
         })
     };

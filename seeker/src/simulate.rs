@@ -43,6 +43,9 @@ pub struct SimulateConfig {
     pub terrain: String,
     pub design: Vec<(String, Value)>,
     pub controller: ControllerKind,
+    /// Drive a series hybrid's cycle by the dynamic-programming optimum on
+    /// this grid instead of `controller`.
+    pub optimal: Option<sim_core::optimal::DpGrid>,
     pub trace: Option<PathBuf>,
     pub json: bool,
 }
@@ -129,6 +132,9 @@ pub fn simulate(cfg: &SimulateConfig) -> Result<Report, SimulateError> {
                 .spec
                 .series(&truck.base_engine, &vehicle, cfg.controller)
                 .map_err(param)?;
+            if let (Some(grid), TestSpec::Cycle(path)) = (cfg.optimal, &cfg.test) {
+                return optimal(cfg, &vehicle, &pt, &terrain, path, grid);
+            }
             let name = match cfg.controller {
                 ControllerKind::Ecms => "series hybrid (ECMS)",
                 ControllerKind::Thermostat => "series hybrid (thermostat)",
@@ -183,6 +189,41 @@ fn run<P: Powertrain>(
     }
 }
 
+/// A series hybrid's cycle driven by the dynamic-programming optimum: the
+/// cycle metrics, and the grid it was solved on.
+fn optimal(
+    cfg: &SimulateConfig,
+    vehicle: &sim_core::vehicle::Vehicle,
+    pt: &sim_core::series::Series,
+    terrain: &sim_core::terrain::Terrain,
+    path: &std::path::Path,
+    grid: sim_core::optimal::DpGrid,
+) -> Result<Report, SimulateError> {
+    let cycle = load_cycle(path, terrain)?;
+    let (policy, out) =
+        sim_core::optimal::optimal_drive(vehicle, pt, &cycle, grid, cfg.trace.is_some());
+    if let Some(trace) = &cfg.trace {
+        write_trace(trace, &out).map_err(|error| SimulateError::Write {
+            path: trace.clone(),
+            error,
+        })?;
+    }
+    let mut metrics = cycle_metrics(&out.metrics);
+    metrics.extend(crate::metrics::dp_grid_metrics(
+        policy.grid().soe_points,
+        policy.speed_classes(),
+    ));
+    Ok(Report {
+        title: format!(
+            "series hybrid (dynamic-programming optimum, {} SOE points x {} genset speed classes) on {}",
+            policy.grid().soe_points,
+            policy.speed_classes(),
+            path.display()
+        ),
+        metrics,
+    })
+}
+
 /// The per-step time series, SI units in every column name.
 fn write_trace(path: &std::path::Path, out: &DriveOutcome) -> std::io::Result<()> {
     let file = std::fs::File::create(path)?;
@@ -192,13 +233,14 @@ fn write_trace(path: &std::path::Path, out: &DriveOutcome) -> std::io::Result<()
         "time_s,speed_demand_mps,speed_mps,grade_pct,terrain,wheel_force_n,force_limit_n,saturated,soe,\
 fuel_rate_kgps,wheel_power_w,brake_power_w,engine_speed_radps,engine_torque_nm,gear,genset_power_w,\
 ress_terminal_power_w,motor_speed_radps,motor_torque_nm,engine_loss_w,converter_loss_w,driveline_loss_w,\
-generator_loss_w,motor_loss_w,inverter_loss_w,dcdc_loss_w,ress_loss_w,accessory_power_w"
+generator_loss_w,motor_loss_w,inverter_loss_w,dcdc_loss_w,ress_loss_w,accessory_power_w,\
+genset_started,genset_kinetic_increase_w,genset_transient_loss_w"
     )?;
     for r in &out.trace {
         let p = &r.powers;
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.time_s,
             r.speed_demand_mps,
             r.speed_mps,
@@ -226,7 +268,10 @@ generator_loss_w,motor_loss_w,inverter_loss_w,dcdc_loss_w,ress_loss_w,accessory_
             p.inverter_loss_w,
             p.dcdc_loss_w,
             p.ress_loss_w,
-            p.accessory_power_w
+            p.accessory_power_w,
+            p.genset_started as u8,
+            p.genset_kinetic_increase_w,
+            p.genset_transient_loss_w
         )?;
     }
     w.flush()

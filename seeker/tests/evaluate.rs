@@ -64,6 +64,7 @@ fn evaluation_matches_simulate_for_the_same_design() {
         terrain: "hard_road".into(),
         design: design.clone(),
         controller: ControllerKind::Ecms,
+        optimal: None,
         trace: None,
         json: true,
     })

@@ -219,3 +219,99 @@ fn bad_input_gets_a_clear_error() {
     ]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("cannot read nope.toml"));
 }
+
+// Genset transients and the dynamic-programming optimum (issue #12).
+
+#[test]
+fn genset_starts_and_the_dp_optimum_reach_the_json_report() {
+    let cycle = shared_cycle("cbdtruck");
+    let run = |controller: &str| {
+        json(&seeker(&[
+            "simulate",
+            "--vehicle",
+            "examples/fmtv.toml",
+            "--powertrain",
+            "series",
+            "--cycle",
+            &cycle,
+            "--controller",
+            controller,
+            "--dp-soe-points",
+            "51",
+            "--json",
+        ]))
+    };
+    let ecms = run("ecms");
+    let dp = run("dp");
+    for v in [&ecms, &dp] {
+        let starts = v["genset_starts"].as_f64().expect("genset_starts");
+        assert!(starts >= 1.0 && starts.fract() == 0.0, "{v}");
+        // The default start costs 2 g of fuel.
+        let start_fuel = v["genset_start_fuel_kg"].as_f64().unwrap();
+        assert!((start_fuel - 0.002 * starts).abs() < 1e-12, "{v}");
+    }
+    assert_eq!(dp["dp_soe_points"].as_f64(), Some(51.0));
+    assert!(dp["dp_genset_speed_classes"].as_f64().unwrap() >= 2.0);
+    // The optimum ends with at least its initial SOE and beats the ECMS.
+    assert!(dp["soe_final"].as_f64().unwrap() >= dp["soe_initial"].as_f64().unwrap() - 1e-12);
+    assert!(dp["equivalent_fuel_gal"].as_f64() < ecms["equivalent_fuel_gal"].as_f64());
+}
+
+#[test]
+fn bad_genset_parameters_and_dp_requests_get_a_clear_error() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("simulate_genset");
+    std::fs::create_dir_all(&dir).unwrap();
+    let vehicle = dir.join("g.toml");
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/fmtv.toml"
+    ))
+    .unwrap()
+    .replace("min_on_time_s = 0.0", "min_on_time_s = -3.0");
+    std::fs::write(&vehicle, text).unwrap();
+    let o = seeker(&[
+        "simulate",
+        "--vehicle",
+        vehicle.to_str().unwrap(),
+        "--powertrain",
+        "series",
+        "--test",
+        "accel",
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("g.toml") && err.contains("genset.min_on_time_s"),
+        "{err}"
+    );
+
+    let cycle = shared_cycle("cbdtruck");
+    let o = seeker(&[
+        "simulate",
+        "--vehicle",
+        "examples/fmtv.toml",
+        "--powertrain",
+        "conventional",
+        "--cycle",
+        &cycle,
+        "--controller",
+        "dp",
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--controller dp needs --powertrain series"));
+    let o = seeker(&[
+        "simulate",
+        "--vehicle",
+        "examples/fmtv.toml",
+        "--powertrain",
+        "series",
+        "--cycle",
+        &cycle,
+        "--controller",
+        "dp",
+        "--dp-soe-points",
+        "100000",
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--dp-soe-points must be between"));
+}

@@ -33,15 +33,14 @@ fn cycle(name: &str) -> Cycle {
     Cycle::new(t, v, g, terrain_by_name("hard_road").unwrap()).unwrap()
 }
 
-fn row(out: &DriveOutcome) -> String {
-    let h = out.metrics.hybrid.as_ref().unwrap();
-    let fuel_j = out.ledger.fuel_j;
-    format!(
-        "{:.3} kg ({:.3} eq), {} starts, net storage {:+.2} % of fuel",
-        out.metrics.fuel_kg,
+/// Charge-corrected fuel, starts and net storage energy over fuel energy
+/// (SAE J2711's charge-sustaining measure).
+fn hybrid(out: &DriveOutcome) -> (f64, u32, f64) {
+    let h = out.metrics.hybrid.as_ref().expect("hybrid metrics");
+    (
         h.equivalent_fuel_kg,
         h.genset_starts,
-        100.0 * h.net_electricity_j / fuel_j
+        100.0 * h.net_electricity_j / out.ledger.fuel_j,
     )
 }
 
@@ -55,25 +54,41 @@ fn main() {
     let thermostat = spec
         .series(&engine, &vehicle, ControllerKind::Thermostat)
         .unwrap();
+    println!(
+        "| cycle | conventional kg | thermostat kg (starts) | ECMS kg (starts) | DP kg (starts) | ECMS over DP | ECMS net storage, % of fuel energy |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let mut dp_grid = None;
     for name in CYCLES {
         let c = cycle(name);
         let conv = drive(&vehicle, &conventional, (), &c, false);
-        let e = drive(&vehicle, &ecms, ecms.initial_state(c.speed_mps()[0]), &c, false);
-        let t = drive(
+        let e = hybrid(&drive(&vehicle, &ecms, ecms.initial_state(c.speed_mps()[0]), &c, false));
+        let t = hybrid(&drive(
             &vehicle,
             &thermostat,
             thermostat.initial_state(c.speed_mps()[0]),
             &c,
             false,
+        ));
+        let (policy, dp_out) = optimal_drive(&vehicle, &ecms, &c, DpGrid::DEFAULT, false);
+        let dp = hybrid(&dp_out);
+        dp_grid = Some((policy.grid().soe_points, policy.speed_classes()));
+        println!(
+            "| {name} | {:.3} | {:.3} ({}) | {:.3} ({}) | {:.3} ({}) | {:+.1} % | {:+.2} |",
+            conv.metrics.fuel_kg,
+            t.0,
+            t.1,
+            e.0,
+            e.1,
+            dp.0,
+            dp.1,
+            100.0 * (e.0 / dp.0 - 1.0),
+            e.2
         );
-        let started = std::time::Instant::now();
-        println!("{name}: conventional {:.3} kg", conv.metrics.fuel_kg);
-        if !skip_dp {
-        let (policy, dp) = optimal_drive(&vehicle, &ecms, &c, DpGrid::DEFAULT, false);
-        let dp_s = started.elapsed().as_secs_f64();
-        println!("  dp         {} ({} points x {} speed classes, {dp_s:.1} s)", row(&dp), policy.grid().soe_points, policy.speed_classes());
-        }
-        println!("  thermostat {}", row(&t));
-        println!("  ecms       {}", row(&e));
+    }
+    if let Some((points, classes)) = dp_grid {
+        println!(
+            "\nDP grid: {points} points of stored energy across the SOE window x {classes} genset states (off and each shaft speed of the genset line)"
+        );
     }
 }

@@ -220,36 +220,77 @@ pub fn solve(
     let decisions: Vec<Decision> = std::iter::once(Decision::Off)
         .chain((0..points.len()).map(Decision::On))
         .collect();
+    let next_class: Vec<usize> = decisions
+        .iter()
+        .map(|d| match d {
+            Decision::Off => 0,
+            Decision::On(i) => policy.class_of_level[*i],
+        })
+        .collect();
+    let eta = pt.params().dcdc_efficiency;
+    // Per step, what each (class, decision) pair draws from the bus beyond
+    // the demand and what it burns: the same transition as the drive's.
+    let pairs = classes * decisions.len();
+    let mut draw_w = vec![0.0; pairs];
+    let mut fuel_kg = vec![0.0; pairs];
+    let mut row = vec![0.0; classes * n];
     for k in (0..t).rev() {
         let dt = steps[k].dt_s;
         for c in 0..classes {
-            for j in 0..n {
-                let state = SeriesState {
-                    stored_j: x_lo + dx * j as f64,
-                    genset_on: c != 0,
-                    genset_level: rep_level[c] as u16,
-                    since_switch_s: f64::INFINITY,
+            let from = SeriesState {
+                stored_j: x_lo,
+                genset_on: c != 0,
+                genset_level: rep_level[c] as u16,
+                since_switch_s: f64::INFINITY,
+            };
+            for (di, &d) in decisions.iter().enumerate() {
+                let tr = pt.transition(&from, d, dt);
+                let (gen_w, rate) = match d {
+                    Decision::Off => (0.0, 0.0),
+                    Decision::On(i) => (points[i].electric_power_w, points[i].fuel_rate_kgps),
                 };
+                draw_w[c * decisions.len() + di] = demand[k] + tr.bus_draw_w - gen_w;
+                fuel_kg[c * decisions.len() + di] = (rate + tr.start_fuel_rate_kgps) * dt;
+            }
+        }
+        for j in 0..n {
+            let x = x_lo + dx * j as f64;
+            let probe = SeriesState {
+                stored_j: x,
+                genset_on: false,
+                genset_level: 0,
+                since_switch_s: f64::INFINITY,
+            };
+            let (dis_bus, chg_bus) = pt.bus_limits(&probe, dt);
+            for c in 0..classes {
                 let mut best = f64::INFINITY;
-                for &d in &decisions {
-                    let Some((next, fuel)) = transition(pt, &state, demand[k], d, dt) else {
-                        continue;
-                    };
+                for (di, d) in decisions.iter().enumerate() {
+                    let fuel = fuel_kg[c * decisions.len() + di];
+                    // The cost to go is never negative.
                     if fuel >= best {
                         continue;
                     }
-                    let next_class = match d {
-                        Decision::Off => 0,
-                        Decision::On(i) => policy.class_of_level[i],
-                    };
-                    let v = fuel + policy.value_at(k + 1, next_class, next);
+                    let mut bus = draw_w[c * decisions.len() + di];
+                    if bus > dis_bus {
+                        continue;
+                    }
+                    if bus < -chg_bus {
+                        if matches!(d, Decision::On(_)) {
+                            continue;
+                        }
+                        bus = -chg_bus;
+                    }
+                    let terminal = if bus >= 0.0 { bus / eta } else { bus * eta };
+                    let next = ress.step(x, terminal, dt).stored_after_j;
+                    let v = fuel + policy.value_at(k + 1, next_class[di], next);
                     if v < best {
                         best = v;
                     }
                 }
-                policy.value[(k * classes + c) * n + j] = best;
+                row[c * n + j] = best;
             }
         }
+        policy.value[k * classes * n..(k + 1) * classes * n].copy_from_slice(&row);
     }
     policy
 }

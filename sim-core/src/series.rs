@@ -559,14 +559,39 @@ impl Series {
             return None;
         }
         let decision = decide(demand_w, dis_bus, chg_bus);
-        let (genset, on, level) = match decision {
+        let (mut genset, on, level) = match decision {
             Decision::Off => (GensetPoint::default(), false, state.genset_level),
             Decision::On(i) => (self.genset.points[i], true, i as u16),
         };
         let tr = self.transition(state, decision, dt_s);
         // The shaft's speed change and the cranking are drawn from the bus
         // (returned to it as the shaft slows).
-        let ress_bus_w = demand_w + tr.bus_draw_w - genset.electric_power_w;
+        let mut ress_bus_w = demand_w + tr.bus_draw_w - genset.electric_power_w;
+        // A decision the storage cannot balance (the controllers' last resort
+        // when no level lands within the storage's limits): a shortfall makes
+        // the step infeasible, and the drive loop saturates the trace; a
+        // surplus is trimmed from the genset, whose point is scaled down
+        // (fuel, losses and output alike) so that the storage takes exactly
+        // its limit and every joule stays accounted for.
+        let mut mech_share = 1.0;
+        if ress_bus_w > dis_bus {
+            return None;
+        }
+        if ress_bus_w < -chg_bus && genset.electric_power_w > 0.0 {
+            let g = ((demand_w + tr.bus_draw_w + chg_bus) / genset.electric_power_w).clamp(0.0, 1.0);
+            genset = GensetPoint {
+                electric_power_w: genset.electric_power_w * g,
+                engine_torque_nm: genset.engine_torque_nm * g,
+                fuel_rate_kgps: genset.fuel_rate_kgps * g,
+                fuel_power_w: genset.fuel_power_w * g,
+                engine_loss_w: genset.engine_loss_w * g,
+                generator_loss_w: genset.generator_loss_w * g,
+                inverter_loss_w: genset.inverter_loss_w * g,
+                ..genset
+            };
+            mech_share = g;
+            ress_bus_w = demand_w + tr.bus_draw_w - genset.electric_power_w;
+        }
         let terminal_w = if ress_bus_w >= 0.0 {
             ress_bus_w / p.dcdc_efficiency
         } else {
@@ -575,7 +600,7 @@ impl Series {
         let rs = p.ress.step(state.stored_j, terminal_w, dt_s);
         let stored_decrease_w = (state.stored_j - rs.stored_after_j) / dt_s;
         let mech_acc = if on {
-            p.mechanical_accessory_power_w
+            p.mechanical_accessory_power_w * mech_share
         } else {
             0.0
         };

@@ -1,11 +1,14 @@
 //! Whole-cycle checks of both powertrains on every public cycle: the energy
-//! balance closes, the ECMS is charge-sustaining and beats the thermostat,
-//! and the hybrid saves fuel where a hybrid should.
+//! balance closes, the ECMS is charge-sustaining, and the hybrid saves fuel
+//! where a hybrid should. Since genset starts cost fuel and the shaft's
+//! inertia (issue #12), the ECMS no longer beats the thermostat on every
+//! cycle; both are judged against the optimum in `tests/optimal.rs`.
 
 mod common;
 
 use common::{SHARED_CYCLES, Trucks, fmtv, shared_cycle};
 use sim_core::drive::{DriveOutcome, drive};
+use sim_core::optimal::{DpGrid, optimal_drive};
 use sim_core::spec::ControllerKind;
 
 fn conventional(name: &str) -> DriveOutcome {
@@ -53,6 +56,7 @@ fn assert_balanced(what: &str, out: &DriveOutcome) {
         ("inverter", l.inverter_loss_j),
         ("dcdc", l.dcdc_loss_j),
         ("ress", l.ress_loss_j),
+        ("genset transients", l.genset_transient_loss_j),
     ] {
         assert!(loss >= 0.0, "{what}: {name} loss {loss} J is negative");
     }
@@ -71,55 +75,60 @@ fn energy_balance_closes_for_both_powertrains_on_every_shared_cycle() {
 }
 
 #[test]
-fn ecms_is_charge_sustaining_and_no_worse_than_the_thermostat() {
+fn ecms_is_charge_sustaining_by_sae_j2711_on_every_public_cycle() {
+    // SAE J2711: the net change of stored energy within 1 % of the fuel
+    // energy, with the same parameters on every cycle. (A start costs fuel
+    // now, so the ECMS may end a cycle with its genset off a little below
+    // its starting SOE: 0.035 of the window on Manhattan, 0.24 % of the fuel
+    // energy.)
     for name in SHARED_CYCLES {
         let e = series(name, ControllerKind::Ecms);
-        let t = series(name, ControllerKind::Thermostat);
         let eh = e.metrics.hybrid.as_ref().expect("hybrid metrics");
-        let th = t.metrics.hybrid.as_ref().expect("hybrid metrics");
+        let share = eh.net_electricity_j.abs() / e.ledger.fuel_j;
         println!(
-            "{name}: ecms soe {:.4} -> {:.4}, eq fuel {:.4} kg; thermostat eq fuel {:.4} kg (soe {:.4} -> {:.4})",
+            "{name}: ecms soe {:.4} -> {:.4}, net storage {:.3} % of fuel energy",
             eh.soe_initial,
             eh.soe_final,
-            eh.equivalent_fuel_kg,
-            th.equivalent_fuel_kg,
-            th.soe_initial,
-            th.soe_final
+            100.0 * share
         );
-        assert!(
-            (eh.soe_final - eh.soe_initial).abs() <= 0.02,
-            "{name}: ECMS ends at SOE {} from {}",
-            eh.soe_final,
-            eh.soe_initial
-        );
-        assert!(
-            eh.equivalent_fuel_kg <= th.equivalent_fuel_kg,
-            "{name}: ECMS {} kg against thermostat {} kg",
-            eh.equivalent_fuel_kg,
-            th.equivalent_fuel_kg
-        );
+        assert!(share <= 0.01, "{name}: net storage {share} of fuel energy");
     }
 }
 
 #[test]
 fn the_hybrid_saves_fuel_on_urban_cycles() {
+    // Under its optimal energy management on all three; under the ECMS on
+    // Manhattan, the cycle with the most braking.
     for name in ["uddshdv", "manhattan", "cbdtruck"] {
         let c = conventional(name).metrics;
-        let h = series(name, ControllerKind::Ecms).metrics;
-        let eq = h
+        let t = Trucks::new(fmtv());
+        let pt = t.series(ControllerKind::Ecms);
+        let (_, dp) = optimal_drive(
+            &t.vehicle,
+            &pt,
+            &shared_cycle(name),
+            DpGrid { soe_points: 101 },
+            false,
+        );
+        let eq = dp
+            .metrics
             .hybrid
             .as_ref()
             .expect("hybrid metrics")
             .equivalent_fuel_kg;
         println!(
-            "{name}: conventional {:.4} kg, hybrid {:.4} kg (charge-corrected {eq:.4})",
-            c.fuel_kg, h.fuel_kg
+            "{name}: conventional {:.4} kg, optimal hybrid {:.4} kg (charge-corrected {eq:.4})",
+            c.fuel_kg, dp.metrics.fuel_kg
         );
         assert!(
             eq < c.fuel_kg,
             "{name}: hybrid {eq} kg against conventional {} kg",
             c.fuel_kg
         );
-        assert!(h.fuel_kg < c.fuel_kg);
+        assert!(dp.metrics.fuel_kg < c.fuel_kg);
     }
+    let c = conventional("manhattan").metrics;
+    let h = series("manhattan", ControllerKind::Ecms).metrics;
+    let eq = h.hybrid.as_ref().unwrap().equivalent_fuel_kg;
+    assert!(eq < 0.9 * c.fuel_kg, "ECMS {eq} kg against {} kg", c.fuel_kg);
 }

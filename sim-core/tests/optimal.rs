@@ -1,0 +1,153 @@
+//! The dynamic-programming reference (`sim_core::optimal`) and the genset
+//! transients it is judged on: the optimum is never worse than the ECMS or
+//! the thermostat on any public cycle, ends with at least its initial
+//! stored energy, keeps the energy ledger closed, and its fuel converges as
+//! the grid refines. The start cost is what keeps the controllers from
+//! cycling the genset, and the minimum on and off times hold.
+
+mod common;
+
+use common::{SHARED_CYCLES, Trucks, fmtv, shared_cycle};
+use sim_core::drive::{DriveOutcome, drive};
+use sim_core::optimal::{DpGrid, optimal_drive};
+use sim_core::spec::{ControllerKind, TruckSpec};
+
+fn controlled(spec: TruckSpec, name: &str, controller: ControllerKind, trace: bool) -> DriveOutcome {
+    let t = Trucks::new(spec);
+    let pt = t.series(controller);
+    let cycle = shared_cycle(name);
+    let state = pt.initial_state(cycle.speed_mps()[0]);
+    drive(&t.vehicle, &pt, state, &cycle, trace)
+}
+
+fn optimum(name: &str, points: usize) -> DriveOutcome {
+    let t = Trucks::new(fmtv());
+    let pt = t.series(ControllerKind::Ecms);
+    let (policy, out) = optimal_drive(
+        &t.vehicle,
+        &pt,
+        &shared_cycle(name),
+        DpGrid {
+            soe_points: points,
+        },
+        false,
+    );
+    assert_eq!(policy.grid().soe_points, points);
+    out
+}
+
+/// Lengths of the completed on and off periods of a trace (the period the
+/// cycle ends in is not complete).
+fn periods(out: &DriveOutcome) -> (Vec<f64>, Vec<f64>) {
+    let (mut on, mut off) = (vec![], vec![]);
+    let mut state = false;
+    let mut since = 0.0;
+    let mut t_prev = 0.0;
+    let mut first = true;
+    for r in &out.trace {
+        let running = r.powers.engine_speed_radps > 0.0;
+        if running != state {
+            // The off period before the first start is not a rest after a
+            // stop.
+            if !first || state {
+                if state { &mut on } else { &mut off }.push(t_prev - since);
+            }
+            first = false;
+            state = running;
+            since = t_prev;
+        }
+        t_prev = r.time_s;
+    }
+    (on, off)
+}
+
+#[test]
+fn dp_is_never_worse_than_ecms_or_thermostat_and_ends_charged() {
+    for name in SHARED_CYCLES {
+        let dp = optimum(name, 101);
+        let h = dp.metrics.hybrid.as_ref().expect("hybrid metrics");
+        // Final stored energy at least the initial one.
+        assert!(
+            h.net_electricity_j <= 1e-6,
+            "{name}: DP ends {} J below its start",
+            h.net_electricity_j
+        );
+        let rel = dp.ledger.residual_j().abs() / dp.ledger.fuel_j;
+        assert!(rel < 1e-9, "{name}: DP ledger residual {rel:e}");
+        assert!(dp.ledger.genset_transient_loss_j >= 0.0);
+        for c in [ControllerKind::Ecms, ControllerKind::Thermostat] {
+            let o = controlled(fmtv(), name, c, false);
+            let oh = o.metrics.hybrid.as_ref().expect("hybrid metrics");
+            println!(
+                "{name}: DP {:.4} kg ({} starts), {c:?} {:.4} kg charge-corrected ({} starts)",
+                h.equivalent_fuel_kg, h.genset_starts, oh.equivalent_fuel_kg, oh.genset_starts
+            );
+            // Charge-corrected, since the controllers may end a little
+            // below their start and the DP never does.
+            assert!(
+                h.equivalent_fuel_kg <= oh.equivalent_fuel_kg,
+                "{name}: DP {} kg against {c:?} {} kg",
+                h.equivalent_fuel_kg,
+                oh.equivalent_fuel_kg
+            );
+        }
+    }
+}
+
+#[test]
+fn dp_fuel_converges_as_the_grid_refines() {
+    let fuel: Vec<f64> = [26, 51, 101, 201]
+        .iter()
+        .map(|&n| {
+            let out = optimum("cbdtruck", n);
+            out.metrics.hybrid.expect("hybrid metrics").equivalent_fuel_kg
+        })
+        .collect();
+    println!("cbdtruck DP fuel at 26, 51, 101, 201 points: {fuel:?}");
+    let change = |i: usize| (fuel[i] - fuel[i + 1]).abs() / fuel[i + 1];
+    // Refinement settles: the last refinement moves the fuel by less than
+    // 1 %, and by less than the first one did.
+    assert!(change(2) < 0.01, "101 -> 201 points moved fuel by {}", change(2));
+    assert!(change(2) <= change(0), "{fuel:?}");
+}
+
+#[test]
+fn the_start_cost_is_what_keeps_the_ecms_from_cycling_the_genset() {
+    let with_cost = controlled(fmtv(), "manhattan", ControllerKind::Ecms, true);
+    let mut free = fmtv();
+    free.genset.start_fuel_kg = 0.0;
+    free.genset.cranking_energy_j = 0.0;
+    free.genset.inertia_kgm2 = Some(1e-6);
+    let free = controlled(free, "manhattan", ControllerKind::Ecms, true);
+    let starts = |o: &DriveOutcome| o.metrics.hybrid.as_ref().unwrap().genset_starts;
+    let start_fuel = |o: &DriveOutcome| o.metrics.hybrid.as_ref().unwrap().genset_start_fuel_kg;
+    println!(
+        "manhattan ECMS starts: {} with start costs, {} free",
+        starts(&with_cost),
+        starts(&free)
+    );
+    assert!(starts(&free) > 2 * starts(&with_cost));
+    // 2 g per start, exactly.
+    assert!((start_fuel(&with_cost) - 0.002 * starts(&with_cost) as f64).abs() < 1e-12);
+    assert_eq!(start_fuel(&free), 0.0);
+    // The trace's own count of starts agrees with the metric.
+    let traced = with_cost.trace.iter().filter(|r| r.powers.genset_started).count();
+    assert_eq!(traced as u32, starts(&with_cost));
+}
+
+#[test]
+fn minimum_on_and_off_times_hold() {
+    let mut spec = fmtv();
+    spec.genset.min_on_time_s = 12.0;
+    spec.genset.min_off_time_s = 8.0;
+    for c in [ControllerKind::Ecms, ControllerKind::Thermostat] {
+        let out = controlled(spec.clone(), "manhattan", c, true);
+        let (on, off) = periods(&out);
+        println!("{c:?}: on periods {on:?}, off periods {off:?}");
+        assert!(!on.is_empty());
+        assert!(on.iter().all(|&t| t >= 12.0 - 1e-9), "{c:?}: {on:?}");
+        assert!(off.iter().all(|&t| t >= 8.0 - 1e-9), "{c:?}: {off:?}");
+        let rel = out.ledger.residual_j().abs() / out.ledger.fuel_j;
+        assert!(rel < 1e-9);
+    }
+}
