@@ -95,7 +95,7 @@ impl DpPolicy {
         let n = self.grid.soe_points;
         let row = &self.value[(k * self.classes + class) * n..][..n];
         let u = (x_j - self.x0_j) / self.dx_j;
-        if !(u >= -1e-9 && u <= (n - 1) as f64 + 1e-9) {
+        if !(-1e-9..=(n - 1) as f64 + 1e-9).contains(&u) {
             return f64::INFINITY;
         }
         let u = u.clamp(0.0, (n - 1) as f64);

@@ -38,6 +38,8 @@ fn assert_finite(m: &CycleMetrics) {
             h.soe_final,
             h.tmtsf,
             h.motor_over_rated_time_pct,
+            h.genset_starts as f64,
+            h.genset_start_fuel_kg,
         ]);
     }
     for (i, v) in values.iter().enumerate() {
