@@ -592,6 +592,16 @@ impl Series {
             mech_share = g;
             ress_bus_w = demand_w + tr.bus_draw_w - genset.electric_power_w;
         }
+        // What the shaft returns as it slows beyond what the storage takes
+        // even with the genset trimmed to nothing is dissipated (engine
+        // friction, the generator's braking resistor).
+        let mut tr = tr;
+        if ress_bus_w < -chg_bus {
+            let excess = -chg_bus - ress_bus_w;
+            ress_bus_w = -chg_bus;
+            tr.bus_draw_w += excess;
+            tr.loss_w += excess;
+        }
         let terminal_w = if ress_bus_w >= 0.0 {
             ress_bus_w / p.dcdc_efficiency
         } else {
