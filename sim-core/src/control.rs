@@ -222,8 +222,9 @@ impl Options {
         let may_switch = pt.may_switch(state);
         let mut net_w = [f64::NAN; crate::series::GENSET_LEVELS];
         let mut any_on = false;
-        for (i, p) in points.iter().enumerate() {
-            let net = p.electric_power_w - pt.transition(state, Decision::On(i), dt_s).bus_draw_w;
+        let (from_j, crank_j) = pt.from_kinetic(state);
+        for (i, (p, ke)) in points.iter().zip(pt.level_kinetic_j()).enumerate() {
+            let net = p.electric_power_w - (ke - from_j + crank_j) / dt_s;
             if feasible(net) {
                 net_w[i] = net;
                 any_on = true;

@@ -196,6 +196,8 @@ pub struct Series {
     /// charge-corrected fuel.
     fuel_per_stored_joule_kg: f64,
     dynamics: GensetDynamics,
+    /// Shaft kinetic energy at each level of the genset line.
+    level_kinetic_j: Vec<f64>,
 }
 
 /// What the series powertrain carries from step to step.
@@ -309,6 +311,11 @@ impl Series {
             fuel_lhv_jpkg: p.engine.fuel_lhv_jpkg(),
             params: p.genset_dynamics.clone(),
         };
+        let level_kinetic_j = genset
+            .points
+            .iter()
+            .map(|q| dynamics.kinetic_j(q.engine_speed_radps))
+            .collect();
         Ok(Self {
             p,
             genset,
@@ -316,6 +323,7 @@ impl Series {
             carried_mass_kg,
             fuel_per_stored_joule_kg,
             dynamics,
+            level_kinetic_j,
         })
     }
 
@@ -393,12 +401,31 @@ impl Series {
     /// The most the genset can give the bus over the next step from
     /// `state`, net of what a start or a speed change takes.
     pub fn max_genset_bus_w(&self, state: &SeriesState, dt_s: f64) -> f64 {
-        (0..self.genset.points.len())
-            .map(|i| {
-                self.genset.points[i].electric_power_w
-                    - self.transition(state, Decision::On(i), dt_s).bus_draw_w
-            })
+        let (from_j, crank_j) = self.from_kinetic(state);
+        self.genset
+            .points
+            .iter()
+            .zip(&self.level_kinetic_j)
+            .map(|(p, ke)| p.electric_power_w - (ke - from_j + crank_j) / dt_s)
             .fold(0.0_f64, f64::max)
+    }
+
+    /// The bus draw of each level from `state`, J over the step: the shaft's
+    /// kinetic energy the state starts from, and the cranking energy a
+    /// start adds. Level `i` then draws `(kinetic_i - from + crank) / dt`,
+    /// which is [`Series::transition`]'s `bus_draw_w` without its branches.
+    #[inline]
+    pub(crate) fn from_kinetic(&self, state: &SeriesState) -> (f64, f64) {
+        if state.genset_on {
+            (self.level_kinetic_j[state.genset_level as usize], 0.0)
+        } else {
+            (0.0, self.dynamics.params.cranking_energy_j)
+        }
+    }
+
+    #[inline]
+    pub(crate) fn level_kinetic_j(&self) -> &[f64] {
+        &self.level_kinetic_j
     }
 
     /// Whether the minimum on and off times let the genset change its
