@@ -13,10 +13,7 @@ fn seeker(args: &[&str]) -> Output {
 }
 
 fn shared_cycle(name: &str) -> String {
-    format!(
-        "{}/../data/cycles/{name}.csv",
-        env!("CARGO_MANIFEST_DIR")
-    )
+    format!("{}/../data/cycles/{name}.csv", env!("CARGO_MANIFEST_DIR"))
 }
 
 fn json(o: &Output) -> serde_json::Value {
@@ -298,7 +295,9 @@ fn bad_genset_parameters_and_dp_requests_get_a_clear_error() {
         "dp",
     ]);
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--controller dp needs --powertrain series"));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("--controller dp needs --powertrain series")
+    );
     let o = seeker(&[
         "simulate",
         "--vehicle",

@@ -50,7 +50,9 @@ fn main() {
     let engine = Engine::default_diesel();
     let vehicle = spec.vehicle(&engine).unwrap();
     let conventional = spec.conventional(&engine).unwrap();
-    let ecms = spec.series(&engine, &vehicle, ControllerKind::Ecms).unwrap();
+    let ecms = spec
+        .series(&engine, &vehicle, ControllerKind::Ecms)
+        .unwrap();
     let thermostat = spec
         .series(&engine, &vehicle, ControllerKind::Thermostat)
         .unwrap();
@@ -62,7 +64,13 @@ fn main() {
     for name in CYCLES {
         let c = cycle(name);
         let conv = drive(&vehicle, &conventional, (), &c, false);
-        let e = hybrid(&drive(&vehicle, &ecms, ecms.initial_state(c.speed_mps()[0]), &c, false));
+        let e = hybrid(&drive(
+            &vehicle,
+            &ecms,
+            ecms.initial_state(c.speed_mps()[0]),
+            &c,
+            false,
+        ));
         let t = hybrid(&drive(
             &vehicle,
             &thermostat,

@@ -188,9 +188,7 @@ impl Controller {
                 // On: the best point if the bus and storage allow it,
                 // otherwise the nearest level that is feasible.
                 let best = pt.genset().best_point().electric_power_w;
-                options
-                    .nearest(best)
-                    .map_or(Decision::Off, Decision::On)
+                options.nearest(best).map_or(Decision::Off, Decision::On)
             }
         }
     }

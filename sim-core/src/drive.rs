@@ -419,7 +419,11 @@ pub struct FollowedStep {
 
 /// The wheel force of every step of `cycle` if `pt` in `vehicle` follows
 /// its trace exactly, by the same road load as [`drive`].
-pub fn followed_trace<P: Powertrain>(vehicle: &Vehicle, pt: &P, cycle: &Cycle) -> Vec<FollowedStep> {
+pub fn followed_trace<P: Powertrain>(
+    vehicle: &Vehicle,
+    pt: &P,
+    cycle: &Cycle,
+) -> Vec<FollowedStep> {
     let mass = vehicle.mass_kg(pt.mass_kg());
     let eq_mass = vehicle.equivalent_mass_kg(mass, pt.reflected_inertia_kgm2());
     let (t, v, g) = (cycle.time_s(), cycle.speed_mps(), cycle.grade());

@@ -142,7 +142,12 @@ impl GensetDynamics {
     /// The cost of going from `from_radps` (`None`: at rest) to `to_radps`
     /// (`None`: stopped) over a step of `dt_s`.
     #[inline]
-    pub fn transition(&self, from_radps: Option<f64>, to_radps: Option<f64>, dt_s: f64) -> Transition {
+    pub fn transition(
+        &self,
+        from_radps: Option<f64>,
+        to_radps: Option<f64>,
+        dt_s: f64,
+    ) -> Transition {
         let ke = |w: Option<f64>| w.map_or(0.0, |w| self.kinetic_j(w));
         let kinetic_increase_w = (ke(to_radps) - ke(from_radps)) / dt_s;
         match (from_radps, to_radps) {

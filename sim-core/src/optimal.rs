@@ -147,7 +147,10 @@ fn transition(
     }
     let eta = pt.params().dcdc_efficiency;
     let terminal = if bus >= 0.0 { bus / eta } else { bus * eta };
-    let next = pt.ress().step(state.stored_j, terminal, dt_s).stored_after_j;
+    let next = pt
+        .ress()
+        .step(state.stored_j, terminal, dt_s)
+        .stored_after_j;
     Some((next, (fuel_kgps + tr.start_fuel_rate_kgps) * dt_s))
 }
 
@@ -160,7 +163,9 @@ pub fn solve(
     initial: &SeriesState,
     grid: DpGrid,
 ) -> DpPolicy {
-    let n = grid.soe_points.clamp(DpGrid::MIN_POINTS, DpGrid::MAX_POINTS);
+    let n = grid
+        .soe_points
+        .clamp(DpGrid::MIN_POINTS, DpGrid::MAX_POINTS);
     let grid = DpGrid { soe_points: n };
     let steps = followed_trace(vehicle, pt, cycle);
     let demand: Vec<f64> = steps
@@ -181,18 +186,15 @@ pub fn solve(
     let mut speeds: Vec<f64> = vec![];
     let class_of_level: Vec<usize> = points
         .iter()
-        .map(|p| {
-            match speeds
-                .iter()
-                .position(|w| *w == p.engine_speed_radps)
-            {
+        .map(
+            |p| match speeds.iter().position(|w| *w == p.engine_speed_radps) {
                 Some(c) => c + 1,
                 None => {
                     speeds.push(p.engine_speed_radps);
                     speeds.len()
                 }
-            }
-        })
+            },
+        )
         .collect();
     let classes = speeds.len() + 1;
     // A representative level of each class: the state's level only matters
@@ -371,11 +373,13 @@ impl Powertrain for Replay<'_> {
         speed_mps: f64,
         dt_s: f64,
     ) -> Option<(StepPowers, ReplayState)> {
-        let (powers, inner) =
-            self.pt
-                .step_deciding(&state.inner, wheel_force_n, speed_mps, dt_s, |demand, _, _| {
-                    self.decide(&state.inner, state.k, demand, dt_s)
-                })?;
+        let (powers, inner) = self.pt.step_deciding(
+            &state.inner,
+            wheel_force_n,
+            speed_mps,
+            dt_s,
+            |demand, _, _| self.decide(&state.inner, state.k, demand, dt_s),
+        )?;
         Some((
             powers,
             ReplayState {

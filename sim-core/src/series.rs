@@ -605,7 +605,8 @@ impl Series {
             return None;
         }
         if ress_bus_w < -chg_bus && genset.electric_power_w > 0.0 {
-            let g = ((demand_w + tr.bus_draw_w + chg_bus) / genset.electric_power_w).clamp(0.0, 1.0);
+            let g =
+                ((demand_w + tr.bus_draw_w + chg_bus) / genset.electric_power_w).clamp(0.0, 1.0);
             genset = GensetPoint {
                 electric_power_w: genset.electric_power_w * g,
                 engine_torque_nm: genset.engine_torque_nm * g,
@@ -645,7 +646,8 @@ impl Series {
         let rated_op = p.motor.operate(traction.motor_speed_radps, rated);
         let powers = StepPowers {
             fuel_rate_kgps: genset.fuel_rate_kgps + tr.start_fuel_rate_kgps,
-            fuel_power_w: genset.fuel_power_w + tr.start_fuel_rate_kgps * self.dynamics.fuel_lhv_jpkg,
+            fuel_power_w: genset.fuel_power_w
+                + tr.start_fuel_rate_kgps * self.dynamics.fuel_lhv_jpkg,
             wheel_power_w: wheel_force_n * speed_mps.max(0.0),
             brake_power_w: traction.brake_power_w,
             engine_loss_w: genset.engine_loss_w,

@@ -130,5 +130,9 @@ fn the_hybrid_saves_fuel_on_urban_cycles() {
     let c = conventional("manhattan").metrics;
     let h = series("manhattan", ControllerKind::Ecms).metrics;
     let eq = h.hybrid.as_ref().unwrap().equivalent_fuel_kg;
-    assert!(eq < 0.9 * c.fuel_kg, "ECMS {eq} kg against {} kg", c.fuel_kg);
+    assert!(
+        eq < 0.9 * c.fuel_kg,
+        "ECMS {eq} kg against {} kg",
+        c.fuel_kg
+    );
 }

@@ -12,7 +12,12 @@ use sim_core::drive::{DriveOutcome, drive};
 use sim_core::optimal::{DpGrid, optimal_drive};
 use sim_core::spec::{ControllerKind, TruckSpec};
 
-fn controlled(spec: TruckSpec, name: &str, controller: ControllerKind, trace: bool) -> DriveOutcome {
+fn controlled(
+    spec: TruckSpec,
+    name: &str,
+    controller: ControllerKind,
+    trace: bool,
+) -> DriveOutcome {
     let t = Trucks::new(spec);
     let pt = t.series(controller);
     let cycle = shared_cycle(name);
@@ -27,9 +32,7 @@ fn optimum(name: &str, points: usize) -> DriveOutcome {
         &t.vehicle,
         &pt,
         &shared_cycle(name),
-        DpGrid {
-            soe_points: points,
-        },
+        DpGrid { soe_points: points },
         false,
     );
     assert_eq!(policy.grid().soe_points, points);
@@ -100,7 +103,10 @@ fn dp_fuel_converges_as_the_grid_refines() {
         .iter()
         .map(|&n| {
             let out = optimum("cbdtruck", n);
-            out.metrics.hybrid.expect("hybrid metrics").equivalent_fuel_kg
+            out.metrics
+                .hybrid
+                .expect("hybrid metrics")
+                .equivalent_fuel_kg
         })
         .collect();
     println!("cbdtruck DP fuel at 26, 51, 101, 201 points: {fuel:?}");
@@ -135,7 +141,11 @@ fn the_start_cost_is_what_keeps_the_ecms_from_cycling_the_genset() {
     assert!((start_fuel(&with_cost) - 0.002 * starts(&with_cost) as f64).abs() < 1e-12);
     assert_eq!(start_fuel(&free), 0.0);
     // The trace's own count of starts agrees with the metric.
-    let traced = with_cost.trace.iter().filter(|r| r.powers.genset_started).count();
+    let traced = with_cost
+        .trace
+        .iter()
+        .filter(|r| r.powers.genset_started)
+        .count();
     assert_eq!(traced as u32, starts(&with_cost));
 }
 
