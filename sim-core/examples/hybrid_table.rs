@@ -46,7 +46,6 @@ fn hybrid(out: &DriveOutcome) -> (f64, u32, f64) {
 
 fn main() {
     let spec: TruckSpec = toml::from_str(include_str!("../../examples/fmtv.toml")).unwrap();
-    let skip_dp = std::env::var("SKIP_DP").is_ok();
     let engine = Engine::default_diesel();
     let vehicle = spec.vehicle(&engine).unwrap();
     let conventional = spec.conventional(&engine).unwrap();

@@ -220,7 +220,7 @@ impl Options {
         let may_switch = pt.may_switch(state);
         let mut net_w = [f64::NAN; crate::series::GENSET_LEVELS];
         let mut any_on = false;
-        let (from_j, crank_j) = pt.from_kinetic(state);
+        let (from_j, crank_j) = pt.start_kinetic(state);
         for (i, (p, ke)) in points.iter().zip(pt.level_kinetic_j()).enumerate() {
             let net = p.electric_power_w - (ke - from_j + crank_j) / dt_s;
             if feasible(net) {

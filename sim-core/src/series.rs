@@ -401,7 +401,7 @@ impl Series {
     /// The most the genset can give the bus over the next step from
     /// `state`, net of what a start or a speed change takes.
     pub fn max_genset_bus_w(&self, state: &SeriesState, dt_s: f64) -> f64 {
-        let (from_j, crank_j) = self.from_kinetic(state);
+        let (from_j, crank_j) = self.start_kinetic(state);
         self.genset
             .points
             .iter()
@@ -415,7 +415,7 @@ impl Series {
     /// start adds. Level `i` then draws `(kinetic_i - from + crank) / dt`,
     /// which is [`Series::transition`]'s `bus_draw_w` without its branches.
     #[inline]
-    pub(crate) fn from_kinetic(&self, state: &SeriesState) -> (f64, f64) {
+    pub(crate) fn start_kinetic(&self, state: &SeriesState) -> (f64, f64) {
         if state.genset_on {
             (self.level_kinetic_j[state.genset_level as usize], 0.0)
         } else {
