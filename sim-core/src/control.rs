@@ -66,7 +66,9 @@ pub struct EcmsParams {
     /// 1 = top).
     pub rest_position: f64,
     /// Time over which a stop's loss of the shaft's kinetic energy is
-    /// spread when the ECMS weighs stopping against running on, s.
+    /// spread when the ECMS weighs stopping against running on, s. Default
+    /// 10 s, an assumption: about the length of one of the optimum's genset
+    /// runs on the urban cycles (`sim-core/src/optimal.rs`).
     pub coast_horizon_s: f64,
 }
 
