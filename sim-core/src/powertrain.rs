@@ -41,7 +41,7 @@ pub struct StepPowers {
     /// Loss of one traction motor had it run at its rated torque at this
     /// step's speed: the denominator of the thermal stress factor.
     pub motor_rated_loss_w: f64,
-    // physics-truck: engine inertia and wheel slip in the ledger.
+    // Engine inertia and wheel slip in the ledger.
     /// Power into the kinetic energy of the engine's rotating parts
     /// (negative as they slow): a store, not a loss, that returns to zero
     /// over a cycle from idle to idle.
@@ -49,6 +49,15 @@ pub struct StepPowers {
     /// Power lost in wheel slip on deformable soil, set by the drive loop:
     /// thrust times the slip speed.
     pub slip_loss_w: f64,
+    // Genset transients (series hybrid only; see `crate::genset`).
+    /// Rate of increase of the genset shaft's kinetic energy: a store.
+    pub genset_kinetic_increase_w: f64,
+    /// Cranking, fuel to fire and coast-down after a stop: a loss.
+    pub genset_transient_loss_w: f64,
+    /// The genset started in this step.
+    pub genset_started: bool,
+    /// The part of `fuel_rate_kgps` burnt to fire a start.
+    pub genset_start_fuel_rate_kgps: f64,
 }
 
 impl StepPowers {
@@ -67,6 +76,8 @@ impl StepPowers {
             + self.accessory_power_w
             + self.engine_inertia_w
             + self.slip_loss_w
+            + self.genset_kinetic_increase_w
+            + self.genset_transient_loss_w
     }
 }
 

@@ -12,6 +12,7 @@ use crate::conventional::{Conventional, ConventionalParams};
 use crate::converter::{Converter, default_characteristic};
 use crate::engine::Engine;
 use crate::error::{ParamError, in_range, positive};
+use crate::genset::GensetDynamicsParams;
 use crate::machine::Machine;
 use crate::ress::{NimhCell, Ress, UltracapCell};
 use crate::series::{Series, SeriesParams};
@@ -30,6 +31,10 @@ pub struct TruckSpec {
     pub ecms: EcmsParams,
     #[serde(default)]
     pub thermostat: ThermostatParams,
+    /// Genset transients of the series hybrid: start cost, shaft inertia,
+    /// minimum on and off times (every field optional; see `crate::genset`).
+    #[serde(default)]
+    pub genset: GensetDynamicsParams,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -70,7 +75,7 @@ pub struct EngineSpec {
     pub stroke_m: Option<f64>,
     /// Rated power of the stock truck's engine.
     pub max_power_w: f64,
-    // physics-truck: Table 2 fidelity.
+    // Table 2 fidelity.
     /// Rated peak torque of the stock engine, if the curve's own is not
     /// it: the full-load curve is capped so that it makes this torque at
     /// `max_power_w` (paper Table 2: 1128 N·m at 246 kW), and keeps the
@@ -91,14 +96,14 @@ pub struct ConventionalSpec {
     pub min_shift_speed_radps: f64,
     pub shift_torque_share: f64,
     pub transmission_mass_kg: f64,
-    // physics-truck: the stock reference stays the stock truck.
+    // The stock reference stays the stock truck.
     /// Engine rating of the conventional truck when a design resizes it
     /// (`engine_hp`); absent, the stock `[engine] max_power_w`. The stock
     /// truck, whose powertrain mass is the reference of "increase in
     /// powertrain mass", always has the stock engine.
     #[serde(default)]
     pub engine_power_w: Option<f64>,
-    // physics-truck: torque converter characteristic and lock-up.
+    // Torque converter characteristic and lock-up.
     /// Converter speed ratios (turbine over pump) of the characteristic,
     /// from 0 (stall), below 1; with the two tables below. Absent, the
     /// default shape of [`crate::converter`] at `converter_stall_ratio`,
@@ -385,6 +390,7 @@ impl TruckSpec {
                 gearbox_mass_kg: s.gearbox_mass_kg,
                 wheel_radius_m: self.vehicle.wheel_radius_m,
                 controller,
+                genset_dynamics: self.genset.clone(),
             },
             vehicle.glider_mass_kg() + vehicle.payload_kg(),
         )

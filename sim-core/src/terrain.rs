@@ -224,7 +224,7 @@ pub struct GroundContact {
     /// Stuck: sinkage beyond the model's validity, or thrust that cannot
     /// exceed the motion resistance.
     pub immobilized: bool,
-    // physics-truck: thrust against slip.
+    // Thrust against slip.
     /// On soil, the contact length over the soil's shear deformation
     /// modulus, `l/K`, of the driven elements: thrust at slip `i` is
     /// `max_traction_n · f(i·l/K)` with the Janosi-Hanamoto fraction
