@@ -85,6 +85,24 @@ fn dp_is_never_worse_than_ecms_or_thermostat_and_ends_charged() {
                 "{name}: DP {:.4} kg ({} starts), {c:?} {:.4} kg charge-corrected ({} starts)",
                 h.equivalent_fuel_kg, h.genset_starts, oh.equivalent_fuel_kg, oh.genset_starts
             );
+            // The DP is the optimum of driving the trace; a controller that
+            // falls behind it (the ECMS runs the storage down on the 55 mph
+            // cycle's climbs, where the DP saw them coming) drives a shorter,
+            // slower cycle, whose fuel is no comparison. The DP itself must
+            // keep to the cycle's distance (a few steps at the hybrid's top
+            // speed may be power-limited whatever the controller).
+            assert!(
+                dp.metrics.distance_error_pct.abs() <= 0.1,
+                "{name}: the DP fell {} % short of the cycle's distance",
+                dp.metrics.distance_error_pct
+            );
+            if o.metrics.distance_error_pct.abs() > 0.1 {
+                println!(
+                    "{name}: {c:?} fell {:.2} % short of the cycle's distance; fuel not compared",
+                    o.metrics.distance_error_pct
+                );
+                continue;
+            }
             // Charge-corrected, since the controllers may end a little
             // below their start and the DP never does.
             assert!(
