@@ -32,6 +32,19 @@
 //! torque is the same for every member of the family, as the paper's
 //! scalable map assumes.
 //!
+//! Tabulated machines ([`MachineMapData`], ADVISOR `mc_*`/`gc_*` data in SI)
+//! are the other loss model: the map's efficiency becomes a loss table at
+//! its grid nodes, as ADVISOR itself computes it, and a lookup is one
+//! bilinear interpolation. A map is scaled the common ADVISOR way, linearly
+//! in torque with the speed axis kept: a scale factor `s` multiplies the
+//! torque axis, the torque limits, the losses, the mass and the inertia,
+//! so that `loss(s, s·T, ω) = s · loss(1, T, ω)` exactly as for the analytic
+//! family. A traction motor map is scaled by its peak torque, a generator
+//! map by its rated (continuous) power, which at a kept speed axis is the
+//! same factor on torque. The map's loss includes the inverter (ADVISOR
+//! measures motor plus controller), so for a map machine the whole loss is
+//! reported as `machine_loss_w` and `inverter_loss_w` is zero.
+//!
 //! Sign convention: shaft torque positive is motoring (the shaft delivers
 //! power), negative is generating. DC power positive is drawn from the bus.
 //! `dc_power_w = shaft_power_w + machine_loss_w + inverter_loss_w` holds for
@@ -39,7 +52,10 @@
 //! generating with losses larger than the shaft power, the machine draws from
 //! the bus and the identity still holds.
 
-use crate::error::{ParamError, positive};
+use serde::Deserialize;
+
+use crate::error::{ParamError, non_negative, positive};
+use crate::map::{Table1d, Table2d, check_grid};
 
 /// Peak torque over continuous (rated) torque, at every speed. An assumption:
 /// liquid-cooled permanent-magnet traction machines are typically rated for
@@ -130,16 +146,221 @@ const GENERATOR_BASE: Design = Design {
 #[derive(Debug, Clone)]
 pub struct Machine {
     stack_scale: f64,
-    peak_torque_nm: f64,
     base_speed_radps: f64,
     max_speed_radps: f64,
-    copper_coef: f64,
-    hysteresis_coef: f64,
-    eddy_coef: f64,
-    constant_loss_w: f64,
-    inverter_switching_w: f64,
+    envelope: Envelope,
+    losses: Losses,
     mass_kg: f64,
     inertia_kgm2: f64,
+}
+
+/// The torque limits: the analytic constant-torque, constant-power shape,
+/// or a map's tabulated curves (already scaled).
+#[derive(Debug, Clone)]
+enum Envelope {
+    Analytic {
+        peak_torque_nm: f64,
+    },
+    Map {
+        peak_torque_nm: Table1d,
+        rated_torque_nm: Table1d,
+    },
+}
+
+/// The loss model: analytic coefficients, or a map's loss table over speed
+/// and (scaled) torque.
+#[derive(Debug, Clone)]
+enum Losses {
+    Analytic {
+        copper_coef: f64,
+        hysteresis_coef: f64,
+        eddy_coef: f64,
+        constant_loss_w: f64,
+        inverter_switching_w: f64,
+    },
+    Map {
+        /// Machine plus inverter loss, W, at `(|ω|, T)`.
+        loss_w: Table2d,
+        /// A generator map is tabulated against input torque (positive
+        /// when generating): it is looked up at `|T|`, losses symmetric in
+        /// torque as ADVISOR assumes for motors.
+        by_magnitude: bool,
+    },
+}
+
+/// Which ADVISOR convention a map follows; it decides how the efficiency
+/// table becomes losses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Convention {
+    /// `mc_*` motor/controller: signed torque (negative generating),
+    /// efficiency = shaft over electrical power when motoring, loss
+    /// `(1/η - 1)|T|ω`; the zero-torque column takes the loss of the next
+    /// torque node and the zero-speed row that of the next speed node (the
+    /// map's own entries there are placeholders), as ADVISOR computes
+    /// `mc_losspwr_map`.
+    Motor,
+    /// `gc_*` generator/controller: input torque at or above zero,
+    /// efficiency = electrical out over mechanical in, loss `(1 - η)|T|ω`,
+    /// as ADVISOR computes `gc_loss_map` (zero at zero torque or speed).
+    Generator,
+}
+
+/// Most grid points a machine map may have on each axis: far more than any
+/// published map, and a bound on what a vehicle file can make us allocate.
+pub const MAX_MAP_POINTS: usize = 1000;
+
+/// The contents of a tabulated machine file, with ADVISOR's motor or
+/// generator data converted to SI (as in `data/components/mc_ac187.toml`
+/// and `gc_pm63.toml`). Fields not listed here (names, provenance, derived
+/// power maps, thermal data) are ignored; the loss table is computed from
+/// `efficiency_map` the way ADVISOR computes it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct MachineMapData {
+    /// Speed grid, rad/s, strictly increasing from zero or above; the last
+    /// value is the machine's maximum speed.
+    pub map_speed_radps: Vec<f64>,
+    /// Torque grid, N·m, strictly increasing: signed for a motor map
+    /// (negative generating), input torque at or above zero for a
+    /// generator map.
+    pub map_torque_nm: Vec<f64>,
+    /// Efficiency of machine plus controller, in (0, 1]; row `i` is
+    /// `map_speed_radps[i]`, column `j` is `map_torque_nm[j]`.
+    pub efficiency_map: Vec<Vec<f64>>,
+    /// Continuous torque at each `map_speed_radps`, N·m.
+    pub max_torque_nm: Vec<f64>,
+    /// Short-term over continuous torque, at least 1.
+    pub overtorque_factor: f64,
+    /// Machine plus controller mass, kg.
+    pub mass_kg: f64,
+    /// Rotor inertia, kg·m²; absent or zero (ADVISOR's "unknown"), the
+    /// analytic family's inertia per N·m of peak torque is used.
+    #[serde(default)]
+    pub inertia_kgm2: Option<f64>,
+}
+
+impl MachineMapData {
+    /// Whether the map gives a rotor inertia (ADVISOR writes 0 for unknown).
+    pub fn gives_inertia(&self) -> bool {
+        self.inertia_kgm2.is_some_and(|j| j > 0.0)
+    }
+
+    /// Peak torque of the unscaled map, N·m: the largest continuous torque
+    /// times the overtorque factor.
+    fn peak_torque_nm(&self) -> f64 {
+        self.max_torque_nm.iter().fold(0.0, |a: f64, t| a.max(*t)) * self.overtorque_factor
+    }
+
+    /// Rated (continuous) power of the unscaled map, W: the largest
+    /// continuous torque times speed over the grid.
+    fn rated_power_w(&self) -> f64 {
+        self.map_speed_radps
+            .iter()
+            .zip(&self.max_torque_nm)
+            .fold(0.0, |a: f64, (w, t)| a.max(w * t))
+    }
+
+    /// Checks the map and returns its loss table at scale 1, rows by speed.
+    fn validated_losses(&self, convention: Convention) -> Result<Vec<Vec<f64>>, ParamError> {
+        let (w, t) = (&self.map_speed_radps, &self.map_torque_nm);
+        for (field, grid) in [("map_speed_radps", w), ("map_torque_nm", t)] {
+            if grid.len() > MAX_MAP_POINTS {
+                return Err(ParamError::new(
+                    field,
+                    format!("has {} points, at most {MAX_MAP_POINTS}", grid.len()),
+                ));
+            }
+            check_grid(field, grid)?;
+        }
+        non_negative("map_speed_radps[0]", w[0])?;
+        if convention == Convention::Generator {
+            non_negative("map_torque_nm[0]", t[0])?;
+        }
+        if self.efficiency_map.len() != w.len() {
+            return Err(ParamError::new(
+                "efficiency_map",
+                format!("has {} rows for {} speeds", self.efficiency_map.len(), w.len()),
+            ));
+        }
+        for (i, row) in self.efficiency_map.iter().enumerate() {
+            if row.len() != t.len() {
+                return Err(ParamError::new(
+                    format!("efficiency_map[{i}]"),
+                    format!("has {} values for {} torques", row.len(), t.len()),
+                ));
+            }
+            for (j, e) in row.iter().enumerate() {
+                if !(*e > 0.0 && *e <= 1.0) {
+                    return Err(ParamError::new(
+                        format!("efficiency_map[{i}][{j}]"),
+                        format!("must be in (0, 1], got {e}"),
+                    ));
+                }
+            }
+        }
+        if self.max_torque_nm.len() != w.len() {
+            return Err(ParamError::new(
+                "max_torque_nm",
+                format!("has {} values for {} speeds", self.max_torque_nm.len(), w.len()),
+            ));
+        }
+        for (i, v) in self.max_torque_nm.iter().enumerate() {
+            non_negative(&format!("max_torque_nm[{i}]"), *v)?;
+        }
+        positive("max_torque_nm", self.peak_torque_nm())?;
+        if !(self.overtorque_factor >= 1.0 && self.overtorque_factor.is_finite()) {
+            return Err(ParamError::new(
+                "overtorque_factor",
+                format!("must be finite and at least 1, got {}", self.overtorque_factor),
+            ));
+        }
+        positive("mass_kg", self.mass_kg)?;
+        if let Some(j) = self.inertia_kgm2 {
+            non_negative("inertia_kgm2", j)?;
+        }
+        let eta = |i: usize, j: usize| self.efficiency_map[i][j];
+        let node = |i: usize, j: usize| -> f64 {
+            let p = t[j].abs() * w[i];
+            match convention {
+                Convention::Motor => (1.0 / eta(i, j) - 1.0) * p,
+                Convention::Generator => (1.0 - eta(i, j)) * p,
+            }
+        };
+        let mut loss = vec![vec![0.0; t.len()]; w.len()];
+        for (i, row) in loss.iter_mut().enumerate() {
+            for (j, l) in row.iter_mut().enumerate() {
+                *l = match convention {
+                    Convention::Generator => node(i, j),
+                    Convention::Motor => {
+                        // Placeholders at zero speed and zero torque take the
+                        // neighbouring node's loss (the grid has two points at
+                        // least, so a neighbour exists).
+                        let ii = if w[i] == 0.0 { i + 1 } else { i };
+                        let jj = if t[j] != 0.0 {
+                            j
+                        } else if j + 1 < t.len() {
+                            j + 1
+                        } else {
+                            j - 1
+                        };
+                        node(ii, jj)
+                    }
+                };
+            }
+        }
+        Ok(loss)
+    }
+}
+
+/// Checks a traction motor map (ADVISOR `mc_*` convention) as
+/// [`Machine::traction_motor_from_map`] will, without building a machine.
+pub fn check_motor_map(map: &MachineMapData) -> Result<(), ParamError> {
+    map.validated_losses(Convention::Motor).map(|_| ())
+}
+
+/// Checks a generator map (ADVISOR `gc_*` convention) as
+/// [`Machine::generator_from_map`] will.
+pub fn check_generator_map(map: &MachineMapData) -> Result<(), ParamError> {
+    map.validated_losses(Convention::Generator).map(|_| ())
 }
 
 /// One quasi-static operating point. Invariant:
@@ -160,20 +381,73 @@ impl Machine {
         let rated_power = rated_torque * d.base_speed_radps;
         Machine {
             stack_scale,
-            peak_torque_nm: peak,
             base_speed_radps: d.base_speed_radps,
             max_speed_radps: d.max_speed_radps,
-            // k_cu T_r² = COPPER_PU P_r  =>  k_cu = COPPER_PU ω_b / T_r  (∝ 1/s).
-            copper_coef: COPPER_PU * rated_power / (rated_torque * rated_torque),
-            // k_h ω_b = HYSTERESIS_PU P_r  =>  k_h = HYSTERESIS_PU T_r  (∝ s).
-            hysteresis_coef: HYSTERESIS_PU * rated_power / d.base_speed_radps,
-            // k_e ω_b² = EDDY_PU P_r  =>  k_e = EDDY_PU T_r / ω_b  (∝ s).
-            eddy_coef: EDDY_PU * rated_power / (d.base_speed_radps * d.base_speed_radps),
-            constant_loss_w: CONSTANT_PU * rated_power,
-            inverter_switching_w: INVERTER_SWITCHING_FRACTION * peak * d.base_speed_radps,
+            envelope: Envelope::Analytic {
+                peak_torque_nm: peak,
+            },
+            losses: Losses::Analytic {
+                // k_cu T_r² = COPPER_PU P_r  =>  k_cu = COPPER_PU ω_b / T_r  (∝ 1/s).
+                copper_coef: COPPER_PU * rated_power / (rated_torque * rated_torque),
+                // k_h ω_b = HYSTERESIS_PU P_r  =>  k_h = HYSTERESIS_PU T_r  (∝ s).
+                hysteresis_coef: HYSTERESIS_PU * rated_power / d.base_speed_radps,
+                // k_e ω_b² = EDDY_PU P_r  =>  k_e = EDDY_PU T_r / ω_b  (∝ s).
+                eddy_coef: EDDY_PU * rated_power / (d.base_speed_radps * d.base_speed_radps),
+                constant_loss_w: CONSTANT_PU * rated_power,
+                inverter_switching_w: INVERTER_SWITCHING_FRACTION * peak * d.base_speed_radps,
+            },
             mass_kg: d.mass_kg_per_nm * peak,
             inertia_kgm2: d.inertia_kgm2_per_nm * peak,
         }
+    }
+
+    /// A machine from a map scaled linearly in torque by `scale` (speed
+    /// axis kept): torque axis, torque limits, losses, mass and inertia all
+    /// times `scale`. `family` gives the inertia per N·m when the map has
+    /// none.
+    fn from_map(
+        map: &MachineMapData,
+        convention: Convention,
+        scale: f64,
+        family: Design,
+    ) -> Result<Machine, ParamError> {
+        let loss = map.validated_losses(convention)?;
+        let w = map.map_speed_radps.clone();
+        let torque: Vec<f64> = map.map_torque_nm.iter().map(|t| t * scale).collect();
+        let loss: Vec<Vec<f64>> = loss
+            .into_iter()
+            .map(|row| row.into_iter().map(|l| l * scale).collect())
+            .collect();
+        let rated: Vec<f64> = map.max_torque_nm.iter().map(|t| t * scale).collect();
+        let peak: Vec<f64> = rated.iter().map(|t| t * map.overtorque_factor).collect();
+        let peak_max = map.peak_torque_nm() * scale;
+        // Base speed: the highest grid speed still at the peak torque, the
+        // corner of the envelope.
+        let base_speed_radps = w
+            .iter()
+            .zip(&peak)
+            .filter(|(_, t)| **t >= peak_max * (1.0 - 1e-12))
+            .map(|(w, _)| *w)
+            .fold(0.0, f64::max);
+        let inertia_kgm2 = match map.inertia_kgm2 {
+            Some(j) if j > 0.0 => j * scale,
+            _ => family.inertia_kgm2_per_nm * peak_max,
+        };
+        Ok(Machine {
+            stack_scale: scale,
+            base_speed_radps,
+            max_speed_radps: w[w.len() - 1],
+            envelope: Envelope::Map {
+                peak_torque_nm: Table1d::new("max_torque_nm", w.clone(), peak)?,
+                rated_torque_nm: Table1d::new("max_torque_nm", w.clone(), rated)?,
+            },
+            losses: Losses::Map {
+                loss_w: Table2d::new("efficiency_map", w, torque, loss)?,
+                by_magnitude: convention == Convention::Generator,
+            },
+            mass_kg: map.mass_kg * scale,
+            inertia_kgm2,
+        })
     }
 
     /// A traction motor of the base family scaled by stack length so that
@@ -184,6 +458,24 @@ impl Machine {
             TRACTION_BASE,
             t / TRACTION_BASE.peak_torque_nm,
         ))
+    }
+
+    /// A traction motor from an ADVISOR-style motor/controller map, scaled
+    /// linearly in torque (speed axis kept) so that its peak torque, the
+    /// map's largest continuous torque times its overtorque factor, is
+    /// `peak_torque_nm`. Errors name the map's field.
+    pub fn traction_motor_from_map(
+        map: &MachineMapData,
+        peak_torque_nm: f64,
+    ) -> Result<Machine, ParamError> {
+        let t = positive("peak_torque_nm", peak_torque_nm)?;
+        check_motor_map(map)?;
+        Self::from_map(
+            map,
+            Convention::Motor,
+            t / map.peak_torque_nm(),
+            TRACTION_BASE,
+        )
     }
 
     /// A generator of the base family scaled by stack length so that its
@@ -197,15 +489,38 @@ impl Machine {
         ))
     }
 
-    /// Stack-length factor relative to the base design of the family.
+    /// A generator from an ADVISOR-style generator/controller map, scaled
+    /// linearly in power (torque axis and losses, speed axis kept) so that
+    /// its rated power, the largest continuous torque times speed over the
+    /// map, is `rated_power_w`. With the speed axis kept, a high-speed map
+    /// coupled to a slower diesel reaches only part of that power at the
+    /// diesel's speeds.
+    pub fn generator_from_map(
+        map: &MachineMapData,
+        rated_power_w: f64,
+    ) -> Result<Machine, ParamError> {
+        let p = positive("rated_power_w", rated_power_w)?;
+        check_generator_map(map)?;
+        let base = positive("max_torque_nm", map.rated_power_w())?;
+        Self::from_map(map, Convention::Generator, p / base, GENERATOR_BASE)
+    }
+
+    /// Scale factor relative to the base design of the family or to the
+    /// map (stack length for both: torque, losses and mass scale with it).
     pub fn stack_scale(&self) -> f64 {
         self.stack_scale
+    }
+
+    /// Whether the losses come from a map rather than the analytic model.
+    pub fn is_mapped(&self) -> bool {
+        matches!(self.losses, Losses::Map { .. })
     }
 
     pub fn max_speed_radps(&self) -> f64 {
         self.max_speed_radps
     }
 
+    /// The corner of the envelope: the highest speed at peak torque.
     pub fn base_speed_radps(&self) -> f64 {
         self.base_speed_radps
     }
@@ -216,52 +531,109 @@ impl Machine {
     pub fn peak_torque_nm(&self, speed_radps: f64) -> f64 {
         let w = speed_radps.abs();
         if w > self.max_speed_radps || w.is_nan() {
-            0.0
-        } else if w <= self.base_speed_radps {
-            self.peak_torque_nm
-        } else {
-            self.peak_torque_nm * self.base_speed_radps / w
+            return 0.0;
+        }
+        match &self.envelope {
+            Envelope::Analytic { peak_torque_nm } => {
+                if w <= self.base_speed_radps {
+                    *peak_torque_nm
+                } else {
+                    peak_torque_nm * self.base_speed_radps / w
+                }
+            }
+            Envelope::Map { peak_torque_nm, .. } => peak_torque_nm.eval(w),
         }
     }
 
     /// Continuous torque magnitude at `speed_radps`.
     #[inline]
     pub fn rated_torque_nm(&self, speed_radps: f64) -> f64 {
-        self.peak_torque_nm(speed_radps) / PEAK_TO_RATED
+        match &self.envelope {
+            Envelope::Analytic { .. } => self.peak_torque_nm(speed_radps) / PEAK_TO_RATED,
+            Envelope::Map {
+                rated_torque_nm, ..
+            } => {
+                let w = speed_radps.abs();
+                if w > self.max_speed_radps || w.is_nan() {
+                    0.0
+                } else {
+                    rated_torque_nm.eval(w)
+                }
+            }
+        }
     }
 
-    /// Continuous power: rated torque times base speed, held to max speed.
+    /// Continuous power: for the analytic model rated torque times base
+    /// speed, held to max speed; for a map the largest continuous torque
+    /// times speed over its grid.
     pub fn rated_power_w(&self) -> f64 {
-        self.peak_torque_nm / PEAK_TO_RATED * self.base_speed_radps
+        match &self.envelope {
+            Envelope::Analytic { peak_torque_nm } => {
+                peak_torque_nm / PEAK_TO_RATED * self.base_speed_radps
+            }
+            Envelope::Map {
+                rated_torque_nm, ..
+            } => rated_torque_nm
+                .x()
+                .iter()
+                .zip(rated_torque_nm.y())
+                .fold(0.0, |a: f64, (w, t)| a.max(w * t)),
+        }
     }
 
-    /// Peak power: peak torque times base speed.
+    /// Peak power: peak torque times base speed (for a map, the largest
+    /// over its grid).
     pub fn peak_power_w(&self) -> f64 {
-        self.peak_torque_nm * self.base_speed_radps
+        match &self.envelope {
+            Envelope::Analytic { peak_torque_nm } => peak_torque_nm * self.base_speed_radps,
+            Envelope::Map { peak_torque_nm, .. } => peak_torque_nm
+                .x()
+                .iter()
+                .zip(peak_torque_nm.y())
+                .fold(0.0, |a: f64, (w, t)| a.max(w * t)),
+        }
     }
 
-    /// Copper loss at a torque, `k_cu T²`.
-    #[inline]
-    pub fn copper_loss_w(&self, torque_nm: f64) -> f64 {
-        self.copper_coef * torque_nm * torque_nm
-    }
-
-    /// Machine (not inverter) loss at a point: copper, iron, windage,
-    /// friction and constant terms.
+    /// Machine loss at a point. Analytic: copper, iron, windage, friction
+    /// and constant terms, without the inverter. Map: the map's loss,
+    /// machine and controller together.
     #[inline]
     pub fn machine_loss_w(&self, speed_radps: f64, torque_nm: f64) -> f64 {
         let w = speed_radps.abs();
-        self.copper_loss_w(torque_nm)
-            + self.hysteresis_coef * w
-            + self.eddy_coef * w * w
-            + self.constant_loss_w
+        match &self.losses {
+            Losses::Analytic {
+                copper_coef,
+                hysteresis_coef,
+                eddy_coef,
+                constant_loss_w,
+                ..
+            } => {
+                copper_coef * torque_nm * torque_nm
+                    + hysteresis_coef * w
+                    + eddy_coef * w * w
+                    + constant_loss_w
+            }
+            Losses::Map {
+                loss_w,
+                by_magnitude,
+            } => {
+                let t = if *by_magnitude {
+                    torque_nm.abs()
+                } else {
+                    torque_nm
+                };
+                // Bilinear interpolation of non-negative nodes is never
+                // negative; the max only guards against rounding.
+                loss_w.eval(w, t).max(0.0)
+            }
+        }
     }
 
     /// The quasi-static operating point at a shaft speed and torque. The
     /// point is evaluated as asked: callers keep torque within
     /// [`Machine::peak_torque_nm`] (the analytic losses extrapolate smoothly
-    /// if they do not). At standstill with no torque the inverter is
-    /// disabled and nothing is lost.
+    /// if they do not; a map clamps to its edge). At standstill with no
+    /// torque the inverter is disabled and nothing is lost.
     #[inline]
     pub fn operate(&self, speed_radps: f64, torque_nm: f64) -> MachineOp {
         if torque_nm == 0.0 && speed_radps == 0.0 {
@@ -275,8 +647,13 @@ impl Machine {
         let shaft_power_w = torque_nm * speed_radps;
         let machine_loss_w = self.machine_loss_w(speed_radps, torque_nm);
         let ac_power_w = shaft_power_w + machine_loss_w;
-        let inverter_loss_w =
-            self.inverter_switching_w + INVERTER_CONDUCTION_FRACTION * ac_power_w.abs();
+        let inverter_loss_w = match &self.losses {
+            Losses::Analytic {
+                inverter_switching_w,
+                ..
+            } => inverter_switching_w + INVERTER_CONDUCTION_FRACTION * ac_power_w.abs(),
+            Losses::Map { .. } => 0.0,
+        };
         MachineOp {
             shaft_power_w,
             machine_loss_w,
@@ -326,6 +703,12 @@ impl Machine {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The copper term alone: the loss at a torque minus the loss at zero
+    /// torque, same speed.
+    fn copper(m: &Machine, torque_nm: f64) -> f64 {
+        m.machine_loss_w(100.0, torque_nm) - m.machine_loss_w(100.0, 0.0)
+    }
 
     fn close(a: f64, b: f64, rel: f64) -> bool {
         (a - b).abs() <= rel * b.abs().max(1e-300)
@@ -411,8 +794,8 @@ mod tests {
         let b = Machine::traction_motor(2.0 * 748.0).unwrap();
         // Same torque in a machine twice as long: half the copper loss.
         assert!(close(
-            b.copper_loss_w(400.0),
-            0.5 * a.copper_loss_w(400.0),
+            copper(&b, 400.0),
+            0.5 * copper(&a, 400.0),
             1e-12
         ));
         // loss(s, sT, ω) = s · loss(1, T, ω) for the whole machine loss.

@@ -3,7 +3,9 @@
 //! components by [`TruckSpec::conventional`] and [`TruckSpec::series`].
 //!
 //! Reading the file is the caller's business; so is any tabulated engine map
-//! the file points to, which arrives here as an already-built [`Engine`].
+//! the file points to, which arrives here as an already-built [`Engine`],
+//! and of the machine maps `[series] motor_map_file` and
+//! `generator_map_file` name, which arrive as [`MachineMaps`] data.
 
 use serde::Deserialize;
 
@@ -12,7 +14,7 @@ use crate::conventional::{Conventional, ConventionalParams};
 use crate::converter::{Converter, default_characteristic};
 use crate::engine::Engine;
 use crate::error::{ParamError, in_range, positive};
-use crate::machine::Machine;
+use crate::machine::{Machine, MachineMapData};
 use crate::ress::{NimhCell, Ress, UltracapCell};
 use crate::series::{Series, SeriesParams};
 use crate::terrain::{RunningGear, WheelSet};
@@ -206,6 +208,25 @@ pub struct SeriesSpec {
     pub mechanical_accessory_power_w: f64,
     pub electronics_mass_kg: f64,
     pub gearbox_mass_kg: f64,
+    /// ADVISOR-style traction motor map (`mc_*` data in SI), relative to
+    /// the vehicle file, scaled in torque to `motor_peak_torque_nm`.
+    /// Absent, the analytic machine model of [`crate::machine`] is used
+    /// (an assumption the output names).
+    #[serde(default)]
+    pub motor_map_file: Option<String>,
+    /// ADVISOR-style generator map (`gc_*` data in SI), relative to the
+    /// vehicle file, scaled in power to `generator_power_w`. Absent, the
+    /// analytic model.
+    #[serde(default)]
+    pub generator_map_file: Option<String>,
+}
+
+/// The machine maps a vehicle file names, as read by the caller: `None`
+/// where the file names none.
+#[derive(Debug, Clone, Default)]
+pub struct MachineMaps {
+    pub motor: Option<MachineMapData>,
+    pub generator: Option<MachineMapData>,
 }
 
 /// Which energy management a series hybrid runs.
@@ -329,10 +350,24 @@ impl TruckSpec {
     }
 
     /// The series hybrid the file's `[series]` table describes, for a truck
-    /// of the given glider and payload.
+    /// of the given glider and payload, with analytic machines: refused if
+    /// the file names a machine map (use [`TruckSpec::series_with_maps`]).
     pub fn series(
         &self,
         base_engine: &Engine,
+        vehicle: &Vehicle,
+        controller: ControllerKind,
+    ) -> Result<Series, ParamError> {
+        self.series_with_maps(base_engine, &MachineMaps::default(), vehicle, controller)
+    }
+
+    /// The series hybrid with the machine maps the file names. A map the
+    /// file names must be given, and a map given must be named, so that the
+    /// loss model is always the one the file chose.
+    pub fn series_with_maps(
+        &self,
+        base_engine: &Engine,
+        maps: &MachineMaps,
         vehicle: &Vehicle,
         controller: ControllerKind,
     ) -> Result<Series, ParamError> {
@@ -347,10 +382,26 @@ impl TruckSpec {
             "series.engine",
             s.engine_power_w,
         )?;
-        let generator = Machine::generator(s.generator_power_w)
-            .map_err(|e| e.within("series.generator_power_w"))?;
-        let motor = Machine::traction_motor(s.motor_peak_torque_nm)
-            .map_err(|e| e.within("series.motor_peak_torque_nm"))?;
+        let generator = match (&s.generator_map_file, &maps.generator) {
+            (None, None) => Machine::generator(s.generator_power_w)
+                .map_err(|e| e.within("series.generator_power_w"))?,
+            (Some(_), Some(map)) => {
+                positive("series.generator_power_w", s.generator_power_w)?;
+                Machine::generator_from_map(map, s.generator_power_w)
+                    .map_err(|e| e.within("series.generator_map_file"))?
+            }
+            (named, _) => return Err(map_mismatch("series.generator_map_file", named.is_some())),
+        };
+        let motor = match (&s.motor_map_file, &maps.motor) {
+            (None, None) => Machine::traction_motor(s.motor_peak_torque_nm)
+                .map_err(|e| e.within("series.motor_peak_torque_nm"))?,
+            (Some(_), Some(map)) => {
+                positive("series.motor_peak_torque_nm", s.motor_peak_torque_nm)?;
+                Machine::traction_motor_from_map(map, s.motor_peak_torque_nm)
+                    .map_err(|e| e.within("series.motor_map_file"))?
+            }
+            (named, _) => return Err(map_mismatch("series.motor_map_file", named.is_some())),
+        };
         let ress = match s.storage_type {
             StorageType::Ultracapacitor => {
                 let cell = UltracapCell {
@@ -390,4 +441,16 @@ impl TruckSpec {
         )
         .map_err(f)
     }
+}
+
+/// The error for a machine map named but not given, or given but not named.
+fn map_mismatch(field: &str, named: bool) -> ParamError {
+    ParamError::new(
+        field,
+        if named {
+            "names a map that was not loaded"
+        } else {
+            "no map is named, but one was given"
+        },
+    )
 }
