@@ -12,7 +12,7 @@ use sim_core::converter::{DEFAULT_COUPLING_SPEED_RATIO, DEFAULT_SPEED_RATIOS};
 use sim_core::engine::{SPECIFIC_INERTIA_M2, SPECIFIC_MASS_KGPW};
 use sim_core::spec::{
     ControllerKind, DEFAULT_LOCKUP_FROM_GEAR, DEFAULT_LOCKUP_SPEED_RADPS,
-    DEFAULT_STALL_SPEED_SHARE, StorageType, TruckSpec,
+    DEFAULT_STALL_SPEED_SHARE, MachineMaps, StorageType, TruckSpec,
 };
 
 use crate::simulate::PowertrainKind;
@@ -41,11 +41,12 @@ fn has(raw: &toml::Table, table: &str, key: &str) -> bool {
 }
 
 /// Every default that a simulation of `powertrain` (with `controller` for
-/// a hybrid) applies to the vehicle file whose TOML is `raw` and whose
-/// parsed form is `spec`.
+/// a hybrid) applies to the vehicle file whose TOML is `raw`, whose parsed
+/// form is `spec` and whose machine maps are `maps`.
 pub fn applied(
     raw: &toml::Table,
     spec: &TruckSpec,
+    maps: &MachineMaps,
     powertrain: PowertrainKind,
     controller: ControllerKind,
 ) -> Vec<Assumption> {
@@ -77,7 +78,7 @@ pub fn applied(
     }
     match powertrain {
         PowertrainKind::Conventional => conventional(raw, &mut out),
-        PowertrainKind::Series => series(raw, spec, controller, &mut out),
+        PowertrainKind::Series => series(raw, spec, maps, controller, &mut out),
     }
     out
 }
@@ -116,16 +117,50 @@ fn conventional(raw: &toml::Table, out: &mut Vec<Assumption>) {
 fn series(
     raw: &toml::Table,
     spec: &TruckSpec,
+    maps: &MachineMaps,
     controller: ControllerKind,
     out: &mut Vec<Assumption>,
 ) {
-    out.push(a(
-        "series generator and traction motor losses",
-        "analytic machine and inverter loss model (copper, hysteresis, eddy, constant; \
-         6.6 % at rated point), scaled by stack length",
-        "sim-core machine.rs (our own calibration); the ADVISOR maps \
-         data/components/mc_ac187.toml and gc_pm63.toml are not used by this version",
-    ));
+    // A machine whose file names a map has the map's losses (ADVISOR data,
+    // chosen by the user); the analytic model is listed where it applies.
+    let analytic = "sim-core machine.rs analytic model (our own calibration; copper, \
+                    hysteresis, eddy, constant and inverter terms, 6.6 % machine loss at the \
+                    rated point), scaled by stack length; name an ADVISOR map such as \
+                    data/components/mc_ac187.toml or gc_pm63.toml to use it instead";
+    if spec.series.motor_map_file.is_none() {
+        out.push(a(
+            "series.motor_map_file",
+            "analytic traction motor and inverter losses, peak torque 1.5 x rated",
+            analytic,
+        ));
+    }
+    if spec.series.generator_map_file.is_none() {
+        out.push(a(
+            "series.generator_map_file",
+            "analytic generator and inverter losses, peak torque 1.5 x rated",
+            analytic,
+        ));
+    }
+    if let Some(map) = &maps.motor
+        && !map.gives_inertia()
+    {
+        out.push(a(
+            "series motor inertia",
+            "0.18 kg m^2 per 748 N m of peak torque",
+            "the motor map gives none (ADVISOR writes 0 for unknown): the analytic \
+             family's rotor (sim-core machine.rs TRACTION_BASE)",
+        ));
+    }
+    if let Some(map) = &maps.generator
+        && !map.gives_inertia()
+    {
+        out.push(a(
+            "series generator inertia",
+            "2 kg m^2 per 2722 N m of peak torque",
+            "the generator map gives none: the analytic family's rotor \
+             (sim-core machine.rs GENERATOR_BASE)",
+        ));
+    }
     match spec.series.storage_type {
         StorageType::Ultracapacitor => out.push(a(
             "series storage cell",
@@ -194,6 +229,7 @@ mod tests {
         let conv = applied(
             &raw,
             &spec,
+            &MachineMaps::default(),
             PowertrainKind::Conventional,
             ControllerKind::Ecms,
         );
@@ -203,7 +239,16 @@ mod tests {
             "{names:?}"
         );
         assert!(names.contains(&"engine.map_file"));
-        let hybrid = applied(&raw, &spec, PowertrainKind::Series, ControllerKind::Ecms);
+        let hybrid = applied(
+            &raw,
+            &spec,
+            &MachineMaps::default(),
+            PowertrainKind::Series,
+            ControllerKind::Ecms,
+        );
+        let names: Vec<&str> = hybrid.iter().map(|a| a.name.as_str()).collect();
+        assert!(names.contains(&"series.motor_map_file"), "{names:?}");
+        assert!(names.contains(&"series.generator_map_file"), "{names:?}");
         let ecms: Vec<_> = hybrid
             .iter()
             .filter(|a| a.name.starts_with("ecms."))
@@ -225,6 +270,7 @@ mod tests {
         let list = applied(
             &raw,
             &spec,
+            &MachineMaps::default(),
             PowertrainKind::Series,
             ControllerKind::Thermostat,
         );

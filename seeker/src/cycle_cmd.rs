@@ -328,7 +328,12 @@ pub fn run(cfg: &CycleConfig) -> Result<CycleReport, CycleCmdError> {
         PowertrainKind::Series => {
             let pt = truck
                 .spec
-                .series(&truck.base_engine, &vehicle, ControllerKind::Ecms)
+                .series_with_maps(
+                    &truck.base_engine,
+                    &truck.machine_maps,
+                    &vehicle,
+                    ControllerKind::Ecms,
+                )
                 .map_err(param)?;
             build_cycle(&vehicle, &pt, &mission, cfg.target, kind)?
         }

@@ -184,7 +184,7 @@ impl Evaluator {
             }
             PowertrainKind::Series => {
                 let pt = spec
-                    .series(engine, &vehicle, self.controller)
+                    .series_with_maps(engine, &self.truck.machine_maps, &vehicle, self.controller)
                     .map_err(|e| e.to_string())?;
                 Ok(self.run(&vehicles, &pt, |v0| pt.initial_state(v0)))
             }

@@ -1,12 +1,13 @@
-//! Reading the user's files: vehicle descriptions, engine maps and drive
-//! cycles. Every error names the file and, where it can, the line and field,
+//! Reading the user's files: vehicle descriptions, engine and machine maps
+//! and drive cycles. Every error names the file and, where it can, the line and field,
 //! so that a user can go straight to the mistake.
 
 use std::path::{Path, PathBuf};
 
 use sim_core::cycle::Cycle;
 use sim_core::engine::{Engine, EngineMapData};
-use sim_core::spec::TruckSpec;
+use sim_core::machine::{MachineMapData, check_generator_map, check_motor_map};
+use sim_core::spec::{MachineMaps, TruckSpec};
 use sim_core::terrain::{Terrain, terrain_by_name};
 
 use crate::files::{Disk, Files};
@@ -53,6 +54,9 @@ pub struct TruckFile {
     pub spec: TruckSpec,
     /// The base engine: the default model, or the file's tabulated map.
     pub base_engine: Engine,
+    /// The machine maps `[series] motor_map_file` and `generator_map_file`
+    /// name, checked; `None` where the file names none.
+    pub machine_maps: MachineMaps,
     /// The file as a TOML table, to tell which keys it set and which
     /// defaults applied ([`crate::assumptions`]).
     pub raw: toml::Table,
@@ -66,18 +70,29 @@ pub fn load_truck_from(files: &dyn Files, path: &Path) -> Result<TruckFile, Inpu
     let text = files.read(path)?;
     let spec: TruckSpec = parse_toml(path, &text)?;
     let raw: toml::Table = parse_toml(path, &text)?;
+    // A map path is relative to the vehicle file that names it.
+    let beside = |map: &str| path.parent().unwrap_or(Path::new(".")).join(map);
     let base_engine = match &spec.engine.map_file {
         None => Engine::default_diesel(),
-        Some(map) => {
-            // A map path is relative to the vehicle file that names it.
-            let map_path = path.parent().unwrap_or(Path::new(".")).join(map);
-            load_engine_map_from(files, &map_path)?
-        }
+        Some(map) => load_engine_map_from(files, &beside(map))?,
+    };
+    let motor = match &spec.series.motor_map_file {
+        None => None,
+        Some(map) => Some(load_machine_map_from(files, &beside(map), check_motor_map)?),
+    };
+    let generator = match &spec.series.generator_map_file {
+        None => None,
+        Some(map) => Some(load_machine_map_from(
+            files,
+            &beside(map),
+            check_generator_map,
+        )?),
     };
     Ok(TruckFile {
         path: path.to_path_buf(),
         spec,
         base_engine,
+        machine_maps: MachineMaps { motor, generator },
         raw,
     })
 }
@@ -92,6 +107,22 @@ pub fn load_engine_map_from(files: &dyn Files, path: &Path) -> Result<Engine, In
         path: path.to_path_buf(),
         error,
     })
+}
+
+/// Reads a machine map and checks it with `check` (the motor's or the
+/// generator's convention), so that a bad map is refused when the vehicle
+/// is read, naming the map file and its field, not later per design.
+pub fn load_machine_map_from(
+    files: &dyn Files,
+    path: &Path,
+    check: fn(&MachineMapData) -> Result<(), sim_core::ParamError>,
+) -> Result<MachineMapData, InputError> {
+    let data: MachineMapData = parse_toml(path, &files.read(path)?)?;
+    check(&data).map_err(|error| InputError::Param {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    Ok(data)
 }
 
 /// Reads a cycle CSV: `time_s,speed_mps,grade_pct[,terrain]`, a header line

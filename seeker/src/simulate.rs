@@ -132,7 +132,13 @@ pub fn simulate(cfg: &SimulateConfig) -> Result<Report, SimulateError> {
     let terrain = terrain_by_name(&cfg.terrain)
         .ok_or_else(|| SimulateError::UnknownTerrain(cfg.terrain.clone()))?;
     let vehicle = truck.spec.vehicle(&truck.base_engine).map_err(param)?;
-    let applied = assumptions::applied(&truck.raw, &truck.spec, cfg.powertrain, cfg.controller);
+    let applied = assumptions::applied(
+        &truck.raw,
+        &truck.spec,
+        &truck.machine_maps,
+        cfg.powertrain,
+        cfg.controller,
+    );
     let report = match cfg.powertrain {
         PowertrainKind::Conventional => {
             let pt = truck.spec.conventional(&truck.base_engine).map_err(param)?;
@@ -141,7 +147,12 @@ pub fn simulate(cfg: &SimulateConfig) -> Result<Report, SimulateError> {
         PowertrainKind::Series => {
             let pt = truck
                 .spec
-                .series(&truck.base_engine, &vehicle, cfg.controller)
+                .series_with_maps(
+                    &truck.base_engine,
+                    &truck.machine_maps,
+                    &vehicle,
+                    cfg.controller,
+                )
                 .map_err(param)?;
             let name = match cfg.controller {
                 ControllerKind::Ecms => "series hybrid (ECMS)",

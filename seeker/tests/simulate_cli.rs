@@ -324,3 +324,87 @@ fn a_converter_that_would_return_more_power_than_it_takes_is_refused_by_field() 
         "{err}"
     );
 }
+
+/// A vehicle that names the ADVISOR machine maps, beside copies of them in
+/// its own folder (paths are relative to the vehicle file).
+fn vehicle_with_machine_maps(dir: &std::path::Path, motor_map: &str) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let data = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/components");
+    std::fs::write(dir.join("mc.toml"), motor_map).unwrap();
+    std::fs::copy(format!("{data}/gc_pm63.toml"), dir.join("gc.toml")).unwrap();
+    let text: String = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/fmtv.toml"
+    ))
+    .unwrap()
+    .lines()
+    .map(|l| {
+        if l.trim() == "[series]" {
+            format!("{l}\nmotor_map_file = \"mc.toml\"\ngenerator_map_file = \"gc.toml\"\n")
+        } else {
+            format!("{l}\n")
+        }
+    })
+    .collect();
+    let vehicle = dir.join("v.toml");
+    std::fs::write(&vehicle, text).unwrap();
+    vehicle
+}
+
+#[test]
+fn a_vehicle_naming_machine_maps_does_not_list_the_machine_loss_assumption() {
+    let motor = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../data/components/mc_ac187.toml"
+    ))
+    .unwrap();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("simulate_machine_maps");
+    let vehicle = vehicle_with_machine_maps(&dir, &motor);
+    let cycle = shared_cycle("cbdtruck");
+    let simulate = |vehicle: &str| {
+        seeker(&[
+            "simulate",
+            "--vehicle",
+            vehicle,
+            "--powertrain",
+            "series",
+            "--cycle",
+            &cycle,
+            "--json",
+        ])
+    };
+    let v = json(&simulate(vehicle.to_str().unwrap()));
+    let names: Vec<&str> = v["assumptions"]
+        .as_array()
+        .expect("an assumptions array")
+        .iter()
+        .map(|a| a["name"].as_str().unwrap())
+        .collect();
+    assert!(!names.contains(&"series.motor_map_file"), "{names:?}");
+    assert!(!names.contains(&"series.generator_map_file"), "{names:?}");
+    // MC_AC187 gives no rotor inertia (0 = unknown): that default is said.
+    assert!(names.contains(&"series motor inertia"), "{names:?}");
+    assert!(!names.contains(&"series generator inertia"), "{names:?}");
+    // The example without maps lists both machine models.
+    let v = json(&simulate("examples/fmtv.toml"));
+    let names: Vec<&str> = v["assumptions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["name"].as_str().unwrap())
+        .collect();
+    assert!(names.contains(&"series.motor_map_file"), "{names:?}");
+    assert!(names.contains(&"series.generator_map_file"), "{names:?}");
+
+    // A map with an efficiency above 1 is refused naming the file and field.
+    let bad = motor.replacen("[0.7, 0.7,", "[1.5, 0.7,", 1);
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("simulate_bad_machine_map");
+    let vehicle = vehicle_with_machine_maps(&dir, &bad);
+    let out = simulate(vehicle.to_str().unwrap());
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("mc.toml") && err.contains("efficiency_map[0][0]"),
+        "{err}"
+    );
+}

@@ -1,6 +1,8 @@
 //! Speed of the simulator: microseconds per simulated second (one step is
 //! one second on these cycles) for the conventional truck and the ECMS
-//! series hybrid over a 3,600 s cycle, single thread. Run with
+//! series hybrid over a 3,600 s cycle, single thread, the hybrid once with
+//! the analytic machines and once with the ADVISOR machine maps of
+//! `data/components` (MC_AC187, GC_PM63) scaled to the example's sizes. Run with
 //! `cargo bench -p sim-core`; it prints the figures the README quotes.
 //!
 //! The 3,600 s cycle is the public UDDS-HDV, Manhattan, CBD truck and EPA
@@ -13,7 +15,8 @@ use std::time::Instant;
 use sim_core::Engine;
 use sim_core::cycle::Cycle;
 use sim_core::drive::drive;
-use sim_core::spec::{ControllerKind, TruckSpec};
+use sim_core::machine::MachineMapData;
+use sim_core::spec::{ControllerKind, MachineMaps, TruckSpec};
 use sim_core::terrain::terrain_by_name;
 
 fn long_cycle() -> Cycle {
@@ -41,6 +44,15 @@ fn long_cycle() -> Cycle {
         offset += last;
     }
     Cycle::new(t, v, g, terrain_by_name("hard_road").unwrap()).unwrap()
+}
+
+fn machine_map(name: &str) -> MachineMapData {
+    let path = format!(
+        "{}/../data/components/{name}.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    toml::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
 /// Median wall time of `runs` calls of `f`, after a warm-up.
@@ -71,6 +83,16 @@ fn main() {
     let series = spec
         .series(&engine, &vehicle, ControllerKind::Ecms)
         .unwrap();
+    let mut mapped_spec = spec.clone();
+    mapped_spec.series.motor_map_file = Some("mc_ac187.toml".into());
+    mapped_spec.series.generator_map_file = Some("gc_pm63.toml".into());
+    let maps = MachineMaps {
+        motor: Some(machine_map("mc_ac187")),
+        generator: Some(machine_map("gc_pm63")),
+    };
+    let mapped = mapped_spec
+        .series_with_maps(&engine, &maps, &vehicle, ControllerKind::Ecms)
+        .unwrap();
     let cycle = long_cycle();
     let steps = (cycle.len() - 1) as f64;
     println!("cycle: {} steps over {} s", steps, cycle.duration_s());
@@ -81,6 +103,10 @@ fn main() {
     let series_s = median_s(runs, || {
         let state = series.initial_state(0.0);
         black_box(drive(&vehicle, &series, state, black_box(&cycle), false));
+    });
+    let mapped_s = median_s(runs, || {
+        let state = mapped.initial_state(0.0);
+        black_box(drive(&vehicle, &mapped, state, black_box(&cycle), false));
     });
     let build_s = median_s(runs, || {
         black_box(
@@ -97,6 +123,11 @@ fn main() {
         "series hybrid with ECMS:    {:.3} us per simulated second ({:.2} ms per cycle)",
         series_s / steps * 1e6,
         series_s * 1e3
+    );
+    println!(
+        "series hybrid, map machines: {:.3} us per simulated second ({:.2} ms per cycle)",
+        mapped_s / steps * 1e6,
+        mapped_s * 1e3
     );
     println!(
         "building a hybrid design (genset optimum included): {:.3} ms",
