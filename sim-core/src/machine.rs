@@ -278,7 +278,11 @@ impl MachineMapData {
         if self.efficiency_map.len() != w.len() {
             return Err(ParamError::new(
                 "efficiency_map",
-                format!("has {} rows for {} speeds", self.efficiency_map.len(), w.len()),
+                format!(
+                    "has {} rows for {} speeds",
+                    self.efficiency_map.len(),
+                    w.len()
+                ),
             ));
         }
         for (i, row) in self.efficiency_map.iter().enumerate() {
@@ -300,7 +304,11 @@ impl MachineMapData {
         if self.max_torque_nm.len() != w.len() {
             return Err(ParamError::new(
                 "max_torque_nm",
-                format!("has {} values for {} speeds", self.max_torque_nm.len(), w.len()),
+                format!(
+                    "has {} values for {} speeds",
+                    self.max_torque_nm.len(),
+                    w.len()
+                ),
             ));
         }
         for (i, v) in self.max_torque_nm.iter().enumerate() {
@@ -310,7 +318,10 @@ impl MachineMapData {
         if !(self.overtorque_factor >= 1.0 && self.overtorque_factor.is_finite()) {
             return Err(ParamError::new(
                 "overtorque_factor",
-                format!("must be finite and at least 1, got {}", self.overtorque_factor),
+                format!(
+                    "must be finite and at least 1, got {}",
+                    self.overtorque_factor
+                ),
             ));
         }
         positive("mass_kg", self.mass_kg)?;
@@ -793,11 +804,7 @@ mod tests {
         let a = Machine::traction_motor(748.0).unwrap();
         let b = Machine::traction_motor(2.0 * 748.0).unwrap();
         // Same torque in a machine twice as long: half the copper loss.
-        assert!(close(
-            copper(&b, 400.0),
-            0.5 * copper(&a, 400.0),
-            1e-12
-        ));
+        assert!(close(copper(&b, 400.0), 0.5 * copper(&a, 400.0), 1e-12));
         // loss(s, sT, ω) = s · loss(1, T, ω) for the whole machine loss.
         for &(w, t) in &[(50.0, 700.0), (200.0, 300.0), (500.0, 100.0)] {
             assert!(close(

@@ -38,28 +38,74 @@ pub fn check_grid(field: &str, grid: &[f64]) -> Result<(), ParamError> {
     Ok(())
 }
 
-/// Index of the cell `[grid[i], grid[i+1]]` holding `x` and the fraction of
-/// the way across it, clamped to the grid.
-#[inline]
-fn locate(grid: &[f64], x: f64) -> (usize, f64) {
-    let n = grid.len();
-    // A NaN clamps to the first node rather than indexing below the grid.
-    if x.is_nan() || x <= grid[0] {
-        return (0, 0.0);
+/// Bins of the uniform partition of an axis that [`Axis::locate`] jumps
+/// through; with grids of tens of points a bin holds about one node, so
+/// the lookup is O(1) instead of a binary search.
+const BINS: usize = 64;
+
+/// A strictly increasing grid with a bin table for constant-time location.
+#[derive(Debug, Clone, PartialEq)]
+struct Axis {
+    grid: Vec<f64>,
+    /// Bins per unit of the axis: `BINS / (last - first)`.
+    bins_per_unit: f64,
+    /// `cell[k]`: the cell holding the left edge of bin `k` (the largest
+    /// `i` with `grid[i] <= edge`, at most `n - 2`).
+    cell: Vec<u32>,
+}
+
+impl Axis {
+    /// `grid` must have passed [`check_grid`].
+    fn new(grid: Vec<f64>) -> Self {
+        let n = grid.len();
+        let span = grid[n - 1] - grid[0];
+        let bins_per_unit = BINS as f64 / span;
+        let cell = (0..BINS)
+            .map(|k| {
+                let edge = grid[0] + k as f64 / bins_per_unit;
+                let i = grid.partition_point(|g| *g <= edge).saturating_sub(1);
+                i.min(n - 2) as u32
+            })
+            .collect();
+        Self {
+            grid,
+            bins_per_unit,
+            cell,
+        }
     }
-    if x >= grid[n - 1] {
-        return (n - 2, 1.0);
+
+    /// Index of the cell `[grid[i], grid[i+1]]` holding `x` and the
+    /// fraction of the way across it, clamped to the grid: the same cell a
+    /// binary search finds, started from the bin's cell.
+    #[inline]
+    fn locate(&self, x: f64) -> (usize, f64) {
+        let grid = &self.grid;
+        let n = grid.len();
+        // A NaN clamps to the first node rather than indexing below the grid.
+        if x.is_nan() || x <= grid[0] {
+            return (0, 0.0);
+        }
+        if x >= grid[n - 1] {
+            return (n - 2, 1.0);
+        }
+        let k = (((x - grid[0]) * self.bins_per_unit) as usize).min(BINS - 1);
+        let mut i = self.cell[k] as usize;
+        // The bin's edge is at or below x, so x lies in this cell or one
+        // to its right; rounding of the edge can put it one cell left.
+        while i > 0 && grid[i] > x {
+            i -= 1;
+        }
+        while i < n - 2 && grid[i + 1] <= x {
+            i += 1;
+        }
+        (i, (x - grid[i]) / (grid[i + 1] - grid[i]))
     }
-    // Grids are short (tens of points); partition_point is a binary search.
-    let i = grid.partition_point(|g| *g <= x) - 1;
-    let i = i.min(n - 2);
-    (i, (x - grid[i]) / (grid[i + 1] - grid[i]))
 }
 
 /// y(x) by linear interpolation over a strictly increasing grid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table1d {
-    x: Vec<f64>,
+    x: Axis,
     y: Vec<f64>,
 }
 
@@ -78,17 +124,17 @@ impl Table1d {
                 format!("must be finite, got {v}"),
             ));
         }
-        Ok(Self { x, y })
+        Ok(Self { x: Axis::new(x), y })
     }
 
     #[inline]
     pub fn eval(&self, x: f64) -> f64 {
-        let (i, t) = locate(&self.x, x);
+        let (i, t) = self.x.locate(x);
         self.y[i] + t * (self.y[i + 1] - self.y[i])
     }
 
     pub fn x(&self) -> &[f64] {
-        &self.x
+        &self.x.grid
     }
 
     pub fn y(&self) -> &[f64] {
@@ -107,8 +153,8 @@ impl Table1d {
 /// z(x, y) by bilinear interpolation; `z[i][j]` is the value at `(x[i], y[j])`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table2d {
-    x: Vec<f64>,
-    y: Vec<f64>,
+    x: Axis,
+    y: Axis,
     /// Row-major: `z[i * ny + j]`.
     z: Vec<f64>,
 }
@@ -146,14 +192,18 @@ impl Table2d {
                 flat.push(*v);
             }
         }
-        Ok(Self { x, y, z: flat })
+        Ok(Self {
+            x: Axis::new(x),
+            y: Axis::new(y),
+            z: flat,
+        })
     }
 
     #[inline]
     pub fn eval(&self, x: f64, y: f64) -> f64 {
-        let ny = self.y.len();
-        let (i, tx) = locate(&self.x, x);
-        let (j, ty) = locate(&self.y, y);
+        let ny = self.y.grid.len();
+        let (i, tx) = self.x.locate(x);
+        let (j, ty) = self.y.locate(y);
         let z00 = self.z[i * ny + j];
         let z01 = self.z[i * ny + j + 1];
         let z10 = self.z[(i + 1) * ny + j];
@@ -164,16 +214,16 @@ impl Table2d {
     }
 
     pub fn x(&self) -> &[f64] {
-        &self.x
+        &self.x.grid
     }
 
     pub fn y(&self) -> &[f64] {
-        &self.y
+        &self.y.grid
     }
 
     /// The value at grid node `(i, j)`.
     pub fn at(&self, i: usize, j: usize) -> f64 {
-        self.z[i * self.y.len() + j]
+        self.z[i * self.y.grid.len() + j]
     }
 }
 
@@ -206,6 +256,34 @@ mod tests {
         let t = Table2d::new("t", x, y, z).unwrap();
         for (xi, yi) in [(0.5, 0.5), (1.7, 1.9), (0.0, 2.0), (2.0, 0.0)] {
             assert!((t.eval(xi, yi) - f(xi, yi)).abs() < 1e-12);
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_bin_lookup_finds_the_cell_a_binary_search_finds(
+            steps in proptest::collection::vec(1e-3f64..50.0, 1..40),
+            x0 in -100.0f64..100.0,
+            u in -0.1f64..1.1,
+        ) {
+            let mut grid = vec![x0];
+            for d in &steps {
+                grid.push(grid[grid.len() - 1] + d);
+            }
+            let n = grid.len();
+            let x = grid[0] + u * (grid[n - 1] - grid[0]);
+            let axis = Axis::new(grid.clone());
+            let (i, t) = axis.locate(x);
+            if x > grid[0] && x < grid[n - 1] {
+                let want = (grid.partition_point(|g| *g <= x) - 1).min(n - 2);
+                proptest::prop_assert_eq!(i, want);
+            }
+            proptest::prop_assert!((0.0..=1.0).contains(&t));
+            // Every node itself is found exactly.
+            for (k, g) in grid.iter().enumerate() {
+                let (i, t) = axis.locate(*g);
+                proptest::prop_assert!(grid[i] + t * (grid[i + 1] - grid[i]) == *g || k == n - 1 && t == 1.0);
+            }
         }
     }
 

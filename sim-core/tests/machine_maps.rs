@@ -60,7 +60,11 @@ fn motor_map_at_scale_one_reproduces_the_files_losses_at_its_grid_points() {
             let op = m.operate(*w, *t);
             let got = op.machine_loss_w + op.inverter_loss_w;
             // At standstill with no torque nothing is lost, by design.
-            let expect = if *w == 0.0 && *t == 0.0 { 0.0 } else { want[i][j] };
+            let expect = if *w == 0.0 && *t == 0.0 {
+                0.0
+            } else {
+                want[i][j]
+            };
             assert!(
                 close(got, expect, 1e-9, 1e-6),
                 "{w} rad/s, {t} N·m: {got} W, file {expect} W"
@@ -71,8 +75,18 @@ fn motor_map_at_scale_one_reproduces_the_files_losses_at_its_grid_points() {
     // Envelope: 1.2 × the continuous curve, 15000 rpm maximum, and the
     // corner at 2714 rpm where the constant-torque region ends.
     assert!(close(m.peak_torque_nm(100.0), peak, 1e-12, 0.0));
-    assert!(close(m.rated_torque_nm(628.318530717959), 268.2, 1e-12, 0.0));
-    assert!(close(m.peak_torque_nm(628.318530717959), 1.2 * 268.2, 1e-12, 0.0));
+    assert!(close(
+        m.rated_torque_nm(628.318530717959),
+        268.2,
+        1e-12,
+        0.0
+    ));
+    assert!(close(
+        m.peak_torque_nm(628.318530717959),
+        1.2 * 268.2,
+        1e-12,
+        0.0
+    ));
     assert_eq!(m.peak_torque_nm(1571.0), 0.0);
     assert!(close(m.base_speed_radps(), 284.209415394757, 1e-12, 0.0));
     // The file: 187.008 kW continuous, 91 kg.
@@ -118,12 +132,27 @@ fn scaling_by_two_doubles_torque_limits_and_losses_at_the_same_speed() {
     let b = Machine::traction_motor_from_map(&data, 2.0 * 789.593884791222).unwrap();
     assert!((b.stack_scale() - 2.0).abs() < 1e-12);
     for w in [0.0, 80.0, 200.0, 300.0, 555.0, 1000.0, 1500.0] {
-        assert!(close(b.peak_torque_nm(w), 2.0 * a.peak_torque_nm(w), 1e-12, 0.0));
-        assert!(close(b.rated_torque_nm(w), 2.0 * a.rated_torque_nm(w), 1e-12, 0.0));
+        assert!(close(
+            b.peak_torque_nm(w),
+            2.0 * a.peak_torque_nm(w),
+            1e-12,
+            0.0
+        ));
+        assert!(close(
+            b.rated_torque_nm(w),
+            2.0 * a.rated_torque_nm(w),
+            1e-12,
+            0.0
+        ));
         for frac in [-1.0, -0.37, 0.05, 0.5, 0.93] {
             let t = frac * a.peak_torque_nm(w);
             assert!(
-                close(b.total_loss_w(w, 2.0 * t), 2.0 * a.total_loss_w(w, t), 1e-12, 1e-9),
+                close(
+                    b.total_loss_w(w, 2.0 * t),
+                    2.0 * a.total_loss_w(w, t),
+                    1e-12,
+                    1e-9
+                ),
                 "{w} rad/s, {t} N·m"
             );
         }
@@ -132,14 +161,29 @@ fn scaling_by_two_doubles_torque_limits_and_losses_at_the_same_speed() {
     assert!(close(b.inertia_kgm2(), 2.0 * a.inertia_kgm2(), 1e-12, 0.0));
     // The file's inertia is 0 (unknown): the analytic family's
     // 0.18 kg·m² per 748 N·m applies to the scaled peak torque.
-    assert!(close(a.inertia_kgm2(), 0.18 / 748.0 * 789.593884791222, 1e-12, 0.0));
+    assert!(close(
+        a.inertia_kgm2(),
+        0.18 / 748.0 * 789.593884791222,
+        1e-12,
+        0.0
+    ));
 
     let g = map("gc_pm63");
     let g1 = Machine::generator_from_map(&g, 63_355.4518473941).unwrap();
     let g2 = Machine::generator_from_map(&g, 2.0 * 63_355.4518473941).unwrap();
-    assert!(close(g2.rated_power_w(), 2.0 * 63_355.4518473941, 1e-9, 0.0));
+    assert!(close(
+        g2.rated_power_w(),
+        2.0 * 63_355.4518473941,
+        1e-9,
+        0.0
+    ));
     for w in [100.0, 272.0, 400.0] {
-        assert!(close(g2.peak_torque_nm(w), 2.0 * g1.peak_torque_nm(w), 1e-12, 0.0));
+        assert!(close(
+            g2.peak_torque_nm(w),
+            2.0 * g1.peak_torque_nm(w),
+            1e-12,
+            0.0
+        ));
         assert!(close(
             g2.total_loss_w(w, -150.0),
             2.0 * g1.total_loss_w(w, -75.0),
