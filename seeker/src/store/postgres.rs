@@ -24,10 +24,14 @@ static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations/postgre
 /// overlap without starving the server of connections.
 const POOL_SIZE: u32 = 8;
 
+/// The advisory lock under which one reader at a time folds the counts
+/// ledger (an arbitrary key, "SEEKCNT" in ASCII).
+const COUNTS_FOLD_LOCK: i64 = 0x5345_454b_434e_54;
+
 /// A run's database in PostgreSQL.
 #[derive(Debug, Clone)]
 pub struct PostgresStore {
-    pool: PgPool,
+    pub(super) pool: PgPool,
 }
 
 impl PostgresStore {
@@ -475,12 +479,31 @@ impl Store for PostgresStore {
     }
 
     async fn counts(&self) -> StoreResult<Counts> {
-        // A scan, unlike SQLite's maintained counts: under MVCC it blocks no
-        // writer and runs on its own pooled connection, and a single counter
-        // row would instead serialize every lease and completion on its lock.
-        let rows = sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state")
-            .fetch_all(&self.pool)
+        // Fold the ledger of migration 0002 first, so that what is summed
+        // below stays as short as the statements since the last read. One
+        // reader folds at a time (the others skip it: their sum is exact
+        // either way); folding moves rows between the two tables in one
+        // transaction, so a reader's snapshot sees each delta exactly once.
+        let mut tx = self.pool.begin().await?;
+        let folding: bool = sqlx::query_scalar("SELECT pg_try_advisory_xact_lock($1)")
+            .bind(COUNTS_FOLD_LOCK)
+            .fetch_one(&mut *tx)
             .await?;
+        if folding {
+            sqlx::query(
+                "WITH moved AS (DELETE FROM job_count_deltas RETURNING state, n),                       sums AS (SELECT state, SUM(n) AS n FROM moved GROUP BY state)                  UPDATE job_count_totals t SET n = t.n + sums.n FROM sums WHERE t.state = sums.state",
+            )
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        let rows = sqlx::query(
+            "SELECT t.state, (t.n + COALESCE(d.n, 0))::BIGINT AS n FROM job_count_totals t \
+             LEFT JOIN (SELECT state, SUM(n) AS n FROM job_count_deltas GROUP BY state) d \
+             ON d.state = t.state",
+        )
+        .fetch_all(&self.pool)
+        .await?;
         let mut counts = Counts::default();
         for row in &rows {
             let n = id_from_db(row.try_get("n")?)?;

@@ -620,6 +620,155 @@ pub(super) async fn concurrent_leases_are_disjoint<S: Store + Clone>(s: &S) {
     assert_eq!(unique.len(), 400);
 }
 
+/// Counts straight from the job table, for checking the maintained ones.
+pub(super) trait Recount {
+    fn recount(&self) -> impl std::future::Future<Output = Counts> + Send;
+}
+
+fn counts_from_rows(rows: Vec<(String, i64)>) -> Counts {
+    let mut c = Counts::default();
+    for (state, n) in rows {
+        let n = u64::try_from(n).expect("a count");
+        match JobState::parse(&state).expect("state") {
+            JobState::Pending => c.pending = n,
+            JobState::Leased => c.leased = n,
+            JobState::Done => c.done = n,
+            JobState::Failed => c.failed = n,
+            JobState::Rejected => c.rejected = n,
+        }
+    }
+    c
+}
+
+impl Recount for SqliteStore {
+    async fn recount(&self) -> Counts {
+        counts_from_rows(
+            sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state")
+                .fetch_all(&self.pool)
+                .await
+                .expect("recount"),
+        )
+    }
+}
+
+impl Recount for PostgresStore {
+    async fn recount(&self) -> Counts {
+        counts_from_rows(
+            sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state")
+                .fetch_all(&self.pool)
+                .await
+                .expect("recount"),
+        )
+    }
+}
+
+/// The maintained counts equal a full count of the job table through every
+/// kind of state change: replayed inserts, leases, completions and
+/// rejections, failures that retry and that give up, leases that expire
+/// (killed workers) and results refused afterwards, and all of it from
+/// concurrent workers while another task keeps reading the counts (which on
+/// PostgreSQL folds the ledger under the writers).
+pub(super) async fn maintained_counts_match_a_recount<S: Store + Recount + Clone>(s: &S) {
+    setup(s, 50).await;
+    // Replayed inserts must not be counted twice.
+    s.insert_jobs((0..60).map(|i| (i, design(i))))
+        .await
+        .expect("replay");
+    let w = s.register_worker("w", 1, 0).await.expect("worker");
+    let a = s.lease(w, 20, 0, 100).await.expect("lease");
+    let done: Vec<_> = a.jobs[..8]
+        .iter()
+        .map(|j| completion(j.job_id, &a.lease_id))
+        .collect();
+    s.complete(&done, 1).await.expect("complete");
+    let mut rejected = completion(a.jobs[8].job_id, &a.lease_id);
+    rejected.verdict = Verdict::Rejected;
+    s.complete(&[rejected], 1).await.expect("complete");
+    s.report_failure(a.jobs[9].job_id, &a.lease_id, "e", 1)
+        .await
+        .expect("fail");
+    assert_eq!(s.counts().await.expect("counts"), s.recount().await);
+    // The worker is killed: its ten other jobs expire and go back.
+    s.expire_leases(1000, 3).await.expect("sweep");
+    // Its late result is refused and changes nothing.
+    let late = s
+        .complete(&[completion(a.jobs[10].job_id, &a.lease_id)], 1001)
+        .await
+        .expect("late complete");
+    assert!(late.accepted.is_empty());
+    let b = s.lease(w, 5, 2000, 100).await.expect("lease");
+    assert_eq!(b.jobs.len(), 5);
+    // 60 jobs: 8 done, 1 rejected, 1 failed (max 1 attempt), 5 leased, and
+    // 60 - 15 = 45 pending (the 10 swept back among them).
+    let expected = Counts {
+        pending: 45,
+        leased: 5,
+        done: 8,
+        failed: 1,
+        rejected: 1,
+    };
+    assert_eq!(s.recount().await, expected);
+    assert_eq!(s.counts().await.expect("counts"), expected);
+
+    // Concurrent workers: each leases, completes half its jobs (some as
+    // rejections), fails one for a retry, and is killed holding the rest.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let reader = {
+        let (s, stop) = (s.clone(), stop.clone());
+        tokio::spawn(async move {
+            let mut reads = 0u32;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let c = s.counts().await.expect("counts");
+                assert_eq!(c.total(), 60, "a read mid-run lost or doubled jobs: {c:?}");
+                reads += 1;
+                tokio::task::yield_now().await;
+            }
+            reads
+        })
+    };
+    let mut tasks = Vec::new();
+    for k in 0..4u64 {
+        let s = s.clone();
+        tasks.push(tokio::spawn(async move {
+            let w = s.register_worker("w", 1, 0).await.expect("worker");
+            for round in 0..3i64 {
+                let now = 3000 + 1000 * round;
+                let lease = s.lease(w, 4, now, 100).await.expect("lease");
+                let Some((first, rest)) = lease.jobs.split_first() else {
+                    break;
+                };
+                s.report_failure(first.job_id, &lease.lease_id, "retry", 3)
+                    .await
+                    .expect("fail");
+                let finished: Vec<_> = rest
+                    .iter()
+                    .take(2)
+                    .map(|j| {
+                        let mut c = completion(j.job_id, &lease.lease_id);
+                        if (j.job_id + k).is_multiple_of(3) {
+                            c.verdict = Verdict::Rejected;
+                        }
+                        c
+                    })
+                    .collect();
+                s.complete(&finished, now + 1).await.expect("complete");
+            }
+        }));
+    }
+    for t in tasks {
+        t.await.expect("worker task");
+    }
+    s.expire_leases(1_000_000, 3).await.expect("sweep");
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    assert!(reader.await.expect("reader") > 0);
+    let recount = s.recount().await;
+    assert_eq!(recount.total(), 60);
+    assert!(recount.done + recount.rejected > 9, "{recount:?}");
+    assert_eq!(s.counts().await.expect("counts"), recount);
+    // A second read (nothing left to fold) agrees too.
+    assert_eq!(s.counts().await.expect("counts"), recount);
+}
+
 /// A PostgreSQL store confined to a schema created for one test.
 pub(crate) struct PgTestDb {
     pub(crate) store: PostgresStore,
@@ -711,6 +860,7 @@ suite!(
     results_page_through_every_result,
     metrics_round_trip_bit_for_bit,
     concurrent_leases_are_disjoint,
+    maintained_counts_match_a_recount,
 );
 
 #[tokio::test]
@@ -749,59 +899,6 @@ async fn sqlite_file_is_wal_and_survives_reopening() {
         p.push(suffix);
         let _ = std::fs::remove_file(p);
     }
-}
-
-#[tokio::test]
-async fn sqlite_maintained_counts_match_a_recount() {
-    let s = SqliteStore::open_in_memory().await.expect("open");
-    setup(&s, 50).await;
-    // Replayed inserts must not be counted twice.
-    s.insert_jobs((0..60).map(|i| (i, design(i))))
-        .await
-        .expect("replay");
-    let w = s.register_worker("w", 1, 0).await.expect("worker");
-    let a = s.lease(w, 20, 0, 100).await.expect("lease");
-    let done: Vec<_> = a.jobs[..8]
-        .iter()
-        .map(|j| completion(j.job_id, &a.lease_id))
-        .collect();
-    s.complete(&done, 1).await.expect("complete");
-    let mut rejected = completion(a.jobs[8].job_id, &a.lease_id);
-    rejected.verdict = Verdict::Rejected;
-    s.complete(&[rejected], 1).await.expect("complete");
-    s.report_failure(a.jobs[9].job_id, &a.lease_id, "e", 1)
-        .await
-        .expect("fail");
-    s.expire_leases(1000, 3).await.expect("sweep");
-    let b = s.lease(w, 5, 2000, 100).await.expect("lease");
-    assert_eq!(b.jobs.len(), 5);
-    let mut recount = Counts::default();
-    let rows: Vec<(String, i64)> =
-        sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state")
-            .fetch_all(&s.pool)
-            .await
-            .expect("recount");
-    for (state, n) in rows {
-        let n = n as u64;
-        match JobState::parse(&state).expect("state") {
-            JobState::Pending => recount.pending = n,
-            JobState::Leased => recount.leased = n,
-            JobState::Done => recount.done = n,
-            JobState::Failed => recount.failed = n,
-            JobState::Rejected => recount.rejected = n,
-        }
-    }
-    // 60 jobs: 8 done, 1 rejected, 1 failed (max 1 attempt), 5 leased, and
-    // 60 - 15 = 45 pending (the 10 swept back among them).
-    let expected = Counts {
-        pending: 45,
-        leased: 5,
-        done: 8,
-        failed: 1,
-        rejected: 1,
-    };
-    assert_eq!(recount, expected);
-    assert_eq!(s.counts().await.expect("counts"), expected);
 }
 
 /// A reader opens a SQLite run without creating or migrating it, so it
