@@ -48,9 +48,8 @@ pub struct WorkerOptions {
     pub threads: usize,
     /// The name the worker registers under.
     pub name: String,
-    /// Jobs asked for per lease; the worker leases again once no more than
-    /// `threads` jobs remain in hand, so threads never wait for a lease.
-    pub lease_batch: u32,
+    /// How many jobs to ask for per lease.
+    pub lease_size: LeaseSize,
     /// The longest a finished result waits before being sent.
     pub flush_interval: Duration,
     /// How long the seeker may be unreachable before the worker gives up.
@@ -58,8 +57,9 @@ pub struct WorkerOptions {
 }
 
 impl WorkerOptions {
-    /// Options with the defaults: a lease batch of twice the threads, results
-    /// sent within 50 ms, and ten minutes' patience with an absent seeker.
+    /// Options with the defaults: leases sized to the measured evaluation
+    /// time (see [`LeaseSize::adaptive`]), results sent within 50 ms, and
+    /// ten minutes' patience with an absent seeker.
     pub fn new(seeker_url: impl Into<String>, threads: usize) -> Self {
         let threads = threads.max(1);
         Self {
@@ -68,9 +68,65 @@ impl WorkerOptions {
             tls_ca_pem: None,
             threads,
             name: default_name(),
-            lease_batch: u32::try_from(2 * threads).unwrap_or(u32::MAX),
+            lease_size: LeaseSize::adaptive(),
             flush_interval: Duration::from_millis(50),
             max_outage: Duration::from_secs(600),
+        }
+    }
+}
+
+/// How many jobs a worker asks for per lease.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LeaseSize {
+    /// Always this many; the worker leases again once no more than
+    /// `threads` jobs remain in hand.
+    Fixed(u32),
+    /// As many as keep the threads busy for about `window`, from the mean
+    /// evaluation time measured so far, between twice the threads (the first
+    /// lease, before anything is measured) and `max`; the worker leases
+    /// again once half a lease remains in hand, so a fast evaluator is not
+    /// held up by the round trip. `window` is kept under a tenth of the
+    /// seeker's lease TTL, so every job of a lease starts well inside it.
+    Adaptive { window: Duration, max: u32 },
+}
+
+impl LeaseSize {
+    /// One second of work per lease, at most 1,000 jobs (the coordinator
+    /// benchmark's batch, where a lease's database work is amortized).
+    pub fn adaptive() -> Self {
+        Self::Adaptive {
+            window: Duration::from_secs(1),
+            max: 1000,
+        }
+    }
+
+    /// Jobs to ask for, for `threads` threads, with `mean_eval_s` the mean
+    /// evaluation time measured so far (if any) and `ttl` the seeker's lease
+    /// TTL.
+    pub fn jobs(self, threads: usize, mean_eval_s: Option<f64>, ttl: Duration) -> u32 {
+        let floor = u32::try_from(2 * threads.max(1)).unwrap_or(u32::MAX);
+        match self {
+            Self::Fixed(n) => n.max(1),
+            Self::Adaptive { window, max } => {
+                let window = window.min(ttl / 10).as_secs_f64();
+                let n = match mean_eval_s {
+                    Some(t) if t > 0.0 => window * threads.max(1) as f64 / t,
+                    Some(_) => f64::from(max),
+                    None => 0.0,
+                };
+                // f64 to u32 saturates; NaN (impossible here) would give 0.
+                (n as u32).clamp(floor.min(max.max(1)), max.max(1))
+            }
+        }
+    }
+
+    /// Jobs in hand at or below which the worker leases again.
+    fn low_water(self, threads: usize, jobs: u32) -> usize {
+        match self {
+            Self::Fixed(_) => threads.max(1),
+            Self::Adaptive { .. } => {
+                threads.max(1).max(usize::try_from(jobs / 2).unwrap_or(usize::MAX))
+            }
         }
     }
 }
@@ -181,6 +237,8 @@ struct Finished {
     job_id: u64,
     lease_id: String,
     outcome: Outcome,
+    /// How long the evaluation took.
+    eval_s: f64,
 }
 
 enum Outcome {
@@ -219,6 +277,7 @@ impl Pool {
                             .lock()
                             .unwrap_or_else(|e| e.into_inner())
                             .contains(&job.lease_id);
+                        let started = Instant::now();
                         let outcome = if skip {
                             Outcome::Skipped
                         } else {
@@ -228,6 +287,7 @@ impl Pool {
                             job_id: job.job_id,
                             lease_id: job.lease_id,
                             outcome,
+                            eval_s: started.elapsed().as_secs_f64(),
                         };
                         if done.send(finished).is_err() {
                             return;
@@ -480,15 +540,20 @@ pub async fn run_worker_for_spec(
     let mut run_over = false;
     let mut draining = false;
     let mut next_lease_at = Instant::now();
-    let low_water = opts.threads.max(1);
-    let flush_max = usize::try_from(opts.lease_batch.max(1)).unwrap_or(usize::MAX);
+    // The mean evaluation time, an exponential average over the jobs
+    // evaluated so far (skipped ones excluded).
+    let mut mean_eval_s: Option<f64> = None;
+    let threads = opts.threads.max(1);
+    let mut batch = opts.lease_size.jobs(threads, None, session.ttl);
     tokio::pin!(shutdown);
 
     let outcome: Result<(), WorkerError> = async {
         loop {
+            let low_water = opts.lease_size.low_water(threads, batch);
             if !draining && !run_over && outstanding <= low_water && Instant::now() >= next_lease_at
             {
-                let max_jobs = opts.lease_batch.max(1);
+                batch = opts.lease_size.jobs(threads, mean_eval_s, session.ttl);
+                let max_jobs = batch;
                 let reply = session
                     .call("lease jobs", |mut c, id| async move {
                         c.lease(proto::LeaseRequest {
@@ -553,13 +618,19 @@ pub async fn run_worker_for_spec(
                 finished = done_rx.recv() => {
                     let Some(first) = finished else { return Err(WorkerError::PoolGone) };
                     // Take everything already finished, not just one.
-                    let mut batch = vec![first];
+                    let mut finished = vec![first];
                     while let Ok(more) = done_rx.try_recv() {
-                        batch.push(more);
+                        finished.push(more);
                     }
-                    for f in batch {
+                    for f in finished {
                         outstanding -= 1;
                         release(&held, &f.lease_id);
+                        if !matches!(f.outcome, Outcome::Skipped) {
+                            mean_eval_s = Some(match mean_eval_s {
+                                None => f.eval_s,
+                                Some(m) => 0.9 * m + 0.1 * f.eval_s,
+                            });
+                        }
                         match f.outcome {
                             Outcome::Metrics(metrics) => {
                                 summary.evaluated += 1;
@@ -593,6 +664,7 @@ pub async fn run_worker_for_spec(
             }
 
             let due = oldest_unsent.is_some_and(|t| t.elapsed() >= opts.flush_interval);
+            let flush_max = usize::try_from(batch.max(1)).unwrap_or(usize::MAX);
             if results.len() >= flush_max || due || outstanding == 0 || draining {
                 flush(&mut session, &mut results, &mut failures, &mut summary).await?;
                 oldest_unsent = None;
@@ -765,6 +837,24 @@ mod tests {
             m.keys().map(String::as_str).collect::<Vec<_>>(),
             BENCH_METRICS
         );
+    }
+
+    #[test]
+    fn adaptive_leases_follow_the_evaluation_time_within_bounds() {
+        let size = LeaseSize::adaptive();
+        let ttl = Duration::from_secs(30);
+        // Nothing measured yet: twice the threads, as a slow evaluator needs.
+        assert_eq!(size.jobs(2, None, ttl), 4);
+        // 3 ms a job on 2 threads: one second of work is about 666 jobs.
+        assert_eq!(size.jobs(2, Some(0.003), ttl), 666);
+        // A trivial evaluator is capped; a slow one keeps the floor.
+        assert_eq!(size.jobs(2, Some(1e-7), ttl), 1000);
+        assert_eq!(size.jobs(2, Some(30.0), ttl), 4);
+        // A short TTL shortens the window to a tenth of it: 0.2 s here.
+        assert_eq!(size.jobs(1, Some(0.001), Duration::from_secs(2)), 200);
+        assert_eq!(size.low_water(2, 666), 333);
+        assert_eq!(LeaseSize::Fixed(6).jobs(8, Some(1e-9), ttl), 6);
+        assert_eq!(LeaseSize::Fixed(6).low_water(8, 6), 8);
     }
 
     struct Panics;

@@ -15,7 +15,7 @@ use seeker::proto;
 use seeker::proto::control_service_client::ControlServiceClient;
 use seeker::proto::worker_service_client::WorkerServiceClient;
 use seeker::store::{Counts, RunMeta, SqliteStore, Store};
-use seeker::worker::{BENCH_METRICS, BenchEval, WorkerOptions, run_worker};
+use seeker::worker::{BENCH_METRICS, BenchEval, LeaseSize, WorkerOptions, run_worker};
 use tokio::net::TcpListener;
 use tonic::Code;
 use tonic::transport::Channel;
@@ -890,7 +890,7 @@ impl Evaluate for Slow {
 async fn shutdown_finishes_the_jobs_in_hand_and_returns_them() {
     let h = start(200, CoordinatorConfig::default()).await;
     let mut opts = WorkerOptions::new(h.url(), 2);
-    opts.lease_batch = 6;
+    opts.lease_size = LeaseSize::Fixed(6);
     // Stop once the first results have landed, so the worker surely holds
     // jobs when it is told, however loaded the machine is. The watching runs
     // in its own task: a future that the worker polls only now and then must
@@ -1012,7 +1012,7 @@ async fn worker_rides_out_a_seeker_restart_on_the_same_database() {
     };
     let (core, port, stop, server) = serve_once(0).await;
     let mut opts = WorkerOptions::new(format!("http://127.0.0.1:{port}"), 1);
-    opts.lease_batch = 10;
+    opts.lease_size = LeaseSize::Fixed(10);
     let worker = tokio::spawn(run_worker(opts, Arc::new(Slowish), std::future::pending()));
     // Let some work land, then take the seeker away mid-run.
     loop {
@@ -1084,7 +1084,7 @@ async fn one_malformed_result_does_not_sink_its_batch() {
     let h = start(12, fast_config()).await;
     let mut opts = WorkerOptions::new(h.url(), 1);
     // One lease and one flush hold all twelve results together.
-    opts.lease_batch = 12;
+    opts.lease_size = LeaseSize::Fixed(12);
     opts.flush_interval = Duration::from_secs(5);
     let summary = tokio::time::timeout(
         Duration::from_secs(30),

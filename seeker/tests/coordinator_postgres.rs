@@ -13,7 +13,7 @@ use seeker::job::{Design, DesignValue, Evaluate, JobSpec, Metrics};
 use seeker::proto;
 use seeker::proto::worker_service_client::WorkerServiceClient;
 use seeker::store::{Counts, PostgresStore, RunMeta, Store};
-use seeker::worker::{BENCH_METRICS, BenchEval, WorkerOptions, run_worker};
+use seeker::worker::{BENCH_METRICS, BenchEval, LeaseSize, WorkerOptions, run_worker};
 use sqlx::Connection;
 use tokio::net::TcpListener;
 use tonic::Code;
@@ -101,7 +101,7 @@ async fn a_run_on_postgres_survives_a_stalled_worker_and_a_failing_job() {
     let workers: Vec<_> = (0..2)
         .map(|_| {
             let mut opts = WorkerOptions::new(url_grpc.clone(), 2);
-            opts.lease_batch = 16;
+            opts.lease_size = LeaseSize::Fixed(16);
             tokio::spawn(run_worker(
                 opts,
                 Arc::new(FailsOnSeven),

@@ -7,7 +7,8 @@
 //!
 //! Knobs (environment): SEEKER_BENCH_JOBS (default 200000),
 //! SEEKER_BENCH_WORKERS (default 2), SEEKER_BENCH_BATCH (jobs per lease,
-//! default 1000), SEEKER_BENCH_DB (a postgres:// URL to measure PostgreSQL,
+//! default 1000; `adaptive` runs the workers with their default lease size,
+//! sized to the measured evaluation time as real workers do), SEEKER_BENCH_DB (a postgres:// URL to measure PostgreSQL,
 //! in a schema of its own that is dropped afterwards; default a SQLite file).
 
 use std::process::{Command, Stdio};
@@ -84,7 +85,12 @@ fn design(i: u64) -> Design {
 fn main() {
     let jobs = knob("SEEKER_BENCH_JOBS", 200_000);
     let workers = knob("SEEKER_BENCH_WORKERS", 2);
-    let batch = knob("SEEKER_BENCH_BATCH", 1000);
+    // None: the worker's own adaptive lease size.
+    let batch = match std::env::var("SEEKER_BENCH_BATCH").ok().as_deref() {
+        Some("adaptive") => None,
+        _ => Some(knob("SEEKER_BENCH_BATCH", 1000)),
+    };
+    let batch_label = batch.map_or("adaptive".to_string(), |b| b.to_string());
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
@@ -142,8 +148,12 @@ fn main() {
         let t = Instant::now();
         let children: Vec<_> = (0..workers)
             .map(|_| {
-                Command::new(env!("CARGO_BIN_EXE_worker"))
-                    .args(["--seeker", &url, "--bench-eval", "--threads", "1", "--batch", &batch.to_string()])
+                let mut cmd = Command::new(env!("CARGO_BIN_EXE_worker"));
+                cmd.args(["--seeker", &url, "--bench-eval", "--threads", "1"]);
+                if let Some(b) = batch {
+                    cmd.args(["--batch", &b.to_string()]);
+                }
+                cmd
                     .stdout(Stdio::null())
                     .stderr(Stdio::null())
                     .spawn()
@@ -160,7 +170,7 @@ fn main() {
         assert_eq!(counts.done, jobs, "every job must be done: {counts:?}");
         println!(
             "throughput: {jobs} jobs completed through gRPC into {backend} by {workers} worker processes \
-             (lease batch {batch}) in {run_s:.2} s = {:.0} jobs/s (target >= 20000 on SQLite)",
+             (lease batch {batch_label}) in {run_s:.2} s = {:.0} jobs/s (target >= 20000 on SQLite)",
             jobs as f64 / run_s
         );
         if let Some(mib) = peak_rss_mib() {

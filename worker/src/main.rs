@@ -4,16 +4,14 @@
 //! asks it to stop (then it finishes the jobs in hand and returns them).
 
 use std::path::PathBuf;
-use std::sync::Arc;
 
 use anyhow::{Context, bail};
 use clap::Parser;
 use seeker::coordinator::auth::load_token;
-use seeker::job::Evaluate;
 use seeker::logging::LogFormat;
-use seeker::run::evaluator_from_spec;
+use seeker::run::{bench_evaluator_from_spec, evaluator_from_spec};
 use seeker::shutdown::stop_signal;
-use seeker::worker::{BenchEval, WorkerOptions, run_worker, run_worker_for_spec};
+use seeker::worker::{LeaseSize, WorkerOptions, run_worker_for_spec};
 
 /// Leases candidate powertrains from a seeker, evaluates them and returns the
 /// results.
@@ -34,7 +32,8 @@ struct Cli {
     /// Evaluation threads [default: the number of CPUs].
     #[arg(long, value_name = "N")]
     threads: Option<usize>,
-    /// Jobs per lease [default: twice the threads].
+    /// Jobs per lease, fixed [default: sized to the measured evaluation time,
+    /// about one second of work for all threads, 2 x threads to 1000].
     #[arg(long, value_name = "N")]
     batch: Option<u32>,
     /// The name shown in `seeker status` [default: host:pid].
@@ -78,7 +77,7 @@ fn main() -> anyhow::Result<()> {
         if batch == 0 {
             bail!("--batch must be at least 1");
         }
-        opts.lease_batch = batch;
+        opts.lease_size = LeaseSize::Fixed(batch);
     }
     if let Some(name) = cli.name {
         opts.name = name;
@@ -96,8 +95,9 @@ fn main() -> anyhow::Result<()> {
             // Inside the runtime, before any work starts (see seeker::shutdown::stop_signal).
             let stop = stop_signal();
             if cli.bench_eval {
-                let bench: Arc<dyn Evaluate> = Arc::new(BenchEval);
-                run_worker(opts, bench, stop).await
+                // BenchEval for a run without a space, every declared
+                // metric of a space's run otherwise.
+                run_worker_for_spec(opts, bench_evaluator_from_spec, stop).await
             } else {
                 // The run's spec, handed out at registration, carries the
                 // space and every file it names.
