@@ -4,9 +4,21 @@
 //!
 //! This is what a worker runs for each job. The vehicle file and the cycles
 //! are read once, when the evaluator is made; an evaluation itself touches
-//! no file and is a pure function of the design.
+//! no file and is a pure function of the design. What designs share is
+//! built once per evaluator: the mission cycles, and the genset line of each
+//! engine and generator pair, reused only where its inputs are equal, so a
+//! shared result is the one the design would compute alone (the tests in
+//! `seeker/tests/evaluate.rs` check it bit for bit). [`Evaluator::profile`]
+//! says where a candidate's time goes (`cargo bench -p seeker --bench
+//! candidate_cost`).
 
+use std::cell::Cell;
 use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+
+use sim_core::Engine;
+use sim_core::machine::Machine;
+use sim_core::series::GensetLine;
 
 use sim_core::accel::{AccelTest, accelerate};
 use sim_core::cycle::Cycle;
@@ -47,6 +59,77 @@ pub struct Evaluator {
     powertrain: PowertrainKind,
     controller: ControllerKind,
     tests: Vec<Test>,
+    genset_lines: GensetLines,
+}
+
+/// A design's powertrain.
+enum Built {
+    Conventional(sim_core::conventional::Conventional),
+    Series(sim_core::series::Series),
+}
+
+/// The genset lines built so far, shared by every evaluation (and every
+/// thread) of one evaluator. A line is a pure function of the engine, the
+/// generator and the mechanical accessory power, and the key compares all
+/// three exactly, so a design gets the very line it would build alone; the
+/// FMTV space has three engine and generator pairs, so 405 designs build
+/// three lines instead of 405 (each about 0.9 ms).
+#[derive(Debug, Clone, Default)]
+struct GensetLines(Arc<Mutex<Vec<GensetEntry>>>);
+
+#[derive(Debug)]
+struct GensetEntry {
+    engine: Engine,
+    generator: Machine,
+    mech_acc_bits: u64,
+    line: GensetLine,
+}
+
+/// Distinct lines kept; a space with more engine and generator pairs than
+/// this builds the rest each time (a bound on memory whatever the space).
+const MAX_GENSET_LINES: usize = 256;
+
+impl GensetLines {
+    fn get(
+        &self,
+        engine: &Engine,
+        generator: &Machine,
+        mech_acc_w: f64,
+    ) -> Result<GensetLine, sim_core::ParamError> {
+        let bits = mech_acc_w.to_bits();
+        let found = |entries: &[GensetEntry]| {
+            entries
+                .iter()
+                .find(|e| {
+                    e.mech_acc_bits == bits && e.generator == *generator && e.engine == *engine
+                })
+                .map(|e| e.line.clone())
+        };
+        if let Some(line) = found(&self.lock()) {
+            return Ok(line);
+        }
+        // Built outside the lock, so threads do not wait on each other's
+        // builds; two threads may build the same line once each.
+        let line = GensetLine::build(engine, generator, mech_acc_w)?;
+        let mut entries = self.lock();
+        if found(&entries).is_none() && entries.len() < MAX_GENSET_LINES {
+            entries.push(GensetEntry {
+                engine: engine.clone(),
+                generator: generator.clone(),
+                mech_acc_bits: bits,
+                line: line.clone(),
+            });
+        }
+        Ok(line)
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Vec<GensetEntry>> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn len(&self) -> usize {
+        self.lock().len()
+    }
 }
 
 /// Why an evaluator could not be made: a file, or a cycle that cannot be
@@ -149,6 +232,7 @@ impl Evaluator {
             powertrain: space.powertrain,
             controller: space.controller,
             tests,
+            genset_lines: GensetLines::default(),
         })
     }
 
@@ -158,6 +242,18 @@ impl Evaluator {
         &self,
         design: &[(S, Value)],
     ) -> Result<BTreeMap<String, f64>, String> {
+        let (vehicles, built) = self.build(design)?;
+        Ok(match &built {
+            Built::Conventional(pt) => self.run(&vehicles, pt, |_| ()),
+            Built::Series(pt) => self.run(&vehicles, pt, |v0| pt.initial_state(v0)),
+        })
+    }
+
+    /// The design's vehicle for each test and its powertrain.
+    fn build<S: AsRef<str>>(
+        &self,
+        design: &[(S, Value)],
+    ) -> Result<(Vec<sim_core::vehicle::Vehicle>, Built), String> {
         let mut spec = self.truck.spec.clone();
         for (name, value) in design {
             design::apply(&mut spec, name.as_ref(), value).map_err(|e| e.to_string())?;
@@ -175,18 +271,18 @@ impl Evaluator {
                     .map_err(|e| e.to_string())?,
             });
         }
-        match self.powertrain {
+        let built = match self.powertrain {
             PowertrainKind::Conventional => {
-                let pt = spec.conventional(engine).map_err(|e| e.to_string())?;
-                Ok(self.run(&vehicles, &pt, |_| ()))
+                Built::Conventional(spec.conventional(engine).map_err(|e| e.to_string())?)
             }
-            PowertrainKind::Series => {
-                let pt = spec
-                    .series(engine, &vehicle, self.controller)
-                    .map_err(|e| e.to_string())?;
-                Ok(self.run(&vehicles, &pt, |v0| pt.initial_state(v0)))
-            }
-        }
+            PowertrainKind::Series => Built::Series(
+                spec.series_with_genset_line(engine, &vehicle, self.controller, |e, g, acc| {
+                    self.genset_lines.get(e, g, acc)
+                })
+                .map_err(|e| e.to_string())?,
+            ),
+        };
+        Ok((vehicles, built))
     }
 
     fn run<P: Powertrain>(
@@ -197,16 +293,189 @@ impl Evaluator {
     ) -> BTreeMap<String, f64> {
         let mut out = BTreeMap::new();
         for (test, vehicle) in self.tests.iter().zip(vehicles) {
-            let metrics = match &test.loaded {
-                Loaded::Accel(t) => accel_metrics(&accelerate(vehicle, pt, initial(0.0), t)),
-                Loaded::Cycle(c) => {
-                    cycle_metrics(&drive(vehicle, pt, initial(c.speed_mps()[0]), c, false).metrics)
-                }
-            };
-            for m in metrics {
+            for m in run_test(test, vehicle, pt, &initial).0 {
                 out.insert(format!("{}.{}", test.name, m.name), m.value);
             }
         }
         out
+    }
+
+    /// Where one candidate's time goes: builds it as [`Evaluator::evaluate`]
+    /// does, timing the build, then runs each test through a powertrain
+    /// wrapper that counts the calls the drive loop makes. The metrics are
+    /// those `evaluate` returns, bit for bit (the wrapper only counts).
+    pub fn profile<S: AsRef<str>>(
+        &self,
+        design: &[(S, Value)],
+    ) -> Result<CandidateProfile, String> {
+        let started = std::time::Instant::now();
+        let (vehicles, built) = self.build(design)?;
+        let build_s = started.elapsed().as_secs_f64();
+        Ok(match &built {
+            Built::Conventional(pt) => self.profile_tests(build_s, &vehicles, pt, |_| ()),
+            Built::Series(pt) => {
+                self.profile_tests(build_s, &vehicles, pt, |v0| pt.initial_state(v0))
+            }
+        })
+    }
+
+    /// Genset lines built so far and reused, for tests.
+    pub fn genset_lines_built(&self) -> usize {
+        self.genset_lines.len()
+    }
+
+    fn profile_tests<P: Powertrain>(
+        &self,
+        build_s: f64,
+        vehicles: &[sim_core::vehicle::Vehicle],
+        pt: &P,
+        initial: impl Fn(f64) -> P::State,
+    ) -> CandidateProfile {
+        let mut tests = vec![];
+        let mut metrics = BTreeMap::new();
+        for (test, vehicle) in self.tests.iter().zip(vehicles) {
+            let counted = Counted::new(pt);
+            let started = std::time::Instant::now();
+            let (out, time_steps) = run_test(test, vehicle, &counted, &initial);
+            let time_s = started.elapsed().as_secs_f64();
+            for m in out {
+                metrics.insert(format!("{}.{}", test.name, m.name), m.value);
+            }
+            tests.push(TestProfile {
+                name: test.name.clone(),
+                time_steps,
+                step_calls: counted.steps.get(),
+                max_force_calls: counted.max_force.get(),
+                sustained_force_calls: counted.sustained.get(),
+                time_s,
+            });
+        }
+        CandidateProfile {
+            build_s,
+            tests,
+            metrics,
+        }
+    }
+}
+
+/// One test of a candidate as [`Evaluator::profile`] measured it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TestProfile {
+    pub name: String,
+    /// Time steps the test advances: the cycle's intervals, or the steps of
+    /// an acceleration test's timed run.
+    pub time_steps: u64,
+    /// Calls of the powertrain's step solver (a saturated time step tries
+    /// several forces).
+    pub step_calls: u64,
+    /// Calls of the powertrain's force limit for one step.
+    pub max_force_calls: u64,
+    /// Calls of the sustained (top-speed) force limit.
+    pub sustained_force_calls: u64,
+    /// Wall time of the test on this thread, s.
+    pub time_s: f64,
+}
+
+/// A candidate as [`Evaluator::profile`] measured it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CandidateProfile {
+    /// Building the design's components (the genset line included), s.
+    pub build_s: f64,
+    pub tests: Vec<TestProfile>,
+    /// The candidate's metrics, as `evaluate` returns them.
+    pub metrics: BTreeMap<String, f64>,
+}
+
+/// Runs one test; also returns how many time steps it advanced.
+fn run_test<P: Powertrain>(
+    test: &Test,
+    vehicle: &sim_core::vehicle::Vehicle,
+    pt: &P,
+    initial: &impl Fn(f64) -> P::State,
+) -> (Vec<crate::metrics::Metric>, u64) {
+    match &test.loaded {
+        Loaded::Accel(t) => {
+            let a = accelerate(vehicle, pt, initial(0.0), t);
+            // The timed run stops after the step that reaches 50 mph, and
+            // never before the one that ends at 10 s.
+            let cap = (t.duration_s / t.dt_s).round();
+            let steps = a
+                .time_0_50mph_s
+                .map_or(cap, |t50| (t50 / t.dt_s).ceil().max((10.0 / t.dt_s).round()))
+                .min(cap);
+            (accel_metrics(&a), steps as u64)
+        }
+        Loaded::Cycle(c) => {
+            let out = drive(vehicle, pt, initial(c.speed_mps()[0]), c, false);
+            (cycle_metrics(&out.metrics), c.len().saturating_sub(1) as u64)
+        }
+    }
+}
+
+/// A powertrain that counts the calls made of it and otherwise is the one
+/// it wraps.
+struct Counted<'a, P> {
+    inner: &'a P,
+    steps: Cell<u64>,
+    max_force: Cell<u64>,
+    sustained: Cell<u64>,
+}
+
+impl<'a, P> Counted<'a, P> {
+    fn new(inner: &'a P) -> Self {
+        Self {
+            inner,
+            steps: Cell::new(0),
+            max_force: Cell::new(0),
+            sustained: Cell::new(0),
+        }
+    }
+}
+
+fn bump(c: &Cell<u64>) {
+    c.set(c.get() + 1);
+}
+
+impl<P: Powertrain> Powertrain for Counted<'_, P> {
+    type State = P::State;
+
+    fn mass_kg(&self) -> f64 {
+        self.inner.mass_kg()
+    }
+    fn reflected_inertia_kgm2(&self) -> f64 {
+        self.inner.reflected_inertia_kgm2()
+    }
+    fn max_wheel_force_n(&self, state: &Self::State, speed_mps: f64, dt_s: f64) -> f64 {
+        bump(&self.max_force);
+        self.inner.max_wheel_force_n(state, speed_mps, dt_s)
+    }
+    fn sustained_wheel_force_n(&self, speed_mps: f64) -> f64 {
+        bump(&self.sustained);
+        self.inner.sustained_wheel_force_n(speed_mps)
+    }
+    fn step(
+        &self,
+        state: &Self::State,
+        wheel_force_n: f64,
+        speed_mps: f64,
+        dt_s: f64,
+    ) -> Option<(sim_core::powertrain::StepPowers, Self::State)> {
+        bump(&self.steps);
+        self.inner.step(state, wheel_force_n, speed_mps, dt_s)
+    }
+    fn stored_energy_j(&self, state: &Self::State) -> f64 {
+        self.inner.stored_energy_j(state)
+    }
+    fn soe(&self, state: &Self::State) -> Option<f64> {
+        self.inner.soe(state)
+    }
+    fn soe_limits(&self) -> Option<(f64, f64)> {
+        self.inner.soe_limits()
+    }
+    fn fuel_density_kgpm3(&self) -> f64 {
+        self.inner.fuel_density_kgpm3()
+    }
+    fn fuel_per_stored_joule_kg(&self) -> f64 {
+        self.inner.fuel_per_stored_joule_kg()
     }
 }

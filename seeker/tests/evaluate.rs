@@ -108,3 +108,79 @@ fn the_example_space_builds_its_mission_cycles_and_evaluates() {
     assert_eq!(m["on_road.duration_s"], 1800.0);
     assert_eq!(m["off_road.duration_s"], 1800.0);
 }
+
+/// Every metric of `a` equals `b`'s bit for bit (`==` would let 0.0 and
+/// -0.0 pass and fail on NaN).
+fn assert_bitwise_equal(
+    a: &std::collections::BTreeMap<String, f64>,
+    b: &std::collections::BTreeMap<String, f64>,
+    what: &str,
+) {
+    assert_eq!(
+        a.keys().collect::<Vec<_>>(),
+        b.keys().collect::<Vec<_>>(),
+        "{what}"
+    );
+    for (k, v) in a {
+        assert_eq!(v.to_bits(), b[k].to_bits(), "{what}: {k}: {v} against {}", b[k]);
+    }
+}
+
+/// Designs that share an engine and generator share one genset line; what
+/// each gets must be exactly what a fresh evaluator, building everything
+/// for that design alone, computes.
+#[test]
+fn shared_genset_lines_give_what_each_design_computes_alone() {
+    let cycle = root().join("data/cycles/cbdtruck.csv");
+    let text = format!(
+        r#"
+vehicle = "{vehicle}"
+powertrain = "series"
+
+[variables]
+axle_ratio = [9.4, 10.2]
+storage_type = ["ultracapacitor", "nimh"]
+
+[[coupled]]
+engine_hp = [305, 355]
+generator_kw = [265, 305]
+
+[[tests]]
+name = "grade60"
+kind = "accel"
+grade_pct = 60
+
+[[tests]]
+name = "cbd"
+kind = "cycle"
+cycle = "{cycle}"
+
+[objectives]
+criteria = ["cbd.fuel_gal:min", "grade60.top_speed_mph:max"]
+"#,
+        vehicle = root().join("examples/fmtv.toml").display(),
+        cycle = cycle.display()
+    );
+    let space = Space::parse(&root().join("space.toml"), &text).expect("the space parses");
+    assert_eq!(space.size(), 8);
+    let shared = Evaluator::new(&space).unwrap();
+    let together: Vec<_> = space
+        .candidates()
+        .map(|c| shared.evaluate(&c.design).unwrap())
+        .collect();
+    // Two engine and generator pairs: two lines for eight designs.
+    assert_eq!(shared.genset_lines_built(), 2);
+    for (c, got) in space.candidates().zip(&together) {
+        let alone = Evaluator::new(&space).unwrap().evaluate(&c.design).unwrap();
+        assert_bitwise_equal(got, &alone, &format!("candidate {}", c.index));
+        // Profiling counts calls and changes nothing.
+        let profiled = shared.profile(&c.design).unwrap();
+        assert_bitwise_equal(&profiled.metrics, &alone, "profile");
+        assert_eq!(profiled.tests.len(), 2);
+        // The cycle's steps are its intervals; each runs the step solver
+        // at least once.
+        let cbd = &profiled.tests[1];
+        assert_eq!(cbd.time_steps as f64, alone["cbd.duration_s"]);
+        assert!(cbd.step_calls >= cbd.time_steps, "{cbd:?}");
+    }
+}

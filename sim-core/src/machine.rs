@@ -127,7 +127,7 @@ const GENERATOR_BASE: Design = Design {
 /// power, giving a machine efficiency of `1 / 1.066 = 0.938` there. The peak
 /// machine-only efficiency over the envelope is 0.946 (near 1.5 times base
 /// speed, at about rated torque); with the inverter it is about 0.93.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Machine {
     stack_scale: f64,
     peak_torque_nm: f64,

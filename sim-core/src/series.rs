@@ -79,7 +79,14 @@ const GENSET_LEVELS: usize = 32;
 const GENSET_SPEEDS: usize = 40;
 
 impl GensetLine {
-    fn build(engine: &Engine, generator: &Machine, mech_acc_w: f64) -> Result<Self, ParamError> {
+    /// The line of an engine and generator with `mech_acc_w` of accessories
+    /// on the engine: a pure function of the three, so designs that share
+    /// them may share one line (see [`Series::with_genset_line`]).
+    pub fn build(
+        engine: &Engine,
+        generator: &Machine,
+        mech_acc_w: f64,
+    ) -> Result<Self, ParamError> {
         let lo = engine.idle_speed_radps();
         let hi = engine.max_speed_radps().min(generator.max_speed_radps());
         if hi <= lo {
@@ -220,6 +227,18 @@ impl Series {
     /// Builds the powertrain for a truck whose glider and payload weigh
     /// `carried_mass_kg`.
     pub fn new(p: SeriesParams, carried_mass_kg: f64) -> Result<Self, ParamError> {
+        Self::with_genset_line(p, carried_mass_kg, GensetLine::build)
+    }
+
+    /// [`Series::new`] with the genset line taken from `genset_line`, called
+    /// with the engine, the generator and the mechanical accessory power
+    /// where `new` would build it: a caller evaluating many designs passes a
+    /// cache of [`GensetLine::build`]'s results.
+    pub fn with_genset_line(
+        p: SeriesParams,
+        carried_mass_kg: f64,
+        genset_line: impl FnOnce(&Engine, &Machine, f64) -> Result<GensetLine, ParamError>,
+    ) -> Result<Self, ParamError> {
         let f = "powertrain";
         positive("vehicle.mass_kg", carried_mass_kg)?;
         if p.motor_count == 0 {
@@ -263,7 +282,7 @@ impl Series {
         non_negative(&format!("{f}.gearbox_mass_kg"), p.gearbox_mass_kg)?;
         positive(&format!("{f}.wheel_radius_m"), p.wheel_radius_m)?;
         p.controller.validate().map_err(|e| e.within(f))?;
-        let genset = GensetLine::build(&p.engine, &p.generator, p.mechanical_accessory_power_w)?;
+        let genset = genset_line(&p.engine, &p.generator, p.mechanical_accessory_power_w)?;
         if genset.max_power_w() <= p.electric_accessory_power_w {
             return Err(ParamError::new(
                 format!("{f}.electric_accessory_power_w"),

@@ -13,7 +13,7 @@ use crate::engine::Engine;
 use crate::error::{ParamError, positive};
 use crate::machine::Machine;
 use crate::ress::{NimhCell, Ress, UltracapCell};
-use crate::series::{Series, SeriesParams};
+use crate::series::{GensetLine, Series, SeriesParams};
 use crate::terrain::{RunningGear, WheelSet};
 use crate::vehicle::{Vehicle, VehicleParams};
 
@@ -199,6 +199,18 @@ impl TruckSpec {
         vehicle: &Vehicle,
         controller: ControllerKind,
     ) -> Result<Series, ParamError> {
+        self.series_with_genset_line(base_engine, vehicle, controller, GensetLine::build)
+    }
+
+    /// [`TruckSpec::series`] with the genset line from `genset_line` (see
+    /// [`Series::with_genset_line`]).
+    pub fn series_with_genset_line(
+        &self,
+        base_engine: &Engine,
+        vehicle: &Vehicle,
+        controller: ControllerKind,
+        genset_line: impl FnOnce(&Engine, &Machine, f64) -> Result<GensetLine, ParamError>,
+    ) -> Result<Series, ParamError> {
         let s = &self.series;
         let f = |e: ParamError| ParamError {
             field: e.field.replacen("powertrain", "series", 1),
@@ -229,7 +241,7 @@ impl TruckSpec {
             ControllerKind::Ecms => Controller::Ecms(self.ecms.clone()),
             ControllerKind::Thermostat => Controller::Thermostat(self.thermostat.clone()),
         };
-        Series::new(
+        Series::with_genset_line(
             SeriesParams {
                 engine,
                 generator,
@@ -248,6 +260,7 @@ impl TruckSpec {
                 controller,
             },
             vehicle.glider_mass_kg() + vehicle.payload_kg(),
+            genset_line,
         )
         .map_err(f)
     }
