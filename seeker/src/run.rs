@@ -236,12 +236,7 @@ pub fn default_db(space: &Path) -> String {
 /// FNV-1a, 64 bits: a stable digest of the spec, so a restart can tell its
 /// own run from another's. Not a security measure.
 fn digest(text: &str) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("fnv1a64:{h:016x}")
+    format!("fnv1a64:{:016x}", fnv1a(text, 0xcbf2_9ce4_8422_2325))
 }
 
 /// What a finished run reports.
@@ -617,4 +612,67 @@ pub fn evaluator_from_spec(spec: &str) -> Result<Arc<dyn Evaluate>, String> {
         serde_json::from_str(spec).map_err(|e| format!("the run's spec is not readable: {e}"))?;
     let (_, evaluator) = spec.evaluator().map_err(|e| e.to_string())?;
     Ok(Arc::new(SpaceEval(evaluator)))
+}
+
+/// The benchmark evaluator a `worker --bench-eval` makes from the spec it
+/// received: [`crate::worker::BenchEval`] for a run without a space (the
+/// coordinator benchmark's), [`SpaceBenchEval`] for a space's run.
+pub fn bench_evaluator_from_spec(spec: &str) -> Result<Arc<dyn Evaluate>, String> {
+    if spec.is_empty() {
+        return Ok(Arc::new(crate::worker::BenchEval));
+    }
+    let spec: RunSpec =
+        serde_json::from_str(spec).map_err(|e| format!("the run's spec is not readable: {e}"))?;
+    let space = Space::parse(&spec.space_path, &spec.space_text).map_err(|e| e.to_string())?;
+    Ok(Arc::new(SpaceBenchEval::new(&space)))
+}
+
+/// A benchmark evaluator for a space's run, never the default: it returns
+/// every metric the space's tests declare, without simulating, so that the
+/// seeker's whole path (constraints, the archive, the stored survivors) is
+/// measured at a scale the simulator would take hours for. The flags
+/// (`can_move`, `reached_30mph`, `reached_50mph`) are 1, so constraints on
+/// them admit the candidate; every other metric is a pseudo-random value in
+/// [0, 1) from a hash of the design and the metric's name.
+#[derive(Debug, Clone)]
+pub struct SpaceBenchEval {
+    names: Vec<String>,
+}
+
+impl SpaceBenchEval {
+    pub fn new(space: &Space) -> Self {
+        Self {
+            names: result_metric_names(space),
+        }
+    }
+}
+
+impl Evaluate for SpaceBenchEval {
+    fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
+        let design = serde_json::to_string(&job.design).map_err(|e| e.to_string())?;
+        let flags = [".can_move", ".reached_30mph", ".reached_50mph"];
+        Ok(self
+            .names
+            .iter()
+            .map(|name| {
+                let value = if flags.iter().any(|f| name.ends_with(f)) {
+                    1.0
+                } else {
+                    let h = fnv1a(&design, fnv1a(name, 0xcbf2_9ce4_8422_2325));
+                    // The top 53 bits, as a fraction.
+                    (h >> 11) as f64 / (1u64 << 53) as f64
+                };
+                (name.clone(), value)
+            })
+            .collect())
+    }
+}
+
+fn fnv1a(text: &str, seed: u64) -> u64 {
+    let mut h = seed;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
 }
