@@ -61,41 +61,61 @@ fn main() {
         let c = space.candidate(index).expect("a candidate of the space");
         let design = c.design;
         let expected = evaluator.evaluate(&design).expect("evaluates");
-        let profiles: Vec<CandidateProfile> = (0..runs)
-            .map(|_| evaluator.profile(&design).expect("profiles"))
-            .collect();
-        for p in &profiles {
-            assert_eq!(
-                p.metrics, expected,
-                "profiling must not change the metrics"
-            );
-        }
         println!();
         println!("candidate {index}: {}", design_text(&design));
-        println!(
-            "  build (components, genset line): {:.3} ms",
-            1e3 * median(profiles.iter().map(|p| p.build_s).collect())
-        );
-        println!(
-            "  {:<14} {:>10} {:>10} {:>12} {:>12} {:>10} {:>12}",
-            "test", "time steps", "step calls", "limit calls", "top-speed", "ms", "µs/step call"
-        );
-        let mut total = median(profiles.iter().map(|p| p.build_s).collect());
-        for (k, t) in profiles[0].tests.iter().enumerate() {
-            let ms = 1e3 * median(profiles.iter().map(|p| p.tests[k].time_s).collect());
-            total += ms / 1e3;
+        for baseline in [true, false] {
+            let profiles: Vec<CandidateProfile> = (0..runs)
+                .map(|_| evaluator.profile(&design, baseline).expect("profiles"))
+                .collect();
+            for p in &profiles {
+                assert!(
+                    p.metrics.len() == expected.len()
+                        && p.metrics
+                            .iter()
+                            .all(|(k, v)| expected[k].to_bits() == v.to_bits()),
+                    "profiling must not change the metrics"
+                );
+            }
             println!(
-                "  {:<14} {:>10} {:>10} {:>12} {:>12} {:>10.3} {:>12.3}",
-                t.name,
-                t.time_steps,
-                t.step_calls,
-                t.max_force_calls,
-                t.sustained_force_calls,
-                ms,
-                1e3 * ms / t.step_calls.max(1) as f64
+                "  {}",
+                if baseline {
+                    "as before (feasibility by full step solves, acceleration runs solved to the end):"
+                } else {
+                    "now:"
+                }
             );
+            let build = median(profiles.iter().map(|p| p.build_s).collect());
+            println!(
+                "    build (components; the genset line is shared once built): {:.3} ms",
+                1e3 * build
+            );
+            println!(
+                "    {:<14} {:>6} {:>7} {:>7} {:>9} {:>8} {:>9} {:>8} {:>8}",
+                "test", "steps", "solved", "steps/", "step", "limits", "top-speed", "feasible", "ms"
+            );
+            println!(
+                "    {:<14} {:>6} {:>7} {:>7} {:>9} {:>8} {:>9} {:>8} {:>8}",
+                "", "", "", "solve", "calls", "calls", "calls", "checks", ""
+            );
+            let mut total = build;
+            for (k, t) in profiles[0].tests.iter().enumerate() {
+                let ms = 1e3 * median(profiles.iter().map(|p| p.tests[k].time_s).collect());
+                total += ms / 1e3;
+                println!(
+                    "    {:<14} {:>6} {:>7} {:>7.1} {:>9} {:>8} {:>9} {:>8} {:>8.3}",
+                    t.name,
+                    t.time_steps,
+                    t.solved_steps,
+                    t.step_calls as f64 / t.solved_steps.max(1) as f64,
+                    t.step_calls,
+                    t.max_force_calls,
+                    t.sustained_force_calls,
+                    t.feasibility_calls,
+                    ms
+                );
+            }
+            println!("    whole candidate: {:.3} ms", 1e3 * total);
         }
-        println!("  whole candidate: {:.3} ms", 1e3 * total);
     }
 
     // Every candidate once, one thread: the CPU a worker spends on the

@@ -293,7 +293,7 @@ impl Evaluator {
     ) -> BTreeMap<String, f64> {
         let mut out = BTreeMap::new();
         for (test, vehicle) in self.tests.iter().zip(vehicles) {
-            for m in run_test(test, vehicle, pt, &initial).0 {
+            for m in run_test(test, vehicle, pt, &initial, false).0 {
                 out.insert(format!("{}.{}", test.name, m.name), m.value);
             }
         }
@@ -304,18 +304,31 @@ impl Evaluator {
     /// does, timing the build, then runs each test through a powertrain
     /// wrapper that counts the calls the drive loop makes. The metrics are
     /// those `evaluate` returns, bit for bit (the wrapper only counts).
+    ///
+    /// With `baseline` the tests run as they did before the drive loop was
+    /// made cheaper: every feasibility check of a saturated step's
+    /// bisection solves the whole step (energy management included), and an
+    /// acceleration test solves every step of its timed run even once it is
+    /// steady. The metrics are the same, bit for bit; only the cost differs.
     pub fn profile<S: AsRef<str>>(
         &self,
         design: &[(S, Value)],
+        baseline: bool,
     ) -> Result<CandidateProfile, String> {
         let started = std::time::Instant::now();
         let (vehicles, built) = self.build(design)?;
         let build_s = started.elapsed().as_secs_f64();
         Ok(match &built {
-            Built::Conventional(pt) => self.profile_tests(build_s, &vehicles, pt, |_| ()),
-            Built::Series(pt) => {
-                self.profile_tests(build_s, &vehicles, pt, |v0| pt.initial_state(v0))
+            Built::Conventional(pt) => {
+                self.profile_tests(build_s, &vehicles, pt, |_| (), baseline)
             }
+            Built::Series(pt) => self.profile_tests(
+                build_s,
+                &vehicles,
+                pt,
+                |v0| pt.initial_state(v0),
+                baseline,
+            ),
         })
     }
 
@@ -330,13 +343,15 @@ impl Evaluator {
         vehicles: &[sim_core::vehicle::Vehicle],
         pt: &P,
         initial: impl Fn(f64) -> P::State,
+        baseline: bool,
     ) -> CandidateProfile {
         let mut tests = vec![];
         let mut metrics = BTreeMap::new();
         for (test, vehicle) in self.tests.iter().zip(vehicles) {
-            let counted = Counted::new(pt);
+            let counted = Counted::new(pt, baseline);
             let started = std::time::Instant::now();
-            let (out, time_steps) = run_test(test, vehicle, &counted, &initial);
+            let (out, time_steps, solved_steps) =
+                run_test(test, vehicle, &counted, &initial, baseline);
             let time_s = started.elapsed().as_secs_f64();
             for m in out {
                 metrics.insert(format!("{}.{}", test.name, m.name), m.value);
@@ -344,7 +359,9 @@ impl Evaluator {
             tests.push(TestProfile {
                 name: test.name.clone(),
                 time_steps,
+                solved_steps,
                 step_calls: counted.steps.get(),
+                feasibility_calls: counted.feasibility.get(),
                 max_force_calls: counted.max_force.get(),
                 sustained_force_calls: counted.sustained.get(),
                 time_s,
@@ -365,9 +382,15 @@ pub struct TestProfile {
     /// Time steps the test advances: the cycle's intervals, or the steps of
     /// an acceleration test's timed run.
     pub time_steps: u64,
+    /// Of those, the steps solved (an acceleration run that is steady
+    /// repeats its last step without solving it).
+    pub solved_steps: u64,
     /// Calls of the powertrain's step solver (a saturated time step tries
     /// several forces).
     pub step_calls: u64,
+    /// Feasibility checks answered from the limits alone (in the baseline,
+    /// each is a step solve and counted as one).
+    pub feasibility_calls: u64,
     /// Calls of the powertrain's force limit for one step.
     pub max_force_calls: u64,
     /// Calls of the sustained (top-speed) force limit.
@@ -386,28 +409,37 @@ pub struct CandidateProfile {
     pub metrics: BTreeMap<String, f64>,
 }
 
-/// Runs one test; also returns how many time steps it advanced.
+/// Runs one test; also returns how many time steps it advanced and how
+/// many of those were solved. `baseline` runs the acceleration test's timed
+/// run to its end even once it is steady (see [`Evaluator::profile`]).
 fn run_test<P: Powertrain>(
     test: &Test,
     vehicle: &sim_core::vehicle::Vehicle,
     pt: &P,
     initial: &impl Fn(f64) -> P::State,
-) -> (Vec<crate::metrics::Metric>, u64) {
+    baseline: bool,
+) -> (Vec<crate::metrics::Metric>, u64, u64) {
     match &test.loaded {
         Loaded::Accel(t) => {
-            let a = accelerate(vehicle, pt, initial(0.0), t);
-            // The timed run stops after the step that reaches 50 mph, and
-            // never before the one that ends at 10 s.
-            let cap = (t.duration_s / t.dt_s).round();
-            let steps = a
-                .time_0_50mph_s
-                .map_or(cap, |t50| (t50 / t.dt_s).ceil().max((10.0 / t.dt_s).round()))
-                .min(cap);
-            (accel_metrics(&a), steps as u64)
+            let a = if baseline {
+                let t = AccelTest {
+                    stop_when_steady: false,
+                    ..t.clone()
+                };
+                accelerate(vehicle, pt, initial(0.0), &t)
+            } else {
+                accelerate(vehicle, pt, initial(0.0), t)
+            };
+            (
+                accel_metrics(&a),
+                u64::from(a.steps),
+                u64::from(a.steps_solved),
+            )
         }
         Loaded::Cycle(c) => {
             let out = drive(vehicle, pt, initial(c.speed_mps()[0]), c, false);
-            (cycle_metrics(&out.metrics), c.len().saturating_sub(1) as u64)
+            let n = c.len().saturating_sub(1) as u64;
+            (cycle_metrics(&out.metrics), n, n)
         }
     }
 }
@@ -416,16 +448,21 @@ fn run_test<P: Powertrain>(
 /// it wraps.
 struct Counted<'a, P> {
     inner: &'a P,
+    /// Answer feasibility by solving the step, as the drive loop used to.
+    baseline: bool,
     steps: Cell<u64>,
+    feasibility: Cell<u64>,
     max_force: Cell<u64>,
     sustained: Cell<u64>,
 }
 
 impl<'a, P> Counted<'a, P> {
-    fn new(inner: &'a P) -> Self {
+    fn new(inner: &'a P, baseline: bool) -> Self {
         Self {
             inner,
+            baseline,
             steps: Cell::new(0),
+            feasibility: Cell::new(0),
             max_force: Cell::new(0),
             sustained: Cell::new(0),
         }
@@ -462,6 +499,15 @@ impl<P: Powertrain> Powertrain for Counted<'_, P> {
     ) -> Option<(sim_core::powertrain::StepPowers, Self::State)> {
         bump(&self.steps);
         self.inner.step(state, wheel_force_n, speed_mps, dt_s)
+    }
+    fn can_step(&self, state: &Self::State, wheel_force_n: f64, speed_mps: f64, dt_s: f64) -> bool {
+        if self.baseline {
+            bump(&self.steps);
+            self.inner.step(state, wheel_force_n, speed_mps, dt_s).is_some()
+        } else {
+            bump(&self.feasibility);
+            self.inner.can_step(state, wheel_force_n, speed_mps, dt_s)
+        }
     }
     fn stored_energy_j(&self, state: &Self::State) -> f64 {
         self.inner.stored_energy_j(state)

@@ -123,6 +123,8 @@ pub fn metric_units(accel: bool, hybrid: bool) -> Vec<(&'static str, &'static st
             distance_10s_m: 0.0,
             can_move: false,
             test_duration_s: 0.0,
+            steps: 0,
+            steps_solved: 0,
         })
     } else {
         cycle_metrics(&CycleMetrics {

@@ -174,8 +174,14 @@ criteria = ["cbd.fuel_gal:min", "grade60.top_speed_mph:max"]
         let alone = Evaluator::new(&space).unwrap().evaluate(&c.design).unwrap();
         assert_bitwise_equal(got, &alone, &format!("candidate {}", c.index));
         // Profiling counts calls and changes nothing.
-        let profiled = shared.profile(&c.design).unwrap();
+        let profiled = shared.profile(&c.design, false).unwrap();
         assert_bitwise_equal(&profiled.metrics, &alone, "profile");
+        // The former way of running the tests (every feasibility check a
+        // full step, acceleration runs solved to their end) gives the same.
+        let baseline = shared.profile(&c.design, true).unwrap();
+        assert_bitwise_equal(&baseline.metrics, &alone, "baseline");
+        assert_eq!(baseline.tests[0].solved_steps, baseline.tests[0].time_steps);
+        assert_eq!(baseline.tests[0].feasibility_calls, 0);
         assert_eq!(profiled.tests.len(), 2);
         // The cycle's steps are its intervals; each runs the step solver
         // at least once.

@@ -24,6 +24,10 @@ pub struct AccelTest {
     /// Longest the timed run lasts.
     pub duration_s: f64,
     pub dt_s: f64,
+    /// Whether the timed run stops solving steps once one leaves the speed
+    /// and the state exactly as they were (the metrics are the same either
+    /// way, bit for bit; off only to measure what that saves).
+    pub stop_when_steady: bool,
 }
 
 impl AccelTest {
@@ -33,6 +37,7 @@ impl AccelTest {
             terrain,
             duration_s: 120.0,
             dt_s: 0.1,
+            stop_when_steady: true,
         }
     }
 }
@@ -49,6 +54,10 @@ pub struct AccelMetrics {
     /// How long the timed run could last: a time not reached is at least
     /// this long.
     pub test_duration_s: f64,
+    /// Time steps of the timed run, and how many of them were solved (the
+    /// rest repeat a steady step): what the test cost, not a result.
+    pub steps: u32,
+    pub steps_solved: u32,
 }
 
 /// Highest sustained speed a search on this grid can tell apart.
@@ -113,10 +122,29 @@ pub fn accelerate<P: Powertrain>(
     let mut state = state;
     let (mut t, mut v, mut x) = (0.0, 0.0_f64, 0.0);
     let (mut t30, mut t50, mut x10) = (None, None, None);
+    // Set once a step has left the speed and the state exactly as they
+    // were: every later step would be that same step again (it is a pure
+    // function of them), so the rest of the run is accumulated without
+    // solving it, with the very additions the loop makes.
+    let mut steady: Option<f64> = None;
+    let (mut steps, mut solved) = (0u32, 0u32);
     while t < test.duration_s - 1e-9 && (t50.is_none() || x10.is_none()) {
         let dt = test.dt_s;
-        let step = advance(pt, &ctx, &state, v, v + 20.0 * dt, dt);
-        let v1 = step.speed_next_mps;
+        let v1 = match steady {
+            Some(v1) => v1,
+            None => {
+                let step = advance(pt, &ctx, &state, v, v + 20.0 * dt, dt);
+                solved += 1;
+                if test.stop_when_steady
+                    && step.speed_next_mps.to_bits() == v.to_bits()
+                    && step.state == state
+                {
+                    steady = Some(v);
+                }
+                state = step.state;
+                step.speed_next_mps
+            }
+        };
         let cross = |thr: f64| {
             if v < thr && v1 >= thr {
                 Some(t + dt * (thr - v) / (v1 - v))
@@ -134,7 +162,7 @@ pub fn accelerate<P: Powertrain>(
         x += dx;
         t += dt;
         v = v1;
-        state = step.state;
+        steps += 1;
     }
     AccelMetrics {
         top_speed_mps,
@@ -143,5 +171,7 @@ pub fn accelerate<P: Powertrain>(
         distance_10s_m: x10.unwrap_or(x),
         can_move: top_speed_mps > 0.0,
         test_duration_s: test.duration_s,
+        steps,
+        steps_solved: solved,
     }
 }

@@ -105,7 +105,13 @@ pub fn advance<P: Powertrain>(
         // Bisect between the estimate and a speed the powertrain can surely
         // reach: standing still or coasting down.
         if attempt(0.0).is_some() {
-            let (lo, _) = bisect(0.0, v1, 40, |v| attempt(v).is_some());
+            // Only feasibility matters to the bisection: ask for it without
+            // solving each trial step.
+            let feasible = |v1: f64| {
+                let f = ctx.force_n(v0_mps, v1, dt_s);
+                !(f > 0.0 && f > traction) && pt.can_step(state, f, 0.5 * (v0_mps + v1), dt_s)
+            };
+            let (lo, _) = bisect(0.0, v1, 40, feasible);
             found = attempt(lo).map(|r| (lo, r));
         }
     }

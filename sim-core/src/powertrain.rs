@@ -63,8 +63,9 @@ impl StepPowers {
 /// A powertrain block as the drive loop sees it.
 pub trait Powertrain {
     /// Per-step state carried from one step to the next (storage energy,
-    /// controller memory).
-    type State: Copy;
+    /// controller memory). Comparable, so that a loop can tell a step that
+    /// changed nothing (see [`crate::accel::accelerate`]).
+    type State: Copy + PartialEq;
 
     fn mass_kg(&self) -> f64;
 
@@ -89,6 +90,15 @@ pub trait Powertrain {
         speed_mps: f64,
         dt_s: f64,
     ) -> Option<(StepPowers, Self::State)>;
+
+    /// Whether [`Powertrain::step`] would succeed, without solving the
+    /// step: exactly `step(..).is_some()`, which is the default. A saturated
+    /// step of the drive loop bisects on this, about 40 times, so a
+    /// powertrain whose energy management is costly answers it from its
+    /// limits alone.
+    fn can_step(&self, state: &Self::State, wheel_force_n: f64, speed_mps: f64, dt_s: f64) -> bool {
+        self.step(state, wheel_force_n, speed_mps, dt_s).is_some()
+    }
 
     /// Stored energy in the RESS, for the ledger (zero without one).
     fn stored_energy_j(&self, state: &Self::State) -> f64;

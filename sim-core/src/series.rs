@@ -452,6 +452,28 @@ impl Series {
             .collect()
     }
 
+    /// The limits of a step, the part of [`Powertrain::step`] that decides
+    /// whether it can be delivered: the motors' operating point, the bus
+    /// demand and the storage's bus limits, or `None`. The bus can absorb
+    /// what the storage takes plus the accessories (genset off); it can
+    /// supply the genset's maximum plus what the storage gives.
+    fn limits(
+        &self,
+        state: &SeriesState,
+        wheel_force_n: f64,
+        speed_mps: f64,
+        dt_s: f64,
+    ) -> Option<(Traction, f64, f64, f64)> {
+        let (dis_bus, chg_bus) = self.bus_limits(state, dt_s);
+        let acc = self.p.electric_accessory_power_w;
+        let tr = self.traction(wheel_force_n, speed_mps, chg_bus + acc)?;
+        let demand_w = tr.dc_power_w + acc;
+        if demand_w > self.genset.max_power_w() + dis_bus {
+            return None;
+        }
+        Some((tr, demand_w, dis_bus, chg_bus))
+    }
+
     /// Motor-limited wheel force in gear `i` (0-based) within a bus budget.
     fn gear_force_for_budget(
         &self,
@@ -503,6 +525,22 @@ impl Powertrain for Series {
         self.max_force_for_budget(speed_mps, self.sustained_motor_budget_w())
     }
 
+    fn can_step(
+        &self,
+        state: &SeriesState,
+        wheel_force_n: f64,
+        speed_mps: f64,
+        dt_s: f64,
+    ) -> bool {
+        let feasible = self.limits(state, wheel_force_n, speed_mps, dt_s).is_some();
+        debug_assert_eq!(
+            feasible,
+            self.step(state, wheel_force_n, speed_mps, dt_s).is_some(),
+            "can_step must agree with step"
+        );
+        feasible
+    }
+
     fn step(
         &self,
         state: &SeriesState,
@@ -511,16 +549,8 @@ impl Powertrain for Series {
         dt_s: f64,
     ) -> Option<(StepPowers, SeriesState)> {
         let p = &self.p;
-        let (dis_bus, chg_bus) = self.bus_limits(state, dt_s);
+        let (tr, demand_w, dis_bus, chg_bus) = self.limits(state, wheel_force_n, speed_mps, dt_s)?;
         let acc = p.electric_accessory_power_w;
-        // Limits first: the bus can absorb what the storage takes plus the
-        // accessories (genset off); it can supply the genset's maximum plus
-        // what the storage gives.
-        let tr = self.traction(wheel_force_n, speed_mps, chg_bus + acc)?;
-        let demand_w = tr.dc_power_w + acc;
-        if demand_w > self.genset.max_power_w() + dis_bus {
-            return None;
-        }
         let decision = p
             .controller
             .decide(self, state, demand_w, dis_bus, chg_bus, speed_mps, dt_s);
