@@ -91,7 +91,15 @@ fn main() {
             );
             println!(
                 "    {:<14} {:>6} {:>7} {:>7} {:>9} {:>8} {:>9} {:>8} {:>8}",
-                "test", "steps", "solved", "steps/", "step", "limits", "top-speed", "feasible", "ms"
+                "test",
+                "steps",
+                "solved",
+                "steps/",
+                "step",
+                "limits",
+                "top-speed",
+                "feasible",
+                "ms"
             );
             println!(
                 "    {:<14} {:>6} {:>7} {:>7} {:>9} {:>8} {:>9} {:>8} {:>8}",

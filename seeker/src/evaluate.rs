@@ -292,6 +292,7 @@ impl Evaluator {
         initial: impl Fn(f64) -> P::State,
     ) -> BTreeMap<String, f64> {
         let mut out = BTreeMap::new();
+        let pt = &SharedTopSpeed::new(pt);
         for (test, vehicle) in self.tests.iter().zip(vehicles) {
             for m in run_test(test, vehicle, pt, &initial, false).0 {
                 out.insert(format!("{}.{}", test.name, m.name), m.value);
@@ -318,16 +319,22 @@ impl Evaluator {
         let started = std::time::Instant::now();
         let (vehicles, built) = self.build(design)?;
         let build_s = started.elapsed().as_secs_f64();
-        Ok(match &built {
-            Built::Conventional(pt) => {
-                self.profile_tests(build_s, &vehicles, pt, |_| (), baseline)
+        Ok(match (&built, baseline) {
+            (Built::Conventional(pt), true) => {
+                self.profile_tests(build_s, &vehicles, pt, |_| (), true)
             }
-            Built::Series(pt) => self.profile_tests(
+            (Built::Conventional(pt), false) => {
+                self.profile_tests(build_s, &vehicles, &SharedTopSpeed::new(pt), |_| (), false)
+            }
+            (Built::Series(pt), true) => {
+                self.profile_tests(build_s, &vehicles, pt, |v0| pt.initial_state(v0), true)
+            }
+            (Built::Series(pt), false) => self.profile_tests(
                 build_s,
                 &vehicles,
-                pt,
+                &SharedTopSpeed::new(pt),
                 |v0| pt.initial_state(v0),
-                baseline,
+                false,
             ),
         })
     }
@@ -444,6 +451,75 @@ fn run_test<P: Powertrain>(
     }
 }
 
+/// A powertrain whose sustained wheel force, a pure function of the speed
+/// that sets the top speed, is remembered by speed: the acceleration tests
+/// of one design scan the same grid of speeds (each on its own grade and
+/// ground), so the second and third tests reuse the first's values, which
+/// are bit for bit those they would compute.
+struct SharedTopSpeed<'a, P> {
+    inner: &'a P,
+    sustained: std::cell::RefCell<std::collections::HashMap<u64, f64>>,
+}
+
+impl<'a, P> SharedTopSpeed<'a, P> {
+    fn new(inner: &'a P) -> Self {
+        Self {
+            inner,
+            sustained: Default::default(),
+        }
+    }
+}
+
+impl<P: Powertrain> Powertrain for SharedTopSpeed<'_, P> {
+    type State = P::State;
+
+    fn mass_kg(&self) -> f64 {
+        self.inner.mass_kg()
+    }
+    fn reflected_inertia_kgm2(&self) -> f64 {
+        self.inner.reflected_inertia_kgm2()
+    }
+    fn max_wheel_force_n(&self, state: &Self::State, speed_mps: f64, dt_s: f64) -> f64 {
+        self.inner.max_wheel_force_n(state, speed_mps, dt_s)
+    }
+    fn sustained_wheel_force_n(&self, speed_mps: f64) -> f64 {
+        let key = speed_mps.to_bits();
+        if let Some(f) = self.sustained.borrow().get(&key) {
+            return *f;
+        }
+        let f = self.inner.sustained_wheel_force_n(speed_mps);
+        self.sustained.borrow_mut().insert(key, f);
+        f
+    }
+    fn step(
+        &self,
+        state: &Self::State,
+        wheel_force_n: f64,
+        speed_mps: f64,
+        dt_s: f64,
+    ) -> Option<(sim_core::powertrain::StepPowers, Self::State)> {
+        self.inner.step(state, wheel_force_n, speed_mps, dt_s)
+    }
+    fn can_step(&self, state: &Self::State, wheel_force_n: f64, speed_mps: f64, dt_s: f64) -> bool {
+        self.inner.can_step(state, wheel_force_n, speed_mps, dt_s)
+    }
+    fn stored_energy_j(&self, state: &Self::State) -> f64 {
+        self.inner.stored_energy_j(state)
+    }
+    fn soe(&self, state: &Self::State) -> Option<f64> {
+        self.inner.soe(state)
+    }
+    fn soe_limits(&self) -> Option<(f64, f64)> {
+        self.inner.soe_limits()
+    }
+    fn fuel_density_kgpm3(&self) -> f64 {
+        self.inner.fuel_density_kgpm3()
+    }
+    fn fuel_per_stored_joule_kg(&self) -> f64 {
+        self.inner.fuel_per_stored_joule_kg()
+    }
+}
+
 /// A powertrain that counts the calls made of it and otherwise is the one
 /// it wraps.
 struct Counted<'a, P> {
@@ -503,7 +579,9 @@ impl<P: Powertrain> Powertrain for Counted<'_, P> {
     fn can_step(&self, state: &Self::State, wheel_force_n: f64, speed_mps: f64, dt_s: f64) -> bool {
         if self.baseline {
             bump(&self.steps);
-            self.inner.step(state, wheel_force_n, speed_mps, dt_s).is_some()
+            self.inner
+                .step(state, wheel_force_n, speed_mps, dt_s)
+                .is_some()
         } else {
             bump(&self.feasibility);
             self.inner.can_step(state, wheel_force_n, speed_mps, dt_s)

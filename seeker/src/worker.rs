@@ -124,9 +124,9 @@ impl LeaseSize {
     fn low_water(self, threads: usize, jobs: u32) -> usize {
         match self {
             Self::Fixed(_) => threads.max(1),
-            Self::Adaptive { .. } => {
-                threads.max(1).max(usize::try_from(jobs / 2).unwrap_or(usize::MAX))
-            }
+            Self::Adaptive { .. } => threads
+                .max(1)
+                .max(usize::try_from(jobs / 2).unwrap_or(usize::MAX)),
         }
     }
 }

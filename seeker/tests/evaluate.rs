@@ -122,7 +122,12 @@ fn assert_bitwise_equal(
         "{what}"
     );
     for (k, v) in a {
-        assert_eq!(v.to_bits(), b[k].to_bits(), "{what}: {k}: {v} against {}", b[k]);
+        assert_eq!(
+            v.to_bits(),
+            b[k].to_bits(),
+            "{what}: {k}: {v} against {}",
+            b[k]
+        );
     }
 }
 

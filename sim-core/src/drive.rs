@@ -90,7 +90,20 @@ pub fn advance<P: Powertrain>(
             state: next,
         };
     }
-    let limit_at = |v_mean: f64| traction.min(pt.max_wheel_force_n(state, v_mean, dt_s));
+    // The fixed-point passes below often ask again at the speed they asked
+    // last (once the estimate has settled), and so does the result: a
+    // pure function, so the last answer is kept.
+    let last_limit: std::cell::Cell<Option<(u64, f64)>> = std::cell::Cell::new(None);
+    let limit_at = |v_mean: f64| {
+        if let Some((key, f)) = last_limit.get()
+            && key == v_mean.to_bits()
+        {
+            return f;
+        }
+        let f = traction.min(pt.max_wheel_force_n(state, v_mean, dt_s));
+        last_limit.set(Some((v_mean.to_bits(), f)));
+        f
+    };
     // Estimate the saturated speed from the limit and the resistances, a
     // few fixed-point passes since both depend on the mean speed.
     let mut v1 = v_demand_mps;

@@ -525,13 +525,7 @@ impl Powertrain for Series {
         self.max_force_for_budget(speed_mps, self.sustained_motor_budget_w())
     }
 
-    fn can_step(
-        &self,
-        state: &SeriesState,
-        wheel_force_n: f64,
-        speed_mps: f64,
-        dt_s: f64,
-    ) -> bool {
+    fn can_step(&self, state: &SeriesState, wheel_force_n: f64, speed_mps: f64, dt_s: f64) -> bool {
         let feasible = self.limits(state, wheel_force_n, speed_mps, dt_s).is_some();
         debug_assert_eq!(
             feasible,
@@ -549,7 +543,8 @@ impl Powertrain for Series {
         dt_s: f64,
     ) -> Option<(StepPowers, SeriesState)> {
         let p = &self.p;
-        let (tr, demand_w, dis_bus, chg_bus) = self.limits(state, wheel_force_n, speed_mps, dt_s)?;
+        let (tr, demand_w, dis_bus, chg_bus) =
+            self.limits(state, wheel_force_n, speed_mps, dt_s)?;
         let acc = p.electric_accessory_power_w;
         let decision = p
             .controller

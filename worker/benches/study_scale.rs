@@ -221,11 +221,20 @@ fn main() {
     println!(
         "study: {candidates} candidates ({axles} axle ratios x {} motors x 3 x 3 x 7 x 5) on {backend}, {} evaluator, one worker process with 2 threads",
         motors.len(),
-        if bench_eval { "benchmark" } else { "simulating" }
+        if bench_eval {
+            "benchmark"
+        } else {
+            "simulating"
+        }
     );
     let started = Instant::now();
     let mut s: Child = Command::new(&seeker)
-        .args(["start", "--space", space_path.to_str().expect("path"), "--quiet"])
+        .args([
+            "start",
+            "--space",
+            space_path.to_str().expect("path"),
+            "--quiet",
+        ])
         .args(["--db", &db_url])
         .args(["--listen", &format!("127.0.0.1:{port}")])
         .args(["--http", "127.0.0.1:0", "--local-workers", "0"])
