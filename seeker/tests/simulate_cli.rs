@@ -13,7 +13,10 @@ fn seeker(args: &[&str]) -> Output {
 }
 
 fn shared_cycle(name: &str) -> String {
-    format!("{}/../data/cycles/{name}.csv", env!("CARGO_MANIFEST_DIR"))
+    format!(
+        "{}/../data/cycles/{name}.csv",
+        env!("CARGO_MANIFEST_DIR")
+    )
 }
 
 fn json(o: &Output) -> serde_json::Value {

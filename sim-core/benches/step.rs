@@ -20,7 +20,10 @@ fn long_cycle() -> Cycle {
     let (mut t, mut v, mut g) = (vec![], vec![], vec![]);
     let mut offset = 0.0;
     for name in ["uddshdv", "manhattan", "cbdtruck", "epa_ph2_transient"] {
-        let path = format!("{}/../data/cycles/{name}.csv", env!("CARGO_MANIFEST_DIR"));
+        let path = format!(
+            "{}/../data/cycles/{name}.csv",
+            env!("CARGO_MANIFEST_DIR")
+        );
         let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
         let mut last = 0.0;
         for (i, line) in text.lines().skip(1).enumerate() {

@@ -1077,7 +1077,10 @@ mod tests {
     }
 
     fn component_file(name: &str) -> String {
-        let path = format!("{}/../data/components/{name}", env!("CARGO_MANIFEST_DIR"));
+        let path = format!(
+            "{}/../data/components/{name}",
+            env!("CARGO_MANIFEST_DIR")
+        );
         std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
     }
 

@@ -31,7 +31,10 @@ pub fn road() -> Terrain {
 /// way: the files are known to be well formed (the seeker's reader is tested on
 /// malformed ones).
 pub fn shared_cycle(name: &str) -> Cycle {
-    let path = format!("{}/../data/cycles/{name}.csv", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/../data/cycles/{name}.csv",
+        env!("CARGO_MANIFEST_DIR")
+    );
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     let (mut t, mut v, mut g) = (vec![], vec![], vec![]);
     for line in text.lines().skip(1) {
