@@ -227,6 +227,10 @@ fn main() {
             "simulating"
         }
     );
+    // The seeker prints every survivor at the end: to a file, since a pipe
+    // read only after it exits would fill and stall it.
+    let stdout_path = dir.join("seeker-stdout.txt");
+    let stdout = std::fs::File::create(&stdout_path).expect("seeker stdout file");
     let started = Instant::now();
     let mut s: Child = Command::new(&seeker)
         .args([
@@ -238,7 +242,7 @@ fn main() {
         .args(["--db", &db_url])
         .args(["--listen", &format!("127.0.0.1:{port}")])
         .args(["--http", "127.0.0.1:0", "--local-workers", "0"])
-        .stdout(Stdio::piped())
+        .stdout(stdout)
         .spawn()
         .expect("start the seeker");
     let mut worker_cmd = Command::new(WORKER);
@@ -282,9 +286,10 @@ fn main() {
     }
     let wall = started.elapsed().as_secs_f64();
     let _ = worker.wait();
-    let out = s.wait_with_output().expect("seeker output");
-    assert!(out.status.success(), "the seeker failed");
-    let summary = String::from_utf8_lossy(&out.stdout)
+    let status = s.wait().expect("seeker status");
+    assert!(status.success(), "the seeker failed");
+    let out = std::fs::read_to_string(&stdout_path).expect("seeker output");
+    let summary = out
         .lines()
         .last()
         .unwrap_or("")
