@@ -116,8 +116,8 @@ constraints = ["grade60.can_move == 1", "accel.reached_30mph == 1"]
     )
 }
 
-/// A fresh PostgreSQL database for the run: its URL and a closure's worth
-/// of what is needed to drop it.
+/// Creates a fresh PostgreSQL database `name` on the server of `url` and
+/// returns its URL.
 fn create_pg_database(url: &str, name: &str) -> String {
     run_sql(url, &format!("CREATE DATABASE {name}"));
     match url.rfind('/') {
