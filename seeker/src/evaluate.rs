@@ -64,8 +64,8 @@ pub struct Evaluator {
 
 /// A design's powertrain.
 enum Built {
-    Conventional(sim_core::conventional::Conventional),
-    Series(sim_core::series::Series),
+    Conventional(Box<sim_core::conventional::Conventional>),
+    Series(Box<sim_core::series::Series>),
 }
 
 /// The genset lines built so far, shared by every evaluation (and every
@@ -244,8 +244,8 @@ impl Evaluator {
     ) -> Result<BTreeMap<String, f64>, String> {
         let (vehicles, built) = self.build(design)?;
         Ok(match &built {
-            Built::Conventional(pt) => self.run(&vehicles, pt, |_| ()),
-            Built::Series(pt) => self.run(&vehicles, pt, |v0| pt.initial_state(v0)),
+            Built::Conventional(pt) => self.run(&vehicles, &**pt, |_| ()),
+            Built::Series(pt) => self.run(&vehicles, &**pt, |v0| pt.initial_state(v0)),
         })
     }
 
@@ -272,15 +272,15 @@ impl Evaluator {
             });
         }
         let built = match self.powertrain {
-            PowertrainKind::Conventional => {
-                Built::Conventional(spec.conventional(engine).map_err(|e| e.to_string())?)
-            }
-            PowertrainKind::Series => Built::Series(
+            PowertrainKind::Conventional => Built::Conventional(Box::new(
+                spec.conventional(engine).map_err(|e| e.to_string())?,
+            )),
+            PowertrainKind::Series => Built::Series(Box::new(
                 spec.series_with_genset_line(engine, &vehicle, self.controller, |e, g, acc| {
                     self.genset_lines.get(e, g, acc)
                 })
                 .map_err(|e| e.to_string())?,
-            ),
+            )),
         };
         Ok((vehicles, built))
     }
@@ -321,18 +321,22 @@ impl Evaluator {
         let build_s = started.elapsed().as_secs_f64();
         Ok(match (&built, baseline) {
             (Built::Conventional(pt), true) => {
-                self.profile_tests(build_s, &vehicles, pt, |_| (), true)
+                self.profile_tests(build_s, &vehicles, &**pt, |_| (), true)
             }
-            (Built::Conventional(pt), false) => {
-                self.profile_tests(build_s, &vehicles, &SharedTopSpeed::new(pt), |_| (), false)
-            }
+            (Built::Conventional(pt), false) => self.profile_tests(
+                build_s,
+                &vehicles,
+                &SharedTopSpeed::new(&**pt),
+                |_| (),
+                false,
+            ),
             (Built::Series(pt), true) => {
-                self.profile_tests(build_s, &vehicles, pt, |v0| pt.initial_state(v0), true)
+                self.profile_tests(build_s, &vehicles, &**pt, |v0| pt.initial_state(v0), true)
             }
             (Built::Series(pt), false) => self.profile_tests(
                 build_s,
                 &vehicles,
-                &SharedTopSpeed::new(pt),
+                &SharedTopSpeed::new(&**pt),
                 |v0| pt.initial_state(v0),
                 false,
             ),

@@ -26,7 +26,7 @@ const POOL_SIZE: u32 = 8;
 
 /// The advisory lock under which one reader at a time folds the counts
 /// ledger (an arbitrary key, "SEEKCNT" in ASCII).
-const COUNTS_FOLD_LOCK: i64 = 0x5345_454b_434e_54;
+const COUNTS_FOLD_LOCK: i64 = 0x0053_4545_4b43_4e54;
 
 /// A run's database in PostgreSQL.
 #[derive(Debug, Clone)]
