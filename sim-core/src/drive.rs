@@ -89,20 +89,25 @@ pub fn advance<P: Powertrain>(
 ) -> Advance<P::State> {
     let traction = ctx.traction_limit_n();
     let force = ctx.force_n(v0_mps, v_demand_mps, dt_s);
-    let attempt = |v1: f64| -> Option<(f64, StepPowers, P::State)> {
+    // What a step to `v1` asks of the powertrain: the wheel force, the mean
+    // vehicle speed, the speed the wheels turn at and the slip, or `None`
+    // when the ground cannot carry the force. On soil the wheels slip to
+    // develop the thrust (Janosi-Hanamoto): the powertrain turns them at
+    // v/(1 − i), and the difference is slip loss.
+    let demand = |v1: f64| -> Option<(f64, f64, f64, f64)> {
         let f = ctx.force_n(v0_mps, v1, dt_s);
         if f > 0.0 && f > traction {
             return None;
         }
         let v_mean = 0.5 * (v0_mps + v1);
-        // On soil the wheels slip to develop the thrust (Janosi-Hanamoto):
-        // the powertrain turns them at v/(1 − i), and the difference is
-        // slip loss.
         let slip = ctx.contact.slip_for_thrust(f)?;
         if slip > MAX_SLIP {
             return None;
         }
-        let v_wheel = v_mean / (1.0 - slip);
+        Some((f, v_mean, v_mean / (1.0 - slip), slip))
+    };
+    let attempt = |v1: f64| -> Option<(f64, StepPowers, P::State)> {
+        let (f, v_mean, v_wheel, slip) = demand(v1)?;
         let (mut powers, next) =
             pt.step_accelerating(state, f, v_wheel, (v1 - v0_mps) / dt_s, dt_s)?;
         if slip > 0.0 {
@@ -122,7 +127,20 @@ pub fn advance<P: Powertrain>(
             state: next,
         };
     }
-    let limit_at = |v_mean: f64| traction.min(pt.max_wheel_force_n(state, v_mean, dt_s));
+    // The fixed-point passes below often ask again at the speed they asked
+    // last (once the estimate has settled), and so does the result: a
+    // pure function, so the last answer is kept.
+    let last_limit: std::cell::Cell<Option<(u64, f64)>> = std::cell::Cell::new(None);
+    let limit_at = |v_mean: f64| {
+        if let Some((key, f)) = last_limit.get()
+            && key == v_mean.to_bits()
+        {
+            return f;
+        }
+        let f = traction.min(pt.max_wheel_force_n(state, v_mean, dt_s));
+        last_limit.set(Some((v_mean.to_bits(), f)));
+        f
+    };
     // Estimate the saturated speed from the limit and the resistances, a
     // few fixed-point passes since both depend on the mean speed.
     let mut v1 = v_demand_mps;
@@ -150,7 +168,14 @@ pub fn advance<P: Powertrain>(
         // Bisect between the estimate and a speed the powertrain can surely
         // reach: standing still or coasting down.
         if attempt(0.0).is_some() {
-            let (lo, _) = bisect(0.0, v1, 40, |v| attempt(v).is_some());
+            // Only feasibility matters to the bisection: ask for it without
+            // solving each trial step.
+            let feasible = |v1: f64| {
+                demand(v1).is_some_and(|(f, _, v_wheel, _)| {
+                    pt.can_step(state, f, v_wheel, (v1 - v0_mps) / dt_s, dt_s)
+                })
+            };
+            let (lo, _) = bisect(0.0, v1, 40, feasible);
             found = attempt(lo).map(|r| (lo, r));
         }
     }

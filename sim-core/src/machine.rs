@@ -143,7 +143,7 @@ const GENERATOR_BASE: Design = Design {
 /// power, giving a machine efficiency of `1 / 1.066 = 0.938` there. The peak
 /// machine-only efficiency over the envelope is 0.946 (near 1.5 times base
 /// speed, at about rated torque); with the inverter it is about 0.93.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Machine {
     stack_scale: f64,
     base_speed_radps: f64,
@@ -156,7 +156,7 @@ pub struct Machine {
 
 /// The torque limits: the analytic constant-torque, constant-power shape,
 /// or a map's tabulated curves (already scaled).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 enum Envelope {
     Analytic {
         peak_torque_nm: f64,
@@ -169,7 +169,7 @@ enum Envelope {
 
 /// The loss model: analytic coefficients, or a map's loss table over speed
 /// and (scaled) torque.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 enum Losses {
     Analytic {
         copper_coef: f64,

@@ -304,7 +304,7 @@ struct Replay<'a> {
     policy: &'a DpPolicy,
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct ReplayState {
     inner: SeriesState,
     k: usize,

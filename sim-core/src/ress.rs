@@ -419,6 +419,9 @@ fn value_at(
 }
 
 /// The state-dependent circuit of a pack.
+// One circuit per pack, never in a collection, so the variants' sizes cost
+// nothing; boxing the NiMH tables would add an indirection to every step.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 enum Circuit {
     Ultracap {

@@ -82,7 +82,14 @@ pub(crate) const GENSET_LEVELS: usize = 32;
 const GENSET_SPEEDS: usize = 40;
 
 impl GensetLine {
-    fn build(engine: &Engine, generator: &Machine, mech_acc_w: f64) -> Result<Self, ParamError> {
+    /// The line of an engine and generator with `mech_acc_w` of accessories
+    /// on the engine: a pure function of the three, so designs that share
+    /// them may share one line (see [`Series::with_genset_line`]).
+    pub fn build(
+        engine: &Engine,
+        generator: &Machine,
+        mech_acc_w: f64,
+    ) -> Result<Self, ParamError> {
         let lo = engine.idle_speed_radps();
         let hi = engine.max_speed_radps().min(generator.max_speed_radps());
         if hi <= lo {
@@ -233,6 +240,18 @@ impl Series {
     /// Builds the powertrain for a truck whose glider and payload weigh
     /// `carried_mass_kg`.
     pub fn new(p: SeriesParams, carried_mass_kg: f64) -> Result<Self, ParamError> {
+        Self::with_genset_line(p, carried_mass_kg, GensetLine::build)
+    }
+
+    /// [`Series::new`] with the genset line taken from `genset_line`, called
+    /// with the engine, the generator and the mechanical accessory power
+    /// where `new` would build it: a caller evaluating many designs passes a
+    /// cache of [`GensetLine::build`]'s results.
+    pub fn with_genset_line(
+        p: SeriesParams,
+        carried_mass_kg: f64,
+        genset_line: impl FnOnce(&Engine, &Machine, f64) -> Result<GensetLine, ParamError>,
+    ) -> Result<Self, ParamError> {
         let f = "powertrain";
         positive("vehicle.mass_kg", carried_mass_kg)?;
         if p.motor_count == 0 {
@@ -278,7 +297,7 @@ impl Series {
         p.controller.validate().map_err(|e| e.within(f))?;
         // Named as the vehicle file's top-level `[genset]` table names it.
         p.genset_dynamics.validate()?;
-        let genset = GensetLine::build(&p.engine, &p.generator, p.mechanical_accessory_power_w)?;
+        let genset = genset_line(&p.engine, &p.generator, p.mechanical_accessory_power_w)?;
         if genset.max_power_w() <= p.electric_accessory_power_w {
             return Err(ParamError::new(
                 format!("{f}.electric_accessory_power_w"),
@@ -537,6 +556,28 @@ impl Series {
             .collect()
     }
 
+    /// The limits of a step, the part of [`Powertrain::step`] that decides
+    /// whether it can be delivered: the motors' operating point, the bus
+    /// demand and the storage's bus limits, or `None`. The bus can absorb
+    /// what the storage takes plus the accessories (genset off); it can
+    /// supply the genset's maximum plus what the storage gives.
+    fn limits(
+        &self,
+        state: &SeriesState,
+        wheel_force_n: f64,
+        speed_mps: f64,
+        dt_s: f64,
+    ) -> Option<(Traction, f64, f64, f64)> {
+        let (dis_bus, chg_bus) = self.bus_limits(state, dt_s);
+        let acc = self.p.electric_accessory_power_w;
+        let tr = self.traction(wheel_force_n, speed_mps, chg_bus + acc)?;
+        let demand_w = tr.dc_power_w + acc;
+        if demand_w > self.max_genset_bus_w(state, dt_s) + dis_bus {
+            return None;
+        }
+        Some((tr, demand_w, dis_bus, chg_bus))
+    }
+
     /// Motor-limited wheel force in gear `i` (0-based) within a bus budget.
     fn gear_force_for_budget(
         &self,
@@ -575,16 +616,9 @@ impl Series {
         decide: impl FnOnce(f64, f64, f64) -> Decision,
     ) -> Option<(StepPowers, SeriesState)> {
         let p = &self.p;
-        let (dis_bus, chg_bus) = self.bus_limits(state, dt_s);
         let acc = p.electric_accessory_power_w;
-        // Limits first: the bus can absorb what the storage takes plus the
-        // accessories (genset off); it can supply the genset's maximum plus
-        // what the storage gives.
-        let traction = self.traction(wheel_force_n, speed_mps, chg_bus + acc)?;
-        let demand_w = traction.dc_power_w + acc;
-        if demand_w > self.max_genset_bus_w(state, dt_s) + dis_bus {
-            return None;
-        }
+        let (traction, demand_w, dis_bus, chg_bus) =
+            self.limits(state, wheel_force_n, speed_mps, dt_s)?;
         let decision = decide(demand_w, dis_bus, chg_bus);
         let (mut genset, on, level) = match decision {
             Decision::Off => (GensetPoint::default(), false, state.genset_level),
@@ -721,6 +755,22 @@ impl Powertrain for Series {
 
     fn sustained_wheel_force_n(&self, speed_mps: f64) -> f64 {
         self.max_force_for_budget(speed_mps, self.sustained_motor_budget_w())
+    }
+
+    /// The limits refuse most infeasible steps without the energy
+    /// management; a step within them can still fail on the genset's
+    /// decision (a start the storage cannot carry), so only the full step
+    /// says yes.
+    fn can_step(
+        &self,
+        state: &SeriesState,
+        wheel_force_n: f64,
+        speed_mps: f64,
+        _accel_mps2: f64,
+        dt_s: f64,
+    ) -> bool {
+        self.limits(state, wheel_force_n, speed_mps, dt_s).is_some()
+            && self.step(state, wheel_force_n, speed_mps, dt_s).is_some()
     }
 
     fn step(

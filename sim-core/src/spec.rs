@@ -17,7 +17,7 @@ use crate::error::{ParamError, in_range, positive};
 use crate::genset::GensetDynamicsParams;
 use crate::machine::{Machine, MachineMapData};
 use crate::ress::{NimhCell, Ress, UltracapCell};
-use crate::series::{Series, SeriesParams};
+use crate::series::{GensetLine, Series, SeriesParams};
 use crate::terrain::{RunningGear, WheelSet};
 use crate::vehicle::{Vehicle, VehicleParams};
 
@@ -363,7 +363,13 @@ impl TruckSpec {
         vehicle: &Vehicle,
         controller: ControllerKind,
     ) -> Result<Series, ParamError> {
-        self.series_with_maps(base_engine, &MachineMaps::default(), vehicle, controller)
+        self.series_with(
+            base_engine,
+            &MachineMaps::default(),
+            vehicle,
+            controller,
+            GensetLine::build,
+        )
     }
 
     /// The series hybrid with the machine maps the file names. A map the
@@ -375,6 +381,20 @@ impl TruckSpec {
         maps: &MachineMaps,
         vehicle: &Vehicle,
         controller: ControllerKind,
+    ) -> Result<Series, ParamError> {
+        self.series_with(base_engine, maps, vehicle, controller, GensetLine::build)
+    }
+
+    /// [`TruckSpec::series_with_maps`] with the genset line from
+    /// `genset_line` (see [`Series::with_genset_line`]): how an evaluator of
+    /// many designs shares one line between those with the same genset.
+    pub fn series_with(
+        &self,
+        base_engine: &Engine,
+        maps: &MachineMaps,
+        vehicle: &Vehicle,
+        controller: ControllerKind,
+        genset_line: impl FnOnce(&Engine, &Machine, f64) -> Result<GensetLine, ParamError>,
     ) -> Result<Series, ParamError> {
         let s = &self.series;
         let f = |e: ParamError| ParamError {
@@ -424,7 +444,7 @@ impl TruckSpec {
             ControllerKind::Ecms => Controller::Ecms(self.ecms.clone()),
             ControllerKind::Thermostat => Controller::Thermostat(self.thermostat.clone()),
         };
-        Series::new(
+        Series::with_genset_line(
             SeriesParams {
                 engine,
                 generator,
@@ -444,6 +464,7 @@ impl TruckSpec {
                 genset_dynamics: self.genset.clone(),
             },
             vehicle.glider_mass_kg() + vehicle.payload_kg(),
+            genset_line,
         )
         .map_err(f)
     }
