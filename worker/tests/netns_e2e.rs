@@ -22,7 +22,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use common::{
-    Reaped, WORKER, expected_survivors, free_port, read_back, seeker_bin, wait, write_space,
+    Reaped, WORKER, expected_survivors, free_port, read_back, seeker_bin, wait, write_finer_space,
 };
 
 /// The seeker's lease TTL for this run: short, so that the cut need not be
@@ -359,17 +359,8 @@ fn a_worker_host_cut_off_mid_run_loses_its_leases_then_rejoins() {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join(format!("netns-e2e-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    // The space of the other end-to-end tests with three times the axle
-    // ratios, so that the run outlasts the cut with work to spare.
-    let space = write_space(&dir.join("run"));
-    let text = std::fs::read_to_string(&space).unwrap();
-    let finer = "axle_ratio = { start = 9.0, stop = 10.6, step = 0.2 }";
-    let text = text.replace(
-        "axle_ratio = { start = 9.0, stop = 10.6, step = 0.8 }",
-        finer,
-    );
-    assert!(text.contains(finer));
-    std::fs::write(&space, text).unwrap();
+    // So that the run outlasts the cut with work to spare.
+    let space = write_finer_space(&dir.join("run"));
     assert_eq!(seeker::space::Space::load(&space).unwrap().size(), JOBS);
     let net = Net::create(2);
     let db = Db::create();

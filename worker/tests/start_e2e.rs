@@ -15,7 +15,7 @@ use std::time::Duration;
 
 use common::{
     WORKER, expected_survivors, finish_and_check, free_port, seeker_bin, settled,
-    wait_until_settled, write_space,
+    wait_until_settled, write_finer_space, write_space,
 };
 
 /// The read commands' arguments for a run on its space's default database.
@@ -244,7 +244,9 @@ fn a_stopped_run_keeps_its_results_and_a_restart_mends_the_survivors() {
     let base =
         PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("stopped-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&base);
-    let space = write_space(&base.join("run"));
+    // Large enough that the local workers cannot finish it in the moment
+    // between the first results and the stop.
+    let space = write_finer_space(&base.join("run"));
     let expected = expected_survivors(&space);
 
     let mut s = start(&space, free_port(), 2);
@@ -269,12 +271,12 @@ fn a_stopped_run_keeps_its_results_and_a_restart_mends_the_survivors() {
     let settled_at_stop =
         table.count("SELECT count(*) FROM jobs WHERE state IN ('done', 'rejected', 'failed')");
     assert!(
-        settled_at_stop < 72,
+        settled_at_stop < 216,
         "the run finished before it was stopped"
     );
 
     let mut s = start(&space, free_port(), 2);
-    finish_and_check(&mut s, &mut [], &on(&space), &expected, 72);
+    finish_and_check(&mut s, &mut [], &on(&space), &expected, 216);
 
     // Spoil the survivors table: every feasible result a survivor.
     table.execute("DELETE FROM survivors");
@@ -285,5 +287,5 @@ fn a_stopped_run_keeps_its_results_and_a_restart_mends_the_survivors() {
         "the spoiled table must differ from the front"
     );
     let mut s = start(&space, free_port(), 1);
-    finish_and_check(&mut s, &mut [], &on(&space), &expected, 72);
+    finish_and_check(&mut s, &mut [], &on(&space), &expected, 216);
 }

@@ -77,6 +77,23 @@ constraints = ["grade60.can_move == 1"]
     path
 }
 
+/// The space of [`write_space`] with three times the axle ratios (216
+/// candidates): for the tests that stop or cut a run in the middle and need
+/// it to outlast what they do, however fast the evaluation.
+pub fn write_finer_space(dir: &Path) -> PathBuf {
+    let space = write_space(dir);
+    let text = std::fs::read_to_string(&space).unwrap();
+    let finer = "axle_ratio = { start = 9.0, stop = 10.6, step = 0.2 }";
+    let text = text.replace(
+        "axle_ratio = { start = 9.0, stop = 10.6, step = 0.8 }",
+        finer,
+    );
+    assert!(text.contains(finer));
+    std::fs::write(&space, text).unwrap();
+    assert_eq!(Space::load(&space).unwrap().size(), 216);
+    space
+}
+
 /// The survivors computed without the seeker: every candidate evaluated in
 /// this process, the constraint applied, then an O(n^2) dominance check.
 pub fn expected_survivors(space_path: &Path) -> Vec<u64> {
