@@ -374,10 +374,17 @@ fn a_worker_host_cut_off_mid_run_loses_its_leases_then_rejoins() {
     wait_for("the job table filled", Duration::from_secs(60), || {
         db.try_count("SELECT count(*) FROM jobs") == Some(JOBS)
     });
+    // Cut host-b while it holds a lease, so that there is a lease to
+    // expire: its jobs take milliseconds, and between two leases it may
+    // hold none.
     wait_for(
-        "both workers completing jobs",
+        "both workers completing jobs, host-b holding a lease",
         Duration::from_secs(120),
-        || settled_by(&db, "host-a") >= 2 && settled_by(&db, "host-b") >= 2,
+        || {
+            settled_by(&db, "host-a") >= 2
+                && settled_by(&db, "host-b") >= 2
+                && leased_by(&db, "host-b") > 0
+        },
     );
 
     net.cut(1);
