@@ -196,3 +196,56 @@ criteria = ["cbd.fuel_gal:min", "grade60.top_speed_mph:max"]
         assert!(cbd.step_calls >= cbd.time_steps, "{cbd:?}");
     }
 }
+
+/// The conventional truck too: its acceleration test through the evaluator
+/// (which wraps the powertrain in its own, for a shared top-speed scan)
+/// gives what `seeker simulate` gives, for every design of a small space.
+#[test]
+fn a_conventional_acceleration_test_through_the_evaluator_matches_simulate() {
+    let text = format!(
+        r#"
+vehicle = "{vehicle}"
+powertrain = "conventional"
+
+[variables]
+engine_hp = [305, 355]
+
+[[tests]]
+name = "accel"
+kind = "accel"
+
+[objectives]
+criteria = ["accel.time_0_30mph_s:min", "accel.top_speed_mph:max"]
+"#,
+        vehicle = root().join("examples/fmtv.toml").display(),
+    );
+    let space = Space::parse(&root().join("space.toml"), &text).expect("the space parses");
+    assert_eq!(space.size(), 2);
+    let eval = Evaluator::new(&space).unwrap();
+    for i in 0..space.size() {
+        let candidate = space.candidate(i).unwrap();
+        let metrics = eval.evaluate(&candidate.design).unwrap();
+        let design: Vec<(String, Value)> = candidate
+            .design
+            .iter()
+            .map(|(n, v)| (n.to_string(), v.clone()))
+            .collect();
+        let by_hand = simulate(&SimulateConfig {
+            vehicle: root().join("examples/fmtv.toml"),
+            powertrain: PowertrainKind::Conventional,
+            test: TestSpec::Accel { grade_pct: 0.0 },
+            terrain: "hard_road".into(),
+            design,
+            controller: ControllerKind::Ecms,
+            optimal: None,
+            trace: None,
+            json: true,
+        })
+        .unwrap();
+        assert!(!by_hand.metrics.is_empty());
+        for m in &by_hand.metrics {
+            let key = format!("accel.{}", m.name);
+            assert_eq!(metrics.get(&key), Some(&m.value), "candidate {i}: {key}");
+        }
+    }
+}
