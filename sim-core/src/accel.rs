@@ -15,6 +15,17 @@ use crate::vehicle::Vehicle;
 pub const SPEED_30_MPH_MPS: f64 = 30.0 * 0.44704;
 pub const SPEED_50_MPH_MPS: f64 = 50.0 * 0.44704;
 
+/// Time step of the timed run, s: 0.5 s. The series hybrid's genset runs
+/// at the levels of its best operating line, whose shaft speeds lie 5 to
+/// 25 rad/s apart; at 0.1 s the engine's spare torque cannot move the shaft
+/// from one level's speed to the next within a step (the kinetic energy of
+/// 5.2 kg m² between 131 and 155 rad/s is 17.5 kJ, 175 kW over 0.1 s), so
+/// the genset could never speed up. Half a second lets it climb a level a
+/// step on its own torque, resolves the 5 to 15 s of a truck's 0-30 mph
+/// time to a few percent (crossings are interpolated within the step), and
+/// is still finer than the 1 s of the mission cycles.
+pub const ACCEL_DT_S: f64 = 0.5;
+
 /// How an acceleration test is run.
 #[derive(Debug, Clone)]
 pub struct AccelTest {
@@ -31,12 +42,14 @@ pub struct AccelTest {
 }
 
 impl AccelTest {
+    /// The test on a terrain and grade, 120 s long in steps of
+    /// [`ACCEL_DT_S`].
     pub fn on(terrain: Terrain, grade: f64) -> Self {
         Self {
             grade,
             terrain,
             duration_s: 120.0,
-            dt_s: 0.1,
+            dt_s: ACCEL_DT_S,
             stop_when_steady: true,
         }
     }

@@ -201,6 +201,14 @@ impl Controller {
 /// off times, with each level's output net of its transients.
 struct Options {
     off: bool,
+    /// The least and the most the genset may give the bus, the storage
+    /// covering the rest within its limits.
+    need_w: f64,
+    max_w: f64,
+    /// Stopped: whether a start would be open with the motors drawing
+    /// nothing, and the start that gives the bus most.
+    could_start: bool,
+    strongest: Option<usize>,
     /// Net bus power of each level, `NaN` where the level is not open.
     net_w: [f64; crate::series::GENSET_LEVELS],
     len: usize,
@@ -222,14 +230,22 @@ impl Options {
         let may_switch = pt.may_switch(state);
         let mut net_w = [f64::NAN; crate::series::GENSET_LEVELS];
         let mut any_on = false;
-        let (from_j, crank_j) = pt.start_kinetic(state);
-        for (i, (p, ke)) in points.iter().zip(pt.level_kinetic_j()).enumerate() {
-            let net = p.electric_power_w - (ke - from_j + crank_j) / dt_s;
-            if feasible(net) {
-                net_w[i] = net;
-                any_on = true;
+        let mut strongest: Option<(usize, f64)> = None;
+        // A level the engine cannot reach within the step is not open.
+        for (i, slot) in net_w.iter_mut().enumerate().take(points.len()) {
+            if let Some(net) = pt.genset_net_w(state, Decision::On(i), dt_s) {
+                if strongest.is_none_or(|s| net > s.1) {
+                    strongest = Some((i, net));
+                }
+                if feasible(net) {
+                    *slot = net;
+                    any_on = true;
+                }
             }
         }
+        let could_start = !state.genset_on
+            && may_switch
+            && strongest.is_some_and(|s| s.1 + dis_bus_w >= pt.params().electric_accessory_power_w);
         let off_feasible = feasible(0.0);
         let (off, keep_on) = if state.genset_on {
             // Stopping early is allowed only if no level is feasible.
@@ -243,6 +259,10 @@ impl Options {
         }
         Self {
             off,
+            need_w: need,
+            max_w: demand_w + chg_bus_w,
+            could_start,
+            strongest: strongest.map(|s| s.0),
             net_w,
             len: points.len(),
         }
@@ -276,6 +296,12 @@ fn nearest_level(points: &[crate::series::GensetPoint], target_w: f64) -> Option
         })
         .map(|(i, _)| i)
 }
+
+/// Share of what the storage can give the bus beyond which the motors'
+/// demand counts as full for the ECMS's start rule (see [`ecms`]): 90 %, an
+/// assumption that leaves the cycles' ordinary accelerations to the
+/// step-by-step choice.
+const FULL_DEMAND_SHARE: f64 = 0.9;
 
 fn ecms(
     e: &EcmsParams,
@@ -335,6 +361,7 @@ fn ecms(
     };
     let points = pt.genset().points();
     let mut best = (Decision::Off, f64::INFINITY);
+    let mut best_on = (0, f64::INFINITY);
     if options.off {
         // A stop lets the shaft coast down, losing its kinetic energy: the
         // fuel that energy cost at the genset's best point is the price of
@@ -349,16 +376,65 @@ fn ecms(
         best = (Decision::Off, cost(0.0, 0.0) + coast_kgps);
     }
     // A start burns its fuel to fire in this step; its cranking and the
-    // shaft's spin-up are in the level's net output.
+    // spin-up to idle are in the level's net output. A speed-up beyond
+    // that burns the fuel of the engine's extra torque, counted here, or,
+    // past full load, takes from the generator, which the net output shows.
     let start_fuel_kgps = if state.genset_on {
         0.0
     } else {
         pt.dynamics().params.start_fuel_kg / dt_s
     };
     for (i, net_w) in options.levels() {
-        let c = cost(net_w, points[i].fuel_rate_kgps + start_fuel_kgps);
+        let ramp_fuel = if pt.ramps(state, i) {
+            pt.genset_step(state, Decision::On(i), dt_s)
+                .map_or(0.0, |g| g.ramp_fuel_rate_kgps)
+        } else {
+            0.0
+        };
+        let c = cost(
+            net_w,
+            points[i].fuel_rate_kgps + ramp_fuel + start_fuel_kgps,
+        );
+        if c < best_on.1 {
+            best_on = (i, c);
+        }
         if c < best.1 {
             best = (Decision::On(i), c);
+        }
+    }
+    // Stopped, a start pays in its own step (cranking, spin-up, fuel to
+    // fire) for what running gains in later ones. Judged by its first step
+    // alone it looks worst when the motors take (nearly) all the storage
+    // gives, which is when the genset is needed most: at full demand the
+    // ECMS would never start. There, and only there, the ECMS also weighs
+    // running steadily at each level against staying off, the start's cost
+    // spread over the horizon. If running wins, it starts; if no start is
+    // open only because traction takes the storage's power, it asks for
+    // the start anyway, a step that is not deliverable, so that the drive
+    // loop gives up the traction the start needs, as a supervisory
+    // controller cranking the engine does.
+    let dis_bus_w = demand_w - options.need_w;
+    let storage_bound = demand_w >= FULL_DEMAND_SHARE * dis_bus_w;
+    if !state.genset_on && best.0 == Decision::Off && storage_bound && options.could_start {
+        let per_bus_joule = s_dis / lhv;
+        let horizon_s = e.coast_horizon_s.max(dt_s);
+        let steady = points
+            .iter()
+            .filter(|p| p.electric_power_w >= options.need_w && p.electric_power_w <= options.max_w)
+            .map(|p| {
+                cost(p.electric_power_w, p.fuel_rate_kgps)
+                    + pt.dynamics()
+                        .start_cost_kg(p.engine_speed_radps, per_bus_joule)
+                        / horizon_s
+            })
+            .fold(f64::INFINITY, f64::min);
+        if steady < best.1 {
+            if best_on.1.is_finite() {
+                return Decision::On(best_on.0);
+            }
+            if let Some(i) = options.strongest {
+                return Decision::On(i);
+            }
         }
     }
     if best.1.is_finite() {

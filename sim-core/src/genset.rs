@@ -4,14 +4,17 @@
 //!
 //! The genset line ([`crate::series::GensetLine`]) gives steady operating
 //! points. Between them the shaft of the engine and generator has to be
-//! brought to the new speed: its kinetic energy `½·J·ω²` is taken from the
-//! bus when it speeds up and returned to the bus when it slows down (the
-//! generator's torque is what changes the speed). A start cranks the engine
-//! from rest with energy from the bus (the generator is the starter) and
-//! burns fuel to fire it; a stop lets the engine coast down on its own
-//! friction, so the shaft's kinetic energy is lost. All of these are entries
-//! of the energy ledger: the kinetic energy of the shaft is a store like the
-//! RESS, the cranking energy, the fuel to fire and the coast-down are losses.
+//! brought to the new speed, and its kinetic energy `½·J·ω²` changes. What
+//! the generator does to the shaft goes through the bus: a start cranks the
+//! engine from rest and spins it to idle speed with energy from the bus
+//! (the generator is the starter) and burns fuel to fire it; a slow-down
+//! returns the kinetic energy to the bus through the generator; a stop lets
+//! the engine coast down on its own friction, so the shaft's kinetic energy
+//! is lost. A speed-up above idle is the engine's work, on its spare torque
+//! up to full load ([`crate::series::Series::genset_step`]). All of these
+//! are entries of the energy ledger: the kinetic energy of the shaft is a
+//! store like the RESS, the cranking energy, the fuel to fire and the
+//! coast-down are losses. This module prices what the bus sees.
 //!
 //! Every default below is an assumption of ours, named by its constant so
 //! that a list of assumptions can cite it, with its reasoning.
@@ -140,7 +143,8 @@ impl GensetDynamics {
     }
 
     /// The cost of going from `from_radps` (`None`: at rest) to `to_radps`
-    /// (`None`: stopped) over a step of `dt_s`.
+    /// (`None`: stopped) over a step of `dt_s`, with the bus as the source:
+    /// the part of a decision the generator carries out.
     #[inline]
     pub fn transition(
         &self,

@@ -8,8 +8,10 @@
 //! level it comes from only through the shaft's speed, so the state keeps
 //! the shaft's speed class (off, or one of the line's distinct speeds), not
 //! the level itself: the same optimum on fewer states. The cost is fuel,
-//! start fuel included; the cranking and the shaft's kinetic energy are
-//! drawn from the bus exactly as [`Series::step_deciding`] draws them. The
+//! start fuel included; a decision's output, fuel and bus draw (cranking,
+//! the shaft's speed changes, the engine's fuel to speed it up, levels out
+//! of the engine's reach in a step) are [`Series::genset_step`]'s, as in
+//! [`Series::step_deciding`]. The
 //! final stored energy must be at least the initial one.
 //!
 //! The backward pass assumes the trace is followed (the demand of each step
@@ -125,15 +127,9 @@ fn transition(
     dt_s: f64,
 ) -> Option<(f64, f64)> {
     let (dis_bus, chg_bus) = pt.bus_limits(state, dt_s);
-    let tr = pt.transition(state, decision, dt_s);
-    let (gen_w, fuel_kgps) = match decision {
-        Decision::Off => (0.0, 0.0),
-        Decision::On(i) => {
-            let p = &pt.genset().points()[i];
-            (p.electric_power_w, p.fuel_rate_kgps)
-        }
-    };
-    let mut bus = demand_w + tr.bus_draw_w - gen_w;
+    let g = pt.genset_step(state, decision, dt_s)?;
+    let fuel_kgps = g.point.fuel_rate_kgps + g.ramp_fuel_rate_kgps;
+    let mut bus = demand_w - g.net_bus_w();
     if bus > dis_bus {
         return None;
     }
@@ -151,7 +147,7 @@ fn transition(
         .ress()
         .step(state.stored_j, terminal, dt_s)
         .stored_after_j;
-    Some((next, (fuel_kgps + tr.start_fuel_rate_kgps) * dt_s))
+    Some((next, (fuel_kgps + g.transition.start_fuel_rate_kgps) * dt_s))
 }
 
 /// The backward pass of the dynamic program for `pt` in `vehicle` over
@@ -246,13 +242,20 @@ pub fn solve(
                 since_switch_s: f64::INFINITY,
             };
             for (di, &d) in decisions.iter().enumerate() {
-                let tr = pt.transition(&from, d, dt);
-                let (gen_w, rate) = match d {
-                    Decision::Off => (0.0, 0.0),
-                    Decision::On(i) => (points[i].electric_power_w, points[i].fuel_rate_kgps),
+                // A level the engine cannot reach from this class is closed:
+                // an infinite fuel skips it below.
+                let (draw, fuel) = match pt.genset_step(&from, d, dt) {
+                    Some(g) => (
+                        demand[k] - g.net_bus_w(),
+                        (g.point.fuel_rate_kgps
+                            + g.ramp_fuel_rate_kgps
+                            + g.transition.start_fuel_rate_kgps)
+                            * dt,
+                    ),
+                    None => (f64::INFINITY, f64::INFINITY),
                 };
-                draw_w[c * decisions.len() + di] = demand[k] + tr.bus_draw_w - gen_w;
-                fuel_kg[c * decisions.len() + di] = (rate + tr.start_fuel_rate_kgps) * dt;
+                draw_w[c * decisions.len() + di] = draw;
+                fuel_kg[c * decisions.len() + di] = fuel;
             }
         }
         for j in 0..n {

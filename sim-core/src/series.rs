@@ -65,6 +65,32 @@ pub struct GensetPoint {
     pub inverter_loss_w: f64,
 }
 
+/// What one decision makes of the genset over a step
+/// ([`Series::genset_step`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GensetStep {
+    /// The point delivered to the bus: the level's own, or, while a
+    /// speed-up takes the engine to full load, the generator's share of it.
+    pub point: GensetPoint,
+    /// Kinetic energy the engine puts into the shaft as it speeds up, W.
+    pub ramp_kinetic_w: f64,
+    /// Engine torque above the point's that the speed-up takes.
+    pub ramp_torque_nm: f64,
+    /// Fuel above the point's that the speed-up burns.
+    pub ramp_fuel_rate_kgps: f64,
+    /// The shaft's kinetic change (the engine's part included) and what
+    /// the bus pays for a start or gets back from a slow-down.
+    pub transition: Transition,
+}
+
+impl GensetStep {
+    /// What the decision gives the bus, net of what it takes from it.
+    #[inline]
+    pub fn net_bus_w(&self) -> f64 {
+        self.point.electric_power_w - self.transition.bus_draw_w
+    }
+}
+
 /// For a set of electric powers, the engine speed and torque that deliver
 /// each with the least fuel, found by searching the engine's speed range.
 #[derive(Debug, Clone)]
@@ -205,6 +231,12 @@ pub struct Series {
     dynamics: GensetDynamics,
     /// Shaft kinetic energy at each level of the genset line.
     level_kinetic_j: Vec<f64>,
+    /// The engine's full-load torque at each level's speed: what bounds the
+    /// torque it can spare to speed the shaft up.
+    level_max_torque_nm: Vec<f64>,
+    /// Shaft kinetic energy at the engine's idle speed, where the starter
+    /// leaves it.
+    idle_kinetic_j: f64,
 }
 
 /// What the series powertrain carries from step to step.
@@ -335,6 +367,12 @@ impl Series {
             .iter()
             .map(|q| dynamics.kinetic_j(q.engine_speed_radps))
             .collect();
+        let level_max_torque_nm = genset
+            .points
+            .iter()
+            .map(|q| p.engine.max_torque_nm(q.engine_speed_radps))
+            .collect();
+        let idle_kinetic_j = dynamics.kinetic_j(p.engine.idle_speed_radps());
         Ok(Self {
             p,
             genset,
@@ -343,6 +381,8 @@ impl Series {
             fuel_per_stored_joule_kg,
             dynamics,
             level_kinetic_j,
+            level_max_torque_nm,
+            idle_kinetic_j,
         })
     }
 
@@ -398,15 +438,159 @@ impl Series {
         on.then(|| self.genset.points[level].engine_speed_radps)
     }
 
-    /// What a decision costs in transients from `state` over `dt_s`.
+    /// What a decision makes of the genset over a step of `dt_s` from
+    /// `state`, or `None` if the engine cannot reach the level's speed
+    /// within the step.
+    ///
+    /// The bus pays for what the generator does to the shaft: a start
+    /// cranks the engine and spins it to idle speed (the generator is the
+    /// starter), and a slow-down returns the shaft's kinetic energy through
+    /// the generator. A speed-up beyond that is the engine's work: it
+    /// spends torque above the point's own on the shaft's kinetic energy,
+    /// burning the fuel that torque costs, and while that would take it
+    /// past full load the generator takes only the torque left over, so the
+    /// bus gets less until the shaft is up to speed. A level the engine
+    /// cannot reach in one step even with the generator unloaded is not
+    /// open; the genset climbs to it through lower speeds over several
+    /// steps.
     #[inline]
-    pub fn transition(&self, state: &SeriesState, decision: Decision, dt_s: f64) -> Transition {
-        let from = self.shaft_speed(state.genset_on, state.genset_level as usize);
-        let to = match decision {
-            Decision::Off => None,
-            Decision::On(i) => Some(self.genset.points[i].engine_speed_radps),
+    pub fn genset_step(
+        &self,
+        state: &SeriesState,
+        decision: Decision,
+        dt_s: f64,
+    ) -> Option<GensetStep> {
+        self.genset_step_inner::<true>(state, decision, dt_s)
+    }
+
+    /// Whether going to level `i` from `state` speeds the shaft up with the
+    /// engine's torque (a start always does, unless the level idles).
+    #[inline]
+    pub(crate) fn ramps(&self, state: &SeriesState, i: usize) -> bool {
+        let ke_from = if state.genset_on {
+            self.level_kinetic_j[state.genset_level as usize]
+        } else {
+            self.idle_kinetic_j
         };
-        self.dynamics.transition(from, to, dt_s)
+        self.level_kinetic_j[i] > ke_from
+    }
+
+    /// [`Series::genset_step`] without the fuel of a speed-up within the
+    /// engine's full load, which the bus never sees: what the limits and
+    /// the controllers' feasibility checks need.
+    #[inline]
+    pub(crate) fn genset_net_w(
+        &self,
+        state: &SeriesState,
+        decision: Decision,
+        dt_s: f64,
+    ) -> Option<f64> {
+        self.genset_step_inner::<false>(state, decision, dt_s)
+            .map(|g| g.net_bus_w())
+    }
+
+    #[inline]
+    fn genset_step_inner<const FUEL: bool>(
+        &self,
+        state: &SeriesState,
+        decision: Decision,
+        dt_s: f64,
+    ) -> Option<GensetStep> {
+        let from = self.shaft_speed(state.genset_on, state.genset_level as usize);
+        let Decision::On(i) = decision else {
+            return Some(GensetStep {
+                transition: self.dynamics.transition(from, None, dt_s),
+                ..GensetStep::default()
+            });
+        };
+        let base = self.genset.points[i];
+        let w = base.engine_speed_radps;
+        let ke_to = self.level_kinetic_j[i];
+        // Where the bus leaves the shaft: idle after a start, the new speed
+        // after a slow-down, the old one otherwise.
+        let (bus_to, ke_bus) = match from {
+            None => (
+                self.p.engine.idle_speed_radps().min(w),
+                self.idle_kinetic_j.min(ke_to),
+            ),
+            Some(w0) if w0 >= w => (w, ke_to),
+            Some(_) => {
+                let l = state.genset_level as usize;
+                (
+                    self.genset.points[l].engine_speed_radps,
+                    self.level_kinetic_j[l],
+                )
+            }
+        };
+        let mut transition = self.dynamics.transition(from, Some(bus_to), dt_s);
+        let ramp_w = (ke_to - ke_bus) / dt_s;
+        if ramp_w <= 0.0 {
+            return Some(GensetStep {
+                point: base,
+                transition,
+                ..GensetStep::default()
+            });
+        }
+        transition.kinetic_increase_w += ramp_w;
+        let ramp_torque = ramp_w / w;
+        let max_torque = self.level_max_torque_nm[i];
+        if base.engine_torque_nm + ramp_torque <= max_torque {
+            let ramp_fuel = if FUEL {
+                let f = self
+                    .p
+                    .engine
+                    .fuel_rate_kgps(w, base.engine_torque_nm + ramp_torque);
+                (f - base.fuel_rate_kgps).max(0.0)
+            } else {
+                0.0
+            };
+            return Some(GensetStep {
+                point: base,
+                ramp_kinetic_w: ramp_w,
+                ramp_torque_nm: ramp_torque,
+                ramp_fuel_rate_kgps: ramp_fuel,
+                transition,
+            });
+        }
+        // Full load: the generator gets what the speed-up leaves.
+        let mech_torque = self.p.mechanical_accessory_power_w / w;
+        let gen_torque = max_torque - mech_torque - ramp_torque;
+        if gen_torque < 0.0 {
+            return None;
+        }
+        let point = self.point_at(w, gen_torque);
+        let ramp_fuel = if FUEL {
+            (self.p.engine.fuel_rate_kgps(w, max_torque) - point.fuel_rate_kgps).max(0.0)
+        } else {
+            0.0
+        };
+        Some(GensetStep {
+            point,
+            ramp_kinetic_w: ramp_w,
+            ramp_torque_nm: max_torque - point.engine_torque_nm,
+            ramp_fuel_rate_kgps: ramp_fuel,
+            transition,
+        })
+    }
+
+    /// The genset's steady point at shaft speed `w` with the generator
+    /// taking `gen_torque_nm`, built as [`GensetLine::build`] builds its
+    /// points.
+    fn point_at(&self, w: f64, gen_torque_nm: f64) -> GensetPoint {
+        let op = self.p.generator.operate(w, -gen_torque_nm);
+        let t_eng = gen_torque_nm + self.p.mechanical_accessory_power_w / w;
+        let fuel = self.p.engine.fuel_rate_kgps(w, t_eng);
+        let fuel_power = fuel * self.p.engine.fuel_lhv_jpkg();
+        GensetPoint {
+            electric_power_w: -op.dc_power_w,
+            engine_speed_radps: w,
+            engine_torque_nm: t_eng,
+            fuel_rate_kgps: fuel,
+            fuel_power_w: fuel_power,
+            engine_loss_w: fuel_power - t_eng * w,
+            generator_loss_w: op.machine_loss_w,
+            inverter_loss_w: op.inverter_loss_w,
+        }
     }
 
     /// Electric demand on the bus (motors and accessories) for a wheel force
@@ -420,31 +604,9 @@ impl Series {
     /// The most the genset can give the bus over the next step from
     /// `state`, net of what a start or a speed change takes.
     pub fn max_genset_bus_w(&self, state: &SeriesState, dt_s: f64) -> f64 {
-        let (from_j, crank_j) = self.start_kinetic(state);
-        self.genset
-            .points
-            .iter()
-            .zip(&self.level_kinetic_j)
-            .map(|(p, ke)| p.electric_power_w - (ke - from_j + crank_j) / dt_s)
+        (0..self.genset.points.len())
+            .filter_map(|i| self.genset_net_w(state, Decision::On(i), dt_s))
             .fold(0.0_f64, f64::max)
-    }
-
-    /// The bus draw of each level from `state`, J over the step: the shaft's
-    /// kinetic energy the state starts from, and the cranking energy a
-    /// start adds. Level `i` then draws `(kinetic_i - from + crank) / dt`,
-    /// which is [`Series::transition`]'s `bus_draw_w` without its branches.
-    #[inline]
-    pub(crate) fn start_kinetic(&self, state: &SeriesState) -> (f64, f64) {
-        if state.genset_on {
-            (self.level_kinetic_j[state.genset_level as usize], 0.0)
-        } else {
-            (0.0, self.dynamics.params.cranking_energy_j)
-        }
-    }
-
-    #[inline]
-    pub(crate) fn level_kinetic_j(&self) -> &[f64] {
-        &self.level_kinetic_j
     }
 
     /// Whether the minimum on and off times let the genset change its
@@ -620,11 +782,15 @@ impl Series {
         let (traction, demand_w, dis_bus, chg_bus) =
             self.limits(state, wheel_force_n, speed_mps, dt_s)?;
         let decision = decide(demand_w, dis_bus, chg_bus);
-        let (mut genset, on, level) = match decision {
-            Decision::Off => (GensetPoint::default(), false, state.genset_level),
-            Decision::On(i) => (self.genset.points[i], true, i as u16),
+        let (on, level) = match decision {
+            Decision::Off => (false, state.genset_level),
+            Decision::On(i) => (true, i as u16),
         };
-        let tr = self.transition(state, decision, dt_s);
+        // A decision the engine cannot carry out (the controllers' last
+        // resort) leaves the step undeliverable, as a shortfall does.
+        let gs = self.genset_step(state, decision, dt_s)?;
+        let mut genset = gs.point;
+        let tr = gs.transition;
         // The shaft's speed change and the cranking are drawn from the bus
         // (returned to it as the shaft slows).
         let mut ress_bus_w = demand_w + tr.bus_draw_w - genset.electric_power_w;
@@ -679,12 +845,18 @@ impl Series {
         let rated = p.motor.rated_torque_nm(traction.motor_speed_radps);
         let rated_op = p.motor.operate(traction.motor_speed_radps, rated);
         let powers = StepPowers {
-            fuel_rate_kgps: genset.fuel_rate_kgps + tr.start_fuel_rate_kgps,
+            fuel_rate_kgps: genset.fuel_rate_kgps
+                + gs.ramp_fuel_rate_kgps
+                + tr.start_fuel_rate_kgps,
             fuel_power_w: genset.fuel_power_w
-                + tr.start_fuel_rate_kgps * self.dynamics.fuel_lhv_jpkg,
+                + (gs.ramp_fuel_rate_kgps + tr.start_fuel_rate_kgps) * self.dynamics.fuel_lhv_jpkg,
             wheel_power_w: wheel_force_n * speed_mps.max(0.0),
             brake_power_w: traction.brake_power_w,
-            engine_loss_w: genset.engine_loss_w,
+            // The speed-up's fuel beyond the kinetic energy it gives the shaft
+            // is the engine's loss too.
+            engine_loss_w: genset.engine_loss_w
+                + gs.ramp_fuel_rate_kgps * self.dynamics.fuel_lhv_jpkg
+                - gs.ramp_kinetic_w,
             converter_loss_w: 0.0,
             driveline_loss_w: traction.driveline_loss_w,
             generator_loss_w: genset.generator_loss_w + genset.inverter_loss_w,
@@ -700,7 +872,7 @@ impl Series {
             genset_power_w: genset.electric_power_w,
             ress_terminal_power_w: rs.terminal_power_w,
             engine_speed_radps: genset.engine_speed_radps,
-            engine_torque_nm: genset.engine_torque_nm,
+            engine_torque_nm: genset.engine_torque_nm + gs.ramp_torque_nm,
             gear: traction.gear,
             motor_speed_radps: traction.motor_speed_radps,
             motor_torque_nm: traction.motor_torque_nm,

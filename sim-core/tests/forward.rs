@@ -146,3 +146,31 @@ fn bad_parameters_are_refused_naming_the_field() {
             .unwrap_err();
     assert_eq!(e.field, "cycle.speed_mps[1]");
 }
+
+/// The smallest FMTV design of the study (axle 9.0, 305 hp with 265 kW, one
+/// string of ultracapacitors) must reach 30 mph on the road: the genset's
+/// shaft speeds up on the engine's spare torque, not on a storage that the
+/// run has drawn down. When every speed-up was charged to the bus within
+/// one 0.1 s step, it stalled below 30 mph once its storage ran low.
+#[test]
+fn a_small_store_does_not_stall_the_hybrid_below_30_mph() {
+    let mut spec = fmtv();
+    spec.series.axle_ratio = 9.0;
+    spec.series.engine_power_w = 305.0 * 745.699_872;
+    spec.series.generator_power_w = 265_000.0;
+    spec.series.storage_parallel = 1;
+    let t = Trucks::new(spec);
+    let pt = t.series(ControllerKind::Ecms);
+    let a = accelerate(
+        &t.vehicle,
+        &pt,
+        pt.initial_state(0.0),
+        &AccelTest::on(road(), 0.0),
+    );
+    let t30 = a.time_0_30mph_s.expect("reaches 30 mph");
+    // The stock truck takes about 10 s (Table 1's FMTV reaches 30 mph in
+    // 11.6 s); a 305 hp hybrid with three 748 N m motors is quicker, and
+    // never slower than the 120 s the test lasts.
+    assert!(t30 > 2.0 && t30 < 20.0, "0-30 mph in {t30} s");
+    assert!(a.time_0_50mph_s.is_some(), "{a:?}");
+}

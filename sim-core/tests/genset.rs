@@ -1,0 +1,98 @@
+//! The genset's speed changes on the FMTV example: a speed-up is the
+//! engine's work within its full load, every joule of it accounted for, and
+//! a level out of the engine's reach within a step is refused.
+
+mod common;
+
+use common::{Trucks, fmtv};
+use sim_core::control::Decision;
+use sim_core::series::SeriesState;
+use sim_core::spec::ControllerKind;
+
+fn running_at(level: u16, stored_j: f64) -> SeriesState {
+    SeriesState {
+        stored_j,
+        genset_on: true,
+        genset_level: level,
+        since_switch_s: f64::INFINITY,
+    }
+}
+
+#[test]
+fn a_speed_up_is_carried_by_the_engine_within_full_load() {
+    let t = Trucks::new(fmtv());
+    let pt = t.series(ControllerKind::Ecms);
+    let engine = &pt.params().engine;
+    let points = pt.genset().points();
+    let top = points.len() - 1;
+    let from = running_at(0, pt.initial_state(0.0).stored_j);
+    let lhv = engine.fuel_lhv_jpkg();
+    let j = pt.dynamics().inertia_kgm2;
+    let mut seen_full_load = false;
+    for dt in [0.5, 1.0, 2.0] {
+        for i in 1..=top {
+            let Some(g) = pt.genset_step(&from, Decision::On(i), dt) else {
+                continue;
+            };
+            let w = points[i].engine_speed_radps;
+            let w0 = points[0].engine_speed_radps;
+            if w <= w0 {
+                continue;
+            }
+            // The shaft's kinetic gain, all of it from the engine: the bus
+            // pays nothing for a running genset's speed-up.
+            let gain_w = 0.5 * j * (w * w - w0 * w0) / dt;
+            assert!((g.transition.kinetic_increase_w - gain_w).abs() < 1e-6 * gain_w);
+            assert!((g.ramp_kinetic_w - gain_w).abs() < 1e-6 * gain_w);
+            assert_eq!(g.transition.bus_draw_w, 0.0);
+            // Torque within the engine's full load.
+            let torque = g.point.engine_torque_nm + g.ramp_torque_nm;
+            assert!(
+                torque <= engine.max_torque_nm(w) * (1.0 + 1e-12),
+                "{torque} N m"
+            );
+            // The engine's shaft work is the generator's input, the
+            // accessories' and the speed-up's; its fuel is that plus its loss.
+            let shaft_w = torque * w;
+            let gen_in_w =
+                g.point.electric_power_w + g.point.generator_loss_w + g.point.inverter_loss_w;
+            let acc_w = pt.params().mechanical_accessory_power_w;
+            assert!(
+                (shaft_w - (gen_in_w + acc_w + g.ramp_kinetic_w)).abs() < 1e-6 * shaft_w,
+                "level {i} at {dt} s"
+            );
+            let fuel_w = (g.point.fuel_rate_kgps + g.ramp_fuel_rate_kgps) * lhv;
+            let loss_w = g.point.engine_loss_w + g.ramp_fuel_rate_kgps * lhv - g.ramp_kinetic_w;
+            assert!((fuel_w - (shaft_w + loss_w)).abs() < 1e-6 * fuel_w);
+            // Where the speed-up takes the engine past full load, the
+            // generator gives less than the level.
+            if g.point.electric_power_w < points[i].electric_power_w * (1.0 - 1e-9) {
+                seen_full_load = true;
+                assert!((torque - engine.max_torque_nm(w)).abs() < 1e-9 * torque);
+            }
+        }
+    }
+    assert!(seen_full_load, "no speed-up reached full load");
+}
+
+#[test]
+fn a_level_beyond_the_engines_reach_in_a_step_is_refused() {
+    let t = Trucks::new(fmtv());
+    let pt = t.series(ControllerKind::Ecms);
+    let points = pt.genset().points();
+    let top = points.len() - 1;
+    let from = running_at(0, pt.initial_state(0.0).stored_j);
+    // From the slowest level to the fastest in 0.1 s, the shaft's kinetic
+    // gain is far beyond what the engine's full-load torque can give it.
+    let (w0, w) = (points[0].engine_speed_radps, points[top].engine_speed_radps);
+    let gain_w = 0.5 * pt.dynamics().inertia_kgm2 * (w * w - w0 * w0) / 0.1;
+    assert!(gain_w / w > pt.params().engine.max_torque_nm(w));
+    assert_eq!(pt.genset_step(&from, Decision::On(top), 0.1), None);
+    // Slowing down is always possible: the generator returns the energy.
+    let fast = running_at(top as u16, from.stored_j);
+    let g = pt
+        .genset_step(&fast, Decision::On(0), 0.1)
+        .expect("slowing down");
+    assert!(g.transition.bus_draw_w < 0.0);
+    assert_eq!(g.ramp_kinetic_w, 0.0);
+}
