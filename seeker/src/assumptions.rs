@@ -186,6 +186,7 @@ fn series(
                 ("penalty_cubic", d.penalty_cubic),
                 ("kinetic_share", d.kinetic_share),
                 ("rest_position", d.rest_position),
+                ("coast_horizon_s", d.coast_horizon_s),
             ] {
                 if !has(raw, "ecms", key) {
                     out.push(a(
@@ -253,10 +254,10 @@ mod tests {
             .iter()
             .filter(|a| a.name.starts_with("ecms."))
             .collect();
-        assert_eq!(ecms.len(), 6, "{hybrid:?}");
+        assert_eq!(ecms.len(), 7, "{hybrid:?}");
         assert!(
             ecms.iter()
-                .any(|a| a.name == "ecms.recovered_share" && a.value == "0.3")
+                .any(|a| a.name == "ecms.recovered_share" && a.value == "0")
         );
     }
 

@@ -66,22 +66,30 @@ pub struct EcmsParams {
     /// 1 = top).
     pub rest_position: f64,
     /// Time over which a stop's loss of the shaft's kinetic energy is
-    /// spread when the ECMS weighs stopping against running on, s. Default
-    /// 10 s, an assumption: about the length of one of the optimum's genset
-    /// runs on the urban cycles (`sim-core/src/optimal.rs`).
+    /// spread when the ECMS weighs stopping against running on, and a
+    /// start's cost when it weighs a steady run at full demand, s.
     pub coast_horizon_s: f64,
 }
 
+/// The defaults of `recovered_share`, `penalty_linear`, `penalty_cubic`,
+/// `rest_position` and `coast_horizon_s` are the set of
+/// `sim-core/examples/ecms_sweep.rs` with the least worst-case excess fuel
+/// over the dynamic-programming optimum on the four urban public cycles
+/// among those that keep every one of them charge-sustaining by SAE J2711
+/// (net storage energy within 1 % of the fuel energy), on the example FMTV:
+/// one set for every cycle, chosen once. `storage_path_efficiency` and
+/// `kinetic_share` are assumptions. The defaults before that sweep (0.3,
+/// 4, 8, 0.7 and 10 s) used up to 9.8 % more fuel than the optimum.
 impl Default for EcmsParams {
     fn default() -> Self {
         Self {
-            recovered_share: 0.3,
+            recovered_share: 0.0,
             storage_path_efficiency: 0.92,
-            penalty_linear: 4.0,
-            penalty_cubic: 8.0,
+            penalty_linear: 2.0,
+            penalty_cubic: 2.0,
             kinetic_share: 0.5,
-            rest_position: 0.7,
-            coast_horizon_s: 10.0,
+            rest_position: 0.6,
+            coast_horizon_s: 5.0,
         }
     }
 }
