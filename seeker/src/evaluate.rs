@@ -486,6 +486,9 @@ impl<P: Powertrain> Powertrain for SharedTopSpeed<'_, P> {
     fn mass_kg(&self) -> f64 {
         self.inner.mass_kg()
     }
+    fn launch_state(&self, state: &Self::State) -> Self::State {
+        self.inner.launch_state(state)
+    }
     fn reflected_inertia_kgm2(&self) -> f64 {
         self.inner.reflected_inertia_kgm2()
     }
@@ -592,6 +595,9 @@ impl<P: Powertrain> Powertrain for Counted<'_, P> {
 
     fn mass_kg(&self) -> f64 {
         self.inner.mass_kg()
+    }
+    fn launch_state(&self, state: &Self::State) -> Self::State {
+        self.inner.launch_state(state)
     }
     fn reflected_inertia_kgm2(&self) -> f64 {
         self.inner.reflected_inertia_kgm2()

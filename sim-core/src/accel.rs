@@ -4,7 +4,8 @@
 //! Top speed is the highest speed the powertrain can hold indefinitely (for
 //! a hybrid, on the genset alone, since storage would run down), reached
 //! continuously from rest; the times and the distance come from stepping the
-//! forward path at full demand from rest with the storage as it starts.
+//! forward path at full demand from rest with the storage as it starts and
+//! the engine running ([`Powertrain::launch_state`]).
 
 use crate::drive::{StepContext, advance};
 use crate::powertrain::Powertrain;
@@ -132,7 +133,7 @@ pub fn accelerate<P: Powertrain>(
 
     // The timed run: demand far more acceleration than any truck has, so
     // every step runs at the limit.
-    let mut state = state;
+    let mut state = pt.launch_state(&state);
     let (mut t, mut v, mut x) = (0.0, 0.0_f64, 0.0);
     let (mut t30, mut t50, mut x10) = (None, None, None);
     // Set once a step has left the speed and the state exactly as they

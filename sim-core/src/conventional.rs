@@ -556,6 +556,11 @@ impl Conventional {
 impl crate::powertrain::Powertrain for Conventional {
     type State = ();
 
+    /// The engine idles whenever the truck is stopped: nothing to change.
+    fn launch_state(&self, state: &()) {
+        *state
+    }
+
     fn mass_kg(&self) -> f64 {
         Conventional::mass_kg(self)
     }

@@ -357,6 +357,13 @@ impl Powertrain for Replay<'_> {
         self.pt.mass_kg()
     }
 
+    fn launch_state(&self, state: &ReplayState) -> ReplayState {
+        ReplayState {
+            inner: self.pt.launch_state(&state.inner),
+            k: state.k,
+        }
+    }
+
     fn reflected_inertia_kgm2(&self) -> f64 {
         self.pt.reflected_inertia_kgm2()
     }

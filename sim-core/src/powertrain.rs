@@ -90,6 +90,11 @@ pub trait Powertrain {
 
     fn mass_kg(&self) -> f64;
 
+    /// The state an acceleration test starts from, given the state a cycle
+    /// would start from: with the engine running, as a standing start is
+    /// made. No default, so that a wrapper cannot forget to forward it.
+    fn launch_state(&self, state: &Self::State) -> Self::State;
+
     /// Rotating inertia of the powertrain, reflected to the wheels.
     fn reflected_inertia_kgm2(&self) -> f64;
 

@@ -906,6 +906,29 @@ impl Series {
 impl Powertrain for Series {
     type State = SeriesState;
 
+    /// The genset running at its slowest level: a standing start is made
+    /// with the engine running. A start completes within its step
+    /// ([`Series::genset_step`]), so within one of the test's half-second
+    /// steps it would ask the storage for twice the cranking power of a
+    /// cycle's 1 s step, more than a small NiMH pack gives (250 cells at
+    /// 100 A, about 30 kW, against 40 kW): a limit of the step, not of the
+    /// truck.
+    fn launch_state(&self, state: &SeriesState) -> SeriesState {
+        let slowest = self
+            .genset
+            .points
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.engine_speed_radps.total_cmp(&b.1.engine_speed_radps))
+            .map_or(0, |(i, _)| i);
+        SeriesState {
+            genset_on: true,
+            genset_level: slowest as u16,
+            since_switch_s: f64::INFINITY,
+            ..*state
+        }
+    }
+
     fn mass_kg(&self) -> f64 {
         Series::mass_kg(self)
     }

@@ -174,3 +174,26 @@ fn a_small_store_does_not_stall_the_hybrid_below_30_mph() {
     assert!(t30 > 2.0 && t30 < 20.0, "0-30 mph in {t30} s");
     assert!(a.time_0_50mph_s.is_some(), "{a:?}");
 }
+
+/// The same with the NiMH pack, whose 250 cells give about 30 kW: the test
+/// starts with the engine running, as a standing start is made, so that the
+/// half-second step's cranking power (40 kW) does not keep it from starting.
+#[test]
+fn a_small_nimh_pack_does_not_stall_the_hybrid_below_30_mph() {
+    let mut spec = fmtv();
+    spec.series.axle_ratio = 9.8;
+    spec.series.engine_power_w = 305.0 * 745.699_872;
+    spec.series.generator_power_w = 265_000.0;
+    spec.series.storage_type = sim_core::spec::StorageType::Nimh;
+    spec.series.storage_parallel = 1;
+    let t = Trucks::new(spec);
+    let pt = t.series(ControllerKind::Ecms);
+    let a = accelerate(
+        &t.vehicle,
+        &pt,
+        pt.initial_state(0.0),
+        &AccelTest::on(road(), 0.0),
+    );
+    let t30 = a.time_0_30mph_s.expect("reaches 30 mph");
+    assert!(t30 > 2.0 && t30 < 20.0, "0-30 mph in {t30} s");
+}
