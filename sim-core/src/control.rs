@@ -353,19 +353,24 @@ fn ecms(
     };
     let k_dis = probe(0.5 * dis_max).max(0.0);
     let k_chg = probe(-0.5 * chg_max).max(0.0);
+    // The cost of a decision, evaluated for every level of every step: the
+    // divisions are taken out of it.
+    let inv_eta_dcdc = 1.0 / eta_dcdc;
+    let x0 = (target - soe0) / half;
+    let x_per_internal = 0.5 * dt_s / (e_max * half);
+    let (s_dis_kg, s_chg_kg) = (s_dis / lhv, s_chg / lhv);
     let cost = |genset_w: f64, fuel_kgps: f64| -> f64 {
         let bus = demand_w - genset_w;
         let term = if bus >= 0.0 {
-            bus / eta_dcdc
+            bus * inv_eta_dcdc
         } else {
             bus * eta_dcdc
         };
         let internal = term + term * term * if term >= 0.0 { k_dis } else { k_chg };
-        let soe_mid = soe0 - 0.5 * internal * dt_s / e_max;
-        let x = (target - soe_mid) / half;
+        let x = x0 + internal * x_per_internal;
         let penalty = neutral * (1.0 + e.penalty_linear * x + e.penalty_cubic * x * x * x).max(0.0);
-        let s = if internal >= 0.0 { s_dis } else { s_chg };
-        fuel_kgps + s * penalty * internal / lhv
+        let s = if internal >= 0.0 { s_dis_kg } else { s_chg_kg };
+        fuel_kgps + s * penalty * internal
     };
     let points = pt.genset().points();
     let mut best = (Decision::Off, f64::INFINITY);
@@ -393,12 +398,7 @@ fn ecms(
         pt.dynamics().params.start_fuel_kg / dt_s
     };
     for (i, net_w) in options.levels() {
-        let ramp_fuel = if pt.ramps(state, i) {
-            pt.genset_step(state, Decision::On(i), dt_s)
-                .map_or(0.0, |g| g.ramp_fuel_rate_kgps)
-        } else {
-            0.0
-        };
+        let ramp_fuel = pt.ramp_fuel_kgps(state, i, dt_s);
         let c = cost(
             net_w,
             points[i].fuel_rate_kgps + ramp_fuel + start_fuel_kgps,

@@ -237,6 +237,32 @@ pub struct Series {
     /// Shaft kinetic energy at the engine's idle speed, where the starter
     /// leaves it.
     idle_kinetic_j: f64,
+    /// Every running decision from every state, for the step lengths the
+    /// simulator uses most ([`TABULATED_DT_S`]).
+    tables: Vec<StepTable>,
+}
+
+/// Step lengths whose genset decisions each design tabulates when it is
+/// built: the 1 s of the public and mission cycles and the acceleration
+/// tests' step. Any other step length is computed as it comes, by the same
+/// function, so a table changes nothing but the time a step takes.
+const TABULATED_DT_S: [f64; 2] = [1.0, crate::accel::ACCEL_DT_S];
+
+/// [`Series::genset_step`] of every level from every genset state for one
+/// step length.
+#[derive(Debug, Clone)]
+struct StepTable {
+    dt_s: f64,
+    /// `[from * levels + level]`, `from` 0 when stopped and `l + 1` when
+    /// running at level `l`.
+    steps: Vec<Option<GensetStep>>,
+    /// The same entries' net bus power (`NaN` where the level is out of
+    /// reach) and speed-up fuel, apart: what every step's limits and
+    /// controller read.
+    net_w: Vec<f64>,
+    ramp_fuel_kgps: Vec<f64>,
+    /// The most net output of any level, per `from`.
+    max_net_w: Vec<f64>,
 }
 
 /// What the series powertrain carries from step to step.
@@ -373,7 +399,7 @@ impl Series {
             .map(|q| p.engine.max_torque_nm(q.engine_speed_radps))
             .collect();
         let idle_kinetic_j = dynamics.kinetic_j(p.engine.idle_speed_radps());
-        Ok(Self {
+        let mut series = Self {
             p,
             genset,
             n_motors,
@@ -383,7 +409,13 @@ impl Series {
             level_kinetic_j,
             level_max_torque_nm,
             idle_kinetic_j,
-        })
+            tables: vec![],
+        };
+        series.tables = TABULATED_DT_S
+            .iter()
+            .map(|&dt| series.tabulate(dt))
+            .collect();
+        Ok(series)
     }
 
     pub fn params(&self) -> &SeriesParams {
@@ -460,7 +492,79 @@ impl Series {
         decision: Decision,
         dt_s: f64,
     ) -> Option<GensetStep> {
-        self.genset_step_inner::<true>(state, decision, dt_s)
+        match (decision, self.table(dt_s)) {
+            (Decision::On(i), Some(t)) => t.steps[self.state_row(state) * self.levels() + i],
+            _ => self.genset_step_inner::<true>(state, decision, dt_s),
+        }
+    }
+
+    fn levels(&self) -> usize {
+        self.genset.points.len()
+    }
+
+    #[inline]
+    fn state_row(&self, state: &SeriesState) -> usize {
+        if state.genset_on {
+            state.genset_level as usize + 1
+        } else {
+            0
+        }
+    }
+
+    #[inline]
+    fn table(&self, dt_s: f64) -> Option<&StepTable> {
+        self.tables
+            .iter()
+            .find(|t| t.dt_s.to_bits() == dt_s.to_bits())
+    }
+
+    fn tabulate(&self, dt_s: f64) -> StepTable {
+        let n = self.levels();
+        let mut steps = Vec::with_capacity((n + 1) * n);
+        let mut max_net_w = Vec::with_capacity(n + 1);
+        let mut net_w = Vec::with_capacity((n + 1) * n);
+        let mut ramp_fuel_kgps = Vec::with_capacity((n + 1) * n);
+        for from in 0..=n {
+            let state = SeriesState {
+                stored_j: 0.0,
+                genset_on: from > 0,
+                genset_level: from.saturating_sub(1) as u16,
+                since_switch_s: f64::INFINITY,
+            };
+            let mut most = 0.0_f64;
+            for i in 0..n {
+                let g = self.genset_step_inner::<true>(&state, Decision::On(i), dt_s);
+                if let Some(g) = &g {
+                    most = most.max(g.net_bus_w());
+                }
+                net_w.push(g.as_ref().map_or(f64::NAN, GensetStep::net_bus_w));
+                ramp_fuel_kgps.push(g.as_ref().map_or(0.0, |g| g.ramp_fuel_rate_kgps));
+                steps.push(g);
+            }
+            max_net_w.push(most);
+        }
+        StepTable {
+            dt_s,
+            steps,
+            net_w,
+            ramp_fuel_kgps,
+            max_net_w,
+        }
+    }
+
+    /// The fuel above the level's own that going to level `i` from `state`
+    /// burns to speed the shaft up (0 where it does not, or cannot).
+    #[inline]
+    pub(crate) fn ramp_fuel_kgps(&self, state: &SeriesState, i: usize, dt_s: f64) -> f64 {
+        if !self.ramps(state, i) {
+            return 0.0;
+        }
+        match self.table(dt_s) {
+            Some(t) => t.ramp_fuel_kgps[self.state_row(state) * self.levels() + i],
+            None => self
+                .genset_step_inner::<true>(state, Decision::On(i), dt_s)
+                .map_or(0.0, |g| g.ramp_fuel_rate_kgps),
+        }
     }
 
     /// Whether going to level `i` from `state` speeds the shaft up with the
@@ -485,8 +589,15 @@ impl Series {
         decision: Decision,
         dt_s: f64,
     ) -> Option<f64> {
-        self.genset_step_inner::<false>(state, decision, dt_s)
-            .map(|g| g.net_bus_w())
+        match (decision, self.table(dt_s)) {
+            (Decision::On(i), Some(t)) => {
+                let w = t.net_w[self.state_row(state) * self.levels() + i];
+                (!w.is_nan()).then_some(w)
+            }
+            _ => self
+                .genset_step_inner::<false>(state, decision, dt_s)
+                .map(|g| g.net_bus_w()),
+        }
     }
 
     #[inline]
@@ -604,6 +715,9 @@ impl Series {
     /// The most the genset can give the bus over the next step from
     /// `state`, net of what a start or a speed change takes.
     pub fn max_genset_bus_w(&self, state: &SeriesState, dt_s: f64) -> f64 {
+        if let Some(t) = self.table(dt_s) {
+            return t.max_net_w[self.state_row(state)];
+        }
         (0..self.genset.points.len())
             .filter_map(|i| self.genset_net_w(state, Decision::On(i), dt_s))
             .fold(0.0_f64, f64::max)
@@ -1000,5 +1114,58 @@ impl Powertrain for Series {
 
     fn fuel_per_stored_joule_kg(&self) -> f64 {
         self.fuel_per_stored_joule_kg
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spec::{ControllerKind, TruckSpec};
+
+    /// The tables give what computing each decision as it comes gives, bit
+    /// for bit, from every genset state.
+    #[test]
+    fn tabulated_decisions_are_the_computed_ones() {
+        let spec: TruckSpec =
+            toml::from_str(include_str!("../../examples/fmtv.toml")).expect("example parses");
+        let engine = Engine::default_diesel();
+        let vehicle = spec.vehicle(&engine).expect("vehicle");
+        let pt = spec
+            .series(&engine, &vehicle, ControllerKind::Ecms)
+            .expect("series");
+        assert_eq!(pt.tables.len(), TABULATED_DT_S.len());
+        let n = pt.levels();
+        for &dt in &TABULATED_DT_S {
+            assert!(pt.table(dt).is_some());
+            for from in 0..=n {
+                let state = SeriesState {
+                    stored_j: pt.initial_state(0.0).stored_j,
+                    genset_on: from > 0,
+                    genset_level: from.saturating_sub(1) as u16,
+                    since_switch_s: 3.0,
+                };
+                let mut most = 0.0_f64;
+                for i in 0..n {
+                    let d = Decision::On(i);
+                    let computed = pt.genset_step_inner::<true>(&state, d, dt);
+                    assert_eq!(pt.genset_step(&state, d, dt), computed);
+                    let net = computed.map(|g| g.net_bus_w());
+                    assert_eq!(
+                        pt.genset_net_w(&state, d, dt).map(f64::to_bits),
+                        net.map(f64::to_bits)
+                    );
+                    let ramp = if pt.ramps(&state, i) {
+                        computed.map_or(0.0, |g| g.ramp_fuel_rate_kgps)
+                    } else {
+                        0.0
+                    };
+                    assert_eq!(pt.ramp_fuel_kgps(&state, i, dt).to_bits(), ramp.to_bits());
+                    most = most.max(net.unwrap_or(0.0));
+                }
+                assert_eq!(pt.max_genset_bus_w(&state, dt).to_bits(), most.to_bits());
+            }
+        }
+        // A step length not tabulated is computed.
+        assert!(pt.table(0.25).is_none());
     }
 }
