@@ -42,9 +42,9 @@ pub struct DpGrid {
 }
 
 impl DpGrid {
-    /// Default grid: 201 points, 0.5 % of the SOE window apart. On the
-    /// public cycles the fuel moves by less than 0.5 % from 101 to 201
-    /// points (`tests/optimal.rs`).
+    /// Default grid: 201 points, 0.5 % of the SOE window apart. On the CBD
+    /// truck cycle its fuel is within about 0.2 % of the 801-point figure,
+    /// where one more halving moves it by 0.008 % (`tests/optimal.rs`).
     pub const DEFAULT: DpGrid = DpGrid { soe_points: 201 };
     /// Bounds that keep a request's memory within reason: the value table
     /// holds steps × speed classes × points.

@@ -117,7 +117,8 @@ fn dp_is_never_worse_than_ecms_or_thermostat_and_ends_charged() {
 
 #[test]
 fn dp_fuel_converges_as_the_grid_refines() {
-    let fuel: Vec<f64> = [26, 51, 101, 201]
+    let grids = [51, 101, 201, 401, 801];
+    let fuel: Vec<f64> = grids
         .iter()
         .map(|&n| {
             let out = optimum("cbdtruck", n);
@@ -127,16 +128,21 @@ fn dp_fuel_converges_as_the_grid_refines() {
                 .equivalent_fuel_kg
         })
         .collect();
-    println!("cbdtruck DP fuel at 26, 51, 101, 201 points: {fuel:?}");
-    // Each refinement halves the spacing: the fuel falls (a finer grid
-    // keeps more of the true optimum's options) and moves by less than
-    // 0.5 % each time (measured: 0.19 %, 0.31 %, 0.40 %), against a 6 to
-    // 13 % gap between the controllers and the optimum.
-    for i in 0..fuel.len() - 1 {
-        let change = (fuel[i] - fuel[i + 1]) / fuel[i + 1];
-        assert!(change > -1e-3, "refinement {i} raised the fuel: {fuel:?}");
-        assert!(change < 0.005, "refinement {i} moved the fuel by {change}");
+    println!("cbdtruck DP fuel at {grids:?} points: {fuel:?}");
+    let changes: Vec<f64> = fuel.windows(2).map(|w| (w[0] - w[1]) / w[1]).collect();
+    println!("relative change at each halving of the spacing: {changes:?}");
+    // Each refinement halves the spacing. The fuel never rises by more than
+    // rounding (a finer grid keeps more of the true optimum's options), no
+    // step moves it by 0.5 %, and the last halving moves it by less than
+    // 0.05 % and less than the first did: it converges (measured on
+    // 2026-12-17: 0.27 %, 0.10 %, 0.21 %, then 0.008 %).
+    for (i, c) in changes.iter().enumerate() {
+        assert!(*c > -1e-3, "refinement {i} raised the fuel: {fuel:?}");
+        assert!(*c < 0.005, "refinement {i} moved the fuel by {c}");
     }
+    let last = changes[changes.len() - 1].abs();
+    assert!(last < 5e-4, "the last refinement moved the fuel by {last}");
+    assert!(last < changes[0].abs(), "{changes:?}");
 }
 
 #[test]
