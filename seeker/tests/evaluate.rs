@@ -249,3 +249,32 @@ criteria = ["accel.time_0_30mph_s:min", "accel.top_speed_mph:max"]
         }
     }
 }
+
+#[test]
+fn the_study_scale_space_has_its_103320_candidates() {
+    let space = Space::load(&root().join("examples/fmtv-study-100k.toml")).unwrap();
+    // 41 axle ratios x 8 motors x 3 strings x 3 string lengths x 7 engines
+    // x (4 + 1) storages.
+    assert_eq!(space.size(), 103_320);
+    // The axle ratios run from 9.0 to 10.6 with the last one included.
+    let axles: Vec<f64> = space
+        .candidates()
+        .filter_map(|c| {
+            c.design
+                .iter()
+                .find(|(k, _)| *k == "axle_ratio")
+                .and_then(|(_, v)| match v {
+                    Value::Number(a) => Some(*a),
+                    _ => None,
+                })
+        })
+        .collect();
+    assert_eq!(axles.len(), 103_320);
+    let (lo, hi) = axles
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(lo, hi), a| (lo.min(*a), hi.max(*a)));
+    assert!(
+        (lo - 9.0).abs() < 1e-9 && (hi - 10.6).abs() < 1e-9,
+        "{lo} {hi}"
+    );
+}

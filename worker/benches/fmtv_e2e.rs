@@ -9,19 +9,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-const WORKER: &str = env!("CARGO_BIN_EXE_worker");
+mod proc_stats;
 
-/// CPU seconds (user + system) of a running process, from /proc.
-fn cpu_s(pid: u32) -> Option<f64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // Fields after the parenthesized command name; utime and stime are the
-    // 14th and 15th fields of the whole line.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    // Linux reports in clock ticks of 1/100 s on every common configuration.
-    Some(ticks / 100.0)
-}
+use proc_stats::cpu_s;
+
+const WORKER: &str = env!("CARGO_BIN_EXE_worker");
 
 fn main() {
     if !std::env::args().any(|a| a == "--bench") {

@@ -1,6 +1,7 @@
 //! A study at scale, end to end: a finer-gridded FMTV space (the variables
-//! of `examples/fmtv-space.toml`, about 100,000 candidates, written by this
-//! bench into a temporary copy of `examples/`) run by `seeker start` with
+//! of `examples/fmtv-space.toml`, about 100,000 candidates:
+//! `examples/fmtv-study-100k.toml`, run from a temporary copy of
+//! `examples/`) run by `seeker start` with
 //! remote workers only, and one `worker` process with two evaluation threads
 //! on loopback: enumeration into the job table, leasing, the simulations,
 //! the constraints, the incremental Pareto filter and the stored survivors.
@@ -25,95 +26,43 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+mod proc_stats;
+
+use proc_stats::{cpu_s, peak_rss_mib};
+
 const WORKER: &str = env!("CARGO_BIN_EXE_worker");
 
-/// CPU seconds (user + system) of a running process, from /proc.
-fn cpu_s(pid: u32) -> Option<f64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    Some(ticks / 100.0)
-}
-
-/// Peak resident memory of a running process, MiB (VmHWM).
-fn peak_rss_mib(pid: u32) -> Option<f64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
-}
-
-/// The space: the example's variables on finer grids. `axles` axle ratios
-/// from 9.0 to 10.6, 8 motor torques, 3 string counts, 3 string lengths,
-/// 7 engine and generator pairs, 4 cell resistances for ultracapacitors and
-/// NiMH besides: axles x 8 x 3 x 3 x 7 x (4 + 1) candidates.
-fn space_text(axles: u32, motors: &[f64]) -> String {
+/// The space: `examples/fmtv-study-100k.toml` (41 axle ratios from 9.0 to
+/// 10.6, 8 motor torques, 3 string counts, 3 string lengths, 7 engine and
+/// generator pairs, 4 cell resistances for ultracapacitors and NiMH
+/// besides), with its axle-ratio and motor lines replaced for the other
+/// sizes: axles x motors x 3 x 3 x 7 x (4 + 1) candidates.
+fn space_text(study: &str, axles: u32, motors: &[f64]) -> String {
     let step = 1.6 / f64::from(axles - 1);
     let motor_list: Vec<String> = motors.iter().map(|m| format!("{m}")).collect();
-    format!(
-        r#"# Written by worker/benches/study_scale.rs: the FMTV study of
-# fmtv-space.toml on finer grids of the same variables.
-vehicle = "fmtv.toml"
-powertrain = "series"
-controller = "ecms"
-
-[variables]
-axle_ratio = {{ start = 9.0, stop = {stop}, step = {step} }}
-motor_peak_torque_nm = [{motors}]
-storage_parallel = {{ start = 1, stop = 3, step = 1 }}
-storage_series = [225, 250, 275]
-storage_type = ["ultracapacitor", "nimh"]
-
-[[coupled]]
-engine_hp = [305, 313, 322, 330, 338, 347, 355]
-generator_kw = [265, 272, 278, 285, 292, 298, 305]
-
-[branch.storage_type.ultracapacitor]
-cell_resistance_ohm = [7e-4, 8e-4, 9e-4, 1e-3]
-
-[[tests]]
-name = "grade60"
-kind = "accel"
-grade_pct = 60
-
-[[tests]]
-name = "accel"
-kind = "accel"
-
-[[tests]]
-name = "offroad_accel"
-kind = "accel"
-terrain = "level_cross_country"
-inflation_kpa = 100
-
-[[tests]]
-name = "on_road"
-kind = "mission"
-mission = "mission-onroad.toml"
-duration_s = 1800
-
-[[tests]]
-name = "off_road"
-kind = "mission"
-mission = "mission-offroad.toml"
-duration_s = 1800
-inflation_kpa = 100
-
-[objectives]
-criteria = [
-    "on_road.equivalent_fuel_gal:min",
-    "off_road.equivalent_fuel_gal:min",
-    "accel.time_0_30mph_s:min",
-    "offroad_accel.top_speed_mph:max",
-    "on_road.energy_recovered_pct:max",
-    "on_road.powertrain_mass_increase_kg:min",
-]
-constraints = ["grade60.can_move == 1", "accel.reached_30mph == 1"]
-"#,
-        stop = 10.6 + step / 2.0,
-        motors = motor_list.join(", "),
-    )
+    let mut replaced = (false, false);
+    let text: Vec<String> = study
+        .lines()
+        .map(|line| {
+            if line.starts_with("axle_ratio = ") {
+                replaced.0 = true;
+                format!(
+                    "axle_ratio = {{ start = 9.0, stop = {}, step = {step} }}",
+                    10.6 + step / 2.0
+                )
+            } else if line.starts_with("motor_peak_torque_nm = ") {
+                replaced.1 = true;
+                format!("motor_peak_torque_nm = [{}]", motor_list.join(", "))
+            } else {
+                line.to_string()
+            }
+        })
+        .collect();
+    assert!(
+        replaced == (true, true),
+        "fmtv-study-100k.toml must keep its axle_ratio and motor_peak_torque_nm lines"
+    );
+    text.join("\n") + "\n"
 }
 
 /// Creates a fresh PostgreSQL database `name` on the server of `url` and
@@ -201,7 +150,14 @@ fn main() {
         }
     }
     let space_path = dir.join("study-space.toml");
-    std::fs::write(&space_path, space_text(axles, motors)).expect("write the space");
+    let study = std::fs::read_to_string(examples.join("fmtv-study-100k.toml"))
+        .expect("examples/fmtv-study-100k.toml");
+    let text = if axles == 41 && motors == motors_8 {
+        study
+    } else {
+        space_text(&study, axles, motors)
+    };
+    std::fs::write(&space_path, text).expect("write the space");
     let candidates = u64::from(axles) * motors.len() as u64 * 3 * 3 * 7 * 5;
 
     let pg = std::env::var("STUDY_DB")
