@@ -6,7 +6,7 @@
 //! continuously from rest; the times and the distance come from stepping the
 //! forward path at full demand from rest with the storage as it starts.
 
-use crate::drive::{StepContext, advance};
+use crate::drive::{SaturationMemory, StepContext, advance_from};
 use crate::powertrain::Powertrain;
 use crate::terrain::Terrain;
 use crate::vehicle::Vehicle;
@@ -128,12 +128,16 @@ pub fn accelerate<P: Powertrain>(
     // solving it, with the very additions the loop makes.
     let mut steady: Option<f64> = None;
     let (mut steps, mut solved) = (0u32, 0u32);
+    // Every step saturates, and each step's saturated speed is close to
+    // what the steps before it suggest.
+    let mut memory = SaturationMemory::default();
     while t < test.duration_s - 1e-9 && (t50.is_none() || x10.is_none()) {
         let dt = test.dt_s;
         let v1 = match steady {
             Some(v1) => v1,
             None => {
-                let step = advance(pt, &ctx, &state, v, v + 20.0 * dt, dt);
+                let step = advance_from(pt, &ctx, &state, v, v + 20.0 * dt, dt, &memory);
+                memory.record(v, &step);
                 solved += 1;
                 if test.stop_when_steady
                     && step.speed_next_mps.to_bits() == v.to_bits()

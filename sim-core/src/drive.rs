@@ -11,7 +11,6 @@
 
 use crate::cycle::Cycle;
 use crate::powertrain::{Powertrain, StepPowers};
-use crate::solve::bisect;
 use crate::terrain::GroundContact;
 use crate::vehicle::Vehicle;
 
@@ -22,9 +21,15 @@ pub struct Advance<S> {
     /// Force delivered at the wheels (negative: held back by brakes or
     /// regeneration).
     pub wheel_force_n: f64,
-    /// The limit that bounded the step if it was saturated, else the force.
+    /// The limit that bounded the step if it was saturated (the force the
+    /// powertrain and the ground give at the speed the wheels turn at, at
+    /// the end speed where that force just meets the demand), else the
+    /// force.
     pub force_limit_n: f64,
     pub saturated: bool,
+    /// Of a saturated step that moved, its end speed less the root of its
+    /// force limit (see [`SaturationMemory`]); `None` otherwise.
+    pub below_limit_root_mps: Option<f64>,
     pub powers: StepPowers,
     pub state: S,
 }
@@ -78,6 +83,66 @@ impl StepContext<'_> {
 /// powertrain turns fast enough anyway.
 pub const MAX_SLIP: f64 = 0.98;
 
+/// What a step to an end speed asks of the powertrain.
+struct Demand {
+    force_n: f64,
+    mean_speed_mps: f64,
+    /// The speed the powertrain turns the wheels at: on soil they slip to
+    /// develop the thrust (Janosi-Hanamoto) and turn at `v/(1 − i)`, and
+    /// the difference is slip loss.
+    wheel_speed_mps: f64,
+    slip: f64,
+}
+
+/// The demand of a step from `v0_mps` to `v1_mps`, or `None` when the
+/// ground cannot carry its force.
+fn demand(ctx: &StepContext<'_>, v0_mps: f64, v1_mps: f64, dt_s: f64) -> Option<Demand> {
+    let f = ctx.force_n(v0_mps, v1_mps, dt_s);
+    if f > 0.0 && f > ctx.traction_limit_n() {
+        return None;
+    }
+    let v_mean = 0.5 * (v0_mps + v1_mps);
+    let slip = ctx.contact.slip_for_thrust(f)?;
+    if slip > MAX_SLIP {
+        return None;
+    }
+    Some(Demand {
+        force_n: f,
+        mean_speed_mps: v_mean,
+        wheel_speed_mps: v_mean / (1.0 - slip),
+        slip,
+    })
+}
+
+/// One trial of the forward path: the step from `v0_mps` to exactly
+/// `v1_mps` at constant acceleration, solved (the wheel force, the power
+/// flows with the slip loss, the state after), or `None` if the ground or
+/// the powertrain cannot deliver it. A saturated step of [`advance`] ends
+/// at the highest `v1_mps` this delivers.
+pub fn try_step<P: Powertrain>(
+    pt: &P,
+    ctx: &StepContext<'_>,
+    state: &P::State,
+    v0_mps: f64,
+    v1_mps: f64,
+    dt_s: f64,
+) -> Option<(f64, StepPowers, P::State)> {
+    let d = demand(ctx, v0_mps, v1_mps, dt_s)?;
+    let (mut powers, next) = pt.step_accelerating(
+        state,
+        d.force_n,
+        d.wheel_speed_mps,
+        (v1_mps - v0_mps) / dt_s,
+        dt_s,
+    )?;
+    if d.slip > 0.0 {
+        let loss = d.force_n * (d.wheel_speed_mps - d.mean_speed_mps).max(0.0);
+        powers.slip_loss_w = loss;
+        powers.wheel_power_w -= loss;
+    }
+    Some((d.force_n, powers, next))
+}
+
 /// Moves the truck from `v0_mps` toward `v_demand_mps` over `dt_s`.
 pub fn advance<P: Powertrain>(
     pt: &P,
@@ -87,104 +152,70 @@ pub fn advance<P: Powertrain>(
     v_demand_mps: f64,
     dt_s: f64,
 ) -> Advance<P::State> {
-    let traction = ctx.traction_limit_n();
+    advance_from(
+        pt,
+        ctx,
+        state,
+        v0_mps,
+        v_demand_mps,
+        dt_s,
+        &SaturationMemory::default(),
+    )
+}
+
+/// [`advance`] knowing what the saturated steps just before it did: in a
+/// run of saturated steps (an acceleration test, a climb) each step's
+/// answer is close to the last one's, which saves the search for the
+/// saturated speed most of its work. The answer is the same boundary
+/// either way, to within [`SATURATED_SPEED_TOL_MPS`]; the caller passes
+/// each step to [`SaturationMemory::record`].
+pub fn advance_from<P: Powertrain>(
+    pt: &P,
+    ctx: &StepContext<'_>,
+    state: &P::State,
+    v0_mps: f64,
+    v_demand_mps: f64,
+    dt_s: f64,
+    memory: &SaturationMemory,
+) -> Advance<P::State> {
     let force = ctx.force_n(v0_mps, v_demand_mps, dt_s);
-    // What a step to `v1` asks of the powertrain: the wheel force, the mean
-    // vehicle speed, the speed the wheels turn at and the slip, or `None`
-    // when the ground cannot carry the force. On soil the wheels slip to
-    // develop the thrust (Janosi-Hanamoto): the powertrain turns them at
-    // v/(1 − i), and the difference is slip loss.
-    let demand = |v1: f64| -> Option<(f64, f64, f64, f64)> {
-        let f = ctx.force_n(v0_mps, v1, dt_s);
-        if f > 0.0 && f > traction {
-            return None;
-        }
-        let v_mean = 0.5 * (v0_mps + v1);
-        let slip = ctx.contact.slip_for_thrust(f)?;
-        if slip > MAX_SLIP {
-            return None;
-        }
-        Some((f, v_mean, v_mean / (1.0 - slip), slip))
-    };
-    let attempt = |v1: f64| -> Option<(f64, StepPowers, P::State)> {
-        let (f, v_mean, v_wheel, slip) = demand(v1)?;
-        let (mut powers, next) =
-            pt.step_accelerating(state, f, v_wheel, (v1 - v0_mps) / dt_s, dt_s)?;
-        if slip > 0.0 {
-            let loss = f * (v_wheel - v_mean).max(0.0);
-            powers.slip_loss_w = loss;
-            powers.wheel_power_w -= loss;
-        }
-        Some((f, powers, next))
-    };
+    let attempt = |v1: f64| try_step(pt, ctx, state, v0_mps, v1, dt_s);
     if let Some((f, powers, next)) = attempt(v_demand_mps) {
         return Advance {
             speed_next_mps: v_demand_mps,
             wheel_force_n: f,
             force_limit_n: f,
             saturated: false,
+            below_limit_root_mps: None,
             powers,
             state: next,
         };
     }
-    // The fixed-point passes below often ask again at the speed they asked
-    // last (once the estimate has settled), and so does the result: a
-    // pure function, so the last answer is kept.
-    let last_limit: std::cell::Cell<Option<(u64, f64)>> = std::cell::Cell::new(None);
-    let limit_at = |v_mean: f64| {
-        if let Some((key, f)) = last_limit.get()
-            && key == v_mean.to_bits()
-        {
-            return f;
-        }
-        let f = traction.min(pt.max_wheel_force_n(state, v_mean, dt_s));
-        last_limit.set(Some((v_mean.to_bits(), f)));
-        f
+    // The step is saturated: find the highest end speed it can deliver.
+    // Feasibility falls as the trial end speed rises (the force it asks
+    // grows by the equivalent mass over the step, about 10^5 N per m/s,
+    // while the limit falls or holds), so the answer is a boundary, found
+    // to within `SATURATED_SPEED_TOL_MPS` from the feasible side.
+    let (root, limit_n) = limit_root_mps(pt, ctx, state, v0_mps, v_demand_mps, dt_s, memory);
+    let guess = root + memory.predicted_below_root_mps();
+    let feasible = |v1: f64| {
+        demand(ctx, v0_mps, v1, dt_s).is_some_and(|d| {
+            pt.can_step(
+                state,
+                d.force_n,
+                d.wheel_speed_mps,
+                (v1 - v0_mps) / dt_s,
+                dt_s,
+            )
+        })
     };
-    // Estimate the saturated speed from the limit and the resistances, a
-    // few fixed-point passes since both depend on the mean speed.
-    let mut v1 = v_demand_mps;
-    let r2 = ctx.vehicle.wheel_radius_m().powi(2);
-    for _ in 0..4 {
-        let v_mean = 0.5 * (v0_mps + v1);
-        let resist = ctx.force_n(v_mean, v_mean, dt_s);
-        // Held by the powertrain, the force also spins up what it gears to
-        // the wheels (a locked engine); held by the ground, it does not.
-        let (force_pt, inertia) = pt.max_wheel_force_and_inertia(state, v_mean, dt_s);
-        let accel = if traction < force_pt {
-            (traction - resist) / ctx.equivalent_mass_kg
-        } else {
-            (force_pt - resist) / (ctx.equivalent_mass_kg + inertia / r2)
-        };
-        // 0.01 % of the step's speed change inside the limit (50 µm/s on a
-        // 0.5 m/s step), so that rounding and the powertrain's own solver
-        // tolerances do not make the estimate infeasible and send it to
-        // the 40-step bisection.
-        let dv = accel * dt_s;
-        v1 = (v0_mps + dv - 1e-4 * dv.abs()).clamp(0.0, v_demand_mps);
-    }
-    let mut found = attempt(v1).map(|r| (v1, r));
-    if found.is_none() {
-        // Bisect between the estimate and a speed the powertrain can surely
-        // reach: standing still or coasting down.
-        if attempt(0.0).is_some() {
-            // Only feasibility matters to the bisection: ask for it without
-            // solving each trial step.
-            let feasible = |v1: f64| {
-                demand(v1).is_some_and(|(f, _, v_wheel, _)| {
-                    pt.can_step(state, f, v_wheel, (v1 - v0_mps) / dt_s, dt_s)
-                })
-            };
-            let (lo, _) = bisect(0.0, v1, 40, feasible);
-            found = attempt(lo).map(|r| (lo, r));
-        }
-    }
-    match found {
+    match bracket_feasible(guess, v_demand_mps, attempt, feasible) {
         Some((v1, (f, powers, next))) => Advance {
             speed_next_mps: v1,
             wheel_force_n: f,
-            force_limit_n: limit_at(0.5 * (v0_mps + v1)),
+            force_limit_n: limit_n,
             saturated: v1 < v_demand_mps || force > f,
+            below_limit_root_mps: Some(v1 - root),
             powers,
             state: next,
         },
@@ -198,12 +229,200 @@ pub fn advance<P: Powertrain>(
             Advance {
                 speed_next_mps: 0.0,
                 wheel_force_n: 0.0,
-                force_limit_n: limit_at(0.5 * v0_mps),
+                force_limit_n: limit_n,
                 saturated: true,
+                below_limit_root_mps: None,
                 powers,
                 state: next,
             }
         }
+    }
+}
+
+/// What the saturated steps just before a step did, for
+/// [`advance_from`]'s first guesses: the speed the last two gained and
+/// where each ended against the root of its force limit (below it where
+/// the powertrain's own decisions, not its limits, bound the step).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SaturationMemory {
+    last: Option<(f64, f64)>,
+    before: Option<(f64, f64)>,
+}
+
+impl SaturationMemory {
+    /// Remembers a step taken from `v0_mps`; a step that was not saturated
+    /// ends the run, and the memory with it.
+    pub fn record<S>(&mut self, v0_mps: f64, step: &Advance<S>) {
+        match step.below_limit_root_mps {
+            Some(below) if step.saturated => {
+                self.before = self.last;
+                self.last = Some((step.speed_next_mps - v0_mps, below));
+            }
+            _ => *self = Self::default(),
+        }
+    }
+
+    /// The speed the last saturated step gained.
+    fn last_gain_mps(&self) -> Option<f64> {
+        self.last.map(|(gain, _)| gain)
+    }
+
+    /// Where the next step should end against its force limit's root: the
+    /// last two steps' offsets extrapolated. Offsets within the tolerance
+    /// are the search's own scatter about a step bound by the limit, and
+    /// predict the root itself.
+    fn predicted_below_root_mps(&self) -> f64 {
+        let predicted = match (self.last, self.before) {
+            (Some((_, last)), Some((_, before))) => 2.0 * last - before,
+            (Some((_, last)), None) => last,
+            _ => 0.0,
+        };
+        if predicted.abs() < SATURATED_SPEED_TOL_MPS {
+            0.0
+        } else {
+            predicted
+        }
+    }
+}
+
+/// How close a saturated step's end speed comes to the highest end speed
+/// the step can deliver: never above it, and at most this below it. A
+/// micrometre per second changes the distance of a 0.1 s step by 0.1 µm
+/// and a 0-50 mph time by well under a microsecond; rounding in the
+/// powertrains' own solvers (their torque bisections) is far finer still,
+/// so the boundary is the powertrain's and not the search's.
+pub const SATURATED_SPEED_TOL_MPS: f64 = 1e-6;
+
+/// The end speed at which the force a step asks meets the force the
+/// powertrain and the ground can give, and that force: the root of the
+/// force margin, by the secant method from the speed the last saturated
+/// step gained (or from a Newton step off the demanded speed), clamped to
+/// `[0, v_demand_mps]`. The margin counts what
+/// the feasibility check counts: the wheels turn at the slipping speed on
+/// soil, a locked engine's inertia takes its share of the force, and the
+/// ground limits the thrust. It is only a guess for
+/// [`bracket_feasible`], which decides by the step itself; a powertrain
+/// whose feasibility differs from its force limit (a genset start the
+/// storage cannot carry) costs more checks, not a wrong answer.
+fn limit_root_mps<P: Powertrain>(
+    pt: &P,
+    ctx: &StepContext<'_>,
+    state: &P::State,
+    v0_mps: f64,
+    v_demand_mps: f64,
+    dt_s: f64,
+    memory: &SaturationMemory,
+) -> (f64, f64) {
+    let traction = ctx.traction_limit_n();
+    let r2 = ctx.vehicle.wheel_radius_m().powi(2);
+    let margin = |v1: f64| -> (f64, f64, f64) {
+        let f = ctx.force_n(v0_mps, v1, dt_s);
+        let v_mean = 0.5 * (v0_mps + v1);
+        let v_wheel = match ctx.contact.slip_for_thrust(f) {
+            Some(slip) if slip < 1.0 => v_mean / (1.0 - slip),
+            _ => v_mean,
+        };
+        let (force_pt, inertia) = pt.max_wheel_force_and_inertia(state, v_wheel, dt_s);
+        let accel = (v1 - v0_mps) / dt_s;
+        let held = (force_pt - inertia / r2 * accel.max(0.0)).min(traction);
+        // The margin's slope is dominated by the equivalent mass over the
+        // step; the inertia adds to it where the engine is locked.
+        let slope = (ctx.equivalent_mass_kg + inertia / r2) / dt_s;
+        (held - f, slope, force_pt.min(traction))
+    };
+    let clamp = |v: f64| v.clamp(0.0, v_demand_mps);
+    let mut x0 = clamp(memory.last_gain_mps().map_or(v_demand_mps, |g| v0_mps + g));
+    let (mut h0, slope0, mut limit_n) = margin(x0);
+    let mut x1 = clamp(x0 + h0 / slope0);
+    // The margin is smooth between the kinks of the limit (a gear change,
+    // the motor's corner speed), so a few secant steps settle it far below
+    // the tolerance; the iteration cap only bounds the cost at a kink.
+    for _ in 0..6 {
+        if (x1 - x0).abs() <= 0.05 * SATURATED_SPEED_TOL_MPS {
+            break;
+        }
+        let (h1, slope1, limit1) = margin(x1);
+        limit_n = limit1;
+        let secant = (h1 - h0) / (x1 - x0);
+        // A margin that does not fall (a kink, or a limit that jumps) has
+        // no secant root to trust: step by the dominant slope instead.
+        let step = if secant < 0.0 {
+            -h1 / secant
+        } else {
+            h1 / slope1
+        };
+        (x0, h0) = (x1, h1);
+        x1 = clamp(x1 + step);
+    }
+    (x1, limit_n)
+}
+
+/// The highest end speed in `[0, v_infeasible_mps)` whose step `solve`
+/// delivers, to within [`SATURATED_SPEED_TOL_MPS`], with the solved step;
+/// `None` if not even standing still can be delivered. Starts just below
+/// `guess` and widens the bracket from there by doubling steps until it
+/// holds the boundary, then bisects: two checks when the guess is good, a
+/// few dozen at worst. Speeds above the guess, expected to fail, ask the
+/// cheaper `feasible` (exactly whether `solve` succeeds); the others solve,
+/// so that the step finally taken need not be solved again. Assumes, like
+/// any bisection, that feasibility falls as the speed rises; a speed it
+/// returns is always one `solve` delivered.
+fn bracket_feasible<R>(
+    guess: f64,
+    v_infeasible_mps: f64,
+    solve: impl Fn(f64) -> Option<R>,
+    feasible: impl Fn(f64) -> bool,
+) -> Option<(f64, R)> {
+    let tol = SATURATED_SPEED_TOL_MPS;
+    let mut hi = v_infeasible_mps;
+    // Just inside the guess, so that a guess on the boundary itself is
+    // bracketed by the first two checks.
+    let first = (guess - 0.25 * tol).clamp(0.0, hi);
+    let mut step = 0.5 * tol;
+    let mut lo: (f64, Option<R>) = match (first < hi).then(|| solve(first)).flatten() {
+        Some(r) => {
+            let mut lo = (first, Some(r));
+            loop {
+                let x = lo.0 + step;
+                if x >= hi {
+                    break;
+                }
+                if feasible(x) {
+                    lo = (x, None);
+                    step *= 2.0;
+                } else {
+                    hi = x;
+                    break;
+                }
+            }
+            lo
+        }
+        None => {
+            hi = hi.min(first);
+            loop {
+                let x = (hi - step).max(0.0);
+                if let Some(r) = solve(x) {
+                    break (x, Some(r));
+                }
+                if x <= 0.0 {
+                    return None;
+                }
+                hi = x;
+                step *= 2.0;
+            }
+        }
+    };
+    while hi - lo.0 > tol {
+        let mid = 0.5 * (lo.0 + hi);
+        match solve(mid) {
+            Some(r) => lo = (mid, Some(r)),
+            None => hi = mid,
+        }
+    }
+    let (v, r) = lo;
+    match r {
+        Some(r) => Some((v, r)),
+        None => solve(v).map(|r| (v, r)),
     }
 }
 
@@ -389,6 +608,9 @@ pub fn drive<P: Powertrain>(
     let (mut loss_actual, mut loss_rated, mut over_rated_s, mut saturated_s) = (0.0, 0.0, 0.0, 0.0);
     let mut immobilized_s = 0.0;
     let (mut starts, mut start_fuel_kg) = (0_u32, 0.0);
+    // Where the trace cannot be followed for a while (a climb, a weak
+    // design off-road), consecutive saturated steps are alike.
+    let mut memory = SaturationMemory::default();
 
     for k in 0..n - 1 {
         let dt = t[k + 1] - t[k];
@@ -401,7 +623,8 @@ pub fn drive<P: Powertrain>(
             grade,
             contact: vehicle.contact(terrain, mass, grade),
         };
-        let step = advance(pt, &ctx, &state, v_now, v[k + 1], dt);
+        let step = advance_from(pt, &ctx, &state, v_now, v[k + 1], dt, &memory);
+        memory.record(v_now, &step);
         let p = &step.powers;
         ledger.add(p, dt);
         fuel_kg += p.fuel_rate_kgps * dt;

@@ -5,7 +5,9 @@ mod common;
 
 use common::{Trucks, fmtv, road, shared_cycle};
 use sim_core::accel::{AccelTest, accelerate};
-use sim_core::drive::drive;
+use sim_core::drive::{
+    SATURATED_SPEED_TOL_MPS, SaturationMemory, StepContext, advance, advance_from, drive, try_step,
+};
 use sim_core::powertrain::Powertrain;
 use sim_core::spec::ControllerKind;
 
@@ -145,4 +147,133 @@ fn bad_parameters_are_refused_naming_the_field() {
         sim_core::cycle::Cycle::new(vec![0.0, 1.0], vec![0.0, f64::NAN], vec![0.0, 0.0], road())
             .unwrap_err();
     assert_eq!(e.field, "cycle.speed_mps[1]");
+}
+
+/// The reference for a saturated step: 60 halvings of `[0, v_demand]` on
+/// whether the step to a trial speed can be delivered, a bracket of about
+/// 2e-17 m/s around the highest deliverable end speed.
+fn reference_saturated_speed<P: Powertrain>(
+    pt: &P,
+    ctx: &StepContext<'_>,
+    state: &P::State,
+    v0_mps: f64,
+    v_demand_mps: f64,
+    dt_s: f64,
+) -> (f64, f64) {
+    let (mut lo, mut hi) = (0.0, v_demand_mps);
+    assert!(try_step(pt, ctx, state, v0_mps, lo, dt_s).is_some());
+    assert!(try_step(pt, ctx, state, v0_mps, hi, dt_s).is_none());
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if try_step(pt, ctx, state, v0_mps, mid, dt_s).is_some() {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (lo, hi)
+}
+
+/// Full power from `v0_mps` over one 0.1 s step on `terrain` and `grade`:
+/// the forward path's saturated speed is deliverable, never above the
+/// reference boundary and at most `SATURATED_SPEED_TOL_MPS` below it,
+/// with or without the memory of a previous saturated step. Where the
+/// force limit is exact (`limit_bounds`: the series hybrid's motors, not
+/// the conventional truck's torque converter, whose slip the limit does
+/// not model) the step's force is within it.
+fn check_saturated_step<P: Powertrain>(
+    limit_bounds: bool,
+    vehicle: &sim_core::vehicle::Vehicle,
+    pt: &P,
+    state: P::State,
+    terrain: &sim_core::terrain::Terrain,
+    grade: f64,
+    v0_mps: f64,
+) {
+    let dt = 0.1;
+    let mass = vehicle.mass_kg(pt.mass_kg());
+    let ctx = StepContext {
+        vehicle,
+        mass_kg: mass,
+        equivalent_mass_kg: vehicle.equivalent_mass_kg(mass, pt.reflected_inertia_kgm2()),
+        grade,
+        contact: vehicle.contact(terrain, mass, grade),
+    };
+    let v_demand = v0_mps + 20.0 * dt;
+    let (lo, hi) = reference_saturated_speed(pt, &ctx, &state, v0_mps, v_demand, dt);
+    // A previous step that gained a little less, as in an acceleration run.
+    let before = advance(pt, &ctx, &state, v0_mps - 0.3, v0_mps + 1.7, dt);
+    let mut memory = SaturationMemory::default();
+    memory.record(v0_mps - 0.3, &before);
+    for step in [
+        advance(pt, &ctx, &state, v0_mps, v_demand, dt),
+        advance_from(pt, &ctx, &state, v0_mps, v_demand, dt, &memory),
+    ] {
+        let v = step.speed_next_mps;
+        assert!(step.saturated, "from {v0_mps} m/s at grade {grade}");
+        assert!(
+            v <= hi && v >= lo - SATURATED_SPEED_TOL_MPS,
+            "from {v0_mps} m/s at grade {grade}: {v} m/s against [{lo}, {hi}]"
+        );
+        let (force, _, _) =
+            try_step(pt, &ctx, &state, v0_mps, v, dt).expect("the speed reached is deliverable");
+        assert_eq!(force.to_bits(), step.wheel_force_n.to_bits());
+        // The reported limit is the force at the boundary: the step's own
+        // force is within what a micrometre per second more would ask.
+        assert!(
+            !limit_bounds || step.wheel_force_n <= step.force_limit_n + 1.0,
+            "from {v0_mps} m/s at grade {grade} on {}: {} N against a limit of {} N",
+            terrain.name,
+            step.wheel_force_n,
+            step.force_limit_n
+        );
+    }
+}
+
+#[test]
+fn a_saturated_step_ends_within_its_tolerance_of_the_exact_boundary() {
+    let t = Trucks::new(fmtv());
+    let series = t.series(ControllerKind::Ecms);
+    let soil = sim_core::terrain::terrain_by_name("level_cross_country").expect("built-in");
+    for v0 in [0.5, 4.0, 12.0, 20.0] {
+        check_saturated_step(
+            true,
+            &t.vehicle,
+            &series,
+            series.initial_state(v0),
+            &road(),
+            0.0,
+            v0,
+        );
+        check_saturated_step(
+            true,
+            &t.vehicle,
+            &series,
+            series.initial_state(v0),
+            &soil,
+            0.0,
+            v0,
+        );
+    }
+    // A storage run down to its floor: the genset's decisions, not the
+    // motors' limit, then bound the step.
+    let mut low = series.initial_state(10.0);
+    low.stored_j = series.ress().stored_at_soe(series.ress().soe_limits().0);
+    check_saturated_step(true, &t.vehicle, &series, low, &road(), 0.0, 10.0);
+    for v0 in [0.5, 2.0] {
+        check_saturated_step(
+            true,
+            &t.vehicle,
+            &series,
+            series.initial_state(v0),
+            &road(),
+            0.6,
+            v0,
+        );
+    }
+    let conventional = t.conventional();
+    for v0 in [0.5, 4.0, 12.0, 20.0] {
+        check_saturated_step(false, &t.vehicle, &conventional, (), &road(), 0.0, v0);
+        check_saturated_step(false, &t.vehicle, &conventional, (), &soil, 0.0, v0);
+    }
 }
