@@ -244,6 +244,49 @@ pub fn thrust_fraction(x: f64) -> f64 {
     }
 }
 
+/// The `x` in `[0, x_max]` at which [`thrust_fraction`] first reaches
+/// `target` (`x_max` where it never does), to within a few units in the
+/// last place and never below: Newton's method from `2·target`. The
+/// fraction is increasing and concave with `f(x) ≤ x/2`, so that start is
+/// left of the root and every Newton step stays left of it and climbs
+/// monotonically; a bisection of `[0, x_max]` would take some fifty
+/// evaluations where this takes about five.
+pub fn thrust_fraction_inverse(target: f64, x_max: f64) -> f64 {
+    if target <= 0.0 {
+        return 0.0;
+    }
+    if thrust_fraction(x_max) <= target {
+        return x_max;
+    }
+    let mut x = (2.0 * target).min(x_max);
+    for _ in 0..100 {
+        let f = thrust_fraction(x);
+        // f'(x) = (1 − (1 + x)·e^(−x)) / x², by its series where that
+        // difference cancels.
+        let slope = if x > 1e-3 {
+            let em1 = (-x).exp_m1();
+            (-em1 - x * (1.0 + em1)) / (x * x)
+        } else {
+            0.5 - x / 3.0 + x * x / 8.0
+        };
+        let step = (target - f) / slope;
+        x = (x + step).min(x_max);
+        if step <= 4.0 * f64::EPSILON * x {
+            break;
+        }
+    }
+    // Rounding can leave the last iterate a hair short of the target (the
+    // fraction is computed to about an ulp, and where it is flat many ulps
+    // of x share one value of it); the thrust at the slip returned must be
+    // at least the one asked, so step up by growing hairs until it is.
+    let mut bump = 4.0 * f64::EPSILON * x.max(f64::MIN_POSITIVE);
+    while x < x_max && thrust_fraction(x) < target {
+        x = (x + bump).min(x_max);
+        bump *= 2.0;
+    }
+    x
+}
+
 impl GroundContact {
     /// The most thrust the ground gives at up to 100 % slip: the Mohr-Coulomb
     /// limit on friction ground, Janosi-Hanamoto at slip 1 on soil; zero
@@ -272,17 +315,7 @@ impl GroundContact {
             return Some(0.0);
         };
         let target = thrust_n / self.max_traction_n;
-        // f rises monotonically with x from 0; bisect on x in [0, l/K].
-        let (mut lo, mut hi) = (0.0, r);
-        for _ in 0..48 {
-            let mid = 0.5 * (lo + hi);
-            if thrust_fraction(mid) < target {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        Some((hi / r).min(1.0))
+        Some((thrust_fraction_inverse(target, r) / r).min(1.0))
     }
 }
 
@@ -518,6 +551,35 @@ mod tests {
     }
 
     const FMTV_WEIGHT_N: f64 = 15_800.0 * G_MPS2;
+
+    /// The Newton inverse of the thrust fraction against a bisection run to
+    /// the last bit: the same root to 1e-13 of it, and never short of the
+    /// thrust asked, from a near-zero slip to near the fraction's limit.
+    #[test]
+    fn the_thrust_fraction_inverse_matches_an_exhaustive_bisection() {
+        for x_max in [0.5, 4.0, 30.0, 300.0] {
+            for k in 1..200 {
+                let target = thrust_fraction(x_max) * (k as f64 / 200.0).powi(3);
+                let (mut lo, mut hi) = (0.0, x_max);
+                for _ in 0..200 {
+                    let mid = 0.5 * (lo + hi);
+                    if thrust_fraction(mid) < target {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                let x = thrust_fraction_inverse(target, x_max);
+                assert!(
+                    (x - hi).abs() <= 1e-13 * hi.max(1.0),
+                    "x_max {x_max}, target {target}: {x} against {hi}"
+                );
+                assert!(thrust_fraction(x) >= target, "{x}: short of {target}");
+            }
+        }
+        assert_eq!(thrust_fraction_inverse(0.0, 4.0), 0.0);
+        assert_eq!(thrust_fraction_inverse(1.0, 4.0), 4.0);
+    }
 
     #[test]
     fn table1_terrains_are_valid_and_named() {
