@@ -14,6 +14,19 @@ use crate::powertrain::{Powertrain, StepPowers};
 use crate::terrain::GroundContact;
 use crate::vehicle::Vehicle;
 
+/// What the search for a saturated step's speed found, from which the next
+/// step's search starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SaturatedSearch {
+    /// The end speed less the root of the force margin: zero to within the
+    /// tolerance where the force limit bounds the step, below it where the
+    /// powertrain's own decisions do.
+    pub below_limit_root_mps: f64,
+    /// How fast the force margin falls with the end speed there, N per m/s
+    /// (negative): the secant's last slope.
+    pub margin_slope_n_per_mps: f64,
+}
+
 /// One step of the forward path.
 #[derive(Debug, Clone, Copy)]
 pub struct Advance<S> {
@@ -27,9 +40,9 @@ pub struct Advance<S> {
     /// force.
     pub force_limit_n: f64,
     pub saturated: bool,
-    /// Of a saturated step that moved, its end speed less the root of its
-    /// force limit (see [`SaturationMemory`]); `None` otherwise.
-    pub below_limit_root_mps: Option<f64>,
+    /// Of a saturated step that moved, what the search for its speed
+    /// found (see [`SaturationMemory`]); `None` otherwise.
+    pub search: Option<SaturatedSearch>,
     pub powers: StepPowers,
     pub state: S,
 }
@@ -186,7 +199,7 @@ pub fn advance_from<P: Powertrain>(
             wheel_force_n: f,
             force_limit_n: f,
             saturated: false,
-            below_limit_root_mps: None,
+            search: None,
             powers,
             state: next,
         };
@@ -196,7 +209,7 @@ pub fn advance_from<P: Powertrain>(
     // grows by the equivalent mass over the step, about 10^5 N per m/s,
     // while the limit falls or holds), so the answer is a boundary, found
     // to within `SATURATED_SPEED_TOL_MPS` from the feasible side.
-    let (root, limit_n) = limit_root_mps(pt, ctx, state, v0_mps, v_demand_mps, dt_s, memory);
+    let (root, limit_n, slope) = limit_root_mps(pt, ctx, state, v0_mps, v_demand_mps, dt_s, memory);
     let guess = root + memory.predicted_below_root_mps();
     let feasible = |v1: f64| {
         demand(ctx, v0_mps, v1, dt_s).is_some_and(|d| {
@@ -215,7 +228,10 @@ pub fn advance_from<P: Powertrain>(
             wheel_force_n: f,
             force_limit_n: limit_n,
             saturated: v1 < v_demand_mps || force > f,
-            below_limit_root_mps: Some(v1 - root),
+            search: Some(SaturatedSearch {
+                below_limit_root_mps: v1 - root,
+                margin_slope_n_per_mps: slope,
+            }),
             powers,
             state: next,
         },
@@ -231,7 +247,7 @@ pub fn advance_from<P: Powertrain>(
                 wheel_force_n: 0.0,
                 force_limit_n: limit_n,
                 saturated: true,
-                below_limit_root_mps: None,
+                search: None,
                 powers,
                 state: next,
             }
@@ -241,22 +257,21 @@ pub fn advance_from<P: Powertrain>(
 
 /// What the saturated steps just before a step did, for
 /// [`advance_from`]'s first guesses: the speed the last two gained and
-/// where each ended against the root of its force limit (below it where
-/// the powertrain's own decisions, not its limits, bound the step).
+/// what their searches found.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct SaturationMemory {
-    last: Option<(f64, f64)>,
-    before: Option<(f64, f64)>,
+    last: Option<(f64, SaturatedSearch)>,
+    before: Option<(f64, SaturatedSearch)>,
 }
 
 impl SaturationMemory {
     /// Remembers a step taken from `v0_mps`; a step that was not saturated
     /// ends the run, and the memory with it.
     pub fn record<S>(&mut self, v0_mps: f64, step: &Advance<S>) {
-        match step.below_limit_root_mps {
-            Some(below) if step.saturated => {
+        match step.search {
+            Some(search) if step.saturated => {
                 self.before = self.last;
-                self.last = Some((step.speed_next_mps - v0_mps, below));
+                self.last = Some((step.speed_next_mps - v0_mps, search));
             }
             _ => *self = Self::default(),
         }
@@ -267,14 +282,24 @@ impl SaturationMemory {
         self.last.map(|(gain, _)| gain)
     }
 
+    /// The last step's margin slope, a better first Newton step than the
+    /// equivalent mass alone: the limit's own fall with speed is in it.
+    fn last_slope_n_per_mps(&self) -> Option<f64> {
+        self.last
+            .map(|(_, s)| s.margin_slope_n_per_mps)
+            .filter(|s| *s < 0.0)
+    }
+
     /// Where the next step should end against its force limit's root: the
     /// last two steps' offsets extrapolated. Offsets within the tolerance
     /// are the search's own scatter about a step bound by the limit, and
     /// predict the root itself.
     fn predicted_below_root_mps(&self) -> f64 {
         let predicted = match (self.last, self.before) {
-            (Some((_, last)), Some((_, before))) => 2.0 * last - before,
-            (Some((_, last)), None) => last,
+            (Some((_, last)), Some((_, before))) => {
+                2.0 * last.below_limit_root_mps - before.below_limit_root_mps
+            }
+            (Some((_, last)), None) => last.below_limit_root_mps,
             _ => 0.0,
         };
         if predicted.abs() < SATURATED_SPEED_TOL_MPS {
@@ -294,7 +319,8 @@ impl SaturationMemory {
 pub const SATURATED_SPEED_TOL_MPS: f64 = 1e-6;
 
 /// The end speed at which the force a step asks meets the force the
-/// powertrain and the ground can give, and that force: the root of the
+/// powertrain and the ground can give, that force, and the margin's slope
+/// there: the root of the
 /// force margin, by the secant method from the speed the last saturated
 /// step gained (or from a Newton step off the demanded speed), clamped to
 /// `[0, v_demand_mps]`. The margin counts what
@@ -312,7 +338,7 @@ fn limit_root_mps<P: Powertrain>(
     v_demand_mps: f64,
     dt_s: f64,
     memory: &SaturationMemory,
-) -> (f64, f64) {
+) -> (f64, f64, f64) {
     let traction = ctx.traction_limit_n();
     let r2 = ctx.vehicle.wheel_radius_m().powi(2);
     let margin = |v1: f64| -> (f64, f64, f64) {
@@ -333,7 +359,8 @@ fn limit_root_mps<P: Powertrain>(
     let clamp = |v: f64| v.clamp(0.0, v_demand_mps);
     let mut x0 = clamp(memory.last_gain_mps().map_or(v_demand_mps, |g| v0_mps + g));
     let (mut h0, slope0, mut limit_n) = margin(x0);
-    let mut x1 = clamp(x0 + h0 / slope0);
+    let mut secant = memory.last_slope_n_per_mps().unwrap_or(-slope0);
+    let mut x1 = clamp(x0 - h0 / secant);
     // The margin is smooth between the kinks of the limit (a gear change,
     // the motor's corner speed), so a few secant steps settle it far below
     // the tolerance; the iteration cap only bounds the cost at a kink.
@@ -343,18 +370,15 @@ fn limit_root_mps<P: Powertrain>(
         }
         let (h1, slope1, limit1) = margin(x1);
         limit_n = limit1;
-        let secant = (h1 - h0) / (x1 - x0);
+        let chord = (h1 - h0) / (x1 - x0);
         // A margin that does not fall (a kink, or a limit that jumps) has
         // no secant root to trust: step by the dominant slope instead.
-        let step = if secant < 0.0 {
-            -h1 / secant
-        } else {
-            h1 / slope1
-        };
+        secant = if chord < 0.0 { chord } else { -slope1 };
+        let step = -h1 / secant;
         (x0, h0) = (x1, h1);
         x1 = clamp(x1 + step);
     }
-    (x1, limit_n)
+    (x1, limit_n, secant)
 }
 
 /// The highest end speed in `[0, v_infeasible_mps)` whose step `solve`
