@@ -134,7 +134,10 @@ fn assert_bitwise_equal(
 
 /// Designs that share an engine and generator share one genset line; what
 /// each gets must be exactly what a fresh evaluator, building everything
-/// for that design alone, computes.
+/// for that design alone, computes. The off-road acceleration test runs
+/// the saturated steps' search on slipping ground, from the memory of the
+/// steps before: a design evaluated after others must get what it gets
+/// alone there too.
 #[test]
 fn shared_genset_lines_give_what_each_design_computes_alone() {
     let cycle = root().join("data/cycles/cbdtruck.csv");
@@ -160,6 +163,12 @@ grade_pct = 60
 name = "cbd"
 kind = "cycle"
 cycle = "{cycle}"
+
+[[tests]]
+name = "offroad_accel"
+kind = "accel"
+terrain = "level_cross_country"
+inflation_kpa = 100
 
 [objectives]
 criteria = ["cbd.fuel_gal:min", "grade60.top_speed_mph:max"]
@@ -188,12 +197,20 @@ criteria = ["cbd.fuel_gal:min", "grade60.top_speed_mph:max"]
         assert_bitwise_equal(&baseline.metrics, &alone, "baseline");
         assert_eq!(baseline.tests[0].solved_steps, baseline.tests[0].time_steps);
         assert_eq!(baseline.tests[0].feasibility_calls, 0);
-        assert_eq!(profiled.tests.len(), 2);
+        assert_eq!(profiled.tests.len(), 3);
         // The cycle's steps are its intervals; each runs the step solver
         // at least once.
         let cbd = &profiled.tests[1];
         assert_eq!(cbd.time_steps as f64, alone["cbd.duration_s"]);
         assert!(cbd.step_calls >= cbd.time_steps, "{cbd:?}");
+        // Every step of the timed run off-road is saturated; a good first
+        // guess keeps its search to a few solves and checks a step.
+        let offroad = &profiled.tests[2];
+        assert!(
+            offroad.step_calls + offroad.feasibility_calls <= 8 * offroad.solved_steps,
+            "{offroad:?}"
+        );
+        assert!(alone["offroad_accel.distance_10s_m"] > 0.0);
     }
 }
 
