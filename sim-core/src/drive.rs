@@ -35,9 +35,9 @@ pub struct Advance<S> {
     /// regeneration).
     pub wheel_force_n: f64,
     /// The limit that bounded the step if it was saturated (the force the
-    /// powertrain and the ground give at the speed the wheels turn at, at
-    /// the end speed where that force just meets the demand), else the
-    /// force.
+    /// powertrain and the ground give at the speed the wheels turn at when
+    /// the step ends at the speed it reached, to within the search's
+    /// tolerance of that speed), else the force.
     pub force_limit_n: f64,
     pub saturated: bool,
     /// Of a saturated step that moved, what the search for its speed
@@ -226,7 +226,17 @@ pub fn advance_from<P: Powertrain>(
         Some((v1, (f, powers, next))) => Advance {
             speed_next_mps: v1,
             wheel_force_n: f,
-            force_limit_n: limit_n,
+            // The secant's limit is the one at the step's end speed when
+            // the step ended at the root; where something else bound it (a
+            // decision, or the motors' top speed as the wheels slip) the
+            // limit is asked again there.
+            force_limit_n: if (v1 - root).abs() <= SATURATED_SPEED_TOL_MPS {
+                limit_n
+            } else {
+                let v_wheel = demand(ctx, v0_mps, v1, dt_s).map_or(v1, |d| d.wheel_speed_mps);
+                pt.max_wheel_force_n(state, v_wheel, dt_s)
+                    .min(ctx.traction_limit_n())
+            },
             saturated: v1 < v_demand_mps || force > f,
             search: Some(SaturatedSearch {
                 below_limit_root_mps: v1 - root,

@@ -174,14 +174,15 @@ fn reference_saturated_speed<P: Powertrain>(
     (lo, hi)
 }
 
-/// Full power from `v0_mps` over one 0.1 s step on `terrain` and `grade`:
-/// the forward path's saturated speed is deliverable, never above the
-/// reference boundary and at most `SATURATED_SPEED_TOL_MPS` below it,
-/// with or without the memory of a previous saturated step. Where the
-/// force limit is exact (`limit_bounds`: the series hybrid's motors, not
-/// the conventional truck's torque converter, whose slip the limit does
-/// not model) the step's force is within it.
-fn check_saturated_step<P: Powertrain>(
+/// Full power from `v0_mps` for six 0.1 s steps on `terrain` and `grade`,
+/// as an acceleration test runs: each step's saturated speed, found from
+/// the memory of the steps before (and for the first, also without it), is
+/// deliverable, never above the reference boundary and at most
+/// `SATURATED_SPEED_TOL_MPS` below it. Where the force limit is exact
+/// (`limit_bounds`: the series hybrid's motors, not the conventional
+/// truck's torque converter, whose slip the limit does not model) the
+/// step's force is within the limit it reports.
+fn check_saturated_steps<P: Powertrain>(
     limit_bounds: bool,
     vehicle: &sim_core::vehicle::Vehicle,
     pt: &P,
@@ -199,34 +200,39 @@ fn check_saturated_step<P: Powertrain>(
         grade,
         contact: vehicle.contact(terrain, mass, grade),
     };
-    let v_demand = v0_mps + 20.0 * dt;
-    let (lo, hi) = reference_saturated_speed(pt, &ctx, &state, v0_mps, v_demand, dt);
-    // A previous step that gained a little less, as in an acceleration run.
-    let before = advance(pt, &ctx, &state, v0_mps - 0.3, v0_mps + 1.7, dt);
+    let (mut v, mut state) = (v0_mps, state);
     let mut memory = SaturationMemory::default();
-    memory.record(v0_mps - 0.3, &before);
-    for step in [
-        advance(pt, &ctx, &state, v0_mps, v_demand, dt),
-        advance_from(pt, &ctx, &state, v0_mps, v_demand, dt, &memory),
-    ] {
-        let v = step.speed_next_mps;
-        assert!(step.saturated, "from {v0_mps} m/s at grade {grade}");
-        assert!(
-            v <= hi && v >= lo - SATURATED_SPEED_TOL_MPS,
-            "from {v0_mps} m/s at grade {grade}: {v} m/s against [{lo}, {hi}]"
-        );
-        let (force, _, _) =
-            try_step(pt, &ctx, &state, v0_mps, v, dt).expect("the speed reached is deliverable");
-        assert_eq!(force.to_bits(), step.wheel_force_n.to_bits());
-        // The reported limit is the force at the boundary: the step's own
-        // force is within what a micrometre per second more would ask.
-        assert!(
-            !limit_bounds || step.wheel_force_n <= step.force_limit_n + 1.0,
-            "from {v0_mps} m/s at grade {grade} on {}: {} N against a limit of {} N",
-            terrain.name,
-            step.wheel_force_n,
-            step.force_limit_n
-        );
+    for k in 0..6 {
+        let v_demand = v + 20.0 * dt;
+        let (lo, hi) = reference_saturated_speed(pt, &ctx, &state, v, v_demand, dt);
+        let with_memory = advance_from(pt, &ctx, &state, v, v_demand, dt, &memory);
+        let mut steps = vec![with_memory];
+        if k == 0 {
+            steps.push(advance(pt, &ctx, &state, v, v_demand, dt));
+        }
+        for step in &steps {
+            let reached = step.speed_next_mps;
+            let at = format!("step {k} from {v} m/s at grade {grade} on {}", terrain.name);
+            assert!(step.saturated, "{at}");
+            assert!(
+                reached <= hi && reached >= lo - SATURATED_SPEED_TOL_MPS,
+                "{at}: {reached} m/s against [{lo}, {hi}]"
+            );
+            let (force, _, _) = try_step(pt, &ctx, &state, v, reached, dt)
+                .expect("the speed reached is deliverable");
+            assert_eq!(force.to_bits(), step.wheel_force_n.to_bits());
+            // The reported limit is the force at the boundary: the step's
+            // own force is within what a micrometre per second more asks.
+            assert!(
+                !limit_bounds || step.wheel_force_n <= step.force_limit_n + 1.0,
+                "{at}: {} N against a limit of {} N",
+                step.wheel_force_n,
+                step.force_limit_n
+            );
+        }
+        memory.record(v, &with_memory);
+        v = with_memory.speed_next_mps;
+        state = with_memory.state;
     }
 }
 
@@ -236,7 +242,7 @@ fn a_saturated_step_ends_within_its_tolerance_of_the_exact_boundary() {
     let series = t.series(ControllerKind::Ecms);
     let soil = sim_core::terrain::terrain_by_name("level_cross_country").expect("built-in");
     for v0 in [0.5, 4.0, 12.0, 20.0] {
-        check_saturated_step(
+        check_saturated_steps(
             true,
             &t.vehicle,
             &series,
@@ -245,7 +251,7 @@ fn a_saturated_step_ends_within_its_tolerance_of_the_exact_boundary() {
             0.0,
             v0,
         );
-        check_saturated_step(
+        check_saturated_steps(
             true,
             &t.vehicle,
             &series,
@@ -259,9 +265,9 @@ fn a_saturated_step_ends_within_its_tolerance_of_the_exact_boundary() {
     // motors' limit, then bound the step.
     let mut low = series.initial_state(10.0);
     low.stored_j = series.ress().stored_at_soe(series.ress().soe_limits().0);
-    check_saturated_step(true, &t.vehicle, &series, low, &road(), 0.0, 10.0);
+    check_saturated_steps(true, &t.vehicle, &series, low, &road(), 0.0, 10.0);
     for v0 in [0.5, 2.0] {
-        check_saturated_step(
+        check_saturated_steps(
             true,
             &t.vehicle,
             &series,
@@ -273,7 +279,7 @@ fn a_saturated_step_ends_within_its_tolerance_of_the_exact_boundary() {
     }
     let conventional = t.conventional();
     for v0 in [0.5, 4.0, 12.0, 20.0] {
-        check_saturated_step(false, &t.vehicle, &conventional, (), &road(), 0.0, v0);
-        check_saturated_step(false, &t.vehicle, &conventional, (), &soil, 0.0, v0);
+        check_saturated_steps(false, &t.vehicle, &conventional, (), &road(), 0.0, v0);
+        check_saturated_steps(false, &t.vehicle, &conventional, (), &soil, 0.0, v0);
     }
 }
