@@ -143,9 +143,10 @@ pub trait Powertrain {
 
     /// Whether [`Powertrain::step_accelerating`] would succeed, without
     /// necessarily solving the step: exactly `step_accelerating(..).is_some()`,
-    /// which is the default. A saturated step of the drive loop bisects on
-    /// this, about 40 times, so a powertrain whose energy management is
-    /// costly refuses what its limits alone refuse.
+    /// which is the default. A saturated step of the drive loop asks this of
+    /// the trial speeds above its first guess, which are expected to fail,
+    /// so a powertrain whose energy management is costly refuses what its
+    /// limits alone refuse.
     fn can_step(
         &self,
         state: &Self::State,

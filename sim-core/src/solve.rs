@@ -1,7 +1,10 @@
-//! The one root-finding tool the models share: bisection on a monotone
+//! The root-finding tool the models share: bisection on a monotone
 //! predicate. It is slow next to Newton's method but cannot fail, diverge or
-//! leave its bracket, which is what a simulator that must never fail needs;
-//! it only runs off the hot path (saturated steps, per-design setup).
+//! leave its bracket, which is what a simulator that must never fail needs.
+//! The two searches on the hot path are their models' own and keep that
+//! property by other means: the saturated step's speed (`drive.rs`, a
+//! secant guess checked by a bracket) and the slip for a thrust
+//! (`terrain.rs`, Newton's method that can only climb toward the root).
 
 /// Bisects `[a, b]` for the boundary of `holds`, which is true at `a` and
 /// false at `b` (or the other way round), over `iterations` halvings.
