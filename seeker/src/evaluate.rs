@@ -263,13 +263,15 @@ impl Evaluator {
         let engine = &self.truck.base_engine;
         let vehicle = spec.vehicle(engine).map_err(|e| e.to_string())?;
         // Tire pressure changes the running gear only, so each test's
-        // vehicle is cheap to make and the powertrain is built once.
+        // vehicle is cheap to make and the powertrain is built once; the
+        // stock truck, whose mass every vehicle carries, is not built again
+        // for each pressure (it is a third of a design's build).
         let mut vehicles = Vec::with_capacity(self.tests.len());
         for t in &self.tests {
             vehicles.push(match t.inflation_pressure_pa {
                 None => vehicle.clone(),
                 Some(_) => with_pressure(&spec, t.inflation_pressure_pa)
-                    .vehicle(engine)
+                    .vehicle_with_stock_mass(vehicle.stock_powertrain_mass_kg())
                     .map_err(|e| e.to_string())?,
             });
         }

@@ -339,12 +339,23 @@ impl TruckSpec {
     /// The vehicle, with the stock conventional powertrain's mass as the
     /// reference for "increase in powertrain mass".
     pub fn vehicle(&self, base_engine: &Engine) -> Result<Vehicle, ParamError> {
-        let v = &self.vehicle;
         let stock = self.stock_conventional(base_engine)?;
+        self.vehicle_with_stock_mass(stock.mass_kg())
+    }
+
+    /// [`TruckSpec::vehicle`] given the mass of the stock powertrain, which
+    /// nothing of the vehicle table (the tires included) enters: how an
+    /// evaluator makes a test's vehicle at another tire pressure without
+    /// building the stock truck again.
+    pub fn vehicle_with_stock_mass(
+        &self,
+        stock_powertrain_mass_kg: f64,
+    ) -> Result<Vehicle, ParamError> {
+        let v = &self.vehicle;
         Vehicle::new(VehicleParams {
             curb_mass_kg: v.curb_mass_kg,
             payload_kg: v.payload_kg,
-            stock_powertrain_mass_kg: stock.mass_kg(),
+            stock_powertrain_mass_kg,
             drag_coefficient: v.drag_coefficient,
             frontal_area_m2: v.frontal_area_m2,
             air_density_kgpm3: v.air_density_kgpm3,

@@ -13,7 +13,7 @@ use crate::terrain::{GroundContact, RunningGear, Terrain};
 pub const GRAVITY_MPS2: f64 = 9.80665;
 
 /// Parameters of the vehicle that do not depend on the powertrain.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Vehicle {
     glider_mass_kg: f64,
     payload_kg: f64,

@@ -348,3 +348,19 @@ fn where_no_slip_gives_the_thrust_the_truck_is_reported_immobilized() {
     );
     assert!(out.metrics.distance_m < 1.0);
 }
+
+/// A vehicle at another tire pressure made from the stock mass of the
+/// first is the vehicle built from scratch at that pressure, field for
+/// field: the stock truck does not depend on the tires.
+#[test]
+fn a_vehicle_at_another_pressure_needs_no_new_stock_truck() {
+    let t = Trucks::new(fmtv());
+    let mut soft = t.spec.clone();
+    soft.vehicle.tires.inflation_pressure_pa = 100_000.0;
+    let from_scratch = soft.vehicle(&t.engine).unwrap();
+    let reused = soft
+        .vehicle_with_stock_mass(t.vehicle.stock_powertrain_mass_kg())
+        .unwrap();
+    assert_eq!(reused, from_scratch);
+    assert_ne!(reused, t.vehicle, "the pressure changes the running gear");
+}
