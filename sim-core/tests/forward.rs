@@ -5,7 +5,9 @@ mod common;
 
 use common::{Trucks, fmtv, road, shared_cycle};
 use sim_core::accel::{AccelTest, accelerate};
-use sim_core::drive::drive;
+use sim_core::drive::{
+    SATURATED_SPEED_TOL_MPS, SaturationMemory, StepContext, advance, advance_from, drive, try_step,
+};
 use sim_core::powertrain::Powertrain;
 use sim_core::spec::ControllerKind;
 
@@ -196,4 +198,139 @@ fn a_small_nimh_pack_does_not_stall_the_hybrid_below_30_mph() {
     );
     let t30 = a.time_0_30mph_s.expect("reaches 30 mph");
     assert!(t30 > 2.0 && t30 < 20.0, "0-30 mph in {t30} s");
+}
+
+/// The reference for a saturated step: 60 halvings of `[0, v_demand]` on
+/// whether the step to a trial speed can be delivered, a bracket of about
+/// 2e-17 m/s around the highest deliverable end speed.
+fn reference_saturated_speed<P: Powertrain>(
+    pt: &P,
+    ctx: &StepContext<'_>,
+    state: &P::State,
+    v0_mps: f64,
+    v_demand_mps: f64,
+    dt_s: f64,
+) -> (f64, f64) {
+    let (mut lo, mut hi) = (0.0, v_demand_mps);
+    assert!(try_step(pt, ctx, state, v0_mps, lo, dt_s).is_some());
+    assert!(try_step(pt, ctx, state, v0_mps, hi, dt_s).is_none());
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if try_step(pt, ctx, state, v0_mps, mid, dt_s).is_some() {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (lo, hi)
+}
+
+/// Full power from `v0_mps` for six 0.1 s steps on `terrain` and `grade`,
+/// as an acceleration test runs: each step's saturated speed, found from
+/// the memory of the steps before (and for the first, also without it), is
+/// deliverable, never above the reference boundary and at most
+/// `SATURATED_SPEED_TOL_MPS` below it. Where the force limit is exact
+/// (`limit_bounds`: the series hybrid's motors, not the conventional
+/// truck's torque converter, whose slip the limit does not model) the
+/// step's force is within the limit it reports.
+fn check_saturated_steps<P: Powertrain>(
+    limit_bounds: bool,
+    vehicle: &sim_core::vehicle::Vehicle,
+    pt: &P,
+    state: P::State,
+    terrain: &sim_core::terrain::Terrain,
+    grade: f64,
+    v0_mps: f64,
+) {
+    let dt = 0.1;
+    let mass = vehicle.mass_kg(pt.mass_kg());
+    let ctx = StepContext {
+        vehicle,
+        mass_kg: mass,
+        equivalent_mass_kg: vehicle.equivalent_mass_kg(mass, pt.reflected_inertia_kgm2()),
+        grade,
+        contact: vehicle.contact(terrain, mass, grade),
+    };
+    let (mut v, mut state) = (v0_mps, state);
+    let mut memory = SaturationMemory::default();
+    for k in 0..6 {
+        let v_demand = v + 20.0 * dt;
+        let (lo, hi) = reference_saturated_speed(pt, &ctx, &state, v, v_demand, dt);
+        let with_memory = advance_from(pt, &ctx, &state, v, v_demand, dt, &memory);
+        let mut steps = vec![with_memory];
+        if k == 0 {
+            steps.push(advance(pt, &ctx, &state, v, v_demand, dt));
+        }
+        for step in &steps {
+            let reached = step.speed_next_mps;
+            let at = format!("step {k} from {v} m/s at grade {grade} on {}", terrain.name);
+            assert!(step.saturated, "{at}");
+            assert!(
+                reached <= hi && reached >= lo - SATURATED_SPEED_TOL_MPS,
+                "{at}: {reached} m/s against [{lo}, {hi}]"
+            );
+            let (force, _, _) = try_step(pt, &ctx, &state, v, reached, dt)
+                .expect("the speed reached is deliverable");
+            assert_eq!(force.to_bits(), step.wheel_force_n.to_bits());
+            // The reported limit is the force at the boundary: the step's
+            // own force is within what a micrometre per second more asks.
+            assert!(
+                !limit_bounds || step.wheel_force_n <= step.force_limit_n + 1.0,
+                "{at}: {} N against a limit of {} N",
+                step.wheel_force_n,
+                step.force_limit_n
+            );
+        }
+        memory.record(v, &with_memory);
+        v = with_memory.speed_next_mps;
+        state = with_memory.state;
+    }
+}
+
+#[test]
+fn a_saturated_step_ends_within_its_tolerance_of_the_exact_boundary() {
+    let t = Trucks::new(fmtv());
+    let series = t.series(ControllerKind::Ecms);
+    let soil = sim_core::terrain::terrain_by_name("level_cross_country").expect("built-in");
+    for v0 in [0.5, 4.0, 12.0, 20.0] {
+        check_saturated_steps(
+            true,
+            &t.vehicle,
+            &series,
+            series.initial_state(v0),
+            &road(),
+            0.0,
+            v0,
+        );
+        check_saturated_steps(
+            true,
+            &t.vehicle,
+            &series,
+            series.initial_state(v0),
+            &soil,
+            0.0,
+            v0,
+        );
+    }
+    // A storage run down to its floor: the genset's decisions, not the
+    // motors' limit, then bound the step.
+    let mut low = series.initial_state(10.0);
+    low.stored_j = series.ress().stored_at_soe(series.ress().soe_limits().0);
+    check_saturated_steps(true, &t.vehicle, &series, low, &road(), 0.0, 10.0);
+    for v0 in [0.5, 2.0] {
+        check_saturated_steps(
+            true,
+            &t.vehicle,
+            &series,
+            series.initial_state(v0),
+            &road(),
+            0.6,
+            v0,
+        );
+    }
+    let conventional = t.conventional();
+    for v0 in [0.5, 4.0, 12.0, 20.0] {
+        check_saturated_steps(false, &t.vehicle, &conventional, (), &road(), 0.0, v0);
+        check_saturated_steps(false, &t.vehicle, &conventional, (), &soil, 0.0, v0);
+    }
 }
