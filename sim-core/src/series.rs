@@ -17,7 +17,7 @@ use crate::genset::{GensetDynamics, GensetDynamicsParams, Transition};
 use crate::machine::Machine;
 use crate::powertrain::{Powertrain, StepPowers};
 use crate::ress::Ress;
-use crate::solve::bisect;
+use crate::solve::false_position;
 
 /// Plain values for [`Series::new`].
 #[derive(Debug, Clone)]
@@ -153,9 +153,9 @@ impl GensetLine {
                 if output(w, cap) < target * (1.0 - 1e-9) {
                     continue;
                 }
-                // Output rises with torque over the usable range: bisect,
+                // Output rises with torque over the usable range: find it by false position,
                 // keeping the side that delivers at least the target.
-                let t_gen = bisect(cap, 0.0, 50, |t| output(w, t) >= target).0;
+                let t_gen = false_position(cap, 0.0, cap * 1e-14, |t| target - output(w, t)).0;
                 let op = generator.operate(w, -t_gen);
                 let t_eng = t_gen + mech_acc_w / w;
                 let fuel = engine.fuel_rate_kgps(w, t_eng);
@@ -771,7 +771,8 @@ impl Series {
                 // friction brakes take the rest.
                 let mut tm = (wheel_torque_each * eta / ratio).max(-peak);
                 if draw(tm) < -absorb_limit_w {
-                    tm = bisect(0.0, tm, 40, |t| draw(t) >= -absorb_limit_w).0;
+                    let tol = tm.abs() * 1e-12;
+                    tm = false_position(0.0, tm, tol, |t| -absorb_limit_w - draw(t)).0;
                 }
                 let shaft = self.n_motors * tm * wm;
                 (tm, shaft / eta)
@@ -874,7 +875,8 @@ impl Series {
         } else if draw(0.0) > motor_budget_w {
             0.0
         } else {
-            bisect(0.0, peak, 40, |t| draw(t) <= motor_budget_w).0
+            // To 1e-12 of the peak torque, as 40 halvings reached.
+            false_position(0.0, peak, peak * 1e-12, |t| draw(t) - motor_budget_w).0
         };
         Some(self.n_motors * tm * ratio * p.driveline_efficiency / p.wheel_radius_m)
     }
