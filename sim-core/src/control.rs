@@ -240,8 +240,13 @@ impl Options {
         let mut any_on = false;
         let mut strongest: Option<(usize, f64)> = None;
         // A level the engine cannot reach within the step is not open.
+        let row = pt.genset_row(state, dt_s).map(|r| r.0);
         for (i, slot) in net_w.iter_mut().enumerate().take(points.len()) {
-            if let Some(net) = pt.genset_net_w(state, Decision::On(i), dt_s) {
+            let net = match row {
+                Some(r) => (!r[i].is_nan()).then_some(r[i]),
+                None => pt.genset_net_w(state, Decision::On(i), dt_s),
+            };
+            if let Some(net) = net {
                 if strongest.is_none_or(|s| net > s.1) {
                     strongest = Some((i, net));
                 }
@@ -397,8 +402,12 @@ fn ecms(
     } else {
         pt.dynamics().params.start_fuel_kg / dt_s
     };
+    let ramp_row = pt.genset_row(state, dt_s).map(|r| r.1);
     for (i, net_w) in options.levels() {
-        let ramp_fuel = pt.ramp_fuel_kgps(state, i, dt_s);
+        let ramp_fuel = match ramp_row {
+            Some(r) => r[i],
+            None => pt.ramp_fuel_kgps(state, i, dt_s),
+        };
         let c = cost(
             net_w,
             points[i].fuel_rate_kgps + ramp_fuel + start_fuel_kgps,

@@ -552,6 +552,17 @@ impl Series {
         }
     }
 
+    /// Every level's net bus power (`NaN` where it is out of reach) and
+    /// speed-up fuel from `state`, if the step length is tabulated: the
+    /// controllers read a whole row at once.
+    #[inline]
+    pub(crate) fn genset_row(&self, state: &SeriesState, dt_s: f64) -> Option<(&[f64], &[f64])> {
+        let t = self.table(dt_s)?;
+        let n = self.levels();
+        let at = self.state_row(state) * n;
+        Some((&t.net_w[at..at + n], &t.ramp_fuel_kgps[at..at + n]))
+    }
+
     /// The fuel above the level's own that going to level `i` from `state`
     /// burns to speed the shaft up (0 where it does not, or cannot).
     #[inline]
