@@ -365,7 +365,7 @@ fn start_summary(
         summary.done,
         summary.rejected,
         summary.failed,
-        summary.survivors.len(),
+        summary.survivors,
         summary.elapsed.as_secs_f64(),
         summary.db,
     )

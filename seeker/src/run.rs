@@ -28,7 +28,7 @@ use crate::evaluate::{Evaluator, SetupError};
 use crate::files::{Bundle, Disk, Files, Recording};
 use crate::job::{Design, Evaluate, JobSpec, Metrics};
 use crate::space::{Sense, Space, SpaceError};
-use crate::store::{AnyStore, RunMeta, Store, StoreError, StoredResult, Verdict};
+use crate::store::{AnyStore, RunMeta, Store, StoreError, Verdict};
 use crate::worker::{WorkerOptions, run_worker};
 
 /// How long a finished run keeps serving before it exits: a few of the
@@ -281,7 +281,9 @@ pub struct RunSummary {
     pub done: u64,
     pub rejected: u64,
     pub failed: u64,
-    pub survivors: Vec<StoredResult>,
+    /// How many designs survive. A count, not the results: the survivors
+    /// can be many, and `survivors` and `export` read them when asked.
+    pub survivors: u64,
     pub elapsed: Duration,
 }
 
@@ -513,7 +515,7 @@ pub async fn start(
         done: counts.done,
         rejected: counts.rejected,
         failed: counts.failed,
-        survivors: core.store().survivors().await?,
+        survivors: core.store().survivor_count().await?,
         elapsed: started.elapsed(),
     })
 }

@@ -5,28 +5,17 @@
 //! (`examples/fmtv.toml`). One parameter set for every cycle: no per-cycle
 //! tuning. Run with `cargo run --release -p sim-core --example ecms_sweep`.
 
+mod public_cycles;
+
+use public_cycles::cycle;
 use sim_core::Engine;
 use sim_core::control::EcmsParams;
 use sim_core::cycle::Cycle;
 use sim_core::drive::drive;
 use sim_core::optimal::{DpGrid, optimal_drive};
 use sim_core::spec::{ControllerKind, TruckSpec};
-use sim_core::terrain::terrain_by_name;
 
 const CYCLES: [&str; 4] = ["uddshdv", "manhattan", "cbdtruck", "epa_ph2_transient"];
-
-fn cycle(name: &str) -> Cycle {
-    let path = format!("{}/../data/cycles/{name}.csv", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let (mut t, mut v, mut g) = (vec![], vec![], vec![]);
-    for line in text.lines().skip(1) {
-        let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
-        t.push(f[0]);
-        v.push(f[1]);
-        g.push(f[2]);
-    }
-    Cycle::new(t, v, g, terrain_by_name("hard_road").unwrap()).unwrap()
-}
 
 fn main() {
     let base: TruckSpec = toml::from_str(include_str!("../../examples/fmtv.toml")).unwrap();

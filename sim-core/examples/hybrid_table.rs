@@ -5,12 +5,13 @@
 //! example FMTV (`examples/fmtv.toml`). Run with
 //! `cargo run --release -p sim-core --example hybrid_table`.
 
+mod public_cycles;
+
+use public_cycles::cycle;
 use sim_core::Engine;
-use sim_core::cycle::Cycle;
 use sim_core::drive::{DriveOutcome, drive};
 use sim_core::optimal::{DpGrid, optimal_drive};
 use sim_core::spec::{ControllerKind, TruckSpec};
-use sim_core::terrain::terrain_by_name;
 
 const CYCLES: [&str; 5] = [
     "uddshdv",
@@ -19,19 +20,6 @@ const CYCLES: [&str; 5] = [
     "epa_ph2_transient",
     "epa_ph2_urban_55mph",
 ];
-
-fn cycle(name: &str) -> Cycle {
-    let path = format!("{}/../data/cycles/{name}.csv", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let (mut t, mut v, mut g) = (vec![], vec![], vec![]);
-    for line in text.lines().skip(1) {
-        let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
-        t.push(f[0]);
-        v.push(f[1]);
-        g.push(f[2]);
-    }
-    Cycle::new(t, v, g, terrain_by_name("hard_road").unwrap()).unwrap()
-}
 
 /// Charge-corrected fuel, starts and net storage energy over fuel energy
 /// (SAE J2711's charge-sustaining measure).

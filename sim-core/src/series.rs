@@ -65,6 +65,35 @@ pub struct GensetPoint {
     pub inverter_loss_w: f64,
 }
 
+impl GensetPoint {
+    /// The genset's steady point at shaft speed `w` with the generator
+    /// taking `gen_torque_nm` and the engine carrying `mech_acc_w` of
+    /// accessories besides: the points of the line, and the generator's
+    /// share while a speed-up takes the engine to full load.
+    fn at(
+        engine: &Engine,
+        generator: &Machine,
+        mech_acc_w: f64,
+        w: f64,
+        gen_torque_nm: f64,
+    ) -> Self {
+        let op = generator.operate(w, -gen_torque_nm);
+        let t_eng = gen_torque_nm + mech_acc_w / w;
+        let fuel = engine.fuel_rate_kgps(w, t_eng);
+        let fuel_power = fuel * engine.fuel_lhv_jpkg();
+        GensetPoint {
+            electric_power_w: -op.dc_power_w,
+            engine_speed_radps: w,
+            engine_torque_nm: t_eng,
+            fuel_rate_kgps: fuel,
+            fuel_power_w: fuel_power,
+            engine_loss_w: fuel_power - t_eng * w,
+            generator_loss_w: op.machine_loss_w,
+            inverter_loss_w: op.inverter_loss_w,
+        }
+    }
+}
+
 /// What one decision makes of the genset over a step
 /// ([`Series::genset_step`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -153,23 +182,11 @@ impl GensetLine {
                 if output(w, cap) < target * (1.0 - 1e-9) {
                     continue;
                 }
-                // Output rises with torque over the usable range: find it by false position,
-                // keeping the side that delivers at least the target.
+                // Output rises with torque over the usable range: find it by
+                // false position, keeping the side that delivers at least the
+                // target.
                 let t_gen = false_position(cap, 0.0, cap * 1e-14, |t| target - output(w, t)).0;
-                let op = generator.operate(w, -t_gen);
-                let t_eng = t_gen + mech_acc_w / w;
-                let fuel = engine.fuel_rate_kgps(w, t_eng);
-                let fuel_power = fuel * engine.fuel_lhv_jpkg();
-                let p = GensetPoint {
-                    electric_power_w: -op.dc_power_w,
-                    engine_speed_radps: w,
-                    engine_torque_nm: t_eng,
-                    fuel_rate_kgps: fuel,
-                    fuel_power_w: fuel_power,
-                    engine_loss_w: fuel_power - t_eng * w,
-                    generator_loss_w: op.machine_loss_w,
-                    inverter_loss_w: op.inverter_loss_w,
-                };
+                let p = GensetPoint::at(engine, generator, mech_acc_w, w, t_gen);
                 if best.is_none_or(|q| p.fuel_rate_kgps < q.fuel_rate_kgps) {
                     best = Some(p);
                 }
@@ -680,7 +697,13 @@ impl Series {
         if gen_torque < 0.0 {
             return None;
         }
-        let point = self.point_at(w, gen_torque);
+        let point = GensetPoint::at(
+            &self.p.engine,
+            &self.p.generator,
+            self.p.mechanical_accessory_power_w,
+            w,
+            gen_torque,
+        );
         let ramp_fuel = if FUEL {
             (self.p.engine.fuel_rate_kgps(w, max_torque) - point.fuel_rate_kgps).max(0.0)
         } else {
@@ -693,26 +716,6 @@ impl Series {
             ramp_fuel_rate_kgps: ramp_fuel,
             transition,
         })
-    }
-
-    /// The genset's steady point at shaft speed `w` with the generator
-    /// taking `gen_torque_nm`, built as [`GensetLine::build`] builds its
-    /// points.
-    fn point_at(&self, w: f64, gen_torque_nm: f64) -> GensetPoint {
-        let op = self.p.generator.operate(w, -gen_torque_nm);
-        let t_eng = gen_torque_nm + self.p.mechanical_accessory_power_w / w;
-        let fuel = self.p.engine.fuel_rate_kgps(w, t_eng);
-        let fuel_power = fuel * self.p.engine.fuel_lhv_jpkg();
-        GensetPoint {
-            electric_power_w: -op.dc_power_w,
-            engine_speed_radps: w,
-            engine_torque_nm: t_eng,
-            fuel_rate_kgps: fuel,
-            fuel_power_w: fuel_power,
-            engine_loss_w: fuel_power - t_eng * w,
-            generator_loss_w: op.machine_loss_w,
-            inverter_loss_w: op.inverter_loss_w,
-        }
     }
 
     /// Electric demand on the bus (motors and accessories) for a wheel force

@@ -9,7 +9,7 @@ use sim_core::drive::{
     SATURATED_SPEED_TOL_MPS, SaturationMemory, StepContext, advance, advance_from, drive, try_step,
 };
 use sim_core::powertrain::Powertrain;
-use sim_core::spec::ControllerKind;
+use sim_core::spec::{ControllerKind, StorageType};
 
 #[test]
 fn conventional_top_speed_is_the_governed_engine_speed_in_top_gear() {
@@ -149,17 +149,14 @@ fn bad_parameters_are_refused_naming_the_field() {
     assert_eq!(e.field, "cycle.speed_mps[1]");
 }
 
-/// The smallest FMTV design of the study (axle 9.0, 305 hp with 265 kW, one
-/// string of ultracapacitors) must reach 30 mph on the road: the genset's
-/// shaft speeds up on the engine's spare torque, not on a storage that the
-/// run has drawn down. When every speed-up was charged to the bus within
-/// one 0.1 s step, it stalled below 30 mph once its storage ran low.
-#[test]
-fn a_small_store_does_not_stall_the_hybrid_below_30_mph() {
+/// 0-30 mph time of an FMTV series design with 305 hp, 265 kW and one
+/// string of cells, on the road.
+fn small_design_time_0_30mph_s(axle_ratio: f64, storage: StorageType) -> Option<f64> {
     let mut spec = fmtv();
-    spec.series.axle_ratio = 9.0;
+    spec.series.axle_ratio = axle_ratio;
     spec.series.engine_power_w = 305.0 * 745.699_872;
     spec.series.generator_power_w = 265_000.0;
+    spec.series.storage_type = storage;
     spec.series.storage_parallel = 1;
     let t = Trucks::new(spec);
     let pt = t.series(ControllerKind::Ecms);
@@ -169,35 +166,27 @@ fn a_small_store_does_not_stall_the_hybrid_below_30_mph() {
         pt.initial_state(0.0),
         &AccelTest::on(road(), 0.0),
     );
-    let t30 = a.time_0_30mph_s.expect("reaches 30 mph");
-    // The stock truck takes about 10 s (Table 1's FMTV reaches 30 mph in
-    // 11.6 s); a 305 hp hybrid with three 748 N m motors is quicker, and
-    // never slower than the 120 s the test lasts.
-    assert!(t30 > 2.0 && t30 < 20.0, "0-30 mph in {t30} s");
     assert!(a.time_0_50mph_s.is_some(), "{a:?}");
+    a.time_0_30mph_s
 }
 
-/// The same with the NiMH pack, whose 250 cells give about 30 kW: the test
-/// starts with the engine running, as a standing start is made, so that the
-/// half-second step's cranking power (40 kW) does not keep it from starting.
+/// The smallest designs of the FMTV study must reach 30 mph on the road:
+/// the genset's shaft speeds up on the engine's spare torque, not on a
+/// storage that the run has drawn down. When every speed-up was charged to
+/// the bus within one 0.1 s step, the ultracapacitor design stalled below
+/// 30 mph once its storage ran low. The NiMH pack, whose 250 cells give
+/// about 30 kW, must not be kept from starting the genset by the
+/// half-second step's cranking power (40 kW): the test starts with the
+/// engine running, as a standing start is made.
 #[test]
-fn a_small_nimh_pack_does_not_stall_the_hybrid_below_30_mph() {
-    let mut spec = fmtv();
-    spec.series.axle_ratio = 9.8;
-    spec.series.engine_power_w = 305.0 * 745.699_872;
-    spec.series.generator_power_w = 265_000.0;
-    spec.series.storage_type = sim_core::spec::StorageType::Nimh;
-    spec.series.storage_parallel = 1;
-    let t = Trucks::new(spec);
-    let pt = t.series(ControllerKind::Ecms);
-    let a = accelerate(
-        &t.vehicle,
-        &pt,
-        pt.initial_state(0.0),
-        &AccelTest::on(road(), 0.0),
-    );
-    let t30 = a.time_0_30mph_s.expect("reaches 30 mph");
-    assert!(t30 > 2.0 && t30 < 20.0, "0-30 mph in {t30} s");
+fn a_small_store_does_not_stall_the_hybrid_below_30_mph() {
+    for (axle, storage) in [(9.0, StorageType::Ultracapacitor), (9.8, StorageType::Nimh)] {
+        let t30 = small_design_time_0_30mph_s(axle, storage).expect("reaches 30 mph");
+        // The stock truck takes about 10 s (Table 1's FMTV reaches 30 mph in
+        // 11.6 s); a 305 hp hybrid with three 748 N m motors is no slower
+        // than twice that.
+        assert!(t30 > 2.0 && t30 < 20.0, "{storage:?}: 0-30 mph in {t30} s");
+    }
 }
 
 /// The reference for a saturated step: 60 halvings of `[0, v_demand]` on

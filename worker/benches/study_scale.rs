@@ -245,7 +245,13 @@ fn main() {
     let status = s.wait().expect("seeker status");
     assert!(status.success(), "the seeker failed");
     let out = std::fs::read_to_string(&stdout_path).expect("seeker output");
-    let summary = out.lines().last().unwrap_or("").to_string();
+    // The run's own line ("N candidates: ... survivors (... s)"), not the
+    // hints for the next commands that follow it.
+    let summary = out
+        .lines()
+        .find(|l| l.contains(" candidates: "))
+        .unwrap_or("")
+        .to_string();
     let db_mib = match &pg {
         Some(url) => pg_database_size_mib(url, &pg_name),
         None => sqlite_size_mib(&sqlite_path),
