@@ -29,7 +29,7 @@ use common::{
 /// long, but many times a heartbeat's round trip.
 const LEASE_TTL_S: u64 = 2;
 
-const JOBS: u64 = 216;
+const JOBS: u64 = common::FINER_JOBS;
 
 /// How long the link stays down: past the TTL, and past the worker's
 /// keep-alive ping and its timeout (5 s each), so that the worker finds its

@@ -14,7 +14,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use common::{
-    WORKER, expected_survivors, finish_and_check, free_port, seeker_bin, settled,
+    FINER_JOBS, WORKER, expected_survivors, finish_and_check, free_port, seeker_bin, settled,
     wait_until_settled, write_finer_space, write_space,
 };
 
@@ -271,12 +271,12 @@ fn a_stopped_run_keeps_its_results_and_a_restart_mends_the_survivors() {
     let settled_at_stop =
         table.count("SELECT count(*) FROM jobs WHERE state IN ('done', 'rejected', 'failed')");
     assert!(
-        settled_at_stop < 216,
+        settled_at_stop < FINER_JOBS as i64,
         "the run finished before it was stopped"
     );
 
     let mut s = start(&space, free_port(), 2);
-    finish_and_check(&mut s, &mut [], &on(&space), &expected, 216);
+    finish_and_check(&mut s, &mut [], &on(&space), &expected, FINER_JOBS);
 
     // Spoil the survivors table: every feasible result a survivor.
     table.execute("DELETE FROM survivors");
@@ -287,5 +287,5 @@ fn a_stopped_run_keeps_its_results_and_a_restart_mends_the_survivors() {
         "the spoiled table must differ from the front"
     );
     let mut s = start(&space, free_port(), 1);
-    finish_and_check(&mut s, &mut [], &on(&space), &expected, 216);
+    finish_and_check(&mut s, &mut [], &on(&space), &expected, FINER_JOBS);
 }

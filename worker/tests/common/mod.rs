@@ -77,20 +77,25 @@ constraints = ["grade60.can_move == 1"]
     path
 }
 
-/// The space of [`write_space`] with three times the axle ratios (216
+/// Candidates of [`write_finer_space`].
+pub const FINER_JOBS: u64 = 1944;
+
+/// The space of [`write_space`] with 27 times the axle ratios (1,944
 /// candidates): for the tests that stop or cut a run in the middle and need
-/// it to outlast what they do, however fast the evaluation.
+/// it to outlast what they do. At 216 candidates, once a candidate cost a
+/// few milliseconds, two local workers finished the run before the stop
+/// that the test sends after the first results reached it.
 pub fn write_finer_space(dir: &Path) -> PathBuf {
     let space = write_space(dir);
     let text = std::fs::read_to_string(&space).unwrap();
-    let finer = "axle_ratio = { start = 9.0, stop = 10.6, step = 0.2 }";
+    let finer = "axle_ratio = { start = 9.0, stop = 10.61, step = 0.02 }";
     let text = text.replace(
         "axle_ratio = { start = 9.0, stop = 10.6, step = 0.8 }",
         finer,
     );
     assert!(text.contains(finer));
     std::fs::write(&space, text).unwrap();
-    assert_eq!(Space::load(&space).unwrap().size(), 216);
+    assert_eq!(Space::load(&space).unwrap().size(), FINER_JOBS);
     space
 }
 
