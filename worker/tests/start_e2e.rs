@@ -140,8 +140,10 @@ fn runs_with_local_workers_remote_workers_and_restarts_agree() {
     finish_and_check(&mut s, &mut others, &on(&space), &expected, 72);
 
     // 3. The seeker killed with SIGKILL mid-run and started again on the
-    // same database.
-    let space = write_space(&base.join("restart"));
+    // same database: on the finer space, which outlasts the kill (the 72
+    // candidates could all settle before it).
+    let space = write_finer_space(&base.join("restart"));
+    let expected = expected_survivors(&space);
     let port = free_port();
     let mut s = start(&space, port, 1);
     wait_until_settled(&on(&space), 10);
@@ -149,11 +151,11 @@ fn runs_with_local_workers_remote_workers_and_restarts_agree() {
     let _ = s.wait();
     let before = settled(&on(&space));
     assert!(
-        before < 72,
+        (before as u64) < FINER_JOBS,
         "the run finished before it could be interrupted"
     );
     let mut s = start(&space, port, 2);
-    finish_and_check(&mut s, &mut [], &on(&space), &expected, 72);
+    finish_and_check(&mut s, &mut [], &on(&space), &expected, FINER_JOBS);
 }
 
 /// Rolling restart: the seeker is stopped with SIGTERM (as Docker,
@@ -165,7 +167,8 @@ fn remote_workers_ride_out_a_rolling_restart_of_the_seeker() {
     let base =
         PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("rolling-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&base);
-    let space = write_space(&base.join("run"));
+    // The finer space, which outlasts the stop.
+    let space = write_finer_space(&base.join("run"));
     let expected = expected_survivors(&space);
     let port = free_port();
     let mut s = start(&space, port, 0);
@@ -179,7 +182,7 @@ fn remote_workers_ride_out_a_rolling_restart_of_the_seeker() {
     );
     let paused = settled(&on(&space));
     assert!(
-        paused < 72,
+        (paused as u64) < FINER_JOBS,
         "the run finished before the seeker was stopped"
     );
     // The workers neither exit nor give up while the seeker is away.
@@ -197,7 +200,7 @@ fn remote_workers_ride_out_a_rolling_restart_of_the_seeker() {
     );
 
     let mut s = start(&space, port, 0);
-    finish_and_check(&mut s, &mut workers, &on(&space), &expected, 72);
+    finish_and_check(&mut s, &mut workers, &on(&space), &expected, FINER_JOBS);
 }
 
 /// The job table of a run on its space's default database, for checks the
