@@ -174,7 +174,16 @@ impl Evaluator {
     /// Reads the space's files from `files`: the disk, a recording of it
     /// (to make a run's bundle), or a bundle a seeker sent.
     pub fn from_files(space: &Space, files: &dyn Files) -> Result<Self, SetupError> {
-        let truck = load_truck_from(files, &space.vehicle)?;
+        let mut truck = load_truck_from(files, &space.vehicle)?;
+        // Every design's engines are the file's rated engine scaled, and
+        // rating is a bisection of full-load scans (about a tenth of a
+        // candidate's time when done per design): rated once here, a design
+        // gets the very engine it would rate alone (`rated_engine` copies an
+        // engine it rated for the same file). A file whose rating fails
+        // keeps its base engine, so each design still says why.
+        if let Ok(rated) = truck.spec.rated_engine(&truck.base_engine) {
+            truck.base_engine = rated;
+        }
         let mut tests = vec![];
         for t in &space.tests {
             let loaded = match &t.kind {

@@ -211,6 +211,21 @@ pub struct Engine {
     fuel_kgps_per_pa_radps: f64,
     max_power_w: f64,
     speed_at_max_power_radps: f64,
+    /// The rating this engine is the result of, if it came from
+    /// `TruckSpec::rated_engine` unchanged since: rating an engine again
+    /// for the same file is then a copy, so an evaluator of many designs
+    /// rates once and gets, bit for bit, the engines rating each time gives.
+    /// Every other change of the engine clears it.
+    rated_as: Option<Rating>,
+}
+
+/// What `TruckSpec::rated_engine` made an engine for: the file's stroke,
+/// rated torque and stock power, compared bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Rating {
+    pub(crate) stroke_bits: Option<u64>,
+    pub(crate) torque_bits: Option<u64>,
+    pub(crate) power_bits: u64,
 }
 
 impl Engine {
@@ -236,6 +251,7 @@ impl Engine {
             fuel_kgps_per_pa_radps: 0.0,
             max_power_w: 0.0,
             speed_at_max_power_radps: 0.0,
+            rated_as: None,
         };
         // The shipped constants are checked by tests to pass validation.
         engine.finish()
@@ -389,6 +405,7 @@ impl Engine {
             fuel_kgps_per_pa_radps: 0.0,
             max_power_w: 0.0,
             speed_at_max_power_radps: 0.0,
+            rated_as: None,
         }
         .finish();
         // A stated mass and inertia become per-kW and per-kg figures, so that
@@ -436,6 +453,7 @@ impl Engine {
     /// Computes the conversion factors and the power peak for the current
     /// displacement.
     fn finish(mut self) -> Engine {
+        self.rated_as = None;
         self.piston_speed_per_radps = self.stroke_m / PI;
         self.torque_per_pa = self.displacement_m3 / (4.0 * PI);
         self.pa_per_torque = 4.0 * PI / self.displacement_m3;
@@ -572,6 +590,17 @@ impl Engine {
             }
         }
         Ok(capped(hi))
+    }
+
+    /// This engine marked as the result of `rating`.
+    pub(crate) fn marked_rated(mut self, rating: Rating) -> Engine {
+        self.rated_as = Some(rating);
+        self
+    }
+
+    /// The rating this engine is the unchanged result of, if any.
+    pub(crate) fn rated_as(&self) -> Option<Rating> {
+        self.rated_as
     }
 
     pub fn displacement_m3(&self) -> f64 {

@@ -12,7 +12,7 @@ use serde::Deserialize;
 use crate::control::{Controller, EcmsParams, ThermostatParams};
 use crate::conventional::{Conventional, ConventionalParams};
 use crate::converter::{Converter, default_characteristic};
-use crate::engine::Engine;
+use crate::engine::{Engine, Rating};
 use crate::error::{ParamError, in_range, positive};
 use crate::genset::GensetDynamicsParams;
 use crate::machine::{Machine, MachineMapData};
@@ -266,17 +266,23 @@ impl TruckSpec {
         }
     }
 
-    /// The base engine with the file's stroke and, if the file gives a
-    /// rated torque, the full-load curve capped to reproduce it at the stock
-    /// rating; then scaled to `power_w` (`field` names where that power
-    /// came from, `scope` where the engine's own errors belong).
-    fn engine_at(
-        &self,
-        base_engine: &Engine,
-        field: &str,
-        scope: &str,
-        power_w: f64,
-    ) -> Result<Engine, ParamError> {
+    /// The file's engine at its own rating: the base engine with the file's
+    /// stroke and, if the file gives a rated torque, the full-load curve
+    /// capped to reproduce it at the stock rating. Every engine of a design
+    /// is this one scaled. Rating is the dear part of building an engine
+    /// (the cap is found by bisection, each trial a scan of the full-load
+    /// curve), so an engine this returned is marked, and rating it again
+    /// for a file with the same stroke, torque and stock power is a copy:
+    /// an evaluator rates once and passes the result as the base engine.
+    pub fn rated_engine(&self, base_engine: &Engine) -> Result<Engine, ParamError> {
+        let rating = Rating {
+            stroke_bits: self.engine.stroke_m.map(f64::to_bits),
+            torque_bits: self.engine.max_torque_nm.map(f64::to_bits),
+            power_bits: self.engine.max_power_w.to_bits(),
+        };
+        if base_engine.rated_as() == Some(rating) {
+            return Ok(base_engine.clone());
+        }
         let mut engine = self.stroked(base_engine)?;
         if let Some(torque) = self.engine.max_torque_nm {
             let stock_w = positive("engine.max_power_w", self.engine.max_power_w)?;
@@ -286,7 +292,20 @@ impl TruckSpec {
                 .and_then(|e| e.with_torque_to_power(torque / stock_w))
                 .map_err(|e| e.within("engine"))?;
         }
-        engine
+        Ok(engine.marked_rated(rating))
+    }
+
+    /// The rated engine (see [`TruckSpec::rated_engine`]) scaled to
+    /// `power_w` (`field` names where that power came from, `scope` where
+    /// the engine's own errors belong).
+    fn engine_at(
+        &self,
+        base_engine: &Engine,
+        field: &str,
+        scope: &str,
+        power_w: f64,
+    ) -> Result<Engine, ParamError> {
+        self.rated_engine(base_engine)?
             .scaled_to_power(positive(field, power_w)?)
             .map_err(|e| e.within(scope))
     }

@@ -364,3 +364,47 @@ fn a_vehicle_at_another_pressure_needs_no_new_stock_truck() {
     assert_eq!(reused, from_scratch);
     assert_ne!(reused, t.vehicle, "the pressure changes the running gear");
 }
+
+/// An evaluator rates the file's engine once and passes the result as the
+/// base engine of every design; that must give the very engines rating each
+/// design from the bare base engine gives, bit for bit, and a file with
+/// another rating must still be rated afresh.
+#[test]
+fn a_rated_engine_is_rated_once_and_builds_the_same_trucks() {
+    let base = Engine::default_diesel();
+    let spec = fmtv();
+    let rated = spec.rated_engine(&base).expect("the example's rating");
+    assert_eq!(spec.rated_engine(&rated).expect("rated again"), rated);
+    assert_ne!(rated, base, "the example caps the torque: rating changes it");
+    for hp in [305.0, 355.0] {
+        let mut design = fmtv();
+        design.series.engine_power_w = hp * W_PER_HP;
+        design.conventional.engine_power_w = Some(hp * W_PER_HP);
+        let from_base = design.vehicle(&base).expect("vehicle");
+        let from_rated = design.vehicle(&rated).expect("vehicle");
+        assert_eq!(
+            from_base.stock_powertrain_mass_kg().to_bits(),
+            from_rated.stock_powertrain_mass_kg().to_bits()
+        );
+        let a = design
+            .series(&base, &from_base, ControllerKind::Ecms)
+            .expect("series");
+        let b = design
+            .series(&rated, &from_rated, ControllerKind::Ecms)
+            .expect("series");
+        assert_eq!(a.params().engine, b.params().engine);
+        let (ca, cb) = (
+            design.conventional(&base).expect("conventional"),
+            design.conventional(&rated).expect("conventional"),
+        );
+        assert_eq!(ca.engine(), cb.engine());
+    }
+    // Another rated torque: the marked engine is not taken for its rating.
+    let mut other = fmtv();
+    other.engine.max_torque_nm = Some(1000.0);
+    let again = other.rated_engine(&rated).expect("another rating");
+    assert_ne!(again, rated);
+    let ratio = again.peak_torque_nm() / again.max_power_w();
+    let asked = 1000.0 / other.engine.max_power_w;
+    assert!((ratio / asked - 1.0).abs() < 1e-6, "{ratio} against {asked}");
+}
