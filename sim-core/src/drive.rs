@@ -645,17 +645,29 @@ pub fn drive<P: Powertrain>(
     // Where the trace cannot be followed for a while (a climb, a weak
     // design off-road), consecutive saturated steps are alike.
     let mut memory = SaturationMemory::default();
+    // The ground contact is a Bekker evaluation (powers, roots, trig) that
+    // depends on the terrain and the grade only, which stay the same over
+    // most of a mission cycle: the last one is kept and reused while they
+    // do, the very value evaluating it again gives.
+    let mut last_contact: Option<(u16, u64, GroundContact)> = None;
 
     for k in 0..n - 1 {
         let dt = t[k + 1] - t[k];
         let grade = 0.5 * (g[k] + g[k + 1]);
-        let terrain = &terrains[ti[k] as usize];
+        let contact = match last_contact {
+            Some((i, bits, c)) if i == ti[k] && bits == grade.to_bits() => c,
+            _ => {
+                let c = vehicle.contact(&terrains[ti[k] as usize], mass, grade);
+                last_contact = Some((ti[k], grade.to_bits(), c));
+                c
+            }
+        };
         let ctx = StepContext {
             vehicle,
             mass_kg: mass,
             equivalent_mass_kg: eq_mass,
             grade,
-            contact: vehicle.contact(terrain, mass, grade),
+            contact,
         };
         let step = advance_from(pt, &ctx, &state, v_now, v[k + 1], dt, &memory);
         memory.record(v_now, &step);

@@ -231,6 +231,10 @@ pub struct GroundContact {
     /// `f(x) = 1 − (1 − e^(−x))/x` (Wong 2.56). `None` on friction ground,
     /// where the model has no slip.
     pub slip_length_ratio: Option<f64>,
+    /// The thrust fraction at 100 % slip, `f(l/K)` (1 on friction
+    /// ground), computed once with the contact: the drive loop asks for the
+    /// thrust limit several times a step.
+    limit_fraction: f64,
 }
 
 /// The Janosi-Hanamoto thrust fraction `f(x) = 1 − (1 − e^(−x))/x` at
@@ -245,33 +249,45 @@ pub fn thrust_fraction(x: f64) -> f64 {
 }
 
 /// The `x` in `[0, x_max]` at which [`thrust_fraction`] first reaches
-/// `target` (`x_max` where it never does), to within a few units in the
-/// last place and never below: Newton's method from `2·target`. The
-/// fraction is increasing and concave with `f(x) ≤ x/2`, so that start is
-/// left of the root and every Newton step stays left of it and climbs
-/// monotonically; a bisection of `[0, x_max]` would take some fifty
-/// evaluations where this takes about five.
+/// `target` (`x_max` where it never does), to about 1e-14 relative and
+/// never below.
 pub fn thrust_fraction_inverse(target: f64, x_max: f64) -> f64 {
+    inverse_below(target, x_max, thrust_fraction(x_max))
+}
+
+/// [`thrust_fraction_inverse`] given the fraction at `x_max`, which a
+/// contact knows already: Newton's method from `t(2 − t)/(1 − t)`, a start
+/// that matches the root's behaviour at both ends (`2t` for small targets,
+/// where `f(x) ≈ x/2`, and `1/(1 − t)` near 1, where `f(x) ≈ 1 − 1/x`) and
+/// is within a few per cent of it between. The fraction is increasing and
+/// concave, so a Newton step from either side lands left of the root and
+/// every later one climbs towards it. Each step costs one exponential,
+/// shared by the fraction and its slope, and the fraction at `x_max` comes
+/// with the contact: about five exponentials a call where the start at `2t`,
+/// the separate slope and the limit's own evaluations took about ten.
+fn inverse_below(target: f64, x_max: f64, f_max: f64) -> f64 {
     if target <= 0.0 {
         return 0.0;
     }
-    if thrust_fraction(x_max) <= target {
+    if f_max <= target {
         return x_max;
     }
-    let mut x = (2.0 * target).min(x_max);
+    let mut x = (target * (2.0 - target) / (1.0 - target)).min(x_max);
     for _ in 0..100 {
-        let f = thrust_fraction(x);
-        // f'(x) = (1 − (1 + x)·e^(−x)) / x², by its series where that
-        // difference cancels.
-        let slope = if x > 1e-3 {
+        let (f, slope) = if x > 1e-3 {
             let em1 = (-x).exp_m1();
-            (-em1 - x * (1.0 + em1)) / (x * x)
+            // f'(x) = (1 − (1 + x)·e^(−x)) / x².
+            (1.0 + em1 / x, (-em1 - x * (1.0 + em1)) / (x * x))
         } else {
-            0.5 - x / 3.0 + x * x / 8.0
+            // The series, where the differences above cancel.
+            (thrust_fraction(x), 0.5 - x / 3.0 + x * x / 8.0)
         };
         let step = (target - f) / slope;
-        x = (x + step).min(x_max);
-        if step <= 4.0 * f64::EPSILON * x {
+        x = (x + step).clamp(0.0, x_max);
+        // Convergence is quadratic, so a step this small leaves an error of
+        // order its square; the slope's own rounding where x is small would
+        // keep a tighter test from ever passing.
+        if step.abs() <= 1e-8 * x.max(1e-3) {
             break;
         }
     }
@@ -297,7 +313,7 @@ impl GroundContact {
         }
         match self.slip_length_ratio {
             None => self.max_traction_n,
-            Some(r) => self.max_traction_n * thrust_fraction(r),
+            Some(_) => self.max_traction_n * self.limit_fraction,
         }
     }
 
@@ -315,7 +331,7 @@ impl GroundContact {
             return Some(0.0);
         };
         let target = thrust_n / self.max_traction_n;
-        Some((thrust_fraction_inverse(target, r) / r).min(1.0))
+        Some((inverse_below(target, r, self.limit_fraction) / r).min(1.0))
     }
 }
 
@@ -362,11 +378,13 @@ impl Terrain {
             }
         };
         let motion_resistance_n = soil_resistance_n + hysteresis_n;
+        let immobilized = sunk || max_traction_n <= motion_resistance_n;
         GroundContact {
             max_traction_n,
             motion_resistance_n,
-            immobilized: sunk || max_traction_n <= motion_resistance_n,
+            immobilized,
             slip_length_ratio,
+            limit_fraction: slip_length_ratio.map_or(1.0, thrust_fraction),
         }
     }
 
