@@ -19,6 +19,13 @@
 //! penalty frozen at the step's start would. The target falls with the
 //! truck's kinetic energy, leaving room to recapture braking energy; a cycle
 //! that ends at its starting speed therefore aims at its starting SOE.
+//!
+//! The target has a hysteresis: it sits higher while the genset runs and
+//! lower while it rests (`soe_band_up`, `soe_band_down`), so the genset runs
+//! in long bursts near its best point over a wide SOE swing, as the
+//! dynamic-programming optimum does, instead of paying a start and a stop
+//! for each small excursion about one target. A start's first step counts
+//! the shaft's spin-up above its lowest speed as stored, not lost.
 
 use crate::error::{ParamError, in_range, non_negative};
 use crate::ress::Ress;
@@ -69,27 +76,40 @@ pub struct EcmsParams {
     /// spread when the ECMS weighs stopping against running on, and a
     /// start's cost when it weighs a steady run at full demand, s.
     pub coast_horizon_s: f64,
+    /// Share of the SOE window by which the target rises while the genset
+    /// runs, so that once started it runs on until the SOE has swung up.
+    pub soe_band_up: f64,
+    /// Share of the SOE window by which the target falls while the genset
+    /// rests, so that once stopped it stays off until the SOE has swung
+    /// down. Smaller than `soe_band_up` by the sweep's choice: the storage's
+    /// loss grows as its SOE (and so its voltage) falls.
+    pub soe_band_down: f64,
 }
 
-/// The defaults of `recovered_share`, `penalty_linear`, `penalty_cubic`,
-/// `rest_position` and `coast_horizon_s` are the set of
-/// `sim-core/examples/ecms_sweep.rs` with the least worst-case excess fuel
-/// over the dynamic-programming optimum on the four urban public cycles
-/// among those that keep every one of them charge-sustaining by SAE J2711
-/// (net storage energy within 1 % of the fuel energy), on the example FMTV:
-/// one set for every cycle, chosen once. `storage_path_efficiency` and
-/// `kinetic_share` are assumptions. The defaults before that sweep (0.3,
-/// 4, 8, 0.7 and 10 s) used up to 9.8 % more fuel than the optimum.
+/// The defaults of `penalty_linear`, `penalty_cubic`, `kinetic_share`,
+/// `rest_position`, `coast_horizon_s`, `soe_band_up` and `soe_band_down` are
+/// the set of `sim-core/examples/ecms_sweep.rs` with the least worst-case
+/// excess fuel over the dynamic-programming optimum on the four urban public
+/// cycles among those that keep every one of them charge-sustaining by SAE
+/// J2711 (net storage energy within 1 % of the fuel energy) and start the
+/// genset at most twice as often as the optimum, on the example FMTV: one
+/// set for every cycle, chosen once. `recovered_share` (0, the earlier
+/// sweep's choice) and `storage_path_efficiency` are assumptions. The
+/// defaults before the hysteresis (no bands, `penalty_linear` 2, rest at
+/// 0.6 of the window, a 5 s horizon) used up to 5.6 % more fuel than the
+/// optimum and up to 2.9 times its starts.
 impl Default for EcmsParams {
     fn default() -> Self {
         Self {
             recovered_share: 0.0,
             storage_path_efficiency: 0.92,
-            penalty_linear: 2.0,
+            penalty_linear: 1.0,
             penalty_cubic: 2.0,
             kinetic_share: 0.5,
-            rest_position: 0.6,
-            coast_horizon_s: 5.0,
+            rest_position: 0.8,
+            coast_horizon_s: 10.0,
+            soe_band_up: 0.25,
+            soe_band_down: 0.05,
         }
     }
 }
@@ -135,6 +155,8 @@ impl Controller {
                 in_range("ecms.kinetic_share", e.kinetic_share, 0.0, 1.0)?;
                 in_range("ecms.rest_position", e.rest_position, 0.0, 1.0)?;
                 in_range("ecms.coast_horizon_s", e.coast_horizon_s, 0.0, 3600.0)?;
+                in_range("ecms.soe_band_up", e.soe_band_up, 0.0, 0.4)?;
+                in_range("ecms.soe_band_down", e.soe_band_down, 0.0, 0.4)?;
             }
             Controller::Thermostat(t) => {
                 in_range("thermostat.on_position", t.on_position, 0.0, 1.0)?;
@@ -342,7 +364,17 @@ fn ecms(
     let (lo, hi) = ress.soe_limits();
     let half = 0.5 * (hi - lo);
     let mass = pt.vehicle_mass_kg();
-    let target = e.target_soe(ress, speed_mps, mass);
+    // The hysteresis of the target: running, the genset aims above it and
+    // so runs on at its efficient points until the SOE has swung up;
+    // resting, it aims below it and stays off until the SOE has swung down.
+    // A start and a stop are then paid once per swing rather than once per
+    // small excursion about a single target.
+    let band = if state.genset_on {
+        e.soe_band_up
+    } else {
+        -e.soe_band_down
+    };
+    let target = (e.target_soe(ress, speed_mps, mass) + band * (hi - lo)).clamp(lo, hi);
     let e_max = ress.max_stored_energy_j();
     let soe0 = ress.soe(state.stored_j);
     // The storage's loss is nearly quadratic in its power: one probe per
@@ -403,13 +435,28 @@ fn ecms(
         pt.dynamics().params.start_fuel_kg / dt_s
     };
     let ramp_row = pt.genset_row(state, dt_s).map(|r| r.1);
+    // A start's spin-up draws the shaft's kinetic energy from the bus in its
+    // first step, but only the part at the lowest speed of the line (the
+    // bottom level's) is lost: the ECMS slows the shaft through the
+    // generator before it stops, and gets the rest back. That part is a
+    // store, like the storage's, so it counts as bus power here; judged
+    // with all of it as a loss a start looked dearer than it is, and the
+    // ECMS started late into each acceleration, after drawing the storage
+    // down at its highest currents.
+    let lowest_kinetic_j = pt.dynamics().kinetic_j(points[0].engine_speed_radps);
     for (i, net_w) in options.levels() {
         let ramp_fuel = match ramp_row {
             Some(r) => r[i],
             None => pt.ramp_fuel_kgps(state, i, dt_s),
         };
+        let spun_up_w = if state.genset_on {
+            0.0
+        } else {
+            (pt.dynamics().kinetic_j(points[i].engine_speed_radps) - lowest_kinetic_j).max(0.0)
+                / dt_s
+        };
         let c = cost(
-            net_w,
+            net_w + spun_up_w,
             points[i].fuel_rate_kgps + ramp_fuel + start_fuel_kgps,
         );
         if c < best_on.1 {
