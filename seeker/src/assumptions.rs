@@ -187,6 +187,8 @@ fn series(
                 ("kinetic_share", d.kinetic_share),
                 ("rest_position", d.rest_position),
                 ("coast_horizon_s", d.coast_horizon_s),
+                ("soe_band_up", d.soe_band_up),
+                ("soe_band_down", d.soe_band_down),
             ] {
                 if !has(raw, "ecms", key) {
                     out.push(a(
@@ -254,7 +256,7 @@ mod tests {
             .iter()
             .filter(|a| a.name.starts_with("ecms."))
             .collect();
-        assert_eq!(ecms.len(), 7, "{hybrid:?}");
+        assert_eq!(ecms.len(), 9, "{hybrid:?}");
         assert!(
             ecms.iter()
                 .any(|a| a.name == "ecms.recovered_share" && a.value == "0")
