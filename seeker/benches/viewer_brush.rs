@@ -17,9 +17,10 @@
 //!
 //!     cargo bench -p seeker --bench viewer_brush [-- --survivors N --brushes K]
 //!
-//! `VIEWER_BENCH_APP_JS=FILE` serves FILE as the page's script instead of the
-//! compiled-in `app.js`, to measure a change to it (or an older version,
-//! `git show REV:seeker/src/viewer/assets/app.js`) without rebuilding.
+//! `VIEWER_BENCH_ASSETS=DIR` serves the page's script modules found in DIR
+//! (by name: `plots.js`, `overlay.js`, ...) instead of the compiled-in ones,
+//! to measure a change to them (or another revision's, from
+//! `git archive REV seeker/src/viewer/assets`) without rebuilding.
 //!
 //! Needs Debian's `chromium` and `chromium-driver` packages. The figures
 //! depend on the browser's renderer, which the bench prints: without a GPU,
@@ -319,17 +320,20 @@ async fn run(args: Args) {
 }
 
 /// The viewer on a free port, serving `n` survivors; with
-/// `VIEWER_BENCH_APP_JS=FILE` it serves that file as the page's script
-/// instead of the compiled-in one, so that a change to the script can be
-/// measured without rebuilding.
+/// `VIEWER_BENCH_ASSETS=DIR` it serves the modules found in DIR instead of
+/// the compiled-in ones, so that a change to the script can be measured
+/// without rebuilding.
 async fn serve(n: u64) -> String {
     let mut app = seeker::viewer::router(source(n), None);
-    if let Some(path) = std::env::var_os("VIEWER_BENCH_APP_JS") {
-        let script = std::fs::read_to_string(&path)
-            .unwrap_or_else(|e| panic!("VIEWER_BENCH_APP_JS {}: {e}", path.to_string_lossy()));
-        app = axum::Router::new()
-            .route(
-                "/assets/app.js",
+    if let Some(dir) = std::env::var_os("VIEWER_BENCH_ASSETS") {
+        let dir = std::path::PathBuf::from(dir);
+        let mut overrides = axum::Router::new();
+        for asset in seeker::viewer::ASSETS.iter().filter(|a| a.module) {
+            let Ok(script) = std::fs::read_to_string(dir.join(asset.name)) else {
+                continue;
+            };
+            overrides = overrides.route(
+                &format!("/assets/{}", asset.name),
                 axum::routing::get(move || {
                     let script = script.clone();
                     async move {
@@ -339,8 +343,9 @@ async fn serve(n: u64) -> String {
                         )
                     }
                 }),
-            )
-            .fallback_service(app);
+            );
+        }
+        app = overrides.fallback_service(app);
     }
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
         .await

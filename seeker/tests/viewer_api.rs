@@ -1,6 +1,7 @@
 //! The viewer's HTTP API against a server on a free port: it returns exactly
 //! the survivors the source holds, its CSV matches its JSON, it enforces the
-//! token and refuses unknown paths, methods and parameters.
+//! token and refuses unknown paths, methods and parameters; it serves the
+//! page's assets with entity tags (304 on a match) and compressed on request.
 
 mod viewer_common;
 
@@ -214,7 +215,8 @@ async fn the_token_guards_page_assets_and_api() {
     let server = start(source(4), Some(token)).await;
     let paths = [
         "/",
-        "/assets/app.js",
+        "/assets/main.js",
+        "/assets/state.js",
         "/assets/app.css",
         "/assets/plotly.min.js",
         "/api/meta",
@@ -257,7 +259,15 @@ async fn the_token_guards_page_assets_and_api() {
     assert_eq!(page.status, 200);
     assert!(
         page.body
-            .contains(&format!("assets/app.js?token={encoded}")),
+            .contains(&format!("assets/main.js?token={encoded}")),
+        "{}",
+        page.body
+    );
+    // And the import map hands it on to the modules' imports of each other.
+    assert!(
+        page.body.contains(&format!(
+            "\"./assets/state.js\":\"./assets/state.js?token={encoded}\""
+        )),
         "{}",
         page.body
     );
@@ -279,8 +289,118 @@ async fn page_and_assets_are_served_without_a_network() {
     let js = get(server.addr, "/assets/plotly.min.js").await;
     assert_eq!(js.status, 200);
     assert!(js.body.starts_with("/**\n* plotly.js v3"));
-    let app = get(server.addr, "/assets/app.js").await;
-    assert!(app.body.contains("window.seekerViewer"));
+    assert!(
+        page.body
+            .contains("<script type=\"module\" src=\"assets/main.js\"")
+    );
+    assert!(page.body.contains("<link rel=\"icon\" href=\"data:,\">"));
+    assert!(!page.body.contains("{{IMPORT_MAP}}"));
+    let api = get(server.addr, "/assets/api.js").await;
+    assert!(api.body.contains("window.seekerViewer"));
+    for a in seeker::viewer::ASSETS.iter().filter(|a| a.module) {
+        let r = get(server.addr, &format!("/assets/{}", a.name)).await;
+        assert_eq!(r.status, 200, "{}", a.name);
+        assert_eq!(
+            r.header("content-type"),
+            Some("text/javascript; charset=utf-8"),
+            "{}",
+            a.name
+        );
+        assert_eq!(r.bytes, a.body, "{}", a.name);
+    }
+}
+
+/// The vendored plotly.js as committed, which the server must serve as is.
+fn vendored_plotly() -> Vec<u8> {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/src/viewer/assets/vendor/plotly.min.js"
+    );
+    std::fs::read(path).expect("vendored plotly.min.js")
+}
+
+#[tokio::test]
+async fn assets_carry_a_tag_and_a_matching_request_gets_304() {
+    let server = start(source(1), None).await;
+    for a in seeker::viewer::ASSETS {
+        let path = format!("/assets/{}", a.name);
+        let first = get(server.addr, &path).await;
+        assert_eq!(first.status, 200, "{path}");
+        assert_eq!(first.header("cache-control"), Some("no-cache"), "{path}");
+        let tag = first.header("etag").expect("etag").to_string();
+        assert!(tag.starts_with('"') && tag.ends_with('"'), "{path}: {tag}");
+        let again = request(server.addr, "GET", &path, &[("if-none-match", &tag)]).await;
+        assert_eq!(again.status, 304, "{path}");
+        assert!(again.bytes.is_empty(), "{path}: a 304 has no body");
+        assert_eq!(again.header("etag"), Some(tag.as_str()), "{path}");
+        let other = request(server.addr, "GET", &path, &[("if-none-match", "\"stale\"")]).await;
+        assert_eq!(other.status, 200, "{path}");
+        assert_eq!(other.bytes, a.body, "{path}");
+    }
+    let plotly = get(server.addr, "/assets/plotly.min.js").await;
+    assert_eq!(plotly.bytes, vendored_plotly());
+}
+
+#[tokio::test]
+async fn assets_are_compressed_for_a_client_that_accepts_it() {
+    use std::io::Read as _;
+    let server = start(source(1), None).await;
+    let raw = vendored_plotly();
+    let gz = request(
+        server.addr,
+        "GET",
+        "/assets/plotly.min.js",
+        &[("accept-encoding", "gzip")],
+    )
+    .await;
+    assert_eq!(gz.status, 200);
+    assert_eq!(gz.header("content-encoding"), Some("gzip"));
+    assert!(
+        gz.bytes.len() < raw.len() / 2,
+        "{} bytes gzip of {}",
+        gz.bytes.len(),
+        raw.len()
+    );
+    let mut decoded = Vec::new();
+    flate2::read::GzDecoder::new(gz.bytes.as_slice())
+        .read_to_end(&mut decoded)
+        .expect("gzip body");
+    assert!(decoded == raw, "the gzip body decodes to the vendored file");
+    // The compressed body is another body, with a tag of its own, which a
+    // revalidation names.
+    let tag = gz.header("etag").expect("etag").to_string();
+    assert!(tag.ends_with("-gzip\""), "{tag}");
+    let plain = get(server.addr, "/assets/plotly.min.js").await;
+    assert_ne!(plain.header("etag"), Some(tag.as_str()));
+    let again = request(
+        server.addr,
+        "GET",
+        "/assets/plotly.min.js",
+        &[("accept-encoding", "gzip"), ("if-none-match", &tag)],
+    )
+    .await;
+    assert_eq!(again.status, 304);
+    assert!(again.bytes.is_empty());
+
+    let br = request(
+        server.addr,
+        "GET",
+        "/assets/main.js",
+        &[("accept-encoding", "br")],
+    )
+    .await;
+    assert_eq!(br.status, 200);
+    assert_eq!(br.header("content-encoding"), Some("br"));
+    let main = seeker::viewer::ASSETS
+        .iter()
+        .find(|a| a.name == "main.js")
+        .expect("main.js");
+    assert!(br.bytes.len() < main.body.len());
+
+    // Assets are GET only, with the same JSON error as every other route.
+    let r = request(server.addr, "POST", "/assets/main.js", &[]).await;
+    assert_eq!(r.status, 405);
+    assert!(r.json()["error"].as_str().unwrap_or("").contains("POST"));
 }
 
 #[test]

@@ -3,8 +3,10 @@
 //!
 //! The page (scatter-plot grid, linked box/lasso selections, histograms,
 //! narrowing with undo/redo, table and CSV export, live updates) is compiled
-//! into the binary together with plotly.js, which comes from the `plotly`
-//! crate's `plotly_embed_js` feature, so nothing is fetched at run time.
+//! into the binary: `assets/index.html`, `app.css`, the page's script as ES
+//! modules (`main.js` and the modules it imports, one job each) and plotly.js,
+//! vendored in `assets/vendor/` at a pinned version whose SHA-256 the build
+//! script checks (`vendor_check.rs`), so nothing is fetched at run time.
 //!
 //! The data comes through the [`SurvivorSource`] trait: the run's job table
 //! (`crate::view_source::StoreSource`) and a running seeker over gRPC
@@ -32,8 +34,13 @@
 //!   `id,<variables>,<metrics>` and one row per survivor; a non-finite metric
 //!   is an empty field.
 //! - `GET /` — the page (`?poll=MS` sets how often it polls, default 2000);
-//!   `GET /assets/{app.js,app.css,plotly.min.js}` — its
-//!   assets.
+//!   `GET /assets/NAME` — its assets: `app.css`, `plotly.min.js` and the
+//!   modules listed in [`ASSETS`]. Each carries a strong `ETag` (from its
+//!   SHA-256, computed once) and `Cache-Control: no-cache`, so the browser
+//!   keeps it and revalidates: a request whose `If-None-Match` names the
+//!   current tag gets `304 Not Modified` with no body. A client that accepts
+//!   gzip or brotli gets the asset compressed, with the coding appended to
+//!   its tag (`"HASH-gzip"`), since a strong tag names one exact body.
 //!
 //! The page keeps its state in `window.seekerViewer` (counts of survivors,
 //! candidates, selections and intersection; the narrowing history; the
@@ -57,16 +64,81 @@ use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use serde::{Deserialize, Serialize};
+use sha2::Digest as _;
 use subtle::ConstantTimeEq;
 use tokio::net::TcpListener;
+use tower_http::compression::CompressionLayer;
 
 const INDEX_HTML: &str = include_str!("assets/index.html");
-const APP_JS: &str = include_str!("assets/app.js");
-const APP_CSS: &str = include_str!("assets/app.css");
 
 /// The placeholder in `index.html` where the token query (`?token=...`) of
 /// the asset URLs goes.
 const TOKEN_QUERY_PLACEHOLDER: &str = "{{TOKEN_QUERY}}";
+
+/// The placeholder in `index.html` for the import map that carries the token
+/// query to the modules' imports of each other.
+const IMPORT_MAP_PLACEHOLDER: &str = "{{IMPORT_MAP}}";
+
+const JAVASCRIPT: &str = "text/javascript; charset=utf-8";
+
+/// A file of the page, compiled into the binary.
+pub struct Asset {
+    /// Its name under `/assets/`.
+    pub name: &'static str,
+    pub content_type: &'static str,
+    /// Whether it is an ES module of the page's script, which the import map
+    /// lists.
+    pub module: bool,
+    pub body: &'static [u8],
+}
+
+macro_rules! asset {
+    (module $name:literal) => {
+        asset!($name, $name, JAVASCRIPT, true)
+    };
+    ($name:literal, $file:literal, $type:expr, $module:expr) => {
+        Asset {
+            name: $name,
+            content_type: $type,
+            module: $module,
+            body: include_bytes!(concat!("assets/", $file)),
+        }
+    };
+}
+
+/// Every asset the page loads. `main.js` is the page's entry point; the
+/// other modules are what it imports (directly or not), each owning one job.
+pub const ASSETS: &[Asset] = &[
+    asset!("app.css", "app.css", "text/css; charset=utf-8", false),
+    asset!("plotly.min.js", "vendor/plotly.min.js", JAVASCRIPT, false),
+    asset!(module "main.js"),
+    asset!(module "state.js"),
+    asset!(module "dom.js"),
+    asset!(module "transport.js"),
+    asset!(module "layout.js"),
+    asset!(module "narrowing.js"),
+    asset!(module "selections.js"),
+    asset!(module "grid.js"),
+    asset!(module "plots.js"),
+    asset!(module "overlay.js"),
+    asset!(module "brush.js"),
+    asset!(module "table.js"),
+    asset!(module "controls.js"),
+    asset!(module "api.js"),
+];
+
+/// The entity tag of each of [`ASSETS`], in the same order: the first half
+/// of its SHA-256, quoted. Computed once, when the first router is built.
+static ASSET_TAGS: LazyLock<Vec<String>> = LazyLock::new(|| {
+    ASSETS
+        .iter()
+        .map(|a| {
+            let digest = sha2::Sha256::digest(a.body);
+            let hex: String = digest[..16].iter().map(|b| format!("{b:02x}")).collect();
+            format!("\"{hex}\"")
+        })
+        .collect()
+});
 
 /// A failure of the data source, reported to the client as 503.
 #[derive(Debug, thiserror::Error)]
@@ -362,24 +434,6 @@ fn finite_or_null<S: serde::Serializer>(values: &[f64], s: S) -> Result<S::Ok, S
     seq.end()
 }
 
-/// The plotly.js source carried by the `plotly` crate. The crate exposes it
-/// only inside the `<script>` tags of [`plotly::Plot::offline_js_sources`]
-/// (together with MathJax, which the page does not need), so the first
-/// script's body is taken out once.
-static PLOTLY_JS: LazyLock<Option<String>> = LazyLock::new(|| {
-    let tags = plotly::Plot::offline_js_sources();
-    let open = "<script type=\"text/javascript\">";
-    let start = tags.find(open)? + open.len();
-    let len = tags.get(start..)?.find("</script>")?;
-    Some(tags.get(start..start + len)?.to_string())
-});
-
-/// The plotly.js source the page uses, or `None` if the `plotly` crate no
-/// longer carries it in the expected form.
-pub fn plotly_js() -> Option<&'static str> {
-    PLOTLY_JS.as_deref()
-}
-
 struct App<S> {
     source: S,
     token: Option<String>,
@@ -389,12 +443,19 @@ struct App<S> {
 /// check when a token is given. `serve` runs exactly this router.
 pub fn router<S: SurvivorSource>(source: S, token: Option<String>) -> Router {
     let app = Arc::new(App { source, token });
-    Router::new()
+    let mut routes = Router::new()
         .route("/", get(index::<S>))
-        .route("/index.html", get(index::<S>))
-        .route("/assets/app.js", get(app_js))
-        .route("/assets/app.css", get(app_css))
-        .route("/assets/plotly.min.js", get(plotly_asset))
+        .route("/index.html", get(index::<S>));
+    for (asset, tag) in ASSETS.iter().zip(ASSET_TAGS.iter()) {
+        let serve = move |headers: HeaderMap| async move { asset_response(asset, tag, &headers) };
+        // The coding's tag is set outside the compression, where the
+        // response's `Content-Encoding` is known.
+        let method = get(serve)
+            .layer(CompressionLayer::new())
+            .layer(middleware::from_fn(tag_coding));
+        routes = routes.route(&format!("/assets/{}", asset.name), method);
+    }
+    routes
         .route("/api/meta", get(api_meta::<S>))
         .route("/api/survivors", get(api_survivors::<S>))
         .route("/api/survivors.csv", get(api_survivors_csv::<S>))
@@ -572,7 +633,9 @@ async fn index<S: SurvivorSource>(State(app): State<Arc<App<S>>>, req: Request) 
         Some(t) => format!("?token={}", percent_encode(t)),
         None => String::new(),
     };
-    let html = INDEX_HTML.replace(TOKEN_QUERY_PLACEHOLDER, &token_query);
+    let html = INDEX_HTML
+        .replace(IMPORT_MAP_PLACEHOLDER, &import_map(&token_query))
+        .replace(TOKEN_QUERY_PLACEHOLDER, &token_query);
     (
         [
             (header::CONTENT_TYPE, "text/html; charset=utf-8"),
@@ -583,33 +646,99 @@ async fn index<S: SurvivorSource>(State(app): State<Arc<App<S>>>, req: Request) 
         .into_response()
 }
 
-fn asset(content_type: &'static str, body: &'static str) -> Response {
-    (
-        [
-            (header::CONTENT_TYPE, content_type),
-            (header::CACHE_CONTROL, "no-cache"),
-        ],
-        body,
-    )
-        .into_response()
+/// The page's import map: each module's plain URL mapped to the same URL
+/// with the token query, so that the modules' imports of each other pass the
+/// token check as the page's own script and stylesheet requests do. Without
+/// a token the map is empty.
+fn import_map(token_query: &str) -> String {
+    let imports: serde_json::Map<String, serde_json::Value> = if token_query.is_empty() {
+        serde_json::Map::new()
+    } else {
+        ASSETS
+            .iter()
+            .filter(|a| a.module)
+            .map(|a| {
+                let url = format!("./assets/{}", a.name);
+                let mapped = format!("{url}{token_query}");
+                (url, serde_json::Value::String(mapped))
+            })
+            .collect()
+    };
+    serde_json::json!({ "imports": imports }).to_string()
 }
 
-async fn app_js() -> Response {
-    asset("text/javascript; charset=utf-8", APP_JS)
-}
-
-async fn app_css() -> Response {
-    asset("text/css; charset=utf-8", APP_CSS)
-}
-
-async fn plotly_asset() -> Response {
-    match plotly_js() {
-        Some(js) => asset("text/javascript; charset=utf-8", js),
-        None => json_error(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            "the plotly crate did not provide plotly.js in the expected form",
-        ),
+/// The tag in `If-None-Match` that names this asset's current body, compressed
+/// or not, if there is one: `tag` itself, or it with a coding appended.
+fn matching_tag(headers: &HeaderMap, tag: &str) -> Option<String> {
+    let list = headers.get(header::IF_NONE_MATCH)?.to_str().ok()?;
+    let hash = tag.trim_matches('"');
+    for item in list.split(',') {
+        let item = item.trim();
+        if item == "*" {
+            return Some(tag.to_string());
+        }
+        // If-None-Match compares weakly (RFC 9110, 13.1.2).
+        let opaque = item.strip_prefix("W/").unwrap_or(item);
+        let Some(inner) = opaque.strip_prefix('"').and_then(|t| t.strip_suffix('"')) else {
+            continue;
+        };
+        let coded = inner
+            .strip_prefix(hash)
+            .and_then(|rest| rest.strip_prefix('-'))
+            .is_some_and(|c| !c.is_empty() && c.bytes().all(|b| b.is_ascii_alphanumeric()));
+        if inner == hash || coded {
+            return Some(opaque.to_string());
+        }
     }
+    None
+}
+
+/// An asset, or `304 Not Modified` when the client already has its current
+/// body. `no-cache` lets the browser keep it but ask each time, so a changed
+/// asset is picked up by the next load.
+fn asset_response(asset: &'static Asset, tag: &'static str, headers: &HeaderMap) -> Response {
+    let cache = [
+        (header::CACHE_CONTROL, HeaderValue::from_static("no-cache")),
+        (header::VARY, HeaderValue::from_static("accept-encoding")),
+    ];
+    if let Some(have) = matching_tag(headers, tag) {
+        let mut resp = (StatusCode::NOT_MODIFIED, cache).into_response();
+        if let Ok(v) = HeaderValue::from_str(&have) {
+            resp.headers_mut().insert(header::ETAG, v);
+        }
+        return resp;
+    }
+    let mut resp = (cache, asset.body).into_response();
+    let h = resp.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(asset.content_type),
+    );
+    h.insert(header::ETAG, HeaderValue::from_static(tag));
+    resp
+}
+
+/// Gives a compressed asset its own entity tag, the plain one with the
+/// coding appended (`"HASH-gzip"`): a strong tag names one exact body, and
+/// the compressed body is another.
+async fn tag_coding(req: Request, next: Next) -> Response {
+    let mut resp = next.run(req).await;
+    let headers = resp.headers();
+    let coded = match (
+        headers
+            .get(header::CONTENT_ENCODING)
+            .and_then(|v| v.to_str().ok()),
+        headers.get(header::ETAG).and_then(|v| v.to_str().ok()),
+    ) {
+        (Some(coding), Some(tag)) => tag
+            .strip_suffix('"')
+            .map(|inner| format!("{inner}-{coding}\"")),
+        _ => None,
+    };
+    if let Some(v) = coded.and_then(|t| HeaderValue::from_str(&t).ok()) {
+        resp.headers_mut().insert(header::ETAG, v);
+    }
+    resp
 }
 
 async fn api_meta<S: SurvivorSource>(State(app): State<Arc<App<S>>>, req: Request) -> Response {
@@ -760,11 +889,58 @@ mod tests {
     use super::*;
 
     #[test]
-    fn plotly_js_is_extracted_from_the_crate() {
-        let js = plotly_js().expect("plotly.js source");
-        assert!(js.starts_with("/**\n* plotly.js v3"), "{}", &js[..40]);
-        assert!(js.len() > 1_000_000, "plotly.min.js is several MB");
-        assert!(!js.contains("</script>"));
+    fn every_module_in_the_assets_folder_is_served() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/viewer/assets");
+        let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
+            .expect("assets folder")
+            .filter_map(|e| e.ok()?.file_name().into_string().ok())
+            .filter(|n| n.ends_with(".js"))
+            .collect();
+        on_disk.sort();
+        let mut served: Vec<String> = ASSETS
+            .iter()
+            .filter(|a| a.module)
+            .map(|a| a.name.to_string())
+            .collect();
+        served.sort();
+        assert_eq!(on_disk, served);
+    }
+
+    #[test]
+    fn if_none_match_names_the_plain_or_a_coded_tag() {
+        let tag = "\"0123abcd\"";
+        let with = |v: &str| {
+            let mut h = HeaderMap::new();
+            h.insert(
+                header::IF_NONE_MATCH,
+                HeaderValue::from_str(v).expect("header"),
+            );
+            matching_tag(&h, tag)
+        };
+        assert_eq!(matching_tag(&HeaderMap::new(), tag), None);
+        assert_eq!(with("\"0123abcd\"").as_deref(), Some("\"0123abcd\""));
+        assert_eq!(
+            with("\"x\", W/\"0123abcd-gzip\"").as_deref(),
+            Some("\"0123abcd-gzip\"")
+        );
+        assert_eq!(with("*").as_deref(), Some(tag));
+        assert_eq!(with("\"0123abcd-\""), None);
+        assert_eq!(with("\"0123abcde\""), None);
+        assert_eq!(with("\"0123abc\""), None);
+        assert_eq!(with("0123abcd"), None);
+    }
+
+    #[test]
+    fn the_import_map_carries_the_token_to_every_module() {
+        assert_eq!(import_map(""), r#"{"imports":{}}"#);
+        let map: serde_json::Value =
+            serde_json::from_str(&import_map("?token=a%20b")).expect("json");
+        let imports = map["imports"].as_object().expect("imports");
+        assert_eq!(imports.len(), ASSETS.iter().filter(|a| a.module).count());
+        assert_eq!(
+            imports["./assets/state.js"],
+            "./assets/state.js?token=a%20b"
+        );
     }
 
     #[test]

@@ -146,7 +146,10 @@ pub async fn start(source: MemorySource, token: Option<&str>) -> Server {
 pub struct Reply {
     pub status: u16,
     pub headers: hyper::HeaderMap,
+    /// The body as text (a compressed body is not, and shows here garbled).
     pub body: String,
+    /// The body's bytes as they came.
+    pub bytes: Vec<u8>,
 }
 
 impl Reply {
@@ -189,7 +192,8 @@ pub async fn request(
     Reply {
         status,
         headers,
-        body: String::from_utf8(bytes.to_vec()).expect("utf-8 body"),
+        body: String::from_utf8_lossy(&bytes).into_owned(),
+        bytes: bytes.to_vec(),
     }
 }
 

@@ -1,0 +1,225 @@
+// What the pointer does in the plots: box and lasso brushing (with the
+// highlights following a drag), timing a brush, the drag mode shared by all
+// rows, a zoom or pan copied to the points figure, and the hover label of
+// the scatter plots.
+
+import { S, value } from './state.js';
+import { fmt } from './dom.js';
+import { axisIds, gridShape, parts, figureOf, scaleOf } from './grid.js';
+import { drawOverlay } from './overlay.js';
+import { setActiveIds } from './selections.js';
+
+// Records how long a brush took, from plotly's selection event to the
+// frame that shows its highlight in every plot: the second animation
+// frame after the plots are drawn comes after the first has been painted.
+function timeBrush(t0, done) {
+  Promise.resolve(done).then(() => requestAnimationFrame(() => requestAnimationFrame(() => {
+    S.lastBrush = { selectedAt: t0, drawnAt: performance.now() };
+    S.brushes += 1;
+  })));
+}
+
+// The plot of row r a selection event came from, by the axes it names.
+function eventPlot(r, ev) {
+  const { cols } = gridShape();
+  const box = ev.range || ev.lassoPoints;
+  if (!box) return -1;
+  for (let c = 0; c < cols; c++) {
+    const ax = axisIds(c);
+    if (box[ax.x] !== undefined && box[ax.y] !== undefined) return r * cols + c;
+  }
+  return -1;
+}
+
+function insidePolygon(xs, ys, x, y) {
+  let inside = false;
+  for (let a = 0, b = xs.length - 1; a < xs.length; b = a++) {
+    if ((ys[a] > y) !== (ys[b] > y) && x < xs[a] + ((y - ys[a]) / (ys[b] - ys[a])) * (xs[b] - xs[a])) inside = !inside;
+  }
+  return inside;
+}
+
+// The ids a box or lasso selects: in a scatter plot the candidates inside
+// it, in a histogram the candidates of the bars plotly selected.
+function idsFromEvent(r, ev) {
+  const ids = new Set();
+  if (!ev) return ids;
+  const i = eventPlot(r, ev);
+  const g = S.geom[i];
+  if (!g) return ids;
+  const ax = axisIds(i % gridShape().cols);
+  if (g.type === 'scatter') {
+    if (ev.range) {
+      const [x0, x1] = ev.range[ax.x].slice().sort((a, b) => a - b);
+      const [y0, y1] = ev.range[ax.y].slice().sort((a, b) => a - b);
+      for (let k = 0; k < g.idx.length; k++) {
+        const x = g.x[k];
+        const y = g.y[k];
+        if (x >= x0 && x <= x1 && y >= y0 && y <= y1) ids.add(g.ids[k]);
+      }
+    } else {
+      const xs = ev.lassoPoints[ax.x].map(Number);
+      const ys = ev.lassoPoints[ax.y].map(Number);
+      for (let k = 0; k < g.idx.length; k++) {
+        if (insidePolygon(xs, ys, g.x[k], g.y[k])) ids.add(g.ids[k]);
+      }
+    }
+    return ids;
+  }
+  const traces = S.traceIds[r] || [];
+  for (const pt of ev.points || []) {
+    const t = traces[pt.curveNumber];
+    if (!t || t.plot !== i) continue;
+    const nums = Array.isArray(pt.pointNumbers) ? pt.pointNumbers : [pt.pointNumber];
+    for (const k of nums) {
+      const id = t.ids[k];
+      if (id !== undefined) ids.add(id);
+    }
+  }
+  return ids;
+}
+
+// Plotly keeps the outline of every box or lasso drawn in a figure; only
+// the last one drawn is the active selection's, so the others go (the
+// top figures have no WebGL, so this redraws little).
+function clearOutlines(keepRow, keepAxes) {
+  const { rows } = gridShape();
+  for (let r = 0; r < rows; r++) {
+    const top = figureOf(r);
+    const list = (top && top.layout && top.layout.selections) || [];
+    if (!list.length) continue;
+    const keep = r === keepRow ? list.filter((s) => s && s.xref === keepAxes.x && s.yref === keepAxes.y) : [];
+    if (keep.length === list.length) continue;
+    S.rendering += 1;
+    Plotly.relayout(top, { selections: keep }).finally(() => { S.rendering -= 1; });
+  }
+}
+
+// While a box or lasso is dragged, the highlights follow it: at most one
+// redraw per frame, of the overlays only.
+let preview = null;
+
+let previewPending = false;
+
+function previewBrush(r, ev) {
+  preview = { r, ev };
+  if (previewPending) return;
+  previewPending = true;
+  requestAnimationFrame(() => {
+    previewPending = false;
+    const p = preview;
+    preview = null;
+    if (!p || S.rendering > 0) return;
+    const sel = S.selections[S.active];
+    if (!sel) return;
+    sel.ids = idsFromEvent(p.r, p.ev);
+    S.selRev += 1;
+    S.previews += 1;
+    const { rows } = gridShape();
+    for (let k = 0; k < rows; k++) drawOverlay(k);
+  });
+}
+
+export function bindPlotEvents(gd, r) {
+  gd.on('plotly_selecting', (ev) => {
+    if (S.rendering > 0 || !ev || eventPlot(r, ev) < 0) return;
+    previewBrush(r, ev);
+  });
+  gd.on('plotly_selected', (ev) => {
+    // Without a box or lasso (a click) there is nothing to select.
+    if (S.rendering > 0 || !ev || eventPlot(r, ev) < 0) return;
+    preview = null;
+    const t0 = performance.now();
+    const i = eventPlot(r, ev);
+    const ax = axisIds(i % gridShape().cols);
+    timeBrush(t0, setActiveIds(idsFromEvent(r, ev)));
+    clearOutlines(r, ax);
+  });
+  gd.on('plotly_deselect', () => {
+    if (S.rendering > 0) return;
+    preview = null;
+    setActiveIds([]);
+  });
+  gd.on('plotly_relayout', (ev) => {
+    // The box or lasso mode chosen in one row's mode bar holds for all rows.
+    if (ev && (ev.dragmode === 'select' || ev.dragmode === 'lasso') && ev.dragmode !== S.dragmode) {
+      S.dragmode = ev.dragmode;
+      const { rows } = gridShape();
+      for (let k = 0; k < rows; k++) {
+        const top = figureOf(k);
+        if (k !== r && top && top._fullLayout && top._fullLayout.dragmode !== S.dragmode) {
+          Plotly.relayout(top, { dragmode: S.dragmode });
+        }
+      }
+    }
+    followRanges(r);
+  });
+  gd.on('plotly_afterplot', () => drawOverlay(r));
+  gd.addEventListener('mousemove', (ev) => hover(r, ev));
+  gd.addEventListener('mouseleave', () => { parts(r).tip.style.display = 'none'; });
+}
+
+// A hover label for the scatter plots, whose points are not in the top
+// figure: the nearest candidate within 8 px of the pointer.
+function hover(r, ev) {
+  const p = parts(r);
+  const fl = p.top._fullLayout;
+  if (!fl || ev.buttons) { p.tip.style.display = 'none'; return; }
+  const b = p.top.getBoundingClientRect();
+  const mx = ev.clientX - b.left;
+  const my = ev.clientY - b.top;
+  const { cols } = gridShape();
+  let best = null;
+  for (let c = 0; c < cols; c++) {
+    const g = S.geom[r * cols + c];
+    if (!g || g.type !== 'scatter') continue;
+    const ax = axisIds(c);
+    const xa = fl[ax.xKey];
+    const ya = fl[ax.yKey];
+    if (mx < xa._offset || mx > xa._offset + xa._length || my < ya._offset || my > ya._offset + ya._length) continue;
+    const sx = scaleOf(xa, false);
+    const sy = scaleOf(ya, true);
+    let d2 = 64;
+    for (let k = 0; k < g.idx.length; k++) {
+      const dx = sx(g.x[k]) - mx;
+      const dy = sy(g.y[k]) - my;
+      const d = dx * dx + dy * dy;
+      if (d < d2) { d2 = d; best = { g, k }; }
+    }
+  }
+  if (!best) { p.tip.style.display = 'none'; return; }
+  const s = S.candidates[best.g.idx[best.k]];
+  const show = (axis) => fmt(value(s, axis.col));
+  p.tip.textContent = 'id ' + s.id + '\n' + best.g.p.x + ' ' + show(best.g.xa) + '\n' + best.g.p.y + ' ' + show(best.g.ya);
+  p.tip.style.left = (mx + 12) + 'px';
+  p.tip.style.top = (my + 12) + 'px';
+  p.tip.style.display = 'block';
+}
+
+// The axis ranges of a figure, as a layout update.
+function rangesFrom(gd, cols) {
+  const out = {};
+  const fl = gd._fullLayout;
+  for (let c = 0; c < cols; c++) {
+    const ax = axisIds(c);
+    for (const k of [ax.xKey, ax.yKey]) {
+      if (fl[k]) out[k + '.range'] = fl[k].range.slice();
+    }
+  }
+  return out;
+}
+
+// After a zoom or pan in the top figure of row r: the points follow.
+function followRanges(r) {
+  const p = parts(r);
+  if (!p || !p.points._fullLayout || !p.top._fullLayout) return;
+  const { cols } = gridShape();
+  const want = rangesFrom(p.top, cols);
+  const have = rangesFrom(p.points, cols);
+  const update = {};
+  for (const k of Object.keys(want)) {
+    if (!have[k] || want[k][0] !== have[k][0] || want[k][1] !== have[k][1]) update[k] = want[k];
+  }
+  drawOverlay(r);
+  if (Object.keys(update).length) Plotly.relayout(p.points, update);
+}

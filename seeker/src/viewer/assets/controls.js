@@ -1,0 +1,165 @@
+// The controls column and the header's counts: the plot list, the
+// selections, the narrowing history and the constraint form, and what each
+// button and field does.
+
+import { S, GOLD, plotColumns, value, update } from './state.js';
+import { $, el, options, showError } from './dom.js';
+import { writeHash, layoutFromHash } from './layout.js';
+import { renderPlots } from './plots.js';
+import { newSelection, layerState, memberCount, setActiveIds } from './selections.js';
+import { goTo, undo, redo, narrowToSelection, narrowToIntersection, addConstraint } from './narrowing.js';
+import { renderTable, exportCsv } from './table.js';
+
+export function layoutChanged() {
+  writeHash();
+  renderControls();
+  renderPlots();
+}
+
+export function renderControls() {
+  const box = $('plot-controls');
+  box.innerHTML = '';
+  const cols = plotColumns();
+  S.layout.plots.forEach((p, i) => {
+    const row = el('div', { className: 'plot-ctl' }, [el('b', {}, ['#' + (i + 1) + ' '])]);
+    const xs = el('select', { title: 'x axis' });
+    options(xs, cols, p.x);
+    xs.onchange = () => { p.x = xs.value; layoutChanged(); };
+    row.appendChild(xs);
+    if (p.type === 'scatter') {
+      const ys = el('select', { title: 'y axis' });
+      options(ys, cols, p.y);
+      ys.onchange = () => { p.y = ys.value; layoutChanged(); };
+      row.appendChild(el('span', {}, [' vs ']));
+      row.appendChild(ys);
+      for (const k of ['flipX', 'flipY']) {
+        const cb = el('input', { type: 'checkbox', checked: !!p[k], className: k });
+        cb.onchange = () => { p[k] = cb.checked; layoutChanged(); };
+        row.appendChild(el('label', {}, [cb, k === 'flipX' ? 'flip x' : 'flip y']));
+      }
+    } else {
+      row.appendChild(el('span', {}, [' histogram']));
+    }
+    const rm = el('button', { type: 'button', textContent: 'remove' });
+    rm.onclick = () => { S.layout.plots.splice(i, 1); layoutChanged(); };
+    row.appendChild(rm);
+    box.appendChild(row);
+  });
+  $('grid-cols').value = S.layout.cols;
+
+  const list = $('selection-list');
+  list.innerHTML = '';
+  const inter = layerState().goldCount;
+  S.selections.forEach((sel, j) => {
+    const item = el('div', { className: 'sel-item' + (j === S.active ? ' active' : '') }, [
+      el('span', { className: 'swatch' }),
+      el('span', {}, [sel.name + ': ' + memberCount(sel)]),
+    ]);
+    item.firstChild.style.background = sel.color;
+    item.onclick = () => { S.active = j; update(); };
+    list.appendChild(item);
+  });
+  const active = S.selections[S.active];
+  if (active && document.activeElement !== $('selection-name')) $('selection-name').value = active.name;
+  const gold = el('div', { className: 'sel-item' }, [el('span', { className: 'swatch' }), el('span', {}, ['intersection: ' + inter])]);
+  gold.firstChild.style.background = GOLD;
+  list.appendChild(gold);
+
+  const hist = $('history');
+  hist.innerHTML = '';
+  const entries = [{ label: 'all survivors' }].concat(S.steps);
+  entries.forEach((st, k) => {
+    const li = el('li', { className: k === S.pos ? 'current' : k > S.pos ? 'undone' : '' }, [st.label]);
+    li.onclick = () => goTo(k);
+    hist.appendChild(li);
+  });
+  $('undo').disabled = S.pos === 0;
+  $('redo').disabled = S.pos >= S.steps.length;
+}
+
+export function renderConstraintInputs() {
+  const col = S.colByName.get($('constraint-column').value);
+  const box = $('constraint-inputs');
+  box.innerHTML = '';
+  if (!col) return;
+  if (col.textual) {
+    const seen = [...new Set(S.candidates.map((s) => String(value(s, col))))].sort();
+    for (const v of seen) {
+      box.appendChild(el('label', {}, [el('input', { type: 'checkbox', value: v, checked: true }), v]));
+    }
+  } else {
+    box.appendChild(el('input', { type: 'number', id: 'constraint-min', placeholder: 'min', step: 'any' }));
+    box.appendChild(el('input', { type: 'number', id: 'constraint-max', placeholder: 'max', step: 'any' }));
+  }
+}
+
+function applyConstraintForm() {
+  const name = $('constraint-column').value;
+  const col = S.colByName.get(name);
+  if (!col) return;
+  try {
+    if (col.textual) {
+      const values = [...$('constraint-inputs').querySelectorAll('input:checked')].map((i) => i.value);
+      addConstraint(name, { values });
+    } else {
+      addConstraint(name, { min: $('constraint-min').value, max: $('constraint-max').value });
+    }
+    showError('');
+  } catch (e) {
+    showError(e.message);
+  }
+}
+
+export function renderCounts() {
+  const sel = S.selections[S.active];
+  $('counts').textContent = S.candidates.length + ' of ' + S.survivors.length + ' survivors are candidates'
+    + (sel ? '; ' + sel.name + ': ' + memberCount(sel) : '');
+}
+
+export function bindControls() {
+  $('add-scatter').onclick = () => {
+    const c = plotColumns();
+    if (c.length) { S.layout.plots.push({ type: 'scatter', x: c[0].name, y: c[Math.min(1, c.length - 1)].name, flipX: false, flipY: false }); layoutChanged(); }
+  };
+  $('add-hist').onclick = () => {
+    const c = plotColumns();
+    if (c.length) { S.layout.plots.push({ type: 'hist', x: c[0].name }); layoutChanged(); }
+  };
+  $('grid-cols').onchange = () => {
+    S.layout.cols = Math.min(6, Math.max(1, Math.round(Number($('grid-cols').value) || 2)));
+    layoutChanged();
+  };
+  $('new-selection').onclick = () => newSelection();
+  $('selection-name').onchange = () => {
+    const sel = S.selections[S.active];
+    const name = $('selection-name').value.trim();
+    if (sel && name) { sel.name = name; update(); }
+  };
+  $('clear-selection').onclick = () => setActiveIds([]);
+  $('delete-selection').onclick = () => {
+    if (S.selections.length > 1) {
+      S.selections.splice(S.active, 1);
+      S.active = Math.max(0, S.active - 1);
+      S.selRev += 1;
+      update();
+    } else setActiveIds([]);
+  };
+  $('narrow-selection').onclick = narrowToSelection;
+  $('narrow-intersection').onclick = narrowToIntersection;
+  $('undo').onclick = undo;
+  $('redo').onclick = redo;
+  $('constraint-column').onchange = renderConstraintInputs;
+  $('constraint-apply').onclick = applyConstraintForm;
+  $('export-csv').onclick = exportCsv;
+  $('table').onclick = (ev) => {
+    const th = ev.target.closest('th');
+    if (!th || !th.dataset.col) return;
+    if (S.sort.col === th.dataset.col) S.sort.dir = -S.sort.dir;
+    else S.sort = { col: th.dataset.col, dir: 1 };
+    renderTable();
+  };
+  window.addEventListener('hashchange', () => {
+    const l = layoutFromHash();
+    if (l && S.ready) { S.layout = l; renderControls(); renderPlots(); }
+  });
+}
