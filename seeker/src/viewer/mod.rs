@@ -108,7 +108,7 @@ macro_rules! asset {
 
 /// Every asset the page loads. `main.js` is the page's entry point; the
 /// other modules are what it imports (directly or not), each owning one job.
-pub const ASSETS: &[Asset] = &[
+pub static ASSETS: &[Asset] = &[
     asset!("app.css", "app.css", "text/css; charset=utf-8", false),
     asset!("plotly.min.js", "vendor/plotly.min.js", JAVASCRIPT, false),
     asset!(module "main.js"),
