@@ -3,7 +3,8 @@
 //! plot, two selections intersect, narrowing undoes and redoes, the page's
 //! CSV equals the API's, survivors added and evicted in the source appear
 //! and disappear without a reload, the layout survives in the URL, hovering
-//! labels a point and a zoom reaches the WebGL points under the axes.
+//! labels a point and a zoom reaches the WebGL points under the axes; a
+//! reload revalidates the cached assets instead of downloading them again.
 //!
 //! Needs Debian's `chromium` and `chromium-driver` packages; without them the
 //! test fails and says so (CI installs them).
@@ -565,6 +566,80 @@ async fn twenty_thousand_survivors_in_a_four_by_four_grid() {
         redraw.as_f64().unwrap_or(f64::NAN)
     );
     screenshot(&c, "viewer-20000.png").await;
+    c.close().await.expect("close browser");
+    drop(driver);
+    let _ = std::fs::remove_dir_all(&profile);
+}
+
+/// What the page's assets cost the network, from Resource Timing: per asset
+/// its path, the bytes transferred (headers included) and its body's size as
+/// sent and as decoded.
+const ASSET_TRANSFERS: &str = "return performance.getEntriesByType('resource')
+    .filter((e) => new URL(e.name).pathname.includes('/assets/'))
+    .map((e) => ({ path: new URL(e.name).pathname, transfer: e.transferSize,
+                   encoded: e.encodedBodySize, decoded: e.decodedBodySize }))";
+
+fn total(entries: &Value, key: &str) -> u64 {
+    entries
+        .as_array()
+        .map(|a| a.iter().filter_map(|e| e[key].as_u64()).sum())
+        .unwrap_or(0)
+}
+
+/// The browser keeps the assets: the first load gets them compressed, and a
+/// reload revalidates each (304, headers only) instead of downloading
+/// plotly.js again; the page works after it. With a token, so that the
+/// modules' imports of each other go through the import map. Prints what
+/// each load transferred.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_reload_revalidates_the_assets_instead_of_downloading_them() {
+    const TOKEN: &str = "reload-token";
+    let server = start(source(50), Some(TOKEN)).await;
+    let _one_browser = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("reload");
+    let c = browser(&driver, &profile).await;
+    c.goto(&server.url(&format!("/?token={TOKEN}&poll=60000")))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+    let first = js(&c, ASSET_TRANSFERS).await;
+    let n = seeker::viewer::ASSETS.len();
+    assert_eq!(first.as_array().map(Vec::len), Some(n), "{first}");
+    let plotly = first
+        .as_array()
+        .and_then(|a| a.iter().find(|e| e["path"] == "/assets/plotly.min.js"))
+        .expect("plotly.min.js loaded");
+    let (encoded, decoded) = (
+        plotly["encoded"].as_u64().unwrap_or(0),
+        plotly["decoded"].as_u64().unwrap_or(0),
+    );
+    assert!(
+        encoded > 0 && encoded < decoded / 2,
+        "plotly.min.js came compressed: {plotly}"
+    );
+
+    c.refresh().await.expect("reload the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+    assert_eq!(counts(&c).await["candidates"], 50);
+    let reload = js(&c, ASSET_TRANSFERS).await;
+    assert_eq!(reload.as_array().map(Vec::len), Some(n), "{reload}");
+    // A revalidation is a request and a 304, a few hundred bytes of headers;
+    // Chrome reports the cached body's sizes for it, so only the transfer
+    // tells.
+    for e in reload.as_array().into_iter().flatten() {
+        let bytes = e["transfer"].as_u64().unwrap_or(u64::MAX);
+        assert!(bytes < 1000, "no asset body again: {e}");
+    }
+    let (before, after) = (total(&first, "transfer"), total(&reload, "transfer"));
+    assert!(
+        after < before / 100,
+        "{after} bytes on reload, {before} first"
+    );
+    println!(
+        "the page's {n} assets: first load {before} bytes over the network ({} decoded), reload {after} bytes",
+        total(&first, "decoded")
+    );
     c.close().await.expect("close browser");
     drop(driver);
     let _ = std::fs::remove_dir_all(&profile);
