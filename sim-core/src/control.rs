@@ -379,17 +379,7 @@ fn ecms(
     let soe0 = ress.soe(state.stored_j);
     // The storage's loss is nearly quadratic in its power: one probe per
     // direction gives the coefficient, instead of solving it per candidate.
-    let (dis_max, chg_max) = ress.power_limits_w(state.stored_j, dt_s);
-    let probe = |p: f64| -> f64 {
-        if p == 0.0 {
-            return 0.0;
-        }
-        let s = ress.step(state.stored_j, p, dt_s);
-        let internal = (state.stored_j - s.stored_after_j) / dt_s;
-        (internal - s.terminal_power_w) / (s.terminal_power_w * s.terminal_power_w)
-    };
-    let k_dis = probe(0.5 * dis_max).max(0.0);
-    let k_chg = probe(-0.5 * chg_max).max(0.0);
+    let (k_dis, k_chg) = ress.loss_coefficients(state.stored_j, dt_s);
     // The cost of a decision, evaluated for every level of every step: the
     // divisions are taken out of it.
     let inv_eta_dcdc = 1.0 / eta_dcdc;
@@ -443,28 +433,38 @@ fn ecms(
     // with all of it as a loss a start looked dearer than it is, and the
     // ECMS started late into each acceleration, after drawing the storage
     // down at its highest currents.
-    let lowest_kinetic_j = pt.dynamics().kinetic_j(points[0].engine_speed_radps);
-    for (i, net_w) in options.levels() {
-        let ramp_fuel = match ramp_row {
-            Some(r) => r[i],
-            None => pt.ramp_fuel_kgps(state, i, dt_s),
-        };
-        let spun_up_w = if state.genset_on {
-            0.0
-        } else {
-            (pt.dynamics().kinetic_j(points[i].engine_speed_radps) - lowest_kinetic_j).max(0.0)
-                / dt_s
-        };
-        let c = cost(
-            net_w + spun_up_w,
-            points[i].fuel_rate_kgps + ramp_fuel + start_fuel_kgps,
+    let n = points.len();
+    let spin_up_j = pt.level_spin_up_j();
+    let fuel_kgps = pt.level_fuel_kgps();
+    let mut ramp_buf = [0.0; crate::series::GENSET_LEVELS];
+    let ramp = match ramp_row {
+        Some(r) => r,
+        None => {
+            for (i, r) in ramp_buf.iter_mut().enumerate().take(n) {
+                *r = pt.ramp_fuel_kgps(state, i, dt_s);
+            }
+            &ramp_buf[..n]
+        }
+    };
+    // Every level's cost, in a loop without branches that the compiler
+    // can vectorize; a level that is not open has a `NaN` output, hence a
+    // `NaN` cost, which no comparison below picks.
+    let mut costs = [f64::NAN; crate::series::GENSET_LEVELS];
+    let starting = !state.genset_on;
+    for (i, c) in costs.iter_mut().enumerate().take(n) {
+        let spun_up_w = if starting { spin_up_j[i] / dt_s } else { 0.0 };
+        *c = cost(
+            options.net_w[i] + spun_up_w,
+            fuel_kgps[i] + ramp[i] + start_fuel_kgps,
         );
+    }
+    for (i, &c) in costs.iter().enumerate().take(n) {
         if c < best_on.1 {
             best_on = (i, c);
         }
-        if c < best.1 {
-            best = (Decision::On(i), c);
-        }
+    }
+    if best_on.1 < best.1 {
+        best = (Decision::On(best_on.0), best_on.1);
     }
     // Stopped, a start pays in its own step (cranking, spin-up, fuel to
     // fire) for what running gains in later ones. Judged by its first step

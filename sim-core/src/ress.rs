@@ -758,6 +758,45 @@ impl Ress {
         voc * j + pt.r_chg_ohm * j * j
     }
 
+    /// The quadratic coefficients of the storage's loss in its terminal
+    /// power, for discharge and for charge (each at least 0): what
+    /// `(P_internal − P)/P²` is for a step at half the limit on that side.
+    /// The ECMS asks for them every step; this is, bit for bit, the two
+    /// [`Ress::step`] calls at those powers it would make, with the
+    /// operating point and the limits found once instead of three times.
+    pub fn loss_coefficients(&self, stored_j: f64, dt_s: f64) -> (f64, f64) {
+        if !(stored_j.is_finite() && dt_s > 0.0 && dt_s.is_finite()) {
+            return (0.0, 0.0);
+        }
+        let pt = self.point(stored_j);
+        let (dis_max, chg_max) = self.power_limits_at(stored_j, dt_s, &pt);
+        let probe = |requested: f64, limit: f64| -> f64 {
+            // As `step` clamps it; half a positive limit is inside it.
+            let p = if requested > 0.0 {
+                requested.min(limit)
+            } else {
+                requested.max(-limit)
+            };
+            if p == 0.0 {
+                return 0.0;
+            }
+            let voc = pt.voc_v;
+            let r = if p >= 0.0 { pt.r_dis_ohm } else { pt.r_chg_ohm };
+            let current_a = 2.0 * p / (voc + (voc * voc - 4.0 * r * p).max(0.0).sqrt());
+            let mut loss_w = r * current_a * current_a;
+            if current_a < 0.0 {
+                loss_w += (1.0 - pt.eta_chg) * voc * -current_a;
+            }
+            let stored_after_j = stored_j - (p + loss_w) * dt_s;
+            let internal = (stored_j - stored_after_j) / dt_s;
+            ((internal - p) / (p * p)).max(0.0)
+        };
+        (
+            probe(0.5 * dis_max, dis_max),
+            probe(-0.5 * chg_max, chg_max),
+        )
+    }
+
     /// One step of `dt_s` at a requested terminal power (positive =
     /// discharge), clamped to [`Ress::power_limits_w`]. A non-finite request
     /// is treated as zero and reported as limited; a step with `dt_s` not
@@ -850,6 +889,35 @@ mod tests {
 
     fn rel(a: f64, b: f64) -> f64 {
         (a - b).abs() / b.abs().max(1e-300)
+    }
+
+    /// `loss_coefficients` is the two probing steps the ECMS made before,
+    /// bit for bit, across each pack's window and past its ends.
+    #[test]
+    fn loss_coefficients_are_the_probing_steps() {
+        for r in [uc_pack(), nimh_pack()] {
+            let e_max = r.max_stored_energy_j();
+            for k in 0..=40 {
+                let stored = e_max * (k as f64 / 36.0 - 0.05);
+                for dt in [0.5, 1.0] {
+                    let (dis, chg) = r.power_limits_w(stored, dt);
+                    let probe = |p: f64| -> f64 {
+                        if p == 0.0 {
+                            return 0.0;
+                        }
+                        let s = r.step(stored, p, dt);
+                        let internal = (stored - s.stored_after_j) / dt;
+                        ((internal - s.terminal_power_w)
+                            / (s.terminal_power_w * s.terminal_power_w))
+                            .max(0.0)
+                    };
+                    let (kd, kc) = r.loss_coefficients(stored, dt);
+                    assert_eq!(kd.to_bits(), probe(0.5 * dis).to_bits(), "{stored} J");
+                    assert_eq!(kc.to_bits(), probe(-0.5 * chg).to_bits(), "{stored} J");
+                }
+            }
+            assert_eq!(r.loss_coefficients(f64::NAN, 1.0), (0.0, 0.0));
+        }
     }
 
     #[test]

@@ -248,6 +248,11 @@ pub struct Series {
     dynamics: GensetDynamics,
     /// Shaft kinetic energy at each level of the genset line.
     level_kinetic_j: Vec<f64>,
+    /// Each level's kinetic energy above the lowest level's (0 where it is
+    /// not above), and each level's fuel rate, apart: the ECMS reads both
+    /// for every level of every step, and contiguous they cost it less.
+    level_spin_up_j: Vec<f64>,
+    level_fuel_kgps: Vec<f64>,
     /// The engine's full-load torque at each level's speed: what bounds the
     /// torque it can spare to speed the shaft up.
     level_max_torque_nm: Vec<f64>,
@@ -405,11 +410,16 @@ impl Series {
             fuel_lhv_jpkg: p.engine.fuel_lhv_jpkg(),
             params: p.genset_dynamics.clone(),
         };
-        let level_kinetic_j = genset
+        let level_kinetic_j: Vec<f64> = genset
             .points
             .iter()
             .map(|q| dynamics.kinetic_j(q.engine_speed_radps))
             .collect();
+        let level_spin_up_j = level_kinetic_j
+            .iter()
+            .map(|k| (k - level_kinetic_j[0]).max(0.0))
+            .collect();
+        let level_fuel_kgps = genset.points.iter().map(|q| q.fuel_rate_kgps).collect();
         let level_max_torque_nm = genset
             .points
             .iter()
@@ -424,6 +434,8 @@ impl Series {
             fuel_per_stored_joule_kg,
             dynamics,
             level_kinetic_j,
+            level_spin_up_j,
+            level_fuel_kgps,
             level_max_torque_nm,
             idle_kinetic_j,
             tables: vec![],
@@ -475,6 +487,16 @@ impl Series {
             genset_level: 0,
             since_switch_s: f64::INFINITY,
         }
+    }
+
+    /// Each level's shaft kinetic energy above the lowest level's, J.
+    pub(crate) fn level_spin_up_j(&self) -> &[f64] {
+        &self.level_spin_up_j
+    }
+
+    /// Each level's fuel rate at its own operating point, kg/s.
+    pub(crate) fn level_fuel_kgps(&self) -> &[f64] {
+        &self.level_fuel_kgps
     }
 
     pub fn dynamics(&self) -> &GensetDynamics {

@@ -375,7 +375,10 @@ fn a_rated_engine_is_rated_once_and_builds_the_same_trucks() {
     let spec = fmtv();
     let rated = spec.rated_engine(&base).expect("the example's rating");
     assert_eq!(spec.rated_engine(&rated).expect("rated again"), rated);
-    assert_ne!(rated, base, "the example caps the torque: rating changes it");
+    assert_ne!(
+        rated, base,
+        "the example caps the torque: rating changes it"
+    );
     for hp in [305.0, 355.0] {
         let mut design = fmtv();
         design.series.engine_power_w = hp * W_PER_HP;
@@ -406,5 +409,8 @@ fn a_rated_engine_is_rated_once_and_builds_the_same_trucks() {
     assert_ne!(again, rated);
     let ratio = again.peak_torque_nm() / again.max_power_w();
     let asked = 1000.0 / other.engine.max_power_w;
-    assert!((ratio / asked - 1.0).abs() < 1e-6, "{ratio} against {asked}");
+    assert!(
+        (ratio / asked - 1.0).abs() < 1e-6,
+        "{ratio} against {asked}"
+    );
 }
