@@ -9,11 +9,13 @@ use clap::{Parser, Subcommand, ValueEnum};
 use seeker::coordinator::auth::load_token;
 use seeker::cycle_cmd::{self, CycleArgs};
 use seeker::filter_cmd::{self, FilterArgs};
+use seeker::health::{Health, HealthError};
 use seeker::logging::LogFormat;
 use seeker::results::RunSource;
 use seeker::run::{Progress, StartConfig};
 use seeker::simulate::{PowertrainKind, SimulateConfig, TestSpec, simulate};
 use seeker::terrain_cmd::{self, TerrainArgs};
+use seeker::tls::{ClientTls, ServerTls};
 use sim_core::spec::ControllerKind;
 
 /// Design-space exploration of heavy-duty truck powertrains.
@@ -23,7 +25,8 @@ use sim_core::spec::ControllerKind;
     version,
     about,
     after_help = "Exit status: 0 done; 1 an error; 2 a usage error; 3 `start` stopped \
-                  (Ctrl-C or SIGTERM) before the run finished, resumable with the same command."
+                  (Ctrl-C or SIGTERM) before the run finished, resumable with the same command; \
+                  4 and 5 `health`: not serving, unreachable (see `seeker health --help`)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -55,6 +58,15 @@ enum Command {
     Export(ExportArgs),
     /// Serve the viewer of a run's survivors.
     View(ViewArgs),
+    /// Ask a running seeker whether it serves (standard gRPC health
+    /// checking, grpc.health.v1): the probe of compose, Kubernetes and Slurm.
+    #[command(
+        after_help = "Exit status: 0 serving; 1 an error (an unreadable TLS file, a bad \
+                            address or --timeout); 2 a usage error; 4 the seeker answered but \
+                            is not serving; 5 no answer (unreachable, refused TLS handshake, \
+                            or no answer within --timeout)."
+    )]
+    Health(HealthArgs),
     /// Simulate one design on a driving cycle or an acceleration test.
     Simulate(SimulateArgs),
     /// Keep the Pareto-optimal (non-dominated) rows of a CSV of candidates.
@@ -187,6 +199,32 @@ impl SimulateArgs {
     }
 }
 
+/// How a command that calls a seeker speaks TLS to it.
+#[derive(Debug, clap::Args)]
+struct ClientTlsArgs {
+    /// The PEM certificate of the CA that signed the seeker's TLS
+    /// certificate, for an https:// seeker.
+    #[arg(long, value_name = "FILE")]
+    tls_ca: Option<PathBuf>,
+    /// A PEM client certificate to present to a seeker that requires one
+    /// (started with --tls-client-ca); needs --tls-key and --tls-ca.
+    #[arg(long, value_name = "FILE", requires_all = ["tls_key", "tls_ca"])]
+    tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+}
+
+impl ClientTlsArgs {
+    fn load(&self) -> anyhow::Result<ClientTls> {
+        Ok(ClientTls::from_files(
+            self.tls_ca.as_deref(),
+            self.tls_cert.as_deref(),
+            self.tls_key.as_deref(),
+        )?)
+    }
+}
+
 /// Where a read command finds its run.
 #[derive(Debug, clap::Args)]
 #[group(required = true, multiple = false)]
@@ -203,13 +241,21 @@ struct SourceArgs {
 }
 
 impl SourceArgs {
-    fn into_source(self, token_file: Option<&std::path::Path>) -> anyhow::Result<RunSource> {
+    fn into_source(
+        self,
+        token_file: Option<&std::path::Path>,
+        tls: &ClientTlsArgs,
+    ) -> anyhow::Result<RunSource> {
+        if self.seeker.is_none() && tls.tls_ca.is_some() {
+            anyhow::bail!("--tls-ca is for a seeker: give it with --seeker https://...");
+        }
         Ok(match (self.space, self.db, self.seeker) {
             (Some(p), None, None) => RunSource::Space(p),
             (None, Some(u), None) => RunSource::Db(u),
             (None, None, Some(url)) => RunSource::Seeker {
                 url,
                 token: load_token(token_file)?,
+                tls: tls.load()?,
             },
             _ => anyhow::bail!("give one of --space, --db or --seeker"),
         })
@@ -227,10 +273,23 @@ struct StartArgs {
     /// gRPC address for workers and `seeker status`.
     #[arg(long, default_value = "127.0.0.1:50051")]
     listen: std::net::SocketAddr,
+    /// Serve gRPC over TLS with this PEM certificate (chain); needs
+    /// --tls-key. Clients then dial https:// with --tls-ca. Local workers
+    /// cannot run beside TLS: --local-workers defaults to 0.
+    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+    /// Mutual TLS: require every client (workers, status, health) to
+    /// present a certificate signed by this PEM CA (their --tls-cert).
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    tls_client_ca: Option<PathBuf>,
     /// HTTP address of the viewer while the run goes on.
     #[arg(long, default_value = "127.0.0.1:8080")]
     http: std::net::SocketAddr,
-    /// Evaluation threads in this process [default: every core]; 0 serves remote workers only.
+    /// Evaluation threads in this process [default: every core, or 0 with
+    /// --tls-cert]; 0 serves remote workers only.
     #[arg(long)]
     local_workers: Option<usize>,
     /// A file holding the shared token workers and clients must send (else SEEKER_TOKEN).
@@ -260,9 +319,24 @@ struct StatusArgs {
     /// A file holding the token the seeker requires (else SEEKER_TOKEN).
     #[arg(long)]
     token_file: Option<PathBuf>,
+    #[command(flatten)]
+    tls: ClientTlsArgs,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+struct HealthArgs {
+    /// The seeker's gRPC address: host:port (https:// when --tls-ca is
+    /// given, else http://), or a URL.
+    #[arg(long, value_name = "URL", default_value = "127.0.0.1:50051")]
+    addr: String,
+    /// Seconds the connection and the check may take together.
+    #[arg(long, value_name = "SECONDS", default_value_t = 5.0)]
+    timeout: f64,
+    #[command(flatten)]
+    tls: ClientTlsArgs,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -286,6 +360,8 @@ struct SurvivorsArgs {
     /// A file holding the token the seeker requires (else SEEKER_TOKEN).
     #[arg(long)]
     token_file: Option<PathBuf>,
+    #[command(flatten)]
+    tls: ClientTlsArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -301,6 +377,8 @@ struct ExportArgs {
     /// A file holding the token the seeker requires (else SEEKER_TOKEN).
     #[arg(long)]
     token_file: Option<PathBuf>,
+    #[command(flatten)]
+    tls: ClientTlsArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -313,6 +391,8 @@ struct ViewArgs {
     /// The token the page asks for (else SEEKER_TOKEN); with --seeker, also the one sent to it.
     #[arg(long)]
     token_file: Option<PathBuf>,
+    #[command(flatten)]
+    tls: ClientTlsArgs,
 }
 
 fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
@@ -371,14 +451,19 @@ fn start_summary(
     )
 }
 
-/// What a command ended as: done, or (`start` only) stopped early.
+/// What a command ended as: done, or with an exit status of its own
+/// (`start` stopped early, `health` not serving or unreachable).
 enum Ended {
     Done,
-    Stopped,
+    Status(u8),
 }
 
 /// The exit status of a `start` that was stopped before the run finished.
 const EXIT_STOPPED: u8 = 3;
+/// The exit status of a `health` answered with anything but SERVING.
+const EXIT_NOT_SERVING: u8 = 4;
+/// The exit status of a `health` that got no answer.
+const EXIT_UNREACHABLE: u8 = 5;
 
 fn run(cli: Cli) -> anyhow::Result<Ended> {
     // At a terminal the progress line tells the story and only warnings
@@ -390,8 +475,17 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
     seeker::logging::init(cli.log_format, level);
     match cli.command {
         Command::Start(a) => {
+            let tls = match (&a.tls_cert, &a.tls_key) {
+                (Some(cert), Some(key)) => Some(ServerTls::from_files(
+                    cert,
+                    key,
+                    a.tls_client_ca.as_deref(),
+                )?),
+                _ => None,
+            };
             let local_workers = match a.local_workers {
                 Some(n) => n,
+                None if tls.is_some() => 0,
                 None => std::thread::available_parallelism().map_or(1, |n| n.get()),
             };
             if !(1.0..=3600.0).contains(&a.lease_ttl) {
@@ -414,6 +508,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 http: Some(a.http),
                 local_workers,
                 token_file: a.token_file,
+                tls,
                 progress,
                 lease_ttl,
             };
@@ -429,17 +524,21 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                     summary.total,
                     summary.db
                 );
-                return Ok(Ended::Stopped);
+                return Ok(Ended::Status(EXIT_STOPPED));
             }
             out(&start_summary(&summary, &cfg.space, cfg.db.as_deref()))?;
         }
         Command::Status(a) => {
+            if (a.space.is_some() || a.db.is_some()) && a.tls.tls_ca.is_some() {
+                anyhow::bail!("--tls-ca is for a seeker: give it with --seeker https://...");
+            }
             let source = match (a.space, a.db, a.seeker) {
                 (Some(p), _, _) => RunSource::Space(p),
                 (None, Some(url), _) => RunSource::Db(url),
                 (None, None, seeker) => RunSource::Seeker {
                     url: seeker.unwrap_or_else(|| "http://127.0.0.1:50051".into()),
                     token: load_token(a.token_file.as_deref())?,
+                    tls: a.tls.load()?,
                 },
             };
             let (status, live) = runtime()?.block_on(seeker::results::status(&source))?;
@@ -457,7 +556,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
             }
         }
         Command::Survivors(a) => {
-            let source = a.source.into_source(a.token_file.as_deref())?;
+            let source = a.source.into_source(a.token_file.as_deref(), &a.tls)?;
             let rt = runtime()?;
             let rows = rt.block_on(seeker::results::survivors(&source))?;
             let columns = match (a.format, a.all_columns) {
@@ -467,7 +566,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
             print_rows(&rows, a.format, &columns)?;
         }
         Command::Export(a) => {
-            let source = a.source.into_source(a.token_file.as_deref())?;
+            let source = a.source.into_source(a.token_file.as_deref(), &a.tls)?;
             let rt = runtime()?;
             let rows = if a.all {
                 rt.block_on(seeker::results::all_results(&source))?
@@ -478,7 +577,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
         }
         Command::View(a) => {
             let token = load_token(a.token_file.as_deref())?;
-            let source = a.source.into_source(a.token_file.as_deref())?;
+            let source = a.source.into_source(a.token_file.as_deref(), &a.tls)?;
             runtime()?.block_on(async {
                 let (view, what) = seeker::view_source::RunView::open(&source).await?;
                 let listener = tokio::net::TcpListener::bind(a.listen).await?;
@@ -490,6 +589,32 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                     .await?;
                 anyhow::Ok(())
             })?;
+        }
+        Command::Health(a) => {
+            if !(a.timeout.is_finite() && a.timeout > 0.0 && a.timeout <= 3600.0) {
+                anyhow::bail!(
+                    "--timeout must be more than 0 and at most 3600 seconds, not {}",
+                    a.timeout
+                );
+            }
+            let tls = a.tls.load()?;
+            let timeout = std::time::Duration::from_secs_f64(a.timeout);
+            let url = seeker::health::health_url(&a.addr, &tls);
+            match runtime()?.block_on(seeker::health::check(&a.addr, &tls, timeout)) {
+                Ok(Health::Serving) => out("serving\n")?,
+                Ok(Health::NotServing(status)) => {
+                    eprintln!(
+                        "seeker: the seeker at {url} answered {}, not SERVING",
+                        status.as_str_name()
+                    );
+                    return Ok(Ended::Status(EXIT_NOT_SERVING));
+                }
+                Err(e @ HealthError::BadUrl { .. }) => return Err(e.into()),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return Ok(Ended::Status(EXIT_UNREACHABLE));
+                }
+            }
         }
         Command::Simulate(args) => {
             let cfg = args.into_config()?;
@@ -538,7 +663,7 @@ fn is_broken_pipe(e: &anyhow::Error) -> bool {
 fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(Ended::Done) => ExitCode::SUCCESS,
-        Ok(Ended::Stopped) => ExitCode::from(EXIT_STOPPED),
+        Ok(Ended::Status(code)) => ExitCode::from(code),
         // `seeker survivors | head`: the reader has all it wanted.
         Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {

@@ -6,6 +6,7 @@
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
+use crate::coordinator::client::ControlClient;
 use crate::job::{Design, DesignValue, Metrics};
 use crate::store::{AnyStore, JobState, Store, StoreError};
 
@@ -16,8 +17,13 @@ pub enum RunSource {
     Space(PathBuf),
     /// A database URL (`sqlite://PATH`, `postgres://...`).
     Db(String),
-    /// A running seeker's gRPC address, with the token if one is needed.
-    Seeker { url: String, token: Option<String> },
+    /// A running seeker's gRPC address, with the token if one is needed and
+    /// the TLS settings for an `https://` one.
+    Seeker {
+        url: String,
+        token: Option<String>,
+        tls: crate::tls::ClientTls,
+    },
 }
 
 /// One result as the read commands show it.
@@ -74,10 +80,13 @@ pub async fn status(
     source: &RunSource,
 ) -> Result<(crate::proto::StatusResponse, bool), ResultsError> {
     let Some((store, url)) = open(source).await? else {
-        let RunSource::Seeker { url, token } = source else {
+        let RunSource::Seeker { url, token, tls } = source else {
             unreachable!("open returns a store for every other source")
         };
-        let s = crate::coordinator::client::fetch_status(url, token.as_deref(), None).await?;
+        let s = ControlClient::connect_with(url, token.as_deref(), tls)
+            .await?
+            .status()
+            .await?;
         return Ok((s, true));
     };
     let info = store.run_info().await?.ok_or(ResultsError::NoRun(url))?;
@@ -126,12 +135,10 @@ pub async fn criteria(source: &RunSource) -> Result<Vec<String>, ResultsError> {
             (info.meta.spec, url)
         }
         None => {
-            let RunSource::Seeker { url, token } = source else {
+            let RunSource::Seeker { url, token, tls } = source else {
                 unreachable!("open returns a store for every other source")
             };
-            let client =
-                crate::coordinator::client::ControlClient::connect(url, token.as_deref(), None)
-                    .await?;
+            let client = ControlClient::connect_with(url, token.as_deref(), tls).await?;
             (client.spec().await?, url.clone())
         }
     };
@@ -155,11 +162,13 @@ pub async fn survivors(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
             })
             .collect()),
         None => {
-            let RunSource::Seeker { url, token } = source else {
+            let RunSource::Seeker { url, token, tls } = source else {
                 unreachable!("open returns a store for every other source")
             };
-            let reply =
-                crate::coordinator::client::fetch_survivors(url, token.as_deref(), None).await?;
+            let reply = ControlClient::connect_with(url, token.as_deref(), tls)
+                .await?
+                .survivors()
+                .await?;
             let mut rows = vec![];
             for s in reply.survivors {
                 let design =
@@ -180,12 +189,14 @@ pub async fn survivors(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
 /// Every stored result, with whether it survives.
 pub async fn all_results(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
     let Some((store, _)) = open(source).await? else {
-        let RunSource::Seeker { url, token } = source else {
+        let RunSource::Seeker { url, token, tls } = source else {
             unreachable!("open returns a store for every other source")
         };
         let survivors: BTreeSet<u64> = survivors(source).await?.iter().map(|r| r.job_id).collect();
-        let results =
-            crate::coordinator::client::fetch_results(url, token.as_deref(), None).await?;
+        let results = ControlClient::connect_with(url, token.as_deref(), tls)
+            .await?
+            .results()
+            .await?;
         let mut rows = vec![];
         for r in results {
             rows.push(Row {

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use tokio::net::TcpListener;
 
 use crate::coordinator::{
-    Admit, Archive, Coordinator, CoordinatorConfig, SeekerError, SurvivorChange, serve,
+    Admit, Archive, Coordinator, CoordinatorConfig, SeekerError, SurvivorChange,
 };
 use crate::evaluate::{Evaluator, SetupError};
 use crate::files::{Bundle, Disk, Files, Recording};
@@ -106,6 +106,10 @@ pub enum RunError {
     Encode(String),
     #[error("the lease ttl must be between 1 s and 1 h, not {0:?}")]
     LeaseTtl(Duration),
+    #[error(
+        "local workers cannot run beside a tls listener: give --local-workers 0 and start workers with --tls-ca"
+    )]
+    LocalWorkersWithTls,
 }
 
 /// Runs a space's evaluator on a worker's jobs.
@@ -205,6 +209,9 @@ pub struct StartConfig {
     pub http: Option<SocketAddr>,
     pub local_workers: usize,
     pub token_file: Option<PathBuf>,
+    /// Serve gRPC over TLS (and require client certificates under mutual
+    /// TLS); plaintext when `None`. Local workers cannot run beside it.
+    pub tls: Option<crate::tls::ServerTls>,
     /// How progress is reported.
     pub progress: Progress,
     /// How long a lease lasts without a heartbeat before its jobs go back to
@@ -314,6 +321,18 @@ pub async fn start(
     if cfg.lease_ttl < Duration::from_secs(1) || cfg.lease_ttl > Duration::from_secs(3600) {
         return Err(RunError::LeaseTtl(cfg.lease_ttl));
     }
+    // Local workers dial the seeker in plaintext over loopback; beside a
+    // TLS listener they would need a certificate for that name and, under
+    // mutual TLS, one of their own.
+    if cfg.tls.is_some() && cfg.local_workers > 0 {
+        return Err(RunError::LocalWorkersWithTls);
+    }
+    let serve_options = crate::coordinator::ServeOptions {
+        token: None,
+        tls: cfg.tls.as_ref().map(|t| t.identity.clone()),
+        client_ca_pem: cfg.tls.as_ref().and_then(|t| t.client_ca_pem.clone()),
+    };
+    crate::coordinator::check_tls(&serve_options).map_err(|e| RunError::Serve(e.to_string()))?;
     let (spec, space, evaluator) = RunSpec::prepare(&cfg.space)?;
     let spec_json = serde_json::to_string(&spec).map_err(|e| RunError::Encode(e.to_string()))?;
     let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
@@ -376,10 +395,14 @@ pub async fn start(
     let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
         let _ = rx.wait_for(|s| *s).await;
     };
-    let server = tokio::spawn(serve(
+    let serve_options = crate::coordinator::ServeOptions {
+        token: token.clone(),
+        ..serve_options
+    };
+    let mut server = tokio::spawn(crate::coordinator::serve_with(
         listener,
         Arc::clone(&core),
-        token.clone(),
+        serve_options,
         stopped(stop_rx.clone()),
     ));
     let viewer = match cfg.http {
@@ -403,11 +426,12 @@ pub async fn start(
         }
         None => None,
     };
+    let scheme = if cfg.tls.is_some() { "https" } else { "http" };
     let viewer_at = viewer.as_ref().map(|(at, _)| format!("http://{at}/"));
     match cfg.progress {
         Progress::Line | Progress::Lines => {
             eprintln!("seeker: {} candidates, job table {db}", space.size());
-            eprintln!("seeker: workers connect to http://{addr}");
+            eprintln!("seeker: workers connect to {scheme}://{addr}");
             if let Some(at) = &viewer_at {
                 eprintln!("seeker: viewer at {at}");
             }
@@ -415,7 +439,7 @@ pub async fn start(
         Progress::Log => tracing::info!(
             candidates = space.size(),
             db = %db,
-            grpc = %format!("http://{addr}"),
+            grpc = %format!("{scheme}://{addr}"),
             viewer = viewer_at.as_deref().unwrap_or("none"),
             lease_ttl_s = cfg.lease_ttl.as_secs_f64(),
             "run started"
@@ -461,6 +485,17 @@ pub async fn start(
             _ = &mut shutdown => {
                 finished = false;
                 break;
+            }
+            // The server stopping by itself (it failed) leaves no way for
+            // the run to go on.
+            outcome = &mut server => {
+                let _ = workers_stop_tx.send(true);
+                let _ = stop_tx.send(true);
+                return Err(RunError::Serve(match outcome {
+                    Ok(Ok(())) => "it stopped before the run finished".into(),
+                    Ok(Err(e)) => e.to_string(),
+                    Err(e) => e.to_string(),
+                }));
             }
         }
     }

@@ -306,8 +306,9 @@ impl RunView {
                 let view = StoreSource::from_run(store, db).await?;
                 Ok((RunView::Store(view), db.clone()))
             }
-            RunSource::Seeker { url, token } => {
-                let view = SeekerSource::connect(url, token.as_deref(), None).await?;
+            RunSource::Seeker { url, token, tls } => {
+                let client = ControlClient::connect_with(url, token.as_deref(), tls).await?;
+                let view = SeekerSource::from_client(client).await?;
                 Ok((
                     RunView::Seeker(Box::new(view)),
                     format!("the seeker at {url}"),

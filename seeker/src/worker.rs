@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Identity};
 use tonic::{Code, Response, Status};
 
 use crate::coordinator::auth::{AttachToken, TokenError};
@@ -44,6 +44,9 @@ pub struct WorkerOptions {
     /// The PEM certificate of the CA that signed the seeker's TLS
     /// certificate; required for an `https://` seeker URL.
     pub tls_ca_pem: Option<Vec<u8>>,
+    /// The certificate and key presented to a seeker that requires client
+    /// certificates (mutual TLS).
+    pub tls_identity: Option<crate::tls::TlsIdentity>,
     /// Evaluation threads.
     pub threads: usize,
     /// The name the worker registers under.
@@ -66,6 +69,7 @@ impl WorkerOptions {
             seeker_url: seeker_url.into(),
             token: None,
             tls_ca_pem: None,
+            tls_identity: None,
             threads,
             name: default_name(),
             lease_size: LeaseSize::adaptive(),
@@ -175,6 +179,16 @@ pub enum WorkerError {
     /// The seeker refused the worker's credentials.
     #[error("the seeker refused this worker's token: {0}")]
     Unauthenticated(String),
+    /// The TLS handshake with the seeker failed.
+    #[error("tls with the seeker at {url} failed: {hint} ({reason})")]
+    Tls {
+        /// The seeker.
+        url: String,
+        /// What to check.
+        hint: &'static str,
+        /// The handshake's error.
+        reason: String,
+    },
     /// The seeker stayed unreachable for longer than allowed.
     #[error("the seeker at {url} was unreachable for {secs} s while trying to {what}: {last}")]
     Unreachable {
@@ -335,17 +349,32 @@ fn evaluate_guarded(evaluator: &dyn Evaluate, job: &JobSpec) -> Outcome {
     }
 }
 
-/// An endpoint for `url`, over TLS trusting `ca_pem` when given. An
+/// An endpoint for `url`, over TLS trusting `ca_pem` when given and
+/// presenting `identity` to a seeker that asks for a client certificate. An
 /// `https://` URL without a CA is refused: this build trusts no system roots,
 /// so the handshake could only fail later with a vaguer message.
-pub(crate) fn tls_endpoint(url: &str, ca_pem: Option<&[u8]>) -> Result<Endpoint, String> {
+pub(crate) fn tls_endpoint(
+    url: &str,
+    ca_pem: Option<&[u8]>,
+    identity: Option<&crate::tls::TlsIdentity>,
+) -> Result<Endpoint, String> {
     let endpoint = Endpoint::from_shared(url.to_string()).map_err(|e| e.to_string())?;
     match ca_pem {
-        Some(ca) => endpoint
-            .tls_config(ClientTlsConfig::new().ca_certificate(Certificate::from_pem(ca)))
-            .map_err(|e| format!("cannot use the TLS CA certificate: {e}")),
+        Some(ca) => {
+            let mut config = ClientTlsConfig::new().ca_certificate(Certificate::from_pem(ca));
+            if let Some(id) = identity {
+                config = config.identity(Identity::from_pem(&id.cert_pem, &id.key_pem));
+            }
+            endpoint
+                .tls_config(config)
+                .map_err(|e| format!("cannot use the TLS files: {}", crate::tls::chain(&e)))
+        }
         None if url.starts_with("https://") => Err(
             "an https:// seeker needs the CA certificate that signed its certificate (--tls-ca FILE)"
+                .to_string(),
+        ),
+        None if identity.is_some() => Err(
+            "a client certificate (--tls-cert) is only sent over TLS: give --tls-ca and an https:// url"
                 .to_string(),
         ),
         None => Ok(endpoint),
@@ -381,21 +410,25 @@ struct Session {
 
 impl Session {
     async fn connect(opts: &WorkerOptions) -> Result<Self, WorkerError> {
-        let endpoint = tls_endpoint(&opts.seeker_url, opts.tls_ca_pem.as_deref())
-            .map_err(|reason| WorkerError::BadUrl {
-                url: opts.seeker_url.clone(),
-                reason,
-            })?
-            .connect_timeout(Duration::from_secs(5))
-            // A seeker behind a link that went down answers nothing, not
-            // even a reset: without a deadline a call would wait on TCP
-            // retransmissions for many minutes, and without pings the dead
-            // connection would be reused after the link is back.
-            .timeout(REQUEST_TIMEOUT)
-            .http2_keep_alive_interval(KEEPALIVE)
-            .keep_alive_timeout(KEEPALIVE)
-            .keep_alive_while_idle(true)
-            .tcp_nodelay(true);
+        let endpoint = tls_endpoint(
+            &opts.seeker_url,
+            opts.tls_ca_pem.as_deref(),
+            opts.tls_identity.as_ref(),
+        )
+        .map_err(|reason| WorkerError::BadUrl {
+            url: opts.seeker_url.clone(),
+            reason,
+        })?
+        .connect_timeout(Duration::from_secs(5))
+        // A seeker behind a link that went down answers nothing, not
+        // even a reset: without a deadline a call would wait on TCP
+        // retransmissions for many minutes, and without pings the dead
+        // connection would be reused after the link is back.
+        .timeout(REQUEST_TIMEOUT)
+        .http2_keep_alive_interval(KEEPALIVE)
+        .keep_alive_timeout(KEEPALIVE)
+        .keep_alive_while_idle(true)
+        .tcp_nodelay(true);
         // A lazy channel reconnects by itself on the next call after the
         // seeker comes back.
         let channel = endpoint.connect_lazy();
@@ -456,6 +489,19 @@ impl Session {
             if failed_before && !matches!(&outcome, Err(s) if transient(s)) {
                 failed_before = false;
                 tracing::info!(%what, after_s = started.elapsed().as_secs_f64(), "the seeker answers again");
+            }
+            // A certificate the other side will not accept stays
+            // unacceptable: retrying for the whole outage allowance would
+            // only hide the reason.
+            if let Err(s) = &outcome {
+                let reason = crate::tls::status_text(s);
+                if let Some(failure) = crate::tls::TlsFailure::classify(&reason) {
+                    return Err(WorkerError::Tls {
+                        url: self.url.clone(),
+                        hint: failure.hint(),
+                        reason,
+                    });
+                }
             }
             match outcome {
                 Ok(r) => return Ok(r.into_inner()),

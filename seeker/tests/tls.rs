@@ -57,6 +57,7 @@ async fn a_worker_that_trusts_the_ca_finishes_a_run_over_tls() {
         ServeOptions {
             token: None,
             tls: Some(tls),
+            client_ca_pem: None,
         },
         async {
             let _ = rx.await;
@@ -84,7 +85,7 @@ async fn a_worker_that_trusts_the_ca_finishes_a_run_over_tls() {
         .await
         .expect_err("no CA");
     assert!(err.to_string().contains("--tls-ca"), "{err}");
-    // Trusting some other CA, the handshake fails.
+    // Trusting some other CA, the handshake fails, and says so.
     let other_key = rcgen::KeyPair::generate().expect("key");
     let other = rcgen::CertificateParams::new(vec!["localhost".to_string()])
         .expect("params")
@@ -98,10 +99,7 @@ async fn a_worker_that_trusts_the_ca_finishes_a_run_over_tls() {
     .await
     .expect_err("untrusted certificate");
     assert!(
-        matches!(
-            err,
-            seeker::coordinator::client::ClientError::Unreachable { .. }
-        ),
+        matches!(err, seeker::coordinator::client::ClientError::Tls { .. }),
         "{err}"
     );
     assert!(core.store().workers().await.expect("workers").is_empty());

@@ -11,6 +11,7 @@ use seeker::coordinator::auth::load_token;
 use seeker::logging::LogFormat;
 use seeker::run::{bench_evaluator_from_spec, evaluator_from_spec};
 use seeker::shutdown::stop_signal;
+use seeker::tls::ClientTls;
 use seeker::worker::{LeaseSize, WorkerOptions, run_worker_for_spec};
 
 /// Leases candidate powertrains from a seeker, evaluates them and returns the
@@ -29,6 +30,13 @@ struct Cli {
     /// certificate, for an https:// seeker.
     #[arg(long, value_name = "FILE")]
     tls_ca: Option<PathBuf>,
+    /// A PEM client certificate to present to a seeker that requires one
+    /// (started with --tls-client-ca); needs --tls-key and --tls-ca.
+    #[arg(long, value_name = "FILE", requires_all = ["tls_key", "tls_ca"])]
+    tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
     /// Evaluation threads [default: the number of CPUs].
     #[arg(long, value_name = "N")]
     threads: Option<usize>,
@@ -67,12 +75,13 @@ fn main() -> anyhow::Result<()> {
     }
     let mut opts = WorkerOptions::new(cli.seeker.clone(), threads);
     opts.token = load_token(cli.token_file.as_deref())?;
-    if let Some(ca) = &cli.tls_ca {
-        opts.tls_ca_pem = Some(
-            std::fs::read(ca)
-                .with_context(|| format!("cannot read the TLS CA certificate {}", ca.display()))?,
-        );
-    }
+    let tls = ClientTls::from_files(
+        cli.tls_ca.as_deref(),
+        cli.tls_cert.as_deref(),
+        cli.tls_key.as_deref(),
+    )?;
+    opts.tls_ca_pem = tls.ca_pem;
+    opts.tls_identity = tls.identity;
     if let Some(batch) = cli.batch {
         if batch == 0 {
             bail!("--batch must be at least 1");

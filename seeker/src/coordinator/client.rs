@@ -1,7 +1,9 @@
-//! The control client behind `seeker status`, `seeker survivors --seeker`
-//! and `seeker view --seeker`: calls a running seeker's control service over
-//! gRPC, says clearly why a call failed (unreachable, token refused, an older
-//! seeker), and renders a status for a terminal.
+//! The control client behind `seeker status`, `seeker survivors --seeker`,
+//! `seeker export --seeker` and `seeker view --seeker`: calls a running
+//! seeker's control service over gRPC (over TLS, with a client certificate
+//! under mutual TLS), says clearly why a call failed (unreachable, a TLS
+//! handshake refused, token refused, an older seeker), and renders a status
+//! for a terminal.
 
 use std::fmt::Write as _;
 use std::time::Duration;
@@ -30,6 +32,16 @@ pub enum ClientError {
         /// The URL.
         url: String,
         /// Why.
+        reason: String,
+    },
+    /// The TLS handshake failed: an untrusted certificate on either side.
+    #[error("tls with the seeker at {url} failed: {hint} ({reason})")]
+    Tls {
+        /// The URL.
+        url: String,
+        /// What to check.
+        hint: &'static str,
+        /// The handshake's error.
         reason: String,
     },
     /// The seeker refused the token (or its absence).
@@ -71,6 +83,9 @@ pub enum ClientError {
 pub struct ControlClient {
     url: String,
     inner: Control,
+    /// Whether a client certificate is presented, which tells what a
+    /// connection closed at once most likely means.
+    presents_certificate: bool,
 }
 
 impl std::fmt::Debug for ControlClient {
@@ -86,21 +101,22 @@ type Control = ControlServiceClient<
     tonic::service::interceptor::InterceptedService<tonic::transport::Channel, AttachToken>,
 >;
 
-/// The error and its causes in one line: tonic's transport errors say only
-/// "transport error" at the top and the reason (connection refused, a TLS
-/// failure) further down.
-fn chain(e: &dyn std::error::Error) -> String {
-    let mut out = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        let text = c.to_string();
-        if !out.contains(&text) {
-            out.push_str(": ");
-            out.push_str(&text);
-        }
-        cause = c.source();
+use crate::tls::{ClientTls, TlsFailure, chain, status_text};
+
+/// A connection or call that failed below gRPC: a TLS failure if its text
+/// tells of one, else the seeker is not there.
+fn unreachable(url: &str, reason: String, presents_certificate: bool) -> ClientError {
+    match TlsFailure::classify_presented(&reason, presents_certificate) {
+        Some(failure) => ClientError::Tls {
+            url: url.to_string(),
+            hint: failure.hint(),
+            reason,
+        },
+        None => ClientError::Unreachable {
+            url: url.to_string(),
+            reason,
+        },
     }
-    out
 }
 
 impl ControlClient {
@@ -111,20 +127,34 @@ impl ControlClient {
         token: Option<&str>,
         ca_pem: Option<&[u8]>,
     ) -> Result<Self, ClientError> {
-        let endpoint = crate::worker::tls_endpoint(url, ca_pem)
-            .map_err(|reason| ClientError::BadUrl {
-                url: url.to_string(),
-                reason,
-            })?
-            .connect_timeout(Duration::from_secs(5))
-            .timeout(Duration::from_secs(30));
+        let tls = ClientTls {
+            ca_pem: ca_pem.map(<[u8]>::to_vec),
+            identity: None,
+        };
+        Self::connect_with(url, token, &tls).await
+    }
+
+    /// Connects to the seeker at `url` with `tls`: its CA is required for
+    /// `https://`, its identity is presented to a seeker that asks for a
+    /// client certificate. Fails when nothing answers there or the
+    /// handshake is refused.
+    pub async fn connect_with(
+        url: &str,
+        token: Option<&str>,
+        tls: &ClientTls,
+    ) -> Result<Self, ClientError> {
+        let endpoint =
+            crate::worker::tls_endpoint(url, tls.ca_pem.as_deref(), tls.identity.as_ref())
+                .map_err(|reason| ClientError::BadUrl {
+                    url: url.to_string(),
+                    reason,
+                })?
+                .connect_timeout(Duration::from_secs(5))
+                .timeout(Duration::from_secs(30));
         let channel = endpoint
             .connect()
             .await
-            .map_err(|e| ClientError::Unreachable {
-                url: url.to_string(),
-                reason: chain(&e),
-            })?;
+            .map_err(|e| unreachable(url, chain(&e), tls.identity.is_some()))?;
         let inner = ControlServiceClient::with_interceptor(channel, AttachToken::new(token)?)
             // As large as the seeker sends: a run's spec carries every file
             // of its space, a survivors reply every survivor.
@@ -132,6 +162,7 @@ impl ControlClient {
         Ok(Self {
             url: url.to_string(),
             inner,
+            presents_certificate: tls.identity.is_some(),
         })
     }
 
@@ -142,18 +173,23 @@ impl ControlClient {
 
     fn answer_error(&self, call: &'static str, s: tonic::Status) -> ClientError {
         let url = self.url.clone();
+        let text = status_text(&s);
+        // Under TLS 1.3 a refused handshake can surface only with the first
+        // call; a seeker under mutual TLS refuses a call without a client
+        // certificate by name.
+        if let Some(failure) = TlsFailure::classify_presented(&text, self.presents_certificate) {
+            return ClientError::Tls {
+                url,
+                hint: failure.hint(),
+                reason: text,
+            };
+        }
         let reason = s.message().to_string();
         match s.code() {
             tonic::Code::Unauthenticated => ClientError::Refused { url, reason },
             tonic::Code::Unimplemented => ClientError::Unsupported { url, call, reason },
             // The connection broke after it was made (the seeker stopped).
-            tonic::Code::Unavailable => ClientError::Unreachable {
-                url,
-                reason: match std::error::Error::source(&s) {
-                    Some(cause) => format!("{reason}: {}", chain(cause)),
-                    None => reason,
-                },
-            },
+            tonic::Code::Unavailable => ClientError::Unreachable { url, reason: text },
             _ => ClientError::Status {
                 url,
                 status: reason,

@@ -56,7 +56,7 @@ use std::sync::{Mutex, RwLock};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 pub use error::SeekerError;
-pub use server::{ServeError, ServeOptions, TlsIdentity, serve, serve_with};
+pub use server::{ServeError, ServeOptions, TlsIdentity, check_tls, serve, serve_with};
 
 use crate::job::{Metrics, design_to_proto};
 use crate::proto;

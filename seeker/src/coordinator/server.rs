@@ -1,8 +1,8 @@
 //! Serving a coordinator: the worker and control services, gRPC health
 //! checking and server reflection (so grpcurl works), all behind the token
-//! check, optionally over TLS (rustls), plus the lease sweeper, on a listener
-//! the caller binds (port 0 in tests) until the caller's shutdown future
-//! completes.
+//! check, optionally over TLS (rustls, with client certificates under mutual
+//! TLS), plus the lease sweeper, on a listener the caller binds (port 0 in
+//! tests) until the caller's shutdown future completes.
 
 use std::future::Future;
 use std::path::Path;
@@ -10,8 +10,10 @@ use std::sync::Arc;
 
 use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
+use tonic::service::Interceptor;
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::{Identity, Server, ServerTlsConfig};
+use tonic::transport::{Certificate, Identity, Server, ServerTlsConfig};
+use tonic::{Request, Status};
 
 use super::Coordinator;
 use super::auth::TokenCheck;
@@ -78,6 +80,9 @@ pub struct ServeOptions {
     pub token: Option<String>,
     /// Serve over TLS with this identity; plaintext when `None`.
     pub tls: Option<TlsIdentity>,
+    /// With `tls`, require every client to present a certificate signed by
+    /// this CA (PEM): mutual TLS.
+    pub client_ca_pem: Option<Vec<u8>>,
 }
 
 /// Serves `core` on `listener` until `shutdown` completes, checking `token`
@@ -89,7 +94,82 @@ pub async fn serve<S: Store>(
     token: Option<String>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    serve_with(listener, core, ServeOptions { token, tls: None }, shutdown).await
+    serve_with(
+        listener,
+        core,
+        ServeOptions {
+            token,
+            ..ServeOptions::default()
+        },
+        shutdown,
+    )
+    .await
+}
+
+/// What a client without a certificate is told by a seeker under mutual
+/// TLS. Clients recognize its words (see `crate::tls::TlsFailure`).
+pub(crate) const CLIENT_CERT_REQUIRED: &str =
+    "client certificate required: this seeker runs mutual tls";
+
+/// The check in front of every service: under mutual TLS a client
+/// certificate (already verified against the client CA by the handshake),
+/// then the token where one is required.
+#[derive(Clone, Debug)]
+struct Guard {
+    require_cert: bool,
+    token: Option<TokenCheck>,
+}
+
+impl Interceptor for Guard {
+    fn call(&mut self, request: Request<()>) -> Result<Request<()>, Status> {
+        if self.require_cert && request.peer_certs().is_none_or(|certs| certs.is_empty()) {
+            return Err(Status::unauthenticated(CLIENT_CERT_REQUIRED));
+        }
+        match &mut self.token {
+            Some(token) => token.call(request),
+            None => Ok(request),
+        }
+    }
+}
+
+/// A server builder with the TLS of `options`: rustls reads the
+/// certificate, the key and the client CA here, so a file that cannot be
+/// used is an error before anything is served.
+fn server_builder(options: &ServeOptions) -> Result<Server, ServeError> {
+    let mut builder = Server::builder();
+    match (&options.tls, &options.client_ca_pem) {
+        (Some(tls), client_ca) => {
+            let identity = Identity::from_pem(&tls.cert_pem, &tls.key_pem);
+            let mut config = ServerTlsConfig::new().identity(identity);
+            if let Some(ca) = client_ca {
+                // A certificate that is presented must be signed by the CA,
+                // or the handshake fails; one that is missing is refused by
+                // `Guard` on every call instead. Under TLS 1.3 a handshake
+                // refused for a missing certificate reaches the client only
+                // as a closed connection, racing its first request; a
+                // refused call says exactly what is missing.
+                config = config
+                    .client_ca_root(Certificate::from_pem(ca))
+                    .client_auth_optional(true);
+            }
+            builder = builder
+                .tls_config(config)
+                .map_err(|e| ServeError::Tls(crate::tls::chain(&e)))?;
+        }
+        (None, Some(_)) => {
+            return Err(ServeError::Tls(
+                "a client CA needs a server certificate and key to serve TLS".into(),
+            ));
+        }
+        (None, None) => {}
+    }
+    Ok(builder)
+}
+
+/// Checks that the TLS files of `options` can be served, so that a caller
+/// can refuse them before it opens a database or binds a port.
+pub fn check_tls(options: &ServeOptions) -> Result<(), ServeError> {
+    server_builder(options).map(|_| ())
 }
 
 /// Serves `core` on `listener` with `options` until `shutdown` completes.
@@ -99,13 +179,7 @@ pub async fn serve_with<S: Store>(
     options: ServeOptions,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let mut builder = Server::builder();
-    if let Some(tls) = &options.tls {
-        let identity = Identity::from_pem(&tls.cert_pem, &tls.key_pem);
-        builder = builder
-            .tls_config(ServerTlsConfig::new().identity(identity))
-            .map_err(|e| ServeError::Tls(e.to_string()))?;
-    }
+    let mut builder = server_builder(&options)?;
     let token = options.token;
     let (health, health_service) = tonic_health::server::health_reporter();
     health
@@ -148,11 +222,21 @@ pub async fn serve_with<S: Store>(
     };
 
     // Every service but health checking needs the token. Health stays open
-    // because orchestrators' probes (Kubernetes, grpc-health-probe in
-    // compose) cannot send one, and it tells nothing beyond "serving".
-    let check = TokenCheck::new(token.as_deref());
+    // because orchestrators' probes (`seeker health` in compose, Kubernetes
+    // and Slurm) carry no token, and it tells nothing beyond "serving".
+    // Under mutual TLS the probe presents a client certificate like any
+    // other client: the handshake comes before any service.
+    let require_cert = options.tls.is_some() && options.client_ca_pem.is_some();
+    let check = Guard {
+        require_cert,
+        token: Some(TokenCheck::new(token.as_deref())),
+    };
+    let health_check = Guard {
+        require_cert,
+        token: None,
+    };
     let result = builder
-        .add_service(health_service)
+        .add_service(InterceptedService::new(health_service, health_check))
         .add_service(InterceptedService::new(reflection_v1, check.clone()))
         .add_service(InterceptedService::new(reflection_v1alpha, check.clone()))
         .add_service(InterceptedService::new(worker, check.clone()))
