@@ -10,6 +10,24 @@
 # The token is a compose secret read from a file outside the image (its path
 # can be changed with SEEKER_TOKEN_FILE); nothing secret is written here.
 # Validate this file with `docker-compose -f docker-compose.yml config -q`.
+#
+# TLS (off here; deploy/README.md says how to make the files): add compose
+# secrets for the PEM files beside seeker_token, e.g.
+#
+#     secrets:
+#       seeker_tls_cert: {file: ./deploy/secrets/seeker.pem}
+#       seeker_tls_key:  {file: ./deploy/secrets/seeker.key}
+#       seeker_tls_ca:   {file: ./deploy/secrets/ca.pem}
+#
+# then give the seeker `--tls-cert /run/secrets/seeker_tls_cert --tls-key
+# /run/secrets/seeker_tls_key` (its certificate must name the host `seeker`,
+# and `localhost` for the health check and `seeker status` from the host),
+# give the worker `--seeker https://seeker:50051 --tls-ca
+# /run/secrets/seeker_tls_ca`, and add `--tls-ca /run/secrets/seeker_tls_ca`
+# to the health check with `--addr localhost:50051`. For mutual TLS add
+# `--tls-client-ca /run/secrets/seeker_tls_ca` to the seeker and
+# `--tls-cert`/`--tls-key` with a client certificate to the worker and the
+# health check.
 
 # Both Seeker services run the one image built from deploy/Dockerfile; the
 # second build is a cache hit.
@@ -73,9 +91,10 @@ services:
       - "127.0.0.1:50051:50051"
       - "127.0.0.1:8080:8080"
     healthcheck:
-      # Standard gRPC health checking (grpc.health.v1, service ""), the same
-      # check Kubernetes makes with its native gRPC probe.
-      test: ["CMD", "grpc-health-probe", "-addr=127.0.0.1:50051", "-connect-timeout=2s", "-rpc-timeout=2s"]
+      # Standard gRPC health checking (grpc.health.v1, service ""), by the
+      # seeker's own binary: the same command Kubernetes and Slurm run.
+      # Exit 0 serving, 4 not serving, 5 unreachable.
+      test: ["CMD", "seeker", "health", "--addr", "127.0.0.1:50051", "--timeout", "2"]
       interval: 5s
       timeout: 5s
       retries: 12

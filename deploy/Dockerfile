@@ -1,8 +1,9 @@
 # syntax=docker/dockerfile:1
 #
 # One runtime image holding both Seeker binaries (`seeker`, the coordinator,
-# and `worker`), the example design space and grpc-health-probe for
-# container health checks. Build from the repository root:
+# and `worker`) and the example design space. Container health checks run
+# `seeker health` (standard grpc.health.v1), so the image needs no separate
+# probe and no Go toolchain. Build from the repository root:
 #
 #     docker build -f deploy/Dockerfile -t seeker:0.1.0 .
 #
@@ -31,12 +32,6 @@ RUN --mount=type=cache,target=/usr/local/cargo/registry \
  && mkdir -p /out \
  && cp target/release/seeker target/release/worker /out/
 
-# ---- Go build stage: grpc-health-probe for the compose health check. ----
-# Built from source at a pinned release; CGO off gives a static binary that
-# runs on any base image.
-FROM golang:1.26 AS probe
-RUN CGO_ENABLED=0 go install github.com/grpc-ecosystem/grpc-health-probe@v0.4.46
-
 # ---- Runtime stage: a slim Debian with the binaries and the examples. ----
 FROM debian:bookworm-slim AS runtime
 # ca-certificates for TLS connections to an external PostgreSQL, libssl3 for
@@ -52,14 +47,15 @@ ARG SEEKER_UID=10001
 RUN groupadd --system --gid "${SEEKER_UID}" seeker \
  && useradd --system --uid "${SEEKER_UID}" --gid seeker --home-dir /var/lib/seeker --create-home --shell /usr/sbin/nologin seeker
 COPY --from=build /out/seeker /out/worker /usr/local/bin/
-COPY --from=probe /go/bin/grpc-health-probe /usr/local/bin/grpc-health-probe
 COPY examples/ /opt/seeker/examples/
 # /var/lib/seeker is the one writable place, for a SQLite job table
 # (--db sqlite:///var/lib/seeker/seeker.db) when no PostgreSQL is used.
 WORKDIR /var/lib/seeker
 # Numeric, so that Kubernetes can verify runAsNonRoot from the image.
 USER ${SEEKER_UID}:${SEEKER_UID}
-# gRPC (workers, status, health) and HTTP (the viewer, /metrics).
+# gRPC (workers, status, `seeker health`) and HTTP (the viewer, /metrics).
+# For TLS, mount the certificate and key and add --tls-cert/--tls-key to
+# the command (see deploy/README.md).
 EXPOSE 50051 8080
 ENTRYPOINT ["/usr/bin/tini", "--"]
 CMD ["seeker", "start", "--space", "/opt/seeker/examples/fmtv-space.toml", "--db", "sqlite:///var/lib/seeker/seeker.db", "--listen", "0.0.0.0:50051", "--http", "0.0.0.0:8080"]

@@ -71,16 +71,21 @@ spec:
               containerPort: 50051
             - name: http
               containerPort: 8080
-          # Native gRPC probes call grpc.health.v1 with service "", which
-          # the seeker answers SERVING without a token.
+          # `seeker health` calls grpc.health.v1 with service "", which the
+          # seeker answers SERVING without a token: the same command as the
+          # compose health check and the Slurm script. Unlike a native gRPC
+          # probe it also speaks TLS (add --tls-ca and, under mutual TLS,
+          # --tls-cert/--tls-key, with --addr localhost:50051).
           readinessProbe:
-            grpc:
-              port: 50051
+            exec:
+              command: ["seeker", "health", "--addr", "127.0.0.1:50051", "--timeout", "2"]
+            timeoutSeconds: 3
             periodSeconds: 5
             failureThreshold: 3
           livenessProbe:
-            grpc:
-              port: 50051
+            exec:
+              command: ["seeker", "health", "--addr", "127.0.0.1:50051", "--timeout", "2"]
+            timeoutSeconds: 3
             initialDelaySeconds: 15
             periodSeconds: 10
             failureThreshold: 6
@@ -102,6 +107,17 @@ spec:
               readOnly: true
             - name: tmp
               mountPath: /tmp
+      # TLS (off here): create a Secret of PEM files, e.g.
+      #   kubectl create secret generic seeker-tls --from-file=tls.crt=seeker.pem \
+      #     --from-file=tls.key=seeker.key --from-file=ca.crt=ca.pem
+      # (the certificate naming `seeker`, the Service, and `localhost` for the
+      # probes), mount it like the token at /var/run/secrets/seeker-tls, add
+      # `--tls-cert /var/run/secrets/seeker-tls/tls.crt --tls-key
+      # /var/run/secrets/seeker-tls/tls.key` to the args (and
+      # `--tls-client-ca /var/run/secrets/seeker-tls/ca.crt` for mutual TLS),
+      # and `--tls-ca /var/run/secrets/seeker-tls/ca.crt` with `--addr
+      # localhost:50051` to both probes. worker-deployment.yaml shows the
+      # worker's side.
       volumes:
         - name: token
           secret:

@@ -86,6 +86,12 @@ spec:
               readOnly: true
             - name: tmp
               mountPath: /tmp
+      # TLS (off here): mount the CA of the `seeker-tls` Secret (see
+      # seeker-deployment.yaml) at /var/run/secrets/seeker-tls and dial
+      # `--seeker https://seeker:50051 --tls-ca
+      # /var/run/secrets/seeker-tls/ca.crt`; under mutual TLS add
+      # `--tls-cert`/`--tls-key` with a client certificate from another
+      # Secret signed by the seeker's --tls-client-ca.
       volumes:
         - name: token
           secret:

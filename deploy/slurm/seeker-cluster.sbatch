@@ -20,6 +20,12 @@
 #                      job id so two jobs sharing a node do not collide)
 #   SEEKER_HTTP_PORT   viewer and /metrics port, on the first node's loopback
 #   SEEKER_BIN, WORKER_BIN  the binaries (default: seeker and worker on PATH)
+#   SEEKER_TLS_CERT, SEEKER_TLS_KEY, SEEKER_TLS_CA  serve TLS: the seeker's
+#                      PEM certificate (naming the first node's host name)
+#                      and key, and the CA that signed it, which the workers
+#                      and the health check trust; all three or none
+#   SEEKER_START_S     seconds the seeker may take to answer its health
+#                      check before the job gives up (default 120)
 #   SEEKER_DRAIN_S     seconds the workers get to drain when the time limit
 #                      nears; keep it at most the --signal lead time below
 #
@@ -59,7 +65,20 @@ http_port="${SEEKER_HTTP_PORT:-$((port + 1))}"
 # the script.)
 nodes="$(scontrol show hostnames "$SLURM_JOB_NODELIST")"
 head_node="${nodes%%$'\n'*}"
-seeker_url="http://${head_node}:${port}"
+scheme=http
+seeker_tls_args=()
+client_tls_args=()
+if [[ -n "${SEEKER_TLS_CERT:-}${SEEKER_TLS_KEY:-}${SEEKER_TLS_CA:-}" ]]; then
+  if [[ -z "${SEEKER_TLS_CERT:-}" || -z "${SEEKER_TLS_KEY:-}" || -z "${SEEKER_TLS_CA:-}" ]]; then
+    echo "error: TLS needs all of SEEKER_TLS_CERT, SEEKER_TLS_KEY and SEEKER_TLS_CA" >&2
+    exit 2
+  fi
+  scheme=https
+  seeker_tls_args=(--tls-cert "$SEEKER_TLS_CERT" --tls-key "$SEEKER_TLS_KEY")
+  client_tls_args=(--tls-ca "$SEEKER_TLS_CA")
+fi
+seeker_url="${scheme}://${head_node}:${port}"
+start_s="${SEEKER_START_S:-120}"
 
 # The token: a shared file if one was named, else a fresh one for this job.
 # srun passes the environment on to every task, and only this user (and
@@ -120,14 +139,37 @@ trap drain TERM INT
 srun --overlap --nodes=1 --ntasks=1 --cpus-per-task=1 --nodelist="$head_node" \
   "$seeker_bin" start --space "$space" ${db_args[@]+"${db_args[@]}"} \
   --listen "0.0.0.0:${port}" --http "127.0.0.1:${http_port}" \
-  --local-workers 0 ${token_args[@]+"${token_args[@]}"} &
+  --local-workers 0 ${token_args[@]+"${token_args[@]}"} \
+  ${seeker_tls_args[@]+"${seeker_tls_args[@]}"} &
 seeker_pid=$!
 
-# Workers reconnect with backoff, so they may start before the seeker
-# listens. srun is given the CPUs per task explicitly, because Slurm 22.05
-# and later no longer pass sbatch's --cpus-per-task on to srun.
+# The workers start once the seeker answers its health check, the same
+# `seeker health` that compose and Kubernetes run: a seeker that cannot
+# start (a bad space, a database it cannot reach) then ends the job at once
+# instead of leaving every node's worker retrying against nobody.
+waited_s=0
+until "$seeker_bin" health --addr "${seeker_url}" --timeout 2 \
+  ${client_tls_args[@]+"${client_tls_args[@]}"} >/dev/null; do
+  if ! kill -0 "$seeker_pid" 2>/dev/null; then
+    status=0
+    wait "$seeker_pid" || status=$?
+    echo "error: the seeker ended (status ${status}) before it served" >&2
+    exit $((status == 0 ? 1 : status))
+  fi
+  if ((waited_s >= start_s)); then
+    echo "error: the seeker did not answer its health check within ${start_s} s" >&2
+    stop_step "$seeker_pid" 20
+    exit 1
+  fi
+  sleep 1
+  waited_s=$((waited_s + 1))
+done
+
+# srun is given the CPUs per task explicitly, because Slurm 22.05 and later
+# no longer pass sbatch's --cpus-per-task on to srun.
 srun --ntasks="$SLURM_NTASKS" --cpus-per-task="$threads" --kill-on-bad-exit=0 \
-  "$worker_bin" --seeker "$seeker_url" --threads "$threads" ${token_args[@]+"${token_args[@]}"} &
+  "$worker_bin" --seeker "$seeker_url" --threads "$threads" ${token_args[@]+"${token_args[@]}"} \
+  ${client_tls_args[@]+"${client_tls_args[@]}"} &
 workers_pid=$!
 
 # Wait for either step to end by itself. A finished seeker (the run is

@@ -93,14 +93,16 @@ fn seeker_waits_for_a_healthy_database_and_checks_its_own_grpc_health() {
         "seeker depends_on postgres with condition service_healthy"
     );
     let test = healthcheck_test(seeker);
-    assert!(
-        test.iter()
-            .any(|t| t.contains("grpc-health-probe") || t.contains("grpc_health_probe")),
-        "seeker health check uses gRPC health checking, got {test:?}"
+    assert_eq!(
+        test.get(..3),
+        Some(&["CMD".to_owned(), "seeker".to_owned(), "health".to_owned()][..]),
+        "seeker health check is `seeker health` (gRPC health checking by the image's own binary), got {test:?}"
     );
-    let probe_addr = test
-        .iter()
-        .find_map(|t| t.strip_prefix("-addr="))
+    assert!(
+        !test.iter().any(|t| t.contains("grpc-health-probe")),
+        "the Go-built probe is gone from the image, got {test:?}"
+    );
+    let probe_addr = flag_value(&test, "--addr")
         .unwrap_or_else(|| panic!("the probe names an address, got {test:?}"));
     let args = scalars(field(seeker, "command"));
     let listen = flag_value(&args, "--listen").expect("seeker command has --listen");

@@ -71,7 +71,7 @@ fn build_is_multi_stage_with_a_slim_debian_runtime() {
 }
 
 #[test]
-fn runtime_holds_both_binaries_the_examples_and_the_health_probe() {
+fn runtime_holds_both_binaries_and_the_examples_and_no_go_probe() {
     let text = read_recipe("deploy/Dockerfile").expect("Dockerfile reads");
     let all = instructions(&text);
     let copies: Vec<&String> = final_stage(&all)
@@ -92,9 +92,15 @@ fn runtime_holds_both_binaries_the_examples_and_the_health_probe() {
         copied("/worker"),
         "the worker binary comes from a build stage: {copies:?}"
     );
+    // Health checks run `seeker health`: no Go toolchain builds a probe.
     assert!(
-        copied("grpc-health-probe"),
-        "the health probe is in the image: {copies:?}"
+        !copied("grpc-health-probe"),
+        "the Go-built health probe is not in the image: {copies:?}"
+    );
+    assert!(
+        !all.iter()
+            .any(|(k, v)| k == "FROM" && v.to_ascii_lowercase().contains("golang")),
+        "no Go build stage"
     );
     assert!(
         copies

@@ -128,7 +128,7 @@ fn optional_extras_stay_out_of_the_default_kustomization() {
 }
 
 #[test]
-fn seeker_has_grpc_readiness_and_liveness_probes_on_its_grpc_port() {
+fn seeker_probes_readiness_and_liveness_with_seeker_health_on_its_grpc_port() {
     let objects = default_objects();
     let seeker = find(&objects, "Deployment", "seeker");
     assert_eq!(
@@ -143,11 +143,21 @@ fn seeker_has_grpc_readiness_and_liveness_probes_on_its_grpc_port() {
         .and_then(|p| p["containerPort"].as_i64())
         .expect("the seeker container names its grpc port");
     assert_eq!(grpc_port, 50051);
+    // The same command as the compose health check, which unlike a native
+    // gRPC probe also speaks TLS.
     for probe in ["readinessProbe", "livenessProbe"] {
+        let command = scalars(&c[probe]["exec"]["command"]);
         assert_eq!(
-            c[probe]["grpc"]["port"].as_i64(),
-            Some(grpc_port),
-            "{probe} is a native gRPC probe on port {grpc_port}"
+            command.get(..2),
+            Some(&["seeker".to_owned(), "health".to_owned()][..]),
+            "{probe} runs `seeker health`, got {command:?}"
+        );
+        let addr = flag_value(&command, "--addr")
+            .unwrap_or_else(|| panic!("{probe} names an address, got {command:?}"));
+        assert_eq!(
+            addr.rsplit(':').next(),
+            Some(grpc_port.to_string().as_str()),
+            "{probe} dials the grpc port {grpc_port}"
         );
     }
     let a = args(c);

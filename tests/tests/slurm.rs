@@ -24,9 +24,11 @@ const FAKE_SRUN: &str =
 const FAKE_SCONTROL: &str = "#!/usr/bin/env bash\nprintf 'node1\\nnode2\\n'\n";
 /// seeker and worker stand-in: logs its start and arguments, and on SIGTERM
 /// takes half a second to drain before logging that it drained. The seeker
-/// ends by itself after FAKE_SEEKER_LIFETIME_S seconds.
+/// ends by itself after FAKE_SEEKER_LIFETIME_S seconds; `seeker health`
+/// logs its arguments and answers serving at once.
 const FAKE_PROGRAM: &str = r#"#!/usr/bin/env bash
 name="$(basename "$0")"
+if [[ "$name" == seeker && "${1:-}" == health ]]; then echo "seeker $*" >> "$FAKE_LOG"; exit 0; fi
 echo "$name started: $*" >> "$FAKE_LOG"
 on_term() { echo "$name got TERM" >> "$FAKE_LOG"; sleep 0.5; echo "$name drained" >> "$FAKE_LOG"; exit 0; }
 trap on_term TERM
@@ -268,6 +270,13 @@ fn cluster_script_drains_workers_before_stopping_the_seeker() {
         lines.contains(&"worker started: --seeker http://node1:28484 --threads 8".to_owned()),
         "worker flags: {lines:?}"
     );
+    // The workers start after the seeker answered the same health check
+    // compose and Kubernetes run.
+    let health = cluster.line_index("seeker health --addr http://node1:28484 --timeout 2");
+    assert!(
+        health < cluster.line_index("worker started: --seeker http://node1:28484 --threads 8"),
+        "the workers wait for a healthy seeker: {lines:?}"
+    );
 }
 
 #[test]
@@ -304,6 +313,49 @@ fn cluster_script_stops_the_workers_when_the_seeker_finishes() {
             .any(|l| l.ends_with("--threads 4 --token-file /shared/token")),
         "worker flags: {lines:?}"
     );
+}
+
+#[test]
+fn cluster_script_serves_tls_to_the_workers_and_the_health_check() {
+    let cluster = FakeCluster::new("tls");
+    let child = cluster.start(
+        SCRIPTS[0],
+        &["space.toml"],
+        &[
+            ("FAKE_SEEKER_LIFETIME_S", "1"),
+            ("SEEKER_TLS_CERT", "/shared/seeker.pem"),
+            ("SEEKER_TLS_KEY", "/shared/seeker.key"),
+            ("SEEKER_TLS_CA", "/shared/ca.pem"),
+        ],
+    );
+    let (code, output) = finish(child);
+    assert_eq!(code, Some(0), "output:\n{output}");
+    let lines = cluster.log_lines();
+    assert!(
+        lines.iter().any(|l| l.starts_with("seeker started: start ")
+            && l.ends_with("--tls-cert /shared/seeker.pem --tls-key /shared/seeker.key")),
+        "seeker flags: {lines:?}"
+    );
+    cluster
+        .line_index("seeker health --addr https://node1:28484 --timeout 2 --tls-ca /shared/ca.pem");
+    assert!(
+        lines.contains(
+            &"worker started: --seeker https://node1:28484 --threads 8 --tls-ca /shared/ca.pem"
+                .to_owned()
+        ),
+        "worker flags: {lines:?}"
+    );
+
+    // Half the TLS settings: refused before anything starts.
+    let cluster = FakeCluster::new("tls-half");
+    let (code, output) = finish(cluster.start(
+        SCRIPTS[0],
+        &["space.toml"],
+        &[("SEEKER_TLS_CERT", "/shared/seeker.pem")],
+    ));
+    assert_eq!(code, Some(2));
+    assert!(output.contains("SEEKER_TLS_KEY"), "{output}");
+    assert!(cluster.log_lines().is_empty(), "nothing was started");
 }
 
 #[test]
