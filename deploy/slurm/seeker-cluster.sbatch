@@ -24,6 +24,10 @@
 #                      PEM certificate (naming the first node's host name)
 #                      and key, and the CA that signed it, which the workers
 #                      and the health check trust; all three or none
+#   SEEKER_TLS_CLIENT_CA, SEEKER_TLS_CLIENT_CERT, SEEKER_TLS_CLIENT_KEY
+#                      mutual TLS on top: the CA the seeker requires client
+#                      certificates to be signed by, and the certificate and
+#                      key the workers and the health check present
 #   SEEKER_START_S     seconds the seeker may take to answer its health
 #                      check before the job gives up (default 120)
 #   SEEKER_DRAIN_S     seconds the workers get to drain when the time limit
@@ -76,6 +80,14 @@ if [[ -n "${SEEKER_TLS_CERT:-}${SEEKER_TLS_KEY:-}${SEEKER_TLS_CA:-}" ]]; then
   scheme=https
   seeker_tls_args=(--tls-cert "$SEEKER_TLS_CERT" --tls-key "$SEEKER_TLS_KEY")
   client_tls_args=(--tls-ca "$SEEKER_TLS_CA")
+fi
+if [[ -n "${SEEKER_TLS_CLIENT_CA:-}${SEEKER_TLS_CLIENT_CERT:-}${SEEKER_TLS_CLIENT_KEY:-}" ]]; then
+  if [[ "$scheme" != https || -z "${SEEKER_TLS_CLIENT_CA:-}" || -z "${SEEKER_TLS_CLIENT_CERT:-}" || -z "${SEEKER_TLS_CLIENT_KEY:-}" ]]; then
+    echo "error: mutual TLS needs SEEKER_TLS_CLIENT_CA, SEEKER_TLS_CLIENT_CERT and SEEKER_TLS_CLIENT_KEY beside the SEEKER_TLS_ settings" >&2
+    exit 2
+  fi
+  seeker_tls_args+=(--tls-client-ca "$SEEKER_TLS_CLIENT_CA")
+  client_tls_args+=(--tls-cert "$SEEKER_TLS_CLIENT_CERT" --tls-key "$SEEKER_TLS_CLIENT_KEY")
 fi
 seeker_url="${scheme}://${head_node}:${port}"
 start_s="${SEEKER_START_S:-120}"

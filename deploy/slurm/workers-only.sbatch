@@ -13,6 +13,10 @@
 #   SEEKER_TOKEN_FILE  the token the seeker was started with (on a shared
 #                      filesystem), or SEEKER_TOKEN holding the token itself
 #   WORKER_BIN         the worker binary (default: worker on PATH)
+#   SEEKER_TLS_CA      for an https:// seeker, the PEM CA that signed its
+#                      certificate (on a shared filesystem)
+#   SEEKER_TLS_CLIENT_CERT, SEEKER_TLS_CLIENT_KEY  for a seeker under mutual
+#                      TLS, the PEM certificate and key the workers present
 #   SEEKER_DRAIN_S     seconds the workers get to drain at the end
 #
 # Draining: 300 s before the time limit Slurm sends SIGTERM to this script
@@ -49,6 +53,17 @@ elif [[ -z "${SEEKER_TOKEN:-}" ]]; then
   echo "error: set SEEKER_TOKEN_FILE (or SEEKER_TOKEN) to the seeker's token" >&2
   exit 2
 fi
+tls_args=()
+if [[ -n "${SEEKER_TLS_CA:-}" ]]; then
+  tls_args=(--tls-ca "$SEEKER_TLS_CA")
+fi
+if [[ -n "${SEEKER_TLS_CLIENT_CERT:-}${SEEKER_TLS_CLIENT_KEY:-}" ]]; then
+  if [[ -z "${SEEKER_TLS_CA:-}" || -z "${SEEKER_TLS_CLIENT_CERT:-}" || -z "${SEEKER_TLS_CLIENT_KEY:-}" ]]; then
+    echo "error: a client certificate needs SEEKER_TLS_CLIENT_CERT, SEEKER_TLS_CLIENT_KEY and SEEKER_TLS_CA" >&2
+    exit 2
+  fi
+  tls_args+=(--tls-cert "$SEEKER_TLS_CLIENT_CERT" --tls-key "$SEEKER_TLS_CLIENT_KEY")
+fi
 worker_bin="${WORKER_BIN:-worker}"
 drain_s="${SEEKER_DRAIN_S:-270}"
 threads="${SLURM_CPUS_PER_TASK:-${SLURM_CPUS_ON_NODE:-1}}"
@@ -80,7 +95,8 @@ echo "workers: ${SLURM_NTASKS} tasks of ${threads} threads on ${SLURM_JOB_NUM_NO
 # srun is given the CPUs per task explicitly, because Slurm 22.05 and later
 # no longer pass sbatch's --cpus-per-task on to srun.
 srun --ntasks="$SLURM_NTASKS" --cpus-per-task="$threads" --kill-on-bad-exit=0 \
-  "$worker_bin" --seeker "$seeker_url" --threads "$threads" ${token_args[@]+"${token_args[@]}"} &
+  "$worker_bin" --seeker "$seeker_url" --threads "$threads" ${token_args[@]+"${token_args[@]}"} \
+  ${tls_args[@]+"${tls_args[@]}"} &
 workers_pid=$!
 
 status=0

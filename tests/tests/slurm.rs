@@ -346,6 +346,45 @@ fn cluster_script_serves_tls_to_the_workers_and_the_health_check() {
         "worker flags: {lines:?}"
     );
 
+    // Mutual TLS on top: the seeker requires client certificates, the
+    // workers and the health check present one.
+    let cluster = FakeCluster::new("mtls");
+    let child = cluster.start(
+        SCRIPTS[0],
+        &["space.toml"],
+        &[
+            ("FAKE_SEEKER_LIFETIME_S", "1"),
+            ("SEEKER_TLS_CERT", "/shared/seeker.pem"),
+            ("SEEKER_TLS_KEY", "/shared/seeker.key"),
+            ("SEEKER_TLS_CA", "/shared/ca.pem"),
+            ("SEEKER_TLS_CLIENT_CA", "/shared/clients.pem"),
+            ("SEEKER_TLS_CLIENT_CERT", "/shared/worker.pem"),
+            ("SEEKER_TLS_CLIENT_KEY", "/shared/worker.key"),
+        ],
+    );
+    let (code, output) = finish(child);
+    assert_eq!(code, Some(0), "output:\n{output}");
+    let lines = cluster.log_lines();
+    let client =
+        "--tls-ca /shared/ca.pem --tls-cert /shared/worker.pem --tls-key /shared/worker.key";
+    assert!(
+        lines.iter().any(|l| l.starts_with("seeker started: start ")
+            && l.ends_with("--tls-key /shared/seeker.key --tls-client-ca /shared/clients.pem")),
+        "seeker flags: {lines:?}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.starts_with("seeker health ") && l.ends_with(client)),
+        "health flags: {lines:?}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.starts_with("worker started: --seeker https://") && l.ends_with(client)),
+        "worker flags: {lines:?}"
+    );
+
     // Half the TLS settings: refused before anything starts.
     let cluster = FakeCluster::new("tls-half");
     let (code, output) = finish(cluster.start(
