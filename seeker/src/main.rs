@@ -313,7 +313,8 @@ struct StatusArgs {
     #[arg(long, conflicts_with = "seeker")]
     db: Option<String>,
     /// A running seeker's gRPC address [default: http://127.0.0.1:50051
-    /// when neither --space nor --db is given].
+    /// when neither --space nor --db is given, https://localhost:50051
+    /// with --tls-ca].
     #[arg(long)]
     seeker: Option<String>,
     /// A file holding the token the seeker requires (else SEEKER_TOKEN).
@@ -536,7 +537,12 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 (Some(p), _, _) => RunSource::Space(p),
                 (None, Some(url), _) => RunSource::Db(url),
                 (None, None, seeker) => RunSource::Seeker {
-                    url: seeker.unwrap_or_else(|| "http://127.0.0.1:50051".into()),
+                    // A certificate names a host rather than an address
+                    // more often than not.
+                    url: seeker.unwrap_or_else(|| match a.tls.tls_ca {
+                        Some(_) => "https://localhost:50051".into(),
+                        None => "http://127.0.0.1:50051".into(),
+                    }),
                     token: load_token(a.token_file.as_deref())?,
                     tls: a.tls.load()?,
                 },

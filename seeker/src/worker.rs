@@ -360,6 +360,10 @@ pub(crate) fn tls_endpoint(
 ) -> Result<Endpoint, String> {
     let endpoint = Endpoint::from_shared(url.to_string()).map_err(|e| e.to_string())?;
     match ca_pem {
+        Some(_) if !url.starts_with("https://") => Err(
+            "a TLS CA certificate (--tls-ca) is for an https:// seeker: dial https://HOST:PORT"
+                .to_string(),
+        ),
         Some(ca) => {
             let mut config = ClientTlsConfig::new().ca_certificate(Certificate::from_pem(ca));
             if let Some(id) = identity {

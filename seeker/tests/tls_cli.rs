@@ -291,9 +291,12 @@ fn a_tls_run_is_served_to_a_worker_that_trusts_the_ca_and_refused_to_another_ca(
     let out = seeker(&["health", "--addr", &addr]);
     assert_eq!(out.status.code(), Some(5), "{}", stderr(&out));
     assert_clear_refusal(&out, &["the seeker at http://localhost:"]);
-    // https without a CA: refused before dialling.
+    // https without a CA, or a CA for plaintext: refused before dialling.
     let out = seeker(&["status", "--seeker", &url]);
     assert_clear_refusal(&out, &["--tls-ca FILE"]);
+    let plain = format!("http://localhost:{port}");
+    let out = seeker(&["status", "--seeker", &plain, "--tls-ca", path(&pki.ca)]);
+    assert_clear_refusal(&out, &["is for an https:// seeker"]);
     // A worker trusting another CA stops at once, not after its outage
     // allowance, and says why.
     let out = worker(port, &["--tls-ca", other]).finish(Duration::from_secs(60));
