@@ -110,6 +110,9 @@ pub enum RunError {
         "local workers cannot run beside a tls listener: give --local-workers 0 and start workers with --tls-ca"
     )]
     LocalWorkersWithTls,
+    /// The TLS files cannot be served (checked before the job table opens).
+    #[error(transparent)]
+    Tls(crate::coordinator::ServeError),
 }
 
 /// Runs a space's evaluator on a worker's jobs.
@@ -332,7 +335,7 @@ pub async fn start(
         tls: cfg.tls.as_ref().map(|t| t.identity.clone()),
         client_ca_pem: cfg.tls.as_ref().and_then(|t| t.client_ca_pem.clone()),
     };
-    crate::coordinator::check_tls(&serve_options).map_err(|e| RunError::Serve(e.to_string()))?;
+    crate::coordinator::check_tls(&serve_options).map_err(RunError::Tls)?;
     let (spec, space, evaluator) = RunSpec::prepare(&cfg.space)?;
     let spec_json = serde_json::to_string(&spec).map_err(|e| RunError::Encode(e.to_string()))?;
     let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
