@@ -11,7 +11,7 @@ use sim_core::cycle::Cycle;
 use sim_core::mission::{MicroTrip, MissionProfile, split_micro_trips};
 use sim_core::terrain::{Terrain, terrain_by_name};
 
-use crate::files::{Disk, Files};
+use crate::files::{Disk, Files, Kind};
 use crate::inputs::{InputError, csv_rows, load_cycle_from, parse_toml};
 
 /// Parses a distance-based cycle, `distance_m,speed_mps,grade_pct[,stop_s]`
@@ -62,24 +62,8 @@ pub fn parse_distance_cycle(
         let num = |k: usize| row.number(k);
         let (x, speed, grade) = (num(0)?, num(1)?, num(2)?);
         let stop = if has_stop { num(3)? } else { 0.0 };
-        if speed < 0.0 {
-            return Err(line_err(
-                line,
-                format!("speed_mps must be zero or more, got {speed}"),
-            ));
-        }
-        if grade.abs() > 100.0 {
-            return Err(line_err(
-                line,
-                format!("grade_pct must be between -100 and 100 %, got {grade}"),
-            ));
-        }
-        if stop < 0.0 {
-            return Err(line_err(
-                line,
-                format!("stop_s must be zero or more, got {stop}"),
-            ));
-        }
+        // The signs and ranges of speed, grade and stop are checked as the
+        // numbers are read (`CsvRow::number`).
         if stop > 0.0 && speed > 0.0 {
             return Err(line_err(
                 line,
@@ -154,7 +138,7 @@ pub fn load_mission(path: &Path) -> Result<MissionProfile, InputError> {
 }
 
 pub fn load_mission_from(files: &dyn Files, path: &Path) -> Result<MissionProfile, InputError> {
-    parse_toml(path, &files.read(path)?)
+    parse_toml(path, &files.read(path, Kind::MISSION)?)
 }
 
 /// Reads every `*.csv` cycle in `dir` (in file-name order, so that a seed
@@ -300,5 +284,14 @@ mod tests {
             assert!((a - b).abs() < 1e-15);
         }
         assert_eq!(back.terrains()[1].name, "secondary_mud");
+    }
+
+    #[test]
+    fn dev_zero_as_a_mission_profile_ends_at_the_limit() {
+        let e = load_mission(Path::new("/dev/zero")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "/dev/zero: larger than the 4 MiB a mission profile may be"
+        );
     }
 }

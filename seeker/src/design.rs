@@ -30,6 +30,14 @@ pub struct Variable {
     pub description: &'static str,
     /// Names a choice rather than a number.
     pub textual: bool,
+    /// The physical range a value must lie in, inclusive, in `unit`; a
+    /// space or `--design` value outside it is refused when read, naming
+    /// the variable, instead of failing one job at a time. Unused for a
+    /// textual variable.
+    pub min: f64,
+    pub max: f64,
+    /// Where the range comes from.
+    pub range_source: &'static str,
 }
 
 /// Every design variable, in the order tables show them.
@@ -39,54 +47,81 @@ pub const VARIABLES: &[Variable] = &[
         unit: "-",
         description: "axle ratio (final drive of the conventional truck)",
         textual: false,
+        min: 0.5,
+        max: 50.0,
+        range_source: "assumption: heavy-truck axle and final-drive ratios lie between 2.5 and 15; a ratio of 0 would disconnect the wheels",
     },
     Variable {
         name: "engine_hp",
         unit: "hp",
         description: "engine maximum power",
         textual: false,
+        min: 1.0,
+        max: 13_000.0,
+        range_source: "assumption: up to the largest mining-truck diesels (about 4,000 hp) with margin; the vehicle file allows 1 kW to 10 MW",
     },
     Variable {
         name: "generator_kw",
         unit: "kW",
         description: "generator continuous rating",
         textual: false,
+        min: 1.0,
+        max: 10_000.0,
+        range_source: "assumption: the vehicle file's range of machine ratings, 1 kW to 10 MW",
     },
     Variable {
         name: "storage_type",
         unit: "",
         description: "ultracapacitor or nimh",
         textual: true,
+        min: 0.0,
+        max: 0.0,
+        range_source: "a name, not a number",
     },
     Variable {
         name: "storage_parallel",
         unit: "-",
         description: "parallel strings of storage cells",
         textual: false,
+        min: 1.0,
+        max: 1_000.0,
+        range_source: "assumption: a thousand parallel strings is far past any vehicle pack",
     },
     Variable {
         name: "storage_series",
         unit: "-",
         description: "storage cells in series per string",
         textual: false,
+        min: 1.0,
+        max: 10_000.0,
+        range_source: "assumption: 10,000 cells in series is about 27 kV of ultracapacitors, past any traction bus",
     },
     Variable {
         name: "cell_resistance_ohm",
         unit: "ohm",
         description: "ultracapacitor cell resistance",
         textual: false,
+        min: 1e-6,
+        max: 10.0,
+        range_source: "assumption: large ultracapacitor cells are about 0.3 mOhm (Maxwell 3000 F), small ones a few ohm",
     },
     Variable {
         name: "motor_peak_torque_nm",
         unit: "N*m",
         description: "traction motor peak torque",
         textual: false,
+        min: 1.0,
+        max: 1e6,
+        range_source: "assumption: the vehicle file's range of motor torques",
     },
     Variable {
         name: "payload_kg",
         unit: "kg",
         description: "payload",
         textual: false,
+        min: 0.0,
+        max: 500_000.0,
+        range_source: "assumption: the vehicle file's range of masses, past the largest mining haul trucks",
     },
 ];
 
@@ -154,6 +189,22 @@ fn number(name: &str, value: &Value) -> Result<f64, DesignError> {
     }
 }
 
+/// A number within the variable's physical range.
+fn in_range(name: &str, value: &Value) -> Result<f64, DesignError> {
+    let x = number(name, value)?;
+    match variable(name) {
+        Some(v) if !v.textual && !(v.min..=v.max).contains(&x) => Err(DesignError::Invalid {
+            name: name.to_string(),
+            what: match v.unit {
+                "" | "-" => format!("between {} and {}", v.min, v.max),
+                unit => format!("between {} and {} {unit}", v.min, v.max),
+            },
+            value: crate::ranges::num_text(x),
+        }),
+        _ => Ok(x),
+    }
+}
+
 fn count(name: &str, value: &Value) -> Result<u32, DesignError> {
     let x = number(name, value)?;
     if x >= 1.0 && x.fract() == 0.0 && x <= u32::MAX as f64 {
@@ -186,8 +237,11 @@ fn storage_type(name: &str, value: &Value) -> Result<StorageType, DesignError> {
 pub fn check(name: &str, value: &Value) -> Result<(), DesignError> {
     match name {
         "storage_type" => storage_type(name, value).map(|_| ()),
-        "storage_parallel" | "storage_series" => count(name, value).map(|_| ()),
-        n if variable(n).is_some() => number(name, value).map(|_| ()),
+        "storage_parallel" | "storage_series" => {
+            count(name, value)?;
+            in_range(name, value).map(|_| ())
+        }
+        n if variable(n).is_some() => in_range(name, value).map(|_| ()),
         _ => Err(DesignError::Unknown {
             name: name.to_string(),
             known: known(),
@@ -195,24 +249,25 @@ pub fn check(name: &str, value: &Value) -> Result<(), DesignError> {
     }
 }
 
-/// Sets one design variable in a vehicle description. Ranges are checked
-/// when the powertrain is built; here only the type and the unit.
+/// Sets one design variable in a vehicle description, within the
+/// variable's physical range; the finer checks (a motor too weak for its
+/// gearbox) come when the powertrain is built.
 pub fn apply(spec: &mut TruckSpec, name: &str, value: &Value) -> Result<(), DesignError> {
     let s = &mut spec.series;
     match name {
         "axle_ratio" => {
-            let x = number(name, value)?;
+            let x = in_range(name, value)?;
             s.axle_ratio = x;
             spec.conventional.final_drive_ratio = x;
         }
         "engine_hp" => {
-            let w = hp_to_w(number(name, value)?);
+            let w = hp_to_w(in_range(name, value)?);
             // The design's engines, conventional and hybrid; `[engine]`
             // stays the stock truck's, the reference of the mass increase.
             s.engine_power_w = w;
             spec.conventional.engine_power_w = Some(w);
         }
-        "generator_kw" => s.generator_power_w = number(name, value)? * 1e3,
+        "generator_kw" => s.generator_power_w = in_range(name, value)? * 1e3,
         "storage_type" => {
             s.storage_type = match value {
                 Value::Text(t) if t == "ultracapacitor" || t == "uc" || t == "caps" => {
@@ -228,11 +283,17 @@ pub fn apply(spec: &mut TruckSpec, name: &str, value: &Value) -> Result<(), Desi
                 }
             }
         }
-        "storage_parallel" => s.storage_parallel = count(name, value)?,
-        "storage_series" => s.storage_series = count(name, value)?,
-        "cell_resistance_ohm" => s.cell_resistance_ohm = number(name, value)?,
-        "motor_peak_torque_nm" => s.motor_peak_torque_nm = number(name, value)?,
-        "payload_kg" => spec.vehicle.payload_kg = number(name, value)?,
+        "storage_parallel" => {
+            in_range(name, value)?;
+            s.storage_parallel = count(name, value)?
+        }
+        "storage_series" => {
+            in_range(name, value)?;
+            s.storage_series = count(name, value)?
+        }
+        "cell_resistance_ohm" => s.cell_resistance_ohm = in_range(name, value)?,
+        "motor_peak_torque_nm" => s.motor_peak_torque_nm = in_range(name, value)?,
+        "payload_kg" => spec.vehicle.payload_kg = in_range(name, value)?,
         _ => {
             return Err(DesignError::Unknown {
                 name: name.to_string(),
@@ -293,5 +354,24 @@ mod tests {
             parse_assignments("axle_ratio"),
             Err(DesignError::Malformed(_))
         ));
+    }
+
+    #[test]
+    fn values_outside_a_variables_physical_range_are_refused() {
+        let e = check("axle_ratio", &Value::Number(0.0)).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "design variable axle_ratio must be between 0.5 and 50, got 0"
+        );
+        assert!(check("storage_parallel", &Value::Number(4e9)).is_err());
+        assert!(check("payload_kg", &Value::Number(f64::NAN)).is_err());
+        assert!(check("axle_ratio", &Value::Number(9.8)).is_ok());
+        for v in VARIABLES.iter().filter(|v| !v.textual) {
+            assert!(
+                v.min < v.max && v.min.is_finite() && v.max.is_finite(),
+                "{}",
+                v.name
+            );
+        }
     }
 }

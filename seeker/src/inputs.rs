@@ -10,7 +10,7 @@ use sim_core::machine::{MachineMapData, check_generator_map, check_motor_map};
 use sim_core::spec::{MachineMaps, TruckSpec};
 use sim_core::terrain::{Terrain, terrain_by_name};
 
-use crate::files::{Disk, Files};
+use crate::files::{Disk, Files, Kind};
 
 /// An input file that could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -67,9 +67,15 @@ pub fn load_truck(path: &Path) -> Result<TruckFile, InputError> {
 }
 
 pub fn load_truck_from(files: &dyn Files, path: &Path) -> Result<TruckFile, InputError> {
-    let text = files.read(path)?;
-    let spec: TruckSpec = parse_toml(path, &text)?;
+    let text = files.read(path, Kind::VEHICLE)?;
     let raw: toml::Table = parse_toml(path, &text)?;
+    // The ranges first, so that `axle_ratio = 0` or four billion motors is
+    // refused here, naming the field, and not when a design is built.
+    crate::ranges::check_vehicle(&raw).map_err(|message| InputError::Parse {
+        path: path.to_path_buf(),
+        message,
+    })?;
+    let spec: TruckSpec = parse_toml(path, &text)?;
     // A map path is relative to the vehicle file that names it.
     let beside = |map: &str| path.parent().unwrap_or(Path::new(".")).join(map);
     let base_engine = match &spec.engine.map_file {
@@ -102,7 +108,7 @@ pub fn load_engine_map(path: &Path) -> Result<Engine, InputError> {
 }
 
 pub fn load_engine_map_from(files: &dyn Files, path: &Path) -> Result<Engine, InputError> {
-    let data: EngineMapData = parse_toml(path, &files.read(path)?)?;
+    let data: EngineMapData = parse_toml(path, &files.read(path, Kind::ENGINE_MAP)?)?;
     Engine::from_map_data(&data).map_err(|error| InputError::Param {
         path: path.to_path_buf(),
         error,
@@ -117,7 +123,7 @@ pub fn load_machine_map_from(
     path: &Path,
     check: fn(&MachineMapData) -> Result<(), sim_core::ParamError>,
 ) -> Result<MachineMapData, InputError> {
-    let data: MachineMapData = parse_toml(path, &files.read(path)?)?;
+    let data: MachineMapData = parse_toml(path, &files.read(path, Kind::MACHINE_MAP)?)?;
     check(&data).map_err(|error| InputError::Param {
         path: path.to_path_buf(),
         error,
@@ -139,7 +145,7 @@ pub fn load_cycle_from(
     path: &Path,
     default_terrain: &Terrain,
 ) -> Result<Cycle, InputError> {
-    let text = files.read(path)?;
+    let text = files.read(path, Kind::CYCLE)?;
     parse_cycle(path, &text, default_terrain)
 }
 
@@ -237,7 +243,9 @@ pub(crate) struct CsvRow<'a> {
 }
 
 impl CsvRow<'_> {
-    /// Field `k` as a finite number; the error names the line and column.
+    /// Field `k` as a finite number within its column's physical range
+    /// ([`crate::ranges::cycle_column`]); the error names the line and
+    /// column.
     pub fn number(&self, k: usize) -> Result<f64, InputError> {
         let err = |message: String| InputError::Line {
             path: self.path.to_path_buf(),
@@ -256,7 +264,12 @@ impl CsvRow<'_> {
                 self.cols[k], self.fields[k]
             )));
         }
-        Ok(x)
+        match crate::ranges::cycle_column(self.cols[k]) {
+            Some(range) => range
+                .check(x)
+                .map_err(|m| err(format!("{} {m}", self.cols[k]))),
+            None => Ok(x),
+        }
     }
 }
 
@@ -345,5 +358,83 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!(e.to_string(), "c.csv, line 2: unknown terrain \"moon\"");
+    }
+
+    #[test]
+    fn a_cycle_speed_of_1e308_is_refused_naming_file_line_and_column() {
+        let text = "time_s,speed_mps,grade_pct\n0,0,0\n1,1e308,0\n";
+        let e = parse_cycle(Path::new("c.csv"), text, &road()).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "c.csv, line 3: speed_mps must be between 0 and 60 m/s, got 1e308"
+        );
+    }
+
+    /// The FMTV vehicle file with one line replaced, written to a fresh
+    /// temporary folder, and the error loading it gives.
+    fn vehicle_error(from: &str, to: &str) -> (PathBuf, String) {
+        let text = include_str!("../../examples/fmtv.toml");
+        assert!(text.contains(from), "{from}");
+        let dir = std::env::temp_dir().join(format!(
+            "seeker-vehicle-{}-{}",
+            std::process::id(),
+            to.len()
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("v.toml");
+        std::fs::write(&path, text.replace(from, to)).unwrap();
+        let e = load_truck(&path).unwrap_err().to_string();
+        std::fs::remove_dir_all(&dir).unwrap();
+        (path, e)
+    }
+
+    #[test]
+    fn an_axle_ratio_of_0_in_a_vehicle_file_is_refused_naming_file_and_field() {
+        let (path, e) = vehicle_error("axle_ratio = 9.8", "axle_ratio = 0.0");
+        assert_eq!(
+            e,
+            format!(
+                "{}: series.axle_ratio must be between 0.5 and 50, got 0",
+                path.display()
+            )
+        );
+    }
+
+    #[test]
+    fn four_billion_motors_are_refused_naming_file_and_field() {
+        let (path, e) = vehicle_error("motor_count = 3", "motor_count = 4000000000");
+        assert_eq!(
+            e,
+            format!(
+                "{}: series.motor_count must be between 1 and 64, got 4e9",
+                path.display()
+            )
+        );
+    }
+
+    #[test]
+    fn a_nan_in_a_vehicle_file_is_refused_naming_file_and_field() {
+        let (path, e) = vehicle_error("curb_mass_kg = 11280.0", "curb_mass_kg = nan");
+        assert_eq!(
+            e,
+            format!(
+                "{}: vehicle.curb_mass_kg must be a finite number, got NaN",
+                path.display()
+            )
+        );
+    }
+
+    #[test]
+    fn dev_zero_as_a_vehicle_or_cycle_file_ends_at_the_limit() {
+        let e = load_truck(Path::new("/dev/zero")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "/dev/zero: larger than the 4 MiB a vehicle file may be"
+        );
+        let e = load_cycle(Path::new("/dev/zero"), &road()).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "/dev/zero: larger than the 64 MiB a cycle file may be"
+        );
     }
 }

@@ -17,6 +17,7 @@ pub mod job;
 pub mod logging;
 pub mod metrics;
 pub mod proto;
+pub mod ranges;
 pub mod results;
 pub mod run;
 pub mod shutdown;

@@ -25,7 +25,7 @@ use crate::coordinator::{
     Admit, Archive, Coordinator, CoordinatorConfig, SeekerError, SurvivorChange, serve,
 };
 use crate::evaluate::{Evaluator, SetupError};
-use crate::files::{Bundle, Disk, Files, Recording};
+use crate::files::{Bundle, Disk, Files, Kind, Recording};
 use crate::job::{Design, Evaluate, JobSpec, Metrics};
 use crate::space::{Sense, Space, SpaceError};
 use crate::store::{AnyStore, RunMeta, Store, StoreError, Verdict};
@@ -52,7 +52,7 @@ impl RunSpec {
     /// need, and returns the spec with an evaluator built from it.
     pub fn prepare(space_path: &Path) -> Result<(RunSpec, Space, Evaluator), RunError> {
         let space_text = Disk
-            .read(space_path)
+            .read(space_path, Kind::SPACE)
             .map_err(|e| RunError::Setup(SetupError::Input(e)))?;
         let space = Space::parse(space_path, &space_text)?;
         let recording = Recording::new(Disk);

@@ -256,9 +256,22 @@ fn range_values(start: f64, stop: f64, step: f64) -> Result<Vec<f64>, String> {
 impl Space {
     /// Reads and validates a space file.
     pub fn load(path: &Path) -> Result<Space, SpaceError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SpaceError::Read {
-            path: path.to_path_buf(),
-            message: e.to_string(),
+        use crate::inputs::InputError;
+        let text = crate::files::read_bounded(path, crate::files::Kind::SPACE).map_err(|e| {
+            let path = path.to_path_buf();
+            match e {
+                InputError::Read { error, .. } => SpaceError::Read {
+                    path,
+                    message: error.to_string(),
+                },
+                other => SpaceError::Syntax {
+                    path,
+                    message: match other {
+                        InputError::Parse { message, .. } => message,
+                        other => other.to_string(),
+                    },
+                },
+            }
         })?;
         Space::parse(path, &text)
     }
@@ -574,6 +587,25 @@ impl Space {
                     format!("{field}.terrain"),
                     format!("unknown terrain {terrain:?}"),
                 ));
+            }
+            // Every number of the test within its physical range, so that a
+            // `grade_pct = nan` is refused here and not by every job.
+            for (key, value) in [
+                ("grade_pct", t.grade_pct),
+                ("duration_s", t.duration_s),
+                ("distance_m", t.distance_m),
+                ("inflation_kpa", t.inflation_kpa),
+            ] {
+                let Some(x) = value else { continue };
+                let range = crate::ranges::SPACE_TEST
+                    .iter()
+                    .find(|(k, _)| *k == key)
+                    .map(|(_, r)| *r);
+                if let Some(range) = range {
+                    range
+                        .check(x)
+                        .map_err(|m| err(Some("tests"), key, format!("{field}.{key}"), m))?;
+                }
             }
             let kind = match t.kind.as_str() {
                 "accel" => TestKind::Accel {
@@ -973,5 +1005,74 @@ constraints = ["grade60.can_move == 1"]
         // A syntax error gets the toml parser's line and column.
         let e = parse(&FMTV.replace("powertrain = \"series\"", "powertrain = series")).unwrap_err();
         assert!(e.to_string().contains("line 3"), "{e}");
+    }
+
+    /// The issue's examples of a test grade that cannot be (#15): each is
+    /// refused naming the file, the line and the field.
+    fn grade_error(grade: &str) -> String {
+        parse(&FMTV.replace("grade_pct = 60", &format!("grade_pct = {grade}")))
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn a_nan_grade_is_refused_naming_file_and_field() {
+        assert_eq!(
+            grade_error("nan"),
+            "space.toml, line 21: tests[0].grade_pct: must be a finite number, got NaN"
+        );
+    }
+
+    #[test]
+    fn a_grade_of_1e308_is_refused_naming_file_and_field() {
+        assert_eq!(
+            grade_error("1e308"),
+            "space.toml, line 21: tests[0].grade_pct: must be between -100 and 100 %, got 1e308"
+        );
+    }
+
+    #[test]
+    fn a_grade_of_minus_1e6_is_refused_naming_file_and_field() {
+        assert_eq!(
+            grade_error("-1e6"),
+            "space.toml, line 21: tests[0].grade_pct: must be between -100 and 100 %, got -1000000"
+        );
+    }
+
+    #[test]
+    fn an_axle_ratio_of_0_in_a_space_is_refused_naming_file_and_field() {
+        let e = parse(&FMTV.replace(
+            "axle_ratio = { start = 9.0, stop = 10.6, step = 0.4 }",
+            "axle_ratio = [0, 9.8]",
+        ))
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "space.toml, line 6: variables.axle_ratio: \
+             design variable axle_ratio must be between 0.5 and 50, got 0"
+        );
+    }
+
+    #[test]
+    fn four_billion_storage_strings_in_a_space_are_refused() {
+        let e = parse(&FMTV.replace(
+            "storage_parallel = { start = 1, stop = 3, step = 1 }",
+            "storage_parallel = [4000000000]",
+        ))
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "space.toml, line 8: variables.storage_parallel: \
+             design variable storage_parallel must be between 1 and 1000, got 4e9"
+        );
+    }
+
+    #[test]
+    fn dev_zero_as_a_space_file_ends_at_the_limit() {
+        let e = Space::load(Path::new("/dev/zero")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "/dev/zero: larger than the 4 MiB a space file may be"
+        );
     }
 }
