@@ -1,7 +1,9 @@
 //! The coordinator over real gRPC on loopback port 0: lease, complete, expiry
 //! and retry semantics, a stalled worker's late result, a job that always
 //! fails, the token, malformed requests, run control, progress streaming,
-//! health, reflection, the archive seam, reconnection and draining.
+//! health, reflection, the archive seam, reconnection and draining, and the
+//! bounds on what a peer sends: lease ids, metric names, ids, the lease
+//! holder and silent connections.
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -1248,5 +1250,295 @@ async fn the_metrics_page_agrees_with_the_database() {
         prom(&text, "seeker_archive_size"),
         h.core.store().survivor_count().await.expect("count") as f64
     );
+    h.stop().await;
+}
+
+/// Heartbeats are bounded in how many lease ids they name and how long
+/// each is, so one call cannot cost thousands of statements; the refusal
+/// changes nothing.
+#[tokio::test]
+async fn heartbeat_lease_ids_are_bounded_in_count_and_length() {
+    let h = start(3, CoordinatorConfig::default()).await;
+    let mut c = h.worker_client().await;
+    let w = register(&mut c).await;
+    let l = lease(&mut c, w, 1).await;
+    let before = h.counts().await;
+    let beat = |lease_ids: Vec<String>| proto::HeartbeatRequest {
+        worker_id: w,
+        lease_ids,
+    };
+    let many = vec![l.jobs[0].lease_id.clone(); seeker::coordinator::MAX_HEARTBEAT_LEASES + 1];
+    let err = c.heartbeat(beat(many)).await.expect_err("too many");
+    assert_eq!(err.code(), Code::InvalidArgument);
+    assert!(
+        err.message().contains("at most 1024 leases"),
+        "{}",
+        err.message()
+    );
+    let err = c
+        .heartbeat(beat(vec!["x".repeat(1_000_000)]))
+        .await
+        .expect_err("too long");
+    assert_eq!(err.code(), Code::InvalidArgument);
+    assert_eq!(
+        err.message(),
+        "a heartbeat names a lease id of 1000000 bytes; lease ids are at most 64"
+    );
+    // The bound leaves a worker's real heartbeat alone.
+    let ok = c
+        .heartbeat(beat(vec![l.jobs[0].lease_id.clone()]))
+        .await
+        .expect("heartbeat")
+        .into_inner();
+    assert!(ok.lost_lease_ids.is_empty());
+    assert_eq!(h.counts().await, before);
+    h.stop().await;
+}
+
+/// A 5 MB metric name is refused without being echoed back: the status is
+/// a short message, not megabytes.
+#[tokio::test]
+async fn a_huge_metric_name_is_refused_with_a_short_message() {
+    let h = start(3, CoordinatorConfig::default()).await;
+    let mut c = h.worker_client().await;
+    let w = register(&mut c).await;
+    let l = lease(&mut c, w, 1).await;
+    let mut r = result_for(&l.jobs[0], 1.0);
+    r.metrics.remove("bench_len");
+    r.metrics.insert("m".repeat(5_000_000), 1.0);
+    let err = c
+        .complete(proto::CompleteRequest {
+            worker_id: w,
+            results: vec![r],
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::InvalidArgument);
+    assert!(
+        err.message().len() <= seeker::coordinator::error::MAX_STATUS_MESSAGE_BYTES,
+        "{} bytes",
+        err.message().len()
+    );
+    assert!(
+        err.message().contains("metric name of 5000000 bytes"),
+        "{}",
+        err.message()
+    );
+    assert!(
+        err.message().contains("more bytes cut"),
+        "{}",
+        err.message()
+    );
+    // A long lease id in a completion or failure report is refused alike.
+    let mut r = result_for(&l.jobs[0], 1.0);
+    r.lease_id = "l".repeat(65);
+    let err = c
+        .complete(proto::CompleteRequest {
+            worker_id: w,
+            results: vec![r],
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::InvalidArgument);
+    assert!(
+        err.message().contains("lease id of 65 bytes"),
+        "{}",
+        err.message()
+    );
+    let err = c
+        .report_failure(proto::ReportFailureRequest {
+            worker_id: w,
+            job_id: l.jobs[0].job_id,
+            lease_id: "l".repeat(65),
+            error: "e".into(),
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::InvalidArgument);
+    assert_eq!(
+        h.counts().await,
+        Counts {
+            pending: 2,
+            leased: 1,
+            ..Counts::default()
+        }
+    );
+    h.stop().await;
+}
+
+/// Ids past what the database stores are the caller's mistake:
+/// INVALID_ARGUMENT, never INTERNAL or "unknown worker".
+#[tokio::test]
+async fn out_of_range_ids_are_invalid_argument() {
+    let h = start(3, CoordinatorConfig::default()).await;
+    let mut c = h.worker_client().await;
+    let w = register(&mut c).await;
+    let l = lease(&mut c, w, 1).await;
+    let err = c
+        .lease(proto::LeaseRequest {
+            worker_id: u64::MAX,
+            max_jobs: 1,
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::InvalidArgument, "{}", err.message());
+    assert!(
+        err.message()
+            .contains("worker id 18446744073709551615 is out of range")
+    );
+    let mut r = result_for(&l.jobs[0], 1.0);
+    r.job_id = u64::MAX;
+    let err = c
+        .complete(proto::CompleteRequest {
+            worker_id: w,
+            results: vec![r],
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::InvalidArgument, "{}", err.message());
+    assert!(
+        err.message()
+            .contains("job id 18446744073709551615 is out of range")
+    );
+    let err = c
+        .report_failure(proto::ReportFailureRequest {
+            worker_id: w,
+            job_id: u64::MAX,
+            lease_id: l.jobs[0].lease_id.clone(),
+            error: "e".into(),
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::InvalidArgument, "{}", err.message());
+    // The control service's paging reaches the store, whose range error
+    // takes the same code through the one mapping.
+    let err = h
+        .control_client()
+        .await
+        .results(proto::ResultsRequest {
+            has_after: true,
+            after_job_id: u64::MAX,
+            limit: 10,
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::InvalidArgument, "{}", err.message());
+    assert!(err.message().contains("out of range"), "{}", err.message());
+    h.stop().await;
+}
+
+/// Complete and ReportFailure check that the caller holds the lease, as
+/// heartbeat does: another worker quoting the lease id changes nothing.
+#[tokio::test]
+async fn only_the_lease_holder_completes_or_fails_a_job() {
+    let h = start(3, CoordinatorConfig::default()).await;
+    let mut c = h.worker_client().await;
+    let holder = register(&mut c).await;
+    let intruder = register(&mut c).await;
+    let l = lease(&mut c, holder, 1).await;
+    let before = h.counts().await;
+    let err = c
+        .complete(proto::CompleteRequest {
+            worker_id: intruder,
+            results: vec![result_for(&l.jobs[0], 1.0)],
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::FailedPrecondition);
+    assert!(
+        err.message().contains("leased to another worker"),
+        "{}",
+        err.message()
+    );
+    let err = c
+        .report_failure(proto::ReportFailureRequest {
+            worker_id: intruder,
+            job_id: l.jobs[0].job_id,
+            lease_id: l.jobs[0].lease_id.clone(),
+            error: "e".into(),
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::FailedPrecondition);
+    assert!(
+        err.message().contains("leased to another worker"),
+        "{}",
+        err.message()
+    );
+    assert_eq!(h.counts().await, before);
+    let ok = c
+        .complete(proto::CompleteRequest {
+            worker_id: holder,
+            results: vec![result_for(&l.jobs[0], 1.0)],
+        })
+        .await
+        .expect("the holder completes")
+        .into_inner();
+    assert_eq!(ok.accepted, 1);
+    h.stop().await;
+}
+
+fn idle_config(idle: Duration) -> CoordinatorConfig {
+    CoordinatorConfig {
+        idle_timeout: idle,
+        ..CoordinatorConfig::default()
+    }
+}
+
+/// A TCP connection that never sends a byte is closed once the idle
+/// timeout has passed, before any token check could see it.
+#[tokio::test]
+async fn a_silent_connection_is_closed_after_the_idle_timeout() {
+    use tokio::io::AsyncReadExt;
+    let idle = Duration::from_millis(500);
+    let h = start(1, idle_config(idle)).await;
+    let started = std::time::Instant::now();
+    let mut raw = tokio::net::TcpStream::connect(h.addr)
+        .await
+        .expect("connect");
+    // The server may send its HTTP/2 settings; read until it closes.
+    let closed = tokio::time::timeout(Duration::from_secs(10), async {
+        let mut buf = [0u8; 256];
+        loop {
+            match raw.read(&mut buf).await {
+                Ok(0) | Err(_) => return,
+                Ok(_) => {}
+            }
+        }
+    })
+    .await;
+    assert!(
+        closed.is_ok(),
+        "a silent connection is still open after 10 s"
+    );
+    let after = started.elapsed();
+    assert!(
+        after >= Duration::from_millis(400),
+        "closed after {after:?}, before the timeout"
+    );
+    h.stop().await;
+}
+
+/// A client that only receives (a progress stream slower than the idle
+/// timeout) stays connected: the server's pings give it something to send.
+#[tokio::test]
+async fn a_quiet_progress_stream_outlives_the_idle_timeout() {
+    let h = start(1, idle_config(Duration::from_millis(600))).await;
+    let mut ctl = h.control_client().await;
+    let mut stream = ctl
+        .watch_progress(proto::WatchProgressRequest { interval_ms: 1500 })
+        .await
+        .expect("watch")
+        .into_inner();
+    for k in 0..3 {
+        let status = tokio::time::timeout(Duration::from_secs(10), stream.message())
+            .await
+            .expect("in time")
+            .unwrap_or_else(|e| panic!("update {k}: {e}"));
+        assert!(status.is_some(), "the stream ended at update {k}");
+    }
+    // The server drains open streams before it stops.
+    drop(stream);
+    drop(ctl);
     h.stop().await;
 }

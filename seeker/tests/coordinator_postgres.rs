@@ -1,7 +1,8 @@
 //! The coordinator over gRPC with the PostgreSQL store: a stalled worker's
 //! lease is swept and its late result refused, an always-failing job ends
-//! failed after three attempts, and two workers finish the run with every job
-//! recorded once. Runs in a schema of its own on the server named by
+//! failed after three attempts, two workers finish the run with every job
+//! recorded once, and the store's checks of the lease holder and of id
+//! ranges reach clients as the right codes. Runs in a schema of its own on the server named by
 //! SEEKER_TEST_POSTGRES_URL (default postgres://postgres@127.0.0.1:5432/test)
 //! and fails, saying so, if that server is unreachable.
 
@@ -148,6 +149,147 @@ async fn a_run_on_postgres_survives_a_stalled_worker_and_a_failing_job() {
     assert_eq!(results.len() as u64, n - 1, "one result per done job");
     // BenchEval's bench_sum is x: job 0's is 0.0, not the stalled worker's -1.
     assert_eq!(results[0].metrics.get("bench_sum"), Some(&0.0));
+
+    let _ = stop.send(());
+    server.await.expect("task").expect("serve");
+    store.close().await;
+    let mut admin = sqlx::PgConnection::connect(&url).await.expect("reconnect");
+    sqlx::query(sqlx::AssertSqlSafe(format!("DROP SCHEMA {schema} CASCADE")))
+        .execute(&mut admin)
+        .await
+        .expect("drop schema");
+}
+
+/// On PostgreSQL too: another worker quoting a lease is refused by Complete
+/// and ReportFailure, and ids past the database's range are
+/// INVALID_ARGUMENT, not a database fault.
+#[tokio::test]
+async fn on_postgres_only_the_lease_holder_completes_and_big_ids_are_invalid() {
+    let url = std::env::var("SEEKER_TEST_POSTGRES_URL")
+        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/test".to_string());
+    let schema = format!("seeker_it_{}", uuid::Uuid::new_v4().simple());
+    let store = match PostgresStore::connect_in_schema(&url, &schema).await {
+        Ok(s) => s,
+        Err(e) => {
+            panic!("PostgreSQL at {url} is unreachable or unusable ({e}); this test needs it")
+        }
+    };
+    let meta = RunMeta {
+        space_digest: "pg".into(),
+        spec: String::new(),
+        tests: vec![],
+        metric_names: BENCH_METRICS.iter().map(|s| s.to_string()).collect(),
+    };
+    store.init_run(&meta, 0).await.expect("init");
+    store
+        .insert_jobs((0..2u64).map(|i| {
+            let mut d = Design::new();
+            d.insert("x".into(), DesignValue::Number(i as f64));
+            (i, d)
+        }))
+        .await
+        .expect("insert");
+    store.set_enumeration_complete().await.expect("flag");
+    let core = Arc::new(
+        Coordinator::new(store.clone(), CoordinatorConfig::default())
+            .await
+            .expect("core"),
+    );
+    let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let url_grpc = format!("http://{}", listener.local_addr().expect("addr"));
+    let (stop, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(serve(listener, Arc::clone(&core), None, async {
+        let _ = rx.await;
+    }));
+    let mut c = WorkerServiceClient::connect(url_grpc)
+        .await
+        .expect("connect");
+    let mut ids = vec![];
+    for name in ["holder", "intruder"] {
+        let reply = c
+            .register(proto::RegisterRequest {
+                name: name.into(),
+                threads: 1,
+            })
+            .await
+            .expect("register");
+        ids.push(reply.into_inner().worker_id);
+    }
+    let (holder, intruder) = (ids[0], ids[1]);
+    let held = c
+        .lease(proto::LeaseRequest {
+            worker_id: holder,
+            max_jobs: 1,
+        })
+        .await
+        .expect("lease")
+        .into_inner();
+    let job = &held.jobs[0];
+    let result = |job_id: u64| proto::JobResult {
+        job_id,
+        lease_id: job.lease_id.clone(),
+        metrics: [
+            ("bench_sum".to_string(), 1.0),
+            ("bench_len".to_string(), 4.0),
+        ]
+        .into_iter()
+        .collect(),
+    };
+    let err = c
+        .complete(proto::CompleteRequest {
+            worker_id: intruder,
+            results: vec![result(job.job_id)],
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::FailedPrecondition);
+    assert!(
+        err.message().contains("leased to another worker"),
+        "{}",
+        err.message()
+    );
+    let err = c
+        .report_failure(proto::ReportFailureRequest {
+            worker_id: intruder,
+            job_id: job.job_id,
+            lease_id: job.lease_id.clone(),
+            error: "e".into(),
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::FailedPrecondition);
+    let err = c
+        .complete(proto::CompleteRequest {
+            worker_id: holder,
+            results: vec![result(u64::MAX)],
+        })
+        .await
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::InvalidArgument, "{}", err.message());
+    assert_eq!(
+        store.counts().await.expect("counts"),
+        Counts {
+            pending: 1,
+            leased: 1,
+            ..Counts::default()
+        }
+    );
+    // The control service's paging reaches the store's range check.
+    let err = core
+        .results(Some(u64::MAX), 10)
+        .await
+        .map_err(tonic::Status::from)
+        .expect_err("refused");
+    assert_eq!(err.code(), Code::InvalidArgument, "{}", err.message());
+    let ok = c
+        .complete(proto::CompleteRequest {
+            worker_id: holder,
+            results: vec![result(job.job_id)],
+        })
+        .await
+        .expect("the holder completes")
+        .into_inner();
+    assert_eq!(ok.accepted, 1);
 
     let _ = stop.send(());
     server.await.expect("task").expect("serve");

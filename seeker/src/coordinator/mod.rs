@@ -47,6 +47,7 @@
 pub mod auth;
 pub mod client;
 pub mod error;
+mod idle;
 pub mod server;
 mod services;
 
@@ -68,9 +69,26 @@ use crate::store::{
 /// ones are cut so a runaway message cannot bloat the table.
 const MAX_ERROR_CHARS: usize = 4000;
 
-/// The most leases one heartbeat may name: each is a statement, and a worker
-/// holds a handful.
-const MAX_HEARTBEAT_LEASES: usize = 10_000;
+/// The most leases one heartbeat may name: each is a statement on the
+/// store's connection, and a worker holds one per lease call in flight, a
+/// handful.
+pub const MAX_HEARTBEAT_LEASES: usize = 1024;
+
+/// The longest lease id accepted, in bytes: the seeker's own are UUIDs of
+/// 36 characters, so a longer one cannot be a lease and would only be
+/// carried into statements and echoed back.
+pub const MAX_LEASE_ID_BYTES: usize = 64;
+
+/// The longest metric name accepted, in bytes; the space's are a test name
+/// and a metric name, some 40 characters.
+pub const MAX_METRIC_NAME_BYTES: usize = 256;
+
+/// The most metrics one result may carry when the space names none to check
+/// them against; a space's tests produce about 60.
+pub const MAX_METRICS_PER_RESULT: usize = 1024;
+
+/// The longest worker name kept, in characters; longer ones are cut.
+const MAX_WORKER_NAME_CHARS: usize = 200;
 
 /// The window over which the completion rate is measured.
 const RATE_WINDOW: Duration = Duration::from_secs(10);
@@ -91,6 +109,9 @@ pub struct CoordinatorConfig {
     pub max_complete_batch: usize,
     /// What a worker is told to wait when nothing is pending.
     pub retry_after: Duration,
+    /// How long a connection may send nothing before it is closed; the
+    /// server pings every third of it, so only a silent peer reaches it.
+    pub idle_timeout: Duration,
 }
 
 impl Default for CoordinatorConfig {
@@ -102,6 +123,9 @@ impl Default for CoordinatorConfig {
             max_lease_batch: 4096,
             max_complete_batch: 10_000,
             retry_after: Duration::from_millis(500),
+            // Well past a worker's heartbeat interval (a third of the lease
+            // lifetime of 30 s) and the server's pings (20 s).
+            idle_timeout: Duration::from_secs(60),
         }
     }
 }
@@ -175,6 +199,35 @@ impl RateWindow {
         }
         self.events.iter().map(|(_, n)| *n as f64).sum::<f64>() / span
     }
+}
+
+/// Refuses an id past what the store can hold: a caller's mistake, so
+/// `INVALID_ARGUMENT`, found before the store would see it.
+fn check_id(what: &str, id: u64) -> Result<(), SeekerError> {
+    if id > crate::store::MAX_ID {
+        return Err(SeekerError::InvalidArgument(format!(
+            "{what} id {id} is out of range: ids are at most {}",
+            crate::store::MAX_ID
+        )));
+    }
+    Ok(())
+}
+
+/// Refuses an empty lease id or one longer than any the seeker hands out;
+/// `whose` says which part of the request carried it.
+fn check_lease_id(lease_id: &str, whose: &str) -> Result<(), SeekerError> {
+    if lease_id.is_empty() {
+        return Err(SeekerError::InvalidArgument(format!(
+            "{whose} has no lease id"
+        )));
+    }
+    if lease_id.len() > MAX_LEASE_ID_BYTES {
+        return Err(SeekerError::InvalidArgument(format!(
+            "{whose} names a lease id of {} bytes; lease ids are at most {MAX_LEASE_ID_BYTES}",
+            lease_id.len()
+        )));
+    }
+    Ok(())
 }
 
 /// Milliseconds since the Unix epoch.
@@ -314,6 +367,7 @@ impl<S: Store> Coordinator<S> {
     }
 
     async fn check_worker(&self, worker_id: u64) -> Result<(), SeekerError> {
+        check_id("worker", worker_id)?;
         if self
             .known_workers
             .read()
@@ -376,7 +430,7 @@ impl<S: Store> Coordinator<S> {
         } else {
             name.trim()
         };
-        let name: String = name.chars().take(200).collect();
+        let name: String = name.chars().take(MAX_WORKER_NAME_CHARS).collect();
         let id = self.store.register_worker(&name, threads, now_ms()).await?;
         self.known_workers
             .write()
@@ -447,6 +501,9 @@ impl<S: Store> Coordinator<S> {
                 lease_ids.len()
             )));
         }
+        for id in lease_ids {
+            check_lease_id(id, "a heartbeat")?;
+        }
         self.check_worker(worker_id).await?;
         let lost = self
             .store
@@ -473,22 +530,35 @@ impl<S: Store> Coordinator<S> {
         let mut seen = HashSet::with_capacity(results.len());
         for r in results {
             let id = r.job_id;
+            check_id("job", id)?;
             if !seen.insert(id) {
                 return Err(SeekerError::InvalidArgument(format!(
                     "job {id} appears twice in one completion"
                 )));
             }
-            if r.lease_id.is_empty() {
-                return Err(SeekerError::InvalidArgument(format!(
-                    "the result for job {id} has no lease id"
-                )));
-            }
+            check_lease_id(&r.lease_id, &format!("the result for job {id}"))?;
             if r.metrics.is_empty() {
                 return Err(SeekerError::InvalidArgument(format!(
                     "the result for job {id} has no metrics"
                 )));
             }
+            // A space's own metric names bound a result already (any other
+            // name is refused below); without them, a count does.
+            if self.metric_names.is_empty() && r.metrics.len() > MAX_METRICS_PER_RESULT {
+                return Err(SeekerError::InvalidArgument(format!(
+                    "the result for job {id} has {} metrics; at most {MAX_METRICS_PER_RESULT} are accepted",
+                    r.metrics.len()
+                )));
+            }
             for (name, value) in &r.metrics {
+                if name.len() > MAX_METRIC_NAME_BYTES {
+                    return Err(SeekerError::InvalidArgument(format!(
+                        "the result for job {id} has a metric name of {} bytes, more than the \
+                         {MAX_METRIC_NAME_BYTES} accepted: `{}`",
+                        name.len(),
+                        error::clip(name, 64)
+                    )));
+                }
                 if !value.is_finite() {
                     return Err(SeekerError::InvalidArgument(format!(
                         "the result for job {id}: metric `{name}` is {value}, not a finite number"
@@ -535,7 +605,10 @@ impl<S: Store> Coordinator<S> {
                 }
             })
             .collect();
-        let outcome = self.store.complete(&completions, now_ms()).await?;
+        let outcome = self
+            .store
+            .complete(worker_id, &completions, now_ms())
+            .await?;
         if let (true, Some((id, why))) = (outcome.accepted.is_empty(), outcome.refused.first()) {
             let more = outcome.refused.len() - 1;
             let tail = if more > 0 {
@@ -592,11 +665,8 @@ impl<S: Store> Coordinator<S> {
         error: &str,
     ) -> Result<bool, SeekerError> {
         self.check_worker(worker_id).await?;
-        if lease_id.is_empty() {
-            return Err(SeekerError::InvalidArgument(format!(
-                "the failure report for job {job_id} has no lease id"
-            )));
-        }
+        check_id("job", job_id)?;
+        check_lease_id(lease_id, &format!("the failure report for job {job_id}"))?;
         let error: String = if error.trim().is_empty() {
             "the worker reported a failure without a message".to_string()
         } else {
@@ -604,7 +674,13 @@ impl<S: Store> Coordinator<S> {
         };
         match self
             .store
-            .report_failure(job_id, lease_id, &error, self.config.max_attempts)
+            .report_failure(
+                worker_id,
+                job_id,
+                lease_id,
+                &error,
+                self.config.max_attempts,
+            )
             .await?
         {
             FailureOutcome::Requeued => {

@@ -9,12 +9,14 @@ use std::path::Path;
 use std::sync::Arc;
 
 use tokio::net::TcpListener;
+use tokio_stream::StreamExt as _;
 use tokio_stream::wrappers::TcpListenerStream;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 
 use super::Coordinator;
 use super::auth::TokenCheck;
+use super::idle::IdleTimeout;
 use super::services::{ControlSvc, WorkerSvc};
 use crate::proto;
 use crate::proto::control_service_server::ControlServiceServer;
@@ -99,7 +101,13 @@ pub async fn serve_with<S: Store>(
     options: ServeOptions,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let mut builder = Server::builder();
+    // HTTP/2 pings at a third of the idle timeout: a live client answers
+    // them, so only a connection that has gone silent reaches the timeout
+    // (`idle.rs`).
+    let idle = core.config().idle_timeout;
+    let mut builder = Server::builder()
+        .http2_keepalive_interval(Some(idle / 3))
+        .http2_keepalive_timeout(Some(idle / 3));
     if let Some(tls) = &options.tls {
         let identity = Identity::from_pem(&tls.cert_pem, &tls.key_pem);
         builder = builder
@@ -157,7 +165,10 @@ pub async fn serve_with<S: Store>(
         .add_service(InterceptedService::new(reflection_v1alpha, check.clone()))
         .add_service(InterceptedService::new(worker, check.clone()))
         .add_service(InterceptedService::new(control, check))
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .serve_with_incoming_shutdown(
+            TcpListenerStream::new(listener).map(move |s| s.map(|s| IdleTimeout::new(s, idle))),
+            shutdown,
+        )
         .await;
     sweeper.abort();
     result?;

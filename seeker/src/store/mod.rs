@@ -50,6 +50,9 @@ pub enum StoreError {
     /// A row holds something this version of the seeker cannot read.
     #[error("corrupt row: {0}")]
     Corrupt(String),
+    /// A caller named an id no row can have.
+    #[error("id {0} is out of range: ids are at most {MAX_ID}")]
+    IdOutOfRange(u64),
     /// The database holds a run of another space than the one being started.
     #[error("the database holds a run of another space (digest {found}, expected {expected})")]
     RunMismatch {
@@ -231,6 +234,8 @@ pub struct Completion {
 pub enum Refusal {
     /// There is no such job.
     UnknownJob,
+    /// The job is leased, but to another worker than the caller.
+    OtherWorker,
     /// The job is not leased under the quoted lease: it was swept back to the
     /// queue, leased again, or already finished.
     NotLeased {
@@ -243,6 +248,7 @@ impl std::fmt::Display for Refusal {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::UnknownJob => write!(f, "no such job"),
+            Self::OtherWorker => write!(f, "the job is leased to another worker"),
             Self::NotLeased { state } => write!(
                 f,
                 "the job is not held under this lease (it is now {}): the lease expired or was superseded",
@@ -421,17 +427,19 @@ pub trait Store: Send + Sync + 'static {
     ) -> impl Future<Output = StoreResult<ExpireOutcome>> + Send;
 
     /// Records a batch of results in one transaction; each is accepted only
-    /// if its job is leased under its lease id.
+    /// if its job is leased under its lease id to `worker_id`.
     fn complete(
         &self,
+        worker_id: u64,
         completions: &[Completion],
         now_ms: i64,
     ) -> impl Future<Output = StoreResult<CompleteOutcome>> + Send;
 
-    /// Records a failed attempt of a leased job: back to pending, or failed
-    /// for good once `max_attempts` attempts have failed.
+    /// Records a failed attempt of a job leased to `worker_id`: back to
+    /// pending, or failed for good once `max_attempts` attempts have failed.
     fn report_failure(
         &self,
+        worker_id: u64,
         job_id: u64,
         lease_id: &str,
         error: &str,
@@ -470,10 +478,14 @@ pub trait Store: Send + Sync + 'static {
     fn failed_jobs(&self) -> impl Future<Output = StoreResult<Vec<FailedJob>>> + Send;
 }
 
-/// Converts a job id to the signed integer both databases store.
+/// The largest id either database stores: ids are signed 64-bit there.
+pub const MAX_ID: u64 = i64::MAX as u64;
+
+/// Converts a job or worker id to the signed integer both databases store.
+/// An id past that range comes from a caller, not from the database, so it
+/// is [`StoreError::IdOutOfRange`], not corruption.
 pub(crate) fn id_to_db(id: u64) -> StoreResult<i64> {
-    i64::try_from(id)
-        .map_err(|_| StoreError::Corrupt(format!("job id {id} exceeds the database's range")))
+    i64::try_from(id).map_err(|_| StoreError::IdOutOfRange(id))
 }
 
 /// Converts a stored id back.
@@ -630,19 +642,21 @@ impl Store for AnyStore {
     }
     async fn complete(
         &self,
+        worker_id: u64,
         completions: &[Completion],
         now_ms: i64,
     ) -> StoreResult<CompleteOutcome> {
-        dispatch!(self, s => s.complete(completions, now_ms))
+        dispatch!(self, s => s.complete(worker_id, completions, now_ms))
     }
     async fn report_failure(
         &self,
+        worker_id: u64,
         job_id: u64,
         lease_id: &str,
         error: &str,
         max_attempts: u32,
     ) -> StoreResult<FailureOutcome> {
-        dispatch!(self, s => s.report_failure(job_id, lease_id, error, max_attempts))
+        dispatch!(self, s => s.report_failure(worker_id, job_id, lease_id, error, max_attempts))
     }
     async fn counts(&self) -> StoreResult<Counts> {
         dispatch!(self, s => s.counts())

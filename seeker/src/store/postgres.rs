@@ -87,6 +87,7 @@ impl PostgresStore {
     /// Records results one statement pair at a time, in order.
     async fn complete_row_by_row(
         &self,
+        worker: i64,
         completions: &[Completion],
         now_ms: i64,
     ) -> StoreResult<CompleteOutcome> {
@@ -96,11 +97,12 @@ impl PostgresStore {
             let id = id_to_db(c.job_id)?;
             let done = sqlx::query(
                 "UPDATE jobs SET state = $1, lease_expiry_ms = NULL \
-                 WHERE id = $2 AND state = 'leased' AND lease_id = $3",
+                 WHERE id = $2 AND state = 'leased' AND lease_id = $3 AND worker_id = $4",
             )
             .bind(verdict_state(c.verdict))
             .bind(id)
             .bind(&c.lease_id)
+            .bind(worker)
             .execute(&mut *tx)
             .await?;
             if done.rows_affected() == 1 {
@@ -114,7 +116,7 @@ impl PostgresStore {
                 .await?;
                 outcome.accepted.push(c.job_id);
             } else {
-                let refusal = self.refusal(&mut tx, id).await?;
+                let refusal = self.refusal(&mut tx, id, &c.lease_id, worker).await?;
                 outcome.refused.push((c.job_id, refusal));
             }
         }
@@ -122,21 +124,34 @@ impl PostgresStore {
         Ok(outcome)
     }
 
-    /// Why a completion or failure for `job_id` did not match a lease.
+    /// Why a completion or failure for `job_id` under `lease_id` from
+    /// `worker` did not match a lease: another worker quoting the current
+    /// lease is told so, anything else hears the job's state.
     async fn refusal(
         &self,
         executor: &mut sqlx::PgConnection,
         job_id: i64,
+        lease_id: &str,
+        worker: i64,
     ) -> StoreResult<Refusal> {
-        let state: Option<String> = sqlx::query_scalar("SELECT state FROM jobs WHERE id = $1")
-            .bind(job_id)
-            .fetch_optional(&mut *executor)
-            .await?;
-        Ok(match state {
+        let row: Option<(String, Option<String>, Option<i64>)> =
+            sqlx::query_as("SELECT state, lease_id, worker_id FROM jobs WHERE id = $1")
+                .bind(job_id)
+                .fetch_optional(&mut *executor)
+                .await?;
+        Ok(match row {
             None => Refusal::UnknownJob,
-            Some(s) => Refusal::NotLeased {
-                state: JobState::parse(&s)?,
-            },
+            Some((s, lease, holder)) => {
+                let state = JobState::parse(&s)?;
+                if state == JobState::Leased
+                    && lease.as_deref() == Some(lease_id)
+                    && holder != Some(worker)
+                {
+                    Refusal::OtherWorker
+                } else {
+                    Refusal::NotLeased { state }
+                }
+            }
         })
     }
 }
@@ -381,14 +396,16 @@ impl Store for PostgresStore {
 
     async fn complete(
         &self,
+        worker_id: u64,
         completions: &[Completion],
         now_ms: i64,
     ) -> StoreResult<CompleteOutcome> {
+        let worker = id_to_db(worker_id)?;
         let mut seen = HashSet::with_capacity(completions.len());
         if !completions.iter().all(|c| seen.insert(c.job_id)) {
             // The set-based statements below cannot tell which of two
             // results for one job came first; take them one by one.
-            return self.complete_row_by_row(completions, now_ms).await;
+            return self.complete_row_by_row(worker, completions, now_ms).await;
         }
         let ids = completions
             .iter()
@@ -406,11 +423,13 @@ impl Store for PostgresStore {
             "UPDATE jobs SET state = b.state, lease_expiry_ms = NULL \
              FROM UNNEST($1::bigint[], $2::text[], $3::text[]) AS b(id, lease_id, state) \
              WHERE jobs.id = b.id AND jobs.state = 'leased' AND jobs.lease_id = b.lease_id \
+               AND jobs.worker_id = $4 \
              RETURNING jobs.id",
         )
         .bind(&ids)
         .bind(&leases)
         .bind(&states)
+        .bind(worker)
         .fetch_all(&mut *tx)
         .await?;
         let accepted: HashSet<i64> = accepted.into_iter().collect();
@@ -438,7 +457,7 @@ impl Store for PostgresStore {
             if accepted.contains(id) {
                 outcome.accepted.push(c.job_id);
             } else {
-                let refusal = self.refusal(&mut tx, *id).await?;
+                let refusal = self.refusal(&mut tx, *id, &c.lease_id, worker).await?;
                 outcome.refused.push((c.job_id, refusal));
             }
         }
@@ -448,31 +467,34 @@ impl Store for PostgresStore {
 
     async fn report_failure(
         &self,
+        worker_id: u64,
         job_id: u64,
         lease_id: &str,
         error: &str,
         max_attempts: u32,
     ) -> StoreResult<FailureOutcome> {
         let id = id_to_db(job_id)?;
+        let worker = id_to_db(worker_id)?;
         let mut tx = self.pool.begin().await?;
         let state: Option<String> = sqlx::query_scalar(
             "UPDATE jobs SET \
                  attempts = attempts + 1, last_error = $1, \
                  state = CASE WHEN attempts + 1 >= $2 THEN 'failed' ELSE 'pending' END, \
                  lease_id = NULL, lease_expiry_ms = NULL \
-             WHERE id = $3 AND state = 'leased' AND lease_id = $4 \
+             WHERE id = $3 AND state = 'leased' AND lease_id = $4 AND worker_id = $5 \
              RETURNING state",
         )
         .bind(error)
         .bind(i32::try_from(max_attempts.max(1)).unwrap_or(i32::MAX))
         .bind(id)
         .bind(lease_id)
+        .bind(worker)
         .fetch_optional(&mut *tx)
         .await?;
         let outcome = match state.as_deref() {
             Some("failed") => FailureOutcome::Failed,
             Some(_) => FailureOutcome::Requeued,
-            None => FailureOutcome::Refused(self.refusal(&mut tx, id).await?),
+            None => FailureOutcome::Refused(self.refusal(&mut tx, id, lease_id, worker).await?),
         };
         tx.commit().await?;
         Ok(outcome)

@@ -192,6 +192,7 @@ pub(super) async fn complete_records_once_and_refuses_stale_leases<S: Store>(s: 
     // A wrong lease id and an unknown job change nothing.
     let bad = s
         .complete(
+            w,
             &[
                 completion(0, "not-a-lease"),
                 completion(99, &lease.lease_id),
@@ -215,7 +216,7 @@ pub(super) async fn complete_records_once_and_refuses_stale_leases<S: Store>(s: 
     );
     // Job 2 is pending, not leased by anyone.
     let pending = s
-        .complete(&[completion(2, &lease.lease_id)], 10)
+        .complete(w, &[completion(2, &lease.lease_id)], 10)
         .await
         .expect("complete");
     assert_eq!(
@@ -240,14 +241,14 @@ pub(super) async fn complete_records_once_and_refuses_stale_leases<S: Store>(s: 
     let mut rejected = completion(1, &lease.lease_id);
     rejected.verdict = Verdict::Rejected;
     let ok = s
-        .complete(&[completion(0, &lease.lease_id), rejected], 20)
+        .complete(w, &[completion(0, &lease.lease_id), rejected], 20)
         .await
         .expect("complete");
     assert_eq!(ok.accepted, vec![0, 1]);
     assert!(ok.refused.is_empty());
     // The same results again (a retried RPC) are refused: recorded once.
     let dup = s
-        .complete(&[completion(0, &lease.lease_id)], 30)
+        .complete(w, &[completion(0, &lease.lease_id)], 30)
         .await
         .expect("complete");
     assert_eq!(
@@ -285,6 +286,7 @@ pub(super) async fn a_job_twice_in_one_batch_is_recorded_once<S: Store>(s: &S) {
     second.metrics.insert("fuel_l".into(), 99.0);
     let outcome = s
         .complete(
+            w,
             &[
                 completion(0, &lease.lease_id),
                 second,
@@ -322,7 +324,7 @@ pub(super) async fn expired_lease_is_swept_and_its_late_result_refused<S: Store>
     // Past expiry but not yet swept: nobody else holds job 0, so its result
     // is accepted (the documented policy).
     let late_unswept = s
-        .complete(&[completion(0, &lease.lease_id)], 1500)
+        .complete(w, &[completion(0, &lease.lease_id)], 1500)
         .await
         .expect("complete");
     assert_eq!(late_unswept.accepted, vec![0]);
@@ -344,7 +346,7 @@ pub(super) async fn expired_lease_is_swept_and_its_late_result_refused<S: Store>
     );
     // The stalled worker's result for job 1 is now refused and changes nothing.
     let stale = s
-        .complete(&[completion(1, &lease.lease_id)], 2100)
+        .complete(w, &[completion(1, &lease.lease_id)], 2100)
         .await
         .expect("complete");
     assert_eq!(
@@ -366,7 +368,7 @@ pub(super) async fn expired_lease_is_swept_and_its_late_result_refused<S: Store>
         vec![1]
     );
     let stale = s
-        .complete(&[completion(1, &lease.lease_id)], 2300)
+        .complete(w, &[completion(1, &lease.lease_id)], 2300)
         .await
         .expect("complete");
     assert_eq!(
@@ -379,7 +381,7 @@ pub(super) async fn expired_lease_is_swept_and_its_late_result_refused<S: Store>
         )]
     );
     let ok = s
-        .complete(&[completion(1, &again.lease_id)], 2300)
+        .complete(w2, &[completion(1, &again.lease_id)], 2300)
         .await
         .expect("complete");
     assert_eq!(ok.accepted, vec![1]);
@@ -428,6 +430,61 @@ pub(super) async fn heartbeat_extends_only_current_leases<S: Store>(s: &S) {
     assert!(!s.worker_exists(12345).await.expect("exists"));
 }
 
+/// A worker that quotes another worker's lease, in a completion (batched
+/// or one by one) or a failure report, is refused and changes nothing; the
+/// holder then completes the job.
+pub(super) async fn only_the_lease_holder_completes_or_fails_a_job<S: Store>(s: &S) {
+    setup(s, 2).await;
+    let w = s.register_worker("w", 1, 0).await.expect("worker");
+    let intruder = s.register_worker("intruder", 1, 0).await.expect("worker");
+    let lease = s.lease(w, 2, 0, 10_000).await.expect("lease");
+    let batch = s
+        .complete(intruder, &[completion(0, &lease.lease_id)], 10)
+        .await
+        .expect("complete");
+    assert_eq!(batch.refused, vec![(0, Refusal::OtherWorker)]);
+    assert!(batch.accepted.is_empty());
+    // Twice the same job takes the row-by-row path.
+    let rows = s
+        .complete(
+            intruder,
+            &[
+                completion(1, &lease.lease_id),
+                completion(1, &lease.lease_id),
+            ],
+            10,
+        )
+        .await
+        .expect("complete");
+    assert!(rows.accepted.is_empty());
+    assert_eq!(rows.refused[0], (1, Refusal::OtherWorker));
+    assert_eq!(
+        s.report_failure(intruder, 0, &lease.lease_id, "e", 3)
+            .await
+            .expect("report"),
+        FailureOutcome::Refused(Refusal::OtherWorker)
+    );
+    assert_eq!(
+        s.counts().await.expect("counts"),
+        Counts {
+            leased: 2,
+            ..Counts::default()
+        }
+    );
+    let ok = s
+        .complete(
+            w,
+            &[
+                completion(0, &lease.lease_id),
+                completion(1, &lease.lease_id),
+            ],
+            20,
+        )
+        .await
+        .expect("complete");
+    assert_eq!(ok.accepted, vec![0, 1]);
+}
+
 pub(super) async fn failures_requeue_until_attempts_run_out<S: Store>(s: &S) {
     setup(s, 1).await;
     let w = s.register_worker("w", 1, 0).await.expect("worker");
@@ -440,6 +497,7 @@ pub(super) async fn failures_requeue_until_attempts_run_out<S: Store>(s: &S) {
         );
         let outcome = s
             .report_failure(
+                w,
                 0,
                 &lease.lease_id,
                 &format!("solver diverged #{attempt}"),
@@ -455,7 +513,7 @@ pub(super) async fn failures_requeue_until_attempts_run_out<S: Store>(s: &S) {
         assert_eq!(outcome, expected);
         // The same report again is stale.
         let again = s
-            .report_failure(0, &lease.lease_id, "again", 3)
+            .report_failure(w, 0, &lease.lease_id, "again", 3)
             .await
             .expect("report");
         assert!(
@@ -477,7 +535,7 @@ pub(super) async fn failures_requeue_until_attempts_run_out<S: Store>(s: &S) {
     assert_eq!(failed[0].last_error, "solver diverged #3");
     assert_eq!(failed[0].design, design(0));
     assert_eq!(
-        s.report_failure(7, "x", "e", 3).await.expect("report"),
+        s.report_failure(w, 7, "x", "e", 3).await.expect("report"),
         FailureOutcome::Refused(Refusal::UnknownJob)
     );
 }
@@ -515,7 +573,7 @@ pub(super) async fn survivors_follow_the_archive<S: Store>(s: &S) {
     let w = s.register_worker("w", 1, 0).await.expect("worker");
     let lease = s.lease(w, 3, 0, 1000).await.expect("lease");
     let all: Vec<_> = (0..3).map(|i| completion(i, &lease.lease_id)).collect();
-    s.complete(&all, 1).await.expect("complete");
+    s.complete(w, &all, 1).await.expect("complete");
     s.update_survivors(&[0, 1, 2], &[])
         .await
         .expect("survivors");
@@ -535,7 +593,7 @@ pub(super) async fn results_page_through_every_result<S: Store>(s: &S) {
     let w = s.register_worker("w", 1, 0).await.expect("worker");
     let lease = s.lease(w, 5, 0, 1000).await.expect("lease");
     let all: Vec<_> = (0..5).map(|i| completion(i, &lease.lease_id)).collect();
-    s.complete(&all, 1).await.expect("complete");
+    s.complete(w, &all, 1).await.expect("complete");
     let mut seen = Vec::new();
     let mut after = None;
     let mut pages = 0;
@@ -582,7 +640,7 @@ pub(super) async fn metrics_round_trip_bit_for_bit<S: Store>(s: &S) {
         metrics: m.clone(),
         verdict: Verdict::Done,
     };
-    s.complete(&[c], 1).await.expect("complete");
+    s.complete(w, &[c], 1).await.expect("complete");
     let back = &all_results(s).await[0].metrics;
     for (name, v) in &m {
         assert_eq!(
@@ -680,11 +738,11 @@ pub(super) async fn maintained_counts_match_a_recount<S: Store + Recount + Clone
         .iter()
         .map(|j| completion(j.job_id, &a.lease_id))
         .collect();
-    s.complete(&done, 1).await.expect("complete");
+    s.complete(w, &done, 1).await.expect("complete");
     let mut rejected = completion(a.jobs[8].job_id, &a.lease_id);
     rejected.verdict = Verdict::Rejected;
-    s.complete(&[rejected], 1).await.expect("complete");
-    s.report_failure(a.jobs[9].job_id, &a.lease_id, "e", 1)
+    s.complete(w, &[rejected], 1).await.expect("complete");
+    s.report_failure(w, a.jobs[9].job_id, &a.lease_id, "e", 1)
         .await
         .expect("fail");
     assert_eq!(s.counts().await.expect("counts"), s.recount().await);
@@ -692,7 +750,7 @@ pub(super) async fn maintained_counts_match_a_recount<S: Store + Recount + Clone
     s.expire_leases(1000, 3).await.expect("sweep");
     // Its late result is refused and changes nothing.
     let late = s
-        .complete(&[completion(a.jobs[10].job_id, &a.lease_id)], 1001)
+        .complete(w, &[completion(a.jobs[10].job_id, &a.lease_id)], 1001)
         .await
         .expect("late complete");
     assert!(late.accepted.is_empty());
@@ -737,7 +795,7 @@ pub(super) async fn maintained_counts_match_a_recount<S: Store + Recount + Clone
                 let Some((first, rest)) = lease.jobs.split_first() else {
                     break;
                 };
-                s.report_failure(first.job_id, &lease.lease_id, "retry", 3)
+                s.report_failure(w, first.job_id, &lease.lease_id, "retry", 3)
                     .await
                     .expect("fail");
                 let finished: Vec<_> = rest
@@ -751,7 +809,7 @@ pub(super) async fn maintained_counts_match_a_recount<S: Store + Recount + Clone
                         c
                     })
                     .collect();
-                s.complete(&finished, now + 1).await.expect("complete");
+                s.complete(w, &finished, now + 1).await.expect("complete");
             }
         }));
     }
@@ -854,6 +912,7 @@ suite!(
     a_job_twice_in_one_batch_is_recorded_once,
     expired_lease_is_swept_and_its_late_result_refused,
     heartbeat_extends_only_current_leases,
+    only_the_lease_holder_completes_or_fails_a_job,
     failures_requeue_until_attempts_run_out,
     expired_leases_count_as_attempts,
     survivors_follow_the_archive,
@@ -872,7 +931,7 @@ async fn sqlite_file_is_wal_and_survives_reopening() {
         setup(&s, 3).await;
         let w = s.register_worker("w", 1, 0).await.expect("worker");
         let lease = s.lease(w, 1, 0, 1000).await.expect("lease");
-        s.complete(&[completion(0, &lease.lease_id)], 1)
+        s.complete(w, &[completion(0, &lease.lease_id)], 1)
             .await
             .expect("complete");
         let mode: String = sqlx::query_scalar("PRAGMA journal_mode")
