@@ -62,4 +62,8 @@ USER ${SEEKER_UID}:${SEEKER_UID}
 # gRPC (workers, status, health) and HTTP (the viewer, /metrics).
 EXPOSE 50051 8080
 ENTRYPOINT ["/usr/bin/tini", "--"]
+# The default command listens on every interface, so it needs a token:
+# `docker run -e SEEKER_TOKEN=...` (or a --token-file on a mounted secret, as
+# docker-compose.yml does). Without one, `seeker start` refuses to serve a
+# non-loopback address and says how to give one.
 CMD ["seeker", "start", "--space", "/opt/seeker/examples/fmtv-space.toml", "--db", "sqlite:///var/lib/seeker/seeker.db", "--listen", "0.0.0.0:50051", "--http", "0.0.0.0:8080"]

@@ -236,6 +236,9 @@ struct StartArgs {
     /// A file holding the shared token workers and clients must send (else SEEKER_TOKEN).
     #[arg(long)]
     token_file: Option<PathBuf>,
+    /// Serve a non-loopback --listen or --http without a token.
+    #[arg(long)]
+    insecure_no_token: bool,
     /// No progress line.
     #[arg(long)]
     quiet: bool,
@@ -414,6 +417,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 http: Some(a.http),
                 local_workers,
                 token_file: a.token_file,
+                insecure_no_token: a.insecure_no_token,
                 progress,
                 lease_ttl,
             };

@@ -106,6 +106,16 @@ pub enum RunError {
     Encode(String),
     #[error("the lease ttl must be between 1 s and 1 h, not {0:?}")]
     LeaseTtl(Duration),
+    /// A non-loopback address without a token: anyone who reaches it could
+    /// lease jobs, send results, cancel the run or read it.
+    #[error(
+        "refusing to serve {flag} {addr} without a token: anyone who can reach it could send results or cancel the run; \
+         set one with --token-file or SEEKER_TOKEN, listen on a loopback address, or pass --insecure-no-token"
+    )]
+    Exposed {
+        flag: &'static str,
+        addr: SocketAddr,
+    },
 }
 
 /// Runs a space's evaluator on a worker's jobs.
@@ -205,6 +215,8 @@ pub struct StartConfig {
     pub http: Option<SocketAddr>,
     pub local_workers: usize,
     pub token_file: Option<PathBuf>,
+    /// Serve a non-loopback address without a token all the same.
+    pub insecure_no_token: bool,
     /// How progress is reported.
     pub progress: Progress,
     /// How long a lease lasts without a heartbeat before its jobs go back to
@@ -302,6 +314,23 @@ pub fn result_metric_names(space: &Space) -> Vec<String> {
     names
 }
 
+/// Refuses to serve gRPC or the viewer on a non-loopback address without a
+/// token, unless `--insecure-no-token` says to.
+pub fn check_exposure(cfg: &StartConfig, has_token: bool) -> Result<(), RunError> {
+    if has_token || cfg.insecure_no_token {
+        return Ok(());
+    }
+    let served = [("--listen", Some(cfg.listen)), ("--http", cfg.http)];
+    for (flag, addr) in served {
+        if let Some(addr) = addr
+            && !addr.ip().is_loopback()
+        {
+            return Err(RunError::Exposed { flag, addr });
+        }
+    }
+    Ok(())
+}
+
 /// Runs `cfg` to the end, or until `shutdown` completes: then it stops
 /// leasing, lets its local workers return the jobs in hand, and returns with
 /// `finished` false. The job table keeps everything, so remote workers ride
@@ -314,6 +343,10 @@ pub async fn start(
     if cfg.lease_ttl < Duration::from_secs(1) || cfg.lease_ttl > Duration::from_secs(3600) {
         return Err(RunError::LeaseTtl(cfg.lease_ttl));
     }
+    // The token first, so that an exposed address is refused before
+    // anything is read or written.
+    let token = crate::coordinator::auth::load_token(cfg.token_file.as_deref())?;
+    check_exposure(cfg, token.is_some())?;
     let (spec, space, evaluator) = RunSpec::prepare(&cfg.space)?;
     let spec_json = serde_json::to_string(&spec).map_err(|e| RunError::Encode(e.to_string()))?;
     let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
@@ -358,7 +391,6 @@ pub async fn start(
     }
     let core = Arc::new(core);
 
-    let token = crate::coordinator::auth::load_token(cfg.token_file.as_deref())?;
     let listener = TcpListener::bind(cfg.listen)
         .await
         .map_err(|error| RunError::Listen {

@@ -1,6 +1,7 @@
 //! `seeker start` as a user runs it, on a two-candidate space: JSON logs
 //! that a collector can parse line by line, with the run's progress as
-//! events, and a clear refusal of a lease TTL it cannot honour.
+//! events, a clear refusal of a lease TTL it cannot honour, and of a
+//! non-loopback address without a token.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -104,6 +105,39 @@ fn a_lease_ttl_out_of_range_is_refused_by_name() {
         !dir.join("space.db").exists(),
         "a refused start must not create the job table"
     );
+}
+
+#[test]
+fn a_non_loopback_listen_without_a_token_is_refused_unless_insecure() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("start-cli-exposed-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let space = write_space(&dir);
+    let run = |extra: &[&str]| {
+        Command::new(SEEKER)
+            .args(["start", "--space", space.to_str().unwrap()])
+            .args(["--listen", "0.0.0.0:0", "--http", "127.0.0.1:0"])
+            .args(["--local-workers", "1", "--quiet"])
+            .args(extra)
+            .env_remove("SEEKER_TOKEN")
+            .output()
+            .unwrap()
+    };
+    let out = run(&[]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("refusing to serve --listen 0.0.0.0:0 without a token"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("--insecure-no-token"), "{stderr}");
+    assert!(
+        !dir.join("space.db").exists(),
+        "a refused start must not create the job table"
+    );
+    let out = run(&["--insecure-no-token"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
 }
 
 /// Runs the two-candidate space to the end with text logs, its standard

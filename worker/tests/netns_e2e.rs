@@ -321,6 +321,9 @@ fn start_seeker(space: &Path, db: &Db, port: u16, http_port: u16, dir: &Path) ->
             .args(["start", "--space", space.to_str().unwrap(), "--quiet"])
             .args(["--db", &db.url(), "--local-workers", "0"])
             .args(["--listen", &format!("0.0.0.0:{port}")])
+            // The namespaces' network is private to this test, so the
+            // seeker serves it without a token, as it must be told to.
+            .arg("--insecure-no-token")
             .args(["--http", &format!("127.0.0.1:{http_port}")])
             .args(["--lease-ttl", &LEASE_TTL_S.to_string()])
             .args(["--log-format", "json"])
