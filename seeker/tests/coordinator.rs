@@ -456,6 +456,18 @@ async fn malformed_and_wrong_lease_requests_get_clear_statuses_and_change_nothin
         .expect_err("threads 0");
     assert_eq!(err.code(), Code::InvalidArgument);
     assert!(err.message().contains("threads"), "{}", err.message());
+    let err = c
+        .register(proto::RegisterRequest {
+            name: "w".into(),
+            threads: u32::MAX,
+        })
+        .await
+        .expect_err("threads u32::MAX");
+    assert_eq!(err.code(), Code::InvalidArgument);
+    assert_eq!(
+        err.message(),
+        "threads must be at most 65536, got 4294967295"
+    );
     let w = register(&mut c).await;
     let err = c
         .lease(proto::LeaseRequest {

@@ -87,6 +87,10 @@ pub const MAX_METRIC_NAME_BYTES: usize = 256;
 /// them against; a space's tests produce about 60.
 pub const MAX_METRICS_PER_RESULT: usize = 1024;
 
+/// The most evaluation threads a worker may declare: past any machine's
+/// cores, and the number the lease size is computed from.
+pub const MAX_WORKER_THREADS: u32 = 65_536;
+
 /// The longest worker name kept, in characters; longer ones are cut.
 const MAX_WORKER_NAME_CHARS: usize = 200;
 
@@ -424,6 +428,11 @@ impl<S: Store> Coordinator<S> {
             return Err(SeekerError::InvalidArgument(
                 "threads must be at least 1".into(),
             ));
+        }
+        if threads > MAX_WORKER_THREADS {
+            return Err(SeekerError::InvalidArgument(format!(
+                "threads must be at most {MAX_WORKER_THREADS}, got {threads}"
+            )));
         }
         let name = if name.trim().is_empty() {
             "unnamed"
