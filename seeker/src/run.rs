@@ -25,7 +25,7 @@ use crate::coordinator::{
     Admit, Archive, Coordinator, CoordinatorConfig, SeekerError, SurvivorChange,
 };
 use crate::evaluate::{Evaluator, SetupError};
-use crate::files::{Bundle, Disk, Files, Recording};
+use crate::files::{Bundle, Disk, Files, Kind, Recording};
 use crate::job::{Design, Evaluate, JobSpec, Metrics};
 use crate::space::{Sense, Space, SpaceError};
 use crate::store::{AnyStore, RunMeta, Store, StoreError, Verdict};
@@ -52,7 +52,7 @@ impl RunSpec {
     /// need, and returns the spec with an evaluator built from it.
     pub fn prepare(space_path: &Path) -> Result<(RunSpec, Space, Evaluator), RunError> {
         let space_text = Disk
-            .read(space_path)
+            .read(space_path, Kind::SPACE)
             .map_err(|e| RunError::Setup(SetupError::Input(e)))?;
         let space = Space::parse(space_path, &space_text)?;
         let recording = Recording::new(Disk);
@@ -113,6 +113,16 @@ pub enum RunError {
     /// The TLS files cannot be served (checked before the job table opens).
     #[error(transparent)]
     Tls(crate::coordinator::ServeError),
+    /// A non-loopback address without a token: anyone who reaches it could
+    /// lease jobs, send results, cancel the run or read it.
+    #[error(
+        "refusing to serve {flag} {addr} without a token: anyone who can reach it could send results or cancel the run; \
+         set one with --token-file or SEEKER_TOKEN, listen on a loopback address, or pass --insecure-no-token"
+    )]
+    Exposed {
+        flag: &'static str,
+        addr: SocketAddr,
+    },
 }
 
 /// Runs a space's evaluator on a worker's jobs.
@@ -215,6 +225,8 @@ pub struct StartConfig {
     /// Serve gRPC over TLS (and require client certificates under mutual
     /// TLS); plaintext when `None`. Local workers cannot run beside it.
     pub tls: Option<crate::tls::ServerTls>,
+    /// Serve a non-loopback address without a token all the same.
+    pub insecure_no_token: bool,
     /// How progress is reported.
     pub progress: Progress,
     /// How long a lease lasts without a heartbeat before its jobs go back to
@@ -312,6 +324,23 @@ pub fn result_metric_names(space: &Space) -> Vec<String> {
     names
 }
 
+/// Refuses to serve gRPC or the viewer on a non-loopback address without a
+/// token, unless `--insecure-no-token` says to.
+pub fn check_exposure(cfg: &StartConfig, has_token: bool) -> Result<(), RunError> {
+    if has_token || cfg.insecure_no_token {
+        return Ok(());
+    }
+    let served = [("--listen", Some(cfg.listen)), ("--http", cfg.http)];
+    for (flag, addr) in served {
+        if let Some(addr) = addr
+            && !addr.ip().is_loopback()
+        {
+            return Err(RunError::Exposed { flag, addr });
+        }
+    }
+    Ok(())
+}
+
 /// Runs `cfg` to the end, or until `shutdown` completes: then it stops
 /// leasing, lets its local workers return the jobs in hand, and returns with
 /// `finished` false. The job table keeps everything, so remote workers ride
@@ -336,6 +365,10 @@ pub async fn start(
         client_ca_pem: cfg.tls.as_ref().and_then(|t| t.client_ca_pem.clone()),
     };
     crate::coordinator::check_tls(&serve_options).map_err(RunError::Tls)?;
+    // The token first, so that an exposed address is refused before
+    // anything is read or written.
+    let token = crate::coordinator::auth::load_token(cfg.token_file.as_deref())?;
+    check_exposure(cfg, token.is_some())?;
     let (spec, space, evaluator) = RunSpec::prepare(&cfg.space)?;
     let spec_json = serde_json::to_string(&spec).map_err(|e| RunError::Encode(e.to_string()))?;
     let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
@@ -380,7 +413,6 @@ pub async fn start(
     }
     let core = Arc::new(core);
 
-    let token = crate::coordinator::auth::load_token(cfg.token_file.as_deref())?;
     let listener = TcpListener::bind(cfg.listen)
         .await
         .map_err(|error| RunError::Listen {
