@@ -394,20 +394,23 @@ fn a_worker_host_cut_off_mid_run_loses_its_leases_then_rejoins() {
     let cut_at = Instant::now();
     let at_cut = settled(&db);
     let b_at_cut = settled_by(&db, "host-b");
-    // The seeker hears nothing from host-b: its leases expire and go back
-    // to the queue, and host-a carries on alone.
-    wait_for("host-b's leases expiring", Duration::from_secs(60), || {
-        leased_by(&db, "host-b") == 0
-            && metric(http_port, "seeker_lease_expiries_total").is_some_and(|v| v >= 1.0)
-    });
+    // Host-a carries on alone while the seeker hears nothing from host-b.
     wait_for(
         "host-a working on while host-b is cut off",
         Duration::from_secs(60),
         || settled(&db) >= at_cut + 2,
     );
     // The run is paused for the rest of the cut, so that however fast
-    // host-a is, work is left for host-b to come back to.
+    // host-a is, work is left for host-b to come back to. Paused before
+    // host-b's leases are seen to expire, because a fast host-a could
+    // otherwise finish the run between two polls of the expiry, and the
+    // seeker that answers them would be gone.
     set_paused(port, true);
+    // Host-b's leases expire and go back to the queue.
+    wait_for("host-b's leases expiring", Duration::from_secs(60), || {
+        leased_by(&db, "host-b") == 0
+            && metric(http_port, "seeker_lease_expiries_total").is_some_and(|v| v >= 1.0)
+    });
     let left = JOBS - settled(&db);
     assert!(
         left >= 30,
