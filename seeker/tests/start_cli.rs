@@ -3,37 +3,13 @@
 //! events, a clear refusal of a lease TTL it cannot honour, and of a
 //! non-loopback address without a token.
 
-use std::path::{Path, PathBuf};
+mod cli_common;
+
+use cli_common::write_space;
+use std::path::PathBuf;
 use std::process::Command;
 
 const SEEKER: &str = env!("CARGO_BIN_EXE_seeker");
-
-fn write_space(dir: &Path) -> PathBuf {
-    std::fs::create_dir_all(dir).unwrap();
-    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples");
-    std::fs::copy(examples.join("fmtv.toml"), dir.join("fmtv.toml")).unwrap();
-    let path = dir.join("space.toml");
-    std::fs::write(
-        &path,
-        r#"
-vehicle = "fmtv.toml"
-powertrain = "series"
-
-[variables]
-axle_ratio = [9.0, 10.6]
-
-[[tests]]
-name = "grade20"
-kind = "accel"
-grade_pct = 20
-
-[objectives]
-criteria = ["grade20.top_speed_mph:max", "grade20.distance_10s_m:max"]
-"#,
-    )
-    .unwrap();
-    path
-}
 
 #[test]
 fn json_logs_are_one_object_per_line_with_the_runs_progress() {

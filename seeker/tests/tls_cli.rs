@@ -10,6 +10,9 @@
 //! the worker's own end-to-end tests find `seeker`; a workspace test run
 //! builds both.
 
+mod cli_common;
+
+use cli_common::write_space;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -37,33 +40,6 @@ fn scratch(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-/// The two-candidate space of `start_cli.rs`.
-fn write_space(dir: &Path) -> PathBuf {
-    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples");
-    std::fs::copy(examples.join("fmtv.toml"), dir.join("fmtv.toml")).unwrap();
-    let path = dir.join("space.toml");
-    std::fs::write(
-        &path,
-        r#"
-vehicle = "fmtv.toml"
-powertrain = "series"
-
-[variables]
-axle_ratio = [9.0, 10.6]
-
-[[tests]]
-name = "grade20"
-kind = "accel"
-grade_pct = 20
-
-[objectives]
-criteria = ["grade20.top_speed_mph:max", "grade20.distance_10s_m:max"]
-"#,
-    )
-    .unwrap();
-    path
 }
 
 /// The PEM files of a test's public-key infrastructure.
