@@ -2,7 +2,9 @@
 //! and its structure is what a scalable local cluster needs (a healthy
 //! database before the seeker, a healthy seeker before the workers, a
 //! worker service with nothing that stops it from scaling, the token from a
-//! secret and never written in the file).
+//! secret and never written in the file), and the overrides that run it
+//! without a registry (`deploy/compose-local.yml`) or on a space from the
+//! host (`deploy/compose-space.yml`) change only what they say they do.
 
 use std::process::Command;
 
@@ -257,4 +259,63 @@ fn docker_compose_config_validates_the_file() {
         "docker-compose config -q failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// The keys each service of an override file sets.
+fn override_keys(relative: &str) -> Vec<(String, Vec<String>)> {
+    let docs = load_yaml(relative).expect("the override loads");
+    let doc = &docs[0];
+    keys(&doc["services"])
+        .into_iter()
+        .map(|name| {
+            let set = keys(&doc["services"][name.as_str()]);
+            (name, set)
+        })
+        .collect()
+}
+
+#[test]
+fn overrides_change_only_the_images_and_the_space_mount() {
+    // The services' commands, health checks and dependencies stay the
+    // compose file's, so the cluster test runs what users run.
+    for (service, set) in override_keys("deploy/compose-local.yml") {
+        for key in &set {
+            assert!(
+                ["image", "pull_policy"].contains(&key.as_str()),
+                "deploy/compose-local.yml sets {key} of {service}"
+            );
+        }
+    }
+    let space = override_keys("deploy/compose-space.yml");
+    assert_eq!(
+        space,
+        vec![("seeker".to_owned(), vec!["volumes".to_owned()])],
+        "deploy/compose-space.yml mounts a folder in the seeker only"
+    );
+
+    let program = require_tool("docker-compose", "apt-get install -y docker-compose");
+    let out = Command::new(program)
+        .current_dir(repo_root())
+        .env("SEEKER_IMAGE", "seeker-local:test")
+        .env("SEEKER_POSTGRES_IMAGE", "seeker-local-postgres:test")
+        .env("SEEKER_SPACE_DIR", repo_root().join("examples"))
+        .args(["-f", "docker-compose.yml"])
+        .args(["-f", "deploy/compose-local.yml"])
+        .args(["-f", "deploy/compose-space.yml"])
+        .arg("config")
+        .output()
+        .expect("docker-compose runs");
+    assert!(
+        out.status.success(),
+        "docker-compose config with the overrides failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let merged = String::from_utf8_lossy(&out.stdout);
+    for needed in [
+        "image: seeker-local:test",
+        "image: seeker-local-postgres:test",
+        ":/opt/seeker/spaces:ro",
+    ] {
+        assert!(merged.contains(needed), "the merged file has {needed}");
+    }
 }
