@@ -127,7 +127,10 @@ services:
     # Workers drain on SIGTERM: the grace period lets the job in hand finish
     # and report before compose kills the container.
     stop_grace_period: 2m
-    restart: unless-stopped
+    # A worker exits 0 when the run is over and stays down with the seeker;
+    # a crash is restarted. (`unless-stopped` restarted every worker of a
+    # finished run, to retry a seeker that was gone for good.)
+    restart: on-failure
 
 secrets:
   seeker_token:
