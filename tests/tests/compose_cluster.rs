@@ -227,6 +227,24 @@ impl Engine {
 
 impl Drop for Engine {
     fn drop(&mut self) {
+        if self.started.is_none() {
+            return;
+        }
+        // The engine started here runs nothing but this test's cluster:
+        // whatever a failed teardown left is removed, so that the next start
+        // does not wait out the workers' stop grace period to restore it.
+        if let Ok(out) = self.docker().args(["ps", "-aq"]).output() {
+            let ids = stdout_of(&out);
+            if !ids.is_empty() {
+                let _ = self
+                    .docker()
+                    .args(["rm", "-f", "-v"])
+                    .args(ids.lines())
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::null())
+                    .status();
+            }
+        }
         let Some(child) = self.started.as_mut() else {
             return;
         };
@@ -866,6 +884,8 @@ fn compose_cluster_survives_a_killed_worker_and_a_restarted_seeker() {
 
     drop(engine);
     laps.done("engine stop");
+    // The scratch folder holds the run's token.
+    let _ = std::fs::remove_dir_all(&dir);
     eprintln!(
         "compose_cluster: {} survivors of {JOBS} jobs; the test's time:\n{}",
         expected.len(),
