@@ -261,6 +261,20 @@ fn docker_compose_config_validates_the_file() {
     );
 }
 
+#[test]
+fn a_finished_run_leaves_seeker_and_workers_down() {
+    // Both exit 0 when the run is over; only a failure is restarted
+    // (`unless-stopped` workers came back to retry a seeker gone for good).
+    let doc = compose();
+    for name in ["seeker", "worker"] {
+        assert_eq!(
+            field(service(&doc, name), "restart").as_str(),
+            Some("on-failure"),
+            "{name} restarts on failure only"
+        );
+    }
+}
+
 /// The keys each service of an override file sets.
 fn override_keys(relative: &str) -> Vec<(String, Vec<String>)> {
     let docs = load_yaml(relative).expect("the override loads");
