@@ -34,11 +34,13 @@
 #                      nears; keep it at most the --signal lead time below
 #
 # Draining: --signal=B:TERM@300 makes Slurm send SIGTERM to this script 300 s
-# before the time limit (scancel does so at once). The script then sends
-# SIGTERM to the workers, which finish and report the jobs they hold, waits
-# for them, and only then stops the seeker, so no result is lost. A run
-# that is not finished resumes from its job table when submitted again with
-# the same SEEKER_DB (or space, for the default SQLite file).
+# before the time limit (`scancel --batch --signal=TERM JOBID` does so at
+# once; a plain `scancel JOBID` signals every step at the same moment, the
+# seeker's too, so it does not drain). The script then sends SIGTERM to the
+# workers, which finish and report the jobs they hold, waits for them, and
+# only then stops the seeker, so no result is lost. A run that is not
+# finished resumes from its job table when submitted again with the same
+# SEEKER_DB (or space, for the default SQLite file).
 #
 #SBATCH --job-name=seeker
 #SBATCH --nodes=2
@@ -115,13 +117,25 @@ echo "workers: ${SLURM_NTASKS} tasks of ${threads} threads on ${SLURM_JOB_NUM_NO
 
 seeker_pid=""
 workers_pid=""
-# Stops one srun step by SIGTERM (srun forwards it to its tasks) and waits
-# for it at most $2 seconds, then kills it. An empty pid is a step that
-# never started.
+# Slurm numbers a job's steps from 0 in the order they are made: the
+# seeker's srun makes step 0 (and answers its health check) before the
+# workers' srun is started, which makes step 1.
+seeker_step=0
+workers_step=1
+# Stops one srun step ($1 the pid of its srun, $2 its step number) and waits
+# for it at most $3 seconds, then kills it. The step's tasks get SIGTERM
+# through Slurm (scancel), not through srun: srun answers a SIGTERM of its
+# own by killing its tasks with SIGKILL ("forcing job termination"), which
+# would lose the jobs a draining worker holds. srun then ends when its tasks
+# have. A step Slurm does not know yet has no task to drain, so srun itself
+# is stopped instead. An empty pid is a step that never started.
 stop_step() {
-  local pid="$1" limit_s="$2" waited_s=0
+  local pid="$1" step="$2" limit_s="$3" waited_s=0
   [[ -n "$pid" ]] || return 0
-  kill -TERM "$pid" 2>/dev/null || return 0
+  kill -0 "$pid" 2>/dev/null || return 0
+  if ! scancel --quiet --signal=TERM "${SLURM_JOB_ID}.${step}" 2>/dev/null; then
+    kill -TERM "$pid" 2>/dev/null || return 0
+  fi
   while kill -0 "$pid" 2>/dev/null && ((waited_s < limit_s)); do
     sleep 1
     waited_s=$((waited_s + 1))
@@ -140,8 +154,8 @@ stop_step() {
 drain() {
   trap - TERM INT
   echo "draining: stopping the workers, then the seeker"
-  stop_step "$workers_pid" "$drain_s"
-  stop_step "$seeker_pid" 20
+  stop_step "$workers_pid" "$workers_step" "$drain_s"
+  stop_step "$seeker_pid" "$seeker_step" 20
   exit 0
 }
 trap drain TERM INT
@@ -170,7 +184,7 @@ until "$seeker_bin" health --addr "${seeker_url}" --timeout 2 \
   fi
   if ((waited_s >= start_s)); then
     echo "error: the seeker did not answer its health check within ${start_s} s" >&2
-    stop_step "$seeker_pid" 20
+    stop_step "$seeker_pid" "$seeker_step" 20
     exit 1
   fi
   sleep 1
@@ -191,9 +205,9 @@ status=0
 wait -n || status=$?
 if ! kill -0 "$seeker_pid" 2>/dev/null; then
   echo "the seeker ended (status ${status}); stopping the workers"
-  stop_step "$workers_pid" "$drain_s"
+  stop_step "$workers_pid" "$workers_step" "$drain_s"
 else
   echo "the workers ended (status ${status}); stopping the seeker" >&2
-  stop_step "$seeker_pid" 20
+  stop_step "$seeker_pid" "$seeker_step" 20
 fi
 exit "$status"

@@ -20,9 +20,10 @@
 #   SEEKER_DRAIN_S     seconds the workers get to drain at the end
 #
 # Draining: 300 s before the time limit Slurm sends SIGTERM to this script
-# (--signal=B:TERM@300), which passes it on to the workers; they finish and
-# report the jobs they hold and exit. Any lease a worker could not finish
-# expires at the seeker and is handed to another worker.
+# (--signal=B:TERM@300; `scancel --batch --signal=TERM JOBID` does so at
+# once), which passes it on to the workers; they finish and report the jobs
+# they hold and exit. Any lease a worker could not finish expires at the
+# seeker and is handed to another worker.
 #
 #SBATCH --job-name=seeker-workers
 #SBATCH --nodes=2
@@ -69,14 +70,22 @@ drain_s="${SEEKER_DRAIN_S:-270}"
 threads="${SLURM_CPUS_PER_TASK:-${SLURM_CPUS_ON_NODE:-1}}"
 
 workers_pid=""
-# SIGTERM to srun is forwarded to every worker task; they drain and exit.
-# The trap is set before the step starts, so a signal at any moment drains.
+# The workers' srun makes this job's first step, number 0.
+workers_step=0
+# Every worker task gets SIGTERM through Slurm (scancel), not through srun:
+# srun answers a SIGTERM of its own by killing its tasks with SIGKILL
+# ("forcing job termination"), which would lose the jobs they hold. The
+# workers drain and exit, and srun with them; a step Slurm does not know yet
+# has no task to drain, so srun itself is stopped instead. The trap is set
+# before the step starts, so a signal at any moment drains.
 # shellcheck disable=SC2317 # reached through the trap, which shellcheck does not follow
 drain() {
   trap - TERM INT
   echo "draining: stopping the workers"
   [[ -n "$workers_pid" ]] || exit 0
-  kill -TERM "$workers_pid" 2>/dev/null || true
+  if ! scancel --quiet --signal=TERM "${SLURM_JOB_ID}.${workers_step}" 2>/dev/null; then
+    kill -TERM "$workers_pid" 2>/dev/null || true
+  fi
   local waited_s=0
   while kill -0 "$workers_pid" 2>/dev/null && ((waited_s < drain_s)); do
     sleep 1
