@@ -130,3 +130,31 @@ pub fn scratch_dir(test: &str) -> PathBuf {
     }
     dir
 }
+
+/// A TCP port that was free a moment ago: the kernel's pick for a listener
+/// on loopback, closed again so that the program under test can bind it.
+pub fn free_port() -> u16 {
+    match std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()) {
+        Ok(addr) => addr.port(),
+        Err(e) => panic!("cannot find a free port on 127.0.0.1: {e}"),
+    }
+}
+
+/// Whether this process runs as root (effective uid 0, the second field of
+/// the `Uid:` line of /proc/self/status).
+pub fn running_as_root() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("Uid:"))
+                .and_then(|l| l.split_whitespace().nth(2).map(|u| u == "0"))
+        })
+        .unwrap_or(false)
+}
+
+/// Whether this is CI (`CI=true`), where a test that cannot run must fail
+/// instead of skipping.
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true")
+}
