@@ -734,6 +734,36 @@ fn worker_summaries(output: &str) -> Vec<(u64, u64)> {
         .collect()
 }
 
+/// The jobs each worker held when it was told to stop, from its log line
+/// `shutting down: finishing the jobs in hand outstanding=N` (coloured, so
+/// the terminal escapes are dropped first).
+fn in_hand_at_stop(output: &str) -> Vec<u64> {
+    let mut plain = String::with_capacity(output.len());
+    let mut chars = output.chars();
+    while let Some(c) = chars.next() {
+        if c == '\x1b' {
+            // An escape runs to its final letter (`ESC [ 2 m`).
+            for e in chars.by_ref() {
+                if e.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            plain.push(c);
+        }
+    }
+    plain
+        .lines()
+        .filter(|l| l.contains("shutting down: finishing the jobs in hand"))
+        .map(|l| {
+            l.split_whitespace()
+                .find_map(|w| w.strip_prefix("outstanding="))
+                .and_then(|n| n.parse().ok())
+                .unwrap_or_else(|| panic!("no count of jobs in hand in `{l}`"))
+        })
+        .collect()
+}
+
 /// A fresh random token in a file only its owner reads (the "shared
 /// filesystem" file the scripts take in SEEKER_TOKEN_FILE).
 fn new_token(path: &Path) -> String {
@@ -943,7 +973,7 @@ fn cluster_script_drained_and_resumed(b: &mut Bench) {
                 .seeker
                 .status(&["--seeker", &url, "--token-file", token_file])
                 .map_or(0, |s| settled(&s));
-            at_cancel >= 10
+            at_cancel >= 1
         },
     );
     check_live(&b.seeker, &url, &run.token_file, &run.token, run.http_port);
@@ -959,13 +989,16 @@ fn cluster_script_drained_and_resumed(b: &mut Bench) {
         .status(&["--db", &db.url()])
         .expect("status of the database");
     let drained = settled(&status);
+    // Both workers were told to stop while they held jobs, and finished
+    // them: nothing is left leased, the results they say the seeker
+    // accepted are the ones recorded, and none was refused.
+    let in_hand = in_hand_at_stop(&output);
+    assert_eq!(in_hand.len(), 2, "both workers were stopped: {output}");
     assert!(
-        drained < JOBS,
-        "the run finished before the drain could be seen ({at_cancel} settled at the cancel): {output}"
+        in_hand.iter().sum::<u64>() > 0,
+        "the workers held jobs when they were stopped: {output}"
     );
     assert_eq!(count(&status, "leased"), 0, "no job left leased: {status}");
-    // Every worker finished and reported what it held: the results they
-    // say the seeker accepted are the ones recorded, and none was refused.
     let summaries = worker_summaries(&output);
     assert_eq!(summaries.len(), 2, "both workers drained: {output}");
     assert_eq!(
@@ -981,7 +1014,7 @@ fn cluster_script_drained_and_resumed(b: &mut Bench) {
     assert_eq!(all.len() as u64, drained, "one row per settled job");
     assert!(all.windows(2).all(|w| w[0] < w[1]), "no job recorded twice");
     eprintln!(
-        "drained job {job} with {drained} of {JOBS} jobs settled ({at_cancel} at the cancel)"
+        "drained job {job}: {at_cancel} jobs settled at the cancel, {in_hand:?} in the workers' hands, {drained} of {JOBS} settled after"
     );
 
     let job = b
