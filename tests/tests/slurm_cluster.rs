@@ -439,7 +439,7 @@ impl Cluster {
             .unwrap_or_else(|| panic!("sbatch printed `{out}`, not a job id"))
     }
 
-    /// `Field=value` pairs of `scontrol show job` for one job.
+    /// The value of one `Field=value` of `scontrol show job` for a job.
     fn job_field(&self, job: u32, field: &str) -> Option<String> {
         let out = self
             .command("scontrol")
@@ -516,7 +516,12 @@ impl Drop for Cluster {
             reap(child, Duration::from_secs(15));
         }
         if std::thread::panicking() {
-            eprintln!("the cluster's logs are kept in {}", self.dir.display());
+            // The runs' folders, with the jobs' output, are beside it.
+            let kept = self.dir.parent().unwrap_or(&self.dir);
+            eprintln!(
+                "the cluster's logs and the jobs' output are kept in {}",
+                kept.display()
+            );
         } else {
             let _ = std::fs::remove_dir_all(&self.dir);
         }
