@@ -28,7 +28,7 @@
 //! the shaft's spin-up above its lowest speed as stored, not lost.
 
 use crate::error::{ParamError, in_range, non_negative};
-use crate::ress::Ress;
+use crate::ress::{Ress, RessAt};
 use crate::series::Series;
 
 /// The choice of one step.
@@ -194,6 +194,7 @@ impl Controller {
         &self,
         pt: &Series,
         state: &crate::series::SeriesState,
+        ress_at: &RessAt,
         demand_w: f64,
         dis_bus_w: f64,
         chg_bus_w: f64,
@@ -202,7 +203,7 @@ impl Controller {
     ) -> Decision {
         let options = Options::new(pt, state, demand_w, dis_bus_w, chg_bus_w, dt_s);
         match self {
-            Controller::Ecms(e) => ecms(e, pt, state, demand_w, speed_mps, dt_s, &options),
+            Controller::Ecms(e) => ecms(e, pt, state, ress_at, demand_w, speed_mps, dt_s, &options),
             Controller::Thermostat(t) => {
                 let ress = pt.ress();
                 let (lo, hi) = ress.soe_limits();
@@ -338,10 +339,12 @@ fn nearest_level(points: &[crate::series::GensetPoint], target_w: f64) -> Option
 /// step-by-step choice.
 const FULL_DEMAND_SHARE: f64 = 0.9;
 
+#[allow(clippy::too_many_arguments)]
 fn ecms(
     e: &EcmsParams,
     pt: &Series,
     state: &crate::series::SeriesState,
+    ress_at: &RessAt,
     demand_w: f64,
     speed_mps: f64,
     dt_s: f64,
@@ -379,7 +382,7 @@ fn ecms(
     let soe0 = ress.soe(state.stored_j);
     // The storage's loss is nearly quadratic in its power: one probe per
     // direction gives the coefficient, instead of solving it per candidate.
-    let (k_dis, k_chg) = ress.loss_coefficients(state.stored_j, dt_s);
+    let (k_dis, k_chg) = ress.loss_coefficients_at(ress_at);
     // The cost of a decision, evaluated for every level of every step: the
     // divisions are taken out of it.
     let inv_eta_dcdc = 1.0 / eta_dcdc;

@@ -388,7 +388,7 @@ impl Powertrain for Replay<'_> {
             wheel_force_n,
             speed_mps,
             dt_s,
-            |demand, _, _| self.decide(&state.inner, state.k, demand, dt_s),
+            |demand, _, _, _| self.decide(&state.inner, state.k, demand, dt_s),
         )?;
         Some((
             powers,

@@ -444,6 +444,7 @@ enum Circuit {
 
 /// Open-circuit voltage, discharge and charge resistance, and the fraction
 /// of charging current that is stored, at one state.
+#[derive(Debug, Clone, Copy)]
 struct Point {
     voc_v: f64,
     r_dis_ohm: f64,
@@ -477,6 +478,20 @@ pub struct RessStep {
     pub current_a: f64,
     pub voltage_v: f64,
     pub limited: bool,
+}
+
+/// The storage at one stored energy for a step of one length: its operating
+/// point and its power limits, found once ([`Ress::at`]).
+#[derive(Debug, Clone, Copy)]
+pub struct RessAt {
+    stored_j: f64,
+    dt_s: f64,
+    usable: bool,
+    pt: Point,
+    /// Largest discharge and charge power at the terminals, both at or
+    /// above zero ([`Ress::power_limits_w`]).
+    pub discharge_limit_w: f64,
+    pub charge_limit_w: f64,
 }
 
 fn check_counts(series: u32, parallel: u32) -> Result<(), ParamError> {
@@ -710,10 +725,33 @@ impl Ress {
     /// the tightest current bound is the exact limit.
     #[inline]
     pub fn power_limits_w(&self, stored_j: f64, dt_s: f64) -> (f64, f64) {
-        if !(stored_j.is_finite() && dt_s > 0.0 && dt_s.is_finite()) {
-            return (0.0, 0.0);
+        let at = self.at(stored_j, dt_s);
+        (at.discharge_limit_w, at.charge_limit_w)
+    }
+
+    /// The operating point and both power limits of a step of `dt_s` from
+    /// `stored_j`, found once: a series hybrid's step needs them for its
+    /// bus limits, its energy management and its storage step, and finding
+    /// them there three times was a sixth of the storage model's time.
+    /// [`Ress::step_at`] and [`Ress::loss_coefficients_at`] give, bit for
+    /// bit, what [`Ress::step`] and [`Ress::loss_coefficients`] give.
+    #[inline]
+    pub fn at(&self, stored_j: f64, dt_s: f64) -> RessAt {
+        let usable = stored_j.is_finite() && dt_s > 0.0 && dt_s.is_finite();
+        let pt = self.point(stored_j);
+        let (discharge_limit_w, charge_limit_w) = if usable {
+            self.power_limits_at(stored_j, dt_s, &pt)
+        } else {
+            (0.0, 0.0)
+        };
+        RessAt {
+            stored_j,
+            dt_s,
+            usable,
+            pt,
+            discharge_limit_w,
+            charge_limit_w,
         }
-        self.power_limits_at(stored_j, dt_s, &self.point(stored_j))
     }
 
     #[inline]
@@ -765,11 +803,16 @@ impl Ress {
     /// [`Ress::step`] calls at those powers it would make, with the
     /// operating point and the limits found once instead of three times.
     pub fn loss_coefficients(&self, stored_j: f64, dt_s: f64) -> (f64, f64) {
-        if !(stored_j.is_finite() && dt_s > 0.0 && dt_s.is_finite()) {
+        self.loss_coefficients_at(&self.at(stored_j, dt_s))
+    }
+
+    /// [`Ress::loss_coefficients`] at an operating point already found.
+    pub fn loss_coefficients_at(&self, at: &RessAt) -> (f64, f64) {
+        if !at.usable {
             return (0.0, 0.0);
         }
-        let pt = self.point(stored_j);
-        let (dis_max, chg_max) = self.power_limits_at(stored_j, dt_s, &pt);
+        let (stored_j, dt_s, pt) = (at.stored_j, at.dt_s, &at.pt);
+        let (dis_max, chg_max) = (at.discharge_limit_w, at.charge_limit_w);
         let probe = |requested: f64, limit: f64| -> f64 {
             // As `step` clamps it; half a positive limit is inside it.
             let p = if requested > 0.0 {
@@ -820,6 +863,42 @@ impl Ress {
         } else {
             0.0
         };
+        self.finish_step(stored_j, dt_s, usable, &pt, terminal_power_w, p)
+    }
+
+    /// [`Ress::step`] at an operating point already found (`at` must be of
+    /// the same stored energy and step length).
+    #[inline]
+    pub fn step_at(&self, at: &RessAt, terminal_power_w: f64) -> RessStep {
+        let requested = if terminal_power_w.is_finite() {
+            terminal_power_w
+        } else {
+            0.0
+        };
+        let p = if !at.usable {
+            0.0
+        } else if requested > 0.0 {
+            requested.min(at.discharge_limit_w)
+        } else if requested < 0.0 {
+            requested.max(-at.charge_limit_w)
+        } else {
+            0.0
+        };
+        self.finish_step(at.stored_j, at.dt_s, at.usable, &at.pt, terminal_power_w, p)
+    }
+
+    /// The current, loss and stored energy of a step at terminal power `p`,
+    /// already within the limits.
+    #[inline]
+    fn finish_step(
+        &self,
+        stored_j: f64,
+        dt_s: f64,
+        usable: bool,
+        pt: &Point,
+        terminal_power_w: f64,
+        p: f64,
+    ) -> RessStep {
         let limited = p != terminal_power_w;
         let voc = pt.voc_v;
         let r = if p >= 0.0 { pt.r_dis_ohm } else { pt.r_chg_ohm };
@@ -917,6 +996,53 @@ mod tests {
                 }
             }
             assert_eq!(r.loss_coefficients(f64::NAN, 1.0), (0.0, 0.0));
+        }
+    }
+
+    /// A step from an operating point found once is, bit for bit, the step
+    /// that finds it itself, on both sides, at and beyond the limits, with
+    /// a step length of zero and with a stored energy that is not a number.
+    #[test]
+    fn a_step_at_a_found_point_is_the_step() {
+        let bits = |s: RessStep| {
+            [
+                s.terminal_power_w.to_bits(),
+                s.loss_w.to_bits(),
+                s.stored_after_j.to_bits(),
+                s.current_a.to_bits(),
+                s.voltage_v.to_bits(),
+                u64::from(s.limited),
+            ]
+        };
+        for r in [uc_pack(), nimh_pack()] {
+            let e_max = r.max_stored_energy_j();
+            let mut stored_cases: Vec<f64> =
+                (0..=40).map(|k| e_max * (k as f64 / 36.0 - 0.05)).collect();
+            stored_cases.extend([f64::NAN, f64::INFINITY]);
+            for stored in stored_cases {
+                for dt in [0.0, 0.5, 1.0] {
+                    let at = r.at(stored, dt);
+                    let (dis, chg) = r.power_limits_w(stored, dt);
+                    assert_eq!(at.discharge_limit_w.to_bits(), dis.to_bits());
+                    assert_eq!(at.charge_limit_w.to_bits(), chg.to_bits());
+                    for p in [
+                        0.0,
+                        0.5 * dis,
+                        dis,
+                        2.0 * dis + 1.0,
+                        -0.5 * chg,
+                        -chg,
+                        -2.0 * chg - 1.0,
+                        f64::NAN,
+                    ] {
+                        assert_eq!(
+                            bits(r.step_at(&at, p)),
+                            bits(r.step(stored, p, dt)),
+                            "{stored} J, {p} W, {dt} s"
+                        );
+                    }
+                }
+            }
         }
     }
 

@@ -16,7 +16,7 @@ use crate::error::{ParamError, in_range, non_negative, positive};
 use crate::genset::{GensetDynamics, GensetDynamicsParams, Transition};
 use crate::machine::Machine;
 use crate::powertrain::{Powertrain, StepPowers};
-use crate::ress::Ress;
+use crate::ress::{Ress, RessAt};
 use crate::solve::false_position;
 
 /// Plain values for [`Series::new`].
@@ -838,7 +838,12 @@ impl Series {
     /// side of the converter, with a hair of margin so that a decision made
     /// against these limits is never clamped by the storage itself.
     pub(crate) fn bus_limits(&self, state: &SeriesState, dt_s: f64) -> (f64, f64) {
-        let (dis, chg) = self.p.ress.power_limits_w(state.stored_j, dt_s);
+        self.bus_limits_at(&self.p.ress.at(state.stored_j, dt_s))
+    }
+
+    /// [`Series::bus_limits`] from the storage's operating point.
+    fn bus_limits_at(&self, at: &RessAt) -> (f64, f64) {
+        let (dis, chg) = (at.discharge_limit_w, at.charge_limit_w);
         let eta = self.p.dcdc_efficiency;
         let margin = 1.0 - 1e-9;
         (dis * eta * margin, chg / eta * margin)
@@ -877,11 +882,12 @@ impl Series {
     fn limits(
         &self,
         state: &SeriesState,
+        at: &RessAt,
         wheel_force_n: f64,
         speed_mps: f64,
         dt_s: f64,
     ) -> Option<(Traction, f64, f64, f64)> {
-        let (dis_bus, chg_bus) = self.bus_limits(state, dt_s);
+        let (dis_bus, chg_bus) = self.bus_limits_at(at);
         let acc = self.p.electric_accessory_power_w;
         let tr = self.traction(wheel_force_n, speed_mps, chg_bus + acc)?;
         let demand_w = tr.dc_power_w + acc;
@@ -927,13 +933,16 @@ impl Series {
         wheel_force_n: f64,
         speed_mps: f64,
         dt_s: f64,
-        decide: impl FnOnce(f64, f64, f64) -> Decision,
+        decide: impl FnOnce(f64, f64, f64, &RessAt) -> Decision,
     ) -> Option<(StepPowers, SeriesState)> {
         let p = &self.p;
         let acc = p.electric_accessory_power_w;
+        // The storage's operating point, found once for the limits, the
+        // decision and the storage's step.
+        let at = p.ress.at(state.stored_j, dt_s);
         let (traction, demand_w, dis_bus, chg_bus) =
-            self.limits(state, wheel_force_n, speed_mps, dt_s)?;
-        let decision = decide(demand_w, dis_bus, chg_bus);
+            self.limits(state, &at, wheel_force_n, speed_mps, dt_s)?;
+        let decision = decide(demand_w, dis_bus, chg_bus, &at);
         let (on, level) = match decision {
             Decision::Off => (false, state.genset_level),
             Decision::On(i) => (true, i as u16),
@@ -987,7 +996,7 @@ impl Series {
         } else {
             ress_bus_w * p.dcdc_efficiency
         };
-        let rs = p.ress.step(state.stored_j, terminal_w, dt_s);
+        let rs = p.ress.step_at(&at, terminal_w);
         let stored_decrease_w = (state.stored_j - rs.stored_after_j) / dt_s;
         let mech_acc = if on {
             p.mechanical_accessory_power_w * mech_share
@@ -1116,7 +1125,14 @@ impl Powertrain for Series {
         _accel_mps2: f64,
         dt_s: f64,
     ) -> bool {
-        self.limits(state, wheel_force_n, speed_mps, dt_s).is_some()
+        self.limits(
+            state,
+            &self.p.ress.at(state.stored_j, dt_s),
+            wheel_force_n,
+            speed_mps,
+            dt_s,
+        )
+        .is_some()
             && self.step(state, wheel_force_n, speed_mps, dt_s).is_some()
     }
 
@@ -1127,11 +1143,17 @@ impl Powertrain for Series {
         speed_mps: f64,
         dt_s: f64,
     ) -> Option<(StepPowers, SeriesState)> {
-        self.step_deciding(state, wheel_force_n, speed_mps, dt_s, |demand, dis, chg| {
-            self.p
-                .controller
-                .decide(self, state, demand, dis, chg, speed_mps, dt_s)
-        })
+        self.step_deciding(
+            state,
+            wheel_force_n,
+            speed_mps,
+            dt_s,
+            |demand, dis, chg, at| {
+                self.p
+                    .controller
+                    .decide(self, state, at, demand, dis, chg, speed_mps, dt_s)
+            },
+        )
     }
 
     fn stored_energy_j(&self, state: &SeriesState) -> f64 {
