@@ -20,7 +20,8 @@
 # are written as SEEKER_IMAGE=... and SEEKER_POSTGRES_IMAGE=... lines to
 # ENV_FILE (or standard output), the variables deploy/compose-local.yml
 # reads. Each tag is a hash of what its image is made from, so a step whose
-# image already exists is skipped and a changed input makes a new image. The
+# image already exists is skipped and a changed input makes a new image (the
+# older images of the same name are then removed). The
 # debootstrapped file system is also kept as a tarball in the cache folder,
 # so a fresh Docker data root costs an import rather than a download.
 #
@@ -153,6 +154,18 @@ else
     -t "$postgres_image" "$pg_dir" >/dev/null
   step_done
 fi
+
+# Each change of the binaries makes a new image; the older ones of each
+# name are removed so the cache does not grow run after run. One still used
+# by a container is kept (docker refuses to remove it).
+prune_other_tags() {
+  "$docker" images --format '{{.Repository}}:{{.Tag}}' "${1%%:*}" \
+    | grep -vxF "$1" \
+    | xargs -r "$docker" rmi >/dev/null 2>&1 || true
+}
+prune_other_tags "$seeker_image"
+prune_other_tags "$postgres_image"
+prune_other_tags "$base_image"
 
 lines="SEEKER_IMAGE=$seeker_image
 SEEKER_POSTGRES_IMAGE=$postgres_image"
