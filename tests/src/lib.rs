@@ -1,7 +1,8 @@
 //! Support for the deployment-recipe tests in `tests/tests/`: where the
-//! recipes live, reading and parsing them, small lookups in parsed YAML, and
+//! recipes live, reading and parsing them, small lookups in parsed YAML,
 //! finding the external validators (docker-compose, kubernetes-validate,
-//! shellcheck) that the tests run.
+//! shellcheck) that the tests run, and the seeker and worker binaries the
+//! cluster tests run.
 
 use std::path::{Path, PathBuf};
 
@@ -157,4 +158,107 @@ pub fn running_as_root() -> bool {
 /// instead of skipping.
 pub fn in_ci() -> bool {
     std::env::var("CI").is_ok_and(|v| v == "true")
+}
+
+/// The folder holding the `seeker` and `worker` binaries of the profile the
+/// calling test was built in (target/debug for `cargo test`), which the
+/// cluster tests run: the binaries the workspace's other tests test, at no
+/// extra build cost, as `cargo test --workspace` builds them before it runs
+/// any test. A debug build suffices: sim-core, where the time goes, is
+/// optimized in it (see Cargo.toml). Run alone, a test builds them when they
+/// are missing or older than a source file, and not otherwise, because
+/// `cargo build -p seeker -p worker` resolves features differently from
+/// `cargo test --workspace`, and each would rebuild what the other made.
+pub fn built_binaries() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test knows its own path");
+    // TARGET/PROFILE/deps/TEST-HASH
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("the test binary is in a cargo profile folder")
+        .to_path_buf();
+    let bins = [profile_dir.join("seeker"), profile_dir.join("worker")];
+    let newest_source = newest_mtime(&[
+        "Cargo.lock",
+        "sim-core",
+        "seeker",
+        "worker",
+        "proto",
+        "migrations",
+    ]);
+    let fresh = |bin: &PathBuf| {
+        std::fs::metadata(bin)
+            .and_then(|m| m.modified())
+            .is_ok_and(|built| built >= newest_source)
+    };
+    if bins.iter().all(fresh) {
+        return profile_dir;
+    }
+    let target_dir = profile_dir.parent().expect("a target folder").to_path_buf();
+    let profile = match profile_dir.file_name().and_then(|n| n.to_str()) {
+        Some("debug") => "dev".to_owned(),
+        Some(other) => other.to_owned(),
+        None => panic!("no profile in {}", profile_dir.display()),
+    };
+    eprintln!("building seeker and worker ({profile} profile)");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut build = std::process::Command::new(cargo);
+    build
+        .current_dir(repo_root())
+        .args(["build", "--quiet", "-p", "seeker", "-p", "worker"])
+        .args(["--profile", &profile])
+        .env("CARGO_TARGET_DIR", &target_dir);
+    // Cargo describes the calling test's package to it in the environment;
+    // a build script that watches one of those variables (ring's watches
+    // CARGO_MANIFEST_DIR) would see it change, and everything above it
+    // would be built again here, and again by the next plain build.
+    for (key, _) in std::env::vars_os() {
+        let key = key.to_string_lossy();
+        if key.starts_with("CARGO_PKG_")
+            || [
+                "CARGO_MANIFEST_DIR",
+                "CARGO_MANIFEST_PATH",
+                "CARGO_CRATE_NAME",
+                "CARGO_PRIMARY_PACKAGE",
+                "CARGO_TARGET_TMPDIR",
+            ]
+            .contains(&key.as_ref())
+        {
+            build.env_remove(key.as_ref());
+        }
+    }
+    let status = build.status().expect("cargo starts");
+    assert!(
+        status.success(),
+        "cargo build -p seeker -p worker failed: {status}"
+    );
+    for bin in &bins {
+        assert!(bin.is_file(), "{} was not built", bin.display());
+    }
+    profile_dir
+}
+
+/// The newest modification time of the files under these paths of the
+/// repository (their `target` folders aside).
+fn newest_mtime(paths: &[&str]) -> std::time::SystemTime {
+    fn walk(path: &Path, newest: &mut std::time::SystemTime) {
+        let Ok(meta) = std::fs::metadata(path) else {
+            return;
+        };
+        if meta.is_dir() {
+            if path.file_name().is_some_and(|n| n == "target") {
+                return;
+            }
+            for entry in std::fs::read_dir(path).into_iter().flatten().flatten() {
+                walk(&entry.path(), newest);
+            }
+        } else if let Ok(m) = meta.modified() {
+            *newest = (*newest).max(m);
+        }
+    }
+    let mut newest = std::time::UNIX_EPOCH;
+    for p in paths {
+        walk(&repo_root().join(p), &mut newest);
+    }
+    newest
 }

@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 
 use seeker::evaluate::Evaluator;
 use seeker::space::{Sense, Space};
-use seeker_deploy_tests::{on_path, repo_root, scratch_dir};
+use seeker_deploy_tests::{built_binaries, on_path, repo_root, scratch_dir};
 
 /// Where the images and the engine's data stay between runs on a machine:
 /// outside the clone, so that CI's fresh clones reuse them.
@@ -522,84 +522,6 @@ fn job_id(row: &BTreeMap<String, String>) -> u64 {
     row["job_id"]
         .parse()
         .unwrap_or_else(|_| panic!("job_id {:?} is not a number", row["job_id"]))
-}
-
-/// The `seeker` and `worker` binaries of the profile this test was built
-/// in (target/debug for `cargo test`), which the images then hold: the
-/// binaries the workspace's other tests test, at no extra build cost, as
-/// `cargo test --workspace` builds them before it runs any test. A debug
-/// build suffices: sim-core, where the time goes, is optimized in it (see
-/// Cargo.toml). Run alone, this test builds them when they are missing or
-/// older than a source file; it does not build them otherwise, because
-/// `cargo build -p seeker -p worker` resolves features differently from
-/// `cargo test --workspace`, and each would rebuild what the other made.
-fn built_binaries() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    // target/PROFILE/deps/compose_cluster-HASH
-    let profile_dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("the test binary is in a cargo profile folder")
-        .to_path_buf();
-    let bins = [profile_dir.join("seeker"), profile_dir.join("worker")];
-    let newest_source = newest_mtime(&[
-        "Cargo.lock",
-        "sim-core",
-        "seeker",
-        "worker",
-        "proto",
-        "migrations",
-    ]);
-    let fresh = |bin: &PathBuf| {
-        std::fs::metadata(bin)
-            .and_then(|m| m.modified())
-            .is_ok_and(|built| built >= newest_source)
-    };
-    if bins.iter().all(fresh) {
-        return profile_dir;
-    }
-    let target_dir = profile_dir.parent().expect("a target folder").to_path_buf();
-    let profile = match profile_dir.file_name().and_then(|n| n.to_str()) {
-        Some("debug") => "dev".to_owned(),
-        Some(other) => other.to_owned(),
-        None => panic!("no profile in {}", profile_dir.display()),
-    };
-    eprintln!("compose_cluster: building seeker and worker ({profile} profile)");
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    checked(
-        "cargo build -p seeker -p worker",
-        Command::new(cargo)
-            .current_dir(repo_root())
-            .args(["build", "--quiet", "-p", "seeker", "-p", "worker"])
-            .args(["--profile", &profile])
-            .env("CARGO_TARGET_DIR", &target_dir),
-    );
-    profile_dir
-}
-
-/// The newest modification time of the files under these paths of the
-/// repository (their `target` folders aside).
-fn newest_mtime(paths: &[&str]) -> std::time::SystemTime {
-    fn walk(path: &Path, newest: &mut std::time::SystemTime) {
-        let Ok(meta) = std::fs::metadata(path) else {
-            return;
-        };
-        if meta.is_dir() {
-            if path.file_name().is_some_and(|n| n == "target") {
-                return;
-            }
-            for entry in std::fs::read_dir(path).into_iter().flatten().flatten() {
-                walk(&entry.path(), newest);
-            }
-        } else if let Ok(m) = meta.modified() {
-            *newest = (*newest).max(m);
-        }
-    }
-    let mut newest = std::time::UNIX_EPOCH;
-    for p in paths {
-        walk(&repo_root().join(p), &mut newest);
-    }
-    newest
 }
 
 /// The test's duration, piece by piece, printed as it goes and at the end.

@@ -28,7 +28,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use seeker_deploy_tests::{
-    free_port, in_ci, on_path, recipe_path, repo_root, running_as_root, scratch_dir,
+    built_binaries, free_port, in_ci, on_path, recipe_path, repo_root, running_as_root, scratch_dir,
 };
 
 const CLUSTER_SCRIPT: &str = "deploy/slurm/seeker-cluster.sbatch";
@@ -125,71 +125,6 @@ fn reap(child: &mut Child, limit: Duration) {
     }
     let _ = child.kill();
     let _ = child.wait();
-}
-
-/// The seeker and worker binaries of the profile this test was built in,
-/// built now, so that the test does not depend on another having built them.
-/// This test runs as `TARGET/PROFILE/deps/slurm_cluster-HASH`.
-fn build_binaries() -> (PathBuf, PathBuf) {
-    let exe = std::env::current_exe().expect("the test knows its own path");
-    let profile_dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("the test runs from TARGET/PROFILE/deps")
-        .to_path_buf();
-    let target_dir = profile_dir
-        .parent()
-        .expect("the profile folder is inside the target folder");
-    let profile = match profile_dir.file_name().and_then(|n| n.to_str()) {
-        Some("debug") => "dev".to_owned(),
-        Some(name) => name.to_owned(),
-        None => panic!("{} has no profile name", profile_dir.display()),
-    };
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let mut build = Command::new(cargo);
-    build
-        .args([
-            "build",
-            "--profile",
-            &profile,
-            "-p",
-            "seeker",
-            "-p",
-            "worker",
-        ])
-        .env("CARGO_TARGET_DIR", target_dir)
-        .current_dir(repo_root());
-    // Cargo describes this test's package to it in the environment; a
-    // build script that watches one of those variables (ring's watches
-    // CARGO_MANIFEST_DIR) would see it change, and everything above it
-    // would be built again here, and again by the next plain build.
-    for (key, _) in std::env::vars_os() {
-        let key = key.to_string_lossy();
-        if key.starts_with("CARGO_PKG_")
-            || [
-                "CARGO_MANIFEST_DIR",
-                "CARGO_MANIFEST_PATH",
-                "CARGO_CRATE_NAME",
-                "CARGO_PRIMARY_PACKAGE",
-                "CARGO_TARGET_TMPDIR",
-            ]
-            .contains(&key.as_ref())
-        {
-            build.env_remove(key.as_ref());
-        }
-    }
-    let started = Instant::now();
-    run_ok(&mut build);
-    eprintln!(
-        "built seeker and worker ({profile} profile) in {:.1} s",
-        started.elapsed().as_secs_f64()
-    );
-    let bin = |name: &str| {
-        let path = profile_dir.join(name);
-        assert!(path.is_file(), "{} was not built", path.display());
-        path
-    };
-    (bin("seeker"), bin("worker"))
 }
 
 /// This machine's short host name (what `hostname -s` prints).
@@ -1141,7 +1076,8 @@ fn slurm_scripts_run_unchanged_on_a_one_machine_cluster() {
         return;
     }
     let started = Instant::now();
-    let (seeker_bin, worker_bin) = build_binaries();
+    let bin_dir = built_binaries();
+    let (seeker_bin, worker_bin) = (bin_dir.join("seeker"), bin_dir.join("worker"));
     let seeker = Seeker { bin: seeker_bin };
     let dir = scratch_dir("slurm-cluster");
     let cluster = Cluster::start(&dir);
