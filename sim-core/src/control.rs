@@ -243,6 +243,8 @@ struct Options {
     /// Net bus power of each level, `NaN` where the level is not open.
     net_w: [f64; crate::series::GENSET_LEVELS],
     len: usize,
+    /// The open levels lie in `open.0..open.1` (an empty range if none).
+    open: (usize, usize),
 }
 
 impl Options {
@@ -262,11 +264,15 @@ impl Options {
         let mut net_w = [f64::NAN; crate::series::GENSET_LEVELS];
         let mut any_on = false;
         let mut strongest: Option<(usize, f64)> = None;
-        // A level the engine cannot reach within the step is not open.
-        let row = pt.genset_row(state, dt_s).map(|r| r.0);
-        for (i, slot) in net_w.iter_mut().enumerate().take(points.len()) {
-            let net = match row {
-                Some(r) => (!r[i].is_nan()).then_some(r[i]),
+        // A level the engine cannot reach within the step is not open; a
+        // tabulated row says which range of levels can be, and the loop
+        // skips the rest, whose output would be `NaN`.
+        let row = pt.genset_row(state, dt_s);
+        let (first, last) = row.as_ref().map_or((0, points.len()), |r| r.reach);
+        let (mut open_first, mut open_last) = (last, first);
+        for (i, slot) in net_w.iter_mut().enumerate().take(last).skip(first) {
+            let net = match &row {
+                Some(r) => (!r.net_w[i].is_nan()).then_some(r.net_w[i]),
                 None => pt.genset_net_w(state, Decision::On(i), dt_s),
             };
             if let Some(net) = net {
@@ -276,6 +282,8 @@ impl Options {
                 if feasible(net) {
                     *slot = net;
                     any_on = true;
+                    open_first = open_first.min(i);
+                    open_last = i + 1;
                 }
             }
         }
@@ -290,8 +298,9 @@ impl Options {
             // Starting early is allowed only if staying off is not.
             (off_feasible, may_switch || !off_feasible)
         };
-        if !keep_on {
+        if !keep_on || !any_on {
             net_w = [f64::NAN; crate::series::GENSET_LEVELS];
+            (open_first, open_last) = (0, 0);
         }
         Self {
             off,
@@ -301,6 +310,7 @@ impl Options {
             strongest: strongest.map(|s| s.0),
             net_w,
             len: points.len(),
+            open: (open_first, open_last),
         }
     }
 
@@ -427,7 +437,7 @@ fn ecms(
     } else {
         pt.dynamics().params.start_fuel_kg / dt_s
     };
-    let ramp_row = pt.genset_row(state, dt_s).map(|r| r.1);
+    let row = pt.genset_row(state, dt_s);
     // A start's spin-up draws the shaft's kinetic energy from the bus in its
     // first step, but only the part at the lowest speed of the line (the
     // bottom level's) is lost: the ECMS slows the shaft through the
@@ -437,31 +447,35 @@ fn ecms(
     // ECMS started late into each acceleration, after drawing the storage
     // down at its highest currents.
     let n = points.len();
-    let spin_up_j = pt.level_spin_up_j();
+    let (open_first, open_last) = options.open;
     let fuel_kgps = pt.level_fuel_kgps();
     let mut ramp_buf = [0.0; crate::series::GENSET_LEVELS];
-    let ramp = match ramp_row {
-        Some(r) => r,
+    let mut spin_buf = [0.0; crate::series::GENSET_LEVELS];
+    let (ramp, spin_up_w) = match &row {
+        Some(r) => (r.ramp_fuel_kgps, r.spin_up_w),
         None => {
-            for (i, r) in ramp_buf.iter_mut().enumerate().take(n) {
-                *r = pt.ramp_fuel_kgps(state, i, dt_s);
+            let spin_up_j = pt.level_spin_up_j();
+            for i in open_first..open_last {
+                ramp_buf[i] = pt.ramp_fuel_kgps(state, i, dt_s);
+                spin_buf[i] = spin_up_j[i] / dt_s;
             }
-            &ramp_buf[..n]
+            (&ramp_buf[..n], &spin_buf[..n])
         }
     };
-    // Every level's cost, in a loop without branches that the compiler
-    // can vectorize; a level that is not open has a `NaN` output, hence a
-    // `NaN` cost, which no comparison below picks.
+    // Every open level's cost, in a loop without branches that the
+    // compiler can vectorize; a level within the range that is not open
+    // has a `NaN` output, hence a `NaN` cost, which no comparison below
+    // picks.
     let mut costs = [f64::NAN; crate::series::GENSET_LEVELS];
     let starting = !state.genset_on;
-    for (i, c) in costs.iter_mut().enumerate().take(n) {
-        let spun_up_w = if starting { spin_up_j[i] / dt_s } else { 0.0 };
-        *c = cost(
+    for i in open_first..open_last {
+        let spun_up_w = if starting { spin_up_w[i] } else { 0.0 };
+        costs[i] = cost(
             options.net_w[i] + spun_up_w,
             fuel_kgps[i] + ramp[i] + start_fuel_kgps,
         );
     }
-    for (i, &c) in costs.iter().enumerate().take(n) {
+    for (i, &c) in costs.iter().enumerate().take(open_last).skip(open_first) {
         if c < best_on.1 {
             best_on = (i, c);
         }

@@ -673,6 +673,44 @@ impl Machine {
         }
     }
 
+    /// The motoring torque in `[0, peak_nm]` at which the machine draws
+    /// `dc_power_w` from the bus at `speed_radps` (at or above zero), in
+    /// closed form for the analytic losses: there, for a motoring torque
+    /// `T` at speed `ω`, the AC power `k T² + ω T + L(ω)` is at or above
+    /// zero and the DC power is `(1 + c)·P_ac + P_sw`, so `T` is the root
+    /// of a quadratic, taken in the form that stays accurate when `k T` is
+    /// small. `None` for a map machine, or where the draw at zero torque
+    /// already exceeds `dc_power_w`: the caller searches then. The force
+    /// limits asked for this in every saturated step by a 40-trial search.
+    pub fn motoring_torque_for_dc_power_nm(
+        &self,
+        speed_radps: f64,
+        dc_power_w: f64,
+        peak_nm: f64,
+    ) -> Option<f64> {
+        let Losses::Analytic {
+            copper_coef,
+            hysteresis_coef,
+            eddy_coef,
+            constant_loss_w,
+            inverter_switching_w,
+        } = &self.losses
+        else {
+            return None;
+        };
+        let w = speed_radps;
+        if w.is_nan() || w <= 0.0 {
+            return None;
+        }
+        let ac_w = (dc_power_w - inverter_switching_w) / (1.0 + INVERTER_CONDUCTION_FRACTION);
+        let spare_w = ac_w - (hysteresis_coef * w + eddy_coef * w * w + constant_loss_w);
+        if spare_w.is_nan() || spare_w < 0.0 {
+            return None;
+        }
+        let t = 2.0 * spare_w / (w + (w * w + 4.0 * copper_coef * spare_w).sqrt());
+        t.is_finite().then(|| t.clamp(0.0, peak_nm))
+    }
+
     pub fn mass_kg(&self) -> f64 {
         self.mass_kg
     }
@@ -723,6 +761,50 @@ mod tests {
 
     fn close(a: f64, b: f64, rel: f64) -> bool {
         (a - b).abs() <= rel * b.abs().max(1e-300)
+    }
+
+    /// The closed-form torque for a DC power draws that power, to rounding,
+    /// and is the root the bracketed search finds, to the search's own
+    /// tolerance of 1e-12 of the peak torque, across the speed range and
+    /// from just above the draw at zero torque to the draw at peak.
+    #[test]
+    fn closed_form_torque_for_a_dc_power_is_the_searched_root() {
+        let m = Machine::traction_motor(748.0).unwrap();
+        let mut checked = 0;
+        for k in 1..=60 {
+            let w = m.max_speed_radps() * f64::from(k) / 60.0;
+            let peak = m.peak_torque_nm(w);
+            let (lo, hi) = (m.operate(w, 0.0).dc_power_w, m.operate(w, peak).dc_power_w);
+            for j in 1..=20 {
+                let b = lo + (hi - lo) * f64::from(j) / 20.0;
+                let t = m.motoring_torque_for_dc_power_nm(w, b, peak).unwrap();
+                assert!((0.0..=peak).contains(&t));
+                let drawn = m.operate(w, t).dc_power_w;
+                assert!(
+                    (drawn - b).abs() <= 1e-9 * b.abs().max(1.0),
+                    "{drawn} against {b} W"
+                );
+                let searched = crate::solve::false_position(0.0, peak, peak * 1e-12, |t| {
+                    m.operate(w, t).dc_power_w - b
+                })
+                .0;
+                assert!(
+                    (t - searched).abs() <= 2e-12 * peak,
+                    "{t} against {searched} N m"
+                );
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 60 * 20);
+        // Below the draw at zero torque there is no motoring root, and a
+        // map machine has no closed form: the caller searches.
+        let w = 100.0;
+        let idle = m.operate(w, 0.0).dc_power_w;
+        assert_eq!(
+            m.motoring_torque_for_dc_power_nm(w, 0.5 * idle, 748.0),
+            None
+        );
+        assert_eq!(m.motoring_torque_for_dc_power_nm(0.0, 1e4, 748.0), None);
     }
 
     #[test]

@@ -285,6 +285,24 @@ struct StepTable {
     ramp_fuel_kgps: Vec<f64>,
     /// The most net output of any level, per `from`.
     max_net_w: Vec<f64>,
+    /// Per `from`, the levels from the first to the last within reach (as
+    /// a range; those between may still be out of reach): from a running
+    /// level only its neighbours can be reached in a step, and the
+    /// controllers need not look at the rest.
+    reach: Vec<(u16, u16)>,
+    /// Each level's kinetic energy above the lowest level's, as power over
+    /// the step: a start's spin-up, which the ECMS counts as stored.
+    spin_up_w: Vec<f64>,
+}
+
+/// One row of a step table: every level's net bus power (`NaN` where it is
+/// out of reach) and speed-up fuel from one state, the range of levels
+/// within reach, and each level's spin-up power for a start.
+pub(crate) struct GensetRow<'a> {
+    pub net_w: &'a [f64],
+    pub ramp_fuel_kgps: &'a [f64],
+    pub reach: (usize, usize),
+    pub spin_up_w: &'a [f64],
 }
 
 /// What the series powertrain carries from step to step.
@@ -563,6 +581,7 @@ impl Series {
         let mut max_net_w = Vec::with_capacity(n + 1);
         let mut net_w = Vec::with_capacity((n + 1) * n);
         let mut ramp_fuel_kgps = Vec::with_capacity((n + 1) * n);
+        let mut reach = Vec::with_capacity(n + 1);
         for from in 0..=n {
             let state = SeriesState {
                 stored_j: 0.0,
@@ -571,23 +590,34 @@ impl Series {
                 since_switch_s: f64::INFINITY,
             };
             let mut most = 0.0_f64;
+            let (mut first, mut last) = (n, 0);
             for i in 0..n {
                 let g = self.genset_step_inner::<true>(&state, Decision::On(i), dt_s);
                 if let Some(g) = &g {
                     most = most.max(g.net_bus_w());
                 }
-                net_w.push(g.as_ref().map_or(f64::NAN, GensetStep::net_bus_w));
+                let w = g.as_ref().map_or(f64::NAN, GensetStep::net_bus_w);
+                if !w.is_nan() {
+                    first = first.min(i);
+                    last = i + 1;
+                }
+                net_w.push(w);
                 ramp_fuel_kgps.push(g.as_ref().map_or(0.0, |g| g.ramp_fuel_rate_kgps));
                 steps.push(g);
             }
             max_net_w.push(most);
+            // The levels are at most GENSET_LEVELS, so both fit.
+            reach.push((first.min(last) as u16, last as u16));
         }
+        let spin_up_w = self.level_spin_up_j.iter().map(|j| j / dt_s).collect();
         StepTable {
             dt_s,
             steps,
             net_w,
             ramp_fuel_kgps,
             max_net_w,
+            reach,
+            spin_up_w,
         }
     }
 
@@ -595,11 +625,18 @@ impl Series {
     /// speed-up fuel from `state`, if the step length is tabulated: the
     /// controllers read a whole row at once.
     #[inline]
-    pub(crate) fn genset_row(&self, state: &SeriesState, dt_s: f64) -> Option<(&[f64], &[f64])> {
+    pub(crate) fn genset_row(&self, state: &SeriesState, dt_s: f64) -> Option<GensetRow<'_>> {
         let t = self.table(dt_s)?;
         let n = self.levels();
-        let at = self.state_row(state) * n;
-        Some((&t.net_w[at..at + n], &t.ramp_fuel_kgps[at..at + n]))
+        let row = self.state_row(state);
+        let at = row * n;
+        let (first, last) = t.reach[row];
+        Some(GensetRow {
+            net_w: &t.net_w[at..at + n],
+            ramp_fuel_kgps: &t.ramp_fuel_kgps[at..at + n],
+            reach: (usize::from(first), usize::from(last)),
+            spin_up_w: &t.spin_up_w,
+        })
     }
 
     /// The fuel above the level's own that going to level `i` from `state`
@@ -917,8 +954,14 @@ impl Series {
         } else if draw(0.0) > motor_budget_w {
             0.0
         } else {
-            // To 1e-12 of the peak torque, as 40 halvings reached.
-            false_position(0.0, peak, peak * 1e-12, |t| draw(t) - motor_budget_w).0
+            // The analytic motor's torque for the budget in closed form,
+            // else a search to 1e-12 of the peak torque, as 40 halvings
+            // reached.
+            p.motor
+                .motoring_torque_for_dc_power_nm(wm, motor_budget_w / self.n_motors, peak)
+                .unwrap_or_else(|| {
+                    false_position(0.0, peak, peak * 1e-12, |t| draw(t) - motor_budget_w).0
+                })
         };
         Some(self.n_motors * tm * ratio * p.driveline_efficiency / p.wheel_radius_m)
     }
