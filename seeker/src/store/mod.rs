@@ -681,5 +681,38 @@ impl Store for AnyStore {
     }
 }
 
+/// The survivors with the version of their set, read in one transaction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VersionedSurvivors {
+    /// Incremented by every change of the surviving set (migration 0004).
+    pub version: u64,
+    /// The survivors, by job id, as [`Store::survivors`] gives them.
+    pub survivors: Vec<StoredResult>,
+}
+
+/// The version of the surviving set: a counter the database increments in
+/// the transaction of every change of the survivors table, so that a reader
+/// (the viewer) can tell whether the set it holds is current. The settled
+/// count is no such version: a result is written before the survivor change
+/// it causes, and a set read between the two writes would be labelled with
+/// the new count for good.
+pub trait SurvivorsVersion: Store {
+    /// The current version alone: one row.
+    fn survivors_version(&self) -> impl Future<Output = StoreResult<u64>> + Send;
+
+    /// The survivors and the version of exactly that set, read in one
+    /// transaction.
+    fn versioned_survivors(&self) -> impl Future<Output = StoreResult<VersionedSurvivors>> + Send;
+}
+
+impl SurvivorsVersion for AnyStore {
+    async fn survivors_version(&self) -> StoreResult<u64> {
+        dispatch!(self, s => s.survivors_version())
+    }
+    async fn versioned_survivors(&self) -> StoreResult<VersionedSurvivors> {
+        dispatch!(self, s => s.versioned_survivors())
+    }
+}
+
 #[cfg(test)]
 mod suite;

@@ -630,3 +630,40 @@ impl Store for PostgresStore {
             .collect()
     }
 }
+
+/// The version lives in `survivors_version` (migration 0004). Under
+/// PostgreSQL's default isolation each statement sees its own snapshot, so
+/// `versioned_survivors` reads in a repeatable-read transaction: both of its
+/// statements see the database as of its first one.
+impl super::SurvivorsVersion for PostgresStore {
+    async fn survivors_version(&self) -> StoreResult<u64> {
+        let v: i64 = sqlx::query_scalar("SELECT v FROM survivors_version WHERE id = 1")
+            .fetch_one(&self.pool)
+            .await?;
+        id_from_db(v)
+    }
+
+    async fn versioned_survivors(&self) -> StoreResult<super::VersionedSurvivors> {
+        let mut tx = self.pool.begin().await?;
+        sqlx::query("SET TRANSACTION ISOLATION LEVEL REPEATABLE READ, READ ONLY")
+            .execute(&mut *tx)
+            .await?;
+        let v: i64 = sqlx::query_scalar("SELECT v FROM survivors_version WHERE id = 1")
+            .fetch_one(&mut *tx)
+            .await?;
+        let rows = sqlx::query(
+            "SELECT j.id, j.design, j.state, r.metrics FROM survivors s \
+             JOIN jobs j ON j.id = s.job_id JOIN results r ON r.job_id = s.job_id ORDER BY j.id",
+        )
+        .fetch_all(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(super::VersionedSurvivors {
+            version: id_from_db(v)?,
+            survivors: rows
+                .iter()
+                .map(stored_result_from_row)
+                .collect::<StoreResult<_>>()?,
+        })
+    }
+}

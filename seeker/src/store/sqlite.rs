@@ -645,3 +645,36 @@ impl Store for SqliteStore {
             .collect()
     }
 }
+
+/// The version lives in `survivors_version` (migration 0004). The single
+/// connection runs one transaction at a time, so the two reads of
+/// `versioned_survivors` see the same state.
+impl super::SurvivorsVersion for SqliteStore {
+    async fn survivors_version(&self) -> StoreResult<u64> {
+        let v: i64 = sqlx::query_scalar("SELECT v FROM survivors_version WHERE id = 1")
+            .fetch_one(&self.pool)
+            .await?;
+        id_from_db(v)
+    }
+
+    async fn versioned_survivors(&self) -> StoreResult<super::VersionedSurvivors> {
+        let mut tx = self.pool.begin().await?;
+        let v: i64 = sqlx::query_scalar("SELECT v FROM survivors_version WHERE id = 1")
+            .fetch_one(&mut *tx)
+            .await?;
+        let rows = sqlx::query(
+            "SELECT j.id, j.design, j.state, r.metrics FROM survivors s \
+             JOIN jobs j ON j.id = s.job_id JOIN results r ON r.job_id = s.job_id ORDER BY j.id",
+        )
+        .fetch_all(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(super::VersionedSurvivors {
+            version: id_from_db(v)?,
+            survivors: rows
+                .iter()
+                .map(stored_result_from_row)
+                .collect::<StoreResult<_>>()?,
+        })
+    }
+}

@@ -1016,3 +1016,47 @@ async fn sqlite_readers_neither_create_nor_migrate() {
         let _ = std::fs::remove_file(p);
     }
 }
+
+/// The survivors' version moves with every change of the surviving set and
+/// with nothing else: not with a result, not with an insert that conflicted
+/// or a delete that found no row.
+async fn survivors_version_follows_every_change_of_the_set<S: Store + SurvivorsVersion>(s: &S) {
+    setup(s, 4).await;
+    assert_eq!(s.survivors_version().await.expect("version"), 0);
+    let w = s.register_worker("w", 1, 0).await.expect("worker");
+    let lease = s.lease(w, 4, 0, 1000).await.expect("lease");
+    let all: Vec<_> = (0..4).map(|i| completion(i, &lease.lease_id)).collect();
+    s.complete(w, &all, 1).await.expect("complete");
+    let read = s.versioned_survivors().await.expect("read");
+    assert_eq!((read.version, read.survivors.len()), (0, 0));
+
+    s.update_survivors(&[0, 1], &[]).await.expect("insert");
+    let v1 = s.survivors_version().await.expect("version");
+    assert!(v1 > 0, "an insert moved nothing: {v1}");
+    let read = s.versioned_survivors().await.expect("read");
+    assert_eq!(read.version, v1);
+    let ids = |r: &VersionedSurvivors| r.survivors.iter().map(|x| x.job_id).collect::<Vec<_>>();
+    assert_eq!(ids(&read), vec![0, 1]);
+    assert_eq!(read.survivors[1].metrics, metrics(1));
+
+    s.update_survivors(&[1], &[3_000]).await.expect("no change");
+    assert_eq!(s.survivors_version().await.expect("version"), v1);
+
+    s.update_survivors(&[2], &[0]).await.expect("swap");
+    let read = s.versioned_survivors().await.expect("read");
+    assert!(read.version > v1, "{} after {v1}", read.version);
+    assert_eq!(ids(&read), vec![1, 2]);
+}
+
+#[tokio::test]
+async fn sqlite_survivors_version_follows_every_change_of_the_set() {
+    let store = SqliteStore::open_in_memory().await.expect("open sqlite");
+    survivors_version_follows_every_change_of_the_set(&store).await;
+}
+
+#[tokio::test]
+async fn postgres_survivors_version_follows_every_change_of_the_set() {
+    let db = PgTestDb::create().await;
+    survivors_version_follows_every_change_of_the_set(&db.store).await;
+    db.drop_schema().await;
+}
