@@ -7,16 +7,18 @@
 //! (a finished or running run, from its database or from the seeker).
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use crate::coordinator::client::{ClientError, ControlClient};
 use crate::design::VARIABLES;
 use crate::job::{Design, Metrics};
 use crate::proto;
 use crate::space::{Sense, Space, SpaceError, TestKind};
-use crate::store::{AnyStore, Store};
+use crate::store::{AnyStore, Store, SurvivorsVersion};
 use crate::viewer::{
-    DesignValue, MetricInfo, RunStatus, Sense as ViewSense, Survivor, SurvivorSet, SurvivorSource,
-    VariableInfo, ViewMeta, ViewerError,
+    ConstraintCount, DesignValue, Funnel, MetricInfo, RunStatus, Sense as ViewSense, Survivor,
+    SurvivorSet, SurvivorSource, VariableInfo, ViewMeta, ViewerError,
 };
 
 /// How the viewer describes a run of `space`: the variables the space sets,
@@ -93,10 +95,97 @@ fn survivor(meta: &ViewMeta, job_id: u64, design: &Design, metrics: &Metrics) ->
     }
 }
 
-/// Survivors change only when results arrive, so the number of settled jobs
-/// is a version of the surviving set.
-fn settled(done: u64, rejected: u64, failed: u64) -> u64 {
-    done + rejected + failed
+/// The version of a set of survivors read from a seeker: a digest (FNV-1a)
+/// of its job ids in order, cut to 53 bits so that the page's script, whose
+/// numbers are doubles, reads it exactly. A survivor's design and metrics
+/// never change once written, so the ids name the whole set. The seeker's
+/// settled count is no such version: its results are written before the
+/// survivor change they cause, and a set read between the two writes would
+/// carry the new count for good.
+fn ids_version<'a>(ids: impl Iterator<Item = &'a u64>) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for id in ids {
+        for b in id.to_le_bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    h & ((1 << 53) - 1)
+}
+
+/// How often at most the rejected results are read again to count them by
+/// constraint: reading them is a scan of every result, so a page polling
+/// every 2 s must not cause one each time.
+const RECOUNT_EVERY: Duration = Duration::from_secs(10);
+
+/// The rejected designs counted by the constraints they violate, for the
+/// funnel: recounted only when the number of rejected jobs has changed, at
+/// most every [`RECOUNT_EVERY`], and by one poll at a time.
+#[derive(Debug)]
+struct Tally {
+    constraints: Vec<crate::space::Constraint>,
+    state: tokio::sync::Mutex<TallyState>,
+}
+
+#[derive(Debug, Default)]
+struct TallyState {
+    /// The rejected count and the time of the last count, if any.
+    counted: Option<(u64, Instant)>,
+    failed: Vec<u64>,
+}
+
+impl Tally {
+    fn new(space: &Space) -> Arc<Self> {
+        Arc::new(Self {
+            constraints: space.constraints.clone(),
+            state: tokio::sync::Mutex::new(TallyState {
+                counted: None,
+                failed: vec![0; space.constraints.len()],
+            }),
+        })
+    }
+
+    /// The counts, after `recount` (which gives the metrics of every
+    /// rejected result) when they are due; between recounts the last counts.
+    /// Once the run is `settled` nothing changes any more, so a changed
+    /// count is recounted at once.
+    async fn counts<F, Fut>(
+        &self,
+        rejected: u64,
+        settled: bool,
+        recount: F,
+    ) -> Result<Vec<ConstraintCount>, ViewerError>
+    where
+        F: FnOnce() -> Fut,
+        Fut: Future<Output = Result<Vec<Metrics>, ViewerError>>,
+    {
+        let mut st = self.state.lock().await;
+        let due = match st.counted {
+            None => true,
+            Some((n, at)) => n != rejected && (settled || at.elapsed() >= RECOUNT_EVERY),
+        };
+        if due && !self.constraints.is_empty() {
+            let mut failed = vec![0; self.constraints.len()];
+            for metrics in recount().await? {
+                for (k, c) in self.constraints.iter().enumerate() {
+                    if !metrics.get(&c.metric).is_some_and(|v| c.holds(*v)) {
+                        failed[k] += 1;
+                    }
+                }
+            }
+            st.failed = failed;
+            st.counted = Some((rejected, Instant::now()));
+        }
+        Ok(self
+            .constraints
+            .iter()
+            .zip(&st.failed)
+            .map(|(c, n)| ConstraintCount {
+                constraint: c.to_string(),
+                failed: *n,
+            })
+            .collect())
+    }
 }
 
 /// A run's survivors as the viewer reads them.
@@ -104,6 +193,7 @@ fn settled(done: u64, rejected: u64, failed: u64) -> u64 {
 pub struct StoreSource {
     store: AnyStore,
     meta: ViewMeta,
+    tally: Arc<Tally>,
 }
 
 impl StoreSource {
@@ -112,7 +202,29 @@ impl StoreSource {
         Self {
             store,
             meta: view_meta(space),
+            tally: Tally::new(space),
         }
+    }
+
+    /// The metrics of every rejected result, a page at a time.
+    async fn rejected_metrics(&self) -> Result<Vec<Metrics>, ViewerError> {
+        let mut out = vec![];
+        let mut after = None;
+        loop {
+            let page = self
+                .store
+                .results_page(after, 10_000)
+                .await
+                .map_err(unavailable)?;
+            let Some(last) = page.last() else { break };
+            after = Some(last.job_id);
+            out.extend(
+                page.into_iter()
+                    .filter(|r| r.state == crate::store::JobState::Rejected)
+                    .map(|r| r.metrics),
+            );
+        }
+        Ok(out)
     }
 
     /// The run in `store`, described by the spec recorded with it.
@@ -130,33 +242,75 @@ fn unavailable(e: impl std::fmt::Display) -> ViewerError {
     ViewerError::Unavailable(e.to_string())
 }
 
-impl SurvivorSource for StoreSource {
-    async fn meta(&self) -> Result<ViewMeta, ViewerError> {
+impl StoreSource {
+    /// The run's state, its jobs counted, and whether it is all enumerated.
+    async fn state(&self) -> Result<(RunStatus, crate::store::Counts, bool), ViewerError> {
         let counts = self.store.counts().await.map_err(unavailable)?;
         let info = self.store.run_info().await.map_err(unavailable)?;
-        let mut meta = self.meta.clone();
-        meta.status = match info {
+        let complete = info.as_ref().is_some_and(|i| i.enumeration_complete);
+        let status = match info {
             Some(i) if i.control == crate::store::RunControl::Cancelled => RunStatus::Stopped,
             Some(i) if i.enumeration_complete && counts.all_settled() => RunStatus::Finished,
             _ => RunStatus::Running,
         };
+        Ok((status, counts, complete))
+    }
+}
+
+impl SurvivorSource for StoreSource {
+    async fn meta(&self) -> Result<ViewMeta, ViewerError> {
+        let (status, _, _) = self.state().await?;
+        let mut meta = self.meta.clone();
+        meta.status = status;
         Ok(meta)
     }
 
+    async fn funnel(&self) -> Result<Funnel, ViewerError> {
+        let (status, c, complete) = self.state().await?;
+        let front = self.store.survivor_count().await.map_err(unavailable)?;
+        let constraints = self
+            .tally
+            .counts(c.rejected, status != RunStatus::Running, || {
+                self.rejected_metrics()
+            })
+            .await?;
+        Ok(Funnel {
+            status: Some(status),
+            total: c.total(),
+            enumeration_complete: complete,
+            pending: c.pending,
+            running: c.leased,
+            evaluated: c.done + c.rejected,
+            errors: c.failed,
+            rejected: c.rejected,
+            constraints,
+            dominated: c.done.saturating_sub(front),
+            front,
+        })
+    }
+
+    /// The survivors and the store's version of exactly that set, read in
+    /// one transaction.
     async fn survivors(&self) -> Result<SurvivorSet, ViewerError> {
-        let version = self.version().await?;
-        let rows = self.store.survivors().await.map_err(unavailable)?;
-        let survivors = rows
+        let read = self
+            .store
+            .versioned_survivors()
+            .await
+            .map_err(unavailable)?;
+        let survivors = read
+            .survivors
             .iter()
             .map(|r| survivor(&self.meta, r.job_id, &r.design, &r.metrics))
             .collect();
-        Ok(SurvivorSet { version, survivors })
+        Ok(SurvivorSet {
+            version: read.version,
+            survivors,
+        })
     }
 
-    /// One small query: the settled jobs counted.
+    /// One row: the counter every change of the surviving set increments.
     async fn version(&self) -> Result<u64, ViewerError> {
-        let c = self.store.counts().await.map_err(unavailable)?;
-        Ok(settled(c.done, c.rejected, c.failed))
+        self.store.survivors_version().await.map_err(unavailable)
     }
 }
 
@@ -191,11 +345,13 @@ pub fn space_from_spec(text: &str, origin: &str) -> Result<Space, ViewSourceErro
 
 /// A running seeker's survivors, read over its control service: the run's
 /// description from its spec (the `Spec` RPC), the survivors from
-/// `Survivors`, the status and the version from `Status`.
+/// `Survivors` (and the version from the ids it lists), the status from
+/// `Status`.
 #[derive(Debug, Clone)]
 pub struct SeekerSource {
     client: ControlClient,
     meta: ViewMeta,
+    tally: Arc<Tally>,
 }
 
 impl SeekerSource {
@@ -219,6 +375,7 @@ impl SeekerSource {
         Ok(Self {
             client,
             meta: view_meta(&space),
+            tally: Tally::new(&space),
         })
     }
 
@@ -231,29 +388,59 @@ impl SeekerSource {
     async fn status(&self) -> Result<proto::StatusResponse, ViewerError> {
         self.client.status().await.map_err(unavailable)
     }
+
+    /// The metrics of every rejected result, through the `Results` call.
+    async fn rejected_metrics(&self) -> Result<Vec<Metrics>, ViewerError> {
+        let all = self.client.results().await.map_err(unavailable)?;
+        Ok(all
+            .into_iter()
+            .filter(|r| r.state == crate::store::JobState::Rejected.as_str())
+            .map(|r| r.metrics.into_iter().collect())
+            .collect())
+    }
 }
 
-fn status_version(s: &proto::StatusResponse) -> u64 {
-    let c = s.counts.unwrap_or_default();
-    settled(c.done, c.rejected, c.failed)
+fn run_status(s: &proto::StatusResponse) -> RunStatus {
+    match proto::RunState::try_from(s.run_state) {
+        Ok(proto::RunState::Cancelled) => RunStatus::Stopped,
+        Ok(proto::RunState::Finished) => RunStatus::Finished,
+        _ => RunStatus::Running,
+    }
 }
 
 impl SurvivorSource for SeekerSource {
     async fn meta(&self) -> Result<ViewMeta, ViewerError> {
         let status = self.status().await?;
         let mut meta = self.meta.clone();
-        meta.status = match proto::RunState::try_from(status.run_state) {
-            Ok(proto::RunState::Cancelled) => RunStatus::Stopped,
-            Ok(proto::RunState::Finished) => RunStatus::Finished,
-            _ => RunStatus::Running,
-        };
+        meta.status = run_status(&status);
         Ok(meta)
     }
 
+    async fn funnel(&self) -> Result<Funnel, ViewerError> {
+        let status = self.status().await?;
+        let c = status.counts.unwrap_or_default();
+        let settled = run_status(&status) != RunStatus::Running;
+        let constraints = self
+            .tally
+            .counts(c.rejected, settled, || self.rejected_metrics())
+            .await?;
+        let front = status.survivors;
+        Ok(Funnel {
+            status: Some(run_status(&status)),
+            total: c.pending + c.leased + c.done + c.rejected + c.failed,
+            enumeration_complete: status.enumeration_complete,
+            pending: c.pending,
+            running: c.leased,
+            evaluated: c.done + c.rejected,
+            errors: c.failed,
+            rejected: c.rejected,
+            constraints,
+            dominated: c.done.saturating_sub(front),
+            front,
+        })
+    }
+
     async fn survivors(&self) -> Result<SurvivorSet, ViewerError> {
-        // The version is read first: a result arriving in between gives a
-        // newer set under an older version, which the next poll replaces.
-        let version = status_version(&self.status().await?);
         let reply = self.client.survivors().await.map_err(unavailable)?;
         let mut survivors = Vec::with_capacity(reply.survivors.len());
         for s in &reply.survivors {
@@ -267,12 +454,15 @@ impl SurvivorSource for SeekerSource {
             let metrics: Metrics = s.metrics.iter().map(|(k, v)| (k.clone(), *v)).collect();
             survivors.push(survivor(&self.meta, s.job_id, &design, &metrics));
         }
+        let version = ids_version(reply.survivors.iter().map(|s| &s.job_id));
         Ok(SurvivorSet { version, survivors })
     }
 
-    /// One `Status` call: the settled jobs counted.
+    /// One `Survivors` call: the control service carries no version of the
+    /// set, and only the set itself cannot go stale (see [`ids_version`]).
     async fn version(&self) -> Result<u64, ViewerError> {
-        Ok(status_version(&self.status().await?))
+        let reply = self.client.survivors().await.map_err(unavailable)?;
+        Ok(ids_version(reply.survivors.iter().map(|s| &s.job_id)))
     }
 }
 
@@ -337,6 +527,30 @@ impl SurvivorSource for RunView {
         match self {
             RunView::Store(s) => s.version().await,
             RunView::Seeker(s) => s.version().await,
+        }
+    }
+
+    async fn funnel(&self) -> Result<Funnel, ViewerError> {
+        match self {
+            RunView::Store(s) => s.funnel().await,
+            RunView::Seeker(s) => s.funnel().await,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ids_version;
+
+    #[test]
+    fn the_ids_version_tells_sets_apart_and_fits_a_double() {
+        let a = ids_version([1u64, 2, 3].iter());
+        assert_eq!(a, ids_version([1u64, 2, 3].iter()));
+        assert_ne!(a, ids_version([1u64, 2].iter()));
+        assert_ne!(a, ids_version([1u64, 3, 2].iter()));
+        assert_ne!(ids_version([].iter()), ids_version([0u64].iter()));
+        for v in [a, ids_version([u64::MAX].iter())] {
+            assert!(v < 1 << 53, "{v}");
         }
     }
 }

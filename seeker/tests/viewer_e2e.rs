@@ -155,7 +155,7 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
     )
     .await;
     let tip = js(&c, "return document.querySelector('.plot-tip').textContent").await;
-    assert_eq!(tip, "id 1\nfuel_gal 10\ntop_speed_mph 50");
+    assert_eq!(tip, "id 1\nFuel [gal]: 10\nTop speed [mph]: 50");
 
     // Brush in plot 1 (fuel vs top speed): the box between grid lines holds
     // fuel 13..=17 gal by top speed 53..=57 mph, 5 x 5 = 25 grid points,
@@ -383,7 +383,7 @@ async fn lasso_and_histogram_brushing_select_what_they_cover() {
 
     // Lasso a region in plot 1, picked with the page's own mode button.
     c.execute(
-        "document.querySelector('.modebar-btn[data-val=\"lasso\"]').click(); return null",
+        "document.getElementById('mode-lasso').click(); return null",
         vec![],
     )
     .await
@@ -445,7 +445,7 @@ async fn lasso_and_histogram_brushing_select_what_they_cover() {
     let bin = |m: f64| ((m - start) / size).floor();
     js(&c, "window.seekerViewer.newSelection('mass'); return null").await;
     c.execute(
-        "document.querySelector('.modebar-btn[data-val=\"select\"]').click(); return null",
+        "document.getElementById('mode-select').click(); return null",
         vec![],
     )
     .await

@@ -2,7 +2,7 @@
 //! on port 0 holding a run of the FMTV space, results arriving through the
 //! worker service, and the viewer reading it over the control service. The
 //! HTTP API returns exactly the survivors the database holds, describes the
-//! run as the space does, changes its version as results arrive, and every
+//! run as the space does, changes its version as the set changes, and every
 //! failure (unreachable seeker, refused token, a spec that is not a space's,
 //! a seeker gone away) is a clear error. `seeker view --db` alone describes
 //! the run by the spec recorded in the database, the same way.
@@ -329,18 +329,19 @@ async fn the_viewer_of_a_running_seeker_shows_exactly_its_survivors_live() {
         .collect();
     assert!(vars.contains(&"storage_type") && vars.contains(&"cell_resistance_ohm"));
 
-    // Nothing evaluated yet: no survivors, version 0.
+    // Nothing evaluated yet: no survivors.
     let body = api(viewer.addr, "/api/survivors").await.json();
-    assert_eq!(body["version"], 0);
+    let v0 = body["version"].as_u64().expect("version");
     assert_eq!(body["survivors"].as_array().map(Vec::len), Some(0));
 
     // 30 results: the 20 whose id is not a multiple of 3 survive.
     assert_eq!(complete(&seeker, 30).await, (0..30).collect::<Vec<_>>());
-    let reply = api(viewer.addr, "/api/survivors?since=0").await;
+    let reply = api(viewer.addr, &format!("/api/survivors?since={v0}")).await;
     assert_eq!(reply.status, 200);
     let body = reply.json();
-    assert_eq!(body["version"], 30);
-    assert_eq!(reply.header("etag"), Some("\"30\""));
+    let v30 = body["version"].as_u64().expect("version");
+    assert_ne!(v30, v0);
+    assert_eq!(reply.header("etag"), Some(format!("\"{v30}\"").as_str()));
     let db = seeker.core.store().survivors().await.expect("db survivors");
     assert_eq!(db.len(), 20);
     assert_same_survivors(&body, &db);
@@ -356,7 +357,7 @@ async fn the_viewer_of_a_running_seeker_shows_exactly_its_survivors_live() {
                 .expect("var")]
             .is_null())
     );
-    let same = api(viewer.addr, "/api/survivors?since=30").await;
+    let same = api(viewer.addr, &format!("/api/survivors?since={v30}")).await;
     assert_eq!(same.status, 304);
 
     // The CSV holds the same survivors.
@@ -371,10 +372,11 @@ async fn the_viewer_of_a_running_seeker_shows_exactly_its_survivors_live() {
     // The last 10 arrive: 31, 32, 34, 35, 37 and 38 enter, 1 and 2 leave,
     // under a new version; the run is finished.
     complete(&seeker, 10).await;
-    let reply = api(viewer.addr, "/api/survivors?since=30").await;
+    let reply = api(viewer.addr, &format!("/api/survivors?since={v30}")).await;
     assert_eq!(reply.status, 200);
     let body = reply.json();
-    assert_eq!(body["version"], 40);
+    let v40 = body["version"].as_u64().expect("version");
+    assert_ne!(v40, v30);
     let db = seeker.core.store().survivors().await.expect("db survivors");
     assert_eq!(db.len(), 20 + 6 - 2);
     assert!(db.iter().all(|r| r.job_id != 1 && r.job_id != 2));
@@ -391,7 +393,7 @@ async fn the_viewer_of_a_running_seeker_shows_exactly_its_survivors_live() {
     // The seeker goes away: the API says why with 503, it does not hang or
     // answer with stale data.
     seeker.stop().await;
-    let r = api(viewer.addr, "/api/survivors?since=40").await;
+    let r = api(viewer.addr, &format!("/api/survivors?since={v40}")).await;
     assert_eq!(r.status, 503);
     let msg = r.json()["error"].as_str().unwrap_or("").to_string();
     assert!(msg.contains("cannot reach the seeker at http://"), "{msg}");

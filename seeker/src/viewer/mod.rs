@@ -26,13 +26,19 @@
 //! - `GET /api/survivors` — `{"version": V, "variables": [names], "metrics":
 //!   [names], "survivors": [{"id": u64, "design": [number|string, ...],
 //!   "metrics": [number|null, ...]}]}`; `design` and `metrics` are in the order
-//!   of the name lists. A metric that is not finite is `null`. The response
+//!   of the name lists. A metric that is not finite is `null`. `V` names
+//!   exactly the set it comes with and changes with every change of it (see
+//!   [`SurvivorSource::survivors`]). The response
 //!   carries `ETag: "V"`; a request with `If-None-Match: "V"` or `?since=V`
 //!   for the current version gets `304 Not Modified` with no body, so a page
 //!   or notebook can poll cheaply.
 //! - `GET /api/survivors.csv` — the same survivors as CSV: a header
 //!   `id,<variables>,<metrics>` and one row per survivor; a non-finite metric
 //!   is an empty field.
+//! - `GET /api/funnel` — how the run's jobs went: `{"status", "total",
+//!   "enumeration_complete", "pending", "running", "evaluated", "errors",
+//!   "rejected", "constraints": [{"constraint", "failed"}], "dominated",
+//!   "front"}` (see [`Funnel`]); the page shows it with the run's progress.
 //! - `GET /` — the page (`?poll=MS` sets how often it polls, default 2000);
 //!   `GET /assets/NAME` — its assets: `app.css`, `plotly.min.js` and the
 //!   modules listed in [`ASSETS`]. Each carries a strong `ETag` (from its
@@ -125,6 +131,8 @@ pub static ASSETS: &[Asset] = &[
     asset!(module "table.js"),
     asset!(module "controls.js"),
     asset!(module "api.js"),
+    asset!(module "modes.js"),
+    asset!(module "funnel.js"),
 ];
 
 /// The entity tag of each of [`ASSETS`], in the same order: the first half
@@ -252,19 +260,74 @@ pub struct SurvivorSet {
     pub survivors: Vec<Survivor>,
 }
 
+/// How many jobs of the run went which way: the funnel from the candidates
+/// to the survivors (evaluated, failed each constraint, dominated, on the
+/// front), and the progress of the run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Funnel {
+    /// The run's state, as in [`ViewMeta::status`].
+    pub status: Option<RunStatus>,
+    /// Jobs in the table.
+    pub total: u64,
+    /// Whether every candidate is in the table (else `total` still grows).
+    pub enumeration_complete: bool,
+    /// Waiting to be leased.
+    pub pending: u64,
+    /// Held by workers now.
+    pub running: u64,
+    /// Evaluated: feasible or rejected by a constraint.
+    pub evaluated: u64,
+    /// Failed to evaluate on every attempt.
+    pub errors: u64,
+    /// Evaluated and rejected by at least one constraint.
+    pub rejected: u64,
+    /// Each constraint with how many of the rejected designs violate it (a
+    /// design may violate several), in the space's order.
+    pub constraints: Vec<ConstraintCount>,
+    /// Feasible but dominated by another feasible design.
+    pub dominated: u64,
+    /// On the Pareto front: the survivors.
+    pub front: u64,
+}
+
+/// One constraint of the space and the rejected designs that violate it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConstraintCount {
+    /// As the space states it: `grade60.can_move == 1`.
+    pub constraint: String,
+    /// Rejected designs that violate it (counted at most every 10 s).
+    pub failed: u64,
+}
+
 /// Where the viewer reads the survivors from. The coordinator's store
 /// implements it; [`MemorySource`] is the in-memory implementation.
 pub trait SurvivorSource: Send + Sync + 'static {
     /// Describes the run: design variables, metrics and status.
     fn meta(&self) -> impl Future<Output = Result<ViewMeta, ViewerError>> + Send;
 
-    /// The current survivors and the version of the set.
+    /// The current survivors and the version of exactly that set: two
+    /// reads under one version must hold the same survivors, or a client
+    /// that polls with the version it has would keep an old set for good.
     fn survivors(&self) -> impl Future<Output = Result<SurvivorSet, ViewerError>> + Send;
 
     /// The current version alone, so that polling for changes is cheap. The
     /// default reads the whole set; a store should override it.
     fn version(&self) -> impl Future<Output = Result<u64, ViewerError>> + Send {
         async { Ok(self.survivors().await?.version) }
+    }
+
+    /// The run's funnel. The default knows only the survivors: every one is
+    /// evaluated and on the front.
+    fn funnel(&self) -> impl Future<Output = Result<Funnel, ViewerError>> + Send {
+        async {
+            let n = self.survivors().await?.survivors.len() as u64;
+            Ok(Funnel {
+                total: n,
+                evaluated: n,
+                front: n,
+                ..Funnel::default()
+            })
+        }
     }
 }
 
@@ -278,6 +341,9 @@ impl<T: SurvivorSource> SurvivorSource for Arc<T> {
     fn version(&self) -> impl Future<Output = Result<u64, ViewerError>> + Send {
         (**self).version()
     }
+    fn funnel(&self) -> impl Future<Output = Result<Funnel, ViewerError>> + Send {
+        (**self).funnel()
+    }
 }
 
 #[derive(Debug)]
@@ -286,6 +352,8 @@ struct MemoryInner {
     version: u64,
     /// In insertion order; ids are unique.
     survivors: Vec<Survivor>,
+    /// Set by `set_funnel`; otherwise the trait's default answers.
+    funnel: Option<Funnel>,
 }
 
 /// An in-memory survivor source that can be changed while it is served:
@@ -303,6 +371,7 @@ impl MemorySource {
                 meta,
                 version: 0,
                 survivors: Vec::new(),
+                funnel: None,
             })),
         }
     }
@@ -371,6 +440,11 @@ impl MemorySource {
         self.write(|m| m.meta.status = status);
     }
 
+    /// Sets the funnel the source reports (its `status` is the meta's).
+    pub fn set_funnel(&self, funnel: Funnel) {
+        self.write(|m| m.funnel = Some(funnel));
+    }
+
     /// The current version.
     pub fn current_version(&self) -> u64 {
         self.read(|m| m.version)
@@ -419,6 +493,23 @@ impl SurvivorSource for MemorySource {
         let v = self.current_version();
         async move { Ok(v) }
     }
+
+    fn funnel(&self) -> impl Future<Output = Result<Funnel, ViewerError>> + Send {
+        let (set, status, n) = self.read(|m| (m.funnel.clone(), m.meta.status, m.survivors.len()));
+        let n = n as u64;
+        let funnel = set.unwrap_or(Funnel {
+            total: n,
+            evaluated: n,
+            front: n,
+            ..Funnel::default()
+        });
+        async move {
+            Ok(Funnel {
+                status: Some(status),
+                ..funnel
+            })
+        }
+    }
 }
 
 fn finite_or_null<S: serde::Serializer>(values: &[f64], s: S) -> Result<S::Ok, S::Error> {
@@ -459,6 +550,7 @@ pub fn router<S: SurvivorSource>(source: S, token: Option<String>) -> Router {
         .route("/api/meta", get(api_meta::<S>))
         .route("/api/survivors", get(api_survivors::<S>))
         .route("/api/survivors.csv", get(api_survivors_csv::<S>))
+        .route("/api/funnel", get(api_funnel::<S>))
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(middleware::from_fn_with_state(
@@ -747,6 +839,16 @@ async fn api_meta<S: SurvivorSource>(State(app): State<Arc<App<S>>>, req: Reques
     }
     match app.source.meta().await {
         Ok(meta) => ([(header::CACHE_CONTROL, "no-store")], axum::Json(meta)).into_response(),
+        Err(e) => source_error(e),
+    }
+}
+
+async fn api_funnel<S: SurvivorSource>(State(app): State<Arc<App<S>>>, req: Request) -> Response {
+    if let Err(resp) = parse_query::<PageQuery>(req.uri()) {
+        return resp;
+    }
+    match app.source.funnel().await {
+        Ok(f) => ([(header::CACHE_CONTROL, "no-store")], axum::Json(f)).into_response(),
         Err(e) => source_error(e),
     }
 }

@@ -164,6 +164,14 @@ pub async fn axis_map(c: &Client, plot: usize) -> [f64; 4] {
 /// pixels), and waits for the page to render the selection it makes.
 pub async fn drag(c: &Client, path: &[(f64, f64)]) {
     let before = js(c, "return window.seekerViewer.renders").await;
+    drag_only(c, path).await;
+    wait_for(c, &format!("window.seekerViewer.renders > {before}"), 120).await;
+}
+
+/// Moves the mouse with the left button down through `path` (screen
+/// pixels) and returns when the button is up, waiting for nothing in the
+/// page: for a zoom or pan, which renders no selection.
+pub async fn drag_only(c: &Client, path: &[(f64, f64)]) {
     let mut mouse = MouseActions::new("mouse".into())
         .then(PointerAction::MoveTo {
             duration: None,
@@ -185,5 +193,4 @@ pub async fn drag(c: &Client, path: &[(f64, f64)]) {
     });
     c.perform_actions(mouse).await.expect("mouse drag");
     c.release_actions().await.expect("release");
-    wait_for(c, &format!("window.seekerViewer.renders > {before}"), 120).await;
 }

@@ -11,7 +11,8 @@ use std::net::SocketAddr;
 use http_body_util::{BodyExt, Empty};
 use hyper::body::Bytes;
 use seeker::viewer::{
-    DesignValue, MemorySource, MetricInfo, RunStatus, Sense, Survivor, VariableInfo, ViewMeta,
+    DesignValue, MemorySource, MetricInfo, RunStatus, Sense, Survivor, SurvivorSource,
+    VariableInfo, ViewMeta,
 };
 use tokio::sync::oneshot;
 
@@ -121,7 +122,8 @@ impl Drop for Server {
     }
 }
 
-pub async fn start(source: MemorySource, token: Option<&str>) -> Server {
+/// Serves the viewer over `source` on a free port.
+pub async fn start<S: SurvivorSource>(source: S, token: Option<&str>) -> Server {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
         .await
         .expect("bind");

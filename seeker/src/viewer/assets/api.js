@@ -9,6 +9,7 @@ import { newSelection, layerState, members, memberCount, setActiveIds } from './
 import { undo, redo, goTo, narrowToSelection, narrowToIntersection, addConstraint } from './narrowing.js';
 import { renderTable, csv } from './table.js';
 import { layoutChanged } from './controls.js';
+import { setDragmode, resetAxes } from './modes.js';
 
 export function installApi() {
   window.seekerViewer = {
@@ -20,6 +21,12 @@ export function installApi() {
     get brushes() { return S.brushes; },
     get lastBrush() { return S.lastBrush && Object.assign({}, S.lastBrush); },
     get polls() { return S.polls; },
+    get dragmode() { return S.dragmode; },
+    get status() { return S.status; },
+    get funnel() { return S.funnel && JSON.parse(JSON.stringify(S.funnel)); },
+    get pollingStopped() { return S.pollingStopped; },
+    setDragmode,
+    resetAxes,
     get timings() { return Object.assign({}, S.timings); },
     // Figures built, and highlight redraws while a brush was dragged.
     get figures() { return S.figures; },

@@ -1,7 +1,6 @@
 // What the pointer does in the plots: box and lasso brushing (with the
-// highlights following a drag), timing a brush, the drag mode shared by all
-// rows, a zoom or pan copied to the points figure, and the hover label of
-// the scatter plots.
+// highlights following a drag), timing a brush, a zoom or pan copied to the
+// points figure, and the hover label of the scatter plots.
 
 import { S, value } from './state.js';
 import { fmt } from './dom.js';
@@ -140,20 +139,7 @@ export function bindPlotEvents(gd, r) {
     preview = null;
     setActiveIds([]);
   });
-  gd.on('plotly_relayout', (ev) => {
-    // The box or lasso mode chosen in one row's mode bar holds for all rows.
-    if (ev && (ev.dragmode === 'select' || ev.dragmode === 'lasso') && ev.dragmode !== S.dragmode) {
-      S.dragmode = ev.dragmode;
-      const { rows } = gridShape();
-      for (let k = 0; k < rows; k++) {
-        const top = figureOf(k);
-        if (k !== r && top && top._fullLayout && top._fullLayout.dragmode !== S.dragmode) {
-          Plotly.relayout(top, { dragmode: S.dragmode });
-        }
-      }
-    }
-    followRanges(r);
-  });
+  gd.on('plotly_relayout', () => followRanges(r));
   gd.on('plotly_afterplot', () => drawOverlay(r));
   gd.addEventListener('mousemove', (ev) => hover(r, ev));
   gd.addEventListener('mouseleave', () => { parts(r).tip.style.display = 'none'; });
@@ -189,8 +175,8 @@ function hover(r, ev) {
   }
   if (!best) { p.tip.style.display = 'none'; return; }
   const s = S.candidates[best.g.idx[best.k]];
-  const show = (axis) => fmt(value(s, axis.col));
-  p.tip.textContent = 'id ' + s.id + '\n' + best.g.p.x + ' ' + show(best.g.xa) + '\n' + best.g.p.y + ' ' + show(best.g.ya);
+  const show = (axis) => axis.col.label + ': ' + fmt(value(s, axis.col));
+  p.tip.textContent = 'id ' + s.id + '\n' + show(best.g.xa) + '\n' + show(best.g.ya);
   p.tip.style.left = (mx + 12) + 'px';
   p.tip.style.top = (my + 12) + 'px';
   p.tip.style.display = 'block';

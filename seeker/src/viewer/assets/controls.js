@@ -2,7 +2,7 @@
 // selections, the narrowing history and the constraint form, and what each
 // button and field does.
 
-import { S, GOLD, plotColumns, value, update } from './state.js';
+import { S, GOLD, columnGroups, plotColumns, naturalFlip, value, update } from './state.js';
 import { $, el, options, showError } from './dom.js';
 import { writeHash, layoutFromHash } from './layout.js';
 import { renderPlots } from './plots.js';
@@ -19,17 +19,20 @@ export function layoutChanged() {
 export function renderControls() {
   const box = $('plot-controls');
   box.innerHTML = '';
-  const cols = plotColumns();
+  const groups = columnGroups();
+  // A column picked for an axis is drawn with a criterion's better end
+  // first (left, or down), whichever column it is.
+  const natural = (name) => naturalFlip(S.colByName.get(name));
   S.layout.plots.forEach((p, i) => {
     const row = el('div', { className: 'plot-ctl' }, [el('b', {}, ['#' + (i + 1) + ' '])]);
-    const xs = el('select', { title: 'x axis' });
-    options(xs, cols, p.x);
-    xs.onchange = () => { p.x = xs.value; layoutChanged(); };
+    const xs = el('select', { title: 'x axis', className: 'axis-x' });
+    options(xs, groups, p.x);
+    xs.onchange = () => { p.x = xs.value; p.flipX = natural(p.x); layoutChanged(); };
     row.appendChild(xs);
     if (p.type === 'scatter') {
-      const ys = el('select', { title: 'y axis' });
-      options(ys, cols, p.y);
-      ys.onchange = () => { p.y = ys.value; layoutChanged(); };
+      const ys = el('select', { title: 'y axis', className: 'axis-y' });
+      options(ys, groups, p.y);
+      ys.onchange = () => { p.y = ys.value; p.flipY = natural(p.y); layoutChanged(); };
       row.appendChild(el('span', {}, [' vs ']));
       row.appendChild(ys);
       for (const k of ['flipX', 'flipY']) {
@@ -119,7 +122,11 @@ export function renderCounts() {
 export function bindControls() {
   $('add-scatter').onclick = () => {
     const c = plotColumns();
-    if (c.length) { S.layout.plots.push({ type: 'scatter', x: c[0].name, y: c[Math.min(1, c.length - 1)].name, flipX: false, flipY: false }); layoutChanged(); }
+    if (!c.length) return;
+    const x = c[0];
+    const y = c[Math.min(1, c.length - 1)];
+    S.layout.plots.push({ type: 'scatter', x: x.name, y: y.name, flipX: naturalFlip(x), flipY: naturalFlip(y) });
+    layoutChanged();
   };
   $('add-hist').onclick = () => {
     const c = plotColumns();

@@ -7,14 +7,22 @@ export function showError(msg) {
   $('error').textContent = msg || '';
 }
 
-export function options(select, cols, current) {
+// Fills `select` with `groups` of columns ([title, columns] pairs), each
+// shown by its label, with `current` chosen.
+export function options(select, groups, current) {
   select.innerHTML = '';
-  for (const c of cols) {
-    const o = document.createElement('option');
-    o.value = c.name;
-    o.textContent = c.name;
-    if (c.name === current) o.selected = true;
-    select.appendChild(o);
+  for (const [title, cols] of groups) {
+    const g = document.createElement('optgroup');
+    g.label = title;
+    for (const c of cols) {
+      const o = document.createElement('option');
+      o.value = c.name;
+      o.textContent = c.label || c.name;
+      o.title = c.name;
+      if (c.name === current) o.selected = true;
+      g.appendChild(o);
+    }
+    select.appendChild(g);
   }
 }
 

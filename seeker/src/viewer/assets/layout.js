@@ -2,7 +2,7 @@
 // the default one for a run, checking one that comes from outside, and
 // keeping it in the URL hash so that a view can be shared.
 
-import { S, plotColumns } from './state.js';
+import { S, plotColumns, naturalFlip } from './state.js';
 import { showError } from './dom.js';
 
 export function defaultLayout() {
@@ -21,9 +21,10 @@ export function defaultLayout() {
   return { cols: 2, plots };
 }
 
+// Better to the left and down: a criterion to maximise is drawn with its
+// axis flipped.
 function scatterSpec(x, y) {
-  // "Good" to the left: a criterion to maximise is drawn with its axis flipped.
-  return { type: 'scatter', x: x.name, y: y.name, flipX: x.sense === 'max', flipY: false };
+  return { type: 'scatter', x: x.name, y: y.name, flipX: naturalFlip(x), flipY: naturalFlip(y) };
 }
 
 export function validLayout(l) {
@@ -33,7 +34,10 @@ export function validLayout(l) {
     if (!p || !S.colByName.has(p.x)) continue;
     if (p.type === 'hist') plots.push({ type: 'hist', x: p.x });
     else if (p.type === 'scatter' && S.colByName.has(p.y)) {
-      plots.push({ type: 'scatter', x: p.x, y: p.y, flipX: !!p.flipX, flipY: !!p.flipY });
+      // A layout that does not say how an axis runs gets the criterion's
+      // better end first.
+      const flip = (v, col) => (v === undefined ? naturalFlip(S.colByName.get(col)) : !!v);
+      plots.push({ type: 'scatter', x: p.x, y: p.y, flipX: flip(p.flipX, p.x), flipY: flip(p.flipY, p.y) });
     }
   }
   const cols = Math.min(6, Math.max(1, Math.round(Number(l.cols) || 2)));

@@ -7,9 +7,10 @@
 // module owns the first load and the redraw that every change asks for, and
 // starts the rest.
 
-import { S, setRedraw, columnsFrom, plotColumns } from './state.js';
+import { S, setRedraw, columnsFrom, columnGroups } from './state.js';
 import { $, showError, options } from './dom.js';
-import { getJson, setData, poll, pollMs } from './transport.js';
+import { getJson, setData, poll, pollMs, pollFunnel } from './transport.js';
+import { showStatus } from './funnel.js';
 import { defaultLayout, layoutFromHash, writeHash } from './layout.js';
 import { computeCandidates } from './narrowing.js';
 import { newSelection } from './selections.js';
@@ -17,6 +18,7 @@ import { renderPlots } from './plots.js';
 import { scheduleTable } from './table.js';
 import { renderControls, renderConstraintInputs, renderCounts, bindControls } from './controls.js';
 import { installApi } from './api.js';
+import { bindModes } from './modes.js';
 
 // Brings the page up to date with the state. The plots come first: the
 // table waits two frames, until the highlights of a brush have been
@@ -41,13 +43,14 @@ async function start() {
     S.cols = columnsFrom(meta);
     S.colByName = new Map(S.cols.map((c) => [c.name, c]));
     $('run').textContent = meta.run;
-    $('status').textContent = meta.status;
+    showStatus(meta.status, false);
     setData(await getJson('api/survivors'));
+    await pollFunnel();
     S.timings.fetch = performance.now() - t0;
     S.layout = layoutFromHash() || defaultLayout();
     writeHash();
     newSelection();
-    options($('constraint-column'), plotColumns(), null);
+    options($('constraint-column'), columnGroups(), null);
     renderConstraintInputs();
     S.timings.beforeRender = performance.now() - t0;
     await update();
@@ -63,4 +66,5 @@ async function start() {
 setRedraw(update);
 installApi();
 bindControls();
+bindModes();
 start();

@@ -10,7 +10,7 @@
 //   intersection in gold, drawn by overlay.js straight into the
 //   canvas' pixels;
 // - on top, the axes and the interaction (box and lasso selection, zoom,
-//   pan, the mode bar) with no WebGL trace, only invisible histogram bars
+//   pan, in the mode modes.js sets) with no WebGL trace, only invisible histogram bars
 //   for their hover labels and bar selection.
 //
 // So a brush never redraws a WebGL trace. Plotly redraws every WebGL trace
@@ -23,7 +23,7 @@
 // same explicit axis ranges, which the top one owns: a zoom or pan there
 // is copied to the points below.
 
-import { S, value } from './state.js';
+import { S, value, betterFirst } from './state.js';
 import { $ } from './dom.js';
 import { axisIds, gridShape, rowBox, parts, glPixelRatio } from './grid.js';
 import { drawOverlay } from './overlay.js';
@@ -105,7 +105,7 @@ function spanOf(values, categories, flip) {
   return flip ? [hi, lo] : [lo, hi];
 }
 
-function rangesOf(g) {
+export function rangesOf(g) {
   if (g.type === 'scatter') {
     return { x: spanOf(g.x, g.xa.categories, g.p.flipX), y: spanOf(g.y, g.ya.categories, g.p.flipY) };
   }
@@ -117,6 +117,15 @@ function categoryTicks(axis) {
   return axis && axis.categories
     ? { tickmode: 'array', tickvals: axis.categories.map((_, k) => k), ticktext: axis.categories }
     : {};
+}
+
+// An axis' title: the column's label with its unit and, for a criterion,
+// which way is better. The mark's triangle points along the axis (a y
+// title is turned a quarter left, so there "◀" points down).
+export function axisTitle(col, flip) {
+  const first = betterFirst(col, flip);
+  if (first === null) return col.label;
+  return first ? col.label + '  ◀ better' : col.label + '  better ▶';
 }
 
 // The two figures of row r: `top` with the axes and the interaction,
@@ -156,9 +165,9 @@ function rowFigures(r, cols) {
     // figure's margin) for its y axis' ticks and title.
     const left = c === 0 ? 0 : 0.16 / cols;
     const domain = [c / cols + left, (c + 1) / cols - 0.02 / cols];
-    const yTitle = p.type === 'scatter' ? p.y : 'count';
+    const yTitle = p.type === 'scatter' ? axisTitle(g.ya.col, p.flipY) : 'count';
     upper[ax.xKey] = Object.assign({
-      domain, anchor: ax.y, title: { text: p.x }, range: range.x, autorange: false,
+      domain, anchor: ax.y, title: { text: axisTitle(g.xa.col, p.type === 'scatter' && p.flipX) }, range: range.x, autorange: false,
       showgrid: false, zeroline: false, uirevision: p.x + (p.flipX ? '-r' : ''),
     }, categoryTicks(g.xa));
     upper[ax.yKey] = Object.assign({
@@ -208,13 +217,11 @@ export function renderPlots() {
   // WebGL drawn at the screen's own pixel ratio, not plotly's default of
   // 2: on an ordinary screen that is a quarter of the pixels to draw.
   const ratio = glPixelRatio();
+  // The page's own toolbar (modes.js) sets the drag mode of every figure
+  // and resets the axes, so plotly's mode bar is not shown.
   const topConfig = {
     responsive: true,
-    displaylogo: false,
-    modeBarButtonsToAdd: ['select2d', 'lasso2d'],
-    // The top figure has no data of its own to autoscale to: resetting
-    // goes back to the ranges of the candidates.
-    modeBarButtonsToRemove: ['autoScale2d'],
+    displayModeBar: false,
     doubleClick: 'reset',
   };
   const pointsConfig = { responsive: true, staticPlot: true, plotGlPixelRatio: ratio };

@@ -43,6 +43,12 @@ export const S = {
   lastBrush: null,
   polls: 0,
   timings: {},
+  // The run's state as last read, its funnel, since when the server has
+  // not answered, and whether polling has ended with the run.
+  status: null,
+  funnel: null,
+  silentSince: null,
+  pollingStopped: false,
 };
 
 // The modules that change the state ask for a redraw through `update`, which
@@ -65,10 +71,50 @@ export function update() {
 export function columnsFrom(meta) {
   const cols = [{ name: 'id', unit: '', kind: 'id', textual: false, sense: null, index: -1 }];
   meta.variables.forEach((v, i) =>
-    cols.push({ name: v.name, unit: v.unit, kind: 'variable', textual: v.textual, sense: null, index: i }));
+    cols.push({ name: v.name, unit: v.unit, kind: 'variable', textual: v.textual, sense: null, index: i, description: v.description || '' }));
   meta.metrics.forEach((m, i) =>
-    cols.push({ name: m.name, unit: m.unit, kind: 'metric', textual: false, sense: m.sense, index: i }));
+    cols.push({ name: m.name, unit: m.unit, kind: 'metric', textual: false, sense: m.sense, index: i, description: '' }));
+  for (const c of cols) c.label = labelOf(c);
   return cols;
+}
+
+// The unit as it is printed after a label; none for a pure number.
+export function unitText(unit) {
+  return unit && unit !== '-' ? ' [' + unit + ']' : '';
+}
+
+// The unit suffixes metric names carry (`fuel_gal`, `top_speed_mph`), which
+// the label states as its unit instead.
+const NAME_UNITS = ['_gal_per_h', '_pct', '_gal', '_mph', '_kg', '_kwh', '_mi', '_kw', '_hp', '_nm', '_ohm', '_s', '_m'];
+
+function sentence(text) {
+  return text ? text.charAt(0).toUpperCase() + text.slice(1) : text;
+}
+
+// What a column is, for people: a variable's description, a metric's name
+// in words with its test (`on_road.equivalent_fuel_gal` is "Equivalent fuel,
+// on_road"), each with its unit.
+function labelOf(c) {
+  if (c.kind === 'id') return 'id';
+  if (c.kind === 'variable') return sentence(c.description || c.name.replace(/_/g, ' ')) + unitText(c.unit);
+  const dot = c.name.indexOf('.');
+  const test = dot >= 0 ? c.name.slice(0, dot) : '';
+  let metric = dot >= 0 ? c.name.slice(dot + 1) : c.name;
+  const suffix = NAME_UNITS.find((u) => metric.endsWith(u) && metric.length > u.length);
+  if (suffix) metric = metric.slice(0, -suffix.length);
+  return sentence(metric.replace(/_/g, ' ')) + (test ? ', ' + test : '') + unitText(c.unit);
+}
+
+// Whether an axis of column `col` drawn with `flip` has its better end at
+// the start (left or bottom): null for a column that is not a criterion.
+export function betterFirst(col, flip) {
+  if (!col || !col.sense) return null;
+  return (col.sense === 'min') !== !!flip;
+}
+
+// The flip that puts a criterion's better end first; none for other columns.
+export function naturalFlip(col) {
+  return !!col && col.sense === 'max';
 }
 
 export function value(s, col) {
@@ -77,6 +123,20 @@ export function value(s, col) {
   return v === undefined ? null : v;
 }
 
+// The columns a plot can show: the criteria first, in the space's order,
+// then the design variables, then the other metrics.
 export function plotColumns() {
-  return S.cols.filter((c) => c.kind !== 'id');
+  const crit = S.cols.filter((c) => c.kind === 'metric' && c.sense);
+  const vars = S.cols.filter((c) => c.kind === 'variable');
+  const rest = S.cols.filter((c) => c.kind === 'metric' && !c.sense);
+  return crit.concat(vars, rest);
+}
+
+// The same columns in the groups a drop-down shows them in.
+export function columnGroups() {
+  return [
+    ['Criteria', S.cols.filter((c) => c.kind === 'metric' && c.sense)],
+    ['Design variables', S.cols.filter((c) => c.kind === 'variable')],
+    ['Other metrics', S.cols.filter((c) => c.kind === 'metric' && !c.sense)],
+  ].filter(([, cols]) => cols.length > 0);
 }

@@ -1,8 +1,10 @@
 // Talking to the server: the JSON API's requests with the page's token, and
-// the polling that brings in new and evicted survivors.
+// the polling that brings in new and evicted survivors, the run's state and
+// its funnel.
 
 import { S, update } from './state.js';
-import { showError, $ } from './dom.js';
+import { showError } from './dom.js';
+import { renderFunnel, showStatus } from './funnel.js';
 
 const params = new URLSearchParams(location.search);
 
@@ -30,12 +32,25 @@ export function setData(body) {
   S.candRev += 1;
 }
 
+// Reads the funnel; a source that cannot give one leaves the panel as it is.
+export async function pollFunnel() {
+  const f = await getJson('api/funnel');
+  if (f) renderFunnel(f);
+  return f;
+}
+
+// One round of polling: the run's state, its survivors when they changed,
+// and the funnel. Once the run has finished and the page holds its last
+// survivors, polling stops. A server that stops answering after the run
+// ended (`seeker start` exits when its run is done) is the end of the run,
+// said so, not an error; while the run goes on it is an error, and the page
+// keeps trying.
 export async function poll() {
   try {
     const meta = await getJson('api/meta');
     if (meta) {
       S.meta = meta;
-      $('status').textContent = meta.status;
+      showStatus(meta.status, false);
     }
     const body = await getJson('api/survivors?since=' + encodeURIComponent(S.version));
     S.polls += 1;
@@ -43,9 +58,22 @@ export async function poll() {
       setData(body);
       await update();
     }
+    await pollFunnel();
     showError('');
+    S.silentSince = null;
+    if (meta && meta.status === 'finished' && !body) {
+      S.pollingStopped = true;
+      return;
+    }
   } catch (e) {
-    showError(e.message);
+    if (S.status === 'finished' || S.status === 'stopped') {
+      showStatus(S.status, true);
+      showError('');
+      S.pollingStopped = true;
+      return;
+    }
+    if (!S.silentSince) S.silentSince = new Date();
+    showError('the seeker is not answering (since ' + S.silentSince.toLocaleTimeString() + '; still trying): ' + e.message);
   }
   setTimeout(poll, pollMs);
 }

@@ -1,0 +1,477 @@
+//! The viewer page as an engineer uses it (issue #17), in headless Chromium
+//! driven over WebDriver: the drag mode is always at hand and a zoom or pan
+//! never traps the selection; the run's funnel and progress are shown and
+//! its end is said as such, not as an error.
+//!
+//! Needs Debian's `chromium` and `chromium-driver` packages; without them the
+//! tests fail and say so (CI installs them).
+
+mod viewer_common;
+
+use fantoccini::{Client, Locator};
+use seeker::viewer::{ConstraintCount, Funnel};
+use serde_json::{Value, json};
+use viewer_common::browser::*;
+use viewer_common::*;
+
+/// One browser at a time: the machine is small.
+static ONE_BROWSER: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
+async fn click(c: &Client, id: &str) {
+    c.find(Locator::Id(id))
+        .await
+        .unwrap_or_else(|e| panic!("no #{id} on the page: {e}"))
+        .click()
+        .await
+        .unwrap_or_else(|e| panic!("#{id} cannot be clicked: {e}"));
+}
+
+async fn ranges(c: &Client, plot: usize) -> Value {
+    js(c, &format!("return window.seekerViewer.axisRanges({plot})")).await
+}
+
+/// The screen points of data points (x0, y0) and (x1, y1) of plot `plot`.
+async fn screen(c: &Client, plot: usize, p: [(f64, f64); 2]) -> [(f64, f64); 2] {
+    let [ox, kx, oy, ky] = axis_map(c, plot).await;
+    p.map(|(x, y)| ((ox + kx * x).round(), (oy + ky * y).round()))
+}
+
+fn mid(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    ((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0)
+}
+
+/// A page of `n` survivors with `layout` in its URL, ready.
+async fn open(c: &Client, server: &Server, layout: &Value) {
+    let hash = urlencode(&layout.to_string());
+    c.goto(&server.url(&format!("/?poll=200#layout={hash}")))
+        .await
+        .expect("open the page");
+    wait_for(c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+}
+
+fn urlencode(s: &str) -> String {
+    s.bytes()
+        .map(|b| {
+            if b.is_ascii_alphanumeric() {
+                (b as char).to_string()
+            } else {
+                format!("%{b:02X}")
+            }
+        })
+        .collect()
+}
+
+/// Four scatter plots in two rows, no histogram: the layout where plotly's
+/// own mode bar offered no box or lasso. Zoom, then pan, each from the
+/// page's toolbar; a drag then zooms or pans and selects nothing; Box select
+/// and Escape each give selection back, and Reset axes undoes the zoom.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn zoom_and_pan_never_trap_the_selection() {
+    let server = start(source(300), None).await;
+    let _one = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("modes");
+    let c = browser(&driver, &profile).await;
+    let scatter = |x: &str, y: &str| json!({"type": "scatter", "x": x, "y": y});
+    let layout = json!({"cols": 2, "plots": [
+        scatter("fuel_gal", "powertrain_mass_kg"),
+        scatter("energy_recovered_pct", "powertrain_mass_kg"),
+        scatter("fuel_gal", "energy_recovered_pct"),
+        scatter("tmtsf", "powertrain_mass_kg"),
+    ]});
+    open(&c, &server, &layout).await;
+    for id in [
+        "mode-select",
+        "mode-lasso",
+        "mode-zoom",
+        "mode-pan",
+        "reset-axes",
+    ] {
+        let shown = c
+            .find(Locator::Id(id))
+            .await
+            .expect("mode button")
+            .is_displayed()
+            .await
+            .expect("displayed");
+        assert!(shown, "#{id} is not shown");
+    }
+    assert_eq!(
+        js(&c, "return window.seekerViewer.dragmode").await,
+        "select"
+    );
+
+    // Zoom in plot 2 (the second row): the axes narrow, nothing is selected.
+    // The first ranges are kept in the page, to compare there.
+    let before = ranges(&c, 2).await;
+    js(&c, "window.firstRanges = [0, 2].map((i) => JSON.stringify(window.seekerViewer.axisRanges(i))); return null").await;
+    click(&c, "mode-zoom").await;
+    wait_for(
+        &c,
+        "document.getElementById('mode-zoom').getAttribute('aria-pressed') === 'true'",
+        10,
+    )
+    .await;
+    let note = js(
+        &c,
+        "return document.getElementById('mode-note').textContent",
+    )
+    .await;
+    assert!(
+        note.as_str().unwrap_or("").contains("Esc"),
+        "the zoom mode does not say how to get back: {note}"
+    );
+    let [a, b] = screen(&c, 2, [(12.0, 30.0), (20.0, 60.0)]).await;
+    drag_only(&c, &[a, mid(a, b), b]).await;
+    wait_for(
+        &c,
+        "JSON.stringify(window.seekerViewer.axisRanges(2)) !== window.firstRanges[1]",
+        20,
+    )
+    .await;
+    let zoomed = ranges(&c, 2).await;
+    let width = |r: &Value| (r["x"][1].as_f64().unwrap() - r["x"][0].as_f64().unwrap()).abs();
+    assert!(
+        width(&zoomed) < width(&before) / 2.0,
+        "{zoomed} after {before}"
+    );
+    assert_eq!(
+        js(&c, "return window.seekerViewer.counts()").await["selections"][0]["count"],
+        0
+    );
+
+    // Escape gives selection back: the same drag now selects.
+    c.execute(
+        "document.dispatchEvent(new KeyboardEvent('keydown', {key: 'Escape'})); return null",
+        vec![],
+    )
+    .await
+    .expect("escape");
+    assert_eq!(
+        js(&c, "return window.seekerViewer.dragmode").await,
+        "select"
+    );
+    let [a, b] = screen(&c, 2, [(13.0, 35.0), (18.0, 55.0)]).await;
+    drag(&c, &[a, mid(a, b), b]).await;
+    let selected = js(&c, "return window.seekerViewer.counts()").await["selections"][0]["count"]
+        .as_u64()
+        .expect("count");
+    assert!(selected > 0, "a box drawn after Escape selected nothing");
+
+    // Pan, then Reset axes: the plot is back to its first ranges; Box
+    // select from the toolbar selects again.
+    click(&c, "mode-pan").await;
+    let [a, b] = screen(&c, 0, [(12.0, 1100.0), (16.0, 1200.0)]).await;
+    drag_only(&c, &[a, mid(a, b), b]).await;
+    wait_for(
+        &c,
+        "JSON.stringify(window.seekerViewer.axisRanges(0)) !== window.firstRanges[0]",
+        20,
+    )
+    .await;
+    click(&c, "reset-axes").await;
+    wait_for(
+        &c,
+        "[0, 2].every((i, k) => JSON.stringify(window.seekerViewer.axisRanges(i)) === window.firstRanges[k])",
+        20,
+    )
+    .await;
+    click(&c, "mode-select").await;
+    assert_eq!(
+        js(&c, "return window.seekerViewer.dragmode").await,
+        "select"
+    );
+    js(
+        &c,
+        "window.seekerViewer.newSelection('after pan'); return null",
+    )
+    .await;
+    let [a, b] = screen(&c, 0, [(11.0, 1050.0), (25.0, 1450.0)]).await;
+    drag(&c, &[a, mid(a, b), b]).await;
+    let k = js(&c, "return window.seekerViewer.counts()").await;
+    assert!(
+        k["selections"][1]["count"].as_u64().expect("count") > 0,
+        "Box select after a pan selected nothing: {k}"
+    );
+    c.close().await.expect("close the browser");
+}
+
+fn funnel(pending: u64, running: u64, rejected_each: [u64; 2], dominated: u64) -> Funnel {
+    let rejected = rejected_each[0].max(rejected_each[1]);
+    let front = 300;
+    let evaluated = rejected + dominated + front;
+    Funnel {
+        status: None,
+        total: evaluated + pending + running,
+        enumeration_complete: true,
+        pending,
+        running,
+        evaluated,
+        errors: 0,
+        rejected,
+        constraints: ["grade60.can_move == 1", "accel.reached_30mph == 1"]
+            .iter()
+            .zip(rejected_each)
+            .map(|(c, n)| ConstraintCount {
+                constraint: c.to_string(),
+                failed: n,
+            })
+            .collect(),
+        dominated,
+        front,
+    }
+}
+
+async fn text(c: &Client, id: &str) -> String {
+    js(
+        c,
+        &format!("return document.getElementById('{id}').textContent"),
+    )
+    .await
+    .as_str()
+    .unwrap_or("")
+    .to_string()
+}
+
+/// The funnel and the progress are on the page and follow the run; when
+/// the run finishes the page says "run finished" and stops polling, and
+/// the server going away then is no error. A server that goes away while
+/// its run is stopped is said so, not as an error either; one that goes
+/// away while the run goes on is an error the page keeps retrying.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_funnel_and_progress_follow_the_run_to_its_end() {
+    let src = source(300);
+    src.set_funnel(funnel(40, 2, [50, 8], 100));
+    let server = start(src.clone(), None).await;
+    let _one = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("funnel");
+    let c = browser(&driver, &profile).await;
+    c.goto(&server.url("/?poll=200"))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+    let list = text(&c, "funnel").await;
+    for want in [
+        "492 candidates",
+        "450 evaluated, 42 to go",
+        "50 failed the constraints",
+        "50 violate grade60.can_move == 1",
+        "8 violate accel.reached_30mph == 1",
+        "100 dominated",
+        "300 on the front",
+    ] {
+        assert!(list.contains(want), "the funnel lacks `{want}`: {list}");
+    }
+    assert_eq!(text(&c, "status").await, "running");
+    assert_eq!(
+        js(&c, "return [document.getElementById('progress').value, document.getElementById('progress').max]").await,
+        json!([450, 492])
+    );
+    assert!(
+        text(&c, "progress-text")
+            .await
+            .starts_with("450 of 492 settled (91 %), 2 running"),
+        "{}",
+        text(&c, "progress-text").await
+    );
+
+    // Progress: the live figures follow without a reload.
+    src.set_funnel(funnel(10, 2, [50, 8], 130));
+    wait_for(&c, "document.getElementById('progress').value === 480", 20).await;
+    let line = text(&c, "progress-text").await;
+    assert!(
+        line.contains("/s") && line.contains("s left"),
+        "no rate: {line}"
+    );
+
+    // The run finishes: "run finished", polling stops, no error once the
+    // server is gone.
+    src.set_funnel(funnel(0, 0, [50, 8], 142));
+    src.set_status(seeker::viewer::RunStatus::Finished);
+    wait_for(&c, "window.seekerViewer.pollingStopped", 20).await;
+    assert_eq!(text(&c, "status").await, "run finished");
+    assert!(text(&c, "funnel").await.contains("142 dominated"));
+    server.stop().await.expect("viewer");
+    tokio::time::sleep(std::time::Duration::from_millis(800)).await;
+    assert_eq!(text(&c, "error").await, "");
+    assert_eq!(text(&c, "status").await, "run finished");
+
+    // A stopped run whose server goes away: said so, no error.
+    let stopped = source(300);
+    stopped.set_status(seeker::viewer::RunStatus::Stopped);
+    let server = start(stopped, None).await;
+    c.goto(&server.url("/?poll=200"))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+    assert_eq!(text(&c, "status").await, "run stopped");
+    server.stop().await.expect("viewer");
+    wait_for(
+        &c,
+        "document.getElementById('status').textContent.includes('the seeker has exited')",
+        20,
+    )
+    .await;
+    assert_eq!(text(&c, "error").await, "");
+
+    // A running run whose server goes away: an error, and the page retries.
+    let server = start(source(300), None).await;
+    c.goto(&server.url("/?poll=200"))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+    server.stop().await.expect("viewer");
+    wait_for(
+        &c,
+        "document.getElementById('error').textContent.includes('the seeker is not answering')",
+        20,
+    )
+    .await;
+    assert!(
+        !js(&c, "return window.seekerViewer.pollingStopped")
+            .await
+            .as_bool()
+            .unwrap_or(true)
+    );
+    c.close().await.expect("close the browser");
+}
+
+/// The titles of plot `plot`'s axes, as plotly draws them.
+async fn titles(c: &Client, plot: usize) -> Value {
+    js(
+        c,
+        &format!(
+            "const gd = window.seekerViewer.plotDivs()[Math.floor({plot} / 2)];
+             const n = {plot} % 2 === 0 ? '' : '2';
+             const fl = gd._fullLayout;
+             return [fl['xaxis' + n].title.text, fl['yaxis' + n].title.text]"
+        ),
+    )
+    .await
+}
+
+/// Picks column `name` for axis `axis` ("x" or "y") of plot 0 in its
+/// drop-down, as a user does, and waits for the plot to be drawn again.
+async fn pick(c: &Client, axis: &str, name: &str) {
+    let before = js(c, "return window.seekerViewer.renders").await;
+    js(
+        c,
+        &format!(
+            "const s = document.querySelector('#plot-controls .plot-ctl .axis-{axis}');
+             s.value = '{name}'; s.dispatchEvent(new Event('change')); return null"
+        ),
+    )
+    .await;
+    wait_for(c, &format!("window.seekerViewer.renders > {before}"), 30).await;
+}
+
+async fn reversed(c: &Client, plot: usize) -> Value {
+    js(
+        c,
+        &format!(
+            "const r = window.seekerViewer.axisRanges({plot}); return [r.x[0] > r.x[1], r.y[0] > r.y[1]]"
+        ),
+    )
+    .await
+}
+
+/// Axis titles are the columns in words with their units, a criterion's
+/// axis runs with its better end first (left, or down) and says so, for
+/// whatever column is picked; the drop-downs list the criteria first.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn axes_say_what_they_show_and_which_way_is_better() {
+    let server = start(source(300), None).await;
+    let _one = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("axes");
+    let c = browser(&driver, &profile).await;
+    c.goto(&server.url("/?poll=60000"))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+
+    // The default: fuel (less is better) across, top speed (more is
+    // better) up, drawn high to low so that better is down.
+    assert_eq!(
+        titles(&c, 0).await,
+        json!(["Fuel [gal]  ◀ better", "Top speed [mph]  ◀ better"])
+    );
+    assert_eq!(reversed(&c, 0).await, json!([false, true]));
+    assert_eq!(
+        titles(&c, 1).await,
+        json!([
+            "Energy recovered [%]  ◀ better",
+            "Powertrain mass [kg]  ◀ better"
+        ])
+    );
+    assert_eq!(reversed(&c, 1).await, json!([true, false]));
+
+    // The drop-down: criteria first, then the design variables, by label.
+    let groups = js(
+        &c,
+        "return [...document.querySelector('#plot-controls .axis-x').children].map((g) =>
+           [g.label, [...g.children].map((o) => o.value)])",
+    )
+    .await;
+    assert_eq!(
+        groups,
+        json!([
+            [
+                "Criteria",
+                [
+                    "fuel_gal",
+                    "top_speed_mph",
+                    "energy_recovered_pct",
+                    "powertrain_mass_kg"
+                ]
+            ],
+            [
+                "Design variables",
+                [
+                    "axle_ratio",
+                    "engine_hp",
+                    "storage_type",
+                    "motor_peak_torque_nm"
+                ]
+            ],
+            ["Other metrics", ["tmtsf"]],
+        ])
+    );
+    let label = js(
+        &c,
+        "return document.querySelector('#plot-controls .axis-x option[value=engine_hp]').textContent",
+    )
+    .await;
+    assert_eq!(label, "Engine maximum power [hp]");
+
+    // Picking columns: each criterion comes out better-first, whichever
+    // axis it is on; a design variable has no mark.
+    pick(&c, "y", "powertrain_mass_kg").await;
+    assert_eq!(reversed(&c, 0).await, json!([false, false]));
+    assert_eq!(titles(&c, 0).await[1], "Powertrain mass [kg]  ◀ better");
+    pick(&c, "x", "energy_recovered_pct").await;
+    assert_eq!(reversed(&c, 0).await, json!([true, false]));
+    pick(&c, "y", "top_speed_mph").await;
+    assert_eq!(reversed(&c, 0).await, json!([true, true]));
+    pick(&c, "x", "engine_hp").await;
+    assert_eq!(
+        titles(&c, 0).await,
+        json!(["Engine maximum power [hp]", "Top speed [mph]  ◀ better"])
+    );
+    assert_eq!(reversed(&c, 0).await, json!([false, true]));
+
+    // Flipping a criterion by hand turns the mark with it.
+    js(
+        &c,
+        "document.querySelector('#plot-controls .plot-ctl .flipY').click(); return null",
+    )
+    .await;
+    wait_for(
+        &c,
+        "window.seekerViewer.plotDivs()[0]._fullLayout.yaxis.title.text === 'Top speed [mph]  better ▶'",
+        30,
+    )
+    .await;
+    c.close().await.expect("close the browser");
+}
