@@ -257,7 +257,8 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
     js(&c, "window.seekerViewer.undo(); return null").await;
     assert_eq!(counts(&c).await["candidates"], N);
 
-    // The page's CSV of all candidates equals the API's.
+    // The page's CSV of all candidates equals the API's, with the
+    // selections' columns after it.
     let page_csv = js(&c, "return window.seekerViewer.csv()").await;
     let api_csv = request(
         server.addr,
@@ -269,7 +270,12 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
     assert_eq!(api_csv.status, 200);
     let (ph, prows) = parse_csv(page_csv.as_str().expect("csv text"));
     let (ah, arows) = parse_csv(&api_csv.body);
-    assert_eq!(ph, ah);
+    // The page's CSV adds a column per selection after the API's columns.
+    assert_eq!(ph[..ah.len()], ah[..]);
+    assert_eq!(
+        ph[ah.len()..],
+        ["in Selection 1".to_string(), "in light".to_string()]
+    );
     assert_eq!(prows.len(), arows.len());
     for (id, arow) in &arows {
         let prow = prows

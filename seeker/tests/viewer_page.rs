@@ -475,3 +475,188 @@ async fn axes_say_what_they_show_and_which_way_is_better() {
     .await;
     c.close().await.expect("close the browser");
 }
+
+/// Clicks screen point `p` with the mouse, without moving while pressed.
+async fn click_at(c: &Client, p: (f64, f64)) {
+    use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
+    let mouse = MouseActions::new("mouse".into())
+        .then(PointerAction::MoveTo {
+            duration: None,
+            x: p.0,
+            y: p.1,
+        })
+        .then(PointerAction::Down {
+            button: MOUSE_BUTTON_LEFT,
+        })
+        .then(PointerAction::Up {
+            button: MOUSE_BUTTON_LEFT,
+        });
+    c.perform_actions(mouse).await.expect("click");
+    c.release_actions().await.expect("release");
+}
+
+/// The inspector's table: its candidates' headers and, by row label, each
+/// candidate's value.
+async fn inspector(c: &Client) -> Value {
+    js(
+        c,
+        "const t = document.getElementById('inspector');
+         const heads = [...t.querySelectorAll('thead th[data-id]')].map((th) => Number(th.dataset.id));
+         const rows = {};
+         for (const tr of t.querySelectorAll('tbody tr[data-col]')) {
+           rows[tr.dataset.col] = [...tr.querySelectorAll('td')].map((td) => td.textContent);
+         }
+         const labels = [...t.querySelectorAll('tbody th.row-label')].map((th) => th.textContent);
+         return {heads, rows, labels};",
+    )
+    .await
+}
+
+/// A click on a point or a table row shows every variable and metric of
+/// the candidate with units; pinned candidates stay side by side. The
+/// preferred designs of a selection are a table with chosen columns,
+/// design variables first, and both CSVs say which selections hold a row.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_candidate_is_inspected_pinned_and_exported_with_its_selections() {
+    let server = start(source(300), None).await;
+    let _one = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("inspect");
+    let c = browser(&driver, &profile).await;
+    c.goto(&server.url("/?poll=60000"))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+
+    // Plot 0 is fuel against top speed: survivor i sits at (10 + i % 20,
+    // 50 + i / 20), so (10, 50) is id 1 and (11, 50) is id 2.
+    let [p1, p2] = screen(&c, 0, [(10.0, 50.0), (11.0, 50.0)]).await;
+    click_at(&c, p1).await;
+    wait_for(&c, "window.seekerViewer.inspected === 1", 10).await;
+    let view = inspector(&c).await;
+    assert_eq!(view["heads"], json!([1]));
+    // survivor(0): axle 9.0, 280 hp, ultracapacitor, 748 N m; fuel 10 gal.
+    assert_eq!(view["rows"]["engine_hp"], json!(["280"]));
+    assert_eq!(view["rows"]["storage_type"], json!(["ultracapacitor"]));
+    assert_eq!(view["rows"]["fuel_gal"], json!(["10"]));
+    assert_eq!(
+        view["rows"]["tmtsf"],
+        json!([""]),
+        "a non-finite metric is empty"
+    );
+    let labels = view["labels"].as_array().expect("labels");
+    assert_eq!(labels.len(), 9, "every variable and metric: {labels:?}");
+    assert_eq!(
+        labels[0],
+        "Axle ratio (final drive of the conventional truck)"
+    );
+    assert_eq!(labels[1], "Engine maximum power [hp]");
+    assert_eq!(labels[4], "Fuel [gal]");
+    assert_eq!(
+        js(&c, "return window.seekerViewer.counts()").await["selections"][0]["count"],
+        0,
+        "a click is no selection"
+    );
+
+    // Pin it, click another point: both side by side.
+    js(
+        &c,
+        "document.querySelector('#inspector button.pin').click(); return null",
+    )
+    .await;
+    click_at(&c, p2).await;
+    wait_for(&c, "window.seekerViewer.inspected === 2", 10).await;
+    let view = inspector(&c).await;
+    assert_eq!(view["heads"], json!([1, 2]));
+    assert_eq!(view["rows"]["fuel_gal"], json!(["10", "11"]));
+    assert_eq!(view["rows"]["engine_hp"], json!(["280", "330"]));
+
+    // A row of the candidates' table is inspected too.
+    js(
+        &c,
+        "document.querySelector('#table tbody tr[data-id=\"7\"] td:nth-child(3)').click(); return null",
+    )
+    .await;
+    wait_for(&c, "window.seekerViewer.inspected === 7", 10).await;
+    assert_eq!(inspector(&c).await["heads"], json!([1, 7]));
+
+    // Preferred designs of a selection: design variables first, then the
+    // criteria; the column chooser narrows them; the CSV carries a column
+    // per selection.
+    js(&c, "window.seekerViewer.selectIds([3, 4, 5]); return null").await;
+    js(
+        &c,
+        "window.seekerViewer.newSelection('second'); return null",
+    )
+    .await;
+    js(&c, "window.seekerViewer.selectIds([4, 9]); return null").await;
+    js(
+        &c,
+        "const s = document.getElementById('preferred-selection'); s.value = '0';
+         s.dispatchEvent(new Event('change')); return null",
+    )
+    .await;
+    wait_for(
+        &c,
+        "document.querySelectorAll('#preferred tbody tr').length === 3",
+        10,
+    )
+    .await;
+    let heads = js(
+        &c,
+        "return [...document.querySelectorAll('#preferred thead th')].map((th) => th.dataset.col || 'id')",
+    )
+    .await;
+    assert_eq!(
+        heads,
+        json!([
+            "id",
+            "axle_ratio",
+            "engine_hp",
+            "storage_type",
+            "motor_peak_torque_nm",
+            "fuel_gal",
+            "top_speed_mph",
+            "energy_recovered_pct",
+            "powertrain_mass_kg"
+        ])
+    );
+    js(
+        &c,
+        "const cb = document.querySelector('#preferred-columns input[value=\"axle_ratio\"]');
+         cb.checked = false; cb.dispatchEvent(new Event('change'));
+         const t = document.querySelector('#preferred-columns input[value=\"tmtsf\"]');
+         t.checked = true; t.dispatchEvent(new Event('change')); return null",
+    )
+    .await;
+    let csv = js(&c, "return window.seekerViewer.preferredCsv()").await;
+    let (header, rows) = parse_csv(csv.as_str().expect("csv"));
+    assert_eq!(
+        header,
+        [
+            "id",
+            "engine_hp",
+            "storage_type",
+            "motor_peak_torque_nm",
+            "fuel_gal",
+            "top_speed_mph",
+            "energy_recovered_pct",
+            "powertrain_mass_kg",
+            "tmtsf",
+            "in Selection 1",
+            "in second"
+        ]
+    );
+    assert_eq!(rows.keys().copied().collect::<Vec<_>>(), vec![3, 4, 5]);
+    assert_eq!(rows[&4][9..], ["1".to_string(), "1".to_string()]);
+    assert_eq!(rows[&3][9..], ["1".to_string(), "0".to_string()]);
+
+    let all = js(&c, "return window.seekerViewer.csv()").await;
+    let (header, rows) = parse_csv(all.as_str().expect("csv"));
+    assert_eq!(header[header.len() - 2..], ["in Selection 1", "in second"]);
+    let marks = |id: u64| rows[&id][header.len() - 2..].to_vec();
+    assert_eq!(marks(9), ["0", "1"]);
+    assert_eq!(marks(5), ["1", "0"]);
+    assert_eq!(marks(100), ["0", "0"]);
+    c.close().await.expect("close the browser");
+}

@@ -133,6 +133,7 @@ pub static ASSETS: &[Asset] = &[
     asset!(module "api.js"),
     asset!(module "modes.js"),
     asset!(module "funnel.js"),
+    asset!(module "inspector.js"),
 ];
 
 /// The entity tag of each of [`ASSETS`], in the same order: the first half

@@ -10,6 +10,7 @@ import { undo, redo, goTo, narrowToSelection, narrowToIntersection, addConstrain
 import { renderTable, csv } from './table.js';
 import { layoutChanged } from './controls.js';
 import { setDragmode, resetAxes } from './modes.js';
+import { inspect, pin, unpin, shownIds, preferredCsv, preferredColumns, setPreferredColumns } from './inspector.js';
 
 export function installApi() {
   window.seekerViewer = {
@@ -27,6 +28,17 @@ export function installApi() {
     get pollingStopped() { return S.pollingStopped; },
     setDragmode,
     resetAxes,
+    // The inspector: the candidate shown, the pinned ones, and the
+    // preferred designs' table.
+    get inspected() { return S.inspected; },
+    get pinned() { return S.pinned.slice(); },
+    shownIds,
+    inspect,
+    pin,
+    unpin,
+    preferredCsv,
+    preferredColumns,
+    setPreferredColumns,
     get timings() { return Object.assign({}, S.timings); },
     // Figures built, and highlight redraws while a brush was dragged.
     get figures() { return S.figures; },

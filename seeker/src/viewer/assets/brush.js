@@ -1,12 +1,14 @@
 // What the pointer does in the plots: box and lasso brushing (with the
 // highlights following a drag), timing a brush, a zoom or pan copied to the
-// points figure, and the hover label of the scatter plots.
+// points figure, the hover label of the scatter plots and a click on a
+// point, which shows it in the inspector.
 
 import { S, value } from './state.js';
 import { fmt } from './dom.js';
 import { axisIds, gridShape, parts, figureOf, scaleOf } from './grid.js';
 import { drawOverlay } from './overlay.js';
 import { setActiveIds } from './selections.js';
+import { inspect } from './inspector.js';
 
 // Records how long a brush took, from plotly's selection event to the
 // frame that shows its highlight in every plot: the second animation
@@ -142,15 +144,29 @@ export function bindPlotEvents(gd, r) {
   gd.on('plotly_relayout', () => followRanges(r));
   gd.on('plotly_afterplot', () => drawOverlay(r));
   gd.addEventListener('mousemove', (ev) => hover(r, ev));
+  gd.addEventListener('mousedown', (ev) => { pressedAt = [ev.clientX, ev.clientY]; });
+  gd.addEventListener('click', (ev) => click(r, ev));
   gd.addEventListener('mouseleave', () => { parts(r).tip.style.display = 'none'; });
 }
 
-// A hover label for the scatter plots, whose points are not in the top
-// figure: the nearest candidate within 8 px of the pointer.
-function hover(r, ev) {
+// Where the button went down, so that a click is told from a drag.
+let pressedAt = null;
+
+// A click on a point of a scatter plot (not the end of a drag) shows it in
+// the inspector.
+function click(r, ev) {
+  const moved = pressedAt ? Math.hypot(ev.clientX - pressedAt[0], ev.clientY - pressedAt[1]) : 0;
+  pressedAt = null;
+  if (moved > 4) return;
+  const near = nearest(r, ev);
+  if (near) inspect(S.candidates[near.g.idx[near.k]].id);
+}
+
+// The nearest scatter point of row r within 8 px of the pointer, if any.
+function nearest(r, ev) {
   const p = parts(r);
   const fl = p.top._fullLayout;
-  if (!fl || ev.buttons) { p.tip.style.display = 'none'; return; }
+  if (!fl) return null;
   const b = p.top.getBoundingClientRect();
   const mx = ev.clientX - b.left;
   const my = ev.clientY - b.top;
@@ -173,7 +189,18 @@ function hover(r, ev) {
       if (d < d2) { d2 = d; best = { g, k }; }
     }
   }
+  return best;
+}
+
+// A hover label for the scatter plots, whose points are not in the top
+// figure: the nearest candidate within 8 px of the pointer.
+function hover(r, ev) {
+  const p = parts(r);
+  const best = ev.buttons ? null : nearest(r, ev);
   if (!best) { p.tip.style.display = 'none'; return; }
+  const b = p.top.getBoundingClientRect();
+  const mx = ev.clientX - b.left;
+  const my = ev.clientY - b.top;
   const s = S.candidates[best.g.idx[best.k]];
   const show = (axis) => axis.col.label + ': ' + fmt(value(s, axis.col));
   p.tip.textContent = 'id ' + s.id + '\n' + show(best.g.xa) + '\n' + show(best.g.ya);

@@ -9,6 +9,7 @@ import { renderPlots } from './plots.js';
 import { newSelection, layerState, memberCount, setActiveIds } from './selections.js';
 import { goTo, undo, redo, narrowToSelection, narrowToIntersection, addConstraint } from './narrowing.js';
 import { renderTable, exportCsv } from './table.js';
+import { inspect } from './inspector.js';
 
 export function layoutChanged() {
   writeHash();
@@ -160,6 +161,8 @@ export function bindControls() {
   $('export-csv').onclick = exportCsv;
   $('table').onclick = (ev) => {
     const th = ev.target.closest('th');
+    const tr = ev.target.closest('tbody tr');
+    if (!th && tr && tr.dataset.id) { inspect(Number(tr.dataset.id)); return; }
     if (!th || !th.dataset.col) return;
     if (S.sort.col === th.dataset.col) S.sort.dir = -S.sort.dir;
     else S.sort = { col: th.dataset.col, dir: 1 };

@@ -19,6 +19,7 @@ import { scheduleTable } from './table.js';
 import { renderControls, renderConstraintInputs, renderCounts, bindControls } from './controls.js';
 import { installApi } from './api.js';
 import { bindModes } from './modes.js';
+import { bindInspector } from './inspector.js';
 
 // Brings the page up to date with the state. The plots come first: the
 // table waits two frames, until the highlights of a brush have been
@@ -67,4 +68,5 @@ setRedraw(update);
 installApi();
 bindControls();
 bindModes();
+bindInspector();
 start();

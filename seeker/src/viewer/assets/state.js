@@ -47,6 +47,11 @@ export const S = {
   // not answered, and whether polling has ended with the run.
   status: null,
   funnel: null,
+  // The candidate the inspector shows, the pinned ones, and the preferred
+  // table's columns (null until chosen: the default).
+  inspected: null,
+  pinned: [],
+  preferredCols: null,
   silentSince: null,
   pollingStopped: false,
 };

@@ -1,9 +1,11 @@
 // The candidates' table (sorted by a column, the first rows of it) and their
-// CSV, on the page and as a download.
+// CSV, on the page and as a download; drawing it also redraws the inspector
+// and the preferred designs, which follow the same changes.
 
 import { S, GOLD, value } from './state.js';
-import { $, el, fmt, escapeHtml } from './dom.js';
+import { $, fmt, escapeHtml } from './dom.js';
 import { intersection } from './selections.js';
+import { markInspectedRow, renderInspector, renderPreferred, selectionColumns, download } from './inspector.js';
 
 const TABLE_ROWS = 1000;
 
@@ -39,7 +41,7 @@ export function renderTable() {
       if (sel.ids.has(s.id)) marks += '<span class="swatch" style="background:' + sel.color + '"></span>';
     });
     if (gold.has(s.id)) marks += '<span class="swatch" style="background:' + GOLD + '"></span>';
-    html += '<tr><td>' + marks + '</td>';
+    html += '<tr data-id="' + s.id + '"><td>' + marks + '</td>';
     for (const c of cols) html += '<td>' + escapeHtml(fmt(value(s, c))) + '</td>';
     html += '</tr>';
   }
@@ -48,6 +50,9 @@ export function renderTable() {
   $('table-note').textContent = rows.length > TABLE_ROWS
     ? 'showing ' + TABLE_ROWS + ' of ' + rows.length + ' (the CSV export holds all)'
     : rows.length + ' candidates';
+  markInspectedRow();
+  renderInspector();
+  renderPreferred();
 }
 
 function csvField(v) {
@@ -57,20 +62,17 @@ function csvField(v) {
 }
 
 // The current candidates in table order, every column at full precision,
-// in the same layout as the API's /api/survivors.csv.
+// in the same layout as the API's /api/survivors.csv, followed by one
+// column per selection (`in NAME`, 1 or 0) that says which hold each row.
 export function csv() {
-  const lines = [S.cols.map((c) => csvField(c.name)).join(',')];
-  for (const s of sortedCandidates()) lines.push(S.cols.map((c) => csvField(value(s, c))).join(','));
+  const marks = selectionColumns();
+  const lines = [S.cols.map((c) => csvField(c.name)).concat(marks.header).join(',')];
+  for (const s of sortedCandidates()) lines.push(S.cols.map((c) => csvField(value(s, c))).concat(marks.fields(s)).join(','));
   return lines.join('\n') + '\n';
 }
 
 export function exportCsv() {
-  const blob = new Blob([csv()], { type: 'text/csv' });
-  const a = el('a', { href: URL.createObjectURL(blob), download: 'candidates.csv' });
-  document.body.appendChild(a);
-  a.click();
-  a.remove();
-  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+  download(csv(), 'candidates.csv');
 }
 
 let tableTimer = null;
