@@ -660,3 +660,173 @@ async fn a_candidate_is_inspected_pinned_and_exported_with_its_selections() {
     assert_eq!(marks(100), ["0", "0"]);
     c.close().await.expect("close the browser");
 }
+
+async fn counts(c: &Client) -> Value {
+    js(c, "return window.seekerViewer.counts()").await
+}
+
+/// Survivor `i` moved to (fuel, top speed) with a new id.
+fn survivor_at(id: u64, fuel_gal: f64, top_speed_mph: f64) -> seeker::viewer::Survivor {
+    let mut s = survivor(0);
+    s.id = id;
+    s.metrics[0] = fuel_gal;
+    s.metrics[1] = top_speed_mph;
+    s
+}
+
+/// A selection is the box drawn, not the ids it held: a design arriving
+/// inside it joins it, an evicted one leaves, and the history's counts
+/// follow. A constraint that matches nothing is refused, saying so;
+/// narrowing to the intersection does not turn everything gold; a deleted
+/// selection's outline goes; a reload restores selections and history.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn selections_are_predicates_that_follow_the_survivors_and_a_reload() {
+    const N: u64 = 300;
+    let src = source(N);
+    let server = start(src.clone(), None).await;
+    let _one = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("predicates");
+    let c = browser(&driver, &profile).await;
+    c.goto(&server.url("/?poll=200"))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+
+    // Fuel 13..=17 by top speed 53..=57: 25 survivors (see `survivor`).
+    let [a, b] = screen(&c, 0, [(12.5, 52.5), (17.5, 57.5)]).await;
+    drag(&c, &[a, mid(a, b), b]).await;
+    assert_eq!(counts(&c).await["selections"][0]["count"], 25);
+    let pred = js(&c, "return window.seekerViewer.selectionPredicate(0)").await;
+    assert_eq!(pred["kind"], "box", "{pred}");
+    assert!(
+        js(
+            &c,
+            "return window.seekerViewer.plotDivs()[0].layout.selections.length"
+        )
+        .await
+            == 1,
+        "the box's outline is drawn"
+    );
+
+    // An arrival inside the box joins it; an eviction leaves it.
+    src.insert(survivor_at(5000, 15.0, 55.0)).expect("insert");
+    wait_for(
+        &c,
+        "window.seekerViewer.counts().selections[0].count === 26",
+        20,
+    )
+    .await;
+    assert!(
+        js(
+            &c,
+            "return window.seekerViewer.selectionIds(0).includes(5000)"
+        )
+        .await
+        .as_bool()
+        .unwrap_or(false)
+    );
+    // Survivor 63 (id 64) sits at fuel 13, top speed 53.
+    assert!(src.evict(64));
+    wait_for(
+        &c,
+        "window.seekerViewer.counts().selections[0].count === 25 && !window.seekerViewer.selectionIds(0).includes(64)",
+        20,
+    )
+    .await;
+
+    // A second selection over fuel 15..=19 by 55..=59, then narrow to the
+    // intersection: 3 x 3 = 9 designs less none evicted; neither selection
+    // is then everything.
+    js(
+        &c,
+        "window.seekerViewer.newSelection('second'); return null",
+    )
+    .await;
+    let [a, b] = screen(&c, 0, [(14.5, 54.5), (19.5, 59.5)]).await;
+    drag(&c, &[a, mid(a, b), b]).await;
+    let k = counts(&c).await;
+    assert_eq!(k["intersection"], 9 + 1, "{k}");
+    js(
+        &c,
+        "window.seekerViewer.narrowToIntersection(); return null",
+    )
+    .await;
+    wait_for(&c, "window.seekerViewer.counts().candidates === 10", 20).await;
+    let k = counts(&c).await;
+    assert_eq!(k["intersection"], 0, "after narrowing all is gold: {k}");
+    assert_eq!(k["selections"][0]["count"], 0);
+    assert_eq!(k["selections"][1]["count"], 0);
+    let labels = js(&c, "return window.seekerViewer.historyLabels()").await;
+    assert_eq!(labels, json!(["all survivors (300)", "intersection (10)"]));
+
+    // An eviction inside the step: the history's count follows.
+    assert!(src.evict(5000));
+    wait_for(
+        &c,
+        "window.seekerViewer.historyLabels()[1] === 'intersection (9)'",
+        20,
+    )
+    .await;
+    assert_eq!(counts(&c).await["candidates"], 9);
+
+    // A constraint that matches nothing is refused and said so.
+    c.execute(
+        "document.getElementById('constraint-column').value = 'engine_hp';
+         document.getElementById('constraint-column').dispatchEvent(new Event('change'));
+         document.getElementById('constraint-min').value = '1000';
+         document.getElementById('constraint-apply').click(); return null",
+        vec![],
+    )
+    .await
+    .expect("constraint form");
+    let err = js(&c, "return document.getElementById('error').textContent").await;
+    assert!(
+        err.as_str()
+            .unwrap_or("")
+            .contains("the constraint is not applied"),
+        "{err}"
+    );
+    assert_eq!(counts(&c).await["historyLength"], 1);
+
+    // Deleting a selection takes its outline away.
+    // The axes now span the 9 candidates, fuel 15..=17 by 55..=57.
+    let [a, b] = screen(&c, 0, [(14.95, 54.95), (16.5, 56.5)]).await;
+    drag(&c, &[a, mid(a, b), b]).await;
+    assert_eq!(counts(&c).await["selections"][1]["count"], 4);
+    js(
+        &c,
+        "document.getElementById('delete-selection').click(); return null",
+    )
+    .await;
+    wait_for(
+        &c,
+        "window.seekerViewer.counts().selections.length === 1 && window.seekerViewer.plotDivs().every((gd) => !(gd.layout.selections || []).length)",
+        20,
+    )
+    .await;
+
+    // A reload restores the selections and the history, applied to the
+    // survivors as they are.
+    js(
+        &c,
+        "window.seekerViewer.selectIds([101, 102, 103]); return null",
+    )
+    .await;
+    js(
+        &c,
+        "window.seekerViewer.setActive(0); window.seekerViewer.undo(); return null",
+    )
+    .await;
+    // 300 less id 64, 5000 in and out again.
+    wait_for(&c, "window.seekerViewer.counts().candidates === 299", 20).await;
+    c.refresh().await.expect("reload");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+    let k = counts(&c).await;
+    assert_eq!(k["historyLength"], 1, "{k}");
+    assert_eq!(k["historyPos"], 0, "{k}");
+    assert_eq!(k["selections"][0]["name"], "Selection 1");
+    js(&c, "window.seekerViewer.redo(); return null").await;
+    wait_for(&c, "window.seekerViewer.counts().candidates === 9", 20).await;
+    c.close().await.expect("close the browser");
+}

@@ -134,6 +134,8 @@ pub static ASSETS: &[Asset] = &[
     asset!(module "modes.js"),
     asset!(module "funnel.js"),
     asset!(module "inspector.js"),
+    asset!(module "predicates.js"),
+    asset!(module "persist.js"),
 ];
 
 /// The entity tag of each of [`ASSETS`], in the same order: the first half

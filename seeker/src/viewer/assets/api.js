@@ -5,7 +5,7 @@ import { S, update } from './state.js';
 import { $ } from './dom.js';
 import { plotAxes } from './grid.js';
 import { validLayout } from './layout.js';
-import { newSelection, layerState, members, memberCount, setActiveIds } from './selections.js';
+import { newSelection, layerState, members, memberCount, setActiveIds, setActivePredicate } from './selections.js';
 import { undo, redo, goTo, narrowToSelection, narrowToIntersection, addConstraint } from './narrowing.js';
 import { renderTable, csv } from './table.js';
 import { layoutChanged } from './controls.js';
@@ -97,6 +97,11 @@ export function installApi() {
     newSelection,
     setActive(j) { S.active = j; update(); },
     selectIds: setActiveIds,
+    // The predicate of selection j (predicates.js), and setting the active
+    // one's.
+    selectionPredicate: (j) => (S.selections[j] ? JSON.parse(JSON.stringify(S.selections[j].pred)) : null),
+    setPredicate: setActivePredicate,
+    historyLabels: () => [...document.querySelectorAll('#history li')].map((li) => li.textContent),
     narrowToSelection,
     narrowToIntersection,
     undo,

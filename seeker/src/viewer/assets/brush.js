@@ -7,7 +7,7 @@ import { S, value } from './state.js';
 import { fmt } from './dom.js';
 import { axisIds, gridShape, parts, figureOf, scaleOf } from './grid.js';
 import { drawOverlay } from './overlay.js';
-import { setActiveIds } from './selections.js';
+import { setActivePredicate } from './selections.js';
 import { inspect } from './inspector.js';
 
 // Records how long a brush took, from plotly's selection event to the
@@ -32,64 +32,60 @@ function eventPlot(r, ev) {
   return -1;
 }
 
-function insidePolygon(xs, ys, x, y) {
-  let inside = false;
-  for (let a = 0, b = xs.length - 1; a < xs.length; b = a++) {
-    if ((ys[a] > y) !== (ys[b] > y) && x < xs[a] + ((y - ys[a]) / (ys[b] - ys[a])) * (xs[b] - xs[a])) inside = !inside;
-  }
-  return inside;
+// A box's span on one axis as a predicate's dimension: a range of a
+// number, or the names of a textual column whose positions it covers.
+function dimOf(axis, lo, hi) {
+  if (!axis.categories) return { col: axis.col.name, min: lo, max: hi };
+  return { col: axis.col.name, values: axis.categories.filter((_, k) => k >= lo && k <= hi) };
 }
 
-// The ids a box or lasso selects: in a scatter plot the candidates inside
-// it, in a histogram the candidates of the bars plotly selected.
-function idsFromEvent(r, ev) {
-  const ids = new Set();
-  if (!ev) return ids;
+// What a box or lasso selects, as a predicate (predicates.js) that holds
+// for later arrivals inside it too: in a scatter plot the region in its two
+// columns, in a histogram the bars plotly selected.
+function predicateFromEvent(r, ev) {
+  if (!ev) return null;
   const i = eventPlot(r, ev);
   const g = S.geom[i];
-  if (!g) return ids;
+  if (!g) return null;
   const ax = axisIds(i % gridShape().cols);
   if (g.type === 'scatter') {
     if (ev.range) {
       const [x0, x1] = ev.range[ax.x].slice().sort((a, b) => a - b);
       const [y0, y1] = ev.range[ax.y].slice().sort((a, b) => a - b);
-      for (let k = 0; k < g.idx.length; k++) {
-        const x = g.x[k];
-        const y = g.y[k];
-        if (x >= x0 && x <= x1 && y >= y0 && y <= y1) ids.add(g.ids[k]);
-      }
-    } else {
-      const xs = ev.lassoPoints[ax.x].map(Number);
-      const ys = ev.lassoPoints[ax.y].map(Number);
-      for (let k = 0; k < g.idx.length; k++) {
-        if (insidePolygon(xs, ys, g.x[k], g.y[k])) ids.add(g.ids[k]);
-      }
+      return { kind: 'box', dims: [dimOf(g.xa, x0, x1), dimOf(g.ya, y0, y1)] };
     }
-    return ids;
+    return {
+      kind: 'lasso', x: g.xa.col.name, y: g.ya.col.name,
+      xs: ev.lassoPoints[ax.x].map(Number), ys: ev.lassoPoints[ax.y].map(Number),
+      xcats: g.xa.categories, ycats: g.ya.categories,
+    };
   }
-  const traces = S.traceIds[r] || [];
+  const bars = new Set();
   for (const pt of ev.points || []) {
-    const t = traces[pt.curveNumber];
+    const t = (S.traceIds[r] || [])[pt.curveNumber];
     if (!t || t.plot !== i) continue;
     const nums = Array.isArray(pt.pointNumbers) ? pt.pointNumbers : [pt.pointNumber];
-    for (const k of nums) {
-      const id = t.ids[k];
-      if (id !== undefined) ids.add(id);
-    }
+    // The histogram's trace is the plot's geometry: point k is g.x[k].
+    for (const k of nums) if (k >= 0 && k < g.x.length) bars.add(g.bins.of(g.x[k]));
   }
-  return ids;
+  if (!bars.size) return null;
+  if (g.xa.categories) {
+    return { kind: 'box', dims: [{ col: g.xa.col.name, values: [...bars].map((b) => g.xa.categories[b]) }] };
+  }
+  return { kind: 'bins', col: g.xa.col.name, start: g.bins.start, size: g.bins.size, bins: [...bars].sort((a, b) => a - b) };
 }
 
 // Plotly keeps the outline of every box or lasso drawn in a figure; only
 // the last one drawn is the active selection's, so the others go (the
 // top figures have no WebGL, so this redraws little).
-function clearOutlines(keepRow, keepAxes) {
+// With no row to keep, every outline goes.
+export function clearOutlines(keepRow, keepAxes) {
   const { rows } = gridShape();
   for (let r = 0; r < rows; r++) {
     const top = figureOf(r);
     const list = (top && top.layout && top.layout.selections) || [];
     if (!list.length) continue;
-    const keep = r === keepRow ? list.filter((s) => s && s.xref === keepAxes.x && s.yref === keepAxes.y) : [];
+    const keep = keepAxes && r === keepRow ? list.filter((s) => s && s.xref === keepAxes.x && s.yref === keepAxes.y) : [];
     if (keep.length === list.length) continue;
     S.rendering += 1;
     Plotly.relayout(top, { selections: keep }).finally(() => { S.rendering -= 1; });
@@ -113,7 +109,7 @@ function previewBrush(r, ev) {
     if (!p || S.rendering > 0) return;
     const sel = S.selections[S.active];
     if (!sel) return;
-    sel.ids = idsFromEvent(p.r, p.ev);
+    sel.pred = predicateFromEvent(p.r, p.ev);
     S.selRev += 1;
     S.previews += 1;
     const { rows } = gridShape();
@@ -133,13 +129,13 @@ export function bindPlotEvents(gd, r) {
     const t0 = performance.now();
     const i = eventPlot(r, ev);
     const ax = axisIds(i % gridShape().cols);
-    timeBrush(t0, setActiveIds(idsFromEvent(r, ev)));
+    timeBrush(t0, setActivePredicate(predicateFromEvent(r, ev)));
     clearOutlines(r, ax);
   });
   gd.on('plotly_deselect', () => {
     if (S.rendering > 0) return;
     preview = null;
-    setActiveIds([]);
+    setActivePredicate(null);
   });
   gd.on('plotly_relayout', () => followRanges(r));
   gd.on('plotly_afterplot', () => drawOverlay(r));

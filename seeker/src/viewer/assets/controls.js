@@ -7,9 +7,10 @@ import { $, el, options, showError } from './dom.js';
 import { writeHash, layoutFromHash } from './layout.js';
 import { renderPlots } from './plots.js';
 import { newSelection, layerState, memberCount, setActiveIds } from './selections.js';
-import { goTo, undo, redo, narrowToSelection, narrowToIntersection, addConstraint } from './narrowing.js';
+import { goTo, undo, redo, narrowToSelection, narrowToIntersection, addConstraint, stepCounts } from './narrowing.js';
 import { renderTable, exportCsv } from './table.js';
 import { inspect } from './inspector.js';
+import { clearOutlines } from './brush.js';
 
 export function layoutChanged() {
   writeHash();
@@ -71,9 +72,12 @@ export function renderControls() {
 
   const hist = $('history');
   hist.innerHTML = '';
+  // Each step with the survivors it leaves now, which follow arrivals and
+  // evictions.
   const entries = [{ label: 'all survivors' }].concat(S.steps);
+  const left = stepCounts();
   entries.forEach((st, k) => {
-    const li = el('li', { className: k === S.pos ? 'current' : k > S.pos ? 'undone' : '' }, [st.label]);
+    const li = el('li', { className: k === S.pos ? 'current' : k > S.pos ? 'undone' : '' }, [st.label + ' (' + left[k] + ')']);
     li.onclick = () => goTo(k);
     hist.appendChild(li);
   });
@@ -143,8 +147,11 @@ export function bindControls() {
     const name = $('selection-name').value.trim();
     if (sel && name) { sel.name = name; update(); }
   };
-  $('clear-selection').onclick = () => setActiveIds([]);
+  $('clear-selection').onclick = () => { clearOutlines(); setActiveIds([]); };
+  // The outline plotly keeps of the last box or lasso goes with the
+  // selection it drew.
   $('delete-selection').onclick = () => {
+    clearOutlines();
     if (S.selections.length > 1) {
       S.selections.splice(S.active, 1);
       S.active = Math.max(0, S.active - 1);

@@ -20,6 +20,7 @@ import { renderControls, renderConstraintInputs, renderCounts, bindControls } fr
 import { installApi } from './api.js';
 import { bindModes } from './modes.js';
 import { bindInspector } from './inspector.js';
+import { saveState, restoreState } from './persist.js';
 
 // Brings the page up to date with the state. The plots come first: the
 // table waits two frames, until the highlights of a brush have been
@@ -30,6 +31,7 @@ function update() {
   renderControls();
   const drawn = renderPlots();
   scheduleTable();
+  saveState();
   return drawn;
 }
 
@@ -50,7 +52,8 @@ async function start() {
     S.timings.fetch = performance.now() - t0;
     S.layout = layoutFromHash() || defaultLayout();
     writeHash();
-    newSelection();
+    // The selections and history of the last visit, or a first selection.
+    if (!restoreState()) newSelection();
     options($('constraint-column'), columnGroups(), null);
     renderConstraintInputs();
     S.timings.beforeRender = performance.now() - t0;

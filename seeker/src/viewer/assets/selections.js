@@ -1,14 +1,15 @@
-// The named selections: creating them, setting the active one's ids, and
-// which current candidates each holds and which are in all of them (the
+// The named selections: creating them, setting the active one's predicate
+// (predicates.js), and which current candidates each holds and which are in all of them (the
 // intersection), computed once per change.
 
 import { S, update } from './state.js';
+import { compile } from './predicates.js';
 
 const PALETTE = ['#d62728', '#9467bd', '#2ca02c', '#1f77b4', '#ff7f0e', '#17becf', '#8c564b', '#e377c2'];
 
 export function newSelection(name) {
   const n = S.selections.length;
-  S.selections.push({ name: name || 'Selection ' + (n + 1), color: PALETTE[n % PALETTE.length], ids: new Set() });
+  S.selections.push({ name: name || 'Selection ' + (n + 1), color: PALETTE[n % PALETTE.length], pred: null });
   S.active = S.selections.length - 1;
   S.selRev += 1;
   update();
@@ -22,12 +23,15 @@ export function layerState() {
   if (S.layerCache && S.layerCache.key === key) return S.layerCache;
   const cand = S.candidates;
   const n = cand.length;
+  // Each selection's predicate applied to the current candidates, so that
+  // survivors that arrived or left since it was drawn are counted right.
   const sel = S.selections.map((sl) => {
     const flags = new Uint8Array(n);
     let count = 0;
-    if (sl.ids.size > 0) {
+    if (sl.pred) {
+      const keeps = compile(sl.pred);
       for (let k = 0; k < n; k++) {
-        if (sl.ids.has(cand[k].id)) { flags[k] = 1; count += 1; }
+        if (keeps(cand[k])) { flags[k] = 1; count += 1; }
       }
     }
     return { flags, count };
@@ -62,10 +66,21 @@ export function intersection() {
   return flagged(layerState().gold);
 }
 
-export function setActiveIds(ids) {
+// Sets the active selection's predicate (null empties it).
+export function setActivePredicate(pred) {
   const sel = S.selections[S.active];
   if (!sel) return Promise.resolve();
-  sel.ids = new Set(ids);
+  sel.pred = pred;
   S.selRev += 1;
   return update();
+}
+
+// The active selection holds exactly these ids, whatever arrives later.
+export function setActiveIds(ids) {
+  return setActivePredicate(ids && ids.length ? { kind: 'ids', ids: [...ids] } : null);
+}
+
+// The ids each selection holds among the current candidates.
+export function memberSets() {
+  return S.selections.map((sel) => new Set(members(sel).map((s) => s.id)));
 }

@@ -4,7 +4,7 @@
 
 import { S, GOLD, value } from './state.js';
 import { $, fmt, escapeHtml } from './dom.js';
-import { intersection } from './selections.js';
+import { intersection, memberSets } from './selections.js';
 import { markInspectedRow, renderInspector, renderPreferred, selectionColumns, download } from './inspector.js';
 
 const TABLE_ROWS = 1000;
@@ -35,10 +35,11 @@ export function renderTable() {
   }
   html += '</tr></thead><tbody>';
   const gold = new Set(intersection().map((s) => s.id));
+  const held = memberSets();
   for (const s of rows.slice(0, TABLE_ROWS)) {
     let marks = '';
-    S.selections.forEach((sel) => {
-      if (sel.ids.has(s.id)) marks += '<span class="swatch" style="background:' + sel.color + '"></span>';
+    S.selections.forEach((sel, j) => {
+      if (held[j].has(s.id)) marks += '<span class="swatch" style="background:' + sel.color + '"></span>';
     });
     if (gold.has(s.id)) marks += '<span class="swatch" style="background:' + GOLD + '"></span>';
     html += '<tr data-id="' + s.id + '"><td>' + marks + '</td>';
