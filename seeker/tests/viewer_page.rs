@@ -830,3 +830,100 @@ async fn selections_are_predicates_that_follow_the_survivors_and_a_reload() {
     wait_for(&c, "window.seekerViewer.counts().candidates === 9", 20).await;
     c.close().await.expect("close the browser");
 }
+
+/// The parallel coordinates show every candidate on the criteria and
+/// design variables; ranges on its axes make the active selection, linked
+/// to the plots, and it colours by any column.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn parallel_coordinates_brush_the_active_selection_and_colour_by_any_column() {
+    let server = start(source(300), None).await;
+    let _one = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("parcoords");
+    let c = browser(&driver, &profile).await;
+    c.goto(&server.url("/?poll=60000"))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+    wait_for(
+        &c,
+        "window.seekerViewer.parcoordsDiv().data && window.seekerViewer.parcoordsDiv().data[0].dimensions.length === 8",
+        60,
+    )
+    .await;
+    let labels = js(
+        &c,
+        "return window.seekerViewer.parcoordsDiv().data[0].dimensions.map((d) => d.label)",
+    )
+    .await;
+    assert_eq!(labels[0], "Fuel [gal]");
+    assert_eq!(
+        labels[4],
+        "Axle ratio (final drive of the conventional truck)"
+    );
+    assert_eq!(
+        js(
+            &c,
+            "return window.seekerViewer.parcoordsDiv().data[0].dimensions[0].values.length"
+        )
+        .await,
+        300
+    );
+
+    // A range on the fuel axis, then one on top speed, as a drag along the
+    // axes leaves them: the active selection follows, and the plots show it.
+    js(
+        &c,
+        "Plotly.restyle(window.seekerViewer.parcoordsDiv(), {'dimensions[0].constraintrange': [[12.5, 17.5]]}); return null",
+    )
+    .await;
+    wait_for(
+        &c,
+        "window.seekerViewer.counts().selections[0].count === 75",
+        20,
+    )
+    .await;
+    js(
+        &c,
+        "Plotly.restyle(window.seekerViewer.parcoordsDiv(), {'dimensions[1].constraintrange': [[52.5, 57.5]]}); return null",
+    )
+    .await;
+    wait_for(
+        &c,
+        "window.seekerViewer.counts().selections[0].count === 25 && window.seekerViewer.highlighted(0).selections[0] === 25",
+        20,
+    )
+    .await;
+
+    // A box in a plot replaces the selection, and the axes' ranges go.
+    let [a, b] = screen(&c, 0, [(19.5, 49.5), (29.5, 52.5)]).await;
+    drag(&c, &[a, mid(a, b), b]).await;
+    wait_for(
+        &c,
+        "window.seekerViewer.parcoordsDiv().data[0].dimensions.every((d) => !d.constraintrange)",
+        20,
+    )
+    .await;
+    assert_eq!(counts(&c).await["selections"][0]["count"], 30);
+
+    // Colour by the engine's power: the lines take its values.
+    js(
+        &c,
+        "const s = document.getElementById('parcoords-color'); s.value = 'engine_hp';
+         s.dispatchEvent(new Event('change')); return null",
+    )
+    .await;
+    wait_for(
+        &c,
+        "window.seekerViewer.parcoordsDiv().data[0].line.colorbar.title.text === 'Engine maximum power [hp]'",
+        20,
+    )
+    .await;
+    let colours = js(
+        &c,
+        "return window.seekerViewer.parcoordsDiv().data[0].line.color.slice(0, 4)",
+    )
+    .await;
+    assert_eq!(colours, json!([280, 330, 355, 280]));
+    c.close().await.expect("close the browser");
+}

@@ -136,6 +136,7 @@ pub static ASSETS: &[Asset] = &[
     asset!(module "inspector.js"),
     asset!(module "predicates.js"),
     asset!(module "persist.js"),
+    asset!(module "parcoords.js"),
 ];
 
 /// The entity tag of each of [`ASSETS`], in the same order: the first half

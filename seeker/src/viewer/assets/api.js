@@ -101,6 +101,7 @@ export function installApi() {
     // one's.
     selectionPredicate: (j) => (S.selections[j] ? JSON.parse(JSON.stringify(S.selections[j].pred)) : null),
     setPredicate: setActivePredicate,
+    parcoordsDiv: () => $('parcoords'),
     historyLabels: () => [...document.querySelectorAll('#history li')].map((li) => li.textContent),
     narrowToSelection,
     narrowToIntersection,

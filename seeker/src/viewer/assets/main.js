@@ -21,6 +21,7 @@ import { installApi } from './api.js';
 import { bindModes } from './modes.js';
 import { bindInspector } from './inspector.js';
 import { saveState, restoreState } from './persist.js';
+import { bindParcoords } from './parcoords.js';
 
 // Brings the page up to date with the state. The plots come first: the
 // table waits two frames, until the highlights of a brush have been
@@ -55,6 +56,7 @@ async function start() {
     // The selections and history of the last visit, or a first selection.
     if (!restoreState()) newSelection();
     options($('constraint-column'), columnGroups(), null);
+    bindParcoords();
     renderConstraintInputs();
     S.timings.beforeRender = performance.now() - t0;
     await update();

@@ -9,7 +9,8 @@
 // - {kind: 'ids', ids: [...]}: exactly these candidates (the notebook API's
 //   selectIds);
 // - {kind: 'box', dims: [dim, ...]}: every dim holds, a dim being
-//   {col, min, max} on a number or {col, values: [...]} on a name;
+//   {col, min, max} or {col, ranges: [[min, max], ...]} on a number, or
+//   {col, values: [...]} on a name;
 // - {kind: 'lasso', x, y, xs, ys, xcats, ycats}: inside the polygon of
 //   (xs, ys) in the plot's positions; `xcats`/`ycats` name the categories
 //   of a textual column in their order on the axis, or are null;
@@ -51,6 +52,10 @@ function position(s, name, cats) {
 }
 
 function dimKeeps(d, s) {
+  if (Array.isArray(d.ranges)) {
+    const v = numberOf(s, d.col);
+    return v !== null && d.ranges.some(([lo, hi]) => v >= lo && v <= hi);
+  }
   if (Array.isArray(d.values)) {
     const col = colOf(d.col);
     const v = col ? value(s, col) : null;

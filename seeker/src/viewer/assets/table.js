@@ -1,11 +1,13 @@
 // The candidates' table (sorted by a column, the first rows of it) and their
-// CSV, on the page and as a download; drawing it also redraws the inspector
-// and the preferred designs, which follow the same changes.
+// CSV, on the page and as a download; drawing it also redraws the inspector,
+// the preferred designs and the parallel coordinates, which follow the same
+// changes and, like it, come after the plots.
 
 import { S, GOLD, value } from './state.js';
 import { $, fmt, escapeHtml } from './dom.js';
 import { intersection, memberSets } from './selections.js';
 import { markInspectedRow, renderInspector, renderPreferred, selectionColumns, download } from './inspector.js';
+import { renderParcoords } from './parcoords.js';
 
 const TABLE_ROWS = 1000;
 
@@ -54,6 +56,7 @@ export function renderTable() {
   markInspectedRow();
   renderInspector();
   renderPreferred();
+  renderParcoords();
 }
 
 function csvField(v) {
