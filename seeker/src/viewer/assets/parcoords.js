@@ -5,11 +5,16 @@
 // linked to the scatter plots and histograms like a box; a selection made
 // elsewhere clears the ranges drawn here. The view is drawn again only when
 // the candidates or the colour change, after the plots and the table, so
-// that brushing in the plots does not wait for its WebGL lines.
+// that brushing in the plots does not wait for its WebGL lines; and only
+// while its panel is open, which it is at first for up to AUTO_OPEN
+// candidates: without a GPU, 20,000 lines take Chromium tens of seconds of
+// the page's time (benches/viewer_brush.rs saw 25 s).
 
 import { S, value, columnGroups } from './state.js';
 import { $, options } from './dom.js';
 import { setActivePredicate } from './selections.js';
+
+const AUTO_OPEN = 5000;
 
 // The predicate this view last set on the active selection.
 let ownPred = null;
@@ -50,6 +55,7 @@ function colourColumn() {
 
 // The colour picker's choices are filled once the run's columns are known.
 export function renderParcoords() {
+  if (!$('parcoords-box').open) return Promise.resolve();
   const box = $('parcoords');
   const colour = colourColumn();
   const key = S.candFor + ':' + (colour ? colour.name : '');
@@ -125,4 +131,11 @@ function rangesChanged() {
 export function bindParcoords() {
   options($('parcoords-color'), columnGroups(), (axesColumns()[0] || {}).name);
   $('parcoords-color').onchange = () => renderParcoords();
+  const panel = $('parcoords-box');
+  panel.open = S.survivors.length <= AUTO_OPEN;
+  if (!panel.open) {
+    $('parcoords-note').textContent = 'closed at first above ' + AUTO_OPEN
+      + ' candidates: drawing their lines can take the page many seconds without a GPU';
+  }
+  panel.addEventListener('toggle', () => renderParcoords());
 }
