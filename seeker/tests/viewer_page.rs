@@ -927,3 +927,44 @@ async fn parallel_coordinates_brush_the_active_selection_and_colour_by_any_colum
     assert_eq!(colours, json!([280, 330, 355, 280]));
     c.close().await.expect("close the browser");
 }
+
+/// Above 5,000 candidates the parallel coordinates are closed at first and
+/// not drawn (their lines would keep a page without a GPU busy for many
+/// seconds); opening the panel draws them.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn parallel_coordinates_of_many_candidates_wait_to_be_opened() {
+    let server = start(source(6000), None).await;
+    let _one = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("parcoords-many");
+    let c = browser(&driver, &profile).await;
+    c.goto(&server.url("/?poll=60000"))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 120).await;
+    // Long enough for the table, drawn after the plots, to be there.
+    wait_for(
+        &c,
+        "document.querySelectorAll('#table tbody tr').length > 0",
+        60,
+    )
+    .await;
+    assert_eq!(
+        js(&c, "return [document.getElementById('parcoords-box').open, !!window.seekerViewer.parcoordsDiv().data]").await,
+        json!([false, false])
+    );
+    let note = text(&c, "parcoords-note").await;
+    assert!(note.contains("5000"), "{note}");
+    js(
+        &c,
+        "document.querySelector('#parcoords-box summary').click(); return null",
+    )
+    .await;
+    wait_for(
+        &c,
+        "window.seekerViewer.parcoordsDiv().data && window.seekerViewer.parcoordsDiv().data[0].dimensions[0].values.length === 6000",
+        120,
+    )
+    .await;
+    c.close().await.expect("close the browser");
+}
