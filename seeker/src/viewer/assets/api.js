@@ -5,10 +5,12 @@ import { S, update } from './state.js';
 import { $ } from './dom.js';
 import { plotAxes } from './grid.js';
 import { validLayout } from './layout.js';
-import { newSelection, layerState, members, memberCount, setActiveIds } from './selections.js';
+import { newSelection, layerState, members, memberCount, setActiveIds, setActivePredicate } from './selections.js';
 import { undo, redo, goTo, narrowToSelection, narrowToIntersection, addConstraint } from './narrowing.js';
 import { renderTable, csv } from './table.js';
 import { layoutChanged } from './controls.js';
+import { setDragmode, resetAxes } from './modes.js';
+import { inspect, pin, unpin, shownIds, preferredCsv, preferredColumns, setPreferredColumns } from './inspector.js';
 
 export function installApi() {
   window.seekerViewer = {
@@ -20,6 +22,23 @@ export function installApi() {
     get brushes() { return S.brushes; },
     get lastBrush() { return S.lastBrush && Object.assign({}, S.lastBrush); },
     get polls() { return S.polls; },
+    get dragmode() { return S.dragmode; },
+    get status() { return S.status; },
+    get funnel() { return S.funnel && JSON.parse(JSON.stringify(S.funnel)); },
+    get pollingStopped() { return S.pollingStopped; },
+    setDragmode,
+    resetAxes,
+    // The inspector: the candidate shown, the pinned ones, and the
+    // preferred designs' table.
+    get inspected() { return S.inspected; },
+    get pinned() { return S.pinned.slice(); },
+    shownIds,
+    inspect,
+    pin,
+    unpin,
+    preferredCsv,
+    preferredColumns,
+    setPreferredColumns,
     get timings() { return Object.assign({}, S.timings); },
     // Figures built, and highlight redraws while a brush was dragged.
     get figures() { return S.figures; },
@@ -78,6 +97,12 @@ export function installApi() {
     newSelection,
     setActive(j) { S.active = j; update(); },
     selectIds: setActiveIds,
+    // The predicate of selection j (predicates.js), and setting the active
+    // one's.
+    selectionPredicate: (j) => (S.selections[j] ? JSON.parse(JSON.stringify(S.selections[j].pred)) : null),
+    setPredicate: setActivePredicate,
+    parcoordsDiv: () => $('parcoords'),
+    historyLabels: () => [...document.querySelectorAll('#history li')].map((li) => li.textContent),
     narrowToSelection,
     narrowToIntersection,
     undo,

@@ -1,13 +1,14 @@
 // What the pointer does in the plots: box and lasso brushing (with the
-// highlights following a drag), timing a brush, the drag mode shared by all
-// rows, a zoom or pan copied to the points figure, and the hover label of
-// the scatter plots.
+// highlights following a drag), timing a brush, a zoom or pan copied to the
+// points figure, the hover label of the scatter plots and a click on a
+// point, which shows it in the inspector.
 
 import { S, value } from './state.js';
 import { fmt } from './dom.js';
 import { axisIds, gridShape, parts, figureOf, scaleOf } from './grid.js';
 import { drawOverlay } from './overlay.js';
-import { setActiveIds } from './selections.js';
+import { setActivePredicate } from './selections.js';
+import { inspect } from './inspector.js';
 
 // Records how long a brush took, from plotly's selection event to the
 // frame that shows its highlight in every plot: the second animation
@@ -31,64 +32,60 @@ function eventPlot(r, ev) {
   return -1;
 }
 
-function insidePolygon(xs, ys, x, y) {
-  let inside = false;
-  for (let a = 0, b = xs.length - 1; a < xs.length; b = a++) {
-    if ((ys[a] > y) !== (ys[b] > y) && x < xs[a] + ((y - ys[a]) / (ys[b] - ys[a])) * (xs[b] - xs[a])) inside = !inside;
-  }
-  return inside;
+// A box's span on one axis as a predicate's dimension: a range of a
+// number, or the names of a textual column whose positions it covers.
+function dimOf(axis, lo, hi) {
+  if (!axis.categories) return { col: axis.col.name, min: lo, max: hi };
+  return { col: axis.col.name, values: axis.categories.filter((_, k) => k >= lo && k <= hi) };
 }
 
-// The ids a box or lasso selects: in a scatter plot the candidates inside
-// it, in a histogram the candidates of the bars plotly selected.
-function idsFromEvent(r, ev) {
-  const ids = new Set();
-  if (!ev) return ids;
+// What a box or lasso selects, as a predicate (predicates.js) that holds
+// for later arrivals inside it too: in a scatter plot the region in its two
+// columns, in a histogram the bars plotly selected.
+function predicateFromEvent(r, ev) {
+  if (!ev) return null;
   const i = eventPlot(r, ev);
   const g = S.geom[i];
-  if (!g) return ids;
+  if (!g) return null;
   const ax = axisIds(i % gridShape().cols);
   if (g.type === 'scatter') {
     if (ev.range) {
       const [x0, x1] = ev.range[ax.x].slice().sort((a, b) => a - b);
       const [y0, y1] = ev.range[ax.y].slice().sort((a, b) => a - b);
-      for (let k = 0; k < g.idx.length; k++) {
-        const x = g.x[k];
-        const y = g.y[k];
-        if (x >= x0 && x <= x1 && y >= y0 && y <= y1) ids.add(g.ids[k]);
-      }
-    } else {
-      const xs = ev.lassoPoints[ax.x].map(Number);
-      const ys = ev.lassoPoints[ax.y].map(Number);
-      for (let k = 0; k < g.idx.length; k++) {
-        if (insidePolygon(xs, ys, g.x[k], g.y[k])) ids.add(g.ids[k]);
-      }
+      return { kind: 'box', dims: [dimOf(g.xa, x0, x1), dimOf(g.ya, y0, y1)] };
     }
-    return ids;
+    return {
+      kind: 'lasso', x: g.xa.col.name, y: g.ya.col.name,
+      xs: ev.lassoPoints[ax.x].map(Number), ys: ev.lassoPoints[ax.y].map(Number),
+      xcats: g.xa.categories, ycats: g.ya.categories,
+    };
   }
-  const traces = S.traceIds[r] || [];
+  const bars = new Set();
   for (const pt of ev.points || []) {
-    const t = traces[pt.curveNumber];
+    const t = (S.traceIds[r] || [])[pt.curveNumber];
     if (!t || t.plot !== i) continue;
     const nums = Array.isArray(pt.pointNumbers) ? pt.pointNumbers : [pt.pointNumber];
-    for (const k of nums) {
-      const id = t.ids[k];
-      if (id !== undefined) ids.add(id);
-    }
+    // The histogram's trace is the plot's geometry: point k is g.x[k].
+    for (const k of nums) if (k >= 0 && k < g.x.length) bars.add(g.bins.of(g.x[k]));
   }
-  return ids;
+  if (!bars.size) return null;
+  if (g.xa.categories) {
+    return { kind: 'box', dims: [{ col: g.xa.col.name, values: [...bars].map((b) => g.xa.categories[b]) }] };
+  }
+  return { kind: 'bins', col: g.xa.col.name, start: g.bins.start, size: g.bins.size, bins: [...bars].sort((a, b) => a - b) };
 }
 
 // Plotly keeps the outline of every box or lasso drawn in a figure; only
 // the last one drawn is the active selection's, so the others go (the
 // top figures have no WebGL, so this redraws little).
-function clearOutlines(keepRow, keepAxes) {
+// With no row to keep, every outline goes.
+export function clearOutlines(keepRow, keepAxes) {
   const { rows } = gridShape();
   for (let r = 0; r < rows; r++) {
     const top = figureOf(r);
     const list = (top && top.layout && top.layout.selections) || [];
     if (!list.length) continue;
-    const keep = r === keepRow ? list.filter((s) => s && s.xref === keepAxes.x && s.yref === keepAxes.y) : [];
+    const keep = keepAxes && r === keepRow ? list.filter((s) => s && s.xref === keepAxes.x && s.yref === keepAxes.y) : [];
     if (keep.length === list.length) continue;
     S.rendering += 1;
     Plotly.relayout(top, { selections: keep }).finally(() => { S.rendering -= 1; });
@@ -112,7 +109,7 @@ function previewBrush(r, ev) {
     if (!p || S.rendering > 0) return;
     const sel = S.selections[S.active];
     if (!sel) return;
-    sel.ids = idsFromEvent(p.r, p.ev);
+    sel.pred = predicateFromEvent(p.r, p.ev);
     S.selRev += 1;
     S.previews += 1;
     const { rows } = gridShape();
@@ -132,39 +129,40 @@ export function bindPlotEvents(gd, r) {
     const t0 = performance.now();
     const i = eventPlot(r, ev);
     const ax = axisIds(i % gridShape().cols);
-    timeBrush(t0, setActiveIds(idsFromEvent(r, ev)));
+    timeBrush(t0, setActivePredicate(predicateFromEvent(r, ev)));
     clearOutlines(r, ax);
   });
   gd.on('plotly_deselect', () => {
     if (S.rendering > 0) return;
     preview = null;
-    setActiveIds([]);
+    setActivePredicate(null);
   });
-  gd.on('plotly_relayout', (ev) => {
-    // The box or lasso mode chosen in one row's mode bar holds for all rows.
-    if (ev && (ev.dragmode === 'select' || ev.dragmode === 'lasso') && ev.dragmode !== S.dragmode) {
-      S.dragmode = ev.dragmode;
-      const { rows } = gridShape();
-      for (let k = 0; k < rows; k++) {
-        const top = figureOf(k);
-        if (k !== r && top && top._fullLayout && top._fullLayout.dragmode !== S.dragmode) {
-          Plotly.relayout(top, { dragmode: S.dragmode });
-        }
-      }
-    }
-    followRanges(r);
-  });
+  gd.on('plotly_relayout', () => followRanges(r));
   gd.on('plotly_afterplot', () => drawOverlay(r));
   gd.addEventListener('mousemove', (ev) => hover(r, ev));
+  gd.addEventListener('mousedown', (ev) => { pressedAt = [ev.clientX, ev.clientY]; });
+  gd.addEventListener('click', (ev) => click(r, ev));
   gd.addEventListener('mouseleave', () => { parts(r).tip.style.display = 'none'; });
 }
 
-// A hover label for the scatter plots, whose points are not in the top
-// figure: the nearest candidate within 8 px of the pointer.
-function hover(r, ev) {
+// Where the button went down, so that a click is told from a drag.
+let pressedAt = null;
+
+// A click on a point of a scatter plot (not the end of a drag) shows it in
+// the inspector.
+function click(r, ev) {
+  const moved = pressedAt ? Math.hypot(ev.clientX - pressedAt[0], ev.clientY - pressedAt[1]) : 0;
+  pressedAt = null;
+  if (moved > 4) return;
+  const near = nearest(r, ev);
+  if (near) inspect(S.candidates[near.g.idx[near.k]].id);
+}
+
+// The nearest scatter point of row r within 8 px of the pointer, if any.
+function nearest(r, ev) {
   const p = parts(r);
   const fl = p.top._fullLayout;
-  if (!fl || ev.buttons) { p.tip.style.display = 'none'; return; }
+  if (!fl) return null;
   const b = p.top.getBoundingClientRect();
   const mx = ev.clientX - b.left;
   const my = ev.clientY - b.top;
@@ -187,10 +185,21 @@ function hover(r, ev) {
       if (d < d2) { d2 = d; best = { g, k }; }
     }
   }
+  return best;
+}
+
+// A hover label for the scatter plots, whose points are not in the top
+// figure: the nearest candidate within 8 px of the pointer.
+function hover(r, ev) {
+  const p = parts(r);
+  const best = ev.buttons ? null : nearest(r, ev);
   if (!best) { p.tip.style.display = 'none'; return; }
+  const b = p.top.getBoundingClientRect();
+  const mx = ev.clientX - b.left;
+  const my = ev.clientY - b.top;
   const s = S.candidates[best.g.idx[best.k]];
-  const show = (axis) => fmt(value(s, axis.col));
-  p.tip.textContent = 'id ' + s.id + '\n' + best.g.p.x + ' ' + show(best.g.xa) + '\n' + best.g.p.y + ' ' + show(best.g.ya);
+  const show = (axis) => axis.col.label + ': ' + fmt(value(s, axis.col));
+  p.tip.textContent = 'id ' + s.id + '\n' + show(best.g.xa) + '\n' + show(best.g.ya);
   p.tip.style.left = (mx + 12) + 'px';
   p.tip.style.top = (my + 12) + 'px';
   p.tip.style.display = 'block';

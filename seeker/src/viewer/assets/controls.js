@@ -2,13 +2,15 @@
 // selections, the narrowing history and the constraint form, and what each
 // button and field does.
 
-import { S, GOLD, plotColumns, value, update } from './state.js';
+import { S, GOLD, columnGroups, plotColumns, naturalFlip, value, update } from './state.js';
 import { $, el, options, showError } from './dom.js';
 import { writeHash, layoutFromHash } from './layout.js';
 import { renderPlots } from './plots.js';
 import { newSelection, layerState, memberCount, setActiveIds } from './selections.js';
-import { goTo, undo, redo, narrowToSelection, narrowToIntersection, addConstraint } from './narrowing.js';
+import { goTo, undo, redo, narrowToSelection, narrowToIntersection, addConstraint, stepCounts } from './narrowing.js';
 import { renderTable, exportCsv } from './table.js';
+import { inspect } from './inspector.js';
+import { clearOutlines } from './brush.js';
 
 export function layoutChanged() {
   writeHash();
@@ -19,17 +21,20 @@ export function layoutChanged() {
 export function renderControls() {
   const box = $('plot-controls');
   box.innerHTML = '';
-  const cols = plotColumns();
+  const groups = columnGroups();
+  // A column picked for an axis is drawn with a criterion's better end
+  // first (left, or down), whichever column it is.
+  const natural = (name) => naturalFlip(S.colByName.get(name));
   S.layout.plots.forEach((p, i) => {
     const row = el('div', { className: 'plot-ctl' }, [el('b', {}, ['#' + (i + 1) + ' '])]);
-    const xs = el('select', { title: 'x axis' });
-    options(xs, cols, p.x);
-    xs.onchange = () => { p.x = xs.value; layoutChanged(); };
+    const xs = el('select', { title: 'x axis', className: 'axis-x' });
+    options(xs, groups, p.x);
+    xs.onchange = () => { p.x = xs.value; p.flipX = natural(p.x); layoutChanged(); };
     row.appendChild(xs);
     if (p.type === 'scatter') {
-      const ys = el('select', { title: 'y axis' });
-      options(ys, cols, p.y);
-      ys.onchange = () => { p.y = ys.value; layoutChanged(); };
+      const ys = el('select', { title: 'y axis', className: 'axis-y' });
+      options(ys, groups, p.y);
+      ys.onchange = () => { p.y = ys.value; p.flipY = natural(p.y); layoutChanged(); };
       row.appendChild(el('span', {}, [' vs ']));
       row.appendChild(ys);
       for (const k of ['flipX', 'flipY']) {
@@ -67,9 +72,12 @@ export function renderControls() {
 
   const hist = $('history');
   hist.innerHTML = '';
+  // Each step with the survivors it leaves now, which follow arrivals and
+  // evictions.
   const entries = [{ label: 'all survivors' }].concat(S.steps);
+  const left = stepCounts();
   entries.forEach((st, k) => {
-    const li = el('li', { className: k === S.pos ? 'current' : k > S.pos ? 'undone' : '' }, [st.label]);
+    const li = el('li', { className: k === S.pos ? 'current' : k > S.pos ? 'undone' : '' }, [st.label + ' (' + left[k] + ')']);
     li.onclick = () => goTo(k);
     hist.appendChild(li);
   });
@@ -119,7 +127,11 @@ export function renderCounts() {
 export function bindControls() {
   $('add-scatter').onclick = () => {
     const c = plotColumns();
-    if (c.length) { S.layout.plots.push({ type: 'scatter', x: c[0].name, y: c[Math.min(1, c.length - 1)].name, flipX: false, flipY: false }); layoutChanged(); }
+    if (!c.length) return;
+    const x = c[0];
+    const y = c[Math.min(1, c.length - 1)];
+    S.layout.plots.push({ type: 'scatter', x: x.name, y: y.name, flipX: naturalFlip(x), flipY: naturalFlip(y) });
+    layoutChanged();
   };
   $('add-hist').onclick = () => {
     const c = plotColumns();
@@ -135,8 +147,11 @@ export function bindControls() {
     const name = $('selection-name').value.trim();
     if (sel && name) { sel.name = name; update(); }
   };
-  $('clear-selection').onclick = () => setActiveIds([]);
+  $('clear-selection').onclick = () => { clearOutlines(); setActiveIds([]); };
+  // The outline plotly keeps of the last box or lasso goes with the
+  // selection it drew.
   $('delete-selection').onclick = () => {
+    clearOutlines();
     if (S.selections.length > 1) {
       S.selections.splice(S.active, 1);
       S.active = Math.max(0, S.active - 1);
@@ -153,6 +168,8 @@ export function bindControls() {
   $('export-csv').onclick = exportCsv;
   $('table').onclick = (ev) => {
     const th = ev.target.closest('th');
+    const tr = ev.target.closest('tbody tr');
+    if (!th && tr && tr.dataset.id) { inspect(Number(tr.dataset.id)); return; }
     if (!th || !th.dataset.col) return;
     if (S.sort.col === th.dataset.col) S.sort.dir = -S.sort.dir;
     else S.sort = { col: th.dataset.col, dir: 1 };

@@ -1,9 +1,13 @@
 // The candidates' table (sorted by a column, the first rows of it) and their
-// CSV, on the page and as a download.
+// CSV, on the page and as a download; drawing it also redraws the inspector,
+// the preferred designs and the parallel coordinates, which follow the same
+// changes and, like it, come after the plots.
 
 import { S, GOLD, value } from './state.js';
-import { $, el, fmt, escapeHtml } from './dom.js';
-import { intersection } from './selections.js';
+import { $, fmt, escapeHtml } from './dom.js';
+import { intersection, memberSets } from './selections.js';
+import { markInspectedRow, renderInspector, renderPreferred, selectionColumns, download } from './inspector.js';
+import { renderParcoords } from './parcoords.js';
 
 const TABLE_ROWS = 1000;
 
@@ -33,13 +37,14 @@ export function renderTable() {
   }
   html += '</tr></thead><tbody>';
   const gold = new Set(intersection().map((s) => s.id));
+  const held = memberSets();
   for (const s of rows.slice(0, TABLE_ROWS)) {
     let marks = '';
-    S.selections.forEach((sel) => {
-      if (sel.ids.has(s.id)) marks += '<span class="swatch" style="background:' + sel.color + '"></span>';
+    S.selections.forEach((sel, j) => {
+      if (held[j].has(s.id)) marks += '<span class="swatch" style="background:' + sel.color + '"></span>';
     });
     if (gold.has(s.id)) marks += '<span class="swatch" style="background:' + GOLD + '"></span>';
-    html += '<tr><td>' + marks + '</td>';
+    html += '<tr data-id="' + s.id + '"><td>' + marks + '</td>';
     for (const c of cols) html += '<td>' + escapeHtml(fmt(value(s, c))) + '</td>';
     html += '</tr>';
   }
@@ -48,6 +53,10 @@ export function renderTable() {
   $('table-note').textContent = rows.length > TABLE_ROWS
     ? 'showing ' + TABLE_ROWS + ' of ' + rows.length + ' (the CSV export holds all)'
     : rows.length + ' candidates';
+  markInspectedRow();
+  renderInspector();
+  renderPreferred();
+  renderParcoords();
 }
 
 function csvField(v) {
@@ -57,20 +66,17 @@ function csvField(v) {
 }
 
 // The current candidates in table order, every column at full precision,
-// in the same layout as the API's /api/survivors.csv.
+// in the same layout as the API's /api/survivors.csv, followed by one
+// column per selection (`in NAME`, 1 or 0) that says which hold each row.
 export function csv() {
-  const lines = [S.cols.map((c) => csvField(c.name)).join(',')];
-  for (const s of sortedCandidates()) lines.push(S.cols.map((c) => csvField(value(s, c))).join(','));
+  const marks = selectionColumns();
+  const lines = [S.cols.map((c) => csvField(c.name)).concat(marks.header).join(',')];
+  for (const s of sortedCandidates()) lines.push(S.cols.map((c) => csvField(value(s, c))).concat(marks.fields(s)).join(','));
   return lines.join('\n') + '\n';
 }
 
 export function exportCsv() {
-  const blob = new Blob([csv()], { type: 'text/csv' });
-  const a = el('a', { href: URL.createObjectURL(blob), download: 'candidates.csv' });
-  document.body.appendChild(a);
-  a.click();
-  a.remove();
-  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+  download(csv(), 'candidates.csv');
 }
 
 let tableTimer = null;
