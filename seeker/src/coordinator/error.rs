@@ -80,6 +80,15 @@ fn status_of(err: SeekerError) -> Status {
         SeekerError::Store(e @ StoreError::IdOutOfRange(_)) => {
             Status::new(Code::InvalidArgument, e.to_string())
         }
+        // A seeker whose run another has taken over: the worker should
+        // ask the seeker that owns it now.
+        SeekerError::Store(e @ StoreError::Fenced { .. }) => {
+            tracing::warn!(error = %e, "a write was refused: this seeker no longer owns the run");
+            Status::new(
+                Code::Unavailable,
+                "this seeker no longer owns the run: try another seeker address",
+            )
+        }
         SeekerError::Store(e) => {
             // The detail may name tables, SQL or file paths: log it here,
             // tell the client only that the fault is on the seeker's side.
@@ -133,6 +142,17 @@ mod tests {
         assert_eq!(
             status.message(),
             "id 18446744073709551615 is out of range: ids are at most 9223372036854775807"
+        );
+    }
+
+    #[test]
+    fn a_fenced_write_sends_the_worker_to_another_seeker() {
+        let status = Status::from(SeekerError::Store(StoreError::Fenced { epoch: 3 }));
+        assert_eq!(status.code(), Code::Unavailable);
+        assert!(
+            status.message().contains("no longer owns the run"),
+            "{}",
+            status.message()
         );
     }
 

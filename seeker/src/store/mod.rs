@@ -23,11 +23,13 @@
 //!   nothing. A result is recorded at most once per job: a job leaves `leased`
 //!   only once per lease, and the results table is unique on the job id.
 
+pub mod owner;
 mod postgres;
 mod sqlite;
 
 use std::future::Future;
 
+pub use owner::{Acquired, Fence, Owner, OwnerClaim, Ownership};
 pub use postgres::PostgresStore;
 pub use sqlite::SqliteStore;
 
@@ -72,6 +74,15 @@ pub enum StoreError {
     /// No run has been initialised in this database.
     #[error("the database holds no run")]
     NoRun,
+    /// A write by a seeker whose ownership of the run has passed to another
+    /// (see `owner.rs`): nothing was written.
+    #[error(
+        "this seeker no longer owns the run: its ownership (epoch {epoch}) has passed to another seeker"
+    )]
+    Fenced {
+        /// The epoch this seeker held.
+        epoch: u64,
+    },
     /// The tables are not (all) there: a seeker is still creating them, or
     /// another version of the seeker made the file.
     #[error(
@@ -683,3 +694,6 @@ impl Store for AnyStore {
 
 #[cfg(test)]
 mod suite;
+
+#[cfg(test)]
+mod owner_suite;

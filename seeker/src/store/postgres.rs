@@ -32,6 +32,9 @@ const COUNTS_FOLD_LOCK: i64 = 0x0053_4545_4b43_4e54;
 #[derive(Debug, Clone)]
 pub struct PostgresStore {
     pub(super) pool: PgPool,
+    /// The owner's token this store's writes are checked against, once it
+    /// has taken the run (`owner.rs`).
+    pub(super) fence: super::owner::FenceCell,
 }
 
 impl PostgresStore {
@@ -49,7 +52,10 @@ impl PostgresStore {
             .connect_with(options)
             .await?;
         MIGRATOR.run(&pool).await?;
-        Ok(Self { pool })
+        Ok(Self {
+            pool,
+            fence: super::owner::FenceCell::default(),
+        })
     }
 
     /// Connects to `url` with the run confined to `schema` (created if
@@ -93,6 +99,7 @@ impl PostgresStore {
     ) -> StoreResult<CompleteOutcome> {
         let mut outcome = CompleteOutcome::default();
         let mut tx = self.pool.begin().await?;
+        super::owner::check_fence_postgres(&self.fence, &mut tx).await?;
         for c in completions {
             let id = id_to_db(c.job_id)?;
             let done = sqlx::query(
@@ -417,6 +424,7 @@ impl Store for PostgresStore {
             .map(|c| verdict_state(c.verdict))
             .collect();
         let mut tx = self.pool.begin().await?;
+        super::owner::check_fence_postgres(&self.fence, &mut tx).await?;
         // The whole batch in two statements, arrays bound as parameters: a
         // statement per result would cost a network round trip each.
         let accepted: Vec<i64> = sqlx::query_scalar(
@@ -559,6 +567,7 @@ impl Store for PostgresStore {
 
     async fn update_survivors(&self, insert: &[u64], delete: &[u64]) -> StoreResult<()> {
         let mut tx = self.pool.begin().await?;
+        super::owner::check_fence_postgres(&self.fence, &mut tx).await?;
         for id in delete {
             sqlx::query("DELETE FROM survivors WHERE job_id = $1")
                 .bind(id_to_db(*id)?)

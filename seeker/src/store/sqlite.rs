@@ -30,6 +30,9 @@ static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations/sqlite"
 #[derive(Debug, Clone)]
 pub struct SqliteStore {
     pub(super) pool: SqlitePool,
+    /// The owner's token this store's writes are checked against, once it
+    /// has taken the run (`owner.rs`).
+    pub(super) fence: super::owner::FenceCell,
 }
 
 /// How a database file is opened, by the seeker and by readers alike.
@@ -98,7 +101,10 @@ impl SqliteStore {
             .max_lifetime(None)
             .connect_with(options)
             .await?;
-        Ok(Self { pool })
+        Ok(Self {
+            pool,
+            fence: super::owner::FenceCell::default(),
+        })
     }
 
     /// Records results one statement pair at a time, in order.
@@ -110,6 +116,7 @@ impl SqliteStore {
     ) -> StoreResult<CompleteOutcome> {
         let mut outcome = CompleteOutcome::default();
         let mut tx = self.pool.begin().await?;
+        super::owner::check_fence_sqlite(&self.fence, &mut tx).await?;
         for c in completions {
             let id = id_to_db(c.job_id)?;
             let done = sqlx::query(
@@ -454,6 +461,7 @@ impl Store for SqliteStore {
             .collect::<StoreResult<Vec<_>>>()?;
         let batch = to_json(&rows)?;
         let mut tx = self.pool.begin().await?;
+        super::owner::check_fence_sqlite(&self.fence, &mut tx).await?;
         // The whole batch in two statements: one statement per result costs a
         // round trip to SQLite's thread each, which dominated the seeker's CPU.
         let accepted: Vec<i64> = sqlx::query_scalar(
@@ -574,6 +582,7 @@ impl Store for SqliteStore {
 
     async fn update_survivors(&self, insert: &[u64], delete: &[u64]) -> StoreResult<()> {
         let mut tx = self.pool.begin().await?;
+        super::owner::check_fence_sqlite(&self.fence, &mut tx).await?;
         for id in delete {
             sqlx::query("DELETE FROM survivors WHERE job_id = ?1")
                 .bind(id_to_db(*id)?)
