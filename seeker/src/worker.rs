@@ -5,6 +5,13 @@
 //! ride out a seeker that is away with exponential backoff, and on shutdown
 //! finish the jobs in hand and return their results before exiting.
 //!
+//! A worker may be given several seeker addresses: the owner of the run and
+//! its standbys, all on the same database. It talks to one at a time, and
+//! when that one does not answer, or answers UNAVAILABLE (a standby, or a
+//! seeker that lost the run), it tries the next, so it follows the run to
+//! whichever seeker owns it. Its registration and leases live in the shared
+//! database, so the new owner honours them.
+//!
 //! Also the benchmark evaluator, `BenchEval`, a trivially cheap deterministic
 //! function of the design used to measure the coordinator's throughput.
 
@@ -37,8 +44,9 @@ const KEEPALIVE: Duration = Duration::from_secs(5);
 /// How a worker runs.
 #[derive(Debug, Clone)]
 pub struct WorkerOptions {
-    /// The seeker, e.g. `http://127.0.0.1:50051`.
-    pub seeker_url: String,
+    /// The seekers of the run, e.g. `http://127.0.0.1:50051`: its owner
+    /// and any standbys, in the order they are tried; at least one.
+    pub seeker_urls: Vec<String>,
     /// The shared token, if the seeker requires one.
     pub token: Option<String>,
     /// The PEM certificate of the CA that signed the seeker's TLS
@@ -66,7 +74,7 @@ impl WorkerOptions {
     pub fn new(seeker_url: impl Into<String>, threads: usize) -> Self {
         let threads = threads.max(1);
         Self {
-            seeker_url: seeker_url.into(),
+            seeker_urls: vec![seeker_url.into()],
             token: None,
             tls_ca_pem: None,
             tls_identity: None,
@@ -138,14 +146,17 @@ impl LeaseSize {
 /// `host:pid`, the host from `HOSTNAME` or `/etc/hostname`, so that
 /// `seeker status` tells the machines of a cluster apart.
 fn default_name() -> String {
-    let host = std::env::var("HOSTNAME")
-        .ok()
-        .or_else(|| std::fs::read_to_string("/etc/hostname").ok())
-        .map(|h| h.trim().to_string())
-        .filter(|h| !h.is_empty())
-        .unwrap_or_else(|| "worker".to_string());
-    format!("{host}:{}", std::process::id())
+    format!(
+        "{}:{}",
+        crate::store::owner::host_name(),
+        std::process::id()
+    )
 }
+
+/// The longest wait between two rounds over several seekers: a standby
+/// takes a run over within seconds, and the workers should find it soon
+/// after.
+const MAX_FAILOVER_BACKOFF: Duration = Duration::from_secs(1);
 
 /// What a worker did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -399,28 +410,62 @@ fn transient(status: &Status) -> bool {
     )
 }
 
-/// The connection to the seeker with the worker's identity.
+/// The seekers a worker may talk to, and which one it talks to now; shared
+/// with the heartbeat task, so that both follow the run to the same seeker.
+struct Seekers {
+    urls: Vec<String>,
+    clients: Vec<Client>,
+    current: std::sync::atomic::AtomicUsize,
+}
+
+impl Seekers {
+    /// The index and client of the seeker in use.
+    fn current(&self) -> (usize, Client) {
+        let i = self.current.load(std::sync::atomic::Ordering::SeqCst) % self.clients.len();
+        (i, self.clients[i].clone())
+    }
+
+    /// Moves on from seeker `from` to the next one, unless another task has
+    /// moved on already; returns the seeker now in use.
+    fn next_after(&self, from: usize) -> usize {
+        let next = (from + 1) % self.clients.len();
+        match self.current.compare_exchange(
+            from,
+            next,
+            std::sync::atomic::Ordering::SeqCst,
+            std::sync::atomic::Ordering::SeqCst,
+        ) {
+            Ok(_) => next,
+            Err(now) => now % self.clients.len(),
+        }
+    }
+
+    /// Every address, for messages about all of them.
+    fn all(&self) -> String {
+        self.urls.join(", ")
+    }
+}
+
+/// The connection to the seekers with the worker's identity.
 struct Session {
-    client: Client,
+    seekers: Arc<Seekers>,
     /// The run's spec from the last registration.
     run_spec: String,
-    url: String,
     name: String,
     threads: u32,
     worker_id: u64,
     ttl: Duration,
     max_outage: Duration,
+    /// The seeker that answered last, to log when the worker follows the
+    /// run to another.
+    answered: Option<usize>,
 }
 
-impl Session {
-    async fn connect(opts: &WorkerOptions) -> Result<Self, WorkerError> {
-        let endpoint = tls_endpoint(
-            &opts.seeker_url,
-            opts.tls_ca_pem.as_deref(),
-            opts.tls_identity.as_ref(),
-        )
+/// A client for the seeker at `url`.
+fn client_for(url: &str, opts: &WorkerOptions) -> Result<Client, WorkerError> {
+    let endpoint = tls_endpoint(url, opts.tls_ca_pem.as_deref(), opts.tls_identity.as_ref())
         .map_err(|reason| WorkerError::BadUrl {
-            url: opts.seeker_url.clone(),
+            url: url.to_string(),
             reason,
         })?
         .connect_timeout(Duration::from_secs(5))
@@ -433,24 +478,42 @@ impl Session {
         .keep_alive_timeout(KEEPALIVE)
         .keep_alive_while_idle(true)
         .tcp_nodelay(true);
-        // A lazy channel reconnects by itself on the next call after the
-        // seeker comes back.
-        let channel = endpoint.connect_lazy();
-        let client = WorkerServiceClient::with_interceptor(
-            channel,
-            AttachToken::new(opts.token.as_deref())?,
-        )
-        .max_decoding_message_size(16 * 1024 * 1024)
-        .max_encoding_message_size(16 * 1024 * 1024);
+    // A lazy channel reconnects by itself on the next call after the
+    // seeker comes back.
+    let channel = endpoint.connect_lazy();
+    Ok(
+        WorkerServiceClient::with_interceptor(channel, AttachToken::new(opts.token.as_deref())?)
+            .max_decoding_message_size(16 * 1024 * 1024)
+            .max_encoding_message_size(16 * 1024 * 1024),
+    )
+}
+
+impl Session {
+    async fn connect(opts: &WorkerOptions) -> Result<Self, WorkerError> {
+        if opts.seeker_urls.is_empty() {
+            return Err(WorkerError::BadUrl {
+                url: String::new(),
+                reason: "no seeker address given".into(),
+            });
+        }
+        let clients = opts
+            .seeker_urls
+            .iter()
+            .map(|url| client_for(url, opts))
+            .collect::<Result<Vec<_>, _>>()?;
         let mut session = Self {
-            client,
-            url: opts.seeker_url.clone(),
+            seekers: Arc::new(Seekers {
+                urls: opts.seeker_urls.clone(),
+                clients,
+                current: std::sync::atomic::AtomicUsize::new(0),
+            }),
             name: opts.name.clone(),
             threads: u32::try_from(opts.threads).unwrap_or(u32::MAX),
             worker_id: 0,
             run_spec: String::new(),
             ttl: Duration::from_secs(30),
             max_outage: opts.max_outage,
+            answered: None,
         };
         session.register().await?;
         Ok(session)
@@ -476,7 +539,9 @@ impl Session {
 
     /// Calls the seeker, retrying with exponential backoff (100 ms doubling
     /// to 5 s) while it is unreachable, and registering again if the seeker no
-    /// longer knows this worker (a new database).
+    /// longer knows this worker (a new database). With several seekers, one
+    /// that is unreachable or answers UNAVAILABLE is left for the next at
+    /// once, and the backoff (to at most 1 s) comes after each round.
     async fn call<T, F, Fut>(&mut self, what: &str, mut f: F) -> Result<T, WorkerError>
     where
         F: FnMut(Client, u64) -> Fut,
@@ -484,15 +549,30 @@ impl Session {
     {
         let started = Instant::now();
         let mut backoff = Duration::from_millis(100);
+        let many = self.seekers.urls.len() > 1;
+        let max_backoff = if many {
+            MAX_FAILOVER_BACKOFF
+        } else {
+            Duration::from_secs(5)
+        };
+        let mut misses = 0usize;
         let mut reregistered = false;
         let mut failed_before = false;
         loop {
-            let outcome = f(self.client.clone(), self.worker_id).await;
+            let (at, client) = self.seekers.current();
+            let url = self.seekers.urls[at].clone();
+            let outcome = f(client, self.worker_id).await;
             // Any answer, even a refusal (a lease lost while away), means
             // the seeker is reachable again.
-            if failed_before && !matches!(&outcome, Err(s) if transient(s)) {
-                failed_before = false;
-                tracing::info!(%what, after_s = started.elapsed().as_secs_f64(), "the seeker answers again");
+            if !matches!(&outcome, Err(s) if transient(s)) {
+                if failed_before {
+                    failed_before = false;
+                    tracing::info!(%what, seeker = %url, after_s = started.elapsed().as_secs_f64(), "the seeker answers again");
+                }
+                if many && self.answered.is_some_and(|a| a != at) {
+                    tracing::info!(seeker = %url, "following the run to this seeker");
+                }
+                self.answered = Some(at);
             }
             // A certificate the other side will not accept stays
             // unacceptable: retrying for the whole outage allowance would
@@ -501,7 +581,7 @@ impl Session {
                 let reason = crate::tls::status_text(s);
                 if let Some(failure) = crate::tls::TlsFailure::classify(&reason) {
                     return Err(WorkerError::Tls {
-                        url: self.url.clone(),
+                        url,
                         hint: failure.hint(),
                         reason,
                     });
@@ -512,16 +592,26 @@ impl Session {
                 Err(s) if transient(&s) => {
                     if started.elapsed() >= self.max_outage {
                         return Err(WorkerError::Unreachable {
-                            url: self.url.clone(),
+                            url: self.seekers.all(),
                             secs: started.elapsed().as_secs(),
                             what: what.to_string(),
                             last: s.message().to_string(),
                         });
                     }
                     failed_before = true;
-                    tracing::warn!(%what, error = %s.message(), "seeker unreachable; retrying in {:?}", backoff);
+                    misses += 1;
+                    if many {
+                        let next = self.seekers.next_after(at);
+                        tracing::warn!(%what, seeker = %url, error = %s.message(), next = %self.seekers.urls[next], "seeker unavailable; trying the next");
+                        // A round over every seeker before waiting.
+                        if !misses.is_multiple_of(self.seekers.urls.len()) {
+                            continue;
+                        }
+                    } else {
+                        tracing::warn!(%what, error = %s.message(), "seeker unreachable; retrying in {:?}", backoff);
+                    }
                     tokio::time::sleep(backoff).await;
-                    backoff = (backoff * 2).min(Duration::from_secs(5));
+                    backoff = (backoff * 2).min(max_backoff);
                 }
                 Err(s) if s.code() == Code::Unauthenticated => {
                     return Err(WorkerError::Unauthenticated(s.message().to_string()));
@@ -824,7 +914,7 @@ fn spawn_heartbeat(
     held: Held,
     lost: Arc<Mutex<HashSet<String>>>,
 ) -> tokio::task::JoinHandle<()> {
-    let mut client = session.client.clone();
+    let seekers = Arc::clone(&session.seekers);
     let worker_id = session.worker_id;
     let period = (session.ttl / 3).max(Duration::from_millis(20));
     tokio::spawn(async move {
@@ -838,6 +928,7 @@ fn spawn_heartbeat(
                 .keys()
                 .cloned()
                 .collect();
+            let (at, mut client) = seekers.current();
             match client
                 .heartbeat(proto::HeartbeatRequest {
                     worker_id,
@@ -856,7 +947,14 @@ fn spawn_heartbeat(
                         l.extend(reply.lost_lease_ids);
                     }
                 }
-                Err(s) => tracing::warn!(error = %s.message(), "heartbeat failed"),
+                Err(s) => {
+                    tracing::warn!(seeker = %seekers.urls[at], error = %s.message(), "heartbeat failed");
+                    // The next heartbeat goes to the next seeker, as the
+                    // worker's other calls would.
+                    if transient(&s) {
+                        seekers.next_after(at);
+                    }
+                }
             }
         }
     })

@@ -20,9 +20,11 @@ use seeker::worker::{LeaseSize, WorkerOptions, run_worker_for_spec};
 #[command(name = "worker", version, about)]
 struct Cli {
     /// The seeker's gRPC address, e.g. http://10.0.0.5:50051 (https:// with
-    /// --tls-ca).
-    #[arg(long, value_name = "URL")]
-    seeker: String,
+    /// --tls-ca). Give the run's owner and its standbys (comma-separated,
+    /// or the flag repeated) and the worker follows the run to whichever
+    /// owns it.
+    #[arg(long, value_name = "URL", required = true, value_delimiter = ',')]
+    seeker: Vec<String>,
     /// A file holding the shared token (else SEEKER_TOKEN is used, if set).
     #[arg(long, value_name = "FILE")]
     token_file: Option<PathBuf>,
@@ -73,7 +75,17 @@ fn main() -> anyhow::Result<()> {
     if threads == 0 {
         bail!("--threads must be at least 1");
     }
-    let mut opts = WorkerOptions::new(cli.seeker.clone(), threads);
+    let seekers: Vec<String> = cli
+        .seeker
+        .iter()
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .collect();
+    if seekers.is_empty() {
+        bail!("--seeker names no address");
+    }
+    let mut opts = WorkerOptions::new(seekers[0].clone(), threads);
+    opts.seeker_urls = seekers.clone();
     opts.token = load_token(cli.token_file.as_deref())?;
     let tls = ClientTls::from_files(
         cli.tls_ca.as_deref(),
@@ -113,7 +125,7 @@ fn main() -> anyhow::Result<()> {
                 run_worker_for_spec(opts, evaluator_from_spec, stop).await
             }
         })
-        .with_context(|| format!("worker for {} stopped", cli.seeker))?;
+        .with_context(|| format!("worker for {} stopped", seekers.join(", ")))?;
     eprintln!(
         "worker: evaluated {}, failed {}, accepted {}, refused {}, skipped {}",
         summary.evaluated, summary.failed, summary.accepted, summary.refused, summary.skipped
