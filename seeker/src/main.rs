@@ -305,6 +305,16 @@ struct StartArgs {
     /// the queue (workers heartbeat every third of it).
     #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
     lease_ttl: f64,
+    /// Wait as a standby while another seeker owns the run (serving health
+    /// as NOT_SERVING), and take the run over when its owner's lease
+    /// lapses; without it such a start is refused.
+    #[arg(long)]
+    standby: bool,
+    /// Seconds the run's ownership lasts without a renewal (the owner
+    /// renews it four times within): a standby takes a dead owner's run
+    /// over within about this long.
+    #[arg(long, value_name = "SECONDS", default_value_t = 10.0)]
+    owner_lease: f64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -499,6 +509,13 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 );
             }
             let lease_ttl = std::time::Duration::from_secs_f64(a.lease_ttl);
+            if !(1.0..=600.0).contains(&a.owner_lease) {
+                anyhow::bail!(
+                    "--owner-lease must be between 1 and 600 seconds, not {}",
+                    a.owner_lease
+                );
+            }
+            let owner_lease = std::time::Duration::from_secs_f64(a.owner_lease);
             let progress = match (a.quiet, cli.log_format) {
                 (true, _) => Progress::Off,
                 (false, LogFormat::Text) if std::io::stderr().is_terminal() => Progress::Line,
@@ -516,6 +533,8 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 insecure_no_token: a.insecure_no_token,
                 progress,
                 lease_ttl,
+                standby: a.standby,
+                owner_lease,
             };
             let rt = runtime()?;
             let summary = rt.block_on(async {

@@ -11,6 +11,14 @@
 //! and complete over gRPC like any other. Restarting on the same database
 //! resumes: the archive is rebuilt from the stored results, enumeration
 //! continues where it stopped, and expired leases go back to the queue.
+//!
+//! A run has one owner at a time (`store::owner`): a start takes the run's
+//! owner row before it writes anything, renews its lease while it runs and
+//! releases it when it exits. A second start on the same run is refused,
+//! naming the owner, unless it is a standby (`--standby`): that one serves
+//! its port as NOT_SERVING until the owner's lease lapses, then takes the
+//! run over and resumes it as a restart would. A start that finds its run
+//! taken over stops.
 
 use std::collections::BTreeSet;
 use std::net::SocketAddr;
@@ -28,7 +36,9 @@ use crate::evaluate::{Evaluator, SetupError};
 use crate::files::{Bundle, Disk, Files, Kind, Recording};
 use crate::job::{Design, Evaluate, JobSpec, Metrics};
 use crate::space::{Sense, Space, SpaceError};
-use crate::store::{AnyStore, RunMeta, Store, StoreError, Verdict};
+use crate::store::{
+    Acquired, AnyStore, Fence, OwnerClaim, Ownership, RunMeta, Store, StoreError, Verdict,
+};
 use crate::worker::{WorkerOptions, run_worker};
 
 /// How long a finished run keeps serving before it exits: a few of the
@@ -37,6 +47,19 @@ const FINISH_GRACE: Duration = Duration::from_secs(2);
 
 /// How many candidates go into the job table per insert.
 const ENUMERATION_CHUNK: usize = 10_000;
+
+/// The run owner's lease by default: long enough to ride out a slow
+/// database moment, short enough that a standby takes a dead owner's run
+/// over within about this long.
+pub const DEFAULT_OWNER_LEASE: Duration = Duration::from_secs(10);
+
+/// How many renewals the owner makes per lease: a renewal every 2.5 s of a
+/// 10 s lease, so that three can fail in a row before the lease lapses.
+const RENEWALS_PER_LEASE: u32 = 4;
+
+/// How long the standby server may take to close its connections when the
+/// standby takes over; past it they are dropped.
+const STANDBY_CLOSE: Duration = Duration::from_secs(2);
 
 /// What a worker needs to evaluate a run's jobs: the space and every file it
 /// names, so that a worker on another machine needs no shared files.
@@ -106,6 +129,17 @@ pub enum RunError {
     Encode(String),
     #[error("the lease ttl must be between 1 s and 1 h, not {0:?}")]
     LeaseTtl(Duration),
+    #[error("the owner lease must be between 1 s and 10 min, not {0:?}")]
+    OwnerLease(Duration),
+    /// Another seeker owns the run: two would each keep an archive and
+    /// write the same survivors.
+    #[error(
+        "the run in {db} is owned by {owner}; stop that seeker first, or start this one with --standby to take the run over when the owner's lease lapses"
+    )]
+    Owned { db: String, owner: String },
+    /// The run passed to another seeker while this one served it.
+    #[error("this seeker lost the run and stops: {0}")]
+    OwnershipLost(String),
     #[error(
         "local workers cannot run beside a tls listener: give --local-workers 0 and start workers with --tls-ca"
     )]
@@ -232,6 +266,12 @@ pub struct StartConfig {
     /// How long a lease lasts without a heartbeat before its jobs go back to
     /// the queue.
     pub lease_ttl: Duration,
+    /// Wait for the run's owner to go away and take the run over, instead
+    /// of refusing to start.
+    pub standby: bool,
+    /// The lease on the run's ownership, renewed a few times within it: a
+    /// standby takes over within about this long of the owner's death.
+    pub owner_lease: Duration,
 }
 
 /// How `seeker start` reports its progress.
@@ -350,8 +390,12 @@ pub async fn start(
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<RunSummary, RunError> {
     let started = Instant::now();
+    tokio::pin!(shutdown);
     if cfg.lease_ttl < Duration::from_secs(1) || cfg.lease_ttl > Duration::from_secs(3600) {
         return Err(RunError::LeaseTtl(cfg.lease_ttl));
+    }
+    if cfg.owner_lease < Duration::from_secs(1) || cfg.owner_lease > Duration::from_secs(600) {
+        return Err(RunError::OwnerLease(cfg.owner_lease));
     }
     // Local workers dial the seeker in plaintext over loopback; beside a
     // TLS listener they would need a certificate for that name and, under
@@ -379,6 +423,32 @@ pub async fn start(
         tests: space.tests.iter().map(|t| t.name.clone()).collect(),
         metric_names: result_metric_names(&space),
     };
+    // Another run's database is refused before its owner row is touched.
+    if let Some(info) = store.run_info().await?
+        && info.meta.space_digest != meta.space_digest
+        && info.meta.space_digest != legacy_digest(&meta.spec)
+    {
+        return Err(RunError::OtherRun(db.clone()));
+    }
+    let claim = OwnerClaim::of_this_process(cfg.listen.to_string());
+    let (fence, standby_listener) =
+        match claim_run(cfg, &store, &claim, &db, &serve_options, &mut shutdown).await? {
+            Claim::Owner { fence, listener } => (fence, listener),
+            Claim::Stopped => {
+                let counts = store.counts().await?;
+                return Ok(RunSummary {
+                    db,
+                    finished: false,
+                    total: counts.total(),
+                    done: counts.done,
+                    rejected: counts.rejected,
+                    failed: counts.failed,
+                    survivors: store.survivor_count().await?,
+                    elapsed: started.elapsed(),
+                });
+            }
+        };
+    let (renewal, mut lost) = keep_ownership(store.clone(), fence.clone(), cfg.owner_lease);
     let info = match store.run_info().await? {
         Some(info)
             if info.meta.space_digest != meta.space_digest
@@ -413,12 +483,15 @@ pub async fn start(
     }
     let core = Arc::new(core);
 
-    let listener = TcpListener::bind(cfg.listen)
-        .await
-        .map_err(|error| RunError::Listen {
-            addr: cfg.listen,
-            error,
-        })?;
+    let listener = match standby_listener {
+        Some(listener) => listener,
+        None => TcpListener::bind(cfg.listen)
+            .await
+            .map_err(|error| RunError::Listen {
+                addr: cfg.listen,
+                error,
+            })?,
+    };
     let addr = listener.local_addr().map_err(|error| RunError::Listen {
         addr: cfg.listen,
         error,
@@ -503,7 +576,6 @@ pub async fn start(
     // The rate counts only what this start settles: after a resume, the
     // jobs settled before it were not done in this process's time.
     let rate = Rate::new(&core.store().counts().await?);
-    tokio::pin!(shutdown);
     let mut finished = true;
     loop {
         let counts = core.store().counts().await?;
@@ -520,6 +592,13 @@ pub async fn start(
             _ = &mut shutdown => {
                 finished = false;
                 break;
+            }
+            // Another seeker has the run now: every write this one tries is
+            // refused, so it stops at once and leaves the run to the owner.
+            Ok(why) = &mut lost => {
+                let _ = workers_stop_tx.send(true);
+                let _ = stop_tx.send(true);
+                return Err(RunError::OwnershipLost(why));
             }
             // The server stopping by itself (it failed) leaves no way for
             // the run to go on.
@@ -578,6 +657,12 @@ pub async fn start(
             eprintln!();
         }
     }
+    // Released on a clean exit, so that the next start need not wait for
+    // the lease to lapse.
+    renewal.abort();
+    if let Err(e) = store.release_ownership(&fence).await {
+        tracing::warn!(error = %e, "could not release the run's ownership; its lease lapses by itself");
+    }
     Ok(RunSummary {
         db,
         finished,
@@ -588,6 +673,244 @@ pub async fn start(
         survivors: core.store().survivor_count().await?,
         elapsed: started.elapsed(),
     })
+}
+
+/// How a start came out of claiming its run.
+enum Claim {
+    /// It owns the run under `fence`; a standby also hands over the socket
+    /// it has been serving, so that the port never closes.
+    Owner {
+        fence: Fence,
+        listener: Option<TcpListener>,
+    },
+    /// It was stopped while it waited as a standby.
+    Stopped,
+}
+
+/// Milliseconds of a duration, for the store's times.
+fn ms(d: Duration) -> i64 {
+    i64::try_from(d.as_millis()).unwrap_or(i64::MAX)
+}
+
+/// Says `text` the way the start reports its progress.
+fn announce(progress: Progress, text: &str) {
+    match progress {
+        Progress::Line | Progress::Lines => eprintln!("seeker: {text}"),
+        Progress::Log => tracing::info!("{text}"),
+        Progress::Off => {}
+    }
+}
+
+/// A standby's server while it waits: the socket it keeps, and how to stop
+/// the server that answers on it.
+struct Standby {
+    socket: std::net::TcpListener,
+    refusal: crate::coordinator::standby::Refusal,
+    stop: tokio::sync::watch::Sender<bool>,
+    task: tokio::task::JoinHandle<Result<(), crate::coordinator::ServeError>>,
+}
+
+impl Standby {
+    /// Binds `cfg.listen` and serves the standby's answers on it. The
+    /// socket is kept beside the server's copy, so that the coordinator
+    /// serves on the very same one after the takeover: no moment in which
+    /// the port is closed or could be taken by another process.
+    async fn start(
+        cfg: &StartConfig,
+        options: &crate::coordinator::ServeOptions,
+        owner_address: &str,
+    ) -> Result<Self, RunError> {
+        let listen_error = |error| RunError::Listen {
+            addr: cfg.listen,
+            error,
+        };
+        let socket = TcpListener::bind(cfg.listen)
+            .await
+            .map_err(listen_error)?
+            .into_std()
+            .map_err(listen_error)?;
+        let serving = TcpListener::from_std(socket.try_clone().map_err(listen_error)?)
+            .map_err(listen_error)?;
+        let refusal = Arc::new(std::sync::RwLock::new(
+            crate::coordinator::standby::refusal_text(owner_address),
+        ));
+        let (stop, mut stop_rx) = tokio::sync::watch::channel(false);
+        let task = tokio::spawn(crate::coordinator::standby::serve_standby(
+            serving,
+            options.clone(),
+            CoordinatorConfig::default().idle_timeout,
+            Arc::clone(&refusal),
+            async move {
+                let _ = stop_rx.wait_for(|s| *s).await;
+            },
+        ));
+        Ok(Self {
+            socket,
+            refusal,
+            stop,
+            task,
+        })
+    }
+
+    /// Stops the standby's server and returns the socket for the
+    /// coordinator's.
+    async fn hand_over(self, addr: SocketAddr) -> Result<TcpListener, RunError> {
+        let _ = self.stop.send(true);
+        let mut task = self.task;
+        if tokio::time::timeout(STANDBY_CLOSE, &mut task)
+            .await
+            .is_err()
+        {
+            task.abort();
+        }
+        self.socket
+            .set_nonblocking(true)
+            .and_then(|()| TcpListener::from_std(self.socket))
+            .map_err(|error| RunError::Listen { addr, error })
+    }
+}
+
+/// Takes the run's ownership for `claim`: at once if the run is free, its
+/// owner's lease has lapsed or its owner is a process of this machine that
+/// has died; else refuses, naming the owner, or as a standby serves
+/// NOT_SERVING and tries again every tenth of the lease until the run is
+/// free or `shutdown` completes.
+async fn claim_run(
+    cfg: &StartConfig,
+    store: &AnyStore,
+    claim: &OwnerClaim,
+    db: &str,
+    options: &crate::coordinator::ServeOptions,
+    shutdown: &mut (impl std::future::Future<Output = ()> + Unpin),
+) -> Result<Claim, RunError> {
+    let lease_ms = ms(cfg.owner_lease);
+    let poll = (cfg.owner_lease / 10).clamp(Duration::from_millis(100), Duration::from_secs(1));
+    let mut standby: Option<Standby> = None;
+    let mut waited_for: Option<crate::store::Owner> = None;
+    let fence = loop {
+        let now = crate::coordinator::now_ms();
+        let mut owner = match store.acquire_ownership(claim, now, lease_ms, None).await? {
+            Acquired::Owned(fence) => break fence,
+            Acquired::Held(owner) => owner,
+        };
+        if owner.process_gone() {
+            match store
+                .acquire_ownership(claim, now, lease_ms, Some(&owner.fence()))
+                .await?
+            {
+                Acquired::Owned(fence) => {
+                    announce(
+                        cfg.progress,
+                        &format!(
+                            "took the run over from {}, whose process is gone",
+                            owner.describe(now)
+                        ),
+                    );
+                    break fence;
+                }
+                Acquired::Held(other) => owner = other,
+            }
+        }
+        if !cfg.standby {
+            return Err(RunError::Owned {
+                db: db.to_string(),
+                owner: owner.describe(now),
+            });
+        }
+        match &standby {
+            None => standby = Some(Standby::start(cfg, options, &owner.claim.address).await?),
+            Some(s) => {
+                *s.refusal.write().unwrap_or_else(|e| e.into_inner()) =
+                    crate::coordinator::standby::refusal_text(&owner.claim.address);
+            }
+        }
+        if waited_for
+            .as_ref()
+            .is_none_or(|w| w.fence() != owner.fence())
+        {
+            announce(
+                cfg.progress,
+                &format!(
+                    "standby on {}: the run is owned by {}; taking it over when that lease lapses",
+                    cfg.listen,
+                    owner.describe(now)
+                ),
+            );
+        }
+        // Try again right after the lease would lapse, if that is sooner.
+        let lapse = Duration::from_millis(u64::try_from(owner.expires_ms - now).unwrap_or(0));
+        let wait = poll.min(lapse + Duration::from_millis(20));
+        waited_for = Some(owner);
+        tokio::select! {
+            _ = tokio::time::sleep(wait) => {}
+            _ = &mut *shutdown => {
+                if let Some(s) = standby {
+                    let _ = s.hand_over(cfg.listen).await;
+                }
+                return Ok(Claim::Stopped);
+            }
+        }
+    };
+    if let Some(previous) = &waited_for {
+        announce(
+            cfg.progress,
+            &format!(
+                "took the run over (epoch {}) from {}",
+                fence.epoch,
+                previous.describe(crate::coordinator::now_ms())
+            ),
+        );
+    }
+    let listener = match standby {
+        Some(s) => Some(s.hand_over(cfg.listen).await?),
+        None => None,
+    };
+    Ok(Claim::Owner { fence, listener })
+}
+
+/// Renews the run's ownership `RENEWALS_PER_LEASE` times per lease until
+/// it is lost: to another seeker (the renewal finds the row taken over), or
+/// by the lease lapsing while the database cannot be reached. The receiver
+/// hears why, once.
+fn keep_ownership(
+    store: AnyStore,
+    fence: Fence,
+    lease: Duration,
+) -> (
+    tokio::task::JoinHandle<()>,
+    tokio::sync::oneshot::Receiver<String>,
+) {
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    let task = tokio::spawn(async move {
+        let mut ticker = tokio::time::interval(lease / RENEWALS_PER_LEASE);
+        ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut renewed = Instant::now();
+        loop {
+            ticker.tick().await;
+            let now = crate::coordinator::now_ms();
+            let why = match store.renew_ownership(&fence, now, ms(lease)).await {
+                Ok(true) => {
+                    renewed = Instant::now();
+                    continue;
+                }
+                Ok(false) => match store.owner().await {
+                    Ok(Some(owner)) => format!("it is owned by {} now", owner.describe(now)),
+                    _ => "another seeker has taken it over".to_string(),
+                },
+                Err(e) if renewed.elapsed() >= lease => {
+                    format!("its ownership lapsed while the database could not be reached ({e})")
+                }
+                Err(e) => {
+                    tracing::warn!(error = %e, "renewing the run's ownership failed; trying again");
+                    continue;
+                }
+            };
+            tracing::error!(reason = %why, "this seeker lost the run");
+            let _ = tx.send(why);
+            return;
+        }
+    });
+    (task, rx)
 }
 
 /// `GET /metrics`: the coordinator's counters for Prometheus. Like gRPC

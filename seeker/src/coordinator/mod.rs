@@ -50,6 +50,7 @@ pub mod error;
 mod idle;
 pub mod server;
 mod services;
+pub mod standby;
 
 use std::collections::{BTreeSet, HashSet, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};

@@ -117,9 +117,9 @@ pub(crate) const CLIENT_CERT_REQUIRED: &str =
 /// certificate (already verified against the client CA by the handshake),
 /// then the token where one is required.
 #[derive(Clone, Debug)]
-struct Guard {
-    require_cert: bool,
-    token: Option<TokenCheck>,
+pub(super) struct Guard {
+    pub(super) require_cert: bool,
+    pub(super) token: Option<TokenCheck>,
 }
 
 impl Interceptor for Guard {
@@ -137,7 +137,7 @@ impl Interceptor for Guard {
 /// A server builder with the TLS of `options`: rustls reads the
 /// certificate, the key and the client CA here, so a file that cannot be
 /// used is an error before anything is served.
-fn server_builder(options: &ServeOptions) -> Result<Server, ServeError> {
+pub(super) fn server_builder(options: &ServeOptions) -> Result<Server, ServeError> {
     let mut builder = Server::builder();
     match (&options.tls, &options.client_ca_pem) {
         (Some(tls), client_ca) => {
