@@ -894,7 +894,7 @@ fn keep_ownership(
                     continue;
                 }
                 Ok(false) => match store.owner().await {
-                    Ok(Some(owner)) => format!("it is owned by {} now", owner.describe(now)),
+                    Ok(Some(owner)) => format!("it is now owned by {}", owner.describe(now)),
                     _ => "another seeker has taken it over".to_string(),
                 },
                 Err(e) if renewed.elapsed() >= lease => {

@@ -4,7 +4,9 @@
 //! the owner is killed with SIGKILL mid-run, within the owner lease and a
 //! few seconds, while workers given both addresses follow the run to it.
 //! The run must end with every job recorded once and the survivors of an
-//! uninterrupted run.
+//! uninterrupted run. And an owner stalled past its lease (SIGSTOP) is
+//! fenced out: the standby takes over, and the old owner, let go on, writes
+//! nothing more and stops with an error.
 //!
 //! The two seekers of the takeover test play two hosts (`HOSTNAME`), so
 //! that the standby cannot see the owner's process die and must wait for
@@ -320,5 +322,79 @@ fn a_standby_takes_over_a_killed_owner_and_the_run_ends_as_if_uninterrupted() {
     assert!(
         log.contains("took the run over (epoch 2) from the seeker on host host-a"),
         "the standby says whose run it took over: {log}"
+    );
+}
+
+/// Fencing with real processes: the owner is stopped (SIGSTOP) past its
+/// lease, so that a standby on the same machine, which sees the stopped
+/// process as alive, takes the run over only when the lease lapses; then
+/// the old owner is let go on (SIGCONT). Whatever it still had in hand is
+/// refused by the fence, it finds the run taken at its next renewal and
+/// stops with an error, and the run ends as an uninterrupted one.
+#[test]
+fn a_stalled_owner_is_fenced_out_and_stops_when_it_wakes() {
+    let base = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("stalled-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let space = write_finer_space(&base.join("run"));
+    let expected = expected_survivors(&space);
+    let db = format!("sqlite://{}", space.with_extension("db").display());
+    let source = ["--db", db.as_str()];
+    // A short lease, so that the stall need not be long.
+    let lease = ["--owner-lease", "3", "--local-workers", "0"];
+    let (a_port, b_port) = (free_port(), free_port());
+    let mut a = seeker(&space, &db, a_port, "host-same", &lease);
+    wait_for_health(a_port, 0, Duration::from_secs(60));
+    let mut standby_args = lease.to_vec();
+    standby_args.push("--standby");
+    let mut b = seeker(&space, &db, b_port, "host-same", &standby_args);
+    wait_for_health(b_port, 4, Duration::from_secs(60));
+    let mut workers = vec![worker(&[a_port, b_port]), worker(&[a_port, b_port])];
+    wait_until_settled(&source, 40);
+
+    let signal = |name: &str, pid: u32| {
+        let status = Command::new("kill")
+            .args([name, &pid.to_string()])
+            .status()
+            .unwrap();
+        assert!(status.success(), "kill {name} {pid}");
+    };
+    signal("-STOP", a.id());
+    let stopped = Instant::now();
+    wait_for_health(b_port, 0, Duration::from_secs(30));
+    let takeover = stopped.elapsed();
+    assert!(
+        takeover >= Duration::from_millis(2000),
+        "the standby took the run from a live (stopped) owner after {takeover:?}, before its lease could lapse"
+    );
+    signal("-CONT", a.id());
+    let status = wait(&mut a, Duration::from_secs(30));
+    let log = std::fs::read_to_string(space.with_file_name("host-same.log")).unwrap();
+    assert_eq!(
+        status.code(),
+        Some(1),
+        "the deposed owner stops with an error: {log}"
+    );
+    assert!(
+        log.contains("this seeker lost the run and stops"),
+        "the deposed owner says why it stopped: {log}"
+    );
+
+    assert!(
+        wait(&mut b, Duration::from_secs(300)).success(),
+        "the standby's run failed: {log}"
+    );
+    for w in &mut workers {
+        assert!(
+            wait(w, Duration::from_secs(60)).success(),
+            "a worker did not leave when the run ended"
+        );
+    }
+    let (survivors, all) = read_back(&source);
+    assert_eq!(survivors, expected, "the survivors of an uninterrupted run");
+    assert_eq!(
+        all,
+        (0..FINER_JOBS).collect::<Vec<u64>>(),
+        "every job recorded exactly once"
     );
 }
