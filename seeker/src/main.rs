@@ -313,7 +313,11 @@ struct StartArgs {
     /// Seconds the run's ownership lasts without a renewal (the owner
     /// renews it four times within): a standby takes a dead owner's run
     /// over within about this long.
-    #[arg(long, value_name = "SECONDS", default_value_t = 10.0)]
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        default_value_t = seeker::run::DEFAULT_OWNER_LEASE.as_secs_f64()
+    )]
     owner_lease: f64,
 }
 

@@ -1005,6 +1005,32 @@ mod tests {
         assert_eq!(LeaseSize::Fixed(6).low_water(8, 6), 8);
     }
 
+    #[tokio::test]
+    async fn several_seekers_are_tried_in_turn_and_moved_on_from_once() {
+        let urls: Vec<String> = (1..=3).map(|i| format!("http://127.0.0.1:{i}")).collect();
+        let opts = WorkerOptions::new(urls[0].clone(), 1);
+        let seekers = Seekers {
+            clients: urls
+                .iter()
+                .map(|u| client_for(u, &opts).expect("client"))
+                .collect(),
+            urls,
+            current: std::sync::atomic::AtomicUsize::new(0),
+        };
+        assert_eq!(seekers.current().0, 0);
+        assert_eq!(seekers.next_after(0), 1);
+        // The heartbeat task failing on the seeker already left does not
+        // skip the one the worker has just moved to.
+        assert_eq!(seekers.next_after(0), 1);
+        assert_eq!(seekers.current().0, 1);
+        assert_eq!(seekers.next_after(1), 2);
+        assert_eq!(seekers.next_after(2), 0);
+        assert_eq!(
+            seekers.all(),
+            "http://127.0.0.1:1, http://127.0.0.1:2, http://127.0.0.1:3"
+        );
+    }
+
     struct Panics;
     impl Evaluate for Panics {
         fn evaluate(&self, _job: &JobSpec) -> Result<Metrics, String> {
