@@ -789,9 +789,25 @@ async fn claim_run(
     let mut waited_for: Option<crate::store::Owner> = None;
     let fence = loop {
         let now = crate::coordinator::now_ms();
-        let mut owner = match store.acquire_ownership(claim, now, lease_ms, None).await? {
-            Acquired::Owned(fence) => break fence,
-            Acquired::Held(owner) => owner,
+        let mut owner = match store.acquire_ownership(claim, now, lease_ms, None).await {
+            Ok(Acquired::Owned(fence)) => break fence,
+            Ok(Acquired::Held(owner)) => owner,
+            // A standby outlasts a database that is briefly away or locked
+            // (on SQLite, by an owner stalled inside a write): it is
+            // waiting anyway.
+            Err(e) if standby.is_some() => {
+                tracing::warn!(error = %e, "the standby could not read the run's owner; trying again");
+                tokio::select! {
+                    _ = tokio::time::sleep(poll) => continue,
+                    _ = &mut *shutdown => {
+                        if let Some(s) = standby {
+                            let _ = s.hand_over(cfg.listen).await;
+                        }
+                        return Ok(Claim::Stopped);
+                    }
+                }
+            }
+            Err(e) => return Err(e.into()),
         };
         if owner.process_gone() {
             match store

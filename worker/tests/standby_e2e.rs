@@ -46,16 +46,16 @@ struct Db {
 }
 
 impl Db {
-    /// A fresh database, or `None` (after saying why) when the server
-    /// cannot be reached outside CI.
-    fn create() -> Option<Db> {
+    /// A fresh database for the test `tag`, or `None` (after saying why)
+    /// when the server cannot be reached outside CI.
+    fn create(tag: &str) -> Option<Db> {
         let admin_url =
             std::env::var("SEEKER_TEST_POSTGRES_URL").unwrap_or_else(|_| DEFAULT_PG_URL.into());
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
             .unwrap();
-        let name = format!("seeker_standby_{}", std::process::id());
+        let name = format!("seeker_{tag}_{}", std::process::id());
         let db = Db {
             admin_url,
             name,
@@ -123,12 +123,13 @@ impl Drop for Db {
 }
 
 /// `seeker start` of `space` on `db` as host `host` with `extra`
-/// arguments, its standard error appended to `HOST.log` beside the space.
+/// arguments, its standard error appended to `HOST-PORT.log` beside the
+/// space.
 fn seeker(space: &Path, db: &str, port: u16, host: &str, extra: &[&str]) -> Reaped {
     let log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
-        .open(space.with_file_name(format!("{host}.log")))
+        .open(space.with_file_name(format!("{host}-{port}.log")))
         .unwrap();
     Reaped(
         Command::new(seeker_bin())
@@ -245,7 +246,9 @@ fn a_second_start_on_an_owned_run_is_refused_naming_the_owner() {
 
 #[test]
 fn a_standby_takes_over_a_killed_owner_and_the_run_ends_as_if_uninterrupted() {
-    let Some(db) = Db::create() else { return };
+    let Some(db) = Db::create("standby") else {
+        return;
+    };
     let base = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join(format!("standby-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&base);
@@ -318,27 +321,33 @@ fn a_standby_takes_over_a_killed_owner_and_the_run_ends_as_if_uninterrupted() {
         expires_ms, 0,
         "the standby released the run when it finished"
     );
-    let log = std::fs::read_to_string(space.with_file_name("host-b.log")).unwrap();
+    let log =
+        std::fs::read_to_string(space.with_file_name(format!("host-b-{b_port}.log"))).unwrap();
     assert!(
         log.contains("took the run over (epoch 2) from the seeker on host host-a"),
         "the standby says whose run it took over: {log}"
     );
 }
 
-/// Fencing with real processes: the owner is stopped (SIGSTOP) past its
-/// lease, so that a standby on the same machine, which sees the stopped
-/// process as alive, takes the run over only when the lease lapses; then
-/// the old owner is let go on (SIGCONT). Whatever it still had in hand is
-/// refused by the fence, it finds the run taken at its next renewal and
-/// stops with an error, and the run ends as an uninterrupted one.
+/// Fencing with real processes, on PostgreSQL: the owner is stopped
+/// (SIGSTOP) past its lease, so that a standby on the same machine, which
+/// sees the stopped process as alive, takes the run over only when the
+/// lease lapses (or, if the owner stopped inside a transaction, when the
+/// server ends that stalled session and frees its locks); then the old
+/// owner is let go on (SIGCONT). Whatever it still had in hand is refused
+/// by the fence, it finds the run taken at its next renewal and stops with
+/// an error, and the run ends as an uninterrupted one.
 #[test]
 fn a_stalled_owner_is_fenced_out_and_stops_when_it_wakes() {
+    let Some(pg) = Db::create("stalled") else {
+        return;
+    };
     let base = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join(format!("stalled-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&base);
     let space = write_finer_space(&base.join("run"));
     let expected = expected_survivors(&space);
-    let db = format!("sqlite://{}", space.with_extension("db").display());
+    let db = pg.url();
     let source = ["--db", db.as_str()];
     // A short lease, so that the stall need not be long.
     let lease = ["--owner-lease", "3", "--local-workers", "0"];
@@ -361,22 +370,32 @@ fn a_stalled_owner_is_fenced_out_and_stops_when_it_wakes() {
     };
     signal("-STOP", a.id());
     let stopped = Instant::now();
-    wait_for_health(b_port, 0, Duration::from_secs(30));
+    // The lease, or the server's 30 s limit on a stalled transaction, and
+    // a margin for the resume.
+    wait_for_health(b_port, 0, Duration::from_secs(45));
     let takeover = stopped.elapsed();
+    eprintln!(
+        "the standby served {:.1} s after the owner was stopped (owner lease 3 s)",
+        takeover.as_secs_f64()
+    );
     assert!(
         takeover >= Duration::from_millis(2000),
         "the standby took the run from a live (stopped) owner after {takeover:?}, before its lease could lapse"
     );
     signal("-CONT", a.id());
     let status = wait(&mut a, Duration::from_secs(30));
-    let log = std::fs::read_to_string(space.with_file_name("host-same.log")).unwrap();
+    let log =
+        std::fs::read_to_string(space.with_file_name(format!("host-same-{a_port}.log"))).unwrap();
     assert_eq!(
         status.code(),
         Some(1),
         "the deposed owner stops with an error: {log}"
     );
+    // Its renewal finds the run taken; or, when it stopped inside a
+    // transaction whose session the server has ended meanwhile, a call on
+    // the dead connections may fail first.
     assert!(
-        log.contains("this seeker lost the run and stops"),
+        log.contains("this seeker lost the run and stops") || log.contains("error: the job table"),
         "the deposed owner says why it stopped: {log}"
     );
 

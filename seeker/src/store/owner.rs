@@ -20,6 +20,12 @@
 //! takes the database's single write lock before anything else in the
 //! transaction.
 //!
+//! A seeker stalled inside a transaction (stopped, or swapped out) still
+//! holds that share lock, and on SQLite the file's write lock, so no one
+//! can take the run over until it goes on or dies. PostgreSQL ends such a
+//! session after [`STALLED_TRANSACTION_TIMEOUT`], which releases its locks;
+//! on SQLite a standby waits for the owner to go on or die.
+//!
 //! Times are the callers' clocks, as for job leases: seekers on different
 //! hosts must agree on the time to well within a lease (NTP does).
 
@@ -30,6 +36,13 @@ use super::{AnyStore, PostgresStore, SqliteStore, StoreError, StoreResult};
 
 /// The fencing token of the store's owner, shared by every clone of a store.
 pub(crate) type FenceCell = Arc<RwLock<Option<Fence>>>;
+
+/// How long a PostgreSQL session of the seeker may sit inside a transaction
+/// without sending anything before the server ends it
+/// (`idle_in_transaction_session_timeout`). The seeker's transactions send
+/// their statements back to back, so only a stalled process gets near it;
+/// ending its session frees the locks a takeover waits for.
+pub const STALLED_TRANSACTION_TIMEOUT: &str = "30s";
 
 /// Who claims a run: a seeker process.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -47,6 +47,10 @@ impl PostgresStore {
     /// Connects with prepared options (e.g. a `search_path` that confines the
     /// run to one schema) and applies the migrations.
     pub async fn connect_with(options: PgConnectOptions) -> StoreResult<Self> {
+        let options = options.options([(
+            "idle_in_transaction_session_timeout",
+            super::owner::STALLED_TRANSACTION_TIMEOUT,
+        )]);
         let pool = PgPoolOptions::new()
             .max_connections(POOL_SIZE)
             .connect_with(options)
