@@ -94,6 +94,7 @@ pub async fn status(
     let state =
         crate::coordinator::run_state(info.control, info.enumeration_complete, Some(&counts));
     let workers = store.workers().await?;
+    let quarantined = crate::store::Isolation::quarantined_workers(&store).await?;
     Ok((
         crate::proto::StatusResponse {
             run_state: state as i32,
@@ -113,6 +114,11 @@ pub async fn status(
                     name: w.name,
                     threads: w.threads,
                     last_heartbeat_ms: w.last_heartbeat_ms,
+                    quarantine_reason: quarantined
+                        .iter()
+                        .find(|q| q.worker_id == w.worker_id)
+                        .map(|q| q.reason.clone())
+                        .unwrap_or_default(),
                 })
                 .collect(),
             enumeration_complete: info.enumeration_complete,

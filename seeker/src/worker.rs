@@ -211,6 +211,10 @@ pub enum WorkerError {
         /// The status, code and message.
         status: String,
     },
+    /// The seeker quarantined this worker: its results do not fit the run
+    /// (the wrong evaluator or space), so it gets no more jobs.
+    #[error("the seeker quarantined this worker: {0}")]
+    Quarantined(String),
     /// The run's spec cannot be evaluated here.
     #[error("cannot evaluate this run: {0}")]
     Spec(String),
@@ -525,6 +529,11 @@ impl Session {
                 }
                 Err(s) if s.code() == Code::Unauthenticated => {
                     return Err(WorkerError::Unauthenticated(s.message().to_string()));
+                }
+                // Quarantine is for good: retrying, or turning the refused
+                // results into failure reports, would only churn the jobs.
+                Err(s) if s.code() == Code::PermissionDenied => {
+                    return Err(WorkerError::Quarantined(s.message().to_string()));
                 }
                 Err(s) if s.code() == Code::NotFound && what != "register" && !reregistered => {
                     reregistered = true;

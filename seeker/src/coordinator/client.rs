@@ -337,6 +337,9 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64, live: bool) -> Stri
             "  #{} {} ({} threads), last heartbeat {ago_s:.1} s ago",
             w.worker_id, w.name, w.threads
         );
+        if !w.quarantine_reason.is_empty() {
+            let _ = writeln!(out, "    quarantined: {}", w.quarantine_reason);
+        }
     }
     out
 }
@@ -359,6 +362,7 @@ pub fn status_json(s: &proto::StatusResponse) -> String {
             "name": w.name,
             "threads": w.threads,
             "last_heartbeat_ms": w.last_heartbeat_ms,
+            "quarantine_reason": (!w.quarantine_reason.is_empty()).then_some(&w.quarantine_reason),
         })).collect::<Vec<_>>(),
     })
     .to_string()
@@ -386,6 +390,7 @@ mod tests {
                 name: "node-a:41".into(),
                 threads: 4,
                 last_heartbeat_ms: 8_500,
+                quarantine_reason: "its result for job 3 lacks metric `x`".into(),
             }],
             enumeration_complete: true,
         };
@@ -396,6 +401,10 @@ mod tests {
         assert!(text.contains("survivors: 3"), "{text}");
         assert!(
             text.contains("#7 node-a:41 (4 threads), last heartbeat 1.5 s ago"),
+            "{text}"
+        );
+        assert!(
+            text.contains("    quarantined: its result for job 3 lacks metric `x`\n"),
             "{text}"
         );
     }

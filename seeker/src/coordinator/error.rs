@@ -21,6 +21,14 @@ pub enum SeekerError {
     /// The worker id was never registered with this run.
     #[error("unknown worker id {0}: register first")]
     UnknownWorker(u64),
+    /// The worker is quarantined: its results did not fit the run.
+    #[error("worker {worker_id} is quarantined and gets no more jobs: {reason}")]
+    Quarantined {
+        /// The worker.
+        worker_id: u64,
+        /// Why.
+        reason: String,
+    },
     /// The request conflicts with the run's state (e.g. resuming a cancelled run).
     #[error("{0}")]
     RunState(String),
@@ -74,6 +82,7 @@ fn status_of(err: SeekerError) -> Status {
         SeekerError::NotLeased(msg) => Status::new(Code::FailedPrecondition, msg),
         e @ SeekerError::UnknownWorker(_) => Status::new(Code::NotFound, e.to_string()),
         SeekerError::RunState(msg) => Status::new(Code::FailedPrecondition, msg),
+        e @ SeekerError::Quarantined { .. } => Status::new(Code::PermissionDenied, e.to_string()),
         e @ SeekerError::NoRun => Status::new(Code::FailedPrecondition, e.to_string()),
         // An id past the database's range is the caller's mistake, not
         // a fault of the seeker: say so, and log nothing.

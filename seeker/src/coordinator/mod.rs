@@ -48,6 +48,7 @@ pub mod auth;
 pub mod client;
 pub mod error;
 mod idle;
+mod quarantine;
 pub mod server;
 mod services;
 
@@ -252,6 +253,9 @@ pub struct Coordinator<S: Store> {
     control: Mutex<RunControl>,
     enumeration_complete: std::sync::atomic::AtomicBool,
     known_workers: RwLock<HashSet<u64>>,
+    /// The quarantined workers and why, kept with the quarantine table,
+    /// and the workers whose results have fitted the run's metrics.
+    quarantined: quarantine::QuarantineCache,
     admit: Box<dyn Admit>,
     archive: Option<tokio::sync::Mutex<Box<dyn Archive>>>,
     rate: Mutex<RateWindow>,
@@ -304,7 +308,7 @@ impl<S: Store> Coordinator<S> {
                 "max_attempts must be at least 1".into(),
             ));
         }
-        Ok(Self {
+        let core = Self {
             store,
             spec: info.meta.spec,
             tests: info.meta.tests,
@@ -312,6 +316,7 @@ impl<S: Store> Coordinator<S> {
             control: Mutex::new(info.control),
             enumeration_complete: std::sync::atomic::AtomicBool::new(info.enumeration_complete),
             known_workers: RwLock::new(HashSet::new()),
+            quarantined: quarantine::QuarantineCache::default(),
             admit: Box::new(AdmitAll),
             archive: None,
             rate: Mutex::new(RateWindow {
@@ -322,7 +327,9 @@ impl<S: Store> Coordinator<S> {
             lease_expiries_total: AtomicU64::new(0),
             retries_total: AtomicU64::new(0),
             config,
-        })
+        };
+        core.load_quarantine().await?;
+        Ok(core)
     }
 
     /// Uses `admit` for the constraint verdict.
@@ -372,6 +379,7 @@ impl<S: Store> Coordinator<S> {
 
     async fn check_worker(&self, worker_id: u64) -> Result<(), SeekerError> {
         check_id("worker", worker_id)?;
+        self.refuse_quarantined(worker_id)?;
         if self
             .known_workers
             .read()
@@ -471,6 +479,7 @@ impl<S: Store> Coordinator<S> {
             .store
             .lease(worker_id, max, now_ms(), self.ttl_ms())
             .await?;
+        self.release_if_quarantined(worker_id).await?;
         if lease.jobs.is_empty() {
             // Only now is it worth counting: the run may be over.
             self.refresh_enumeration_flag().await?;
@@ -601,6 +610,9 @@ impl<S: Store> Coordinator<S> {
         results: &[proto::JobResult],
     ) -> Result<proto::CompleteResponse, SeekerError> {
         self.check_worker(worker_id).await?;
+        if let Some(reason) = self.misfit(worker_id, results) {
+            return Err(self.quarantine(worker_id, reason).await);
+        }
         self.validate(results)?;
         let completions: Vec<Completion> = results
             .iter()
@@ -682,14 +694,7 @@ impl<S: Store> Coordinator<S> {
             error.chars().take(MAX_ERROR_CHARS).collect()
         };
         match self
-            .store
-            .report_failure(
-                worker_id,
-                job_id,
-                lease_id,
-                &error,
-                self.config.max_attempts,
-            )
+            .record_failure(worker_id, job_id, lease_id, &error)
             .await?
         {
             FailureOutcome::Requeued => {
@@ -821,6 +826,7 @@ impl<S: Store> Coordinator<S> {
         let survivors = self.store.survivor_count().await?;
         let workers = self.store.workers().await?;
         let rate = lock(&self.rate).rate_per_s(Instant::now());
+        let mut quarantined = self.quarantine_reasons();
         Ok(proto::StatusResponse {
             run_state: self.derive_state(Some(&counts)) as i32,
             counts: Some(proto::Counts {
@@ -839,6 +845,7 @@ impl<S: Store> Coordinator<S> {
                     name: w.name,
                     threads: w.threads,
                     last_heartbeat_ms: w.last_heartbeat_ms,
+                    quarantine_reason: quarantined.remove(&w.worker_id).unwrap_or_default(),
                 })
                 .collect(),
             enumeration_complete: self

@@ -1,0 +1,339 @@
+//! Worker isolation in the store: the quarantine of workers whose results
+//! do not fit the run's metrics, the record of which workers failed which
+//! job (so that a failure counts against a job only when another worker
+//! fails it too), and the re-queueing of failed jobs by `seeker
+//! retry-failed`. The tables are those of migration 0005; the rules that
+//! use them are the coordinator's (`coordinator/quarantine.rs`).
+
+use std::future::Future;
+
+use sqlx::Row;
+
+use super::{AnyStore, PostgresStore, SqliteStore, StoreResult, WorkerRow, id_from_db, id_to_db};
+
+/// A worker the coordinator has quarantined.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct QuarantinedWorker {
+    /// The worker.
+    pub worker_id: u64,
+    /// Why, for the operator.
+    pub reason: String,
+    /// When, ms since the epoch.
+    pub since_ms: i64,
+}
+
+/// The store's part of worker isolation; every method is atomic.
+pub trait Isolation: Send + Sync + 'static {
+    /// Quarantines `worker_id` (a second quarantine keeps the first reason)
+    /// and returns every job leased to it to the queue without charging an
+    /// attempt: the fault is the worker's, not the jobs'. Returns how many
+    /// jobs went back.
+    fn quarantine_worker(
+        &self,
+        worker_id: u64,
+        reason: &str,
+        now_ms: i64,
+    ) -> impl Future<Output = StoreResult<u64>> + Send;
+
+    /// The quarantined workers, by id.
+    fn quarantined_workers(
+        &self,
+    ) -> impl Future<Output = StoreResult<Vec<QuarantinedWorker>>> + Send;
+
+    /// The workers that have failed `job_id` so far, by id.
+    fn job_failers(&self, job_id: u64) -> impl Future<Output = StoreResult<Vec<u64>>> + Send;
+
+    /// Records that `worker_id` failed `job_id`.
+    fn record_failer(
+        &self,
+        job_id: u64,
+        worker_id: u64,
+    ) -> impl Future<Output = StoreResult<()>> + Send;
+
+    /// Puts a job leased to `worker_id` under `lease_id` back in the queue
+    /// with `error` as its last error and no attempt charged; false (and
+    /// nothing changed) when the job is not held so.
+    fn requeue_uncharged(
+        &self,
+        worker_id: u64,
+        job_id: u64,
+        lease_id: &str,
+        error: &str,
+    ) -> impl Future<Output = StoreResult<bool>> + Send;
+
+    /// Puts every failed job back in the queue with its attempts and its
+    /// record of failing workers cleared; returns how many.
+    fn retry_failed(&self) -> impl Future<Output = StoreResult<u64>> + Send;
+}
+
+/// The workers of `workers` that count as present at `now_ms`: heard from
+/// within two lease lifetimes and not quarantined.
+pub fn present_workers(
+    workers: &[WorkerRow],
+    quarantined: &[QuarantinedWorker],
+    now_ms: i64,
+    ttl_ms: i64,
+) -> Vec<u64> {
+    workers
+        .iter()
+        .filter(|w| now_ms.saturating_sub(w.last_heartbeat_ms) <= ttl_ms.saturating_mul(2))
+        .filter(|w| !quarantined.iter().any(|q| q.worker_id == w.worker_id))
+        .map(|w| w.worker_id)
+        .collect()
+}
+
+impl Isolation for SqliteStore {
+    async fn quarantine_worker(
+        &self,
+        worker_id: u64,
+        reason: &str,
+        now_ms: i64,
+    ) -> StoreResult<u64> {
+        let worker = id_to_db(worker_id)?;
+        let mut tx = self.pool.begin().await?;
+        sqlx::query(
+            "INSERT INTO worker_quarantine (worker_id, reason, since_ms) VALUES (?1, ?2, ?3) \
+             ON CONFLICT (worker_id) DO NOTHING",
+        )
+        .bind(worker)
+        .bind(reason)
+        .bind(now_ms)
+        .execute(&mut *tx)
+        .await?;
+        let released = sqlx::query(
+            "UPDATE jobs SET state = 'pending', lease_id = NULL, lease_expiry_ms = NULL \
+             WHERE state = 'leased' AND worker_id = ?1",
+        )
+        .bind(worker)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(released.rows_affected())
+    }
+
+    async fn quarantined_workers(&self) -> StoreResult<Vec<QuarantinedWorker>> {
+        let rows = sqlx::query(
+            "SELECT worker_id, reason, since_ms FROM worker_quarantine ORDER BY worker_id",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|row| {
+                Ok(QuarantinedWorker {
+                    worker_id: id_from_db(row.try_get("worker_id")?)?,
+                    reason: row.try_get("reason")?,
+                    since_ms: row.try_get("since_ms")?,
+                })
+            })
+            .collect()
+    }
+
+    async fn job_failers(&self, job_id: u64) -> StoreResult<Vec<u64>> {
+        let ids: Vec<i64> = sqlx::query_scalar(
+            "SELECT worker_id FROM job_failures WHERE job_id = ?1 ORDER BY worker_id",
+        )
+        .bind(id_to_db(job_id)?)
+        .fetch_all(&self.pool)
+        .await?;
+        ids.into_iter().map(id_from_db).collect()
+    }
+
+    async fn record_failer(&self, job_id: u64, worker_id: u64) -> StoreResult<()> {
+        sqlx::query(
+            "INSERT INTO job_failures (job_id, worker_id) VALUES (?1, ?2) \
+             ON CONFLICT (job_id, worker_id) DO NOTHING",
+        )
+        .bind(id_to_db(job_id)?)
+        .bind(id_to_db(worker_id)?)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    async fn requeue_uncharged(
+        &self,
+        worker_id: u64,
+        job_id: u64,
+        lease_id: &str,
+        error: &str,
+    ) -> StoreResult<bool> {
+        let done = sqlx::query(
+            "UPDATE jobs SET state = 'pending', last_error = ?1, lease_id = NULL, \
+             lease_expiry_ms = NULL \
+             WHERE id = ?2 AND state = 'leased' AND lease_id = ?3 AND worker_id = ?4",
+        )
+        .bind(error)
+        .bind(id_to_db(job_id)?)
+        .bind(lease_id)
+        .bind(id_to_db(worker_id)?)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected() == 1)
+    }
+
+    async fn retry_failed(&self) -> StoreResult<u64> {
+        let mut tx = self.pool.begin().await?;
+        sqlx::query(
+            "DELETE FROM job_failures WHERE job_id IN (SELECT id FROM jobs WHERE state = 'failed')",
+        )
+        .execute(&mut *tx)
+        .await?;
+        let done = sqlx::query(
+            "UPDATE jobs SET state = 'pending', attempts = 0, last_error = NULL, \
+             lease_id = NULL, lease_expiry_ms = NULL WHERE state = 'failed'",
+        )
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(done.rows_affected())
+    }
+}
+
+impl Isolation for PostgresStore {
+    async fn quarantine_worker(
+        &self,
+        worker_id: u64,
+        reason: &str,
+        now_ms: i64,
+    ) -> StoreResult<u64> {
+        let worker = id_to_db(worker_id)?;
+        let mut tx = self.pool.begin().await?;
+        sqlx::query(
+            "INSERT INTO worker_quarantine (worker_id, reason, since_ms) VALUES ($1, $2, $3) \
+             ON CONFLICT (worker_id) DO NOTHING",
+        )
+        .bind(worker)
+        .bind(reason)
+        .bind(now_ms)
+        .execute(&mut *tx)
+        .await?;
+        let released = sqlx::query(
+            "UPDATE jobs SET state = 'pending', lease_id = NULL, lease_expiry_ms = NULL \
+             WHERE state = 'leased' AND worker_id = $1",
+        )
+        .bind(worker)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(released.rows_affected())
+    }
+
+    async fn quarantined_workers(&self) -> StoreResult<Vec<QuarantinedWorker>> {
+        let rows = sqlx::query(
+            "SELECT worker_id, reason, since_ms FROM worker_quarantine ORDER BY worker_id",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|row| {
+                Ok(QuarantinedWorker {
+                    worker_id: id_from_db(row.try_get("worker_id")?)?,
+                    reason: row.try_get("reason")?,
+                    since_ms: row.try_get("since_ms")?,
+                })
+            })
+            .collect()
+    }
+
+    async fn job_failers(&self, job_id: u64) -> StoreResult<Vec<u64>> {
+        let ids: Vec<i64> = sqlx::query_scalar(
+            "SELECT worker_id FROM job_failures WHERE job_id = $1 ORDER BY worker_id",
+        )
+        .bind(id_to_db(job_id)?)
+        .fetch_all(&self.pool)
+        .await?;
+        ids.into_iter().map(id_from_db).collect()
+    }
+
+    async fn record_failer(&self, job_id: u64, worker_id: u64) -> StoreResult<()> {
+        sqlx::query(
+            "INSERT INTO job_failures (job_id, worker_id) VALUES ($1, $2) \
+             ON CONFLICT (job_id, worker_id) DO NOTHING",
+        )
+        .bind(id_to_db(job_id)?)
+        .bind(id_to_db(worker_id)?)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    async fn requeue_uncharged(
+        &self,
+        worker_id: u64,
+        job_id: u64,
+        lease_id: &str,
+        error: &str,
+    ) -> StoreResult<bool> {
+        let done = sqlx::query(
+            "UPDATE jobs SET state = 'pending', last_error = $1, lease_id = NULL, \
+             lease_expiry_ms = NULL \
+             WHERE id = $2 AND state = 'leased' AND lease_id = $3 AND worker_id = $4",
+        )
+        .bind(error)
+        .bind(id_to_db(job_id)?)
+        .bind(lease_id)
+        .bind(id_to_db(worker_id)?)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected() == 1)
+    }
+
+    async fn retry_failed(&self) -> StoreResult<u64> {
+        let mut tx = self.pool.begin().await?;
+        sqlx::query(
+            "DELETE FROM job_failures WHERE job_id IN (SELECT id FROM jobs WHERE state = 'failed')",
+        )
+        .execute(&mut *tx)
+        .await?;
+        let done = sqlx::query(
+            "UPDATE jobs SET state = 'pending', attempts = 0, last_error = NULL, \
+             lease_id = NULL, lease_expiry_ms = NULL WHERE state = 'failed'",
+        )
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(done.rows_affected())
+    }
+}
+
+/// Dispatches a call to whichever backend `self` is.
+macro_rules! either {
+    ($self:ident, $s:ident => $call:expr) => {
+        match $self {
+            AnyStore::Sqlite($s) => $call.await,
+            AnyStore::Postgres($s) => $call.await,
+        }
+    };
+}
+
+impl Isolation for AnyStore {
+    async fn quarantine_worker(
+        &self,
+        worker_id: u64,
+        reason: &str,
+        now_ms: i64,
+    ) -> StoreResult<u64> {
+        either!(self, s => s.quarantine_worker(worker_id, reason, now_ms))
+    }
+    async fn quarantined_workers(&self) -> StoreResult<Vec<QuarantinedWorker>> {
+        either!(self, s => s.quarantined_workers())
+    }
+    async fn job_failers(&self, job_id: u64) -> StoreResult<Vec<u64>> {
+        either!(self, s => s.job_failers(job_id))
+    }
+    async fn record_failer(&self, job_id: u64, worker_id: u64) -> StoreResult<()> {
+        either!(self, s => s.record_failer(job_id, worker_id))
+    }
+    async fn requeue_uncharged(
+        &self,
+        worker_id: u64,
+        job_id: u64,
+        lease_id: &str,
+        error: &str,
+    ) -> StoreResult<bool> {
+        either!(self, s => s.requeue_uncharged(worker_id, job_id, lease_id, error))
+    }
+    async fn retry_failed(&self) -> StoreResult<u64> {
+        either!(self, s => s.retry_failed())
+    }
+}
