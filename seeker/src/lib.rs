@@ -20,6 +20,7 @@ pub mod metrics;
 pub mod proto;
 pub mod ranges;
 pub mod results;
+pub mod retry;
 pub mod run;
 pub mod shutdown;
 pub mod simulate;

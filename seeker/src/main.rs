@@ -58,6 +58,10 @@ enum Command {
     Export(ExportArgs),
     /// Serve the viewer of a run's survivors.
     View(ViewArgs),
+    /// Put a run's failed jobs back in the queue, on its database: a
+    /// running seeker leases them again, a finished run's `seeker start`
+    /// (the same command) evaluates them.
+    RetryFailed(RetryFailedArgs),
     /// Ask a running seeker whether it serves (standard gRPC health
     /// checking, grpc.health.v1): the probe of compose, Kubernetes and Slurm.
     #[command(
@@ -331,6 +335,17 @@ struct StatusArgs {
 }
 
 #[derive(Debug, clap::Args)]
+#[group(required = true, multiple = false)]
+struct RetryFailedArgs {
+    /// The space file: the run in its default database beside it.
+    #[arg(long)]
+    space: Option<PathBuf>,
+    /// A database URL: sqlite://PATH or postgres://USER@HOST:PORT/DB.
+    #[arg(long)]
+    db: Option<String>,
+}
+
+#[derive(Debug, clap::Args)]
 struct HealthArgs {
     /// The seeker's gRPC address: host:port (https:// when --tls-ca is
     /// given, else http://), or a URL.
@@ -599,6 +614,26 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                     .await?;
                 anyhow::Ok(())
             })?;
+        }
+        Command::RetryFailed(a) => {
+            let (url, again) = match (a.space, a.db) {
+                (Some(space), None) => (
+                    seeker::run::default_db(&space),
+                    format!("seeker start --space {}", space.display()),
+                ),
+                (None, Some(url)) => (url.clone(), format!("seeker start --db {url} --space ...")),
+                _ => anyhow::bail!("give one of --space or --db"),
+            };
+            let n = runtime()?.block_on(seeker::retry::retry_failed(&url))?;
+            if n == 0 {
+                out(&format!("no failed jobs in {url}\n"))?;
+            } else {
+                let jobs = if n == 1 { "job" } else { "jobs" };
+                out(&format!(
+                    "re-queued {n} failed {jobs} in {url}: a running seeker leases them again; \
+                     after a finished run, `{again}` evaluates them\n"
+                ))?;
+            }
         }
         Command::Health(a) => {
             if !(a.timeout.is_finite() && a.timeout > 0.0 && a.timeout <= 3600.0) {

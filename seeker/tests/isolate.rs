@@ -311,3 +311,81 @@ async fn a_failure_counts_against_a_job_only_when_another_worker_fails_it() {
         .collect();
     assert_eq!(attempts.get(&0), Some(&3));
 }
+
+#[tokio::test]
+async fn retry_failed_requeues_the_failed_jobs_of_a_run_on_its_database() {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("retry-failed-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join("run.db");
+    let store = SqliteStore::open(&path).await.expect("store");
+    let meta = RunMeta {
+        space_digest: "retry".into(),
+        spec: String::new(),
+        tests: vec![],
+        metric_names: METRICS.iter().map(|s| s.to_string()).collect(),
+    };
+    store.init_run(&meta, 0).await.expect("init run");
+    store
+        .insert_jobs((0..3).map(|i| {
+            let mut d = Design::new();
+            d.insert("x".into(), DesignValue::Number(i as f64));
+            (i, d)
+        }))
+        .await
+        .expect("insert");
+    let core = Coordinator::new(store.clone(), config())
+        .await
+        .expect("coordinator");
+    let (w, _, _) = core.register("only", 1).await.expect("register");
+    // The one worker fails job 0 three times: failed for good.
+    for _ in 0..2 {
+        assert!(!lease_and_fail(&core, w).await);
+    }
+    assert!(lease_and_fail(&core, w).await);
+    assert_eq!(core.store().counts().await.expect("counts").failed, 1);
+
+    let retry = || {
+        std::process::Command::new(env!("CARGO_BIN_EXE_seeker"))
+            .args(["retry-failed", "--db"])
+            .arg(format!("sqlite://{}", path.display()))
+            .output()
+            .expect("run seeker retry-failed")
+    };
+    let out = retry();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.starts_with("re-queued 1 failed job in sqlite://"),
+        "{stdout}"
+    );
+    assert_eq!(
+        core.store().counts().await.expect("counts"),
+        Counts {
+            pending: 3,
+            ..Counts::default()
+        }
+    );
+    // The job starts over: three more attempts before it fails again.
+    assert!(!lease_and_fail(&core, w).await);
+    assert_eq!(core.store().counts().await.expect("counts").failed, 0);
+    // Nothing failed, nothing to do.
+    let out = retry();
+    assert!(out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stdout).starts_with("no failed jobs in sqlite://"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    // Neither a space nor a database: a usage error.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_seeker"))
+        .arg("retry-failed")
+        .output()
+        .expect("run seeker");
+    assert_eq!(out.status.code(), Some(2));
+}
