@@ -26,7 +26,8 @@ use sim_core::spec::ControllerKind;
     about,
     after_help = "Exit status: 0 done; 1 an error; 2 a usage error; 3 `start` stopped \
                   (Ctrl-C or SIGTERM) before the run finished, resumable with the same command; \
-                  4 and 5 `health`: not serving, unreachable (see `seeker health --help`)."
+                  4 and 5 `health`: not serving, unreachable (see `seeker health --help`); \
+                  6 `start`: the run was cancelled (a Cancel call) and stays cancelled."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -483,6 +484,8 @@ const EXIT_STOPPED: u8 = 3;
 const EXIT_NOT_SERVING: u8 = 4;
 /// The exit status of a `health` that got no answer.
 const EXIT_UNREACHABLE: u8 = 5;
+/// The exit status of a `start` whose run was cancelled by a Cancel call.
+const EXIT_CANCELLED: u8 = 6;
 
 fn run(cli: Cli) -> anyhow::Result<Ended> {
     // At a terminal the progress line tells the story and only warnings
@@ -537,6 +540,15 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 let stop = seeker::shutdown::stop_signal();
                 seeker::run::start(&cfg, stop).await
             })?;
+            if summary.cancelled {
+                eprintln!(
+                    "seeker: the run was cancelled with {} of {} jobs settled, all kept in {}; a cancelled run stays cancelled",
+                    summary.done + summary.rejected + summary.failed,
+                    summary.total,
+                    summary.db
+                );
+                return Ok(Ended::Status(EXIT_CANCELLED));
+            }
             if !summary.finished {
                 eprintln!(
                     "seeker: stopped with {} of {} jobs settled, all kept in {}; the same command resumes the run",

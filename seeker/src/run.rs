@@ -299,6 +299,8 @@ pub struct RunSummary {
     /// False when the shutdown signal stopped the run before every job was
     /// settled; starting again on the same database resumes it.
     pub finished: bool,
+    /// True when a Cancel call ended the run: it stays cancelled.
+    pub cancelled: bool,
     pub total: u64,
     pub done: u64,
     pub rejected: u64,
@@ -505,9 +507,17 @@ pub async fn start(
     let rate = Rate::new(&core.store().counts().await?);
     tokio::pin!(shutdown);
     let mut finished = true;
+    let mut cancelled = false;
     loop {
         let counts = core.store().counts().await?;
         if counts.all_settled() {
+            break;
+        }
+        // A cancelled run leases nothing for good: waiting on would only
+        // keep the process alive for a run that cannot go on.
+        if core.is_cancelled() {
+            finished = false;
+            cancelled = true;
             break;
         }
         if cfg.progress != Progress::Off && last_print.is_none_or(|t| t.elapsed() >= every) {
@@ -536,8 +546,9 @@ pub async fn start(
     }
     // Keep answering for a moment, so that remote workers asking for more
     // work hear that the run has finished and leave, instead of finding the
-    // seeker gone and waiting for it to come back.
-    if finished {
+    // seeker gone and waiting for it to come back. Cancelled, they hear
+    // that the run is over alike.
+    if finished || cancelled {
         tokio::time::sleep(FINISH_GRACE).await;
     } else {
         match cfg.progress {
@@ -581,6 +592,7 @@ pub async fn start(
     Ok(RunSummary {
         db,
         finished,
+        cancelled,
         total: counts.total(),
         done: counts.done,
         rejected: counts.rejected,

@@ -377,6 +377,12 @@ impl<S: Store> Coordinator<S> {
         *lock(&self.control)
     }
 
+    /// Whether the run has been cancelled (by a Cancel call, now or in an
+    /// earlier start); a cancelled run stays cancelled.
+    pub fn is_cancelled(&self) -> bool {
+        self.control() == RunControl::Cancelled
+    }
+
     async fn check_worker(&self, worker_id: u64) -> Result<(), SeekerError> {
         check_id("worker", worker_id)?;
         self.refuse_quarantined(worker_id)?;
