@@ -310,6 +310,10 @@ struct StartArgs {
     /// the queue (workers heartbeat every third of it).
     #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
     lease_ttl: f64,
+    /// The most candidates a space may have; a bigger one is refused before
+    /// anything is written.
+    #[arg(long, value_name = "N", default_value_t = seeker::run::DEFAULT_MAX_CANDIDATES)]
+    max_candidates: u64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -534,6 +538,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 insecure_no_token: a.insecure_no_token,
                 progress,
                 lease_ttl,
+                max_candidates: a.max_candidates,
             };
             let rt = runtime()?;
             let summary = rt.block_on(async {

@@ -122,6 +122,7 @@ pub async fn status(
                 })
                 .collect(),
             enumeration_complete: info.enumeration_complete,
+            candidates: 0,
         },
         false,
     ))

@@ -104,6 +104,20 @@ pub enum RunError {
     Criteria(String),
     #[error("cannot encode the run's spec: {0}")]
     Encode(String),
+    /// A space past the candidate limit, refused before anything is written.
+    #[error(
+        "{}: the space has {candidates} candidates, more than the {max} allowed; \
+         raise --max-candidates to run it",
+        space.display()
+    )]
+    TooManyCandidates {
+        space: PathBuf,
+        candidates: u64,
+        max: u64,
+    },
+    /// The background enumeration's task stopped without finishing.
+    #[error("the enumeration of the space into the job table stopped: {0}")]
+    Enumeration(String),
     #[error("the lease ttl must be between 1 s and 1 h, not {0:?}")]
     LeaseTtl(Duration),
     #[error(
@@ -232,7 +246,16 @@ pub struct StartConfig {
     /// How long a lease lasts without a heartbeat before its jobs go back to
     /// the queue.
     pub lease_ttl: Duration,
+    /// The most candidates a space may have ([`DEFAULT_MAX_CANDIDATES`]
+    /// unless raised): a bigger one is refused before anything is written.
+    pub max_candidates: u64,
 }
+
+/// The default limit on a space's candidates: ten million rows are some
+/// 2.7 GB of job table (at the 265 bytes a row a 1.1-million-row table took
+/// in issue #15) and 16 CPU hours of FMTV simulation (at the README's
+/// 5.77 ms a candidate): big, but not the months a typing slip can ask for.
+pub const DEFAULT_MAX_CANDIDATES: u64 = 10_000_000;
 
 /// How `seeker start` reports its progress.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -372,6 +395,13 @@ pub async fn start(
     let token = crate::coordinator::auth::load_token(cfg.token_file.as_deref())?;
     check_exposure(cfg, token.is_some())?;
     let (spec, space, evaluator) = RunSpec::prepare(&cfg.space)?;
+    if space.size() > cfg.max_candidates {
+        return Err(RunError::TooManyCandidates {
+            space: cfg.space.clone(),
+            candidates: space.size(),
+            max: cfg.max_candidates,
+        });
+    }
     let spec_json = serde_json::to_string(&spec).map_err(|e| RunError::Encode(e.to_string()))?;
     let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
     let store = AnyStore::open(&db).await?;
@@ -391,7 +421,11 @@ pub async fn start(
         Some(info) => info,
         None => store.init_run(&meta, crate::coordinator::now_ms()).await?,
     };
-    if !info.enumeration_complete {
+    // A space of one chunk takes a moment to write, and is whole in the
+    // table before the port opens, so that its first status shows it all;
+    // a bigger one is enumerated in the background once the port is open.
+    let enumerate_later = !info.enumeration_complete && space.size() > ENUMERATION_CHUNK as u64;
+    if !info.enumeration_complete && !enumerate_later {
         enumerate(&store, &space).await?;
     }
 
@@ -410,7 +444,8 @@ pub async fn start(
         .await?
         .with_admit(SpaceAdmit(space.constraints.clone()))
         .with_archive(archive);
-    if !info.enumeration_complete {
+    core.set_candidates(space.size());
+    if !info.enumeration_complete && !enumerate_later {
         core.mark_enumeration_complete().await?;
     }
     let core = Arc::new(core);
@@ -484,6 +519,19 @@ pub async fn start(
         Progress::Off => {}
     }
 
+    // A big space is enumerated once the ports are open, so that the
+    // seeker answers (and `status` shows how far it got) while it writes
+    // what may be millions of rows; workers lease the jobs as they arrive.
+    let mut enumeration = enumerate_later.then(|| {
+        let core = Arc::clone(&core);
+        let space = space.clone();
+        tokio::spawn(async move {
+            enumerate(core.store(), &space).await?;
+            core.mark_enumeration_complete().await?;
+            Ok::<(), RunError>(())
+        })
+    });
+
     let mut workers = vec![];
     if cfg.local_workers > 0 {
         let eval: Arc<dyn Evaluate> = Arc::new(SpaceEval(evaluator));
@@ -510,7 +558,7 @@ pub async fn start(
     let mut cancelled = false;
     loop {
         let counts = core.store().counts().await?;
-        if counts.all_settled() {
+        if counts.all_settled() && core.is_enumeration_complete() {
             break;
         }
         // A cancelled run leases nothing for good: waiting on would only
@@ -531,6 +579,24 @@ pub async fn start(
                 finished = false;
                 break;
             }
+            done = async {
+                match enumeration.as_mut() {
+                    Some(task) => task.await,
+                    None => std::future::pending().await,
+                }
+            }, if enumeration.is_some() => {
+                enumeration = None;
+                let failure = match done {
+                    Ok(Ok(())) => None,
+                    Ok(Err(e)) => Some(e),
+                    Err(e) => Some(RunError::Enumeration(e.to_string())),
+                };
+                if let Some(e) = failure {
+                    let _ = workers_stop_tx.send(true);
+                    let _ = stop_tx.send(true);
+                    return Err(e);
+                }
+            }
             // The server stopping by itself (it failed) leaves no way for
             // the run to go on.
             outcome = &mut server => {
@@ -547,7 +613,11 @@ pub async fn start(
     // Keep answering for a moment, so that remote workers asking for more
     // work hear that the run has finished and leave, instead of finding the
     // seeker gone and waiting for it to come back. Cancelled, they hear
-    // that the run is over alike.
+    // that the run is over alike. An enumeration cut short goes on from
+    // where it was at the next start.
+    if let Some(task) = enumeration.take() {
+        task.abort();
+    }
     if finished || cancelled {
         tokio::time::sleep(FINISH_GRACE).await;
     } else {

@@ -309,10 +309,13 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64, live: bool) -> Stri
     let total = c.pending + c.leased + c.done + c.failed + c.rejected;
     let settled = c.done + c.failed + c.rejected;
     let mut out = String::new();
-    let enumerating = if s.enumeration_complete {
-        ""
-    } else {
-        " (still enumerating)"
+    let enumerating = match (s.enumeration_complete, s.candidates) {
+        (true, _) => String::new(),
+        (false, 0) => " (still enumerating)".to_string(),
+        (false, n) => format!(
+            " (still enumerating: {} of {n} candidates in the job table)",
+            c.pending + c.leased + c.done + c.failed + c.rejected
+        ),
     };
     let _ = writeln!(out, "run: {}{enumerating}", state_name(s.run_state));
     let _ = writeln!(
@@ -357,6 +360,7 @@ pub fn status_json(s: &proto::StatusResponse) -> String {
         "survivors": s.survivors,
         "rate_per_s": s.rate_per_s,
         "enumeration_complete": s.enumeration_complete,
+        "candidates": (s.candidates > 0).then_some(s.candidates),
         "workers": s.workers.iter().map(|w| serde_json::json!({
             "worker_id": w.worker_id,
             "name": w.name,
@@ -393,6 +397,7 @@ mod tests {
                 quarantine_reason: "its result for job 3 lacks metric `x`".into(),
             }],
             enumeration_complete: true,
+            candidates: 20,
         };
         let text = render_status(&s, 10_000, true);
         // 10 + 1 + 2 = 13 settled of 5 + 2 + 10 + 1 + 2 = 20; heartbeat 1.5 s ago.

@@ -252,6 +252,9 @@ pub struct Coordinator<S: Store> {
     metric_names: BTreeSet<String>,
     control: Mutex<RunControl>,
     enumeration_complete: std::sync::atomic::AtomicBool,
+    /// The space's candidates, for the enumeration's progress in `Status`;
+    /// 0 when the caller did not say.
+    candidates: AtomicU64,
     known_workers: RwLock<HashSet<u64>>,
     /// The quarantined workers and why, kept with the quarantine table,
     /// and the workers whose results have fitted the run's metrics.
@@ -315,6 +318,7 @@ impl<S: Store> Coordinator<S> {
             metric_names: info.meta.metric_names.into_iter().collect(),
             control: Mutex::new(info.control),
             enumeration_complete: std::sync::atomic::AtomicBool::new(info.enumeration_complete),
+            candidates: AtomicU64::new(0),
             known_workers: RwLock::new(HashSet::new()),
             quarantined: quarantine::QuarantineCache::default(),
             admit: Box::new(AdmitAll),
@@ -375,6 +379,17 @@ impl<S: Store> Coordinator<S> {
 
     fn control(&self) -> RunControl {
         *lock(&self.control)
+    }
+
+    /// Tells `Status` how many candidates the space has, so that it can
+    /// show how far the enumeration is.
+    pub fn set_candidates(&self, candidates: u64) {
+        self.candidates.store(candidates, Ordering::Relaxed);
+    }
+
+    /// Whether every candidate is in the job table.
+    pub fn is_enumeration_complete(&self) -> bool {
+        self.enumeration_complete.load(Ordering::SeqCst)
     }
 
     /// Whether the run has been cancelled (by a Cancel call, now or in an
@@ -857,6 +872,7 @@ impl<S: Store> Coordinator<S> {
             enumeration_complete: self
                 .enumeration_complete
                 .load(std::sync::atomic::Ordering::SeqCst),
+            candidates: self.candidates.load(Ordering::Relaxed),
         })
     }
 
