@@ -791,7 +791,7 @@ async fn accepted_batches_reach_the_archive_and_survivors_persist() {
     .expect("complete");
     let mut ctl = h.control_client().await;
     let s = ctl
-        .survivors(proto::SurvivorsRequest {})
+        .survivors(proto::SurvivorsRequest::default())
         .await
         .expect("survivors")
         .into_inner();
@@ -810,7 +810,7 @@ async fn accepted_batches_reach_the_archive_and_survivors_persist() {
     .await
     .expect("complete");
     let s = ctl
-        .survivors(proto::SurvivorsRequest {})
+        .survivors(proto::SurvivorsRequest::default())
         .await
         .expect("survivors")
         .into_inner();

@@ -157,7 +157,8 @@ impl ControlClient {
             .map_err(|e| unreachable(url, chain(&e), tls.identity.is_some()))?;
         let inner = ControlServiceClient::with_interceptor(channel, AttachToken::new(token)?)
             // As large as the seeker sends: a run's spec carries every file
-            // of its space, a survivors reply every survivor.
+            // of its space (survivors and results come in pages of at most
+            // 4 MiB).
             .max_decoding_message_size(super::server::MAX_MESSAGE_BYTES);
         Ok(Self {
             url: url.to_string(),
@@ -209,12 +210,30 @@ impl ControlClient {
 
     /// The survivors with their designs and metrics.
     pub async fn survivors(&self) -> Result<proto::SurvivorsResponse, ClientError> {
-        self.inner
-            .clone()
-            .survivors(proto::SurvivorsRequest {})
-            .await
-            .map(tonic::Response::into_inner)
-            .map_err(|s| self.answer_error("Survivors", s))
+        // Page by page, each within the message limit, after the last job
+        // id of the one before; a seeker without paging sends them all in
+        // one page without `more`.
+        let mut client = self.inner.clone();
+        let mut all = proto::SurvivorsResponse::default();
+        let mut after = None;
+        loop {
+            let page = client
+                .survivors(proto::SurvivorsRequest {
+                    after_job_id: after.unwrap_or(0),
+                    has_after: after.is_some(),
+                    limit: 0,
+                })
+                .await
+                .map(tonic::Response::into_inner)
+                .map_err(|s| self.answer_error("Survivors", s))?;
+            let last = page.survivors.last().map(|s| s.job_id);
+            all.survivors.extend(page.survivors);
+            match last {
+                Some(id) if page.more && after.is_none_or(|a| id > a) => after = Some(id),
+                _ => break,
+            }
+        }
+        Ok(all)
     }
 
     /// The run's spec, as workers receive it.

@@ -48,6 +48,7 @@ pub mod auth;
 pub mod client;
 pub mod error;
 mod idle;
+pub mod pages;
 mod quarantine;
 pub mod server;
 mod services;
@@ -876,42 +877,38 @@ impl<S: Store> Coordinator<S> {
         })
     }
 
-    /// The survivors with their designs and metrics.
-    pub async fn survivors(&self) -> Result<proto::SurvivorsResponse, SeekerError> {
-        let rows = self.store.survivors().await?;
-        Ok(proto::SurvivorsResponse {
-            survivors: rows
-                .into_iter()
-                .map(|r| proto::Survivor {
-                    job_id: r.job_id,
-                    design: design_to_proto(&r.design),
-                    metrics: r.metrics.into_iter().collect(),
-                })
-                .collect(),
-        })
+    /// A page of the survivors after `after` (see [`pages`] for its bounds).
+    pub async fn survivors(
+        &self,
+        after: Option<u64>,
+        limit: u32,
+    ) -> Result<proto::SurvivorsResponse, SeekerError> {
+        let fetch = pages::rows(limit);
+        let rows = self.store.survivors_page(after, fetch).await?;
+        let (survivors, more) = pages::fill(rows, fetch, |r| proto::Survivor {
+            job_id: r.job_id,
+            design: design_to_proto(&r.design),
+            metrics: r.metrics.into_iter().collect(),
+        });
+        Ok(proto::SurvivorsResponse { survivors, more })
     }
 
-    /// A page of every recorded result after `after`, at most 10,000.
+    /// A page of every recorded result after `after` (see [`pages`] for its
+    /// bounds).
     pub async fn results(
         &self,
         after: Option<u64>,
         limit: u32,
     ) -> Result<proto::ResultsResponse, SeekerError> {
-        let rows = self
-            .store
-            .results_page(after, limit.clamp(1, 10_000))
-            .await?;
-        Ok(proto::ResultsResponse {
-            results: rows
-                .into_iter()
-                .map(|r| proto::StoredResult {
-                    job_id: r.job_id,
-                    design: design_to_proto(&r.design),
-                    metrics: r.metrics.into_iter().collect(),
-                    state: r.state.as_str().to_string(),
-                })
-                .collect(),
-        })
+        let fetch = pages::rows(limit);
+        let rows = self.store.results_page(after, fetch).await?;
+        let (results, more) = pages::fill(rows, fetch, |r| proto::StoredResult {
+            job_id: r.job_id,
+            design: design_to_proto(&r.design),
+            metrics: r.metrics.into_iter().collect(),
+            state: r.state.as_str().to_string(),
+        });
+        Ok(proto::ResultsResponse { results, more })
     }
 
     /// Pauses, resumes or cancels the run. A cancelled run stays cancelled.

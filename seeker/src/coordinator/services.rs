@@ -141,9 +141,11 @@ impl<S: Store> ControlService for ControlSvc<S> {
 
     async fn survivors(
         &self,
-        _request: Request<proto::SurvivorsRequest>,
+        request: Request<proto::SurvivorsRequest>,
     ) -> Result<Response<proto::SurvivorsResponse>, Status> {
-        Ok(Response::new(self.core.survivors().await?))
+        let r = request.into_inner();
+        let after = r.has_after.then_some(r.after_job_id);
+        Ok(Response::new(self.core.survivors(after, r.limit).await?))
     }
 
     async fn results(

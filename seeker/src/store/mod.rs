@@ -24,12 +24,14 @@
 //!   only once per lease, and the results table is unique on the job id.
 
 mod isolation;
+mod paging;
 mod postgres;
 mod sqlite;
 
 use std::future::Future;
 
 pub use isolation::{Isolation, QuarantinedWorker, present_workers};
+pub use paging::Paging;
 pub use postgres::PostgresStore;
 pub use sqlite::SqliteStore;
 
@@ -361,8 +363,9 @@ pub struct FailedJob {
 }
 
 /// The run's database. Every method is atomic: it either happens whole or
-/// changes nothing. Worker isolation's part is in [`Isolation`].
-pub trait Store: Isolation + Send + Sync + 'static {
+/// changes nothing. Worker isolation's part is in [`Isolation`], paged
+/// reads in [`Paging`].
+pub trait Store: Isolation + Paging + Send + Sync + 'static {
     /// Stores the run's description if the database holds no run yet, and
     /// returns the stored run. A database holding a run with another
     /// `space_digest` is refused with `RunMismatch`.
