@@ -26,7 +26,8 @@ use sim_core::spec::ControllerKind;
     about,
     after_help = "Exit status: 0 done; 1 an error; 2 a usage error; 3 `start` stopped \
                   (Ctrl-C or SIGTERM) before the run finished, resumable with the same command; \
-                  4 and 5 `health`: not serving, unreachable (see `seeker health --help`)."
+                  4 and 5 `health`: not serving, unreachable (see `seeker health --help`); \
+                  6 `start`: the run was cancelled (a Cancel call) and stays cancelled."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -58,6 +59,10 @@ enum Command {
     Export(ExportArgs),
     /// Serve the viewer of a run's survivors.
     View(ViewArgs),
+    /// Put a run's failed jobs back in the queue, on its database: a
+    /// running seeker leases them again, a finished run's `seeker start`
+    /// (the same command) evaluates them.
+    RetryFailed(RetryFailedArgs),
     /// Ask a running seeker whether it serves (standard gRPC health
     /// checking, grpc.health.v1): the probe of compose, Kubernetes and Slurm.
     #[command(
@@ -319,6 +324,10 @@ struct StartArgs {
         default_value_t = seeker::run::DEFAULT_OWNER_LEASE.as_secs_f64()
     )]
     owner_lease: f64,
+    /// The most candidates a space may have; a bigger one is refused before
+    /// anything is written.
+    #[arg(long, value_name = "N", default_value_t = seeker::run::DEFAULT_MAX_CANDIDATES)]
+    max_candidates: u64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -342,6 +351,17 @@ struct StatusArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+#[group(required = true, multiple = false)]
+struct RetryFailedArgs {
+    /// The space file: the run in its default database beside it.
+    #[arg(long)]
+    space: Option<PathBuf>,
+    /// A database URL: sqlite://PATH or postgres://USER@HOST:PORT/DB.
+    #[arg(long)]
+    db: Option<String>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -482,6 +502,8 @@ const EXIT_STOPPED: u8 = 3;
 const EXIT_NOT_SERVING: u8 = 4;
 /// The exit status of a `health` that got no answer.
 const EXIT_UNREACHABLE: u8 = 5;
+/// The exit status of a `start` whose run was cancelled by a Cancel call.
+const EXIT_CANCELLED: u8 = 6;
 
 fn run(cli: Cli) -> anyhow::Result<Ended> {
     // At a terminal the progress line tells the story and only warnings
@@ -539,12 +561,22 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 lease_ttl,
                 standby: a.standby,
                 owner_lease,
+                max_candidates: a.max_candidates,
             };
             let rt = runtime()?;
             let summary = rt.block_on(async {
                 let stop = seeker::shutdown::stop_signal();
                 seeker::run::start(&cfg, stop).await
             })?;
+            if summary.cancelled {
+                eprintln!(
+                    "seeker: the run was cancelled with {} of {} jobs settled, all kept in {}; a cancelled run stays cancelled",
+                    summary.done + summary.rejected + summary.failed,
+                    summary.total,
+                    summary.db
+                );
+                return Ok(Ended::Status(EXIT_CANCELLED));
+            }
             if !summary.finished {
                 eprintln!(
                     "seeker: stopped with {} of {} jobs settled, all kept in {}; the same command resumes the run",
@@ -622,6 +654,26 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                     .await?;
                 anyhow::Ok(())
             })?;
+        }
+        Command::RetryFailed(a) => {
+            let (url, again) = match (a.space, a.db) {
+                (Some(space), None) => (
+                    seeker::run::default_db(&space),
+                    format!("seeker start --space {}", space.display()),
+                ),
+                (None, Some(url)) => (url.clone(), format!("seeker start --db {url} --space ...")),
+                _ => anyhow::bail!("give one of --space or --db"),
+            };
+            let n = runtime()?.block_on(seeker::retry::retry_failed(&url))?;
+            if n == 0 {
+                out(&format!("no failed jobs in {url}\n"))?;
+            } else {
+                let jobs = if n == 1 { "job" } else { "jobs" };
+                out(&format!(
+                    "re-queued {n} failed {jobs} in {url}: a running seeker leases them again; \
+                     after a finished run, `{again}` evaluates them\n"
+                ))?;
+            }
         }
         Command::Health(a) => {
             if !(a.timeout.is_finite() && a.timeout > 0.0 && a.timeout <= 3600.0) {

@@ -157,7 +157,8 @@ impl ControlClient {
             .map_err(|e| unreachable(url, chain(&e), tls.identity.is_some()))?;
         let inner = ControlServiceClient::with_interceptor(channel, AttachToken::new(token)?)
             // As large as the seeker sends: a run's spec carries every file
-            // of its space, a survivors reply every survivor.
+            // of its space (survivors and results come in pages of at most
+            // 4 MiB).
             .max_decoding_message_size(super::server::MAX_MESSAGE_BYTES);
         Ok(Self {
             url: url.to_string(),
@@ -209,12 +210,30 @@ impl ControlClient {
 
     /// The survivors with their designs and metrics.
     pub async fn survivors(&self) -> Result<proto::SurvivorsResponse, ClientError> {
-        self.inner
-            .clone()
-            .survivors(proto::SurvivorsRequest {})
-            .await
-            .map(tonic::Response::into_inner)
-            .map_err(|s| self.answer_error("Survivors", s))
+        // Page by page, each within the message limit, after the last job
+        // id of the one before; a seeker without paging sends them all in
+        // one page without `more`.
+        let mut client = self.inner.clone();
+        let mut all = proto::SurvivorsResponse::default();
+        let mut after = None;
+        loop {
+            let page = client
+                .survivors(proto::SurvivorsRequest {
+                    after_job_id: after.unwrap_or(0),
+                    has_after: after.is_some(),
+                    limit: 0,
+                })
+                .await
+                .map(tonic::Response::into_inner)
+                .map_err(|s| self.answer_error("Survivors", s))?;
+            let last = page.survivors.last().map(|s| s.job_id);
+            all.survivors.extend(page.survivors);
+            match last {
+                Some(id) if page.more && after.is_none_or(|a| id > a) => after = Some(id),
+                _ => break,
+            }
+        }
+        Ok(all)
     }
 
     /// The run's spec, as workers receive it.
@@ -309,10 +328,13 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64, live: bool) -> Stri
     let total = c.pending + c.leased + c.done + c.failed + c.rejected;
     let settled = c.done + c.failed + c.rejected;
     let mut out = String::new();
-    let enumerating = if s.enumeration_complete {
-        ""
-    } else {
-        " (still enumerating)"
+    let enumerating = match (s.enumeration_complete, s.candidates) {
+        (true, _) => String::new(),
+        (false, 0) => " (still enumerating)".to_string(),
+        (false, n) => format!(
+            " (still enumerating: {} of {n} candidates in the job table)",
+            c.pending + c.leased + c.done + c.failed + c.rejected
+        ),
     };
     let _ = writeln!(out, "run: {}{enumerating}", state_name(s.run_state));
     let _ = writeln!(
@@ -337,6 +359,9 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64, live: bool) -> Stri
             "  #{} {} ({} threads), last heartbeat {ago_s:.1} s ago",
             w.worker_id, w.name, w.threads
         );
+        if !w.quarantine_reason.is_empty() {
+            let _ = writeln!(out, "    quarantined: {}", w.quarantine_reason);
+        }
     }
     out
 }
@@ -354,11 +379,13 @@ pub fn status_json(s: &proto::StatusResponse) -> String {
         "survivors": s.survivors,
         "rate_per_s": s.rate_per_s,
         "enumeration_complete": s.enumeration_complete,
+        "candidates": (s.candidates > 0).then_some(s.candidates),
         "workers": s.workers.iter().map(|w| serde_json::json!({
             "worker_id": w.worker_id,
             "name": w.name,
             "threads": w.threads,
             "last_heartbeat_ms": w.last_heartbeat_ms,
+            "quarantine_reason": (!w.quarantine_reason.is_empty()).then_some(&w.quarantine_reason),
         })).collect::<Vec<_>>(),
     })
     .to_string()
@@ -386,8 +413,10 @@ mod tests {
                 name: "node-a:41".into(),
                 threads: 4,
                 last_heartbeat_ms: 8_500,
+                quarantine_reason: "its result for job 3 lacks metric `x`".into(),
             }],
             enumeration_complete: true,
+            candidates: 20,
         };
         let text = render_status(&s, 10_000, true);
         // 10 + 1 + 2 = 13 settled of 5 + 2 + 10 + 1 + 2 = 20; heartbeat 1.5 s ago.
@@ -396,6 +425,10 @@ mod tests {
         assert!(text.contains("survivors: 3"), "{text}");
         assert!(
             text.contains("#7 node-a:41 (4 threads), last heartbeat 1.5 s ago"),
+            "{text}"
+        );
+        assert!(
+            text.contains("    quarantined: its result for job 3 lacks metric `x`\n"),
             "{text}"
         );
     }

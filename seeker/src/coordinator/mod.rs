@@ -48,6 +48,8 @@ pub mod auth;
 pub mod client;
 pub mod error;
 mod idle;
+pub mod pages;
+mod quarantine;
 pub mod server;
 mod services;
 pub mod standby;
@@ -252,7 +254,13 @@ pub struct Coordinator<S: Store> {
     metric_names: BTreeSet<String>,
     control: Mutex<RunControl>,
     enumeration_complete: std::sync::atomic::AtomicBool,
+    /// The space's candidates, for the enumeration's progress in `Status`;
+    /// 0 when the caller did not say.
+    candidates: AtomicU64,
     known_workers: RwLock<HashSet<u64>>,
+    /// The quarantined workers and why, kept with the quarantine table,
+    /// and the workers whose results have fitted the run's metrics.
+    quarantined: quarantine::QuarantineCache,
     admit: Box<dyn Admit>,
     archive: Option<tokio::sync::Mutex<Box<dyn Archive>>>,
     rate: Mutex<RateWindow>,
@@ -305,14 +313,16 @@ impl<S: Store> Coordinator<S> {
                 "max_attempts must be at least 1".into(),
             ));
         }
-        Ok(Self {
+        let core = Self {
             store,
             spec: info.meta.spec,
             tests: info.meta.tests,
             metric_names: info.meta.metric_names.into_iter().collect(),
             control: Mutex::new(info.control),
             enumeration_complete: std::sync::atomic::AtomicBool::new(info.enumeration_complete),
+            candidates: AtomicU64::new(0),
             known_workers: RwLock::new(HashSet::new()),
+            quarantined: quarantine::QuarantineCache::default(),
             admit: Box::new(AdmitAll),
             archive: None,
             rate: Mutex::new(RateWindow {
@@ -323,7 +333,9 @@ impl<S: Store> Coordinator<S> {
             lease_expiries_total: AtomicU64::new(0),
             retries_total: AtomicU64::new(0),
             config,
-        })
+        };
+        core.load_quarantine().await?;
+        Ok(core)
     }
 
     /// Uses `admit` for the constraint verdict.
@@ -371,8 +383,26 @@ impl<S: Store> Coordinator<S> {
         *lock(&self.control)
     }
 
+    /// Tells `Status` how many candidates the space has, so that it can
+    /// show how far the enumeration is.
+    pub fn set_candidates(&self, candidates: u64) {
+        self.candidates.store(candidates, Ordering::Relaxed);
+    }
+
+    /// Whether every candidate is in the job table.
+    pub fn is_enumeration_complete(&self) -> bool {
+        self.enumeration_complete.load(Ordering::SeqCst)
+    }
+
+    /// Whether the run has been cancelled (by a Cancel call, now or in an
+    /// earlier start); a cancelled run stays cancelled.
+    pub fn is_cancelled(&self) -> bool {
+        self.control() == RunControl::Cancelled
+    }
+
     async fn check_worker(&self, worker_id: u64) -> Result<(), SeekerError> {
         check_id("worker", worker_id)?;
+        self.refuse_quarantined(worker_id)?;
         if self
             .known_workers
             .read()
@@ -472,6 +502,7 @@ impl<S: Store> Coordinator<S> {
             .store
             .lease(worker_id, max, now_ms(), self.ttl_ms())
             .await?;
+        self.release_if_quarantined(worker_id).await?;
         if lease.jobs.is_empty() {
             // Only now is it worth counting: the run may be over.
             self.refresh_enumeration_flag().await?;
@@ -602,6 +633,9 @@ impl<S: Store> Coordinator<S> {
         results: &[proto::JobResult],
     ) -> Result<proto::CompleteResponse, SeekerError> {
         self.check_worker(worker_id).await?;
+        if let Some(reason) = self.misfit(worker_id, results) {
+            return Err(self.quarantine(worker_id, reason).await);
+        }
         self.validate(results)?;
         let completions: Vec<Completion> = results
             .iter()
@@ -683,14 +717,7 @@ impl<S: Store> Coordinator<S> {
             error.chars().take(MAX_ERROR_CHARS).collect()
         };
         match self
-            .store
-            .report_failure(
-                worker_id,
-                job_id,
-                lease_id,
-                &error,
-                self.config.max_attempts,
-            )
+            .record_failure(worker_id, job_id, lease_id, &error)
             .await?
         {
             FailureOutcome::Requeued => {
@@ -822,6 +849,7 @@ impl<S: Store> Coordinator<S> {
         let survivors = self.store.survivor_count().await?;
         let workers = self.store.workers().await?;
         let rate = lock(&self.rate).rate_per_s(Instant::now());
+        let mut quarantined = self.quarantine_reasons();
         Ok(proto::StatusResponse {
             run_state: self.derive_state(Some(&counts)) as i32,
             counts: Some(proto::Counts {
@@ -840,50 +868,48 @@ impl<S: Store> Coordinator<S> {
                     name: w.name,
                     threads: w.threads,
                     last_heartbeat_ms: w.last_heartbeat_ms,
+                    quarantine_reason: quarantined.remove(&w.worker_id).unwrap_or_default(),
                 })
                 .collect(),
             enumeration_complete: self
                 .enumeration_complete
                 .load(std::sync::atomic::Ordering::SeqCst),
+            candidates: self.candidates.load(Ordering::Relaxed),
         })
     }
 
-    /// The survivors with their designs and metrics.
-    pub async fn survivors(&self) -> Result<proto::SurvivorsResponse, SeekerError> {
-        let rows = self.store.survivors().await?;
-        Ok(proto::SurvivorsResponse {
-            survivors: rows
-                .into_iter()
-                .map(|r| proto::Survivor {
-                    job_id: r.job_id,
-                    design: design_to_proto(&r.design),
-                    metrics: r.metrics.into_iter().collect(),
-                })
-                .collect(),
-        })
+    /// A page of the survivors after `after` (see [`pages`] for its bounds).
+    pub async fn survivors(
+        &self,
+        after: Option<u64>,
+        limit: u32,
+    ) -> Result<proto::SurvivorsResponse, SeekerError> {
+        let fetch = pages::rows(limit);
+        let rows = self.store.survivors_page(after, fetch).await?;
+        let (survivors, more) = pages::fill(rows, fetch, |r| proto::Survivor {
+            job_id: r.job_id,
+            design: design_to_proto(&r.design),
+            metrics: r.metrics.into_iter().collect(),
+        });
+        Ok(proto::SurvivorsResponse { survivors, more })
     }
 
-    /// A page of every recorded result after `after`, at most 10,000.
+    /// A page of every recorded result after `after` (see [`pages`] for its
+    /// bounds).
     pub async fn results(
         &self,
         after: Option<u64>,
         limit: u32,
     ) -> Result<proto::ResultsResponse, SeekerError> {
-        let rows = self
-            .store
-            .results_page(after, limit.clamp(1, 10_000))
-            .await?;
-        Ok(proto::ResultsResponse {
-            results: rows
-                .into_iter()
-                .map(|r| proto::StoredResult {
-                    job_id: r.job_id,
-                    design: design_to_proto(&r.design),
-                    metrics: r.metrics.into_iter().collect(),
-                    state: r.state.as_str().to_string(),
-                })
-                .collect(),
-        })
+        let fetch = pages::rows(limit);
+        let rows = self.store.results_page(after, fetch).await?;
+        let (results, more) = pages::fill(rows, fetch, |r| proto::StoredResult {
+            job_id: r.job_id,
+            design: design_to_proto(&r.design),
+            metrics: r.metrics.into_iter().collect(),
+            state: r.state.as_str().to_string(),
+        });
+        Ok(proto::ResultsResponse { results, more })
     }
 
     /// Pauses, resumes or cancels the run. A cancelled run stays cancelled.
