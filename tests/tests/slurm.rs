@@ -1,7 +1,7 @@
 //! Tests of the Slurm batch scripts in `deploy/slurm/`: they pass `bash -n`
 //! and shellcheck, Slurm reads all their `#SBATCH` lines, they drain within
-//! the signal's lead time, and, run under stand-ins for srun and scontrol
-//! with stand-in seeker and worker programs that log what happens to them,
+//! the signal's lead time, and, run under stand-ins for srun, scontrol and
+//! scancel with stand-in seeker and worker programs that log what happens to them,
 //! they stop the workers before the seeker on SIGTERM, stop the workers when
 //! the seeker finishes, and pass the right flags.
 
@@ -22,6 +22,11 @@ const FAKE_SRUN: &str =
     "#!/usr/bin/env bash\nwhile [[ \"${1:-}\" == -* ]]; do shift; done\nexec \"$@\"\n";
 /// scontrol stand-in: `scontrol show hostnames` of a two-node allocation.
 const FAKE_SCONTROL: &str = "#!/usr/bin/env bash\nprintf 'node1\\nnode2\\n'\n";
+/// scancel stand-in: logs its arguments and fails, as scancel does for a
+/// step that does not exist, so that the scripts fall back to signalling
+/// the srun stand-in. Without it, on a machine with a real Slurm cluster,
+/// the scripts would cancel steps of the made-up job 4242 on that cluster.
+const FAKE_SCANCEL: &str = "#!/usr/bin/env bash\necho \"scancel $*\" >> \"$FAKE_LOG\"\nexit 1\n";
 /// seeker and worker stand-in: logs its start and arguments, and on SIGTERM
 /// takes half a second to drain before logging that it drained. The seeker
 /// ends by itself after FAKE_SEEKER_LIFETIME_S seconds; `seeker health`
@@ -52,6 +57,7 @@ impl FakeCluster {
         for (name, body) in [
             ("srun", FAKE_SRUN),
             ("scontrol", FAKE_SCONTROL),
+            ("scancel", FAKE_SCANCEL),
             ("seeker", FAKE_PROGRAM),
             ("worker", FAKE_PROGRAM),
         ] {
@@ -432,6 +438,9 @@ fn workers_only_script_forwards_sigterm_and_requires_a_token() {
             format!(
                 "worker started: --seeker http://seeker-host:50051 --threads 8 --token-file {token}"
             ),
+            // The script asks Slurm to signal the workers' step first; the
+            // stand-in refuses, as for a step that does not exist.
+            "scancel --quiet --signal=TERM 4242.0".to_owned(),
             "worker got TERM".to_owned(),
             "worker drained".to_owned(),
         ]
