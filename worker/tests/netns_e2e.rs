@@ -390,7 +390,29 @@ fn a_worker_host_cut_off_mid_run_loses_its_leases_then_rejoins() {
         },
     );
 
-    net.cut(1);
+    // Host-b may finish the lease it held between the check above and the
+    // link going down, and then no lease of it is left to expire: the cut
+    // is made again until one is caught behind it. A completion sent just
+    // before the cut has a moment to land before the count.
+    let mut tries = 1;
+    loop {
+        net.cut(1);
+        std::thread::sleep(Duration::from_millis(300));
+        if leased_by(&db, "host-b") > 0 {
+            break;
+        }
+        assert!(
+            tries < 5,
+            "host-b held no lease behind the cut in {tries} tries"
+        );
+        tries += 1;
+        net.restore(1);
+        wait_for(
+            "host-b holding a lease again",
+            Duration::from_secs(60),
+            || leased_by(&db, "host-b") > 0,
+        );
+    }
     let cut_at = Instant::now();
     let at_cut = settled(&db);
     let b_at_cut = settled_by(&db, "host-b");
