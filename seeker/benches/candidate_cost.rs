@@ -9,9 +9,9 @@
 use std::path::Path;
 use std::time::Instant;
 
-use seeker::design::Value;
-use seeker::evaluate::{CandidateProfile, Evaluator};
-use seeker::space::Space;
+use seeker_model::design::Value;
+use seeker_model::evaluate::{CandidateProfile, Evaluator};
+use seeker_model::space::Space;
 
 /// CPU seconds (user + system) of this process, from /proc.
 fn cpu_s() -> f64 {

@@ -5,8 +5,8 @@
 
 use std::time::Instant;
 
-use seeker::space::Space;
-use seeker::store::{AnyStore, RunMeta, Store};
+use seeker_model::space::Space;
+use seeker_store::{AnyStore, RunMeta, Store};
 
 /// Peak resident set size of this process, from Linux's /proc.
 fn peak_rss_mb() -> Option<f64> {

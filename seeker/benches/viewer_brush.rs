@@ -324,11 +324,11 @@ async fn run(args: Args) {
 /// the compiled-in ones, so that a change to the script can be measured
 /// without rebuilding.
 async fn serve(n: u64) -> String {
-    let mut app = seeker::viewer::router(source(n), None);
+    let mut app = seeker_viewer::router(source(n), None);
     if let Some(dir) = std::env::var_os("VIEWER_BENCH_ASSETS") {
         let dir = std::path::PathBuf::from(dir);
         let mut overrides = axum::Router::new();
-        for asset in seeker::viewer::ASSETS.iter().filter(|a| a.module) {
+        for asset in seeker_viewer::ASSETS.iter().filter(|a| a.module) {
             let Ok(script) = std::fs::read_to_string(dir.join(asset.name)) else {
                 continue;
             };

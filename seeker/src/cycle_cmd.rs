@@ -16,10 +16,10 @@ use sim_core::ParamError;
 use sim_core::mission::{BuildError, CycleKind, SegmentSummary, Target, build_cycle};
 use sim_core::spec::ControllerKind;
 
-use crate::cycle_io::{cycle_csv, load_micro_trips, load_mission};
-use crate::inputs::{InputError, load_truck};
-use crate::simulate::PowertrainKind;
-use crate::units::mph;
+use seeker_model::cycle_io::{cycle_csv, load_micro_trips, load_mission};
+use seeker_model::inputs::{InputError, load_truck};
+use seeker_model::simulate::PowertrainKind;
+use seeker_model::units::mph;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum KindArg {

@@ -1,34 +1,12 @@
-//! The seeker library: everything the `seeker` binary does, callable from tests.
-//!
-//! Input files (vehicles, component maps, cycles) are read and validated here,
-//! at the edge, and handed to `sim-core` as data; results are converted to the
-//! engineering units users expect (mph, hp, gallons) only here too.
+//! The `seeker` binary's library: one module per command beside the
+//! assembly of a run (`run`: the job table, the coordinator, local workers,
+//! the viewer and the ownership of the run put together), callable from the
+//! tests. Everything else lives in the crates it assembles: `seeker-model`,
+//! `seeker-store`, `seeker-coordinator`, `seeker-client` and `seeker-viewer`.
 
-pub mod assumptions;
-pub mod coordinator;
 pub mod cycle_cmd;
-pub mod cycle_io;
-pub mod design;
-pub mod evaluate;
-pub mod files;
 pub mod filter_cmd;
-pub mod health;
-pub mod inputs;
-pub mod job;
-pub mod logging;
-pub mod metrics;
-pub mod proto;
-pub mod ranges;
 pub mod results;
 pub mod retry;
 pub mod run;
-pub mod shutdown;
-pub mod simulate;
-pub mod space;
-pub mod store;
 pub mod terrain_cmd;
-pub mod tls;
-pub mod units;
-pub mod view_source;
-pub mod viewer;
-pub mod worker;

@@ -6,16 +6,16 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
-use seeker::coordinator::auth::load_token;
 use seeker::cycle_cmd::{self, CycleArgs};
 use seeker::filter_cmd::{self, FilterArgs};
-use seeker::health::{Health, HealthError};
-use seeker::logging::LogFormat;
 use seeker::results::RunSource;
 use seeker::run::{Progress, StartConfig};
-use seeker::simulate::{PowertrainKind, SimulateConfig, TestSpec, simulate};
 use seeker::terrain_cmd::{self, TerrainArgs};
-use seeker::tls::{ClientTls, ServerTls};
+use seeker_client::health::{Health, HealthError};
+use seeker_client::logging::LogFormat;
+use seeker_model::simulate::{PowertrainKind, SimulateConfig, TestSpec, simulate};
+use seeker_proto::token::load_token;
+use seeker_proto::transport::{ClientTls, ServerTls};
 use sim_core::spec::ControllerKind;
 
 /// Design-space exploration of heavy-duty truck powertrains.
@@ -192,7 +192,7 @@ impl SimulateArgs {
             },
             test,
             terrain: self.terrain,
-            design: seeker::design::parse_assignments(self.design.as_deref().unwrap_or(""))?,
+            design: seeker_model::design::parse_assignments(self.design.as_deref().unwrap_or(""))?,
             controller: match self.controller {
                 ControllerArg::Ecms | ControllerArg::Dp => ControllerKind::Ecms,
                 ControllerArg::Thermostat => ControllerKind::Thermostat,
@@ -512,7 +512,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
         LogFormat::Text => "warn",
         LogFormat::Json => "info",
     };
-    seeker::logging::init(cli.log_format, level);
+    seeker_client::logging::init(cli.log_format, level);
     match cli.command {
         Command::Start(a) => {
             let tls = match (&a.tls_cert, &a.tls_key) {
@@ -565,7 +565,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
             };
             let rt = runtime()?;
             let summary = rt.block_on(async {
-                let stop = seeker::shutdown::stop_signal();
+                let stop = seeker_client::shutdown::stop_signal();
                 seeker::run::start(&cfg, stop).await
             })?;
             if summary.cancelled {
@@ -610,12 +610,12 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
             if a.json {
                 out(&format!(
                     "{}\n",
-                    seeker::coordinator::client::status_json(&status)
+                    seeker_client::control::status_json(&status)
                 ))?;
             } else {
-                out(&seeker::coordinator::client::render_status(
+                out(&seeker_client::control::render_status(
                     &status,
-                    seeker::coordinator::now_ms(),
+                    seeker_coordinator::now_ms(),
                     live,
                 ))?;
             }
@@ -644,21 +644,26 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
             let token = load_token(a.token_file.as_deref())?;
             let source = a.source.into_source(a.token_file.as_deref(), &a.tls)?;
             runtime()?.block_on(async {
-                let (view, what) = seeker::view_source::RunView::open(&source).await?;
+                let (view, what) = seeker::results::open_view(&source).await?;
                 let listener = tokio::net::TcpListener::bind(a.listen).await?;
                 eprintln!(
                     "seeker: viewer of {what} at http://{}/",
                     listener.local_addr()?
                 );
-                seeker::viewer::serve(listener, view, token, seeker::shutdown::stop_signal())
-                    .await?;
+                seeker_viewer::serve(
+                    listener,
+                    view,
+                    token,
+                    seeker_client::shutdown::stop_signal(),
+                )
+                .await?;
                 anyhow::Ok(())
             })?;
         }
         Command::RetryFailed(a) => {
             let (url, again) = match (a.space, a.db) {
                 (Some(space), None) => (
-                    seeker::run::default_db(&space),
+                    seeker_model::spec::default_db(&space),
                     format!("seeker start --space {}", space.display()),
                 ),
                 (None, Some(url)) => (url.clone(), format!("seeker start --db {url} --space ...")),
@@ -684,8 +689,8 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
             }
             let tls = a.tls.load()?;
             let timeout = std::time::Duration::from_secs_f64(a.timeout);
-            let url = seeker::health::health_url(&a.addr, &tls);
-            match runtime()?.block_on(seeker::health::check(&a.addr, &tls, timeout)) {
+            let url = seeker_client::health::health_url(&a.addr, &tls);
+            match runtime()?.block_on(seeker_client::health::check(&a.addr, &tls, timeout)) {
                 Ok(Health::Serving) => out("serving\n")?,
                 Ok(Health::NotServing(status)) => {
                     eprintln!(

@@ -6,9 +6,11 @@
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
-use crate::coordinator::client::ControlClient;
-use crate::job::{Design, DesignValue, Metrics};
-use crate::store::{AnyStore, JobState, Store, StoreError};
+use seeker_client::control::ControlClient;
+use seeker_model::job::{Design, DesignValue, Metrics};
+use seeker_model::space::Space;
+use seeker_store::{AnyStore, JobState, Store, StoreError};
+use seeker_viewer::source::{RunView, SeekerSource, StoreSource, ViewSourceError};
 
 /// Where a run's results are read from.
 #[derive(Debug, Clone)]
@@ -22,7 +24,7 @@ pub enum RunSource {
     Seeker {
         url: String,
         token: Option<String>,
-        tls: crate::tls::ClientTls,
+        tls: seeker_proto::transport::ClientTls,
     },
 }
 
@@ -41,18 +43,20 @@ pub enum ResultsError {
     #[error("the database: {0}")]
     Store(#[from] StoreError),
     #[error(transparent)]
-    Client(#[from] crate::coordinator::client::ClientError),
+    Client(#[from] seeker_client::control::ClientError),
     #[error("{0} holds no run")]
     NoRun(String),
     #[error("a survivor from the seeker has a malformed design: {0}")]
     Malformed(String),
     #[error("{0}")]
     Spec(String),
+    #[error(transparent)]
+    View(#[from] ViewSourceError),
 }
 
 async fn open(source: &RunSource) -> Result<Option<(AnyStore, String)>, ResultsError> {
     let url = match source {
-        RunSource::Space(p) => crate::run::default_db(p),
+        RunSource::Space(p) => seeker_model::spec::default_db(p),
         RunSource::Db(u) => u.clone(),
         RunSource::Seeker { .. } => return Ok(None),
     };
@@ -78,7 +82,7 @@ pub async fn open_db(url: &str) -> Result<AnyStore, ResultsError> {
 /// its database alone, which tells counts, survivors and state but no rate.
 pub async fn status(
     source: &RunSource,
-) -> Result<(crate::proto::StatusResponse, bool), ResultsError> {
+) -> Result<(seeker_proto::StatusResponse, bool), ResultsError> {
     let Some((store, url)) = open(source).await? else {
         let RunSource::Seeker { url, token, tls } = source else {
             unreachable!("open returns a store for every other source")
@@ -92,13 +96,13 @@ pub async fn status(
     let info = store.run_info().await?.ok_or(ResultsError::NoRun(url))?;
     let counts = store.counts().await?;
     let state =
-        crate::coordinator::run_state(info.control, info.enumeration_complete, Some(&counts));
+        seeker_coordinator::run_state(info.control, info.enumeration_complete, Some(&counts));
     let workers = store.workers().await?;
-    let quarantined = crate::store::Isolation::quarantined_workers(&store).await?;
+    let quarantined = seeker_store::Isolation::quarantined_workers(&store).await?;
     Ok((
-        crate::proto::StatusResponse {
+        seeker_proto::StatusResponse {
             run_state: state as i32,
-            counts: Some(crate::proto::Counts {
+            counts: Some(seeker_proto::Counts {
                 pending: counts.pending,
                 leased: counts.leased,
                 done: counts.done,
@@ -109,7 +113,7 @@ pub async fn status(
             rate_per_s: 0.0,
             workers: workers
                 .into_iter()
-                .map(|w| crate::proto::WorkerInfo {
+                .map(|w| seeker_proto::WorkerInfo {
                     worker_id: w.worker_id,
                     name: w.name,
                     threads: w.threads,
@@ -149,7 +153,7 @@ pub async fn criteria(source: &RunSource) -> Result<Vec<String>, ResultsError> {
             (client.spec().await?, url.clone())
         }
     };
-    let space = crate::view_source::space_from_spec(&spec, &origin)
+    let space = seeker_model::spec::space_from_spec(&spec, &origin)
         .map_err(|e| ResultsError::Spec(e.to_string()))?;
     Ok(space.criteria.iter().map(|c| c.metric.clone()).collect())
 }
@@ -178,8 +182,8 @@ pub async fn survivors(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
                 .await?;
             let mut rows = vec![];
             for s in reply.survivors {
-                let design =
-                    crate::job::design_from_proto(&s.design).map_err(ResultsError::Malformed)?;
+                let design = seeker_model::job::design_from_proto(&s.design)
+                    .map_err(ResultsError::Malformed)?;
                 rows.push(Row {
                     job_id: s.job_id,
                     state: "survivor".into(),
@@ -213,7 +217,7 @@ pub async fn all_results(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
                 } else {
                     r.state
                 },
-                design: crate::job::design_from_proto(&r.design)
+                design: seeker_model::job::design_from_proto(&r.design)
                     .map_err(ResultsError::Malformed)?,
                 metrics: r.metrics.into_iter().collect(),
             });
@@ -248,7 +252,7 @@ fn columns(rows: &[Row]) -> (Vec<String>, Vec<String>) {
     // Design variables in the order tables show them.
     let mut vars: Vec<String> = vars.into_iter().cloned().collect();
     vars.sort_by_key(|n| {
-        crate::design::VARIABLES
+        seeker_model::design::VARIABLES
             .iter()
             .position(|v| v.name == n)
             .unwrap_or(usize::MAX)
@@ -341,4 +345,32 @@ pub fn to_table(rows: &[Row], metrics: &[String]) -> String {
         out.push('\n');
     }
     out
+}
+
+/// Opens the viewer's source for a run: for a space, its default database described by the
+/// space file; for a database, the run it holds described by the spec
+/// recorded with it; for a seeker, its control service. Returns the
+/// source and what it reads, for the operator.
+pub async fn open_view(source: &RunSource) -> Result<(RunView, String), ResultsError> {
+    match source {
+        RunSource::Space(path) => {
+            let space = Space::load(path).map_err(|e| ResultsError::Spec(e.to_string()))?;
+            let db = seeker_model::spec::default_db(path);
+            let store = open_db(&db).await?;
+            Ok((RunView::Store(StoreSource::new(store, &space)), db))
+        }
+        RunSource::Db(db) => {
+            let store = open_db(db).await?;
+            let view = StoreSource::from_run(store, db).await?;
+            Ok((RunView::Store(view), db.clone()))
+        }
+        RunSource::Seeker { url, token, tls } => {
+            let client = ControlClient::connect_with(url, token.as_deref(), tls).await?;
+            let view = SeekerSource::from_client(client).await?;
+            Ok((
+                RunView::Seeker(Box::new(view)),
+                format!("the seeker at {url}"),
+            ))
+        }
+    }
 }

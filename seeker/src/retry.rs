@@ -6,7 +6,7 @@
 //! evaluates them.
 
 use crate::results::{ResultsError, open_db};
-use crate::store::Isolation;
+use seeker_store::Isolation;
 
 /// Re-queues every failed job of the run at `url`; returns how many.
 pub async fn retry_failed(url: &str) -> Result<u64, ResultsError> {

@@ -22,24 +22,25 @@
 
 use std::collections::BTreeSet;
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use serde::{Deserialize, Serialize};
 use tokio::net::TcpListener;
 
-use crate::coordinator::{
+use seeker_client::worker::{WorkerOptions, run_worker};
+use seeker_coordinator::{
     Admit, Archive, Coordinator, CoordinatorConfig, SeekerError, SurvivorChange,
 };
-use crate::evaluate::{Evaluator, SetupError};
-use crate::files::{Bundle, Disk, Files, Kind, Recording};
-use crate::job::{Design, Evaluate, JobSpec, Metrics};
-use crate::space::{Sense, Space, SpaceError};
-use crate::store::{
+use seeker_model::evaluate::SetupError;
+use seeker_model::job::{Design, Evaluate, Metrics};
+use seeker_model::space::{Sense, Space, SpaceError};
+use seeker_model::spec::{
+    RunSpec, SpaceEval, SpecError, default_db, legacy_digest, result_metric_names,
+};
+use seeker_store::{
     Acquired, AnyStore, Fence, OwnerClaim, Ownership, RunMeta, Store, StoreError, Verdict,
 };
-use crate::worker::{WorkerOptions, run_worker};
 
 /// How long a finished run keeps serving before it exits: a few of the
 /// workers' polling intervals.
@@ -60,44 +61,6 @@ const RENEWALS_PER_LEASE: u32 = 4;
 /// How long the standby server may take to close its connections when the
 /// standby takes over; past it they are dropped.
 const STANDBY_CLOSE: Duration = Duration::from_secs(2);
-
-/// What a worker needs to evaluate a run's jobs: the space and every file it
-/// names, so that a worker on another machine needs no shared files.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct RunSpec {
-    pub space_path: PathBuf,
-    pub space_text: String,
-    pub files: Bundle,
-}
-
-impl RunSpec {
-    /// Reads the space and all its files, checking everything a worker will
-    /// need, and returns the spec with an evaluator built from it.
-    pub fn prepare(space_path: &Path) -> Result<(RunSpec, Space, Evaluator), RunError> {
-        let space_text = Disk
-            .read(space_path, Kind::SPACE)
-            .map_err(|e| RunError::Setup(SetupError::Input(e)))?;
-        let space = Space::parse(space_path, &space_text)?;
-        let recording = Recording::new(Disk);
-        let evaluator = Evaluator::from_files(&space, &recording)?;
-        Ok((
-            RunSpec {
-                space_path: space_path.to_path_buf(),
-                space_text,
-                files: recording.into_bundle(),
-            },
-            space,
-            evaluator,
-        ))
-    }
-
-    /// The space and evaluator a worker builds from a spec it received.
-    pub fn evaluator(&self) -> Result<(Space, Evaluator), RunError> {
-        let space = Space::parse(&self.space_path, &self.space_text)?;
-        let evaluator = Evaluator::from_files(&space, &self.files)?;
-        Ok((space, evaluator))
-    }
-}
 
 /// Why a run could not start or finish.
 #[derive(Debug, thiserror::Error)]
@@ -120,7 +83,9 @@ pub enum RunError {
     )]
     OtherRun(String),
     #[error(transparent)]
-    Token(#[from] crate::coordinator::auth::TokenError),
+    Token(#[from] seeker_proto::token::TokenError),
+    #[error(transparent)]
+    Spec(SpecError),
     #[error("the grpc server stopped: {0}")]
     Serve(String),
     #[error("{0}")]
@@ -160,7 +125,7 @@ pub enum RunError {
     LocalWorkersWithTls,
     /// The TLS files cannot be served (checked before the job table opens).
     #[error(transparent)]
-    Tls(crate::coordinator::ServeError),
+    Tls(seeker_coordinator::ServeError),
     /// A non-loopback address without a token: anyone who reaches it could
     /// lease jobs, send results, cancel the run or read it.
     #[error(
@@ -173,17 +138,13 @@ pub enum RunError {
     },
 }
 
-/// Runs a space's evaluator on a worker's jobs.
-pub struct SpaceEval(pub Evaluator);
-
-impl Evaluate for SpaceEval {
-    fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
-        let design: Vec<(&str, crate::design::Value)> = job
-            .design
-            .iter()
-            .map(|(k, v)| (k.as_str(), v.clone()))
-            .collect();
-        self.0.evaluate(&design)
+impl From<SpecError> for RunError {
+    fn from(e: SpecError) -> Self {
+        match e {
+            SpecError::Space(e) => RunError::Space(e),
+            SpecError::Setup(e) => RunError::Setup(e),
+            e @ SpecError::Unreadable { .. } => RunError::Spec(e),
+        }
     }
 }
 
@@ -272,7 +233,7 @@ pub struct StartConfig {
     pub token_file: Option<PathBuf>,
     /// Serve gRPC over TLS (and require client certificates under mutual
     /// TLS); plaintext when `None`. Local workers cannot run beside it.
-    pub tls: Option<crate::tls::ServerTls>,
+    pub tls: Option<seeker_proto::transport::ServerTls>,
     /// Serve a non-loopback address without a token all the same.
     pub insecure_no_token: bool,
     /// How progress is reported.
@@ -312,49 +273,6 @@ pub enum Progress {
     Log,
 }
 
-/// The default database of a space: `NAME.db` beside `NAME.toml`.
-pub fn default_db(space: &Path) -> String {
-    let stem = space
-        .file_stem()
-        .map_or("space".into(), |s| s.to_string_lossy().into_owned());
-    let dir = space.parent().unwrap_or(Path::new("."));
-    format!("sqlite://{}", dir.join(format!("{stem}.db")).display())
-}
-
-impl RunSpec {
-    /// The run's identity: SHA-256 over the space's text and every file it
-    /// names, each path taken relative to the space's folder. A restart can
-    /// so tell its own run from another's, and a space folder that was
-    /// moved or named by another path is still the same run, while a
-    /// changed file is not.
-    pub fn digest(&self) -> String {
-        use sha2::Digest as _;
-        let base = self.space_path.parent().unwrap_or(Path::new(""));
-        let mut h = sha2::Sha256::new();
-        // Each part is length-prefixed, so no two different lists of parts
-        // hash the same bytes.
-        let mut part = |bytes: &[u8]| {
-            h.update((bytes.len() as u64).to_le_bytes());
-            h.update(bytes);
-        };
-        part(self.space_text.as_bytes());
-        for (name, content) in self.files.relative_to(base) {
-            part(name.as_bytes());
-            part(content.as_bytes());
-        }
-        let bytes = h.finalize();
-        let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
-        format!("sha256:{hex}")
-    }
-}
-
-/// The identity runs were stored under before `RunSpec::digest`: FNV-1a
-/// over the spec's JSON, paths included. Still accepted, so that a run
-/// begun by an older seeker resumes from the same command.
-fn legacy_digest(spec_json: &str) -> String {
-    format!("fnv1a64:{:016x}", fnv1a(spec_json, 0xcbf2_9ce4_8422_2325))
-}
-
 /// What a finished run reports.
 #[derive(Debug, Clone)]
 pub struct RunSummary {
@@ -372,21 +290,6 @@ pub struct RunSummary {
     /// can be many, and `survivors` and `export` read them when asked.
     pub survivors: u64,
     pub elapsed: Duration,
-}
-
-/// Every metric name a space's results carry: each test's metrics, named
-/// `test.metric`.
-pub fn result_metric_names(space: &Space) -> Vec<String> {
-    let hybrid = space.powertrain == crate::simulate::PowertrainKind::Series;
-    let mut names = vec![];
-    for t in &space.tests {
-        let accel = matches!(t.kind, crate::space::TestKind::Accel { .. });
-        for m in crate::metrics::metric_names(accel, hybrid) {
-            names.push(format!("{}.{m}", t.name));
-        }
-    }
-    names.sort();
-    names
 }
 
 /// Refuses to serve gRPC or the viewer on a non-loopback address without a
@@ -428,15 +331,15 @@ pub async fn start(
     if cfg.tls.is_some() && cfg.local_workers > 0 {
         return Err(RunError::LocalWorkersWithTls);
     }
-    let serve_options = crate::coordinator::ServeOptions {
+    let serve_options = seeker_coordinator::ServeOptions {
         token: None,
         tls: cfg.tls.as_ref().map(|t| t.identity.clone()),
         client_ca_pem: cfg.tls.as_ref().and_then(|t| t.client_ca_pem.clone()),
     };
-    crate::coordinator::check_tls(&serve_options).map_err(RunError::Tls)?;
+    seeker_coordinator::check_tls(&serve_options).map_err(RunError::Tls)?;
     // The token first, so that an exposed address is refused before
     // anything is read or written.
-    let token = crate::coordinator::auth::load_token(cfg.token_file.as_deref())?;
+    let token = seeker_proto::token::load_token(cfg.token_file.as_deref())?;
     check_exposure(cfg, token.is_some())?;
     let (spec, space, evaluator) = RunSpec::prepare(&cfg.space)?;
     if space.size() > cfg.max_candidates {
@@ -490,7 +393,7 @@ pub async fn start(
             return Err(RunError::OtherRun(db.clone()));
         }
         Some(info) => info,
-        None => store.init_run(&meta, crate::coordinator::now_ms()).await?,
+        None => store.init_run(&meta, seeker_coordinator::now_ms()).await?,
     };
     // A space of one chunk takes a moment to write, and is whole in the
     // table before the port opens, so that its first status shows it all;
@@ -541,11 +444,11 @@ pub async fn start(
     let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
         let _ = rx.wait_for(|s| *s).await;
     };
-    let serve_options = crate::coordinator::ServeOptions {
+    let serve_options = seeker_coordinator::ServeOptions {
         token: token.clone(),
         ..serve_options
     };
-    let mut server = tokio::spawn(crate::coordinator::serve_with(
+    let mut server = tokio::spawn(seeker_coordinator::serve_with(
         listener,
         Arc::clone(&core),
         serve_options,
@@ -559,8 +462,8 @@ pub async fn start(
             let at = listener
                 .local_addr()
                 .map_err(|error| RunError::Listen { addr: http, error })?;
-            let source = crate::view_source::StoreSource::new(store.clone(), &space);
-            let app = crate::viewer::router(source, token.clone())
+            let source = seeker_viewer::source::StoreSource::new(store.clone(), &space);
+            let app = seeker_viewer::router(source, token.clone())
                 .merge(metrics_route(Arc::clone(&core)));
             let shutdown = stopped(stop_rx.clone());
             let task = tokio::spawn(async move {
@@ -788,9 +691,9 @@ fn announce(progress: Progress, text: &str) {
 /// the server that answers on it.
 struct Standby {
     socket: std::net::TcpListener,
-    refusal: crate::coordinator::standby::Refusal,
+    refusal: seeker_coordinator::standby::Refusal,
     stop: tokio::sync::watch::Sender<bool>,
-    task: tokio::task::JoinHandle<Result<(), crate::coordinator::ServeError>>,
+    task: tokio::task::JoinHandle<Result<(), seeker_coordinator::ServeError>>,
 }
 
 impl Standby {
@@ -800,7 +703,7 @@ impl Standby {
     /// the port is closed or could be taken by another process.
     async fn start(
         cfg: &StartConfig,
-        options: &crate::coordinator::ServeOptions,
+        options: &seeker_coordinator::ServeOptions,
         owner_address: &str,
     ) -> Result<Self, RunError> {
         let listen_error = |error| RunError::Listen {
@@ -815,10 +718,10 @@ impl Standby {
         let serving = TcpListener::from_std(socket.try_clone().map_err(listen_error)?)
             .map_err(listen_error)?;
         let refusal = Arc::new(std::sync::RwLock::new(
-            crate::coordinator::standby::refusal_text(owner_address),
+            seeker_coordinator::standby::refusal_text(owner_address),
         ));
         let (stop, mut stop_rx) = tokio::sync::watch::channel(false);
-        let task = tokio::spawn(crate::coordinator::standby::serve_standby(
+        let task = tokio::spawn(seeker_coordinator::standby::serve_standby(
             serving,
             options.clone(),
             CoordinatorConfig::default().idle_timeout,
@@ -863,15 +766,15 @@ async fn claim_run(
     store: &AnyStore,
     claim: &OwnerClaim,
     db: &str,
-    options: &crate::coordinator::ServeOptions,
+    options: &seeker_coordinator::ServeOptions,
     shutdown: &mut (impl std::future::Future<Output = ()> + Unpin),
 ) -> Result<Claim, RunError> {
     let lease_ms = ms(cfg.owner_lease);
     let poll = (cfg.owner_lease / 10).clamp(Duration::from_millis(100), Duration::from_secs(1));
     let mut standby: Option<Standby> = None;
-    let mut waited_for: Option<crate::store::Owner> = None;
+    let mut waited_for: Option<seeker_store::Owner> = None;
     let fence = loop {
-        let now = crate::coordinator::now_ms();
+        let now = seeker_coordinator::now_ms();
         let mut owner = match store.acquire_ownership(claim, now, lease_ms, None).await {
             Ok(Acquired::Owned(fence)) => break fence,
             Ok(Acquired::Held(owner)) => owner,
@@ -920,7 +823,7 @@ async fn claim_run(
             None => standby = Some(Standby::start(cfg, options, &owner.claim.address).await?),
             Some(s) => {
                 *s.refusal.write().unwrap_or_else(|e| e.into_inner()) =
-                    crate::coordinator::standby::refusal_text(&owner.claim.address);
+                    seeker_coordinator::standby::refusal_text(&owner.claim.address);
             }
         }
         if waited_for
@@ -956,7 +859,7 @@ async fn claim_run(
             &format!(
                 "took the run over (epoch {}) from {}",
                 fence.epoch,
-                previous.describe(crate::coordinator::now_ms())
+                previous.describe(seeker_coordinator::now_ms())
             ),
         );
     }
@@ -986,7 +889,7 @@ fn keep_ownership(
         let mut renewed = Instant::now();
         loop {
             ticker.tick().await;
-            let now = crate::coordinator::now_ms();
+            let now = seeker_coordinator::now_ms();
             let why = match store.renew_ownership(&fence, now, ms(lease)).await {
                 Ok(true) => {
                     renewed = Instant::now();
@@ -1048,7 +951,7 @@ struct Rate {
 }
 
 impl Rate {
-    fn new(counts: &crate::store::Counts) -> Self {
+    fn new(counts: &seeker_store::Counts) -> Self {
         Self {
             settled_at_start: counts.settled(),
             since: Instant::now(),
@@ -1057,14 +960,14 @@ impl Rate {
 
     /// The rate at `now`, once there is one: at least a job settled by this
     /// start, and a second of it gone by.
-    fn per_s(&self, counts: &crate::store::Counts, now: Instant) -> Option<f64> {
+    fn per_s(&self, counts: &seeker_store::Counts, now: Instant) -> Option<f64> {
         let elapsed = now.saturating_duration_since(self.since).as_secs_f64();
         let settled = counts.settled().saturating_sub(self.settled_at_start);
         (settled > 0 && elapsed >= 1.0).then(|| settled as f64 / elapsed)
     }
 }
 
-fn report_progress(style: Progress, c: &crate::store::Counts, survivors: u64, rate: &Rate) {
+fn report_progress(style: Progress, c: &seeker_store::Counts, survivors: u64, rate: &Rate) {
     let settled = c.settled();
     let total = c.total();
     let per_s = rate.per_s(c, Instant::now());
@@ -1143,7 +1046,7 @@ async fn rebuild_archive(store: &AnyStore, archive: &mut SpaceArchive) -> Result
         after = Some(last.job_id);
         let batch: Vec<(u64, Metrics)> = page
             .into_iter()
-            .filter(|r| r.state == crate::store::JobState::Done)
+            .filter(|r| r.state == seeker_store::JobState::Done)
             .map(|r| (r.job_id, r.metrics))
             .collect();
         offered += batch.len();
@@ -1181,81 +1084,10 @@ async fn reconcile_survivors(store: &AnyStore, archive: &SpaceArchive) -> Result
     Ok(())
 }
 
-/// The evaluator a worker makes from the spec it received at registration.
-pub fn evaluator_from_spec(spec: &str) -> Result<Arc<dyn Evaluate>, String> {
-    let spec: RunSpec =
-        serde_json::from_str(spec).map_err(|e| format!("the run's spec is not readable: {e}"))?;
-    let (_, evaluator) = spec.evaluator().map_err(|e| e.to_string())?;
-    Ok(Arc::new(SpaceEval(evaluator)))
-}
-
-/// The benchmark evaluator a `worker --bench-eval` makes from the spec it
-/// received: [`crate::worker::BenchEval`] for a run without a space (the
-/// coordinator benchmark's), [`SpaceBenchEval`] for a space's run.
-pub fn bench_evaluator_from_spec(spec: &str) -> Result<Arc<dyn Evaluate>, String> {
-    if spec.is_empty() {
-        return Ok(Arc::new(crate::worker::BenchEval));
-    }
-    let spec: RunSpec =
-        serde_json::from_str(spec).map_err(|e| format!("the run's spec is not readable: {e}"))?;
-    let space = Space::parse(&spec.space_path, &spec.space_text).map_err(|e| e.to_string())?;
-    Ok(Arc::new(SpaceBenchEval::new(&space)))
-}
-
-/// A benchmark evaluator for a space's run, never the default: it returns
-/// every metric the space's tests declare, without simulating, so that the
-/// seeker's whole path (constraints, the archive, the stored survivors) is
-/// measured at a scale the simulator would take hours for. The flags
-/// (`can_move`, `reached_30mph`, `reached_50mph`) are 1, so constraints on
-/// them admit the candidate; every other metric is a pseudo-random value in
-/// [0, 1) from a hash of the design and the metric's name.
-#[derive(Debug, Clone)]
-pub struct SpaceBenchEval {
-    names: Vec<String>,
-}
-
-impl SpaceBenchEval {
-    pub fn new(space: &Space) -> Self {
-        Self {
-            names: result_metric_names(space),
-        }
-    }
-}
-
-impl Evaluate for SpaceBenchEval {
-    fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
-        let design = serde_json::to_string(&job.design).map_err(|e| e.to_string())?;
-        let flags = [".can_move", ".reached_30mph", ".reached_50mph"];
-        Ok(self
-            .names
-            .iter()
-            .map(|name| {
-                let value = if flags.iter().any(|f| name.ends_with(f)) {
-                    1.0
-                } else {
-                    let h = fnv1a(&design, fnv1a(name, 0xcbf2_9ce4_8422_2325));
-                    // The top 53 bits, as a fraction.
-                    (h >> 11) as f64 / (1u64 << 53) as f64
-                };
-                (name.clone(), value)
-            })
-            .collect())
-    }
-}
-
-fn fnv1a(text: &str, seed: u64) -> u64 {
-    let mut h = seed;
-    for b in text.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::store::Counts;
+    use seeker_store::Counts;
 
     fn counts(done: u64, pending: u64) -> Counts {
         Counts {

@@ -106,20 +106,21 @@ pub struct TerrainConfig {
 
 /// Reads one soil from a TOML file and validates it.
 pub fn read_soil_file(path: &Path) -> Result<Soil, TerrainCmdError> {
-    use crate::inputs::InputError;
-    let text = crate::files::read_bounded(path, crate::files::Kind::SOIL).map_err(|e| {
-        let source = match e {
-            InputError::Read { error, .. } => error,
-            InputError::Parse { message, .. } => {
-                std::io::Error::new(std::io::ErrorKind::InvalidData, message)
+    use seeker_model::inputs::InputError;
+    let text =
+        seeker_model::files::read_bounded(path, seeker_model::files::Kind::SOIL).map_err(|e| {
+            let source = match e {
+                InputError::Read { error, .. } => error,
+                InputError::Parse { message, .. } => {
+                    std::io::Error::new(std::io::ErrorKind::InvalidData, message)
+                }
+                other => std::io::Error::new(std::io::ErrorKind::InvalidData, other.to_string()),
+            };
+            TerrainCmdError::ReadSoilFile {
+                path: path.to_path_buf(),
+                source,
             }
-            other => std::io::Error::new(std::io::ErrorKind::InvalidData, other.to_string()),
-        };
-        TerrainCmdError::ReadSoilFile {
-            path: path.to_path_buf(),
-            source,
-        }
-    })?;
+        })?;
     let soil: Soil = toml::from_str(&text).map_err(|source| TerrainCmdError::ParseSoilFile {
         path: path.to_path_buf(),
         source: Box::new(source),

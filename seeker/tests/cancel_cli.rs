@@ -9,8 +9,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use cli_common::write_space;
-use seeker::proto;
-use seeker::proto::control_service_client::ControlServiceClient;
+use seeker_proto as proto;
+use seeker_proto::control_service_client::ControlServiceClient;
 
 const SEEKER: &str = env!("CARGO_BIN_EXE_seeker");
 

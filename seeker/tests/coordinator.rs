@@ -11,13 +11,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use seeker::coordinator::{Archive, Coordinator, CoordinatorConfig, SurvivorChange, serve};
-use seeker::job::{Design, DesignValue, Evaluate, JobSpec, Metrics};
-use seeker::proto;
-use seeker::proto::control_service_client::ControlServiceClient;
-use seeker::proto::worker_service_client::WorkerServiceClient;
-use seeker::store::{Counts, RunMeta, SqliteStore, Store};
-use seeker::worker::{BENCH_METRICS, BenchEval, LeaseSize, WorkerOptions, run_worker};
+use seeker_client::worker::{LeaseSize, WorkerOptions, run_worker};
+use seeker_coordinator::{Archive, Coordinator, CoordinatorConfig, SurvivorChange, serve};
+use seeker_model::job::{Design, DesignValue, Evaluate, JobSpec, Metrics};
+use seeker_model::spec::{BENCH_METRICS, BenchEval};
+use seeker_proto as proto;
+use seeker_proto::control_service_client::ControlServiceClient;
+use seeker_proto::worker_service_client::WorkerServiceClient;
+use seeker_store::{Counts, RunMeta, SqliteStore, Store};
 use tokio::net::TcpListener;
 use tonic::Code;
 use tonic::transport::Channel;
@@ -416,7 +417,7 @@ async fn wrong_token_is_unauthenticated_and_changes_nothing() {
             .expect("info")
             .expect("run")
             .control,
-        seeker::store::RunControl::Running
+        seeker_store::RunControl::Running
     );
 
     // With the right token the real worker finishes the run.
@@ -817,7 +818,7 @@ async fn accepted_batches_reach_the_archive_and_survivors_persist() {
     assert_eq!(s.survivors.len(), 1);
     assert_eq!(s.survivors[0].job_id, 0);
     assert_eq!(s.survivors[0].metrics.get("bench_sum"), Some(&0.0));
-    let design = seeker::job::design_from_proto(&s.survivors[0].design).expect("design");
+    let design = seeker_model::job::design_from_proto(&s.survivors[0].design).expect("design");
     assert_eq!(design, self::design(0));
     h.stop().await;
 }
@@ -970,21 +971,20 @@ async fn status_client_fetches_and_renders_a_running_seeker() {
     })
     .await
     .expect("lease");
-    let err = seeker::coordinator::client::fetch_status(&h.url(), Some("nope"), None)
+    let err = seeker_client::control::fetch_status(&h.url(), Some("nope"), None)
         .await
         .expect_err("wrong token");
     assert!(err.to_string().contains("invalid token"), "{err}");
-    let status = seeker::coordinator::client::fetch_status(&h.url(), Some("tok"), None)
+    let status = seeker_client::control::fetch_status(&h.url(), Some("tok"), None)
         .await
         .expect("status");
-    let text =
-        seeker::coordinator::client::render_status(&status, seeker::coordinator::now_ms(), true);
+    let text = seeker_client::control::render_status(&status, seeker_coordinator::now_ms(), true);
     assert!(
         text.contains("jobs: 0 / 4 settled: 0 done, 0 rejected, 0 failed, 1 leased, 3 pending"),
         "{text}"
     );
     assert!(text.contains("node-a (3 threads)"), "{text}");
-    let err = seeker::coordinator::client::fetch_status("http://127.0.0.1:9", None, None)
+    let err = seeker_client::control::fetch_status("http://127.0.0.1:9", None, None)
         .await
         .expect_err("nobody");
     assert!(err.to_string().contains("cannot reach the seeker"), "{err}");
@@ -1279,7 +1279,7 @@ async fn heartbeat_lease_ids_are_bounded_in_count_and_length() {
         worker_id: w,
         lease_ids,
     };
-    let many = vec![l.jobs[0].lease_id.clone(); seeker::coordinator::MAX_HEARTBEAT_LEASES + 1];
+    let many = vec![l.jobs[0].lease_id.clone(); seeker_coordinator::MAX_HEARTBEAT_LEASES + 1];
     let err = c.heartbeat(beat(many)).await.expect_err("too many");
     assert_eq!(err.code(), Code::InvalidArgument);
     assert!(
@@ -1327,7 +1327,7 @@ async fn a_huge_metric_name_is_refused_with_a_short_message() {
         .expect_err("refused");
     assert_eq!(err.code(), Code::InvalidArgument);
     assert!(
-        err.message().len() <= seeker::coordinator::error::MAX_STATUS_MESSAGE_BYTES,
+        err.message().len() <= seeker_coordinator::error::MAX_STATUS_MESSAGE_BYTES,
         "{} bytes",
         err.message().len()
     );

@@ -9,12 +9,13 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use seeker::coordinator::{Coordinator, CoordinatorConfig, serve};
-use seeker::job::{Design, DesignValue, Evaluate, JobSpec, Metrics};
-use seeker::proto;
-use seeker::proto::worker_service_client::WorkerServiceClient;
-use seeker::store::{Counts, PostgresStore, RunMeta, Store};
-use seeker::worker::{BENCH_METRICS, BenchEval, LeaseSize, WorkerOptions, run_worker};
+use seeker_client::worker::{LeaseSize, WorkerOptions, run_worker};
+use seeker_coordinator::{Coordinator, CoordinatorConfig, serve};
+use seeker_model::job::{Design, DesignValue, Evaluate, JobSpec, Metrics};
+use seeker_model::spec::{BENCH_METRICS, BenchEval};
+use seeker_proto as proto;
+use seeker_proto::worker_service_client::WorkerServiceClient;
+use seeker_store::{Counts, PostgresStore, RunMeta, Store};
 use sqlx::Connection;
 use tokio::net::TcpListener;
 use tonic::Code;

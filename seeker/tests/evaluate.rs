@@ -3,10 +3,10 @@
 
 use std::path::PathBuf;
 
-use seeker::design::Value;
-use seeker::evaluate::Evaluator;
-use seeker::simulate::{PowertrainKind, SimulateConfig, TestSpec, simulate};
-use seeker::space::Space;
+use seeker_model::design::Value;
+use seeker_model::evaluate::Evaluator;
+use seeker_model::simulate::{PowertrainKind, SimulateConfig, TestSpec, simulate};
+use seeker_model::space::Space;
 use sim_core::spec::ControllerKind;
 
 fn root() -> PathBuf {

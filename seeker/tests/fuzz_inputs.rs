@@ -10,8 +10,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use proptest::prelude::*;
-use seeker::files::{Files, Kind};
-use seeker::inputs::InputError;
+use seeker_model::files::{Files, Kind};
+use seeker_model::inputs::InputError;
 
 /// Hostile tokens spliced into the example files.
 const TOKENS: &[&str] = &[
@@ -124,7 +124,7 @@ fn names_file(result: Result<(), String>, file: &str) -> Result<(), TestCaseErro
 }
 
 fn space(text: &str) -> Result<(), String> {
-    seeker::space::Space::parse(Path::new("fuzz-space.toml"), text)
+    seeker_model::space::Space::parse(Path::new("fuzz-space.toml"), text)
         .map(|_| ())
         .map_err(|e| e.to_string())
 }
@@ -134,14 +134,14 @@ fn vehicle(text: &str) -> Result<(), String> {
     let files = OneFile {
         files: [(path.clone(), text.to_string())].into_iter().collect(),
     };
-    seeker::inputs::load_truck_from(&files, &path)
+    seeker_model::inputs::load_truck_from(&files, &path)
         .map(|_| ())
         .map_err(|e| e.to_string())
 }
 
 fn cycle(text: &str) -> Result<(), String> {
     let terrain = sim_core::terrain::terrain_by_name("hard_road").expect("hard_road");
-    seeker::inputs::parse_cycle(Path::new("fuzz-cycle.csv"), text, &terrain)
+    seeker_model::inputs::parse_cycle(Path::new("fuzz-cycle.csv"), text, &terrain)
         .map(|_| ())
         .map_err(|e| e.to_string())
 }
@@ -151,7 +151,7 @@ fn mission(text: &str) -> Result<(), String> {
     let files = OneFile {
         files: [(path.clone(), text.to_string())].into_iter().collect(),
     };
-    seeker::cycle_io::load_mission_from(&files, &path)
+    seeker_model::cycle_io::load_mission_from(&files, &path)
         .map(|_| ())
         .map_err(|e| e.to_string())
 }

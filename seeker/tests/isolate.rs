@@ -9,12 +9,13 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
-use seeker::coordinator::{Coordinator, CoordinatorConfig, SeekerError, serve};
-use seeker::job::{Design, DesignValue, Evaluate, JobSpec, Metrics};
-use seeker::proto;
-use seeker::proto::control_service_client::ControlServiceClient;
-use seeker::store::{Counts, Isolation, RunMeta, SqliteStore, Store};
-use seeker::worker::{BenchEval, LeaseSize, WorkerError, WorkerOptions, run_worker};
+use seeker_client::worker::{LeaseSize, WorkerError, WorkerOptions, run_worker};
+use seeker_coordinator::{Coordinator, CoordinatorConfig, SeekerError, serve};
+use seeker_model::job::{Design, DesignValue, Evaluate, JobSpec, Metrics};
+use seeker_model::spec::BenchEval;
+use seeker_proto as proto;
+use seeker_proto::control_service_client::ControlServiceClient;
+use seeker_store::{Counts, Isolation, RunMeta, SqliteStore, Store};
 use tokio::net::TcpListener;
 
 /// The metrics of the stand-in space every test's run declares.

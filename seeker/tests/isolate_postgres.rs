@@ -6,8 +6,8 @@
 //! postgres://postgres@127.0.0.1:5432/test) and fails, saying so, if that
 //! server is unreachable.
 
-use seeker::job::{Design, DesignValue, Metrics};
-use seeker::store::{
+use seeker_model::job::{Design, DesignValue, Metrics};
+use seeker_store::{
     Completion, Counts, FailureOutcome, Isolation, Paging, PostgresStore, RunMeta, Store, Verdict,
 };
 

@@ -9,11 +9,11 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use prost::Message;
-use seeker::coordinator::client::ControlClient;
-use seeker::coordinator::pages::{MAX_PAGE_BYTES, MAX_PAGE_ROWS};
-use seeker::coordinator::{Coordinator, CoordinatorConfig, serve};
-use seeker::job::{Design, DesignValue, Metrics};
-use seeker::store::{Completion, RunMeta, SqliteStore, Store, Verdict};
+use seeker_client::control::ControlClient;
+use seeker_coordinator::pages::{MAX_PAGE_BYTES, MAX_PAGE_ROWS};
+use seeker_coordinator::{Coordinator, CoordinatorConfig, serve};
+use seeker_model::job::{Design, DesignValue, Metrics};
+use seeker_store::{Completion, RunMeta, SqliteStore, Store, Verdict};
 use tokio::net::TcpListener;
 
 const N: u64 = 100_000;

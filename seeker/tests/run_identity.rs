@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use seeker::run::RunSpec;
+use seeker_model::spec::RunSpec;
 
 fn examples() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples"))

@@ -6,13 +6,15 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use seeker::coordinator::client::fetch_status;
-use seeker::coordinator::{Coordinator, CoordinatorConfig, ServeOptions, TlsIdentity, serve_with};
-use seeker::job::{Design, DesignValue};
-use seeker::proto;
-use seeker::proto::worker_service_client::WorkerServiceClient;
-use seeker::store::{Counts, RunMeta, SqliteStore, Store};
-use seeker::worker::{BENCH_METRICS, BenchEval, WorkerOptions, run_worker};
+use seeker_client::control::fetch_status;
+use seeker_client::worker::{WorkerOptions, run_worker};
+use seeker_coordinator::{Coordinator, CoordinatorConfig, ServeOptions, serve_with};
+use seeker_model::job::{Design, DesignValue};
+use seeker_model::spec::{BENCH_METRICS, BenchEval};
+use seeker_proto as proto;
+use seeker_proto::transport::TlsIdentity;
+use seeker_proto::worker_service_client::WorkerServiceClient;
+use seeker_store::{Counts, RunMeta, SqliteStore, Store};
 use tokio::net::TcpListener;
 
 #[tokio::test]
@@ -99,7 +101,7 @@ async fn a_worker_that_trusts_the_ca_finishes_a_run_over_tls() {
     .await
     .expect_err("untrusted certificate");
     assert!(
-        matches!(err, seeker::coordinator::client::ClientError::Tls { .. }),
+        matches!(err, seeker_client::control::ClientError::Tls { .. }),
         "{err}"
     );
     assert!(core.store().workers().await.expect("workers").is_empty());

@@ -5,7 +5,7 @@
 
 mod viewer_common;
 
-use seeker::viewer::{DesignValue, RunStatus};
+use seeker_viewer::{DesignValue, RunStatus};
 use serde_json::Value;
 use viewer_common::*;
 
@@ -297,7 +297,7 @@ async fn page_and_assets_are_served_without_a_network() {
     assert!(!page.body.contains("{{IMPORT_MAP}}"));
     let api = get(server.addr, "/assets/api.js").await;
     assert!(api.body.contains("window.seekerViewer"));
-    for a in seeker::viewer::ASSETS.iter().filter(|a| a.module) {
+    for a in seeker_viewer::ASSETS.iter().filter(|a| a.module) {
         let r = get(server.addr, &format!("/assets/{}", a.name)).await;
         assert_eq!(r.status, 200, "{}", a.name);
         assert_eq!(
@@ -322,7 +322,7 @@ fn vendored_plotly() -> Vec<u8> {
 #[tokio::test]
 async fn assets_carry_a_tag_and_a_matching_request_gets_304() {
     let server = start(source(1), None).await;
-    for a in seeker::viewer::ASSETS {
+    for a in seeker_viewer::ASSETS {
         let path = format!("/assets/{}", a.name);
         let first = get(server.addr, &path).await;
         assert_eq!(first.status, 200, "{path}");
@@ -391,7 +391,7 @@ async fn assets_are_compressed_for_a_client_that_accepts_it() {
     .await;
     assert_eq!(br.status, 200);
     assert_eq!(br.header("content-encoding"), Some("br"));
-    let main = seeker::viewer::ASSETS
+    let main = seeker_viewer::ASSETS
         .iter()
         .find(|a| a.name == "main.js")
         .expect("main.js");
@@ -405,7 +405,7 @@ async fn assets_are_compressed_for_a_client_that_accepts_it() {
 
 #[test]
 fn memory_source_refuses_inconsistent_survivors() {
-    let src = seeker::viewer::MemorySource::new(meta());
+    let src = seeker_viewer::MemorySource::new(meta());
     let mut bad = survivor(0);
     bad.metrics.pop();
     let err = src.insert(bad).expect_err("short metrics");

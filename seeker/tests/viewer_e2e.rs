@@ -69,7 +69,7 @@ fn inside(r: (f64, f64), v: f64) -> bool {
     r.0 < v && v < r.1
 }
 
-fn ids_where(n: u64, keep: impl Fn(&seeker::viewer::Survivor) -> bool) -> BTreeSet<u64> {
+fn ids_where(n: u64, keep: impl Fn(&seeker_viewer::Survivor) -> bool) -> BTreeSet<u64> {
     survivors(n)
         .into_iter()
         .filter(|s| keep(s))
@@ -213,7 +213,7 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
         .iter()
         .filter(|s| {
             want_purple.contains(&s.id)
-                && s.design[2] == seeker::viewer::DesignValue::Text("ultracapacitor".into())
+                && s.design[2] == seeker_viewer::DesignValue::Text("ultracapacitor".into())
         })
         .count();
     let k = counts(&c).await;
@@ -245,8 +245,8 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
     .await
     .expect("constraint form");
     let want_big = ids_where(N, |s| {
-        s.design[1] == seeker::viewer::DesignValue::Number(330.0)
-            || s.design[1] == seeker::viewer::DesignValue::Number(355.0)
+        s.design[1] == seeker_viewer::DesignValue::Number(330.0)
+            || s.design[1] == seeker_viewer::DesignValue::Number(355.0)
     });
     let k = counts(&c).await;
     assert_eq!(k["candidates"], want_big.len());
@@ -396,7 +396,7 @@ async fn lasso_and_histogram_brushing_select_what_they_cover() {
     .expect("lasso mode");
     let [x0, kx, y0, ky] = axis_map(&c, 0).await;
     let to_px = |x: f64, y: f64| ((x0 + kx * x).round(), (y0 + ky * y).round());
-    let screen = |s: &seeker::viewer::Survivor| (x0 + kx * s.metrics[0], y0 + ky * s.metrics[1]);
+    let screen = |s: &seeker_viewer::Survivor| (x0 + kx * s.metrics[0], y0 + ky * s.metrics[1]);
     // An L-shaped (concave) lasso with its edges half-way between grid
     // lines, so that which points are inside does not hang on how the
     // browser rounds the pointer path.
@@ -610,7 +610,7 @@ async fn a_reload_revalidates_the_assets_instead_of_downloading_them() {
         .expect("open the page");
     wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
     let first = js(&c, ASSET_TRANSFERS).await;
-    let n = seeker::viewer::ASSETS.len();
+    let n = seeker_viewer::ASSETS.len();
     assert_eq!(first.as_array().map(Vec::len), Some(n), "{first}");
     let plotly = first
         .as_array()

@@ -9,7 +9,7 @@
 mod viewer_common;
 
 use fantoccini::{Client, Locator};
-use seeker::viewer::{ConstraintCount, Funnel};
+use seeker_viewer::{ConstraintCount, Funnel};
 use serde_json::{Value, json};
 use viewer_common::browser::*;
 use viewer_common::*;
@@ -288,7 +288,7 @@ async fn the_funnel_and_progress_follow_the_run_to_its_end() {
     // The run finishes: "run finished", polling stops, no error once the
     // server is gone.
     src.set_funnel(funnel(0, 0, [50, 8], 142));
-    src.set_status(seeker::viewer::RunStatus::Finished);
+    src.set_status(seeker_viewer::RunStatus::Finished);
     wait_for(&c, "window.seekerViewer.pollingStopped", 20).await;
     assert_eq!(text(&c, "status").await, "run finished");
     assert!(text(&c, "funnel").await.contains("142 dominated"));
@@ -299,7 +299,7 @@ async fn the_funnel_and_progress_follow_the_run_to_its_end() {
 
     // A stopped run whose server goes away: said so, no error.
     let stopped = source(300);
-    stopped.set_status(seeker::viewer::RunStatus::Stopped);
+    stopped.set_status(seeker_viewer::RunStatus::Stopped);
     let server = start(stopped, None).await;
     c.goto(&server.url("/?poll=200"))
         .await
@@ -666,7 +666,7 @@ async fn counts(c: &Client) -> Value {
 }
 
 /// Survivor `i` moved to (fuel, top speed) with a new id.
-fn survivor_at(id: u64, fuel_gal: f64, top_speed_mph: f64) -> seeker::viewer::Survivor {
+fn survivor_at(id: u64, fuel_gal: f64, top_speed_mph: f64) -> seeker_viewer::Survivor {
     let mut s = survivor(0);
     s.id = id;
     s.metrics[0] = fuel_gal;

@@ -14,14 +14,14 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use seeker::coordinator::{Archive, Coordinator, CoordinatorConfig, SurvivorChange, serve};
-use seeker::job::{Design, Metrics};
-use seeker::proto;
-use seeker::proto::worker_service_client::WorkerServiceClient;
-use seeker::run::RunSpec;
-use seeker::space::Space;
-use seeker::store::{RunMeta, SqliteStore, Store, StoredResult};
-use seeker::view_source::{SeekerSource, view_meta};
+use seeker_coordinator::{Archive, Coordinator, CoordinatorConfig, SurvivorChange, serve};
+use seeker_model::job::{Design, Metrics};
+use seeker_model::space::Space;
+use seeker_model::spec::RunSpec;
+use seeker_proto as proto;
+use seeker_proto::worker_service_client::WorkerServiceClient;
+use seeker_store::{RunMeta, SqliteStore, Store, StoredResult};
+use seeker_viewer::source::{SeekerSource, view_meta};
 use serde_json::Value;
 use tokio::sync::oneshot;
 use viewer_common::{Reply, request};
@@ -105,7 +105,7 @@ async fn start_seeker(jobs: u64, spec: String) -> Seeker {
         space_digest: "viewer-test".into(),
         spec,
         tests: space.tests.iter().map(|t| t.name.clone()).collect(),
-        metric_names: seeker::run::result_metric_names(&space),
+        metric_names: seeker_model::spec::result_metric_names(&space),
     };
     store.init_run(&meta, 0).await.expect("init run");
     // Every tenth candidate, so that both storage types are among them
@@ -180,7 +180,7 @@ async fn complete(seeker: &Seeker, n: u32) -> Vec<u64> {
         .expect("lease")
         .into_inner()
         .jobs;
-    let names = seeker::run::result_metric_names(&space());
+    let names = seeker_model::spec::result_metric_names(&space());
     let results = jobs
         .iter()
         .map(|j| proto::JobResult {
@@ -220,7 +220,7 @@ async fn start_viewer(source: SeekerSource) -> Viewer {
         .expect("bind");
     let addr = listener.local_addr().expect("addr");
     let (tx, rx) = oneshot::channel::<()>();
-    tokio::spawn(seeker::viewer::serve(
+    tokio::spawn(seeker_viewer::serve(
         listener,
         source,
         Some(TOKEN.into()),
@@ -283,8 +283,8 @@ fn assert_same_survivors(body: &Value, db: &[StoredResult]) {
         let s = got[&r.job_id];
         for (k, name) in vars.iter().enumerate() {
             let want = match r.design.get(*name) {
-                Some(seeker::job::DesignValue::Number(x)) => json_number_or_null(*x),
-                Some(seeker::job::DesignValue::Text(t)) => serde_json::json!(t),
+                Some(seeker_model::job::DesignValue::Number(x)) => json_number_or_null(*x),
+                Some(seeker_model::job::DesignValue::Text(t)) => serde_json::json!(t),
                 // A variable the candidate does not set.
                 None => Value::Null,
             };
@@ -549,9 +549,8 @@ async fn the_view_command_serves_a_seeker_and_fails_clearly() {
 #[tokio::test]
 async fn a_database_alone_is_described_by_the_spec_recorded_with_it() {
     use seeker::results::RunSource;
-    use seeker::store::AnyStore;
-    use seeker::view_source::RunView;
-    use seeker::viewer::SurvivorSource;
+    use seeker_store::AnyStore;
+    use seeker_viewer::SurvivorSource;
 
     let dir = std::env::temp_dir().join(format!("seeker-view-db-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -571,16 +570,16 @@ async fn a_database_alone_is_described_by_the_spec_recorded_with_it() {
         }
     };
     let db = record(spec_json(), "run.db").await;
-    let (view, what) = RunView::open(&RunSource::Db(db.clone()))
+    let (view, what) = seeker::results::open_view(&RunSource::Db(db.clone()))
         .await
         .expect("open the database");
     assert_eq!(what, db);
     let mut want = view_meta(&space());
-    want.status = seeker::viewer::RunStatus::Running;
+    want.status = seeker_viewer::RunStatus::Running;
     assert_eq!(view.meta().await.expect("meta"), want);
 
     let foreign = record("{\"base\":\"test\"}".into(), "bench.db").await;
-    let err = RunView::open(&RunSource::Db(foreign.clone()))
+    let err = seeker::results::open_view(&RunSource::Db(foreign.clone()))
         .await
         .expect_err("a spec that is not a space's");
     assert!(
@@ -592,7 +591,7 @@ async fn a_database_alone_is_described_by_the_spec_recorded_with_it() {
     // A space whose default database does not exist is refused, not created.
     let lone = dir.join("lone-space.toml");
     std::fs::copy(space_path(), &lone).expect("copy the space");
-    let err = RunView::open(&RunSource::Space(lone))
+    let err = seeker::results::open_view(&RunSource::Space(lone))
         .await
         .expect_err("no database beside the space");
     assert!(

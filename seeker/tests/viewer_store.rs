@@ -21,12 +21,12 @@ mod viewer_common;
 
 use std::path::PathBuf;
 
-use seeker::job::{Design, Metrics};
-use seeker::space::Space;
-use seeker::store::{
+use seeker_model::job::{Design, Metrics};
+use seeker_model::space::Space;
+use seeker_store::{
     AnyStore, Completion, FailureOutcome, PostgresStore, RunMeta, SqliteStore, Store, Verdict,
 };
-use seeker::view_source::StoreSource;
+use seeker_viewer::source::StoreSource;
 use serde_json::Value;
 use viewer_common::get;
 

@@ -23,9 +23,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use seeker::evaluate::Evaluator;
-use seeker::space::{Sense, Space};
 use seeker_deploy_tests::{built_binaries, on_path, repo_root, scratch_dir};
+use seeker_model::evaluate::Evaluator;
+use seeker_model::space::{Sense, Space};
 
 /// Where the images and the engine's data stay between runs on a machine:
 /// outside the clone, so that CI's fresh clones reuse them.

@@ -15,10 +15,10 @@ use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use seeker::coordinator::{Coordinator, CoordinatorConfig, serve};
-use seeker::job::{Design, DesignValue};
-use seeker::store::{AnyStore, PostgresStore, RunMeta, SqliteStore, Store};
-use seeker::worker::BENCH_METRICS;
+use seeker_coordinator::{Coordinator, CoordinatorConfig, serve};
+use seeker_model::job::{Design, DesignValue};
+use seeker_model::spec::BENCH_METRICS;
+use seeker_store::{AnyStore, PostgresStore, RunMeta, SqliteStore, Store};
 use tokio::net::TcpListener;
 
 fn knob(name: &str, default: u64) -> u64 {

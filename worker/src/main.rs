@@ -1,18 +1,18 @@
 //! The `worker` command: parses its arguments, builds the evaluator from the
 //! run's spec (or the benchmark evaluator), and runs
-//! the seeker library's worker loop until the run is over or SIGTERM/SIGINT
+//! seeker-client's worker loop until the run is over or SIGTERM/SIGINT
 //! asks it to stop (then it finishes the jobs in hand and returns them).
 
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use clap::Parser;
-use seeker::coordinator::auth::load_token;
-use seeker::logging::LogFormat;
-use seeker::run::{bench_evaluator_from_spec, evaluator_from_spec};
-use seeker::shutdown::stop_signal;
-use seeker::tls::ClientTls;
-use seeker::worker::{LeaseSize, WorkerOptions, run_worker_for_spec};
+use seeker_client::logging::LogFormat;
+use seeker_client::shutdown::stop_signal;
+use seeker_client::worker::{LeaseSize, WorkerOptions, run_worker_for_spec};
+use seeker_model::spec::{bench_evaluator_from_spec, evaluator_from_spec};
+use seeker_proto::token::load_token;
+use seeker_proto::transport::ClientTls;
 
 /// Leases candidate powertrains from a seeker, evaluates them and returns the
 /// results.
@@ -65,7 +65,7 @@ struct Cli {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    seeker::logging::init(cli.log_format, "info");
+    seeker_client::logging::init(cli.log_format, "info");
 
     let threads = cli.threads.unwrap_or_else(|| {
         std::thread::available_parallelism()
@@ -113,7 +113,7 @@ fn main() -> anyhow::Result<()> {
         .context("cannot start the async runtime")?;
     let summary = runtime
         .block_on(async {
-            // Inside the runtime, before any work starts (see seeker::shutdown::stop_signal).
+            // Inside the runtime, before any work starts (see seeker_client::shutdown::stop_signal).
             let stop = stop_signal();
             if cli.bench_eval {
                 // BenchEval for a run without a space, every declared

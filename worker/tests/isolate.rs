@@ -14,7 +14,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use common::{Reaped, WORKER, free_port, root, seeker_bin, wait};
-use seeker::worker::{BenchEval, LeaseSize, WorkerError, WorkerOptions, run_worker};
+use seeker_client::worker::{LeaseSize, WorkerError, WorkerOptions, run_worker};
+use seeker_model::spec::BenchEval;
 
 /// The example space and the files it names, copied to `dir`.
 fn copy_fmtv_space(dir: &Path) -> PathBuf {

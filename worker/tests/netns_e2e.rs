@@ -294,7 +294,7 @@ fn metric(http_port: u16, name: &str) -> Option<f64> {
 
 /// Pauses or resumes the run over the seeker's control service.
 fn set_paused(port: u16, paused: bool) {
-    use seeker::proto::control_service_client::ControlServiceClient;
+    use seeker_proto::control_service_client::ControlServiceClient;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -304,9 +304,9 @@ fn set_paused(port: u16, paused: bool) {
             .await
             .unwrap();
         if paused {
-            c.pause(seeker::proto::PauseRequest {}).await.unwrap();
+            c.pause(seeker_proto::PauseRequest {}).await.unwrap();
         } else {
-            c.resume(seeker::proto::ResumeRequest {}).await.unwrap();
+            c.resume(seeker_proto::ResumeRequest {}).await.unwrap();
         }
     });
 }
@@ -364,7 +364,10 @@ fn a_worker_host_cut_off_mid_run_loses_its_leases_then_rejoins() {
     let _ = std::fs::remove_dir_all(&dir);
     // So that the run outlasts the cut with work to spare.
     let space = write_finer_space(&dir.join("run"));
-    assert_eq!(seeker::space::Space::load(&space).unwrap().size(), JOBS);
+    assert_eq!(
+        seeker_model::space::Space::load(&space).unwrap().size(),
+        JOBS
+    );
     let net = Net::create(2);
     let db = Db::create();
 

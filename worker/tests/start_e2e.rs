@@ -40,7 +40,7 @@ fn start(space: &Path, port: u16, local_workers: usize) -> Child {
             "127.0.0.1:0",
         ])
         .args(["--local-workers", &local_workers.to_string()])
-        .env("RUST_LOG", "info,seeker::coordinator=debug")
+        .env("RUST_LOG", "info,seeker_coordinator=debug")
         .stdout(Stdio::null())
         .stderr(log)
         .spawn()

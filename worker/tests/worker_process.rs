@@ -8,10 +8,10 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use seeker::coordinator::{Coordinator, CoordinatorConfig, serve};
-use seeker::job::{Design, DesignValue};
-use seeker::store::{Counts, RunMeta, SqliteStore, Store};
-use seeker::worker::BENCH_METRICS;
+use seeker_coordinator::{Coordinator, CoordinatorConfig, serve};
+use seeker_model::job::{Design, DesignValue};
+use seeker_model::spec::BENCH_METRICS;
+use seeker_store::{Counts, RunMeta, SqliteStore, Store};
 use tokio::net::TcpListener;
 
 const WORKER: &str = env!("CARGO_BIN_EXE_worker");

@@ -10,7 +10,7 @@ use std::net::SocketAddr;
 
 use http_body_util::{BodyExt, Empty};
 use hyper::body::Bytes;
-use seeker::viewer::{
+use seeker_viewer::{
     DesignValue, MemorySource, MetricInfo, RunStatus, Sense, Survivor, SurvivorSource,
     VariableInfo, ViewMeta,
 };
@@ -30,7 +30,7 @@ pub fn meta() -> ViewMeta {
     ];
     let variables = vars
         .iter()
-        .map(|n| VariableInfo::from(seeker::design::variable(n).expect("known variable")))
+        .map(|n| VariableInfo::from(seeker_model::design::variable(n).expect("known variable")))
         .collect();
     let metric = |name: &str, unit: &str, sense| MetricInfo {
         name: name.into(),
@@ -129,7 +129,7 @@ pub async fn start<S: SurvivorSource>(source: S, token: Option<&str>) -> Server 
         .expect("bind");
     let addr = listener.local_addr().expect("addr");
     let (tx, rx) = oneshot::channel::<()>();
-    let task = tokio::spawn(seeker::viewer::serve(
+    let task = tokio::spawn(seeker_viewer::serve(
         listener,
         source,
         token.map(str::to_string),

@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
-use seeker::evaluate::Evaluator;
-use seeker::space::{Sense, Space};
+use seeker_model::evaluate::Evaluator;
+use seeker_model::space::{Sense, Space};
 
 pub const WORKER: &str = env!("CARGO_BIN_EXE_worker");
 

@@ -1,0 +1,682 @@
+//! The PostgreSQL store: a connection pool over one database (or one schema,
+//! through the connection's `search_path`). Leasing locks the rows it takes
+//! with `FOR UPDATE SKIP LOCKED`, so concurrent leases never hand out the same
+//! job and never wait on each other.
+
+use std::collections::HashSet;
+use std::str::FromStr;
+
+use sqlx::postgres::{PgConnectOptions, PgPoolOptions};
+use sqlx::{PgPool, Postgres, QueryBuilder, Row};
+
+use super::{
+    CompleteOutcome, Completion, Counts, ExpireOutcome, FailedJob, FailureOutcome,
+    INSERT_CHUNK_ROWS, JobState, Lease, LeasedJob, Refusal, RunControl, RunInfo, RunMeta, Store,
+    StoreError, StoreResult, StoredResult, Verdict, WorkerRow, design_json, id_from_db, id_to_db,
+    new_lease_id, parse_design, parse_metrics, parse_names, to_json,
+};
+use seeker_model::job::Design;
+
+/// The migrations, embedded at compile time.
+static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations/postgres");
+
+/// Connections in the pool: enough for the gRPC handlers and the sweeper to
+/// overlap without starving the server of connections.
+const POOL_SIZE: u32 = 8;
+
+/// The advisory lock under which one reader at a time folds the counts
+/// ledger (an arbitrary key, "SEEKCNT" in ASCII).
+const COUNTS_FOLD_LOCK: i64 = 0x0053_4545_4b43_4e54;
+
+/// A run's database in PostgreSQL.
+#[derive(Debug, Clone)]
+pub struct PostgresStore {
+    pub(super) pool: PgPool,
+    /// The owner's token this store's writes are checked against, once it
+    /// has taken the run (`owner.rs`).
+    pub(super) fence: super::owner::FenceCell,
+}
+
+impl PostgresStore {
+    /// Connects to `url` (`postgres://user@host:port/db`) and applies the
+    /// migrations.
+    pub async fn connect(url: &str) -> StoreResult<Self> {
+        Self::connect_with(PgConnectOptions::from_str(url)?).await
+    }
+
+    /// Connects with prepared options (e.g. a `search_path` that confines the
+    /// run to one schema) and applies the migrations.
+    pub async fn connect_with(options: PgConnectOptions) -> StoreResult<Self> {
+        let options = options.options([(
+            "idle_in_transaction_session_timeout",
+            super::owner::STALLED_TRANSACTION_TIMEOUT,
+        )]);
+        let pool = PgPoolOptions::new()
+            .max_connections(POOL_SIZE)
+            .connect_with(options)
+            .await?;
+        MIGRATOR.run(&pool).await?;
+        Ok(Self {
+            pool,
+            fence: super::owner::FenceCell::default(),
+        })
+    }
+
+    /// Connects to `url` with the run confined to `schema` (created if
+    /// missing), so several runs can share one database. The schema name is
+    /// limited to lowercase ASCII letters, digits and underscores, at most 63
+    /// characters, starting with a letter, because it is spliced into SQL.
+    pub async fn connect_in_schema(url: &str, schema: &str) -> StoreResult<Self> {
+        let valid = schema.len() <= 63
+            && schema.starts_with(|c: char| c.is_ascii_lowercase())
+            && schema
+                .chars()
+                .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_');
+        if !valid {
+            return Err(StoreError::InvalidName(schema.to_string()));
+        }
+        let options = PgConnectOptions::from_str(url)?;
+        {
+            use sqlx::Connection;
+            let mut admin = sqlx::PgConnection::connect_with(&options).await?;
+            sqlx::query(sqlx::AssertSqlSafe(format!(
+                "CREATE SCHEMA IF NOT EXISTS {schema}"
+            )))
+            .execute(&mut admin)
+            .await?;
+            admin.close().await?;
+        }
+        Self::connect_with(options.options([("search_path", schema)])).await
+    }
+
+    /// Closes the pool's connections, waiting for those in use.
+    pub async fn close(&self) {
+        self.pool.close().await;
+    }
+
+    /// Records results one statement pair at a time, in order.
+    async fn complete_row_by_row(
+        &self,
+        worker: i64,
+        completions: &[Completion],
+        now_ms: i64,
+    ) -> StoreResult<CompleteOutcome> {
+        let mut outcome = CompleteOutcome::default();
+        let mut tx = self.pool.begin().await?;
+        super::owner::check_fence_postgres(&self.fence, &mut tx).await?;
+        for c in completions {
+            let id = id_to_db(c.job_id)?;
+            let done = sqlx::query(
+                "UPDATE jobs SET state = $1, lease_expiry_ms = NULL \
+                 WHERE id = $2 AND state = 'leased' AND lease_id = $3 AND worker_id = $4",
+            )
+            .bind(verdict_state(c.verdict))
+            .bind(id)
+            .bind(&c.lease_id)
+            .bind(worker)
+            .execute(&mut *tx)
+            .await?;
+            if done.rows_affected() == 1 {
+                sqlx::query(
+                    "INSERT INTO results (job_id, metrics, recorded_ms) VALUES ($1, $2, $3)",
+                )
+                .bind(id)
+                .bind(to_json(&c.metrics)?)
+                .bind(now_ms)
+                .execute(&mut *tx)
+                .await?;
+                outcome.accepted.push(c.job_id);
+            } else {
+                let refusal = self.refusal(&mut tx, id, &c.lease_id, worker).await?;
+                outcome.refused.push((c.job_id, refusal));
+            }
+        }
+        tx.commit().await?;
+        Ok(outcome)
+    }
+
+    /// Why a completion or failure for `job_id` under `lease_id` from
+    /// `worker` did not match a lease: another worker quoting the current
+    /// lease is told so, anything else hears the job's state.
+    async fn refusal(
+        &self,
+        executor: &mut sqlx::PgConnection,
+        job_id: i64,
+        lease_id: &str,
+        worker: i64,
+    ) -> StoreResult<Refusal> {
+        let row: Option<(String, Option<String>, Option<i64>)> =
+            sqlx::query_as("SELECT state, lease_id, worker_id FROM jobs WHERE id = $1")
+                .bind(job_id)
+                .fetch_optional(&mut *executor)
+                .await?;
+        Ok(match row {
+            None => Refusal::UnknownJob,
+            Some((s, lease, holder)) => {
+                let state = JobState::parse(&s)?;
+                if state == JobState::Leased
+                    && lease.as_deref() == Some(lease_id)
+                    && holder != Some(worker)
+                {
+                    Refusal::OtherWorker
+                } else {
+                    Refusal::NotLeased { state }
+                }
+            }
+        })
+    }
+}
+
+fn verdict_state(verdict: Verdict) -> &'static str {
+    match verdict {
+        Verdict::Done => JobState::Done.as_str(),
+        Verdict::Rejected => JobState::Rejected.as_str(),
+    }
+}
+
+fn run_info_from_row(row: &sqlx::postgres::PgRow) -> StoreResult<RunInfo> {
+    Ok(RunInfo {
+        meta: RunMeta {
+            space_digest: row.try_get("space_digest")?,
+            spec: row.try_get("spec")?,
+            tests: parse_names(&row.try_get::<String, _>("tests")?)?,
+            metric_names: parse_names(&row.try_get::<String, _>("metric_names")?)?,
+        },
+        control: RunControl::parse(&row.try_get::<String, _>("state")?)?,
+        enumeration_complete: row.try_get("enumeration_complete")?,
+    })
+}
+
+fn stored_result_from_row(row: &sqlx::postgres::PgRow) -> StoreResult<StoredResult> {
+    Ok(StoredResult {
+        job_id: id_from_db(row.try_get("id")?)?,
+        design: parse_design(&row.try_get::<String, _>("design")?)?,
+        state: JobState::parse(&row.try_get::<String, _>("state")?)?,
+        metrics: parse_metrics(&row.try_get::<String, _>("metrics")?)?,
+    })
+}
+
+const RUN_COLUMNS: &str = "SELECT space_digest, spec, tests, metric_names, state, enumeration_complete FROM run WHERE id = 1";
+
+impl Store for PostgresStore {
+    async fn init_run(&self, meta: &RunMeta, now_ms: i64) -> StoreResult<RunInfo> {
+        let mut tx = self.pool.begin().await?;
+        let existing = sqlx::query(RUN_COLUMNS).fetch_optional(&mut *tx).await?;
+        let info = match existing {
+            Some(row) => {
+                let info = run_info_from_row(&row)?;
+                if info.meta.space_digest != meta.space_digest {
+                    return Err(StoreError::RunMismatch {
+                        found: info.meta.space_digest,
+                        expected: meta.space_digest.clone(),
+                    });
+                }
+                info
+            }
+            None => {
+                sqlx::query(
+                    "INSERT INTO run (id, space_digest, spec, tests, metric_names, created_ms) \
+                     VALUES (1, $1, $2, $3, $4, $5)",
+                )
+                .bind(&meta.space_digest)
+                .bind(&meta.spec)
+                .bind(to_json(&meta.tests)?)
+                .bind(to_json(&meta.metric_names)?)
+                .bind(now_ms)
+                .execute(&mut *tx)
+                .await?;
+                RunInfo {
+                    meta: meta.clone(),
+                    control: RunControl::Running,
+                    enumeration_complete: false,
+                }
+            }
+        };
+        tx.commit().await?;
+        Ok(info)
+    }
+
+    async fn run_info(&self) -> StoreResult<Option<RunInfo>> {
+        let row = sqlx::query(RUN_COLUMNS).fetch_optional(&self.pool).await?;
+        row.as_ref().map(run_info_from_row).transpose()
+    }
+
+    async fn set_run_control(&self, control: RunControl) -> StoreResult<()> {
+        let done = sqlx::query("UPDATE run SET state = $1 WHERE id = 1")
+            .bind(control.as_str())
+            .execute(&self.pool)
+            .await?;
+        if done.rows_affected() == 0 {
+            return Err(StoreError::NoRun);
+        }
+        Ok(())
+    }
+
+    async fn set_enumeration_complete(&self) -> StoreResult<()> {
+        let done = sqlx::query("UPDATE run SET enumeration_complete = TRUE WHERE id = 1")
+            .execute(&self.pool)
+            .await?;
+        if done.rows_affected() == 0 {
+            return Err(StoreError::NoRun);
+        }
+        Ok(())
+    }
+
+    async fn insert_jobs<I>(&self, jobs: I) -> StoreResult<u64>
+    where
+        I: IntoIterator<Item = (u64, Design)> + Send,
+        I::IntoIter: Send,
+    {
+        let mut inserted = 0;
+        let mut chunk: Vec<(i64, String)> = Vec::with_capacity(INSERT_CHUNK_ROWS);
+        let mut iter = jobs.into_iter();
+        loop {
+            chunk.clear();
+            for (id, design) in iter.by_ref().take(INSERT_CHUNK_ROWS) {
+                chunk.push((id_to_db(id)?, design_json(id, &design)?));
+            }
+            if chunk.is_empty() {
+                break;
+            }
+            let mut builder: QueryBuilder<Postgres> =
+                QueryBuilder::new("INSERT INTO jobs (id, design) ");
+            builder.push_values(chunk.drain(..), |mut b, (id, design)| {
+                b.push_bind(id).push_bind(design);
+            });
+            builder.push(" ON CONFLICT (id) DO NOTHING");
+            inserted += builder.build().execute(&self.pool).await?.rows_affected();
+        }
+        Ok(inserted)
+    }
+
+    async fn register_worker(&self, name: &str, threads: u32, now_ms: i64) -> StoreResult<u64> {
+        let id: i64 = sqlx::query_scalar(
+            "INSERT INTO workers (name, threads, registered_ms, last_heartbeat_ms) VALUES ($1, $2, $3, $3) RETURNING id",
+        )
+        .bind(name)
+        .bind(i32::try_from(threads).unwrap_or(i32::MAX))
+        .bind(now_ms)
+        .fetch_one(&self.pool)
+        .await?;
+        id_from_db(id)
+    }
+
+    async fn worker_exists(&self, worker_id: u64) -> StoreResult<bool> {
+        let Ok(id) = i64::try_from(worker_id) else {
+            return Ok(false);
+        };
+        let found: Option<i64> = sqlx::query_scalar("SELECT id FROM workers WHERE id = $1")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
+        Ok(found.is_some())
+    }
+
+    async fn lease(
+        &self,
+        worker_id: u64,
+        max: u32,
+        now_ms: i64,
+        ttl_ms: i64,
+    ) -> StoreResult<Lease> {
+        let lease_id = new_lease_id();
+        let expires_ms = now_ms.saturating_add(ttl_ms);
+        // One statement; SKIP LOCKED makes concurrent leases take disjoint
+        // rows instead of blocking on (or double-taking) each other's.
+        let rows = sqlx::query(
+            "UPDATE jobs SET state = 'leased', lease_id = $1, lease_expiry_ms = $2, worker_id = $3 \
+             WHERE id IN (SELECT id FROM jobs WHERE state = 'pending' ORDER BY id LIMIT $4 FOR UPDATE SKIP LOCKED) \
+             RETURNING id, design",
+        )
+        .bind(&lease_id)
+        .bind(expires_ms)
+        .bind(id_to_db(worker_id)?)
+        .bind(i64::from(max))
+        .fetch_all(&self.pool)
+        .await?;
+        let mut jobs = rows
+            .iter()
+            .map(|row| {
+                Ok(LeasedJob {
+                    job_id: id_from_db(row.try_get("id")?)?,
+                    design: parse_design(&row.try_get::<String, _>("design")?)?,
+                })
+            })
+            .collect::<StoreResult<Vec<_>>>()?;
+        jobs.sort_by_key(|j| j.job_id);
+        Ok(Lease {
+            lease_id,
+            expires_ms,
+            jobs,
+        })
+    }
+
+    async fn heartbeat(
+        &self,
+        worker_id: u64,
+        lease_ids: &[String],
+        now_ms: i64,
+        ttl_ms: i64,
+    ) -> StoreResult<Vec<String>> {
+        let worker = id_to_db(worker_id)?;
+        let expires_ms = now_ms.saturating_add(ttl_ms);
+        let mut tx = self.pool.begin().await?;
+        sqlx::query("UPDATE workers SET last_heartbeat_ms = $1 WHERE id = $2")
+            .bind(now_ms)
+            .bind(worker)
+            .execute(&mut *tx)
+            .await?;
+        let mut lost = Vec::new();
+        for lease_id in lease_ids {
+            let done = sqlx::query(
+                "UPDATE jobs SET lease_expiry_ms = $1 WHERE state = 'leased' AND lease_id = $2 AND worker_id = $3",
+            )
+            .bind(expires_ms)
+            .bind(lease_id)
+            .bind(worker)
+            .execute(&mut *tx)
+            .await?;
+            if done.rows_affected() == 0 {
+                lost.push(lease_id.clone());
+            }
+        }
+        tx.commit().await?;
+        Ok(lost)
+    }
+
+    async fn expire_leases(&self, now_ms: i64, max_attempts: u32) -> StoreResult<ExpireOutcome> {
+        let states: Vec<String> = sqlx::query_scalar(
+            "UPDATE jobs SET \
+                 state = CASE WHEN attempts + 1 >= $2 THEN 'failed' ELSE 'pending' END, \
+                 attempts = attempts + 1, \
+                 last_error = 'the lease expired before the worker returned a result', \
+                 lease_id = NULL, lease_expiry_ms = NULL \
+             WHERE state = 'leased' AND lease_expiry_ms < $1 \
+             RETURNING state",
+        )
+        .bind(now_ms)
+        .bind(i32::try_from(max_attempts.max(1)).unwrap_or(i32::MAX))
+        .fetch_all(&self.pool)
+        .await?;
+        let failed = states.iter().filter(|s| s.as_str() == "failed").count() as u64;
+        Ok(ExpireOutcome {
+            requeued: states.len() as u64 - failed,
+            failed,
+        })
+    }
+
+    async fn complete(
+        &self,
+        worker_id: u64,
+        completions: &[Completion],
+        now_ms: i64,
+    ) -> StoreResult<CompleteOutcome> {
+        let worker = id_to_db(worker_id)?;
+        let mut seen = HashSet::with_capacity(completions.len());
+        if !completions.iter().all(|c| seen.insert(c.job_id)) {
+            // The set-based statements below cannot tell which of two
+            // results for one job came first; take them one by one.
+            return self.complete_row_by_row(worker, completions, now_ms).await;
+        }
+        let ids = completions
+            .iter()
+            .map(|c| id_to_db(c.job_id))
+            .collect::<StoreResult<Vec<_>>>()?;
+        let leases: Vec<&str> = completions.iter().map(|c| c.lease_id.as_str()).collect();
+        let states: Vec<&str> = completions
+            .iter()
+            .map(|c| verdict_state(c.verdict))
+            .collect();
+        let mut tx = self.pool.begin().await?;
+        super::owner::check_fence_postgres(&self.fence, &mut tx).await?;
+        // The whole batch in two statements, arrays bound as parameters: a
+        // statement per result would cost a network round trip each.
+        let accepted: Vec<i64> = sqlx::query_scalar(
+            "UPDATE jobs SET state = b.state, lease_expiry_ms = NULL \
+             FROM UNNEST($1::bigint[], $2::text[], $3::text[]) AS b(id, lease_id, state) \
+             WHERE jobs.id = b.id AND jobs.state = 'leased' AND jobs.lease_id = b.lease_id \
+               AND jobs.worker_id = $4 \
+             RETURNING jobs.id",
+        )
+        .bind(&ids)
+        .bind(&leases)
+        .bind(&states)
+        .bind(worker)
+        .fetch_all(&mut *tx)
+        .await?;
+        let accepted: HashSet<i64> = accepted.into_iter().collect();
+        if !accepted.is_empty() {
+            let mut done_ids = Vec::with_capacity(accepted.len());
+            let mut metrics = Vec::with_capacity(accepted.len());
+            for (id, c) in ids.iter().zip(completions) {
+                if accepted.contains(id) {
+                    done_ids.push(*id);
+                    metrics.push(to_json(&c.metrics)?);
+                }
+            }
+            sqlx::query(
+                "INSERT INTO results (job_id, metrics, recorded_ms) \
+                 SELECT id, metrics, $3 FROM UNNEST($1::bigint[], $2::text[]) AS b(id, metrics)",
+            )
+            .bind(&done_ids)
+            .bind(&metrics)
+            .bind(now_ms)
+            .execute(&mut *tx)
+            .await?;
+        }
+        let mut outcome = CompleteOutcome::default();
+        for (id, c) in ids.iter().zip(completions) {
+            if accepted.contains(id) {
+                outcome.accepted.push(c.job_id);
+            } else {
+                let refusal = self.refusal(&mut tx, *id, &c.lease_id, worker).await?;
+                outcome.refused.push((c.job_id, refusal));
+            }
+        }
+        tx.commit().await?;
+        Ok(outcome)
+    }
+
+    async fn report_failure(
+        &self,
+        worker_id: u64,
+        job_id: u64,
+        lease_id: &str,
+        error: &str,
+        max_attempts: u32,
+    ) -> StoreResult<FailureOutcome> {
+        let id = id_to_db(job_id)?;
+        let worker = id_to_db(worker_id)?;
+        let mut tx = self.pool.begin().await?;
+        let state: Option<String> = sqlx::query_scalar(
+            "UPDATE jobs SET \
+                 attempts = attempts + 1, last_error = $1, \
+                 state = CASE WHEN attempts + 1 >= $2 THEN 'failed' ELSE 'pending' END, \
+                 lease_id = NULL, lease_expiry_ms = NULL \
+             WHERE id = $3 AND state = 'leased' AND lease_id = $4 AND worker_id = $5 \
+             RETURNING state",
+        )
+        .bind(error)
+        .bind(i32::try_from(max_attempts.max(1)).unwrap_or(i32::MAX))
+        .bind(id)
+        .bind(lease_id)
+        .bind(worker)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let outcome = match state.as_deref() {
+            Some("failed") => FailureOutcome::Failed,
+            Some(_) => FailureOutcome::Requeued,
+            None => FailureOutcome::Refused(self.refusal(&mut tx, id, lease_id, worker).await?),
+        };
+        tx.commit().await?;
+        Ok(outcome)
+    }
+
+    async fn counts(&self) -> StoreResult<Counts> {
+        // Fold the ledger of migration 0002 first, so that what is summed
+        // below stays as short as the statements since the last read. One
+        // reader folds at a time (the others skip it: their sum is exact
+        // either way); folding moves rows between the two tables in one
+        // transaction, so a reader's snapshot sees each delta exactly once.
+        let mut tx = self.pool.begin().await?;
+        let folding: bool = sqlx::query_scalar("SELECT pg_try_advisory_xact_lock($1)")
+            .bind(COUNTS_FOLD_LOCK)
+            .fetch_one(&mut *tx)
+            .await?;
+        if folding {
+            sqlx::query(
+                "WITH moved AS (DELETE FROM job_count_deltas RETURNING state, n),                       sums AS (SELECT state, SUM(n) AS n FROM moved GROUP BY state)                  UPDATE job_count_totals t SET n = t.n + sums.n FROM sums WHERE t.state = sums.state",
+            )
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        let rows = sqlx::query(
+            "SELECT t.state, (t.n + COALESCE(d.n, 0))::BIGINT AS n FROM job_count_totals t \
+             LEFT JOIN (SELECT state, SUM(n) AS n FROM job_count_deltas GROUP BY state) d \
+             ON d.state = t.state",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        let mut counts = Counts::default();
+        for row in &rows {
+            let n = id_from_db(row.try_get("n")?)?;
+            match JobState::parse(&row.try_get::<String, _>("state")?)? {
+                JobState::Pending => counts.pending = n,
+                JobState::Leased => counts.leased = n,
+                JobState::Done => counts.done = n,
+                JobState::Failed => counts.failed = n,
+                JobState::Rejected => counts.rejected = n,
+            }
+        }
+        Ok(counts)
+    }
+
+    async fn workers(&self) -> StoreResult<Vec<WorkerRow>> {
+        let rows =
+            sqlx::query("SELECT id, name, threads, last_heartbeat_ms FROM workers ORDER BY id")
+                .fetch_all(&self.pool)
+                .await?;
+        rows.iter()
+            .map(|row| {
+                Ok(WorkerRow {
+                    worker_id: id_from_db(row.try_get("id")?)?,
+                    name: row.try_get("name")?,
+                    threads: u32::try_from(row.try_get::<i32, _>("threads")?).unwrap_or(0),
+                    last_heartbeat_ms: row.try_get("last_heartbeat_ms")?,
+                })
+            })
+            .collect()
+    }
+
+    async fn update_survivors(&self, insert: &[u64], delete: &[u64]) -> StoreResult<()> {
+        let mut tx = self.pool.begin().await?;
+        super::owner::check_fence_postgres(&self.fence, &mut tx).await?;
+        for id in delete {
+            sqlx::query("DELETE FROM survivors WHERE job_id = $1")
+                .bind(id_to_db(*id)?)
+                .execute(&mut *tx)
+                .await?;
+        }
+        for id in insert {
+            sqlx::query(
+                "INSERT INTO survivors (job_id) VALUES ($1) ON CONFLICT (job_id) DO NOTHING",
+            )
+            .bind(id_to_db(*id)?)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    async fn survivors(&self) -> StoreResult<Vec<StoredResult>> {
+        let rows = sqlx::query(
+            "SELECT j.id, j.design, j.state, r.metrics FROM survivors s \
+             JOIN jobs j ON j.id = s.job_id JOIN results r ON r.job_id = s.job_id ORDER BY j.id",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(stored_result_from_row).collect()
+    }
+
+    async fn survivor_count(&self) -> StoreResult<u64> {
+        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM survivors")
+            .fetch_one(&self.pool)
+            .await?;
+        id_from_db(n)
+    }
+
+    async fn results_page(&self, after: Option<u64>, limit: u32) -> StoreResult<Vec<StoredResult>> {
+        let after = match after {
+            Some(id) => id_to_db(id)?,
+            None => -1,
+        };
+        let rows = sqlx::query(
+            "SELECT j.id, j.design, j.state, r.metrics FROM results r JOIN jobs j ON j.id = r.job_id \
+             WHERE r.job_id > $1 ORDER BY r.job_id LIMIT $2",
+        )
+        .bind(after)
+        .bind(i64::from(limit))
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(stored_result_from_row).collect()
+    }
+
+    async fn failed_jobs(&self) -> StoreResult<Vec<FailedJob>> {
+        let rows = sqlx::query(
+            "SELECT id, design, attempts, last_error FROM jobs WHERE state = 'failed' ORDER BY id",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|row| {
+                Ok(FailedJob {
+                    job_id: id_from_db(row.try_get("id")?)?,
+                    design: parse_design(&row.try_get::<String, _>("design")?)?,
+                    attempts: u32::try_from(row.try_get::<i32, _>("attempts")?).unwrap_or(u32::MAX),
+                    last_error: row
+                        .try_get::<Option<String>, _>("last_error")?
+                        .unwrap_or_default(),
+                })
+            })
+            .collect()
+    }
+}
+
+/// The version lives in `survivors_version` (migration 0004). Under
+/// PostgreSQL's default isolation each statement sees its own snapshot, so
+/// `versioned_survivors` reads in a repeatable-read transaction: both of its
+/// statements see the database as of its first one.
+impl super::SurvivorsVersion for PostgresStore {
+    async fn survivors_version(&self) -> StoreResult<u64> {
+        let v: i64 = sqlx::query_scalar("SELECT v FROM survivors_version WHERE id = 1")
+            .fetch_one(&self.pool)
+            .await?;
+        id_from_db(v)
+    }
+
+    async fn versioned_survivors(&self) -> StoreResult<super::VersionedSurvivors> {
+        let mut tx = self.pool.begin().await?;
+        sqlx::query("SET TRANSACTION ISOLATION LEVEL REPEATABLE READ, READ ONLY")
+            .execute(&mut *tx)
+            .await?;
+        let v: i64 = sqlx::query_scalar("SELECT v FROM survivors_version WHERE id = 1")
+            .fetch_one(&mut *tx)
+            .await?;
+        let rows = sqlx::query(
+            "SELECT j.id, j.design, j.state, r.metrics FROM survivors s \
+             JOIN jobs j ON j.id = s.job_id JOIN results r ON r.job_id = s.job_id ORDER BY j.id",
+        )
+        .fetch_all(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(super::VersionedSurvivors {
+            version: id_from_db(v)?,
+            survivors: rows
+                .iter()
+                .map(stored_result_from_row)
+                .collect::<StoreResult<_>>()?,
+        })
+    }
+}
