@@ -17,8 +17,8 @@ use sim_core::mission::{BuildError, CycleKind, SegmentSummary, Target, build_cyc
 use sim_core::spec::ControllerKind;
 
 use seeker_model::cycle_io::{cycle_csv, load_micro_trips, load_mission};
+use seeker_model::design::PowertrainKind;
 use seeker_model::inputs::{InputError, load_truck};
-use seeker_model::simulate::PowertrainKind;
 use seeker_model::units::mph;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -173,8 +173,8 @@ impl SpaceArchive {
             .criteria
             .iter()
             .map(|c| match c.sense {
-                Sense::Min => seeker_filter::Criterion::minimize(&c.metric),
-                Sense::Max => seeker_filter::Criterion::maximize(&c.metric),
+                Sense::Minimize => seeker_filter::Criterion::minimize(&c.metric),
+                Sense::Maximize => seeker_filter::Criterion::maximize(&c.metric),
             })
             .collect();
         let criteria = seeker_filter::Criteria::new(criteria)

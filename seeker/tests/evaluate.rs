@@ -3,9 +3,10 @@
 
 use std::path::PathBuf;
 
+use seeker_model::design::PowertrainKind;
 use seeker_model::design::Value;
 use seeker_model::evaluate::Evaluator;
-use seeker_model::simulate::{PowertrainKind, SimulateConfig, TestSpec, simulate};
+use seeker_model::simulate::{SimulateConfig, TestSpec, simulate};
 use seeker_model::space::Space;
 use sim_core::spec::ControllerKind;
 

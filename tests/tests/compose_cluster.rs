@@ -477,8 +477,8 @@ fn expected_survivors(space_path: &Path) -> BTreeMap<u64, Vec<(String, f64)>> {
                 .criteria
                 .iter()
                 .map(|cr| match cr.sense {
-                    Sense::Min => m[&cr.metric],
-                    Sense::Max => -m[&cr.metric],
+                    Sense::Minimize => m[&cr.metric],
+                    Sense::Maximize => -m[&cr.metric],
                 })
                 .collect();
             (*i, m, obj)

@@ -15,7 +15,7 @@ use sim_core::spec::{
     DEFAULT_STALL_SPEED_SHARE, MachineMaps, StorageType, TruckSpec,
 };
 
-use crate::simulate::PowertrainKind;
+use crate::design::PowertrainKind;
 
 /// One default that applied.
 #[derive(Debug, Clone, PartialEq, Serialize)]

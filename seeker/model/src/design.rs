@@ -22,6 +22,15 @@ impl std::fmt::Display for Value {
     }
 }
 
+/// The powertrain a design is built on: the stock conventional truck or
+/// the series hybrid. The space, the evaluator, the run and the `simulate`
+/// command all choose by it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PowertrainKind {
+    Conventional,
+    Series,
+}
+
 /// What a design variable is, for validation and for tables.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Variable {

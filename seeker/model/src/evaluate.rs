@@ -28,11 +28,11 @@ use sim_core::spec::ControllerKind;
 use sim_core::terrain::{Terrain, terrain_by_name};
 
 use crate::cycle_io::{load_micro_trips_from, load_mission_from};
+use crate::design::PowertrainKind;
 use crate::design::{self, Value};
 use crate::files::{Disk, Files};
 use crate::inputs::{InputError, TruckFile, load_cycle_from, load_truck_from};
 use crate::metrics::{accel_metrics, cycle_metrics};
-use crate::simulate::PowertrainKind;
 use crate::space::{Space, TestKind};
 use sim_core::mission::{CycleKind, build_cycle};
 use sim_core::spec::TruckSpec;

@@ -16,15 +16,9 @@ use sim_core::spec::ControllerKind;
 use sim_core::terrain::terrain_by_name;
 
 use crate::assumptions::{self, Assumption};
-use crate::design::{self, DesignError, Value};
+use crate::design::{self, DesignError, PowertrainKind, Value};
 use crate::inputs::{InputError, load_cycle, load_truck};
 use crate::metrics::{Metric, accel_metrics, cycle_metrics};
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PowertrainKind {
-    Conventional,
-    Series,
-}
 
 /// Which test to run.
 #[derive(Debug, Clone)]

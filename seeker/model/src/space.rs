@@ -134,12 +134,9 @@ pub struct TestDef {
     pub inflation_pressure_pa: Option<f64>,
 }
 
-/// Minimize or maximize.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Sense {
-    Min,
-    Max,
-}
+/// Minimize or maximize: the Filter's own type, so that the space, the
+/// archive and the viewer speak of one thing.
+pub use seeker_filter::Sense;
 
 /// A criterion: a test's metric, as `test.metric`, and its sense.
 #[derive(Debug, Clone, PartialEq)]
@@ -174,7 +171,7 @@ struct Branching {
 pub struct Space {
     pub path: PathBuf,
     pub vehicle: PathBuf,
-    pub powertrain: crate::simulate::PowertrainKind,
+    pub powertrain: crate::design::PowertrainKind,
     pub controller: sim_core::spec::ControllerKind,
     pub tests: Vec<TestDef>,
     pub criteria: Vec<Criterion>,
@@ -291,8 +288,8 @@ impl Space {
         let dir = path.parent().unwrap_or(Path::new("."));
 
         let powertrain = match file.powertrain.as_str() {
-            "series" => crate::simulate::PowertrainKind::Series,
-            "conventional" => crate::simulate::PowertrainKind::Conventional,
+            "series" => crate::design::PowertrainKind::Series,
+            "conventional" => crate::design::PowertrainKind::Conventional,
             other => {
                 return Err(err(
                     None,
@@ -699,7 +696,7 @@ impl Space {
                 t.name == test
                     && crate::metrics::metric_names(
                         matches!(t.kind, TestKind::Accel { .. }),
-                        powertrain == crate::simulate::PowertrainKind::Series,
+                        powertrain == crate::design::PowertrainKind::Series,
                     )
                     .contains(&name)
             })
@@ -708,8 +705,8 @@ impl Space {
         for c in &file.objectives.criteria {
             let (metric, sense) = c.rsplit_once(':').unwrap_or((c.as_str(), ""));
             let sense = match sense {
-                "min" => Sense::Min,
-                "max" => Sense::Max,
+                "min" => Sense::Minimize,
+                "max" => Sense::Maximize,
                 _ => {
                     return Err(err(
                         Some("objectives"),

@@ -108,7 +108,7 @@ pub fn legacy_digest(spec_json: &str) -> String {
 /// Every metric name a space's results carry: each test's metrics, named
 /// `test.metric`.
 pub fn result_metric_names(space: &Space) -> Vec<String> {
-    let hybrid = space.powertrain == crate::simulate::PowertrainKind::Series;
+    let hybrid = space.powertrain == crate::design::PowertrainKind::Series;
     let mut names = vec![];
     for t in &space.tests {
         let accel = matches!(t.kind, crate::space::TestKind::Accel { .. });

@@ -42,10 +42,10 @@ pub fn meta() -> ViewMeta {
         status: RunStatus::Running,
         variables,
         metrics: vec![
-            metric("fuel_gal", "gal", Some(Sense::Min)),
-            metric("top_speed_mph", "mph", Some(Sense::Max)),
-            metric("energy_recovered_pct", "%", Some(Sense::Max)),
-            metric("powertrain_mass_kg", "kg", Some(Sense::Min)),
+            metric("fuel_gal", "gal", Some(Sense::Minimize)),
+            metric("top_speed_mph", "mph", Some(Sense::Maximize)),
+            metric("energy_recovered_pct", "%", Some(Sense::Maximize)),
+            metric("powertrain_mass_kg", "kg", Some(Sense::Minimize)),
             metric("tmtsf", "-", None),
         ],
     }

@@ -172,12 +172,17 @@ pub enum RunStatus {
     Stopped,
 }
 
-/// Whether a smaller or a larger value of a criterion is better.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Sense {
-    Min,
-    Max,
+/// Whether a smaller or a larger value of a criterion is better: the
+/// space's (and the Filter's) own type, written `"min"` or `"max"` for the
+/// page.
+pub use seeker_model::space::Sense;
+
+fn sense_name<S: serde::Serializer>(sense: &Option<Sense>, s: S) -> Result<S::Ok, S::Error> {
+    match sense {
+        None => s.serialize_none(),
+        Some(Sense::Minimize) => s.serialize_some("min"),
+        Some(Sense::Maximize) => s.serialize_some("max"),
+    }
 }
 
 /// A design variable as the viewer shows it.
@@ -209,6 +214,7 @@ pub struct MetricInfo {
     pub name: String,
     pub unit: String,
     /// The criterion sense, or `None` for a metric that is only shown.
+    #[serde(serialize_with = "sense_name")]
     pub sense: Option<Sense>,
 }
 
@@ -221,31 +227,8 @@ pub struct ViewMeta {
     pub metrics: Vec<MetricInfo>,
 }
 
-/// The value of a design variable: a number or a name.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(untagged)]
-pub enum DesignValue {
-    Number(f64),
-    Text(String),
-}
-
-impl From<&seeker_model::design::Value> for DesignValue {
-    fn from(v: &seeker_model::design::Value) -> Self {
-        match v {
-            seeker_model::design::Value::Number(x) => DesignValue::Number(*x),
-            seeker_model::design::Value::Text(s) => DesignValue::Text(s.clone()),
-        }
-    }
-}
-
-impl std::fmt::Display for DesignValue {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            DesignValue::Number(x) => write!(f, "{x}"),
-            DesignValue::Text(s) => f.write_str(s),
-        }
-    }
-}
+/// The value of a design variable: a number or a name, the model's type.
+pub use seeker_model::job::DesignValue;
 
 /// One surviving design: its design values in the order of
 /// [`ViewMeta::variables`] and its metrics in the order of
@@ -1065,7 +1048,7 @@ mod tests {
             metrics: vec![MetricInfo {
                 name: "fuel_gal".into(),
                 unit: "gal".into(),
-                sense: Some(Sense::Min),
+                sense: Some(Sense::Minimize),
             }],
         };
         let set = SurvivorSet {

@@ -11,8 +11,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crate::{
-    ConstraintCount, DesignValue, Funnel, MetricInfo, RunStatus, Sense as ViewSense, Survivor,
-    SurvivorSet, SurvivorSource, VariableInfo, ViewMeta, ViewerError,
+    ConstraintCount, DesignValue, Funnel, MetricInfo, RunStatus, Survivor, SurvivorSet,
+    SurvivorSource, VariableInfo, ViewMeta, ViewerError,
 };
 use seeker_client::control::{ClientError, ControlClient};
 use seeker_model::design::VARIABLES;
@@ -27,7 +27,7 @@ use seeker_store::{AnyStore, Store, SurvivorsVersion};
 /// and with their senses, then every other metric of every test; each metric
 /// with its unit.
 pub fn view_meta(space: &Space) -> ViewMeta {
-    let hybrid = space.powertrain == seeker_model::simulate::PowertrainKind::Series;
+    let hybrid = space.powertrain == seeker_model::design::PowertrainKind::Series;
     let senses: BTreeMap<&str, Sense> = space
         .criteria
         .iter()
@@ -38,10 +38,7 @@ pub fn view_meta(space: &Space) -> ViewMeta {
         metrics.push(MetricInfo {
             name: c.metric.clone(),
             unit: String::new(),
-            sense: Some(match c.sense {
-                Sense::Min => ViewSense::Min,
-                Sense::Max => ViewSense::Max,
-            }),
+            sense: Some(c.sense),
         });
     }
     for t in &space.tests {
@@ -85,7 +82,7 @@ fn survivor(meta: &ViewMeta, job_id: u64, design: &Design, metrics: &Metrics) ->
             .map(|v| {
                 design
                     .get(&v.name)
-                    .map_or(DesignValue::Number(f64::NAN), DesignValue::from)
+                    .map_or(DesignValue::Number(f64::NAN), Clone::clone)
             })
             .collect(),
         metrics: meta

@@ -112,8 +112,8 @@ pub fn expected_survivors(space_path: &Path) -> Vec<u64> {
                 .criteria
                 .iter()
                 .map(|cr| match cr.sense {
-                    Sense::Min => m[&cr.metric],
-                    Sense::Max => -m[&cr.metric],
+                    Sense::Minimize => m[&cr.metric],
+                    Sense::Maximize => -m[&cr.metric],
                 })
                 .collect();
             feasible.push((c.index, obj));
