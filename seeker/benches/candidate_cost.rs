@@ -6,6 +6,12 @@
 //! one thread, the figure the README quotes per candidate. Run with
 //! `cargo bench -p seeker --bench candidate_cost`.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::path::Path;
 use std::time::Instant;
 

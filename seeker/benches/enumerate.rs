@@ -3,6 +3,12 @@
 //! `cargo bench -p seeker --bench enumerate`; targets: at most 10 s and
 //! 200 MB.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::time::Instant;
 
 use seeker_model::space::Space;

@@ -26,6 +26,12 @@
 //! depend on the browser's renderer, which the bench prints: without a GPU,
 //! Chromium draws WebGL in software (SwiftShader).
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 #[path = "../tests/viewer_common/mod.rs"]
 mod viewer_common;
 

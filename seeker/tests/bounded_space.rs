@@ -3,6 +3,12 @@
 //! and the count, `--max-candidates` moves the limit, and a big space is
 //! enumerated after the gRPC port opens, with its progress in `status`.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod cli_common;
 
 use std::path::{Path, PathBuf};

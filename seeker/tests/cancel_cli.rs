@@ -2,6 +2,12 @@
 //! status (6) and a message saying so, and a start of the cancelled run
 //! again ends the same way rather than waiting for ever.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod cli_common;
 
 use std::path::{Path, PathBuf};

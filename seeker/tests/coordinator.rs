@@ -5,6 +5,12 @@
 //! bounds on what a peer sends: lease ids, metric names, ids, the lease
 //! holder and silent connections.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::sync::Arc;

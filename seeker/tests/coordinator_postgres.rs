@@ -6,6 +6,12 @@
 //! SEEKER_TEST_POSTGRES_URL (default postgres://postgres@127.0.0.1:5432/test)
 //! and fails, saying so, if that server is unreachable.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::sync::Arc;
 use std::time::Duration;
 

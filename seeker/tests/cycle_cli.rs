@@ -2,6 +2,12 @@
 //! seeker's own cycle reader) and what it prints; then drives the cycle with
 //! `seeker simulate`.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

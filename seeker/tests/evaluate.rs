@@ -1,6 +1,12 @@
 //! A candidate evaluated as a worker does gives the same metrics as
 //! `seeker simulate` of the same design, named `test.metric`.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::path::PathBuf;
 
 use seeker_model::design::PowertrainKind;

@@ -1,6 +1,12 @@
 //! The `seeker filter` command end to end: a small CSV through the real binary, checking the
 //! kept rows, the counts, and the error lines for a NaN, an unknown column and a short row.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 

@@ -6,6 +6,12 @@
 //! with proptest's smallest failing input. The number of cases bounds the
 //! time (`PROPTEST_CASES` raises it).
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

@@ -4,6 +4,12 @@
 //! a good worker then finishes the run; a failure counts against a job only
 //! when another worker fails it too; `retry-failed` re-queues failed jobs.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::sync::Arc;

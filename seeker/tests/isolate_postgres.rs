@@ -6,6 +6,12 @@
 //! postgres://postgres@127.0.0.1:5432/test) and fails, saying so, if that
 //! server is unreachable.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use seeker_model::job::{Design, DesignValue, Metrics};
 use seeker_store::{
     Completion, Counts, FailureOutcome, Isolation, Paging, PostgresStore, RunMeta, Store, Verdict,

@@ -5,6 +5,12 @@
 //! through the control client over gRPC, as `survivors --seeker`,
 //! `export --seeker` and `view --seeker` read them.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 

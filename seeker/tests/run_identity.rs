@@ -2,6 +2,12 @@
 //! folder moved elsewhere, or named by another path, is the same run; a
 //! changed file makes another run.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::path::{Path, PathBuf};
 
 use seeker_model::spec::RunSpec;

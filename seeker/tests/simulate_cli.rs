@@ -1,6 +1,12 @@
 //! Runs `seeker simulate` as a user would and checks what it prints and
 //! writes.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 

@@ -3,6 +3,12 @@
 //! events, a clear refusal of a lease TTL it cannot honour, and of a
 //! non-loopback address without a token.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod cli_common;
 
 use cli_common::write_space;

@@ -1,5 +1,11 @@
 //! Runs the `seeker terrain` binary and checks what it prints.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 

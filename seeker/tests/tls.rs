@@ -3,6 +3,12 @@
 //! certificate get nowhere, and nothing changes. The certificate is made for
 //! the test with rcgen, self-signed for "localhost".
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::sync::Arc;
 use std::time::Duration;
 

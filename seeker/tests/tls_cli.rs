@@ -10,6 +10,12 @@
 //! the worker's own end-to-end tests find `seeker`; a workspace test run
 //! builds both.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod cli_common;
 
 use cli_common::write_space;

@@ -3,6 +3,12 @@
 //! token and refuses unknown paths, methods and parameters; it serves the
 //! page's assets with entity tags (304 on a match) and compressed on request.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod viewer_common;
 
 use seeker_viewer::{DesignValue, RunStatus};

@@ -9,6 +9,12 @@
 //! Needs Debian's `chromium` and `chromium-driver` packages; without them the
 //! test fails and says so (CI installs them).
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod viewer_common;
 
 use std::collections::BTreeSet;

@@ -6,6 +6,12 @@
 //! Needs Debian's `chromium` and `chromium-driver` packages; without them the
 //! tests fail and say so (CI installs them).
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod viewer_common;
 
 use fantoccini::{Client, Locator};

@@ -7,6 +7,12 @@
 //! a seeker gone away) is a clear error. `seeker view --db` alone describes
 //! the run by the spec recorded in the database, the same way.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod viewer_common;
 
 use std::collections::{BTreeMap, HashMap};

@@ -17,6 +17,12 @@
 //! own; an unreachable server fails the test and says so, as the store
 //! suite does.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod viewer_common;
 
 use std::path::PathBuf;

@@ -9,6 +9,12 @@
 //! transient cycles of the repository's `data/cycles` back to back, cut at
 //! 3,600 s.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::hint::black_box;
 use std::time::Instant;
 

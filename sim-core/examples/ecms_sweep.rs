@@ -7,6 +7,12 @@
 //! from the SOE the ECMS rests at, so it is solved once per rest position.
 //! Run with `cargo run --release -p sim-core --example ecms_sweep`.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a developer's example over the repository's own data"
+)]
+
 mod public_cycles;
 
 use public_cycles::cycle;

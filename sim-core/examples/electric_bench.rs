@@ -2,6 +2,12 @@
 //! (`Machine::operate`, `Ress::step`) and prints figures; run with
 //! `cargo run --release -p sim-core --example electric_bench`.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a developer's example over the repository's own data"
+)]
+
 use std::hint::black_box;
 use std::time::Instant;
 

@@ -3,6 +3,12 @@
 //! tabulated map, and the figures of the default engine. Run with
 //! `cargo run --release -p sim-core --example engine_bench`.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a developer's example over the repository's own data"
+)]
+
 use std::hint::black_box;
 use std::time::Instant;
 

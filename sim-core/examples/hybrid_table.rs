@@ -5,6 +5,12 @@
 //! example FMTV (`examples/fmtv.toml`). Run with
 //! `cargo run --release -p sim-core --example hybrid_table`.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a developer's example over the repository's own data"
+)]
+
 mod public_cycles;
 
 use public_cycles::cycle;

@@ -467,6 +467,10 @@ const PAVEMENT_CRR: f64 = 0.0238;
 ///   2 km profile of a 10 % climb and descent then a 20 % climb and descent,
 ///   ramping linearly over 250 m each (assumption: the FMTV requirement is
 ///   60 % gradeability, which sustained grades on hills stay well below).
+#[allow(
+    clippy::expect_used,
+    reason = "the soils and the grade table are constants that `table1_terrains_are_valid` checks"
+)]
 pub fn table1_terrains() -> Vec<Terrain> {
     // The soil names and the grade table below are constants of this file;
     // `table1_terrains_are_valid` checks them, so these cannot fail at run time.

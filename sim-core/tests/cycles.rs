@@ -2,6 +2,12 @@
 //! limits against their definitions and hand arithmetic, and every generated
 //! cycle against the limits, the mission shares and its target.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use std::collections::HashMap;

@@ -1,6 +1,12 @@
 //! Property test over random valid designs: whatever the design, nothing
 //! panics and every metric is a finite number.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use common::{Trucks, fmtv, road, shared_cycle};

@@ -4,6 +4,12 @@
 //! inertia (issue #12), the ECMS no longer beats the thermostat on every
 //! cycle; both are judged against the optimum in `tests/optimal.rs`.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use common::{SHARED_CYCLES, Trucks, fmtv, shared_cycle};

@@ -1,6 +1,12 @@
 //! The forward-facing path: acceleration tests, saturation of a trace the
 //! powertrain cannot follow, and the force limits it must respect.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use common::{Trucks, fmtv, road, shared_cycle};

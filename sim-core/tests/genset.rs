@@ -2,6 +2,12 @@
 //! engine's work within its full load, every joule of it accounted for, and
 //! a level out of the engine's reach within a step is refused.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use common::{Trucks, fmtv};

@@ -3,6 +3,12 @@
 //! with the speed axis kept, bad maps are refused naming the field, and a
 //! series hybrid on map machines still closes its energy balance.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use common::{SHARED_CYCLES, Trucks, fmtv, shared_cycle};

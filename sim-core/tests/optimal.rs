@@ -5,6 +5,12 @@
 //! the grid refines. The start cost is what keeps the controllers from
 //! cycling the genset, and the minimum on and off times hold.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use common::{SHARED_CYCLES, Trucks, fmtv, shared_cycle};

@@ -5,6 +5,12 @@
 //! the conventional truck, wheel slip on soil, and an independent
 //! recomputation of the wheel force from the trace.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use common::{SHARED_CYCLES, Trucks, fmtv, shared_cycle};

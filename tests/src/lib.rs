@@ -4,6 +4,12 @@
 //! shellcheck) that the tests run, and the seeker and worker binaries the
 //! cluster tests run.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "test support: a failed unwrap fails the test that called it"
+)]
+
 use std::path::{Path, PathBuf};
 
 use yaml_rust2::{ScanError, Yaml, YamlLoader};

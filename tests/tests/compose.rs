@@ -6,6 +6,12 @@
 //! without a registry (`deploy/compose-local.yml`) or on a space from the
 //! host (`deploy/compose-space.yml`) change only what they say they do.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::process::Command;
 
 use seeker_deploy_tests::{

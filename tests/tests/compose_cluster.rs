@@ -16,6 +16,12 @@
 //! There, under `CI=true`, it fails if it cannot run; elsewhere it says why
 //! it did not run.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::net::TcpStream;

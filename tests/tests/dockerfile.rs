@@ -7,6 +7,12 @@
 //! leaves out target/ and .git; hadolint finds nothing to warn about in it
 //! or in `deploy/postgres-local/Dockerfile`.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use seeker_deploy_tests::read_recipe;
 
 /// The instructions of a Dockerfile, continuation lines joined and comments

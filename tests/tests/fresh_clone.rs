@@ -2,6 +2,12 @@
 //! the repository, nothing in the repository reaches outside it for data,
 //! and CI runs the README's own test command.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::path::{Path, PathBuf};
 
 use seeker_deploy_tests::repo_root;

@@ -6,6 +6,12 @@
 //! worker replica count, a Service that selects the seeker and carries the
 //! port the workers dial, and optional extras kept out of the default set.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::process::Command;
 
 use seeker_deploy_tests::{

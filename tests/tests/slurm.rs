@@ -5,6 +5,12 @@
 //! they stop the workers before the seeker on SIGTERM, stop the workers when
 //! the seeker finishes, and pass the right flags.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};

@@ -21,6 +21,12 @@
 //! of which `.ci/setup` provides; so it is `#[ignore]`d in a plain `cargo
 //! test` and run by CI with `--ignored`, where it fails if it cannot run.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::io::{Read, Write};
 use std::net::{TcpStream, ToSocketAddrs};
 use std::path::{Path, PathBuf};

@@ -11,6 +11,12 @@
 //! sized to the measured evaluation time as real workers do), SEEKER_BENCH_DB (a postgres:// URL to measure PostgreSQL,
 //! in a schema of its own that is dropped afterwards; default a SQLite file).
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};

@@ -5,6 +5,12 @@
 //! `cargo bench -p worker --bench fmtv_e2e` (it needs the seeker binary:
 //! `cargo build --release -p seeker` first).
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};

@@ -22,6 +22,12 @@
 //!   space from a hash of the design, no simulation), to measure the
 //!   seeker's memory and throughput at a million candidates in minutes.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};

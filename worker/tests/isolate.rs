@@ -6,6 +6,12 @@
 //! must be quarantined with its jobs back in the queue uncharged, and the
 //! good one must finish the run with every job done.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use std::path::{Path, PathBuf};

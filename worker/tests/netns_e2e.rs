@@ -15,6 +15,12 @@
 //! reason) and run by CI, as root, with `cargo test -- --ignored`; run that
 //! way without root it fails.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use std::path::{Path, PathBuf};

@@ -17,6 +17,12 @@
 //! another); it fails without it under `CI=true` and is skipped, saying
 //! so, elsewhere.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use std::path::Path;

@@ -7,6 +7,12 @@
 //! are checked against a brute-force Pareto front of the evaluator's own
 //! results.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 mod common;
 
 use std::path::{Path, PathBuf};

@@ -4,6 +4,12 @@
 //! with SIGKILL, and SIGTERM makes one return every job it holds before it
 //! exits.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};

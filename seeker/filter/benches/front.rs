@@ -9,6 +9,12 @@
 //! `FILTER_BENCH_FAMILIES=uniform,simplex` to run only some families and
 //! `FILTER_BENCH_NOISE` to change the noise of the noisy simplex.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use std::io::Write;
 use std::time::Instant;
 

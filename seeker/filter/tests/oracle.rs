@@ -4,6 +4,12 @@
 //! insertion orders and the batch path must keep exactly the oracle's survivors. Property
 //! tests check the defining invariants.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a failed unwrap is how a test or a benchmark fails"
+)]
+
 use proptest::prelude::*;
 use seeker_filter::{Archive, Criteria, Criterion, Filter, Offer, Sense, pareto_front};
 

@@ -159,6 +159,10 @@ fn with_pressure(spec: &TruckSpec, inflation_pressure_pa: Option<f64>) -> TruckS
     spec
 }
 
+#[allow(
+    clippy::expect_used,
+    reason = "hard_road is one of sim-core's built-in terrains, which its tests list"
+)]
 fn terrain(name: &str) -> Terrain {
     // Space parsing has already refused unknown terrains.
     terrain_by_name(name)
