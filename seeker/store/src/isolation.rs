@@ -82,219 +82,121 @@ pub fn present_workers(
         .collect()
 }
 
-impl Isolation for SqliteStore {
-    async fn quarantine_worker(
-        &self,
-        worker_id: u64,
-        reason: &str,
-        now_ms: i64,
-    ) -> StoreResult<u64> {
-        let worker = id_to_db(worker_id)?;
-        let mut tx = self.pool.begin().await?;
-        sqlx::query(
-            "INSERT INTO worker_quarantine (worker_id, reason, since_ms) VALUES (?1, ?2, ?3) \
-             ON CONFLICT (worker_id) DO NOTHING",
-        )
-        .bind(worker)
-        .bind(reason)
-        .bind(now_ms)
-        .execute(&mut *tx)
-        .await?;
-        let released = sqlx::query(
-            "UPDATE jobs SET state = 'pending', lease_id = NULL, lease_expiry_ms = NULL \
-             WHERE state = 'leased' AND worker_id = ?1",
-        )
-        .bind(worker)
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        Ok(released.rows_affected())
-    }
+/// One body for both backends: the statements are the same text (SQLite reads
+/// `$N` as PostgreSQL does), so only the store type differs.
+macro_rules! isolation_for {
+    ($store:ty) => {
+        impl Isolation for $store {
+            async fn quarantine_worker(
+                &self,
+                worker_id: u64,
+                reason: &str,
+                now_ms: i64,
+            ) -> StoreResult<u64> {
+                let worker = id_to_db(worker_id)?;
+                let mut tx = self.pool.begin().await?;
+                sqlx::query(
+                    "INSERT INTO worker_quarantine (worker_id, reason, since_ms) VALUES ($1, $2, $3) \
+                     ON CONFLICT (worker_id) DO NOTHING",
+                )
+                .bind(worker)
+                .bind(reason)
+                .bind(now_ms)
+                .execute(&mut *tx)
+                .await?;
+                let released = sqlx::query(
+                    "UPDATE jobs SET state = 'pending', lease_id = NULL, lease_expiry_ms = NULL \
+                     WHERE state = 'leased' AND worker_id = $1",
+                )
+                .bind(worker)
+                .execute(&mut *tx)
+                .await?;
+                tx.commit().await?;
+                Ok(released.rows_affected())
+            }
 
-    async fn quarantined_workers(&self) -> StoreResult<Vec<QuarantinedWorker>> {
-        let rows = sqlx::query(
-            "SELECT worker_id, reason, since_ms FROM worker_quarantine ORDER BY worker_id",
-        )
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter()
-            .map(|row| {
-                Ok(QuarantinedWorker {
-                    worker_id: id_from_db(row.try_get("worker_id")?)?,
-                    reason: row.try_get("reason")?,
-                    since_ms: row.try_get("since_ms")?,
-                })
-            })
-            .collect()
-    }
+            async fn quarantined_workers(&self) -> StoreResult<Vec<QuarantinedWorker>> {
+                let rows = sqlx::query(
+                    "SELECT worker_id, reason, since_ms FROM worker_quarantine ORDER BY worker_id",
+                )
+                .fetch_all(&self.pool)
+                .await?;
+                rows.iter()
+                    .map(|row| {
+                        Ok(QuarantinedWorker {
+                            worker_id: id_from_db(row.try_get("worker_id")?)?,
+                            reason: row.try_get("reason")?,
+                            since_ms: row.try_get("since_ms")?,
+                        })
+                    })
+                    .collect()
+            }
 
-    async fn job_failers(&self, job_id: u64) -> StoreResult<Vec<u64>> {
-        let ids: Vec<i64> = sqlx::query_scalar(
-            "SELECT worker_id FROM job_failures WHERE job_id = ?1 ORDER BY worker_id",
-        )
-        .bind(id_to_db(job_id)?)
-        .fetch_all(&self.pool)
-        .await?;
-        ids.into_iter().map(id_from_db).collect()
-    }
+            async fn job_failers(&self, job_id: u64) -> StoreResult<Vec<u64>> {
+                let ids: Vec<i64> = sqlx::query_scalar(
+                    "SELECT worker_id FROM job_failures WHERE job_id = $1 ORDER BY worker_id",
+                )
+                .bind(id_to_db(job_id)?)
+                .fetch_all(&self.pool)
+                .await?;
+                ids.into_iter().map(id_from_db).collect()
+            }
 
-    async fn record_failer(&self, job_id: u64, worker_id: u64) -> StoreResult<()> {
-        sqlx::query(
-            "INSERT INTO job_failures (job_id, worker_id) VALUES (?1, ?2) \
-             ON CONFLICT (job_id, worker_id) DO NOTHING",
-        )
-        .bind(id_to_db(job_id)?)
-        .bind(id_to_db(worker_id)?)
-        .execute(&self.pool)
-        .await?;
-        Ok(())
-    }
+            async fn record_failer(&self, job_id: u64, worker_id: u64) -> StoreResult<()> {
+                sqlx::query(
+                    "INSERT INTO job_failures (job_id, worker_id) VALUES ($1, $2) \
+                     ON CONFLICT (job_id, worker_id) DO NOTHING",
+                )
+                .bind(id_to_db(job_id)?)
+                .bind(id_to_db(worker_id)?)
+                .execute(&self.pool)
+                .await?;
+                Ok(())
+            }
 
-    async fn requeue_uncharged(
-        &self,
-        worker_id: u64,
-        job_id: u64,
-        lease_id: &str,
-        error: &str,
-    ) -> StoreResult<bool> {
-        let done = sqlx::query(
-            "UPDATE jobs SET state = 'pending', last_error = ?1, lease_id = NULL, \
-             lease_expiry_ms = NULL \
-             WHERE id = ?2 AND state = 'leased' AND lease_id = ?3 AND worker_id = ?4",
-        )
-        .bind(error)
-        .bind(id_to_db(job_id)?)
-        .bind(lease_id)
-        .bind(id_to_db(worker_id)?)
-        .execute(&self.pool)
-        .await?;
-        Ok(done.rows_affected() == 1)
-    }
+            async fn requeue_uncharged(
+                &self,
+                worker_id: u64,
+                job_id: u64,
+                lease_id: &str,
+                error: &str,
+            ) -> StoreResult<bool> {
+                let done = sqlx::query(
+                    "UPDATE jobs SET state = 'pending', last_error = $1, lease_id = NULL, \
+                     lease_expiry_ms = NULL \
+                     WHERE id = $2 AND state = 'leased' AND lease_id = $3 AND worker_id = $4",
+                )
+                .bind(error)
+                .bind(id_to_db(job_id)?)
+                .bind(lease_id)
+                .bind(id_to_db(worker_id)?)
+                .execute(&self.pool)
+                .await?;
+                Ok(done.rows_affected() == 1)
+            }
 
-    async fn retry_failed(&self) -> StoreResult<u64> {
-        let mut tx = self.pool.begin().await?;
-        sqlx::query(
-            "DELETE FROM job_failures WHERE job_id IN (SELECT id FROM jobs WHERE state = 'failed')",
-        )
-        .execute(&mut *tx)
-        .await?;
-        let done = sqlx::query(
-            "UPDATE jobs SET state = 'pending', attempts = 0, last_error = NULL, \
-             lease_id = NULL, lease_expiry_ms = NULL WHERE state = 'failed'",
-        )
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        Ok(done.rows_affected())
-    }
+            async fn retry_failed(&self) -> StoreResult<u64> {
+                let mut tx = self.pool.begin().await?;
+                sqlx::query(
+                    "DELETE FROM job_failures WHERE job_id IN (SELECT id FROM jobs WHERE state = 'failed')",
+                )
+                .execute(&mut *tx)
+                .await?;
+                let done = sqlx::query(
+                    "UPDATE jobs SET state = 'pending', attempts = 0, last_error = NULL, \
+                     lease_id = NULL, lease_expiry_ms = NULL WHERE state = 'failed'",
+                )
+                .execute(&mut *tx)
+                .await?;
+                tx.commit().await?;
+                Ok(done.rows_affected())
+            }
+        }
+    };
 }
 
-impl Isolation for PostgresStore {
-    async fn quarantine_worker(
-        &self,
-        worker_id: u64,
-        reason: &str,
-        now_ms: i64,
-    ) -> StoreResult<u64> {
-        let worker = id_to_db(worker_id)?;
-        let mut tx = self.pool.begin().await?;
-        sqlx::query(
-            "INSERT INTO worker_quarantine (worker_id, reason, since_ms) VALUES ($1, $2, $3) \
-             ON CONFLICT (worker_id) DO NOTHING",
-        )
-        .bind(worker)
-        .bind(reason)
-        .bind(now_ms)
-        .execute(&mut *tx)
-        .await?;
-        let released = sqlx::query(
-            "UPDATE jobs SET state = 'pending', lease_id = NULL, lease_expiry_ms = NULL \
-             WHERE state = 'leased' AND worker_id = $1",
-        )
-        .bind(worker)
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        Ok(released.rows_affected())
-    }
-
-    async fn quarantined_workers(&self) -> StoreResult<Vec<QuarantinedWorker>> {
-        let rows = sqlx::query(
-            "SELECT worker_id, reason, since_ms FROM worker_quarantine ORDER BY worker_id",
-        )
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter()
-            .map(|row| {
-                Ok(QuarantinedWorker {
-                    worker_id: id_from_db(row.try_get("worker_id")?)?,
-                    reason: row.try_get("reason")?,
-                    since_ms: row.try_get("since_ms")?,
-                })
-            })
-            .collect()
-    }
-
-    async fn job_failers(&self, job_id: u64) -> StoreResult<Vec<u64>> {
-        let ids: Vec<i64> = sqlx::query_scalar(
-            "SELECT worker_id FROM job_failures WHERE job_id = $1 ORDER BY worker_id",
-        )
-        .bind(id_to_db(job_id)?)
-        .fetch_all(&self.pool)
-        .await?;
-        ids.into_iter().map(id_from_db).collect()
-    }
-
-    async fn record_failer(&self, job_id: u64, worker_id: u64) -> StoreResult<()> {
-        sqlx::query(
-            "INSERT INTO job_failures (job_id, worker_id) VALUES ($1, $2) \
-             ON CONFLICT (job_id, worker_id) DO NOTHING",
-        )
-        .bind(id_to_db(job_id)?)
-        .bind(id_to_db(worker_id)?)
-        .execute(&self.pool)
-        .await?;
-        Ok(())
-    }
-
-    async fn requeue_uncharged(
-        &self,
-        worker_id: u64,
-        job_id: u64,
-        lease_id: &str,
-        error: &str,
-    ) -> StoreResult<bool> {
-        let done = sqlx::query(
-            "UPDATE jobs SET state = 'pending', last_error = $1, lease_id = NULL, \
-             lease_expiry_ms = NULL \
-             WHERE id = $2 AND state = 'leased' AND lease_id = $3 AND worker_id = $4",
-        )
-        .bind(error)
-        .bind(id_to_db(job_id)?)
-        .bind(lease_id)
-        .bind(id_to_db(worker_id)?)
-        .execute(&self.pool)
-        .await?;
-        Ok(done.rows_affected() == 1)
-    }
-
-    async fn retry_failed(&self) -> StoreResult<u64> {
-        let mut tx = self.pool.begin().await?;
-        sqlx::query(
-            "DELETE FROM job_failures WHERE job_id IN (SELECT id FROM jobs WHERE state = 'failed')",
-        )
-        .execute(&mut *tx)
-        .await?;
-        let done = sqlx::query(
-            "UPDATE jobs SET state = 'pending', attempts = 0, last_error = NULL, \
-             lease_id = NULL, lease_expiry_ms = NULL WHERE state = 'failed'",
-        )
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        Ok(done.rows_affected())
-    }
-}
+isolation_for!(SqliteStore);
+isolation_for!(PostgresStore);
 
 /// Dispatches a call to whichever backend `self` is.
 macro_rules! either {

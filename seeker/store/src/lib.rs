@@ -27,6 +27,7 @@ mod isolation;
 pub mod owner;
 mod paging;
 mod postgres;
+mod shared;
 mod sqlite;
 
 use std::future::Future;

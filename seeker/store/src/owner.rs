@@ -365,151 +365,87 @@ fn replace_binds(replace: Option<&Fence>) -> StoreResult<(String, i64)> {
     })
 }
 
-impl Ownership for SqliteStore {
-    async fn acquire_ownership(
-        &self,
-        claim: &OwnerClaim,
-        now_ms: i64,
-        lease_ms: i64,
-        replace: Option<&Fence>,
-    ) -> StoreResult<Acquired> {
-        let (r_owner, r_epoch) = replace_binds(replace)?;
-        let epoch: Option<i64> = sqlx::query_scalar(ACQUIRE_SQL)
-            .bind(&claim.owner_id)
-            .bind(&claim.host)
-            .bind(i64::from(claim.pid))
-            .bind(&claim.process_ns)
-            .bind(&claim.address)
-            .bind(now_ms)
-            .bind(now_ms.saturating_add(lease_ms))
-            .bind(r_owner)
-            .bind(r_epoch)
-            .fetch_optional(&self.pool)
-            .await?;
-        match epoch {
-            Some(epoch) => {
-                let fence = Fence {
-                    owner_id: claim.owner_id.clone(),
-                    epoch: epoch_from_db(epoch)?,
-                };
-                write_fence(&self.fence, Some(fence.clone()));
-                Ok(Acquired::Owned(fence))
+/// One body for both backends: the statements are the same text (SQLite reads
+/// `$N` as PostgreSQL does), so only the store type differs.
+macro_rules! ownership_for {
+    ($store:ty) => {
+        impl Ownership for $store {
+            async fn acquire_ownership(
+                &self,
+                claim: &OwnerClaim,
+                now_ms: i64,
+                lease_ms: i64,
+                replace: Option<&Fence>,
+            ) -> StoreResult<Acquired> {
+                let (r_owner, r_epoch) = replace_binds(replace)?;
+                let epoch: Option<i64> = sqlx::query_scalar(ACQUIRE_SQL)
+                    .bind(&claim.owner_id)
+                    .bind(&claim.host)
+                    .bind(i64::from(claim.pid))
+                    .bind(&claim.process_ns)
+                    .bind(&claim.address)
+                    .bind(now_ms)
+                    .bind(now_ms.saturating_add(lease_ms))
+                    .bind(r_owner)
+                    .bind(r_epoch)
+                    .fetch_optional(&self.pool)
+                    .await?;
+                match epoch {
+                    Some(epoch) => {
+                        let fence = Fence {
+                            owner_id: claim.owner_id.clone(),
+                            epoch: epoch_from_db(epoch)?,
+                        };
+                        write_fence(&self.fence, Some(fence.clone()));
+                        Ok(Acquired::Owned(fence))
+                    }
+                    None => match self.owner().await? {
+                        Some(owner) => Ok(Acquired::Held(owner)),
+                        None => Err(StoreError::Corrupt(
+                            "the run's owner row vanished while it was taken".into(),
+                        )),
+                    },
+                }
             }
-            None => match self.owner().await? {
-                Some(owner) => Ok(Acquired::Held(owner)),
-                None => Err(StoreError::Corrupt(
-                    "the run's owner row vanished while it was taken".into(),
-                )),
-            },
+
+            async fn renew_ownership(
+                &self,
+                fence: &Fence,
+                now_ms: i64,
+                lease_ms: i64,
+            ) -> StoreResult<bool> {
+                let done = sqlx::query(RENEW_SQL)
+                    .bind(now_ms)
+                    .bind(now_ms.saturating_add(lease_ms))
+                    .bind(&fence.owner_id)
+                    .bind(epoch_to_db(fence.epoch)?)
+                    .execute(&self.pool)
+                    .await?;
+                Ok(done.rows_affected() == 1)
+            }
+
+            async fn release_ownership(&self, fence: &Fence) -> StoreResult<bool> {
+                let done = sqlx::query(RELEASE_SQL)
+                    .bind(&fence.owner_id)
+                    .bind(epoch_to_db(fence.epoch)?)
+                    .execute(&self.pool)
+                    .await?;
+                write_fence(&self.fence, None);
+                Ok(done.rows_affected() == 1)
+            }
+
+            async fn owner(&self) -> StoreResult<Option<Owner>> {
+                let row: Option<OwnerParts> = sqlx::query_as(OWNER_COLUMNS)
+                    .fetch_optional(&self.pool)
+                    .await?;
+                row.map(owner_from_parts).transpose()
+            }
         }
-    }
-
-    async fn renew_ownership(
-        &self,
-        fence: &Fence,
-        now_ms: i64,
-        lease_ms: i64,
-    ) -> StoreResult<bool> {
-        let done = sqlx::query(RENEW_SQL)
-            .bind(now_ms)
-            .bind(now_ms.saturating_add(lease_ms))
-            .bind(&fence.owner_id)
-            .bind(epoch_to_db(fence.epoch)?)
-            .execute(&self.pool)
-            .await?;
-        Ok(done.rows_affected() == 1)
-    }
-
-    async fn release_ownership(&self, fence: &Fence) -> StoreResult<bool> {
-        let done = sqlx::query(RELEASE_SQL)
-            .bind(&fence.owner_id)
-            .bind(epoch_to_db(fence.epoch)?)
-            .execute(&self.pool)
-            .await?;
-        write_fence(&self.fence, None);
-        Ok(done.rows_affected() == 1)
-    }
-
-    async fn owner(&self) -> StoreResult<Option<Owner>> {
-        let row: Option<OwnerParts> = sqlx::query_as(OWNER_COLUMNS)
-            .fetch_optional(&self.pool)
-            .await?;
-        row.map(owner_from_parts).transpose()
-    }
+    };
 }
 
-impl Ownership for PostgresStore {
-    async fn acquire_ownership(
-        &self,
-        claim: &OwnerClaim,
-        now_ms: i64,
-        lease_ms: i64,
-        replace: Option<&Fence>,
-    ) -> StoreResult<Acquired> {
-        let (r_owner, r_epoch) = replace_binds(replace)?;
-        let epoch: Option<i64> = sqlx::query_scalar(ACQUIRE_SQL)
-            .bind(&claim.owner_id)
-            .bind(&claim.host)
-            .bind(i64::from(claim.pid))
-            .bind(&claim.process_ns)
-            .bind(&claim.address)
-            .bind(now_ms)
-            .bind(now_ms.saturating_add(lease_ms))
-            .bind(r_owner)
-            .bind(r_epoch)
-            .fetch_optional(&self.pool)
-            .await?;
-        match epoch {
-            Some(epoch) => {
-                let fence = Fence {
-                    owner_id: claim.owner_id.clone(),
-                    epoch: epoch_from_db(epoch)?,
-                };
-                write_fence(&self.fence, Some(fence.clone()));
-                Ok(Acquired::Owned(fence))
-            }
-            None => match self.owner().await? {
-                Some(owner) => Ok(Acquired::Held(owner)),
-                None => Err(StoreError::Corrupt(
-                    "the run's owner row vanished while it was taken".into(),
-                )),
-            },
-        }
-    }
-
-    async fn renew_ownership(
-        &self,
-        fence: &Fence,
-        now_ms: i64,
-        lease_ms: i64,
-    ) -> StoreResult<bool> {
-        let done = sqlx::query(RENEW_SQL)
-            .bind(now_ms)
-            .bind(now_ms.saturating_add(lease_ms))
-            .bind(&fence.owner_id)
-            .bind(epoch_to_db(fence.epoch)?)
-            .execute(&self.pool)
-            .await?;
-        Ok(done.rows_affected() == 1)
-    }
-
-    async fn release_ownership(&self, fence: &Fence) -> StoreResult<bool> {
-        let done = sqlx::query(RELEASE_SQL)
-            .bind(&fence.owner_id)
-            .bind(epoch_to_db(fence.epoch)?)
-            .execute(&self.pool)
-            .await?;
-        write_fence(&self.fence, None);
-        Ok(done.rows_affected() == 1)
-    }
-
-    async fn owner(&self) -> StoreResult<Option<Owner>> {
-        let row: Option<OwnerParts> = sqlx::query_as(OWNER_COLUMNS)
-            .fetch_optional(&self.pool)
-            .await?;
-        row.map(owner_from_parts).transpose()
-    }
-}
+ownership_for!(SqliteStore);
+ownership_for!(PostgresStore);
 
 /// Dispatches a call to whichever backend `self` is.
 macro_rules! dispatch {

@@ -38,6 +38,8 @@ pub struct PostgresStore {
 }
 
 impl PostgresStore {
+    super::shared::complete_row_by_row!(super::owner::check_fence_postgres);
+
     /// Connects to `url` (`postgres://user@host:port/db`) and applies the
     /// migrations.
     pub async fn connect(url: &str) -> StoreResult<Self> {
@@ -92,47 +94,6 @@ impl PostgresStore {
     /// Closes the pool's connections, waiting for those in use.
     pub async fn close(&self) {
         self.pool.close().await;
-    }
-
-    /// Records results one statement pair at a time, in order.
-    async fn complete_row_by_row(
-        &self,
-        worker: i64,
-        completions: &[Completion],
-        now_ms: i64,
-    ) -> StoreResult<CompleteOutcome> {
-        let mut outcome = CompleteOutcome::default();
-        let mut tx = self.pool.begin().await?;
-        super::owner::check_fence_postgres(&self.fence, &mut tx).await?;
-        for c in completions {
-            let id = id_to_db(c.job_id)?;
-            let done = sqlx::query(
-                "UPDATE jobs SET state = $1, lease_expiry_ms = NULL \
-                 WHERE id = $2 AND state = 'leased' AND lease_id = $3 AND worker_id = $4",
-            )
-            .bind(verdict_state(c.verdict))
-            .bind(id)
-            .bind(&c.lease_id)
-            .bind(worker)
-            .execute(&mut *tx)
-            .await?;
-            if done.rows_affected() == 1 {
-                sqlx::query(
-                    "INSERT INTO results (job_id, metrics, recorded_ms) VALUES ($1, $2, $3)",
-                )
-                .bind(id)
-                .bind(to_json(&c.metrics)?)
-                .bind(now_ms)
-                .execute(&mut *tx)
-                .await?;
-                outcome.accepted.push(c.job_id);
-            } else {
-                let refusal = self.refusal(&mut tx, id, &c.lease_id, worker).await?;
-                outcome.refused.push((c.job_id, refusal));
-            }
-        }
-        tx.commit().await?;
-        Ok(outcome)
     }
 
     /// Why a completion or failure for `job_id` under `lease_id` from
@@ -199,58 +160,7 @@ fn stored_result_from_row(row: &sqlx::postgres::PgRow) -> StoreResult<StoredResu
 const RUN_COLUMNS: &str = "SELECT space_digest, spec, tests, metric_names, state, enumeration_complete FROM run WHERE id = 1";
 
 impl Store for PostgresStore {
-    async fn init_run(&self, meta: &RunMeta, now_ms: i64) -> StoreResult<RunInfo> {
-        let mut tx = self.pool.begin().await?;
-        let existing = sqlx::query(RUN_COLUMNS).fetch_optional(&mut *tx).await?;
-        let info = match existing {
-            Some(row) => {
-                let info = run_info_from_row(&row)?;
-                if info.meta.space_digest != meta.space_digest {
-                    return Err(StoreError::RunMismatch {
-                        found: info.meta.space_digest,
-                        expected: meta.space_digest.clone(),
-                    });
-                }
-                info
-            }
-            None => {
-                sqlx::query(
-                    "INSERT INTO run (id, space_digest, spec, tests, metric_names, created_ms) \
-                     VALUES (1, $1, $2, $3, $4, $5)",
-                )
-                .bind(&meta.space_digest)
-                .bind(&meta.spec)
-                .bind(to_json(&meta.tests)?)
-                .bind(to_json(&meta.metric_names)?)
-                .bind(now_ms)
-                .execute(&mut *tx)
-                .await?;
-                RunInfo {
-                    meta: meta.clone(),
-                    control: RunControl::Running,
-                    enumeration_complete: false,
-                }
-            }
-        };
-        tx.commit().await?;
-        Ok(info)
-    }
-
-    async fn run_info(&self) -> StoreResult<Option<RunInfo>> {
-        let row = sqlx::query(RUN_COLUMNS).fetch_optional(&self.pool).await?;
-        row.as_ref().map(run_info_from_row).transpose()
-    }
-
-    async fn set_run_control(&self, control: RunControl) -> StoreResult<()> {
-        let done = sqlx::query("UPDATE run SET state = $1 WHERE id = 1")
-            .bind(control.as_str())
-            .execute(&self.pool)
-            .await?;
-        if done.rows_affected() == 0 {
-            return Err(StoreError::NoRun);
-        }
-        Ok(())
-    }
+    super::shared::same_sql_store_methods!();
 
     async fn set_enumeration_complete(&self) -> StoreResult<()> {
         let done = sqlx::query("UPDATE run SET enumeration_complete = TRUE WHERE id = 1")
@@ -301,17 +211,6 @@ impl Store for PostgresStore {
         id_from_db(id)
     }
 
-    async fn worker_exists(&self, worker_id: u64) -> StoreResult<bool> {
-        let Ok(id) = i64::try_from(worker_id) else {
-            return Ok(false);
-        };
-        let found: Option<i64> = sqlx::query_scalar("SELECT id FROM workers WHERE id = $1")
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await?;
-        Ok(found.is_some())
-    }
-
     async fn lease(
         &self,
         worker_id: u64,
@@ -349,39 +248,6 @@ impl Store for PostgresStore {
             expires_ms,
             jobs,
         })
-    }
-
-    async fn heartbeat(
-        &self,
-        worker_id: u64,
-        lease_ids: &[String],
-        now_ms: i64,
-        ttl_ms: i64,
-    ) -> StoreResult<Vec<String>> {
-        let worker = id_to_db(worker_id)?;
-        let expires_ms = now_ms.saturating_add(ttl_ms);
-        let mut tx = self.pool.begin().await?;
-        sqlx::query("UPDATE workers SET last_heartbeat_ms = $1 WHERE id = $2")
-            .bind(now_ms)
-            .bind(worker)
-            .execute(&mut *tx)
-            .await?;
-        let mut lost = Vec::new();
-        for lease_id in lease_ids {
-            let done = sqlx::query(
-                "UPDATE jobs SET lease_expiry_ms = $1 WHERE state = 'leased' AND lease_id = $2 AND worker_id = $3",
-            )
-            .bind(expires_ms)
-            .bind(lease_id)
-            .bind(worker)
-            .execute(&mut *tx)
-            .await?;
-            if done.rows_affected() == 0 {
-                lost.push(lease_id.clone());
-            }
-        }
-        tx.commit().await?;
-        Ok(lost)
     }
 
     async fn expire_leases(&self, now_ms: i64, max_attempts: u32) -> StoreResult<ExpireOutcome> {
@@ -572,55 +438,30 @@ impl Store for PostgresStore {
     async fn update_survivors(&self, insert: &[u64], delete: &[u64]) -> StoreResult<()> {
         let mut tx = self.pool.begin().await?;
         super::owner::check_fence_postgres(&self.fence, &mut tx).await?;
-        for id in delete {
-            sqlx::query("DELETE FROM survivors WHERE job_id = $1")
-                .bind(id_to_db(*id)?)
+        // One statement each way whatever the number of ids: they travel as
+        // one BIGINT array.
+        let ids = |ids: &[u64]| {
+            ids.iter()
+                .map(|id| id_to_db(*id))
+                .collect::<StoreResult<Vec<i64>>>()
+        };
+        if !delete.is_empty() {
+            sqlx::query("DELETE FROM survivors WHERE job_id = ANY($1)")
+                .bind(ids(delete)?)
                 .execute(&mut *tx)
                 .await?;
         }
-        for id in insert {
+        if !insert.is_empty() {
             sqlx::query(
-                "INSERT INTO survivors (job_id) VALUES ($1) ON CONFLICT (job_id) DO NOTHING",
+                "INSERT INTO survivors (job_id) SELECT UNNEST($1::BIGINT[]) \
+                 ON CONFLICT (job_id) DO NOTHING",
             )
-            .bind(id_to_db(*id)?)
+            .bind(ids(insert)?)
             .execute(&mut *tx)
             .await?;
         }
         tx.commit().await?;
         Ok(())
-    }
-
-    async fn survivors(&self) -> StoreResult<Vec<StoredResult>> {
-        let rows = sqlx::query(
-            "SELECT j.id, j.design, j.state, r.metrics FROM survivors s \
-             JOIN jobs j ON j.id = s.job_id JOIN results r ON r.job_id = s.job_id ORDER BY j.id",
-        )
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter().map(stored_result_from_row).collect()
-    }
-
-    async fn survivor_count(&self) -> StoreResult<u64> {
-        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM survivors")
-            .fetch_one(&self.pool)
-            .await?;
-        id_from_db(n)
-    }
-
-    async fn results_page(&self, after: Option<u64>, limit: u32) -> StoreResult<Vec<StoredResult>> {
-        let after = match after {
-            Some(id) => id_to_db(id)?,
-            None => -1,
-        };
-        let rows = sqlx::query(
-            "SELECT j.id, j.design, j.state, r.metrics FROM results r JOIN jobs j ON j.id = r.job_id \
-             WHERE r.job_id > $1 ORDER BY r.job_id LIMIT $2",
-        )
-        .bind(after)
-        .bind(i64::from(limit))
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter().map(stored_result_from_row).collect()
     }
 
     async fn failed_jobs(&self) -> StoreResult<Vec<FailedJob>> {

@@ -49,6 +49,8 @@ fn file_options(path: &Path) -> SqliteConnectOptions {
 }
 
 impl SqliteStore {
+    super::shared::complete_row_by_row!(super::owner::check_fence_sqlite);
+
     /// Opens (creating if missing) the database file at `path` and applies the
     /// migrations.
     pub async fn open(path: &Path) -> StoreResult<Self> {
@@ -107,47 +109,6 @@ impl SqliteStore {
         })
     }
 
-    /// Records results one statement pair at a time, in order.
-    async fn complete_row_by_row(
-        &self,
-        worker: i64,
-        completions: &[Completion],
-        now_ms: i64,
-    ) -> StoreResult<CompleteOutcome> {
-        let mut outcome = CompleteOutcome::default();
-        let mut tx = self.pool.begin().await?;
-        super::owner::check_fence_sqlite(&self.fence, &mut tx).await?;
-        for c in completions {
-            let id = id_to_db(c.job_id)?;
-            let done = sqlx::query(
-                "UPDATE jobs SET state = ?1, lease_expiry_ms = NULL \
-                 WHERE id = ?2 AND state = 'leased' AND lease_id = ?3 AND worker_id = ?4",
-            )
-            .bind(verdict_state(c.verdict))
-            .bind(id)
-            .bind(&c.lease_id)
-            .bind(worker)
-            .execute(&mut *tx)
-            .await?;
-            if done.rows_affected() == 1 {
-                sqlx::query(
-                    "INSERT INTO results (job_id, metrics, recorded_ms) VALUES (?1, ?2, ?3)",
-                )
-                .bind(id)
-                .bind(to_json(&c.metrics)?)
-                .bind(now_ms)
-                .execute(&mut *tx)
-                .await?;
-                outcome.accepted.push(c.job_id);
-            } else {
-                let refusal = self.refusal(&mut tx, id, &c.lease_id, worker).await?;
-                outcome.refused.push((c.job_id, refusal));
-            }
-        }
-        tx.commit().await?;
-        Ok(outcome)
-    }
-
     /// Why a completion or failure for `job_id` under `lease_id` from
     /// `worker` did not match a lease: another worker quoting the current
     /// lease is told so, anything else hears the job's state.
@@ -159,7 +120,7 @@ impl SqliteStore {
         worker: i64,
     ) -> StoreResult<Refusal> {
         let row: Option<(String, Option<String>, Option<i64>)> =
-            sqlx::query_as("SELECT state, lease_id, worker_id FROM jobs WHERE id = ?1")
+            sqlx::query_as("SELECT state, lease_id, worker_id FROM jobs WHERE id = $1")
                 .bind(job_id)
                 .fetch_optional(&mut *executor)
                 .await?;
@@ -222,58 +183,7 @@ fn stored_result_from_row(row: &sqlx::sqlite::SqliteRow) -> StoreResult<StoredRe
 const RUN_COLUMNS: &str = "SELECT space_digest, spec, tests, metric_names, state, enumeration_complete FROM run WHERE id = 1";
 
 impl Store for SqliteStore {
-    async fn init_run(&self, meta: &RunMeta, now_ms: i64) -> StoreResult<RunInfo> {
-        let mut tx = self.pool.begin().await?;
-        let existing = sqlx::query(RUN_COLUMNS).fetch_optional(&mut *tx).await?;
-        let info = match existing {
-            Some(row) => {
-                let info = run_info_from_row(&row)?;
-                if info.meta.space_digest != meta.space_digest {
-                    return Err(StoreError::RunMismatch {
-                        found: info.meta.space_digest,
-                        expected: meta.space_digest.clone(),
-                    });
-                }
-                info
-            }
-            None => {
-                sqlx::query(
-                    "INSERT INTO run (id, space_digest, spec, tests, metric_names, created_ms) \
-                     VALUES (1, ?1, ?2, ?3, ?4, ?5)",
-                )
-                .bind(&meta.space_digest)
-                .bind(&meta.spec)
-                .bind(to_json(&meta.tests)?)
-                .bind(to_json(&meta.metric_names)?)
-                .bind(now_ms)
-                .execute(&mut *tx)
-                .await?;
-                RunInfo {
-                    meta: meta.clone(),
-                    control: RunControl::Running,
-                    enumeration_complete: false,
-                }
-            }
-        };
-        tx.commit().await?;
-        Ok(info)
-    }
-
-    async fn run_info(&self) -> StoreResult<Option<RunInfo>> {
-        let row = sqlx::query(RUN_COLUMNS).fetch_optional(&self.pool).await?;
-        row.as_ref().map(run_info_from_row).transpose()
-    }
-
-    async fn set_run_control(&self, control: RunControl) -> StoreResult<()> {
-        let done = sqlx::query("UPDATE run SET state = ?1 WHERE id = 1")
-            .bind(control.as_str())
-            .execute(&self.pool)
-            .await?;
-        if done.rows_affected() == 0 {
-            return Err(StoreError::NoRun);
-        }
-        Ok(())
-    }
+    super::shared::same_sql_store_methods!();
 
     async fn set_enumeration_complete(&self) -> StoreResult<()> {
         let done = sqlx::query("UPDATE run SET enumeration_complete = 1 WHERE id = 1")
@@ -309,7 +219,7 @@ impl Store for SqliteStore {
             builder.push(" ON CONFLICT (id) DO NOTHING");
             let mut tx = self.pool.begin().await?;
             let added = builder.build().execute(&mut *tx).await?.rows_affected();
-            sqlx::query("UPDATE job_counts SET n = n + ?1 WHERE state = 'pending'")
+            sqlx::query("UPDATE job_counts SET n = n + $1 WHERE state = 'pending'")
                 .bind(i64::try_from(added).unwrap_or(i64::MAX))
                 .execute(&mut *tx)
                 .await?;
@@ -321,7 +231,7 @@ impl Store for SqliteStore {
 
     async fn register_worker(&self, name: &str, threads: u32, now_ms: i64) -> StoreResult<u64> {
         let id: i64 = sqlx::query_scalar(
-            "INSERT INTO workers (name, threads, registered_ms, last_heartbeat_ms) VALUES (?1, ?2, ?3, ?3) RETURNING id",
+            "INSERT INTO workers (name, threads, registered_ms, last_heartbeat_ms) VALUES ($1, $2, $3, $3) RETURNING id",
         )
         .bind(name)
         .bind(i64::from(threads))
@@ -329,17 +239,6 @@ impl Store for SqliteStore {
         .fetch_one(&self.pool)
         .await?;
         id_from_db(id)
-    }
-
-    async fn worker_exists(&self, worker_id: u64) -> StoreResult<bool> {
-        let Ok(id) = i64::try_from(worker_id) else {
-            return Ok(false);
-        };
-        let found: Option<i64> = sqlx::query_scalar("SELECT id FROM workers WHERE id = ?1")
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await?;
-        Ok(found.is_some())
     }
 
     async fn lease(
@@ -354,8 +253,8 @@ impl Store for SqliteStore {
         // One statement, so atomic: no other statement runs on the single
         // connection between the SELECT and the UPDATE.
         let rows = sqlx::query(
-            "UPDATE jobs SET state = 'leased', lease_id = ?1, lease_expiry_ms = ?2, worker_id = ?3 \
-             WHERE id IN (SELECT id FROM jobs WHERE state = 'pending' ORDER BY id LIMIT ?4) \
+            "UPDATE jobs SET state = 'leased', lease_id = $1, lease_expiry_ms = $2, worker_id = $3 \
+             WHERE id IN (SELECT id FROM jobs WHERE state = 'pending' ORDER BY id LIMIT $4) \
              RETURNING id, design",
         )
         .bind(&lease_id)
@@ -381,47 +280,14 @@ impl Store for SqliteStore {
         })
     }
 
-    async fn heartbeat(
-        &self,
-        worker_id: u64,
-        lease_ids: &[String],
-        now_ms: i64,
-        ttl_ms: i64,
-    ) -> StoreResult<Vec<String>> {
-        let worker = id_to_db(worker_id)?;
-        let expires_ms = now_ms.saturating_add(ttl_ms);
-        let mut tx = self.pool.begin().await?;
-        sqlx::query("UPDATE workers SET last_heartbeat_ms = ?1 WHERE id = ?2")
-            .bind(now_ms)
-            .bind(worker)
-            .execute(&mut *tx)
-            .await?;
-        let mut lost = Vec::new();
-        for lease_id in lease_ids {
-            let done = sqlx::query(
-                "UPDATE jobs SET lease_expiry_ms = ?1 WHERE state = 'leased' AND lease_id = ?2 AND worker_id = ?3",
-            )
-            .bind(expires_ms)
-            .bind(lease_id)
-            .bind(worker)
-            .execute(&mut *tx)
-            .await?;
-            if done.rows_affected() == 0 {
-                lost.push(lease_id.clone());
-            }
-        }
-        tx.commit().await?;
-        Ok(lost)
-    }
-
     async fn expire_leases(&self, now_ms: i64, max_attempts: u32) -> StoreResult<ExpireOutcome> {
         let states: Vec<String> = sqlx::query_scalar(
             "UPDATE jobs SET \
-                 state = CASE WHEN attempts + 1 >= ?2 THEN 'failed' ELSE 'pending' END, \
+                 state = CASE WHEN attempts + 1 >= $2 THEN 'failed' ELSE 'pending' END, \
                  attempts = attempts + 1, \
                  last_error = 'the lease expired before the worker returned a result', \
                  lease_id = NULL, lease_expiry_ms = NULL \
-             WHERE state = 'leased' AND lease_expiry_ms < ?1 \
+             WHERE state = 'leased' AND lease_expiry_ms < $1 \
              RETURNING state",
         )
         .bind(now_ms)
@@ -466,9 +332,9 @@ impl Store for SqliteStore {
         // round trip to SQLite's thread each, which dominated the seeker's CPU.
         let accepted: Vec<i64> = sqlx::query_scalar(
             "UPDATE jobs SET state = b.value ->> '$.s', lease_expiry_ms = NULL \
-             FROM json_each(?1) AS b \
+             FROM json_each($1) AS b \
              WHERE jobs.id = b.value ->> '$.j' AND jobs.state = 'leased' \
-               AND jobs.lease_id = b.value ->> '$.l' AND jobs.worker_id = ?2 \
+               AND jobs.lease_id = b.value ->> '$.l' AND jobs.worker_id = $2 \
              RETURNING jobs.id",
         )
         .bind(&batch)
@@ -480,8 +346,8 @@ impl Store for SqliteStore {
             let ids: Vec<i64> = accepted.iter().copied().collect();
             let inserted = sqlx::query(
                 "INSERT INTO results (job_id, metrics, recorded_ms) \
-                 SELECT b.value ->> '$.j', b.value ->> '$.m', ?2 FROM json_each(?1) AS b \
-                 WHERE b.value ->> '$.j' IN (SELECT value FROM json_each(?3))",
+                 SELECT b.value ->> '$.j', b.value ->> '$.m', $2 FROM json_each($1) AS b \
+                 WHERE b.value ->> '$.j' IN (SELECT value FROM json_each($3))",
             )
             .bind(&batch)
             .bind(now_ms)
@@ -522,10 +388,10 @@ impl Store for SqliteStore {
         let mut tx = self.pool.begin().await?;
         let state: Option<String> = sqlx::query_scalar(
             "UPDATE jobs SET \
-                 attempts = attempts + 1, last_error = ?1, \
-                 state = CASE WHEN attempts + 1 >= ?2 THEN 'failed' ELSE 'pending' END, \
+                 attempts = attempts + 1, last_error = $1, \
+                 state = CASE WHEN attempts + 1 >= $2 THEN 'failed' ELSE 'pending' END, \
                  lease_id = NULL, lease_expiry_ms = NULL \
-             WHERE id = ?3 AND state = 'leased' AND lease_id = ?4 AND worker_id = ?5 \
+             WHERE id = $3 AND state = 'leased' AND lease_id = $4 AND worker_id = $5 \
              RETURNING state",
         )
         .bind(error)
@@ -583,55 +449,27 @@ impl Store for SqliteStore {
     async fn update_survivors(&self, insert: &[u64], delete: &[u64]) -> StoreResult<()> {
         let mut tx = self.pool.begin().await?;
         super::owner::check_fence_sqlite(&self.fence, &mut tx).await?;
-        for id in delete {
-            sqlx::query("DELETE FROM survivors WHERE job_id = ?1")
-                .bind(id_to_db(*id)?)
+        // One statement each way whatever the number of ids: they travel as
+        // one JSON array, which `json_each` unrolls.
+        if !delete.is_empty() {
+            sqlx::query("DELETE FROM survivors WHERE job_id IN (SELECT value FROM json_each($1))")
+                .bind(ids_json(delete)?)
                 .execute(&mut *tx)
                 .await?;
         }
-        for id in insert {
+        if !insert.is_empty() {
+            // `WHERE true` tells SQLite's parser that ON CONFLICT is the
+            // upsert's, not a join's.
             sqlx::query(
-                "INSERT INTO survivors (job_id) VALUES (?1) ON CONFLICT (job_id) DO NOTHING",
+                "INSERT INTO survivors (job_id) SELECT value FROM json_each($1) WHERE true \
+                 ON CONFLICT (job_id) DO NOTHING",
             )
-            .bind(id_to_db(*id)?)
+            .bind(ids_json(insert)?)
             .execute(&mut *tx)
             .await?;
         }
         tx.commit().await?;
         Ok(())
-    }
-
-    async fn survivors(&self) -> StoreResult<Vec<StoredResult>> {
-        let rows = sqlx::query(
-            "SELECT j.id, j.design, j.state, r.metrics FROM survivors s \
-             JOIN jobs j ON j.id = s.job_id JOIN results r ON r.job_id = s.job_id ORDER BY j.id",
-        )
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter().map(stored_result_from_row).collect()
-    }
-
-    async fn survivor_count(&self) -> StoreResult<u64> {
-        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM survivors")
-            .fetch_one(&self.pool)
-            .await?;
-        id_from_db(n)
-    }
-
-    async fn results_page(&self, after: Option<u64>, limit: u32) -> StoreResult<Vec<StoredResult>> {
-        let after = match after {
-            Some(id) => id_to_db(id)?,
-            None => -1,
-        };
-        let rows = sqlx::query(
-            "SELECT j.id, j.design, j.state, r.metrics FROM results r JOIN jobs j ON j.id = r.job_id \
-             WHERE r.job_id > ?1 ORDER BY r.job_id LIMIT ?2",
-        )
-        .bind(after)
-        .bind(i64::from(limit))
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter().map(stored_result_from_row).collect()
     }
 
     async fn failed_jobs(&self) -> StoreResult<Vec<FailedJob>> {
@@ -686,4 +524,13 @@ impl super::SurvivorsVersion for SqliteStore {
                 .collect::<StoreResult<_>>()?,
         })
     }
+}
+
+/// Job ids as a JSON array of database integers, each checked in range.
+fn ids_json(ids: &[u64]) -> StoreResult<String> {
+    let db: Vec<i64> = ids
+        .iter()
+        .map(|id| id_to_db(*id))
+        .collect::<StoreResult<_>>()?;
+    to_json(&db)
 }

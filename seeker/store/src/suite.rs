@@ -588,6 +588,41 @@ pub(super) async fn survivors_follow_the_archive<S: Store>(s: &S) {
     assert_eq!(s.survivor_count().await.expect("count"), 2);
 }
 
+/// One statement each way: a batch of thousands of ids, with repeats and
+/// ids already present, lands whole, and a delete of ids not present is no
+/// error.
+pub(super) async fn survivors_change_in_large_batches<S: Store>(s: &S) {
+    let n = 3_000u64;
+    setup(s, n).await;
+    let w = s.register_worker("w", 1, 0).await.expect("worker");
+    let lease = s.lease(w, n as u32, 0, 1000).await.expect("lease");
+    let all: Vec<_> = (0..n).map(|i| completion(i, &lease.lease_id)).collect();
+    s.complete(w, &all, 1).await.expect("complete");
+    let evens: Vec<u64> = (0..n).step_by(2).collect();
+    s.update_survivors(&evens, &[]).await.expect("insert evens");
+    // Every id again, evens repeated, and a delete of what is not there.
+    let mut every: Vec<u64> = (0..n).collect();
+    every.extend(&evens);
+    s.update_survivors(&every, &[n + 7, n + 8])
+        .await
+        .expect("insert all");
+    assert_eq!(s.survivor_count().await.expect("count"), n);
+    let multiples_of_3: Vec<u64> = (0..n).step_by(3).collect();
+    s.update_survivors(&[], &multiples_of_3)
+        .await
+        .expect("delete");
+    let left: Vec<u64> = s
+        .survivors()
+        .await
+        .expect("survivors")
+        .iter()
+        .map(|r| r.job_id)
+        .collect();
+    assert_eq!(left, (0..n).filter(|i| i % 3 != 0).collect::<Vec<_>>());
+    s.update_survivors(&[], &[]).await.expect("nothing");
+    assert_eq!(s.survivor_count().await.expect("count"), n - n.div_ceil(3));
+}
+
 pub(super) async fn results_page_through_every_result<S: Store>(s: &S) {
     setup(s, 5).await;
     let w = s.register_worker("w", 1, 0).await.expect("worker");
@@ -916,6 +951,7 @@ suite!(
     failures_requeue_until_attempts_run_out,
     expired_leases_count_as_attempts,
     survivors_follow_the_archive,
+    survivors_change_in_large_batches,
     results_page_through_every_result,
     metrics_round_trip_bit_for_bit,
     concurrent_leases_are_disjoint,
