@@ -20,7 +20,7 @@
 //! `VIEWER_BENCH_ASSETS=DIR` serves the page's script modules found in DIR
 //! (by name: `plots.js`, `overlay.js`, ...) instead of the compiled-in ones,
 //! to measure a change to them (or another revision's, from
-//! `git archive REV seeker/src/viewer/assets`) without rebuilding.
+//! `git archive REV seeker/viewer/src/assets`) without rebuilding.
 //!
 //! Needs Debian's `chromium` and `chromium-driver` packages. The figures
 //! depend on the browser's renderer, which the bench prints: without a GPU,
