@@ -11,7 +11,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use seeker_model::inputs::load_cycle;
+use seeker_model::cycle_io::load_cycle;
 use sim_core::cycle::Cycle;
 use sim_core::terrain::terrain_by_name;
 

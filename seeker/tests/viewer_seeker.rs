@@ -13,6 +13,7 @@
     reason = "a failed unwrap is how a test or a benchmark fails"
 )]
 
+#[path = "../viewer/tests/viewer_common/mod.rs"]
 mod viewer_common;
 
 use std::collections::{BTreeMap, HashMap};

@@ -12,7 +12,7 @@ use sim_core::mission::{MicroTrip, MissionProfile, split_micro_trips};
 use sim_core::terrain::{Terrain, terrain_by_name};
 
 use crate::files::{Disk, Files, Kind};
-use crate::inputs::{InputError, csv_rows, load_cycle_from, parse_toml};
+use crate::parse::{InputError, csv_rows, parse_toml};
 
 /// Parses a distance-based cycle, `distance_m,speed_mps,grade_pct[,stop_s]`
 /// with a header line, into a time-based cycle on `terrain`.
@@ -185,10 +185,112 @@ pub fn load_micro_trips_from(source: &dyn Files, dir: &Path) -> Result<Vec<Micro
     Ok(trips)
 }
 
+/// Reads a cycle CSV: `time_s,speed_mps,grade_pct[,terrain]`, a header line
+/// first, or a distance-based `distance_m,speed_mps,grade_pct[,stop_s]` one
+/// (see [`parse_distance_cycle`]). The optional terrain
+/// column names one of the built-in terrains; without it the whole cycle
+/// runs on `default_terrain`.
+pub fn load_cycle(path: &Path, default_terrain: &Terrain) -> Result<Cycle, InputError> {
+    load_cycle_from(&Disk, path, default_terrain)
+}
+
+pub fn load_cycle_from(
+    files: &dyn Files,
+    path: &Path,
+    default_terrain: &Terrain,
+) -> Result<Cycle, InputError> {
+    let text = files.read(path, Kind::CYCLE)?;
+    parse_cycle(path, &text, default_terrain)
+}
+
+pub fn parse_cycle(
+    path: &Path,
+    text: &str,
+    default_terrain: &Terrain,
+) -> Result<Cycle, InputError> {
+    let line_err = |line: usize, message: String| InputError::Line {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    let mut lines = text.lines().enumerate();
+    let (_, header) = lines.next().ok_or_else(|| {
+        line_err(
+            1,
+            "the file is empty; expected a header time_s,speed_mps,grade_pct".into(),
+        )
+    })?;
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    if cols.first() == Some(&"distance_m") {
+        // A distance-based cycle, converted to time-based on reading.
+        return parse_distance_cycle(path, text, default_terrain);
+    }
+    let has_terrain = match cols.as_slice() {
+        ["time_s", "speed_mps", "grade_pct"] => false,
+        ["time_s", "speed_mps", "grade_pct", "terrain"] => true,
+        _ => {
+            return Err(line_err(
+                1,
+                format!("expected the header time_s,speed_mps,grade_pct[,terrain], got {header:?}"),
+            ));
+        }
+    };
+    let (mut t, mut v, mut g, mut ti) = (vec![], vec![], vec![], vec![]);
+    // The file line of each sample, to turn a sample index back into a line.
+    let mut sample_lines = vec![];
+    let mut terrains: Vec<Terrain> = vec![];
+    for row in csv_rows(path, lines, &cols) {
+        let row = row?;
+        let line = row.line;
+        let fields = &row.fields;
+        let num = |k: usize| row.number(k);
+        sample_lines.push(line);
+        t.push(num(0)?);
+        v.push(num(1)?);
+        g.push(num(2)?);
+        if has_terrain {
+            let name = fields[3];
+            let k = match terrains.iter().position(|x| x.name == name) {
+                Some(k) => k,
+                None => {
+                    let terrain = terrain_by_name(name)
+                        .ok_or_else(|| line_err(line, format!("unknown terrain {name:?}")))?;
+                    terrains.push(terrain);
+                    terrains.len() - 1
+                }
+            };
+            ti.push(k as u16);
+        }
+    }
+    if !has_terrain {
+        ti = vec![0; t.len()];
+        terrains.push(default_terrain.clone());
+    }
+    Cycle::with_terrains(t, v, g, ti, terrains).map_err(|e| {
+        // Cycle errors name a sample index: turn it back into a line.
+        match sample_index(&e.field).and_then(|k| sample_lines.get(k)) {
+            Some(&line) => line_err(line, format!("{}: {}", column_of(&e.field), e.reason)),
+            None => InputError::Param {
+                path: path.to_path_buf(),
+                error: e,
+            },
+        }
+    })
+}
+
+fn sample_index(field: &str) -> Option<usize> {
+    let open = field.rfind('[')?;
+    field[open + 1..field.len().checked_sub(1)?].parse().ok()
+}
+
+fn column_of(field: &str) -> &str {
+    let end = field.find('[').unwrap_or(field.len());
+    field[..end].trim_start_matches("cycle.")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::inputs::parse_cycle;
 
     fn road() -> Terrain {
         terrain_by_name("hard_road").expect("built-in terrain")
@@ -292,6 +394,65 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "/dev/zero: larger than the 4 MiB a mission profile may be"
+        );
+    }
+
+    #[test]
+    fn a_nan_in_a_cycle_is_refused_with_its_line() {
+        let text = "time_s,speed_mps,grade_pct\n0,0,0\n1,NaN,0\n";
+        let e = parse_cycle(Path::new("c.csv"), text, &road()).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "c.csv, line 3: speed_mps must be finite, got NaN"
+        );
+    }
+
+    #[test]
+    fn time_that_goes_backwards_is_refused_with_its_line() {
+        let text = "time_s,speed_mps,grade_pct\n0,0,0\n2,1,0\n1,1,0\n";
+        let e = parse_cycle(Path::new("c.csv"), text, &road()).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("c.csv, line 4: time_s: time must be strictly increasing"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_wrong_header_and_short_rows_are_refused() {
+        let e = parse_cycle(Path::new("c.csv"), "t,v\n0,0\n", &road()).unwrap_err();
+        assert!(e.to_string().contains("line 1"), "{e}");
+        let e = parse_cycle(
+            Path::new("c.csv"),
+            "time_s,speed_mps,grade_pct\n0,0\n",
+            &road(),
+        )
+        .unwrap_err();
+        assert_eq!(e.to_string(), "c.csv, line 2: expected 3 fields, got 2");
+    }
+
+    #[test]
+    fn a_terrain_column_names_built_in_terrains() {
+        let text = "time_s,speed_mps,grade_pct,terrain\n0,0,0,hard_road\n1,1,0,secondary_mud\n2,1,0,hard_road\n";
+        let c = parse_cycle(Path::new("c.csv"), text, &road()).unwrap();
+        assert_eq!(c.terrains().len(), 2);
+        assert_eq!(c.terrain_index(), &[0, 1, 0]);
+        let e = parse_cycle(
+            Path::new("c.csv"),
+            "time_s,speed_mps,grade_pct,terrain\n0,0,0,moon\n",
+            &road(),
+        )
+        .unwrap_err();
+        assert_eq!(e.to_string(), "c.csv, line 2: unknown terrain \"moon\"");
+    }
+
+    #[test]
+    fn a_cycle_speed_of_1e308_is_refused_naming_file_line_and_column() {
+        let text = "time_s,speed_mps,grade_pct\n0,0,0\n1,1e308,0\n";
+        let e = parse_cycle(Path::new("c.csv"), text, &road()).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "c.csv, line 3: speed_mps must be between 0 and 60 m/s, got 1e308"
         );
     }
 }

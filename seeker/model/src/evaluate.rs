@@ -8,7 +8,7 @@
 //! built once per evaluator: the mission cycles, and the genset line of each
 //! engine and generator pair, reused only where its inputs are equal, so a
 //! shared result is the one the design would compute alone (the tests in
-//! `seeker/tests/evaluate.rs` check it bit for bit). [`Evaluator::profile`]
+//! `seeker/model/tests/evaluate.rs` check it bit for bit). [`Evaluator::profile`]
 //! says where a candidate's time goes (`cargo bench -p seeker --bench
 //! candidate_cost`).
 
@@ -27,11 +27,12 @@ use sim_core::powertrain::Powertrain;
 use sim_core::spec::ControllerKind;
 use sim_core::terrain::{Terrain, terrain_by_name};
 
+use crate::cycle_io::load_cycle_from;
 use crate::cycle_io::{load_micro_trips_from, load_mission_from};
 use crate::design::PowertrainKind;
 use crate::design::{self, Value};
 use crate::files::{Disk, Files};
-use crate::inputs::{InputError, TruckFile, load_cycle_from, load_truck_from};
+use crate::inputs::{InputError, TruckFile, load_truck_from};
 use crate::metrics::{accel_metrics, cycle_metrics};
 use crate::space::{Space, TestKind};
 use sim_core::mission::{CycleKind, build_cycle};

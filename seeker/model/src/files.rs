@@ -17,7 +17,7 @@ use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 
-use crate::inputs::InputError;
+use crate::parse::InputError;
 
 const MIB: u64 = 1 << 20;
 

@@ -17,6 +17,7 @@ pub mod host;
 pub mod inputs;
 pub mod job;
 pub mod metrics;
+pub mod parse;
 pub mod ranges;
 pub mod simulate;
 pub mod space;

@@ -16,8 +16,9 @@ use sim_core::spec::ControllerKind;
 use sim_core::terrain::terrain_by_name;
 
 use crate::assumptions::{self, Assumption};
+use crate::cycle_io::load_cycle;
 use crate::design::{self, DesignError, PowertrainKind, Value};
-use crate::inputs::{InputError, load_cycle, load_truck};
+use crate::inputs::{InputError, load_truck};
 use crate::metrics::{Metric, accel_metrics, cycle_metrics};
 
 /// Which test to run.

@@ -39,7 +39,7 @@ use viewer_common::get;
 const DEFAULT_PG_URL: &str = "postgres://postgres@127.0.0.1:5432/test";
 
 fn space() -> Space {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../examples/fmtv-space.toml");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/fmtv-space.toml");
     Space::load(&path).expect("the example space")
 }
 

@@ -17,7 +17,7 @@ use seeker_model::space::Space;
 use sim_core::spec::ControllerKind;
 
 fn root() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
 }
 
 fn space() -> Space {

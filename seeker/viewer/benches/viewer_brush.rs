@@ -15,7 +15,7 @@
 //! then the medians and maxima. Every brush is checked to select exactly the
 //! survivors inside its box and to be highlighted in another plot.
 //!
-//!     cargo bench -p seeker --bench viewer_brush [-- --survivors N --brushes K]
+//!     cargo bench -p seeker-viewer --bench viewer_brush [-- --survivors N --brushes K]
 //!
 //! `VIEWER_BENCH_ASSETS=DIR` serves the page's script modules found in DIR
 //! (by name: `plots.js`, `overlay.js`, ...) instead of the compiled-in ones,

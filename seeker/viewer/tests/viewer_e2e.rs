@@ -194,7 +194,7 @@ async fn the_page_links_selections_narrows_exports_and_updates_live() {
     assert_eq!(hl0["gold"], want_gold.len(), "{hl0}");
     assert_eq!(hl0["selections"][1], want_purple.len(), "{hl0}");
     let shot = screenshot(&c, "viewer-selections.png").await;
-    let artifacts = Path::new(env!("CARGO_MANIFEST_DIR")).join("../artifacts");
+    let artifacts = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../artifacts");
     std::fs::create_dir_all(&artifacts).expect("artifacts dir");
     std::fs::copy(&shot, artifacts.join("viewer.png")).expect("copy screenshot");
 

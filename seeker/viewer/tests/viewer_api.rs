@@ -320,7 +320,7 @@ async fn page_and_assets_are_served_without_a_network() {
 fn vendored_plotly() -> Vec<u8> {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/viewer/src/assets/vendor/plotly.min.js"
+        "/src/assets/vendor/plotly.min.js"
     );
     std::fs::read(path).expect("vendored plotly.min.js")
 }

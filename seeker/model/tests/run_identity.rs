@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use seeker_model::spec::RunSpec;
 
 fn examples() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples"))
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples"))
 }
 
 const SPACE: &str = r#"

@@ -115,7 +115,12 @@ impl Files for OneFile {
 }
 
 fn example(rel: &str) -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(rel)).unwrap()
+    std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(rel),
+    )
+    .unwrap()
 }
 
 /// An error must name the file it is about.
@@ -147,7 +152,7 @@ fn vehicle(text: &str) -> Result<(), String> {
 
 fn cycle(text: &str) -> Result<(), String> {
     let terrain = sim_core::terrain::terrain_by_name("hard_road").expect("hard_road");
-    seeker_model::inputs::parse_cycle(Path::new("fuzz-cycle.csv"), text, &terrain)
+    seeker_model::cycle_io::parse_cycle(Path::new("fuzz-cycle.csv"), text, &terrain)
         .map(|_| ())
         .map_err(|e| e.to_string())
 }
