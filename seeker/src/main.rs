@@ -340,9 +340,10 @@ struct StatusArgs {
     db: Option<String>,
     /// A running seeker's gRPC address [default: http://127.0.0.1:50051
     /// when neither --space nor --db is given, https://localhost:50051
-    /// with --tls-ca].
-    #[arg(long)]
-    seeker: Option<String>,
+    /// with --tls-ca]. Several (comma-separated or repeated), as given to
+    /// workers: the run's owner among them is asked, and named.
+    #[arg(long, value_name = "URL", value_delimiter = ',')]
+    seeker: Vec<String>,
     /// A file holding the token the seeker requires (else SEEKER_TOKEN).
     #[arg(long)]
     token_file: Option<PathBuf>,
@@ -592,7 +593,10 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
             if (a.space.is_some() || a.db.is_some()) && a.tls.tls_ca.is_some() {
                 anyhow::bail!("--tls-ca is for a seeker: give it with --seeker https://...");
             }
-            let source = match (a.space, a.db, a.seeker) {
+            if a.seeker.len() > 1 {
+                return owner_status(&a.seeker, a.token_file.as_deref(), &a.tls, a.json);
+            }
+            let source = match (a.space, a.db, a.seeker.into_iter().next()) {
                 (Some(p), _, _) => RunSource::Space(p),
                 (None, Some(url), _) => RunSource::Db(url),
                 (None, None, seeker) => RunSource::Seeker {
@@ -733,6 +737,39 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 out(&format!("{}\n", report.to_text()))?;
             }
         }
+    }
+    Ok(Ended::Done)
+}
+
+/// `seeker status` with several seekers: asks the run's owner among them
+/// (`seeker::owner_status`) and names it, in text or in the JSON object's
+/// `asked` and `passed_over`.
+fn owner_status(
+    urls: &[String],
+    token_file: Option<&std::path::Path>,
+    tls: &ClientTlsArgs,
+    json: bool,
+) -> anyhow::Result<Ended> {
+    let token = load_token(token_file)?;
+    let tls = tls.load()?;
+    let found = runtime()?.block_on(seeker::owner_status::status(urls, token.as_deref(), &tls))?;
+    if json {
+        let mut value: serde_json::Value =
+            serde_json::from_str(&seeker::coordinator::client::status_json(&found.status))?;
+        value["asked"] = serde_json::Value::from(found.asked.clone());
+        value["passed_over"] = found
+            .passed_over
+            .iter()
+            .map(|(url, why)| serde_json::json!({ "seeker": url, "why": why }))
+            .collect();
+        out(&format!("{value}\n"))?;
+    } else {
+        out(&seeker::owner_status::asked_line(&found))?;
+        out(&seeker::coordinator::client::render_status(
+            &found.status,
+            seeker::coordinator::now_ms(),
+            true,
+        ))?;
     }
     Ok(Ended::Done)
 }

@@ -17,8 +17,10 @@
 //! releases it when it exits. A second start on the same run is refused,
 //! naming the owner, unless it is a standby (`--standby`): that one serves
 //! its port as NOT_SERVING until the owner's lease lapses, then takes the
-//! run over and resumes it as a restart would. A start that finds its run
-//! taken over stops.
+//! run over and resumes it as a restart would. With `--http` a standby
+//! serves the viewer meanwhile, read from the database and marked as a
+//! standby's (`standby_view.rs`), and hands its socket to the owner's
+//! viewer at the takeover. A start that finds its run taken over stops.
 
 use std::collections::BTreeSet;
 use std::net::SocketAddr;
@@ -463,24 +465,42 @@ pub async fn start(
         return Err(RunError::OtherRun(db.clone()));
     }
     let claim = OwnerClaim::of_this_process(cfg.listen.to_string());
-    let (fence, standby_listener) =
-        match claim_run(cfg, &store, &claim, &db, &serve_options, &mut shutdown).await? {
-            Claim::Owner { fence, listener } => (fence, listener),
-            Claim::Stopped => {
-                let counts = store.counts().await?;
-                return Ok(RunSummary {
-                    db,
-                    finished: false,
-                    total: counts.total(),
-                    done: counts.done,
-                    rejected: counts.rejected,
-                    failed: counts.failed,
-                    survivors: store.survivor_count().await?,
-                    elapsed: started.elapsed(),
-                    cancelled: false,
-                });
-            }
-        };
+    let view = StandbyView {
+        store: &store,
+        space: &space,
+        token: token.clone(),
+    };
+    let (fence, standby_listener, standby_viewer) = match claim_run(
+        cfg,
+        &store,
+        &claim,
+        &db,
+        &serve_options,
+        &view,
+        &mut shutdown,
+    )
+    .await?
+    {
+        Claim::Owner {
+            fence,
+            listener,
+            viewer,
+        } => (fence, listener, viewer),
+        Claim::Stopped => {
+            let counts = store.counts().await?;
+            return Ok(RunSummary {
+                db,
+                finished: false,
+                total: counts.total(),
+                done: counts.done,
+                rejected: counts.rejected,
+                failed: counts.failed,
+                survivors: store.survivor_count().await?,
+                elapsed: started.elapsed(),
+                cancelled: false,
+            });
+        }
+    };
     let (renewal, mut lost) = keep_ownership(store.clone(), fence.clone(), cfg.owner_lease);
     let info = match store.run_info().await? {
         Some(info)
@@ -553,15 +573,19 @@ pub async fn start(
     ));
     let viewer = match cfg.http {
         Some(http) => {
-            let listener = TcpListener::bind(http)
-                .await
-                .map_err(|error| RunError::Listen { addr: http, error })?;
+            let listener = match standby_viewer {
+                Some(listener) => listener,
+                None => TcpListener::bind(http)
+                    .await
+                    .map_err(|error| RunError::Listen { addr: http, error })?,
+            };
             let at = listener
                 .local_addr()
                 .map_err(|error| RunError::Listen { addr: http, error })?;
             let source = crate::view_source::StoreSource::new(store.clone(), &space);
             let app = crate::viewer::router(source, token.clone())
-                .merge(metrics_route(Arc::clone(&core)));
+                .merge(metrics_route(Arc::clone(&core)))
+                .merge(crate::standby_view::role_route(None));
             let shutdown = stopped(stop_rx.clone());
             let task = tokio::spawn(async move {
                 axum::serve(listener, app)
@@ -761,10 +785,11 @@ pub async fn start(
 /// How a start came out of claiming its run.
 enum Claim {
     /// It owns the run under `fence`; a standby also hands over the socket
-    /// it has been serving, so that the port never closes.
+    /// it has been serving, so that the port never closes, and its viewer's.
     Owner {
         fence: Fence,
         listener: Option<TcpListener>,
+        viewer: Option<TcpListener>,
     },
     /// It was stopped while it waited as a standby.
     Stopped,
@@ -791,6 +816,22 @@ struct Standby {
     refusal: crate::coordinator::standby::Refusal,
     stop: tokio::sync::watch::Sender<bool>,
     task: tokio::task::JoinHandle<Result<(), crate::coordinator::ServeError>>,
+    /// Where the owner serves, for the viewer's mark.
+    owner: crate::standby_view::OwnerAddress,
+    /// With `--http`, the viewer's socket and the task serving the
+    /// standby's viewer on a copy of it (`standby_view.rs`).
+    viewer: Option<(
+        std::net::TcpListener,
+        tokio::task::JoinHandle<std::io::Result<()>>,
+    )>,
+}
+
+/// What a standby's viewer reads: the run's store and space, and the token
+/// the viewer asks for.
+struct StandbyView<'a> {
+    store: &'a AnyStore,
+    space: &'a Space,
+    token: Option<String>,
 }
 
 impl Standby {
@@ -802,6 +843,7 @@ impl Standby {
         cfg: &StartConfig,
         options: &crate::coordinator::ServeOptions,
         owner_address: &str,
+        view: &StandbyView<'_>,
     ) -> Result<Self, RunError> {
         let listen_error = |error| RunError::Listen {
             addr: cfg.listen,
@@ -818,6 +860,35 @@ impl Standby {
             crate::coordinator::standby::refusal_text(owner_address),
         ));
         let (stop, mut stop_rx) = tokio::sync::watch::channel(false);
+        let owner = Arc::new(std::sync::RwLock::new(owner_address.to_string()));
+        let viewer = match cfg.http {
+            Some(http) => {
+                let http_error = |error| RunError::Listen { addr: http, error };
+                let socket = TcpListener::bind(http)
+                    .await
+                    .map_err(http_error)?
+                    .into_std()
+                    .map_err(http_error)?;
+                let serving = TcpListener::from_std(socket.try_clone().map_err(http_error)?)
+                    .map_err(http_error)?;
+                let source = crate::standby_view::StandbySource::new(
+                    crate::view_source::StoreSource::new(view.store.clone(), view.space),
+                    Arc::clone(&owner),
+                );
+                let app = crate::viewer::router(source, view.token.clone())
+                    .merge(crate::standby_view::role_route(Some(Arc::clone(&owner))));
+                let mut viewer_stop = stop.subscribe();
+                let task = tokio::spawn(async move {
+                    axum::serve(serving, app)
+                        .with_graceful_shutdown(async move {
+                            let _ = viewer_stop.wait_for(|s| *s).await;
+                        })
+                        .await
+                });
+                Some((socket, task))
+            }
+            None => None,
+        };
         let task = tokio::spawn(crate::coordinator::standby::serve_standby(
             serving,
             options.clone(),
@@ -832,12 +903,17 @@ impl Standby {
             refusal,
             stop,
             task,
+            owner,
+            viewer,
         })
     }
 
-    /// Stops the standby's server and returns the socket for the
-    /// coordinator's.
-    async fn hand_over(self, addr: SocketAddr) -> Result<TcpListener, RunError> {
+    /// Stops the standby's servers and returns the sockets for the
+    /// coordinator's and the owner's viewer.
+    async fn hand_over(
+        self,
+        addr: SocketAddr,
+    ) -> Result<(TcpListener, Option<TcpListener>), RunError> {
         let _ = self.stop.send(true);
         let mut task = self.task;
         if tokio::time::timeout(STANDBY_CLOSE, &mut task)
@@ -846,10 +922,33 @@ impl Standby {
         {
             task.abort();
         }
-        self.socket
+        let viewer = match self.viewer {
+            Some((socket, mut task)) => {
+                // A page polling the viewer holds no request for long; one
+                // that is still open past the wait is dropped, and the page
+                // asks again of the owner's viewer on the same socket.
+                if tokio::time::timeout(STANDBY_CLOSE, &mut task)
+                    .await
+                    .is_err()
+                {
+                    task.abort();
+                }
+                let at = socket.local_addr().unwrap_or(addr);
+                Some(
+                    socket
+                        .set_nonblocking(true)
+                        .and_then(|()| TcpListener::from_std(socket))
+                        .map_err(|error| RunError::Listen { addr: at, error })?,
+                )
+            }
+            None => None,
+        };
+        let grpc = self
+            .socket
             .set_nonblocking(true)
             .and_then(|()| TcpListener::from_std(self.socket))
-            .map_err(|error| RunError::Listen { addr, error })
+            .map_err(|error| RunError::Listen { addr, error })?;
+        Ok((grpc, viewer))
     }
 }
 
@@ -864,6 +963,7 @@ async fn claim_run(
     claim: &OwnerClaim,
     db: &str,
     options: &crate::coordinator::ServeOptions,
+    view: &StandbyView<'_>,
     shutdown: &mut (impl std::future::Future<Output = ()> + Unpin),
 ) -> Result<Claim, RunError> {
     let lease_ms = ms(cfg.owner_lease);
@@ -917,10 +1017,11 @@ async fn claim_run(
             });
         }
         match &standby {
-            None => standby = Some(Standby::start(cfg, options, &owner.claim.address).await?),
+            None => standby = Some(Standby::start(cfg, options, &owner.claim.address, view).await?),
             Some(s) => {
                 *s.refusal.write().unwrap_or_else(|e| e.into_inner()) =
                     crate::coordinator::standby::refusal_text(&owner.claim.address);
+                *s.owner.write().unwrap_or_else(|e| e.into_inner()) = owner.claim.address.clone();
             }
         }
         if waited_for
@@ -960,11 +1061,18 @@ async fn claim_run(
             ),
         );
     }
-    let listener = match standby {
-        Some(s) => Some(s.hand_over(cfg.listen).await?),
-        None => None,
+    let (listener, viewer) = match standby {
+        Some(s) => {
+            let (grpc, viewer) = s.hand_over(cfg.listen).await?;
+            (Some(grpc), viewer)
+        }
+        None => (None, None),
     };
-    Ok(Claim::Owner { fence, listener })
+    Ok(Claim::Owner {
+        fence,
+        listener,
+        viewer,
+    })
 }
 
 /// Renews the run's ownership `RENEWALS_PER_LEASE` times per lease until

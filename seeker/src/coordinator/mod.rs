@@ -47,6 +47,7 @@
 pub mod auth;
 pub mod client;
 pub mod error;
+mod expiry;
 mod idle;
 pub mod pages;
 mod quarantine;
@@ -731,12 +732,10 @@ impl<S: Store> Coordinator<S> {
         }
     }
 
-    /// Returns expired leases to the queue (or fails jobs out of attempts).
+    /// Returns expired leases to the queue (or fails jobs out of attempts),
+    /// charging attempts by the rule of failures (`expiry.rs`).
     pub async fn sweep(&self) -> Result<ExpireOutcome, StoreError> {
-        let outcome = self
-            .store
-            .expire_leases(now_ms(), self.config.max_attempts)
-            .await?;
+        let outcome = self.expire_by_rule(now_ms()).await?;
         self.lease_expiries_total
             .fetch_add(outcome.requeued + outcome.failed, Ordering::Relaxed);
         self.retries_total

@@ -10,11 +10,14 @@
 //! Lease semantics, the same in both backends:
 //! - `lease` moves up to `max` *pending* jobs, lowest id first, to `leased`
 //!   under one new lease id with expiry `now + ttl`.
-//! - `expire_leases` (the coordinator's sweeper) moves every leased job whose
-//!   expiry has passed back to `pending`, counting the lost lease as a failed
-//!   attempt, or to `failed` once the attempts are used up. An expired lease is
-//!   counted as an attempt because a candidate that crashes or hangs its worker
-//!   every time must not circulate for ever.
+//! - `expire_leases` moves every leased job whose expiry has passed back to
+//!   `pending`, counting the lost lease as a failed attempt, or to `failed`
+//!   once the attempts are used up. An expired lease is counted as an attempt
+//!   because a candidate that crashes or hangs its worker every time must not
+//!   circulate for ever. The coordinator's sweeper settles them through
+//!   [`Expiry`] instead, charging only by the rule of failures (a lease lost
+//!   by a worker that failed the job before, while another present worker
+//!   has not, or by a quarantined worker, is not charged).
 //! - A completion, failure report or heartbeat is honoured while the job is
 //!   still `leased` under the quoted lease id, *even if the expiry has passed
 //!   but the sweeper has not yet run*: nobody else holds the job then, so
@@ -23,6 +26,7 @@
 //!   nothing. A result is recorded at most once per job: a job leaves `leased`
 //!   only once per lease, and the results table is unique on the job id.
 
+mod expiry;
 mod isolation;
 pub mod owner;
 mod paging;
@@ -31,6 +35,7 @@ mod sqlite;
 
 use std::future::Future;
 
+pub use expiry::{ExpiredLease, Expiry, ExpiryDecision};
 pub use isolation::{Isolation, QuarantinedWorker, present_workers};
 pub use owner::{Acquired, Fence, Owner, OwnerClaim, Ownership};
 pub use paging::Paging;
@@ -375,8 +380,8 @@ pub struct FailedJob {
 
 /// The run's database. Every method is atomic: it either happens whole or
 /// changes nothing. Worker isolation's part is in [`Isolation`], paged
-/// reads in [`Paging`].
-pub trait Store: Isolation + Paging + Send + Sync + 'static {
+/// reads in [`Paging`], the expiry rule's in [`Expiry`].
+pub trait Store: Isolation + Paging + Expiry + Send + Sync + 'static {
     /// Stores the run's description if the database holds no run yet, and
     /// returns the stored run. A database holding a run with another
     /// `space_digest` is refused with `RunMismatch`.
