@@ -466,7 +466,7 @@ pub async fn start(
     }
     let claim = OwnerClaim::of_this_process(cfg.listen.to_string());
     let view = StandbyView {
-        store: &store,
+        db: &db,
         space: &space,
         token: token.clone(),
     };
@@ -826,10 +826,10 @@ struct Standby {
     )>,
 }
 
-/// What a standby's viewer reads: the run's store and space, and the token
-/// the viewer asks for.
+/// What a standby's viewer reads: the run's database and space, and the
+/// token the viewer asks for.
 struct StandbyView<'a> {
-    store: &'a AnyStore,
+    db: &'a str,
     space: &'a Space,
     token: Option<String>,
 }
@@ -871,8 +871,13 @@ impl Standby {
                     .map_err(http_error)?;
                 let serving = TcpListener::from_std(socket.try_clone().map_err(http_error)?)
                     .map_err(http_error)?;
+                // A store of its own: the standby's single SQLite connection
+                // may be waiting out the busy timeout on a locked database
+                // (an owner stalled inside a write), while WAL readers on
+                // another connection are not held up.
+                let store = AnyStore::open_existing(view.db).await?;
                 let source = crate::standby_view::StandbySource::new(
-                    crate::view_source::StoreSource::new(view.store.clone(), view.space),
+                    crate::view_source::StoreSource::new(store, view.space),
                     Arc::clone(&owner),
                 );
                 let app = crate::viewer::router(source, view.token.clone())
@@ -970,8 +975,31 @@ async fn claim_run(
     let poll = (cfg.owner_lease / 10).clamp(Duration::from_millis(100), Duration::from_secs(1));
     let mut standby: Option<Standby> = None;
     let mut waited_for: Option<crate::store::Owner> = None;
+    let mut said_locked = false;
     let fence = loop {
         let now = crate::coordinator::now_ms();
+        // A waiting standby reads the owner row, which takes no write lock,
+        // and tries to take the run (a write) only once the lease it waits
+        // for has lapsed: on SQLite an owner stalled inside a write then
+        // holds up the takeover, which must wait for it, and nothing else.
+        if let (Some(_), Some(waited)) = (&standby, &waited_for)
+            && let Ok(Some(owner)) = store.owner().await
+            && owner.fence() == waited.fence()
+            && !owner.lapsed(now)
+            && !owner.process_gone()
+        {
+            let lapse = Duration::from_millis(u64::try_from(owner.expires_ms - now).unwrap_or(0));
+            waited_for = Some(owner);
+            tokio::select! {
+                _ = tokio::time::sleep(poll.min(lapse + Duration::from_millis(20))) => continue,
+                _ = &mut *shutdown => {
+                    if let Some(s) = standby {
+                        let _ = s.hand_over(cfg.listen).await;
+                    }
+                    return Ok(Claim::Stopped);
+                }
+            }
+        }
         let mut owner = match store.acquire_ownership(claim, now, lease_ms, None).await {
             Ok(Acquired::Owned(fence)) => break fence,
             Ok(Acquired::Held(owner)) => owner,
@@ -980,6 +1008,22 @@ async fn claim_run(
             // waiting anyway.
             Err(e) if standby.is_some() => {
                 tracing::warn!(error = %e, "the standby could not read the run's owner; trying again");
+                // Past the lease, a database that stays locked is most
+                // likely an owner stalled inside a write (SQLite): say so
+                // once, since only that owner going on or dying ends it.
+                if let Some(w) = waited_for.as_ref().filter(|w| w.lapsed(now))
+                    && !said_locked
+                {
+                    said_locked = true;
+                    announce(
+                        cfg.progress,
+                        &format!(
+                            "standby: the run is owned by {}, but its database cannot be written ({e}): \
+                             if that owner is stalled inside a write (SQLite), the run is taken over when it goes on or dies",
+                            w.describe(now)
+                        ),
+                    );
+                }
                 tokio::select! {
                     _ = tokio::time::sleep(poll) => continue,
                     _ = &mut *shutdown => {

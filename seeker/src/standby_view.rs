@@ -2,7 +2,10 @@
 //! for the run's owner to go, it serves the viewer on ADDR all the same,
 //! read from the run's database (the survivors the owner has persisted,
 //! the funnel of the job table), so that a browser pointed at either seeker
-//! sees the run. It writes nothing: the viewer only reads. Its page and
+//! sees the run. It writes nothing: the viewer only reads, through a
+//! store of its own, so that on SQLite it goes on reading while the
+//! standby's one connection waits out a write lock that a stalled owner
+//! holds. Its page and
 //! `/api/meta` say it is a standby and where the owner serves (the run's
 //! name carries the mark, which the page shows as its title), and
 //! `/api/role` answers `{"role": "standby", "owner": ADDR}`. When the
