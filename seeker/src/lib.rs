@@ -6,7 +6,9 @@
 
 pub mod cycle_cmd;
 pub mod filter_cmd;
+pub mod owner_status;
 pub mod results;
 pub mod retry;
 pub mod run;
+pub mod standby_view;
 pub mod terrain_cmd;
