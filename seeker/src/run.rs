@@ -20,7 +20,7 @@
 //! run over and resumes it as a restart would. A start that finds its run
 //! taken over stops.
 
-use std::collections::BTreeSet;
+use std::future::Future;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -28,19 +28,23 @@ use std::time::{Duration, Instant};
 
 use tokio::net::TcpListener;
 
-use seeker_client::worker::{WorkerOptions, run_worker};
-use seeker_coordinator::{
-    Admit, Archive, Coordinator, CoordinatorConfig, SeekerError, SurvivorChange,
-};
-use seeker_model::evaluate::SetupError;
-use seeker_model::job::{Design, Evaluate, Metrics};
-use seeker_model::space::{Sense, Space, SpaceError};
+use seeker_client::worker::{WorkerError, WorkerOptions, WorkerSummary, run_worker};
+use seeker_coordinator::{Coordinator, CoordinatorConfig, SeekerError};
+use seeker_model::evaluate::{Evaluator, SetupError};
+use seeker_model::job::{Design, Evaluate};
+use seeker_model::space::{Space, SpaceError};
 use seeker_model::spec::{
     RunSpec, SpaceEval, SpecError, default_db, legacy_digest, result_metric_names,
 };
-use seeker_store::{
-    Acquired, AnyStore, Fence, OwnerClaim, Ownership, RunMeta, Store, StoreError, Verdict,
-};
+use seeker_store::{AnyStore, OwnerClaim, Ownership, RunInfo, RunMeta, Store, StoreError};
+
+mod archive;
+mod ownership;
+mod progress;
+
+use archive::{SpaceAdmit, SpaceArchive, rebuild_archive, reconcile_survivors};
+use ownership::{Claim, claim_run, keep_ownership};
+use progress::{Rate, report_progress};
 
 /// How long a finished run keeps serving before it exits: a few of the
 /// workers' polling intervals.
@@ -53,14 +57,6 @@ const ENUMERATION_CHUNK: usize = 10_000;
 /// database moment, short enough that a standby takes a dead owner's run
 /// over within about this long.
 pub const DEFAULT_OWNER_LEASE: Duration = Duration::from_secs(10);
-
-/// How many renewals the owner makes per lease: a renewal every 2.5 s of a
-/// 10 s lease, so that three can fail in a row before the lease lapses.
-const RENEWALS_PER_LEASE: u32 = 4;
-
-/// How long the standby server may take to close its connections when the
-/// standby takes over; past it they are dropped.
-const STANDBY_CLOSE: Duration = Duration::from_secs(2);
 
 /// Why a run could not start or finish.
 #[derive(Debug, thiserror::Error)]
@@ -144,77 +140,6 @@ impl From<SpecError> for RunError {
             SpecError::Space(e) => RunError::Space(e),
             SpecError::Setup(e) => RunError::Setup(e),
             e @ SpecError::Unreadable { .. } => RunError::Spec(e),
-        }
-    }
-}
-
-/// The space's constraints as the coordinator's verdict.
-struct SpaceAdmit(Vec<seeker_filter::Constraint>);
-
-impl Admit for SpaceAdmit {
-    fn verdict(&self, metrics: &Metrics) -> Verdict {
-        let ok = self
-            .0
-            .iter()
-            .all(|c| metrics.get(&c.metric).is_some_and(|v| c.holds(*v)));
-        if ok { Verdict::Done } else { Verdict::Rejected }
-    }
-}
-
-/// The space's criteria over seeker-filter's incremental archive.
-struct SpaceArchive {
-    archive: seeker_filter::Archive,
-    metrics: Vec<String>,
-}
-
-impl SpaceArchive {
-    fn new(space: &Space) -> Result<Self, RunError> {
-        let criteria = space
-            .criteria
-            .iter()
-            .map(|c| match c.sense {
-                Sense::Minimize => seeker_filter::Criterion::minimize(&c.metric),
-                Sense::Maximize => seeker_filter::Criterion::maximize(&c.metric),
-            })
-            .collect();
-        let criteria = seeker_filter::Criteria::new(criteria)
-            .map_err(|e| RunError::Criteria(format!("{}: {e}", space.path.display())))?;
-        Ok(Self {
-            archive: seeker_filter::Archive::new(criteria),
-            metrics: space.criteria.iter().map(|c| c.metric.clone()).collect(),
-        })
-    }
-}
-
-impl Archive for SpaceArchive {
-    fn offer(&mut self, batch: &[(u64, Metrics)]) -> SurvivorChange {
-        let mut entered = BTreeSet::new();
-        let mut left = BTreeSet::new();
-        for (id, m) in batch {
-            // The coordinator has checked that every result carries the
-            // space's metrics and that they are finite.
-            let objectives: Option<Vec<f64>> =
-                self.metrics.iter().map(|n| m.get(n).copied()).collect();
-            let Some(objectives) = objectives else {
-                continue;
-            };
-            let Ok(ins) = self.archive.insert(*id, &objectives) else {
-                continue;
-            };
-            if ins.accepted {
-                entered.insert(*id);
-            }
-            for e in ins.evicted {
-                // A candidate that entered and left within this batch was
-                // never persisted.
-                if !entered.remove(&e) {
-                    left.insert(e);
-                }
-            }
-        }
-        SurvivorChange {
-            insert: entered.into_iter().collect(),
-            delete: left.into_iter().collect(),
         }
     }
 }
@@ -315,10 +240,87 @@ pub fn check_exposure(cfg: &StartConfig, has_token: bool) -> Result<(), RunError
 /// out the pause and a new `start` on the same database picks up the run.
 pub async fn start(
     cfg: &StartConfig,
-    shutdown: impl std::future::Future<Output = ()>,
+    shutdown: impl Future<Output = ()>,
 ) -> Result<RunSummary, RunError> {
     let started = Instant::now();
     tokio::pin!(shutdown);
+    let Prepared {
+        space,
+        evaluator,
+        meta,
+        token,
+        serve_options,
+    } = prepare(cfg)?;
+    let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
+    let store = AnyStore::open(&db).await?;
+    let (fence, standby_listener) =
+        match claim(cfg, &store, &db, &meta, &serve_options, &mut shutdown).await? {
+            Claim::Owner { fence, listener } => (fence, listener),
+            Claim::Stopped => return stopped_waiting(&store, db, started).await,
+        };
+    let (renewal, lost) = keep_ownership(store.clone(), fence.clone(), cfg.owner_lease);
+    let info = init_run(&store, &meta, &db).await?;
+    // A space of one chunk takes a moment to write, and is whole in the
+    // table before the port opens, so that its first status shows it all;
+    // a bigger one is enumerated in the background once the port is open.
+    let enumerate_later = !info.enumeration_complete && space.size() > ENUMERATION_CHUNK as u64;
+    let core = coordinator(cfg, &store, &space, &info, enumerate_later).await?;
+    let serve_options = seeker_coordinator::ServeOptions {
+        token: token.clone(),
+        ..serve_options
+    };
+    let mut running = serve(cfg, standby_listener, core, &space, serve_options, lost).await?;
+    announce_start(cfg, &space, &db, &running);
+    if enumerate_later {
+        running.enumeration = Some(spawn_enumeration(&running.core, &space));
+    }
+    running.start_local_workers(cfg, evaluator, token);
+
+    // The rate counts only what this start settles: after a resume, the
+    // jobs settled before it were not done in this process's time.
+    let rate = Rate::new(&running.core.store().counts().await?);
+    let ending = running.wait(cfg.progress, &rate, &mut shutdown).await?;
+    let core = running.finish(cfg.progress, ending).await?;
+    let counts = core.store().counts().await?;
+    if cfg.progress != Progress::Off {
+        let survivors = core.store().survivor_count().await.unwrap_or(0);
+        report_progress(cfg.progress, &counts, survivors, &rate);
+        if cfg.progress == Progress::Line {
+            eprintln!();
+        }
+    }
+    // Released on a clean exit, so that the next start need not wait for
+    // the lease to lapse.
+    renewal.abort();
+    if let Err(e) = store.release_ownership(&fence).await {
+        tracing::warn!(error = %e, "could not release the run's ownership; its lease lapses by itself");
+    }
+    Ok(RunSummary {
+        db,
+        finished: ending == Ending::Finished,
+        cancelled: ending == Ending::Cancelled,
+        total: counts.total(),
+        done: counts.done,
+        rejected: counts.rejected,
+        failed: counts.failed,
+        survivors: core.store().survivor_count().await?,
+        elapsed: started.elapsed(),
+    })
+}
+
+/// What the checks of a start make ready before the job table is opened.
+struct Prepared {
+    space: Space,
+    evaluator: Evaluator,
+    meta: RunMeta,
+    token: Option<String>,
+    serve_options: seeker_coordinator::ServeOptions,
+}
+
+/// Checks `cfg` and reads the space before anything is written: the
+/// lease limits, TLS beside local workers, the TLS files, the token
+/// against the addresses served, then the space and its size.
+fn prepare(cfg: &StartConfig) -> Result<Prepared, RunError> {
     if cfg.lease_ttl < Duration::from_secs(1) || cfg.lease_ttl > Duration::from_secs(3600) {
         return Err(RunError::LeaseTtl(cfg.lease_ttl));
     }
@@ -350,62 +352,94 @@ pub async fn start(
         });
     }
     let spec_json = serde_json::to_string(&spec).map_err(|e| RunError::Encode(e.to_string()))?;
-    let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
-    let store = AnyStore::open(&db).await?;
     let meta = RunMeta {
         space_digest: spec.digest(),
         spec: spec_json,
         tests: space.tests.iter().map(|t| t.name.clone()).collect(),
         metric_names: result_metric_names(&space),
     };
-    // Another run's database is refused before its owner row is touched.
-    if let Some(info) = store.run_info().await?
-        && info.meta.space_digest != meta.space_digest
-        && info.meta.space_digest != legacy_digest(&meta.spec)
-    {
-        return Err(RunError::OtherRun(db.clone()));
-    }
-    let claim = OwnerClaim::of_this_process(cfg.listen.to_string());
-    let (fence, standby_listener) =
-        match claim_run(cfg, &store, &claim, &db, &serve_options, &mut shutdown).await? {
-            Claim::Owner { fence, listener } => (fence, listener),
-            Claim::Stopped => {
-                let counts = store.counts().await?;
-                return Ok(RunSummary {
-                    db,
-                    finished: false,
-                    total: counts.total(),
-                    done: counts.done,
-                    rejected: counts.rejected,
-                    failed: counts.failed,
-                    survivors: store.survivor_count().await?,
-                    elapsed: started.elapsed(),
-                    cancelled: false,
-                });
-            }
-        };
-    let (renewal, mut lost) = keep_ownership(store.clone(), fence.clone(), cfg.owner_lease);
-    let info = match store.run_info().await? {
-        Some(info)
-            if info.meta.space_digest != meta.space_digest
-                && info.meta.space_digest != legacy_digest(&meta.spec) =>
-        {
-            return Err(RunError::OtherRun(db.clone()));
-        }
-        Some(info) => info,
-        None => store.init_run(&meta, seeker_coordinator::now_ms()).await?,
-    };
-    // A space of one chunk takes a moment to write, and is whole in the
-    // table before the port opens, so that its first status shows it all;
-    // a bigger one is enumerated in the background once the port is open.
-    let enumerate_later = !info.enumeration_complete && space.size() > ENUMERATION_CHUNK as u64;
-    if !info.enumeration_complete && !enumerate_later {
-        enumerate(&store, &space).await?;
-    }
+    Ok(Prepared {
+        space,
+        evaluator,
+        meta,
+        token,
+        serve_options,
+    })
+}
 
-    let mut archive = SpaceArchive::new(&space)?;
-    rebuild_archive(&store, &mut archive).await?;
-    reconcile_survivors(&store, &archive).await?;
+/// Whether the database holds a run of another space than `meta`'s (or of
+/// the same space under the digest of an older seeker).
+fn is_other_run(info: &RunInfo, meta: &RunMeta) -> bool {
+    info.meta.space_digest != meta.space_digest
+        && info.meta.space_digest != legacy_digest(&meta.spec)
+}
+
+/// Claims the run in `store` for this process, refusing another run's
+/// database before its owner row is touched.
+async fn claim(
+    cfg: &StartConfig,
+    store: &AnyStore,
+    db: &str,
+    meta: &RunMeta,
+    serve_options: &seeker_coordinator::ServeOptions,
+    shutdown: &mut (impl Future<Output = ()> + Unpin),
+) -> Result<Claim, RunError> {
+    if let Some(info) = store.run_info().await?
+        && is_other_run(&info, meta)
+    {
+        return Err(RunError::OtherRun(db.to_string()));
+    }
+    let owner = OwnerClaim::of_this_process(cfg.listen.to_string());
+    claim_run(cfg, store, &owner, db, serve_options, shutdown).await
+}
+
+/// The summary of a standby stopped before it took the run over.
+async fn stopped_waiting(
+    store: &AnyStore,
+    db: String,
+    started: Instant,
+) -> Result<RunSummary, RunError> {
+    let counts = store.counts().await?;
+    Ok(RunSummary {
+        db,
+        finished: false,
+        total: counts.total(),
+        done: counts.done,
+        rejected: counts.rejected,
+        failed: counts.failed,
+        survivors: store.survivor_count().await?,
+        elapsed: started.elapsed(),
+        cancelled: false,
+    })
+}
+
+/// The run's record in the job table, written on the first start; checked
+/// again once owned, since another start may have written it meanwhile.
+async fn init_run(store: &AnyStore, meta: &RunMeta, db: &str) -> Result<RunInfo, RunError> {
+    match store.run_info().await? {
+        Some(info) if is_other_run(&info, meta) => Err(RunError::OtherRun(db.to_string())),
+        Some(info) => Ok(info),
+        None => Ok(store.init_run(meta, seeker_coordinator::now_ms()).await?),
+    }
+}
+
+/// The coordinator of the run: the space's verdict and its archive rebuilt
+/// from the stored results, over a job table that holds the whole space
+/// unless `enumerate_later`.
+async fn coordinator(
+    cfg: &StartConfig,
+    store: &AnyStore,
+    space: &Space,
+    info: &RunInfo,
+    enumerate_later: bool,
+) -> Result<Arc<Coordinator<AnyStore>>, RunError> {
+    let enumerate_now = !info.enumeration_complete && !enumerate_later;
+    if enumerate_now {
+        enumerate(store, space).await?;
+    }
+    let mut archive = SpaceArchive::new(space)?;
+    rebuild_archive(store, &mut archive).await?;
+    reconcile_survivors(store, &archive).await?;
     // Expired leases are swept at least twice per TTL, so a lost worker's
     // jobs wait at most one and a half TTLs before going back to the queue.
     let defaults = CoordinatorConfig::default();
@@ -419,64 +453,148 @@ pub async fn start(
         .with_admit(SpaceAdmit(space.constraints.clone()))
         .with_archive(archive);
     core.set_candidates(space.size());
-    if !info.enumeration_complete && !enumerate_later {
+    if enumerate_now {
         core.mark_enumeration_complete().await?;
     }
-    let core = Arc::new(core);
+    Ok(Arc::new(core))
+}
 
-    let listener = match standby_listener {
-        Some(listener) => listener,
-        None => TcpListener::bind(cfg.listen)
-            .await
-            .map_err(|error| RunError::Listen {
-                addr: cfg.listen,
-                error,
-            })?,
-    };
-    let addr = listener.local_addr().map_err(|error| RunError::Listen {
+/// The stop signals of a run. The local workers stop first and the servers
+/// after them, so that the results of the jobs the workers hold still have
+/// a seeker to go to.
+struct Stops {
+    servers: tokio::sync::watch::Sender<bool>,
+    workers: tokio::sync::watch::Sender<bool>,
+}
+
+impl Stops {
+    fn new() -> Self {
+        Self {
+            servers: tokio::sync::watch::channel(false).0,
+            workers: tokio::sync::watch::channel(false).0,
+        }
+    }
+
+    /// Stops everything at once, for a run that cannot go on.
+    fn all(&self) {
+        self.workers.send_replace(true);
+        self.servers.send_replace(true);
+    }
+}
+
+/// A future that completes once `stop` is sent (or dropped).
+fn stopped(stop: &tokio::sync::watch::Sender<bool>) -> impl Future<Output = ()> + Send + 'static {
+    let mut rx = stop.subscribe();
+    async move {
+        let _ = rx.wait_for(|s| *s).await;
+    }
+}
+
+/// How the wait for the run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Ending {
+    /// Every job is settled.
+    Finished,
+    /// A Cancel call ended the run.
+    Cancelled,
+    /// The shutdown signal stopped it; the next start resumes.
+    Stopped,
+}
+
+type ViewerTask = tokio::task::JoinHandle<std::io::Result<()>>;
+
+/// A run being served: what the wait watches and the finish stops.
+struct Running {
+    core: Arc<Coordinator<AnyStore>>,
+    /// The gRPC address workers dial.
+    addr: SocketAddr,
+    server: tokio::task::JoinHandle<Result<(), seeker_coordinator::ServeError>>,
+    /// The viewer's address and task, when it is served.
+    viewer: Option<(SocketAddr, ViewerTask)>,
+    /// The background enumeration of a big space, until it ends.
+    enumeration: Option<tokio::task::JoinHandle<Result<(), RunError>>>,
+    workers: Vec<tokio::task::JoinHandle<Result<WorkerSummary, WorkerError>>>,
+    stops: Stops,
+    /// Why this seeker lost the run, should it.
+    lost: tokio::sync::oneshot::Receiver<String>,
+}
+
+/// Opens the gRPC port (the standby's socket, if it was one) and the
+/// viewer's with `/metrics`.
+async fn serve(
+    cfg: &StartConfig,
+    standby_listener: Option<TcpListener>,
+    core: Arc<Coordinator<AnyStore>>,
+    space: &Space,
+    serve_options: seeker_coordinator::ServeOptions,
+    lost: tokio::sync::oneshot::Receiver<String>,
+) -> Result<Running, RunError> {
+    let listen_error = |error| RunError::Listen {
         addr: cfg.listen,
         error,
-    })?;
-    // The local workers stop first and the servers after them, so that the
-    // results of the jobs the workers hold still have a seeker to go to.
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let (workers_stop_tx, workers_stop_rx) = tokio::sync::watch::channel(false);
-    let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
-        let _ = rx.wait_for(|s| *s).await;
     };
-    let serve_options = seeker_coordinator::ServeOptions {
-        token: token.clone(),
-        ..serve_options
+    let listener = match standby_listener {
+        Some(listener) => listener,
+        None => TcpListener::bind(cfg.listen).await.map_err(listen_error)?,
     };
-    let mut server = tokio::spawn(seeker_coordinator::serve_with(
+    let addr = listener.local_addr().map_err(listen_error)?;
+    let stops = Stops::new();
+    let token = serve_options.token.clone();
+    let server = tokio::spawn(seeker_coordinator::serve_with(
         listener,
         Arc::clone(&core),
         serve_options,
-        stopped(stop_rx.clone()),
+        stopped(&stops.servers),
     ));
     let viewer = match cfg.http {
-        Some(http) => {
-            let listener = TcpListener::bind(http)
-                .await
-                .map_err(|error| RunError::Listen { addr: http, error })?;
-            let at = listener
-                .local_addr()
-                .map_err(|error| RunError::Listen { addr: http, error })?;
-            let source = seeker_viewer::source::StoreSource::new(store.clone(), &space);
-            let app = seeker_viewer::router(source, token.clone())
-                .merge(metrics_route(Arc::clone(&core)));
-            let shutdown = stopped(stop_rx.clone());
-            let task = tokio::spawn(async move {
-                axum::serve(listener, app)
-                    .with_graceful_shutdown(shutdown)
-                    .await
-            });
-            Some((at, task))
-        }
+        Some(http) => Some(serve_viewer(http, &core, space, token, &stops).await?),
         None => None,
     };
+    Ok(Running {
+        core,
+        addr,
+        server,
+        viewer,
+        enumeration: None,
+        workers: vec![],
+        stops,
+        lost,
+    })
+}
+
+/// Serves the viewer and `/metrics` on `http` until the servers stop.
+async fn serve_viewer(
+    http: SocketAddr,
+    core: &Arc<Coordinator<AnyStore>>,
+    space: &Space,
+    token: Option<String>,
+    stops: &Stops,
+) -> Result<(SocketAddr, ViewerTask), RunError> {
+    let listener = TcpListener::bind(http)
+        .await
+        .map_err(|error| RunError::Listen { addr: http, error })?;
+    let at = listener
+        .local_addr()
+        .map_err(|error| RunError::Listen { addr: http, error })?;
+    let source = seeker_viewer::source::StoreSource::new(core.store().clone(), space);
+    let app = seeker_viewer::router(source, token).merge(metrics_route(Arc::clone(core)));
+    let shutdown = stopped(&stops.servers);
+    let task = tokio::spawn(async move {
+        axum::serve(listener, app)
+            .with_graceful_shutdown(shutdown)
+            .await
+    });
+    Ok((at, task))
+}
+
+/// Says where the run is served, the way the start reports its progress.
+fn announce_start(cfg: &StartConfig, space: &Space, db: &str, running: &Running) {
     let scheme = if cfg.tls.is_some() { "https" } else { "http" };
-    let viewer_at = viewer.as_ref().map(|(at, _)| format!("http://{at}/"));
+    let addr = running.addr;
+    let viewer_at = running
+        .viewer
+        .as_ref()
+        .map(|(at, _)| format!("http://{at}/"));
     match cfg.progress {
         Progress::Line | Progress::Lines => {
             eprintln!("seeker: {} candidates, job table {db}", space.size());
@@ -495,424 +613,191 @@ pub async fn start(
         ),
         Progress::Off => {}
     }
+}
 
-    // A big space is enumerated once the ports are open, so that the
-    // seeker answers (and `status` shows how far it got) while it writes
-    // what may be millions of rows; workers lease the jobs as they arrive.
-    let mut enumeration = enumerate_later.then(|| {
-        let core = Arc::clone(&core);
-        let space = space.clone();
-        tokio::spawn(async move {
-            enumerate(core.store(), &space).await?;
-            core.mark_enumeration_complete().await?;
-            Ok::<(), RunError>(())
-        })
-    });
-
-    let mut workers = vec![];
-    if cfg.local_workers > 0 {
-        let eval: Arc<dyn Evaluate> = Arc::new(SpaceEval(evaluator));
-        let mut opts = WorkerOptions::new(format!("http://{addr}"), cfg.local_workers);
-        opts.token = token.clone();
-        opts.name = "local".into();
-        workers.push(tokio::spawn(run_worker(
-            opts,
-            eval,
-            stopped(workers_stop_rx.clone()),
-        )));
-    }
-
-    let mut last_print: Option<Instant> = None;
-    let every = match cfg.progress {
-        Progress::Log | Progress::Lines => Duration::from_secs(10),
-        _ => Duration::from_secs(1),
-    };
-    // The rate counts only what this start settles: after a resume, the
-    // jobs settled before it were not done in this process's time.
-    let rate = Rate::new(&core.store().counts().await?);
-    let mut finished = true;
-    let mut cancelled = false;
-    loop {
-        let counts = core.store().counts().await?;
-        if counts.all_settled() && core.is_enumeration_complete() {
-            break;
-        }
-        // A cancelled run leases nothing for good: waiting on would only
-        // keep the process alive for a run that cannot go on.
-        if core.is_cancelled() {
-            finished = false;
-            cancelled = true;
-            break;
-        }
-        if cfg.progress != Progress::Off && last_print.is_none_or(|t| t.elapsed() >= every) {
-            let survivors = core.store().survivor_count().await.unwrap_or(0);
-            report_progress(cfg.progress, &counts, survivors, &rate);
-            last_print = Some(Instant::now());
-        }
-        tokio::select! {
-            _ = tokio::time::sleep(Duration::from_millis(200)) => {}
-            _ = &mut shutdown => {
-                finished = false;
-                break;
-            }
-            // Another seeker has the run now: every write this one tries is
-            // refused, so it stops at once and leaves the run to the owner.
-            Ok(why) = &mut lost => {
-                let _ = workers_stop_tx.send(true);
-                let _ = stop_tx.send(true);
-                return Err(RunError::OwnershipLost(why));
-            }
-            done = async {
-                match enumeration.as_mut() {
-                    Some(task) => task.await,
-                    None => std::future::pending().await,
-                }
-            }, if enumeration.is_some() => {
-                enumeration = None;
-                let failure = match done {
-                    Ok(Ok(())) => None,
-                    Ok(Err(e)) => Some(e),
-                    Err(e) => Some(RunError::Enumeration(e.to_string())),
-                };
-                if let Some(e) = failure {
-                    let _ = workers_stop_tx.send(true);
-                    let _ = stop_tx.send(true);
-                    return Err(e);
-                }
-            }
-            // The server stopping by itself (it failed) leaves no way for
-            // the run to go on.
-            outcome = &mut server => {
-                let _ = workers_stop_tx.send(true);
-                let _ = stop_tx.send(true);
-                return Err(RunError::Serve(match outcome {
-                    Ok(Ok(())) => "it stopped before the run finished".into(),
-                    Ok(Err(e)) => e.to_string(),
-                    Err(e) => e.to_string(),
-                }));
-            }
-        }
-    }
-    // Keep answering for a moment, so that remote workers asking for more
-    // work hear that the run has finished and leave, instead of finding the
-    // seeker gone and waiting for it to come back. Cancelled, they hear
-    // that the run is over alike. An enumeration cut short goes on from
-    // where it was at the next start.
-    if let Some(task) = enumeration.take() {
-        task.abort();
-    }
-    if finished || cancelled {
-        tokio::time::sleep(FINISH_GRACE).await;
-    } else {
-        match cfg.progress {
-            Progress::Line => {
-                eprintln!();
-                eprintln!("seeker: stopping: the local workers return the jobs in hand");
-            }
-            Progress::Lines => {
-                eprintln!("seeker: stopping: the local workers return the jobs in hand")
-            }
-            Progress::Log | Progress::Off => {
-                tracing::info!("stopping: the local workers return the jobs in hand")
-            }
-        }
-    }
-    let _ = workers_stop_tx.send(true);
-    for w in workers {
-        match w.await {
-            Ok(Ok(_)) => {}
-            Ok(Err(e)) => tracing::warn!(error = %e, "a local worker stopped with an error"),
-            Err(e) => tracing::warn!(error = %e, "a local worker panicked"),
-        }
-    }
-    let _ = stop_tx.send(true);
-    if let Some((_, task)) = viewer {
-        let _ = task.await;
-    }
-    match server.await {
-        Ok(Ok(())) => {}
-        Ok(Err(e)) => return Err(RunError::Serve(e.to_string())),
-        Err(e) => return Err(RunError::Serve(e.to_string())),
-    }
-    let counts = core.store().counts().await?;
-    if cfg.progress != Progress::Off {
-        let survivors = core.store().survivor_count().await.unwrap_or(0);
-        report_progress(cfg.progress, &counts, survivors, &rate);
-        if cfg.progress == Progress::Line {
-            eprintln!();
-        }
-    }
-    // Released on a clean exit, so that the next start need not wait for
-    // the lease to lapse.
-    renewal.abort();
-    if let Err(e) = store.release_ownership(&fence).await {
-        tracing::warn!(error = %e, "could not release the run's ownership; its lease lapses by itself");
-    }
-    Ok(RunSummary {
-        db,
-        finished,
-        cancelled,
-        total: counts.total(),
-        done: counts.done,
-        rejected: counts.rejected,
-        failed: counts.failed,
-        survivors: core.store().survivor_count().await?,
-        elapsed: started.elapsed(),
+/// Enumerates a big space once the ports are open, so that the seeker
+/// answers (and `status` shows how far it got) while it writes what may be
+/// millions of rows; workers lease the jobs as they arrive.
+fn spawn_enumeration(
+    core: &Arc<Coordinator<AnyStore>>,
+    space: &Space,
+) -> tokio::task::JoinHandle<Result<(), RunError>> {
+    let core = Arc::clone(core);
+    let space = space.clone();
+    tokio::spawn(async move {
+        enumerate(core.store(), &space).await?;
+        core.mark_enumeration_complete().await?;
+        Ok::<(), RunError>(())
     })
 }
 
-/// How a start came out of claiming its run.
-enum Claim {
-    /// It owns the run under `fence`; a standby also hands over the socket
-    /// it has been serving, so that the port never closes.
-    Owner {
-        fence: Fence,
-        listener: Option<TcpListener>,
-    },
-    /// It was stopped while it waited as a standby.
-    Stopped,
-}
-
-/// Milliseconds of a duration, for the store's times.
-fn ms(d: Duration) -> i64 {
-    i64::try_from(d.as_millis()).unwrap_or(i64::MAX)
-}
-
-/// Says `text` the way the start reports its progress.
-fn announce(progress: Progress, text: &str) {
-    match progress {
-        Progress::Line | Progress::Lines => eprintln!("seeker: {text}"),
-        Progress::Log => tracing::info!("{text}"),
-        Progress::Off => {}
-    }
-}
-
-/// A standby's server while it waits: the socket it keeps, and how to stop
-/// the server that answers on it.
-struct Standby {
-    socket: std::net::TcpListener,
-    refusal: seeker_coordinator::standby::Refusal,
-    stop: tokio::sync::watch::Sender<bool>,
-    task: tokio::task::JoinHandle<Result<(), seeker_coordinator::ServeError>>,
-}
-
-impl Standby {
-    /// Binds `cfg.listen` and serves the standby's answers on it. The
-    /// socket is kept beside the server's copy, so that the coordinator
-    /// serves on the very same one after the takeover: no moment in which
-    /// the port is closed or could be taken by another process.
-    async fn start(
+impl Running {
+    /// Starts the local workers, which lease over gRPC like any other.
+    fn start_local_workers(
+        &mut self,
         cfg: &StartConfig,
-        options: &seeker_coordinator::ServeOptions,
-        owner_address: &str,
-    ) -> Result<Self, RunError> {
-        let listen_error = |error| RunError::Listen {
-            addr: cfg.listen,
-            error,
-        };
-        let socket = TcpListener::bind(cfg.listen)
-            .await
-            .map_err(listen_error)?
-            .into_std()
-            .map_err(listen_error)?;
-        let serving = TcpListener::from_std(socket.try_clone().map_err(listen_error)?)
-            .map_err(listen_error)?;
-        let refusal = Arc::new(std::sync::RwLock::new(
-            seeker_coordinator::standby::refusal_text(owner_address),
-        ));
-        let (stop, mut stop_rx) = tokio::sync::watch::channel(false);
-        let task = tokio::spawn(seeker_coordinator::standby::serve_standby(
-            serving,
-            options.clone(),
-            CoordinatorConfig::default().idle_timeout,
-            Arc::clone(&refusal),
-            async move {
-                let _ = stop_rx.wait_for(|s| *s).await;
-            },
-        ));
-        Ok(Self {
-            socket,
-            refusal,
-            stop,
-            task,
-        })
-    }
-
-    /// Stops the standby's server and returns the socket for the
-    /// coordinator's.
-    async fn hand_over(self, addr: SocketAddr) -> Result<TcpListener, RunError> {
-        let _ = self.stop.send(true);
-        let mut task = self.task;
-        if tokio::time::timeout(STANDBY_CLOSE, &mut task)
-            .await
-            .is_err()
-        {
-            task.abort();
-        }
-        self.socket
-            .set_nonblocking(true)
-            .and_then(|()| TcpListener::from_std(self.socket))
-            .map_err(|error| RunError::Listen { addr, error })
-    }
-}
-
-/// Takes the run's ownership for `claim`: at once if the run is free, its
-/// owner's lease has lapsed or its owner is a process of this machine that
-/// has died; else refuses, naming the owner, or as a standby serves
-/// NOT_SERVING and tries again every tenth of the lease until the run is
-/// free or `shutdown` completes.
-async fn claim_run(
-    cfg: &StartConfig,
-    store: &AnyStore,
-    claim: &OwnerClaim,
-    db: &str,
-    options: &seeker_coordinator::ServeOptions,
-    shutdown: &mut (impl std::future::Future<Output = ()> + Unpin),
-) -> Result<Claim, RunError> {
-    let lease_ms = ms(cfg.owner_lease);
-    let poll = (cfg.owner_lease / 10).clamp(Duration::from_millis(100), Duration::from_secs(1));
-    let mut standby: Option<Standby> = None;
-    let mut waited_for: Option<seeker_store::Owner> = None;
-    let fence = loop {
-        let now = seeker_coordinator::now_ms();
-        let mut owner = match store.acquire_ownership(claim, now, lease_ms, None).await {
-            Ok(Acquired::Owned(fence)) => break fence,
-            Ok(Acquired::Held(owner)) => owner,
-            // A standby outlasts a database that is briefly away or locked
-            // (on SQLite, by an owner stalled inside a write): it is
-            // waiting anyway.
-            Err(e) if standby.is_some() => {
-                tracing::warn!(error = %e, "the standby could not read the run's owner; trying again");
-                tokio::select! {
-                    _ = tokio::time::sleep(poll) => continue,
-                    _ = &mut *shutdown => {
-                        if let Some(s) = standby {
-                            let _ = s.hand_over(cfg.listen).await;
-                        }
-                        return Ok(Claim::Stopped);
-                    }
-                }
-            }
-            Err(e) => return Err(e.into()),
-        };
-        if owner.process_gone() {
-            match store
-                .acquire_ownership(claim, now, lease_ms, Some(&owner.fence()))
-                .await?
-            {
-                Acquired::Owned(fence) => {
-                    announce(
-                        cfg.progress,
-                        &format!(
-                            "took the run over from {}, whose process is gone",
-                            owner.describe(now)
-                        ),
-                    );
-                    break fence;
-                }
-                Acquired::Held(other) => owner = other,
-            }
-        }
-        if !cfg.standby {
-            return Err(RunError::Owned {
-                db: db.to_string(),
-                owner: owner.describe(now),
-            });
-        }
-        match &standby {
-            None => standby = Some(Standby::start(cfg, options, &owner.claim.address).await?),
-            Some(s) => {
-                *s.refusal.write().unwrap_or_else(|e| e.into_inner()) =
-                    seeker_coordinator::standby::refusal_text(&owner.claim.address);
-            }
-        }
-        if waited_for
-            .as_ref()
-            .is_none_or(|w| w.fence() != owner.fence())
-        {
-            announce(
-                cfg.progress,
-                &format!(
-                    "standby on {}: the run is owned by {}; taking it over when that lease lapses",
-                    cfg.listen,
-                    owner.describe(now)
-                ),
-            );
-        }
-        // Try again right after the lease would lapse, if that is sooner.
-        let lapse = Duration::from_millis(u64::try_from(owner.expires_ms - now).unwrap_or(0));
-        let wait = poll.min(lapse + Duration::from_millis(20));
-        waited_for = Some(owner);
-        tokio::select! {
-            _ = tokio::time::sleep(wait) => {}
-            _ = &mut *shutdown => {
-                if let Some(s) = standby {
-                    let _ = s.hand_over(cfg.listen).await;
-                }
-                return Ok(Claim::Stopped);
-            }
-        }
-    };
-    if let Some(previous) = &waited_for {
-        announce(
-            cfg.progress,
-            &format!(
-                "took the run over (epoch {}) from {}",
-                fence.epoch,
-                previous.describe(seeker_coordinator::now_ms())
-            ),
-        );
-    }
-    let listener = match standby {
-        Some(s) => Some(s.hand_over(cfg.listen).await?),
-        None => None,
-    };
-    Ok(Claim::Owner { fence, listener })
-}
-
-/// Renews the run's ownership `RENEWALS_PER_LEASE` times per lease until
-/// it is lost: to another seeker (the renewal finds the row taken over), or
-/// by the lease lapsing while the database cannot be reached. The receiver
-/// hears why, once.
-fn keep_ownership(
-    store: AnyStore,
-    fence: Fence,
-    lease: Duration,
-) -> (
-    tokio::task::JoinHandle<()>,
-    tokio::sync::oneshot::Receiver<String>,
-) {
-    let (tx, rx) = tokio::sync::oneshot::channel();
-    let task = tokio::spawn(async move {
-        let mut ticker = tokio::time::interval(lease / RENEWALS_PER_LEASE);
-        ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-        let mut renewed = Instant::now();
-        loop {
-            ticker.tick().await;
-            let now = seeker_coordinator::now_ms();
-            let why = match store.renew_ownership(&fence, now, ms(lease)).await {
-                Ok(true) => {
-                    renewed = Instant::now();
-                    continue;
-                }
-                Ok(false) => match store.owner().await {
-                    Ok(Some(owner)) => format!("it is now owned by {}", owner.describe(now)),
-                    _ => "another seeker has taken it over".to_string(),
-                },
-                Err(e) if renewed.elapsed() >= lease => {
-                    format!("its ownership lapsed while the database could not be reached ({e})")
-                }
-                Err(e) => {
-                    tracing::warn!(error = %e, "renewing the run's ownership failed; trying again");
-                    continue;
-                }
-            };
-            tracing::error!(reason = %why, "this seeker lost the run");
-            let _ = tx.send(why);
+        evaluator: Evaluator,
+        token: Option<String>,
+    ) {
+        if cfg.local_workers == 0 {
             return;
         }
-    });
-    (task, rx)
+        let eval: Arc<dyn Evaluate> = Arc::new(SpaceEval(evaluator));
+        let mut opts = WorkerOptions::new(format!("http://{}", self.addr), cfg.local_workers);
+        opts.token = token;
+        opts.name = "local".into();
+        self.workers.push(tokio::spawn(run_worker(
+            opts,
+            eval,
+            stopped(&self.stops.workers),
+        )));
+    }
+
+    /// Waits for every job to settle, a Cancel call or `shutdown`,
+    /// reporting progress meanwhile. Losing the run, a failed enumeration
+    /// or a stopped server stop everything and end the run with an error.
+    async fn wait(
+        &mut self,
+        progress: Progress,
+        rate: &Rate,
+        shutdown: &mut (impl Future<Output = ()> + Unpin),
+    ) -> Result<Ending, RunError> {
+        let every = match progress {
+            Progress::Log | Progress::Lines => Duration::from_secs(10),
+            _ => Duration::from_secs(1),
+        };
+        let mut last_print: Option<Instant> = None;
+        loop {
+            let counts = self.core.store().counts().await?;
+            if counts.all_settled() && self.core.is_enumeration_complete() {
+                return Ok(Ending::Finished);
+            }
+            // A cancelled run leases nothing for good: waiting on would only
+            // keep the process alive for a run that cannot go on.
+            if self.core.is_cancelled() {
+                return Ok(Ending::Cancelled);
+            }
+            if progress != Progress::Off && last_print.is_none_or(|t| t.elapsed() >= every) {
+                let survivors = self.core.store().survivor_count().await.unwrap_or(0);
+                report_progress(progress, &counts, survivors, rate);
+                last_print = Some(Instant::now());
+            }
+            tokio::select! {
+                _ = tokio::time::sleep(Duration::from_millis(200)) => {}
+                _ = &mut *shutdown => return Ok(Ending::Stopped),
+                // Another seeker has the run now: every write this one tries
+                // is refused, so it stops at once and leaves the run to the
+                // owner.
+                Ok(why) = &mut self.lost => {
+                    self.stops.all();
+                    return Err(RunError::OwnershipLost(why));
+                }
+                done = async {
+                    match self.enumeration.as_mut() {
+                        Some(task) => task.await,
+                        None => std::future::pending().await,
+                    }
+                }, if self.enumeration.is_some() => {
+                    self.enumeration = None;
+                    let failure = match done {
+                        Ok(Ok(())) => None,
+                        Ok(Err(e)) => Some(e),
+                        Err(e) => Some(RunError::Enumeration(e.to_string())),
+                    };
+                    if let Some(e) = failure {
+                        self.stops.all();
+                        return Err(e);
+                    }
+                }
+                // The server stopping by itself (it failed) leaves no way for
+                // the run to go on.
+                outcome = &mut self.server => {
+                    self.stops.all();
+                    return Err(RunError::Serve(match outcome {
+                        Ok(Ok(())) => "it stopped before the run finished".into(),
+                        Ok(Err(e)) => e.to_string(),
+                        Err(e) => e.to_string(),
+                    }));
+                }
+            }
+        }
+    }
+
+    /// Stops the run in order: the local workers return the jobs in hand,
+    /// then the servers close. Finished or cancelled, it keeps answering
+    /// for a moment first, so that remote workers asking for more work hear
+    /// that the run is over and leave, instead of finding the seeker gone
+    /// and waiting for it to come back. An enumeration cut short goes on
+    /// from where it was at the next start.
+    async fn finish(
+        mut self,
+        progress: Progress,
+        ending: Ending,
+    ) -> Result<Arc<Coordinator<AnyStore>>, RunError> {
+        if let Some(task) = self.enumeration.take() {
+            task.abort();
+        }
+        if ending == Ending::Stopped {
+            say_stopping(progress);
+        } else {
+            tokio::time::sleep(FINISH_GRACE).await;
+        }
+        self.stops.workers.send_replace(true);
+        for w in self.workers {
+            match w.await {
+                Ok(Ok(_)) => {}
+                Ok(Err(e)) => tracing::warn!(error = %e, "a local worker stopped with an error"),
+                Err(e) => tracing::warn!(error = %e, "a local worker panicked"),
+            }
+        }
+        self.stops.servers.send_replace(true);
+        if let Some((_, task)) = self.viewer {
+            let _ = task.await;
+        }
+        match self.server.await {
+            Ok(Ok(())) => Ok(self.core),
+            Ok(Err(e)) => Err(RunError::Serve(e.to_string())),
+            Err(e) => Err(RunError::Serve(e.to_string())),
+        }
+    }
+}
+
+/// Says that a stopped run lets its local workers return their jobs.
+fn say_stopping(progress: Progress) {
+    match progress {
+        Progress::Line => {
+            eprintln!();
+            eprintln!("seeker: stopping: the local workers return the jobs in hand");
+        }
+        Progress::Lines => {
+            eprintln!("seeker: stopping: the local workers return the jobs in hand")
+        }
+        Progress::Log | Progress::Off => {
+            tracing::info!("stopping: the local workers return the jobs in hand")
+        }
+    }
+}
+
+/// Puts every candidate of the space in the job table, in chunks. Inserting
+/// a job that is already there changes nothing, so an enumeration cut short
+/// by a crash simply runs again.
+pub async fn enumerate(store: &AnyStore, space: &Space) -> Result<(), RunError> {
+    let mut chunk: Vec<(u64, Design)> = Vec::with_capacity(ENUMERATION_CHUNK);
+    for c in space.candidates() {
+        let design: Design = c
+            .design
+            .into_iter()
+            .map(|(n, v)| (n.to_string(), v))
+            .collect();
+        chunk.push((c.index, design));
+        if chunk.len() == ENUMERATION_CHUNK {
+            store.insert_jobs(std::mem::take(&mut chunk)).await?;
+        }
+    }
+    if !chunk.is_empty() {
+        store.insert_jobs(chunk).await?;
+    }
+    Ok(())
 }
 
 /// `GET /metrics`: the coordinator's counters for Prometheus. Like gRPC
@@ -942,179 +827,4 @@ pub fn metrics_route(core: Arc<Coordinator<AnyStore>>) -> axum::Router {
             }
         }),
     )
-}
-
-/// Jobs per second since this start, counting only the jobs it settled.
-struct Rate {
-    settled_at_start: u64,
-    since: Instant,
-}
-
-impl Rate {
-    fn new(counts: &seeker_store::Counts) -> Self {
-        Self {
-            settled_at_start: counts.settled(),
-            since: Instant::now(),
-        }
-    }
-
-    /// The rate at `now`, once there is one: at least a job settled by this
-    /// start, and a second of it gone by.
-    fn per_s(&self, counts: &seeker_store::Counts, now: Instant) -> Option<f64> {
-        let elapsed = now.saturating_duration_since(self.since).as_secs_f64();
-        let settled = counts.settled().saturating_sub(self.settled_at_start);
-        (settled > 0 && elapsed >= 1.0).then(|| settled as f64 / elapsed)
-    }
-}
-
-fn report_progress(style: Progress, c: &seeker_store::Counts, survivors: u64, rate: &Rate) {
-    let settled = c.settled();
-    let total = c.total();
-    let per_s = rate.per_s(c, Instant::now());
-    let left = total.saturating_sub(settled);
-    let eta_s = per_s.filter(|_| left > 0).map(|r| left as f64 / r);
-    let percent = 100.0 * settled as f64 / total.max(1) as f64;
-    let speed = match (per_s, eta_s) {
-        (Some(r), Some(eta)) => format!("{r:.1} jobs/s, ETA {}", duration_text(eta)),
-        (Some(r), None) => format!("{r:.1} jobs/s"),
-        (None, _) => "measuring the rate".to_string(),
-    };
-    let text = format!(
-        "{settled}/{total} jobs ({percent:.0} %), {speed}, {survivors} survivors, {} rejected, {} failed",
-        c.rejected, c.failed
-    );
-    match style {
-        Progress::Line => eprint!("\r{text}   "),
-        Progress::Lines => eprintln!("seeker: {text}"),
-        Progress::Log => tracing::info!(
-            settled,
-            total,
-            pending = c.pending,
-            leased = c.leased,
-            done = c.done,
-            rejected = c.rejected,
-            failed = c.failed,
-            survivors,
-            rate_per_s = per_s,
-            eta_s,
-            "progress"
-        ),
-        Progress::Off => {}
-    }
-}
-
-/// A duration for people: `42 s`, `7 min 5 s`, `3 h 20 min`.
-fn duration_text(s: f64) -> String {
-    let s = s.round() as u64;
-    match s {
-        0..60 => format!("{s} s"),
-        60..3600 => format!("{} min {} s", s / 60, s % 60),
-        _ => format!("{} h {} min", s / 3600, (s % 3600) / 60),
-    }
-}
-
-/// Puts every candidate of the space in the job table, in chunks. Inserting
-/// a job that is already there changes nothing, so an enumeration cut short
-/// by a crash simply runs again.
-pub async fn enumerate(store: &AnyStore, space: &Space) -> Result<(), RunError> {
-    let mut chunk: Vec<(u64, Design)> = Vec::with_capacity(ENUMERATION_CHUNK);
-    for c in space.candidates() {
-        let design: Design = c
-            .design
-            .into_iter()
-            .map(|(n, v)| (n.to_string(), v))
-            .collect();
-        chunk.push((c.index, design));
-        if chunk.len() == ENUMERATION_CHUNK {
-            store.insert_jobs(std::mem::take(&mut chunk)).await?;
-        }
-    }
-    if !chunk.is_empty() {
-        store.insert_jobs(chunk).await?;
-    }
-    Ok(())
-}
-
-/// Offers every stored feasible result to a fresh archive, so that a
-/// restarted run goes on from the survivors it had.
-async fn rebuild_archive(store: &AnyStore, archive: &mut SpaceArchive) -> Result<(), RunError> {
-    let mut after = None;
-    let mut offered = 0usize;
-    loop {
-        let page = store.results_page(after, 10_000).await?;
-        let Some(last) = page.last() else { break };
-        after = Some(last.job_id);
-        let batch: Vec<(u64, Metrics)> = page
-            .into_iter()
-            .filter(|r| r.state == seeker_store::JobState::Done)
-            .map(|r| (r.job_id, r.metrics))
-            .collect();
-        offered += batch.len();
-        archive.offer(&batch);
-    }
-    if offered > 0 {
-        tracing::info!(
-            results = offered,
-            survivors = archive.archive.len(),
-            "the archive is rebuilt from the stored results"
-        );
-    }
-    Ok(())
-}
-
-/// Makes the stored survivors exactly the rebuilt archive's members. A
-/// result and the survivor change it causes are two writes; a seeker killed
-/// between them leaves the table behind the results, and since later
-/// changes only name archive members, the difference would last. The
-/// results are the truth and the archive is rebuilt from them, so the table
-/// follows the archive.
-async fn reconcile_survivors(store: &AnyStore, archive: &SpaceArchive) -> Result<(), RunError> {
-    let front: BTreeSet<u64> = archive.archive.ids().into_iter().collect();
-    let stored: BTreeSet<u64> = store.survivors().await?.iter().map(|r| r.job_id).collect();
-    let insert: Vec<u64> = front.difference(&stored).copied().collect();
-    let delete: Vec<u64> = stored.difference(&front).copied().collect();
-    if !insert.is_empty() || !delete.is_empty() {
-        tracing::warn!(
-            added = insert.len(),
-            removed = delete.len(),
-            "the stored survivors disagreed with the stored results; corrected"
-        );
-        store.update_survivors(&insert, &delete).await?;
-    }
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use seeker_store::Counts;
-
-    fn counts(done: u64, pending: u64) -> Counts {
-        Counts {
-            done,
-            pending,
-            ..Counts::default()
-        }
-    }
-
-    #[test]
-    fn the_rate_counts_only_what_this_start_settled() {
-        // A resumed run: 1,000 jobs settled before this start.
-        let rate = Rate::new(&counts(1000, 500));
-        let at = |s: u64| rate.since + Duration::from_secs(s);
-        // Nothing settled since: no rate, however long it has been.
-        assert_eq!(rate.per_s(&counts(1000, 500), at(30)), None);
-        // Settled, but within the first second: no rate yet.
-        assert_eq!(rate.per_s(&counts(1010, 490), rate.since), None);
-        // 50 jobs in 10 s is 5 jobs/s, not 105.
-        let r = rate.per_s(&counts(1050, 450), at(10)).unwrap();
-        assert!((r - 5.0).abs() < 1e-9, "{r}");
-    }
-
-    #[test]
-    fn durations_read_as_people_write_them() {
-        assert_eq!(duration_text(42.4), "42 s");
-        assert_eq!(duration_text(425.0), "7 min 5 s");
-        assert_eq!(duration_text(12_000.0), "3 h 20 min");
-    }
 }
