@@ -44,7 +44,7 @@ mod progress;
 
 use archive::{SpaceAdmit, SpaceArchive, rebuild_archive, reconcile_survivors};
 use ownership::{Claim, claim_run, keep_ownership};
-use progress::{Rate, report_progress};
+use progress::Reporter;
 
 /// How long a finished run keeps serving before it exits: a few of the
 /// workers' polling intervals.
@@ -278,16 +278,13 @@ pub async fn start(
 
     // The rate counts only what this start settles: after a resume, the
     // jobs settled before it were not done in this process's time.
-    let rate = Rate::new(&running.core.store().counts().await?);
-    let ending = running.wait(cfg.progress, &rate, &mut shutdown).await?;
-    let core = running.finish(cfg.progress, ending).await?;
+    let mut progress = Reporter::new(cfg.progress, &running.core.store().counts().await?);
+    let ending = running.wait(&mut progress, &mut shutdown).await?;
+    let core = running.finish(&progress, ending).await?;
     let counts = core.store().counts().await?;
     if cfg.progress != Progress::Off {
         let survivors = core.store().survivor_count().await.unwrap_or(0);
-        report_progress(cfg.progress, &counts, survivors, &rate);
-        if cfg.progress == Progress::Line {
-            eprintln!();
-        }
+        progress.finish(&counts, survivors);
     }
     // Released on a clean exit, so that the next start need not wait for
     // the lease to lapse.
@@ -658,15 +655,9 @@ impl Running {
     /// or a stopped server stop everything and end the run with an error.
     async fn wait(
         &mut self,
-        progress: Progress,
-        rate: &Rate,
+        progress: &mut Reporter,
         shutdown: &mut (impl Future<Output = ()> + Unpin),
     ) -> Result<Ending, RunError> {
-        let every = match progress {
-            Progress::Log | Progress::Lines => Duration::from_secs(10),
-            _ => Duration::from_secs(1),
-        };
-        let mut last_print: Option<Instant> = None;
         loop {
             let counts = self.core.store().counts().await?;
             if counts.all_settled() && self.core.is_enumeration_complete() {
@@ -677,10 +668,9 @@ impl Running {
             if self.core.is_cancelled() {
                 return Ok(Ending::Cancelled);
             }
-            if progress != Progress::Off && last_print.is_none_or(|t| t.elapsed() >= every) {
+            if progress.due() {
                 let survivors = self.core.store().survivor_count().await.unwrap_or(0);
-                report_progress(progress, &counts, survivors, rate);
-                last_print = Some(Instant::now());
+                progress.report(&counts, survivors);
             }
             tokio::select! {
                 _ = tokio::time::sleep(Duration::from_millis(200)) => {}
@@ -731,14 +721,14 @@ impl Running {
     /// from where it was at the next start.
     async fn finish(
         mut self,
-        progress: Progress,
+        progress: &Reporter,
         ending: Ending,
     ) -> Result<Arc<Coordinator<AnyStore>>, RunError> {
         if let Some(task) = self.enumeration.take() {
             task.abort();
         }
         if ending == Ending::Stopped {
-            say_stopping(progress);
+            progress.say("stopping: the local workers return the jobs in hand");
         } else {
             tokio::time::sleep(FINISH_GRACE).await;
         }
@@ -758,22 +748,6 @@ impl Running {
             Ok(Ok(())) => Ok(self.core),
             Ok(Err(e)) => Err(RunError::Serve(e.to_string())),
             Err(e) => Err(RunError::Serve(e.to_string())),
-        }
-    }
-}
-
-/// Says that a stopped run lets its local workers return their jobs.
-fn say_stopping(progress: Progress) {
-    match progress {
-        Progress::Line => {
-            eprintln!();
-            eprintln!("seeker: stopping: the local workers return the jobs in hand");
-        }
-        Progress::Lines => {
-            eprintln!("seeker: stopping: the local workers return the jobs in hand")
-        }
-        Progress::Log | Progress::Off => {
-            tracing::info!("stopping: the local workers return the jobs in hand")
         }
     }
 }
