@@ -135,34 +135,17 @@ pub(super) async fn claim_run(
             // waiting anyway.
             Err(e) if standby.is_some() => {
                 tracing::warn!(error = %e, "the standby could not read the run's owner; trying again");
-                tokio::select! {
-                    _ = tokio::time::sleep(poll) => continue,
-                    _ = &mut *shutdown => {
-                        if let Some(s) = standby {
-                            let _ = s.hand_over(cfg.listen).await;
-                        }
-                        return Ok(Claim::Stopped);
-                    }
+                if sleep_or_stop(poll, &mut standby, cfg.listen, shutdown).await {
+                    return Ok(Claim::Stopped);
                 }
+                continue;
             }
             Err(e) => return Err(e.into()),
         };
         if owner.process_gone() {
-            match store
-                .acquire_ownership(claim, now, lease_ms, Some(&owner.fence()))
-                .await?
-            {
-                Acquired::Owned(fence) => {
-                    announce(
-                        cfg.progress,
-                        &format!(
-                            "took the run over from {}, whose process is gone",
-                            owner.describe(now)
-                        ),
-                    );
-                    break fence;
-                }
-                Acquired::Held(other) => owner = other,
+            match take_from_gone(cfg, store, claim, now, owner).await? {
+                Ok(fence) => break fence,
+                Err(other) => owner = other,
             }
         }
         if !cfg.standby {
@@ -195,14 +178,8 @@ pub(super) async fn claim_run(
         let lapse = Duration::from_millis(u64::try_from(owner.expires_ms - now).unwrap_or(0));
         let wait = poll.min(lapse + Duration::from_millis(20));
         waited_for = Some(owner);
-        tokio::select! {
-            _ = tokio::time::sleep(wait) => {}
-            _ = &mut *shutdown => {
-                if let Some(s) = standby {
-                    let _ = s.hand_over(cfg.listen).await;
-                }
-                return Ok(Claim::Stopped);
-            }
+        if sleep_or_stop(wait, &mut standby, cfg.listen, shutdown).await {
+            return Ok(Claim::Stopped);
         }
     };
     if let Some(previous) = &waited_for {
@@ -220,6 +197,54 @@ pub(super) async fn claim_run(
         None => None,
     };
     Ok(Claim::Owner { fence, listener })
+}
+
+/// Takes the run over from `owner`, a process of this machine that has
+/// died, or returns the owner that holds it now (another start may have
+/// been quicker).
+async fn take_from_gone(
+    cfg: &StartConfig,
+    store: &AnyStore,
+    claim: &OwnerClaim,
+    now: i64,
+    owner: seeker_store::Owner,
+) -> Result<Result<Fence, seeker_store::Owner>, RunError> {
+    let lease_ms = ms(cfg.owner_lease);
+    match store
+        .acquire_ownership(claim, now, lease_ms, Some(&owner.fence()))
+        .await?
+    {
+        Acquired::Owned(fence) => {
+            announce(
+                cfg.progress,
+                &format!(
+                    "took the run over from {}, whose process is gone",
+                    owner.describe(now)
+                ),
+            );
+            Ok(Ok(fence))
+        }
+        Acquired::Held(other) => Ok(Err(other)),
+    }
+}
+
+/// Sleeps for `wait` and returns false, or, should `shutdown` complete
+/// first, closes the standby's server and returns true.
+async fn sleep_or_stop(
+    wait: Duration,
+    standby: &mut Option<Standby>,
+    listen: SocketAddr,
+    shutdown: &mut (impl std::future::Future<Output = ()> + Unpin),
+) -> bool {
+    tokio::select! {
+        _ = tokio::time::sleep(wait) => false,
+        _ = &mut *shutdown => {
+            if let Some(s) = standby.take() {
+                let _ = s.hand_over(listen).await;
+            }
+            true
+        }
+    }
 }
 
 /// Renews the run's ownership `RENEWALS_PER_LEASE` times per lease until
