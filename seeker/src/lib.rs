@@ -24,6 +24,7 @@ pub mod retry;
 pub mod run;
 pub mod shutdown;
 pub mod simulate;
+pub mod search_run;
 pub mod space;
 pub mod store;
 pub mod terrain_cmd;

@@ -130,7 +130,8 @@ pub enum RunError {
     /// A space past the candidate limit, refused before anything is written.
     #[error(
         "{}: the space has {candidates} candidates, more than the {max} allowed; \
-         raise --max-candidates to run it",
+         raise --max-candidates to run it, or search it instead of enumerating it: \
+         add [search] with strategy = \"refine\" (or \"nsga2\") and a budget of evaluations",
         space.display()
     )]
     TooManyCandidates {
@@ -141,6 +142,9 @@ pub enum RunError {
     /// The background enumeration's task stopped without finishing.
     #[error("the enumeration of the space into the job table stopped: {0}")]
     Enumeration(String),
+    /// The guided search cannot go on.
+    #[error("the search: {0}")]
+    Search(String),
     #[error("the lease ttl must be between 1 s and 1 h, not {0:?}")]
     LeaseTtl(Duration),
     #[error("the owner lease must be between 1 s and 10 min, not {0:?}")]
@@ -439,7 +443,13 @@ pub async fn start(
     let token = crate::coordinator::auth::load_token(cfg.token_file.as_deref())?;
     check_exposure(cfg, token.is_some())?;
     let (spec, space, evaluator) = RunSpec::prepare(&cfg.space)?;
-    if space.size() > cfg.max_candidates {
+    let guided = match &space.search {
+        crate::space::SearchSettings::Guided(c) => Some(c.clone()),
+        crate::space::SearchSettings::Grid => None,
+    };
+    // A guided search puts its budget in the table, not the whole space.
+    let planned = guided.as_ref().map_or(space.size(), |c| c.budget as u64);
+    if planned > cfg.max_candidates {
         return Err(RunError::TooManyCandidates {
             space: cfg.space.clone(),
             candidates: space.size(),
@@ -495,7 +505,8 @@ pub async fn start(
     // A space of one chunk takes a moment to write, and is whole in the
     // table before the port opens, so that its first status shows it all;
     // a bigger one is enumerated in the background once the port is open.
-    let enumerate_later = !info.enumeration_complete && space.size() > ENUMERATION_CHUNK as u64;
+    let enumerate_later = !info.enumeration_complete
+        && (guided.is_some() || space.size() > ENUMERATION_CHUNK as u64);
     if !info.enumeration_complete && !enumerate_later {
         enumerate(&store, &space).await?;
     }
@@ -515,7 +526,7 @@ pub async fn start(
         .await?
         .with_admit(SpaceAdmit(space.constraints.clone()))
         .with_archive(archive);
-    core.set_candidates(space.size());
+    core.set_candidates(planned);
     if !info.enumeration_complete && !enumerate_later {
         core.mark_enumeration_complete().await?;
     }
@@ -596,12 +607,22 @@ pub async fn start(
     // A big space is enumerated once the ports are open, so that the
     // seeker answers (and `status` shows how far it got) while it writes
     // what may be millions of rows; workers lease the jobs as they arrive.
+    // A guided search proposes its generations into the table in the
+    // enumeration's place (`search_run`).
+    let search_progress = crate::search_run::SharedProgress::default();
     let mut enumeration = enumerate_later.then(|| {
         let core = Arc::clone(&core);
         let space = space.clone();
+        let search = guided.clone();
+        let progress = Arc::clone(&search_progress);
         tokio::spawn(async move {
-            enumerate(core.store(), &space).await?;
-            core.mark_enumeration_complete().await?;
+            match search {
+                Some(c) => crate::search_run::drive(core, space, c, progress).await?,
+                None => {
+                    enumerate(core.store(), &space).await?;
+                    core.mark_enumeration_complete().await?;
+                }
+            }
             Ok::<(), RunError>(())
         })
     });

@@ -20,6 +20,9 @@ use serde::Deserialize;
 
 use crate::design::{self, VARIABLES, Value};
 
+mod search;
+pub use search::{SearchEncoding, SearchSettings};
+
 /// A space file that cannot be used; always names the file, and the line
 /// and field where it can.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -98,6 +101,8 @@ struct SpaceFile {
     exclude: Vec<BTreeMap<String, toml::Value>>,
     tests: Vec<TestSpecFile>,
     objectives: ObjectivesFile,
+    #[serde(default)]
+    search: Option<search::SearchFile>,
 }
 
 /// One test every candidate runs.
@@ -179,6 +184,8 @@ pub struct Space {
     pub tests: Vec<TestDef>,
     pub criteria: Vec<Criterion>,
     pub constraints: Vec<Constraint>,
+    /// How the run explores the space: every candidate, or a guided search.
+    pub search: search::SearchSettings,
     axes: Vec<Axis>,
     branchings: Vec<Branching>,
     exclusions: Vec<Vec<(&'static str, Value)>>,
@@ -779,6 +786,8 @@ impl Space {
                     "the space has more than 2^64 candidates".into(),
                 )
             })?;
+        let search = search::settings(file.search.as_ref())
+            .map_err(|(key, m)| err(Some("search"), key, format!("search.{key}"), m))?;
         Ok(Space {
             path: path.to_path_buf(),
             vehicle: dir.join(&file.vehicle),
@@ -787,6 +796,7 @@ impl Space {
             tests,
             criteria,
             constraints,
+            search,
             axes,
             branchings,
             exclusions,

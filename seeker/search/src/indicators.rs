@@ -1,0 +1,333 @@
+//! The indicators a search is judged by, all for minimised objectives:
+//! the exact hypervolume (WFG, While, Bradstreet and Barone 2012, with its
+//! base case a two-objective sweep), the inverted generational distance
+//! (IGD) and the share of a true front recovered.
+//!
+//! The benchmark compares a search's front with the exhaustive one; since
+//! objectives come in different units they are first normalised by the
+//! true front's ideal and nadir points ([`Normalizer`]).
+
+/// True when `a` is no worse than `b` everywhere and better somewhere.
+pub fn dominates(a: &[f64], b: &[f64]) -> bool {
+    let mut better = false;
+    for (x, y) in a.iter().zip(b) {
+        if x > y {
+            return false;
+        }
+        if x < y {
+            better = true;
+        }
+    }
+    better
+}
+
+/// The non-dominated points of `points`, duplicates kept once, in their
+/// first order.
+pub fn nondominated(points: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let mut out: Vec<Vec<f64>> = vec![];
+    for p in points {
+        if out.iter().any(|q| dominates(q, p) || q == p) {
+            continue;
+        }
+        out.retain(|q| !dominates(p, q));
+        out.push(p.clone());
+    }
+    out
+}
+
+/// The exact hypervolume that `points` dominate up to `reference`. Points
+/// that do not strictly dominate the reference in every objective add
+/// nothing. Exact for any number of objectives; its cost grows steeply
+/// with the number of objectives, which is why the benchmarks stay at six
+/// or fewer.
+pub fn hypervolume(points: &[Vec<f64>], reference: &[f64]) -> f64 {
+    let d = reference.len();
+    let inside: Vec<Vec<f64>> = points
+        .iter()
+        .filter(|p| p.len() == d && p.iter().zip(reference).all(|(x, r)| x < r))
+        .cloned()
+        .collect();
+    if d == 0 || inside.is_empty() {
+        return 0.0;
+    }
+    wfg(nondominated(&inside), reference)
+}
+
+/// The hypervolume of the box between one point and the reference.
+fn box_volume(p: &[f64], reference: &[f64]) -> f64 {
+    p.iter().zip(reference).map(|(x, r)| r - x).product()
+}
+
+/// WFG on a non-dominated set, all points inside the reference. Sorted by
+/// the last objective from worst to best, each point's limit set against
+/// the points after it shares its last coordinate, so the exclusive
+/// contribution is a slab of the (d-1)-dimensional exclusive contribution:
+/// the recursion loses one dimension per level.
+fn wfg(mut pts: Vec<Vec<f64>>, reference: &[f64]) -> f64 {
+    let d = reference.len();
+    match (d, pts.len()) {
+        (_, 0) => return 0.0,
+        (_, 1) => return box_volume(&pts[0], reference),
+        (1, _) => {
+            return reference[0] - pts.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
+        }
+        (2, _) => return sweep2(pts, reference),
+        _ => {}
+    }
+    pts.sort_by(|a, b| b[d - 1].total_cmp(&a[d - 1]));
+    let sub_ref = &reference[..d - 1];
+    let mut total = 0.0;
+    for k in 0..pts.len() {
+        let p = &pts[k];
+        let height = reference[d - 1] - p[d - 1];
+        if height <= 0.0 {
+            continue;
+        }
+        let head = &p[..d - 1];
+        let limit: Vec<Vec<f64>> = pts[k + 1..]
+            .iter()
+            .map(|q| head.iter().zip(&q[..d - 1]).map(|(a, b)| a.max(*b)).collect())
+            .collect();
+        let excl = box_volume(head, sub_ref) - wfg(nondominated(&limit), sub_ref);
+        total += height * excl;
+    }
+    total
+}
+
+/// Two objectives: sort by the first and add the strips.
+fn sweep2(mut pts: Vec<Vec<f64>>, reference: &[f64]) -> f64 {
+    pts.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    let mut area = 0.0;
+    let mut best_y = reference[1];
+    for p in &pts {
+        if p[1] < best_y {
+            area += (reference[0] - p[0]) * (best_y - p[1]);
+            best_y = p[1];
+        }
+    }
+    area
+}
+
+/// Scales objectives so that a true front's ideal point is 0 and its nadir
+/// point 1 in every objective.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Normalizer {
+    pub ideal: Vec<f64>,
+    pub nadir: Vec<f64>,
+}
+
+impl Normalizer {
+    /// The ideal and nadir of a front (its per-objective minima and maxima).
+    pub fn of_front(front: &[Vec<f64>]) -> Option<Self> {
+        let d = front.first()?.len();
+        let mut ideal = vec![f64::INFINITY; d];
+        let mut nadir = vec![f64::NEG_INFINITY; d];
+        for p in front {
+            for j in 0..d {
+                ideal[j] = ideal[j].min(p[j]);
+                nadir[j] = nadir[j].max(p[j]);
+            }
+        }
+        Some(Self { ideal, nadir })
+    }
+
+    /// One point, scaled; an objective the front does not spread over is
+    /// scaled by 1.
+    pub fn apply(&self, p: &[f64]) -> Vec<f64> {
+        p.iter()
+            .enumerate()
+            .map(|(j, x)| {
+                let span = self.nadir[j] - self.ideal[j];
+                (x - self.ideal[j]) / if span > 0.0 { span } else { 1.0 }
+            })
+            .collect()
+    }
+
+    pub fn apply_all(&self, ps: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        ps.iter().map(|p| self.apply(p)).collect()
+    }
+}
+
+/// The inverted generational distance: the mean, over the true front's
+/// points, of the Euclidean distance to the nearest found point. Infinite
+/// when nothing was found.
+pub fn igd(found: &[Vec<f64>], truth: &[Vec<f64>]) -> f64 {
+    if truth.is_empty() {
+        return 0.0;
+    }
+    let mut sum = 0.0;
+    for t in truth {
+        let nearest = found
+            .iter()
+            .map(|f| {
+                f.iter()
+                    .zip(t)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+            })
+            .fold(f64::INFINITY, f64::min);
+        sum += nearest.sqrt();
+    }
+    sum / truth.len() as f64
+}
+
+/// The share of the true front's points that `found` holds exactly.
+pub fn recovered_share(found: &[Vec<f64>], truth: &[Vec<f64>]) -> f64 {
+    if truth.is_empty() {
+        return 1.0;
+    }
+    let mut keys: Vec<Vec<u64>> = found
+        .iter()
+        .map(|p| p.iter().map(|x| x.to_bits()).collect())
+        .collect();
+    keys.sort_unstable();
+    let hits = truth
+        .iter()
+        .filter(|t| {
+            let k: Vec<u64> = t.iter().map(|x| x.to_bits()).collect();
+            keys.binary_search(&k).is_ok()
+        })
+        .count();
+    hits as f64 / truth.len() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// The hypervolume by inclusion and exclusion over every subset: the
+    /// union of boxes is the alternating sum of the volumes of their
+    /// intersections, and boxes anchored at the reference intersect in the
+    /// box of their component-wise maximum.
+    fn inclusion_exclusion(points: &[Vec<f64>], reference: &[f64]) -> f64 {
+        let n = points.len();
+        let mut total = 0.0;
+        for mask in 1u32..(1 << n) {
+            let mut corner = vec![f64::NEG_INFINITY; reference.len()];
+            for (i, p) in points.iter().enumerate() {
+                if mask & (1 << i) != 0 {
+                    for (c, x) in corner.iter_mut().zip(p) {
+                        *c = c.max(*x);
+                    }
+                }
+            }
+            let v: f64 = corner
+                .iter()
+                .zip(reference)
+                .map(|(c, r)| (r - c).max(0.0))
+                .product();
+            total += if mask.count_ones() % 2 == 1 { v } else { -v };
+        }
+        total
+    }
+
+    fn random_points(rng: &mut Rng, n: usize, d: usize) -> Vec<Vec<f64>> {
+        (0..n)
+            .map(|_| (0..d).map(|_| rng.unit()).collect())
+            .collect()
+    }
+
+    #[test]
+    fn two_objective_staircase_has_its_closed_form_area() {
+        // Points (i/n, 1 - i/n) for i = 1..n-1 on the line x + y = 1, the
+        // reference (1, 1): the staircase's area is (n-1)/(2n) below it.
+        let n = 10;
+        let pts: Vec<Vec<f64>> = (1..n)
+            .map(|i| vec![i as f64 / n as f64, 1.0 - i as f64 / n as f64])
+            .collect();
+        let hv = hypervolume(&pts, &[1.0, 1.0]);
+        // Point i adds a strip 1/n high and 1 - i/n wide: the sum is
+        // (n - 1) n / 2 / n^2.
+        let expected = (n as f64 - 1.0) / (2.0 * n as f64);
+        assert!((hv - expected).abs() < 1e-12, "{hv} {expected}");
+    }
+
+    #[test]
+    fn three_objective_cases_have_their_closed_forms() {
+        // One point: its box.
+        let hv = hypervolume(&[vec![0.5, 0.25, 0.0]], &[1.0, 1.0, 1.0]);
+        assert!((hv - 0.5 * 0.75).abs() < 1e-15);
+        // The three unit-axis corners of a unit cube with the reference at
+        // (1, 1, 1): three slabs of volume 1 x 1 x ... overlapping. Points
+        // (0,1-a,1-a) etc. with a = 0.5: each box is 1 x 0.5 x 0.5 = 0.25,
+        // pairwise intersections 0.5^3 = 0.125, the triple 0.125.
+        let pts = vec![
+            vec![0.0, 0.5, 0.5],
+            vec![0.5, 0.0, 0.5],
+            vec![0.5, 0.5, 0.0],
+        ];
+        let hv = hypervolume(&pts, &[1.0, 1.0, 1.0]);
+        assert!((hv - (3.0 * 0.25 - 3.0 * 0.125 + 0.125)).abs() < 1e-15, "{hv}");
+        // Dominated and out-of-reference points change nothing.
+        let mut more = pts.clone();
+        more.push(vec![0.6, 0.6, 0.6]);
+        more.push(vec![0.0, 0.0, 1.5]);
+        assert_eq!(hypervolume(&more, &[1.0, 1.0, 1.0]), hv);
+    }
+
+    #[test]
+    fn wfg_matches_inclusion_exclusion_on_random_sets_of_two_to_six_objectives() {
+        let mut rng = Rng::new(11, 0);
+        for d in 2..=6 {
+            for n in [1, 2, 5, 9, 13] {
+                let pts = random_points(&mut rng, n, d);
+                let reference = vec![1.0; d];
+                let nd = nondominated(&pts);
+                let want = inclusion_exclusion(&nd, &reference);
+                let got = hypervolume(&pts, &reference);
+                assert!(
+                    (got - want).abs() < 1e-12 * want.max(1.0),
+                    "d {d} n {n}: {got} against {want}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn wfg_matches_monte_carlo_on_a_large_four_objective_front() {
+        // 300 points on the unit sphere's positive orthant (all mutually
+        // non-dominated) against 400,000 uniform samples of the unit box:
+        // the sampled share has a standard deviation below 0.0008.
+        let mut rng = Rng::new(5, 1);
+        let pts: Vec<Vec<f64>> = (0..300)
+            .map(|_| {
+                let v: Vec<f64> = (0..4).map(|_| rng.unit() + 1e-9).collect();
+                let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                v.iter().map(|x| x / norm).collect()
+            })
+            .collect();
+        let reference = vec![1.0; 4];
+        let hv = hypervolume(&pts, &reference);
+        let samples = 400_000;
+        let mut hits = 0u32;
+        for _ in 0..samples {
+            let s: Vec<f64> = (0..4).map(|_| rng.unit()).collect();
+            if pts.iter().any(|p| p.iter().zip(&s).all(|(a, b)| a <= b)) {
+                hits += 1;
+            }
+        }
+        let mc = hits as f64 / samples as f64;
+        assert!((hv - mc).abs() < 0.004, "wfg {hv} against monte carlo {mc}");
+    }
+
+    #[test]
+    fn igd_and_share_on_a_known_front() {
+        let truth = vec![vec![0.0, 1.0], vec![0.5, 0.5], vec![1.0, 0.0]];
+        assert_eq!(igd(&truth, &truth), 0.0);
+        assert_eq!(recovered_share(&truth, &truth), 1.0);
+        // Found: the first point exactly, the others each 0.1 away.
+        let found = vec![vec![0.0, 1.0], vec![0.5, 0.6], vec![1.1, 0.0]];
+        assert!((igd(&found, &truth) - 0.2 / 3.0).abs() < 1e-12);
+        assert!((recovered_share(&found, &truth) - 1.0 / 3.0).abs() < 1e-12);
+        assert_eq!(igd(&[], &truth), f64::INFINITY);
+    }
+
+    #[test]
+    fn the_normalizer_maps_the_front_to_the_unit_box() {
+        let front = vec![vec![2.0, 30.0], vec![4.0, 10.0]];
+        let n = Normalizer::of_front(&front).unwrap();
+        assert_eq!(n.apply_all(&front), vec![vec![0.0, 1.0], vec![1.0, 0.0]]);
+        assert_eq!(n.apply(&[3.0, 20.0]), vec![0.5, 0.5]);
+    }
+}

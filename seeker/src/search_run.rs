@@ -1,0 +1,246 @@
+//! A run whose space asks for a guided search (`[search]` with
+//! `strategy = "nsga2"` or `"refine"`): instead of enumerating every
+//! candidate, the seeker proposes one generation of candidates at a time
+//! into the same job table, waits until workers have settled them all,
+//! tells the search their results and proposes the next, until the budget
+//! is spent.
+//!
+//! Resuming needs no state of its own: a generation's proposals are a pure
+//! function of the seed and the results of the generations before it
+//! (`seeker-search`), so a restarted seeker replays the search from the
+//! start, finds every proposal of the finished generations already settled
+//! in the table (inserting a job that is there changes nothing), and goes
+//! on at the first generation whose jobs are not all settled, with the same
+//! proposals the killed seeker made. Every job is recorded once, and the
+//! archive and survivors are the coordinator's as in any run.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use seeker_search::indicators::{Normalizer, hypervolume};
+use seeker_search::{Config, Domain, Evaluated, Search};
+
+use crate::coordinator::Coordinator;
+use crate::job::{Design, Metrics};
+use crate::run::RunError;
+use crate::space::{SearchEncoding, Sense, Space};
+use crate::store::{AnyStore, JobState, Store};
+
+/// How often the driver looks whether a generation is settled.
+const POLL: Duration = Duration::from_millis(200);
+
+/// The space's candidates as the search's domain: a level vector is a point
+/// when it decodes to a candidate that no exclusion removes.
+pub struct SpaceDomain<'a> {
+    encoding: SearchEncoding<'a>,
+}
+
+impl<'a> SpaceDomain<'a> {
+    pub fn new(space: &'a Space) -> Self {
+        Self {
+            encoding: space.search_encoding(),
+        }
+    }
+
+    /// The candidate number of a canonical level vector.
+    pub fn index_of(&self, x: &[u32]) -> Option<u64> {
+        self.encoding.index_of(x)
+    }
+}
+
+impl Domain for SpaceDomain<'_> {
+    fn level_counts(&self) -> &[u32] {
+        self.encoding.level_counts()
+    }
+
+    fn ordered(&self, j: usize) -> bool {
+        self.encoding.ordered(j)
+    }
+
+    fn canonical(&self, x: &[u32]) -> Option<Vec<u32>> {
+        let mut c = x.to_vec();
+        self.encoding.canonicalize(&mut c);
+        self.encoding.index_of(&c).map(|_| c)
+    }
+}
+
+/// A candidate's objectives for the search: its criteria, maxima negated,
+/// or `None` when one is missing.
+pub fn objectives(space: &Space, metrics: &Metrics) -> Option<Vec<f64>> {
+    space
+        .criteria
+        .iter()
+        .map(|c| {
+            metrics.get(&c.metric).map(|v| match c.sense {
+                Sense::Min => *v,
+                Sense::Max => -*v,
+            })
+        })
+        .collect()
+}
+
+/// How many of the space's constraints a candidate breaks.
+pub fn violation(space: &Space, metrics: &Metrics) -> f64 {
+    space
+        .constraints
+        .iter()
+        .filter(|k| !metrics.get(&k.metric).is_some_and(|v| k.holds(*v)))
+        .count() as f64
+}
+
+/// How the search stands, for status and the viewer.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SearchProgress {
+    pub strategy: String,
+    pub budget: u64,
+    /// Distinct candidates proposed so far.
+    pub proposed: u64,
+    pub generations: u64,
+    /// After each finished generation: the evaluations spent and the
+    /// hypervolume of the front found, in the objectives scaled by the
+    /// first generation's feasible range (0 at its best, 1 at its worst,
+    /// the reference at 1.1), so that the values of one run compare.
+    pub hypervolume: Vec<(u64, f64)>,
+    pub finished: bool,
+}
+
+/// Shared between the driver and whoever reports on it.
+pub type SharedProgress = Arc<Mutex<SearchProgress>>;
+
+/// The most front points the hypervolume over time is computed on: the
+/// exact computation grows steeply with the front on six objectives, and
+/// the progress figure must not hold up the search.
+const HV_MAX_POINTS: usize = 2_000;
+
+/// Proposes, waits and tells until the budget is spent; then marks the
+/// run's "enumeration" complete, so that the run ends when its last jobs
+/// settle.
+pub async fn drive(
+    core: Arc<Coordinator<AnyStore>>,
+    space: Space,
+    cfg: Config,
+    progress: SharedProgress,
+) -> Result<(), RunError> {
+    let domain = SpaceDomain::new(&space);
+    let mut search =
+        Search::new(cfg.clone(), &domain).map_err(|e| RunError::Search(e.to_string()))?;
+    if let Ok(mut p) = progress.lock() {
+        p.strategy = cfg.strategy.name().into();
+        p.budget = cfg.budget as u64;
+    }
+    let mut scale: Option<Normalizer> = None;
+    loop {
+        let proposals = search.propose();
+        if proposals.is_empty() {
+            break;
+        }
+        let mut ids = Vec::with_capacity(proposals.len());
+        let mut jobs: Vec<(u64, Design)> = Vec::with_capacity(proposals.len());
+        for x in &proposals {
+            let candidate = domain
+                .index_of(x)
+                .and_then(|i| space.candidate(i))
+                .ok_or_else(|| RunError::Search("a proposal is not a candidate".into()))?;
+            ids.push(candidate.index);
+            jobs.push((
+                candidate.index,
+                candidate
+                    .design
+                    .into_iter()
+                    .map(|(n, v)| (n.to_string(), v))
+                    .collect(),
+            ));
+        }
+        if let Ok(mut p) = progress.lock() {
+            p.proposed = search.evaluations() as u64;
+        }
+        core.store().insert_jobs(jobs).await?;
+        // Only this generation's jobs can be unsettled: the earlier ones
+        // settled before it was proposed.
+        loop {
+            let counts = core.store().counts().await?;
+            if counts.pending == 0 && counts.leased == 0 {
+                break;
+            }
+            if core.is_cancelled() {
+                return Ok(());
+            }
+            tokio::time::sleep(POLL).await;
+        }
+        let settled = settled_results(core.store()).await?;
+        let results: Vec<Evaluated> = proposals
+            .iter()
+            .zip(&ids)
+            .map(|(x, id)| {
+                let (objectives, violation) = match settled.get(id) {
+                    Some(m) => match objectives(&space, m) {
+                        Some(f) => (f, violation(&space, m)),
+                        None => (vec![f64::INFINITY; space.criteria.len()], f64::INFINITY),
+                    },
+                    // Failed for good: no metrics, infinitely infeasible.
+                    None => (vec![f64::INFINITY; space.criteria.len()], f64::INFINITY),
+                };
+                Evaluated {
+                    x: x.clone(),
+                    objectives,
+                    violation,
+                }
+            })
+            .collect();
+        if scale.is_none() {
+            let feasible: Vec<Vec<f64>> = results
+                .iter()
+                .filter(|r| r.violation == 0.0)
+                .map(|r| r.objectives.clone())
+                .collect();
+            scale = Normalizer::of_front(&feasible);
+        }
+        search
+            .tell(&results)
+            .map_err(|e| RunError::Search(e.to_string()))?;
+        // The exact hypervolume on six objectives can take a while: off the
+        // runtime's threads.
+        let hv = match &scale {
+            Some(n) => {
+                let front: Vec<Vec<f64>> = search
+                    .front()
+                    .iter()
+                    .take(HV_MAX_POINTS)
+                    .map(|e| n.apply(&e.objectives))
+                    .collect();
+                let reference = vec![1.1; space.criteria.len()];
+                tokio::task::spawn_blocking(move || hypervolume(&front, &reference))
+                    .await
+                    .unwrap_or(0.0)
+            }
+            None => 0.0,
+        };
+        if let Ok(mut p) = progress.lock() {
+            p.generations = search.generation();
+            p.hypervolume.push((search.evaluations() as u64, hv));
+        }
+    }
+    core.mark_enumeration_complete().await?;
+    if let Ok(mut p) = progress.lock() {
+        p.finished = true;
+    }
+    Ok(())
+}
+
+/// The metrics of every evaluated job (done or rejected), by job id.
+async fn settled_results(store: &AnyStore) -> Result<BTreeMap<u64, Metrics>, RunError> {
+    let mut out = BTreeMap::new();
+    let mut after = None;
+    loop {
+        let page = store.results_page(after, 10_000).await?;
+        let Some(last) = page.last() else { break };
+        after = Some(last.job_id);
+        for r in page {
+            if matches!(r.state, JobState::Done | JobState::Rejected) {
+                out.insert(r.job_id, r.metrics);
+            }
+        }
+    }
+    Ok(out)
+}
