@@ -123,6 +123,7 @@ pub async fn status(
                 .collect(),
             enumeration_complete: info.enumeration_complete,
             candidates: 0,
+            search: None,
         },
         false,
     ))

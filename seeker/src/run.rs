@@ -610,6 +610,9 @@ pub async fn start(
     // A guided search proposes its generations into the table in the
     // enumeration's place (`search_run`).
     let search_progress = crate::search_run::SharedProgress::default();
+    if guided.is_some() {
+        core.set_search_progress(Arc::clone(&search_progress));
+    }
     let mut enumeration = enumerate_later.then(|| {
         let core = Arc::clone(&core);
         let space = space.clone();

@@ -113,6 +113,43 @@ pub type SharedProgress = Arc<Mutex<SearchProgress>>;
 /// the progress figure must not hold up the search.
 const HV_MAX_POINTS: usize = 2_000;
 
+/// The most hypervolume points `Status` carries; the history is thinned
+/// to between this and twice this many.
+const HV_POINTS: usize = 500;
+
+/// The progress as `Status` sends it.
+pub fn status(p: &SearchProgress) -> crate::proto::SearchStatus {
+    crate::proto::SearchStatus {
+        strategy: p.strategy.clone(),
+        budget: p.budget,
+        proposed: p.proposed,
+        generations: p.generations,
+        hypervolume: p
+            .hypervolume
+            .iter()
+            .map(|&(evaluations, hypervolume)| crate::proto::HypervolumePoint {
+                evaluations,
+                hypervolume,
+            })
+            .collect(),
+    }
+}
+
+/// One line for `seeker status`.
+pub fn render(s: &crate::proto::SearchStatus) -> String {
+    let hv = match s.hypervolume.last() {
+        Some(p) => format!(
+            ", hypervolume {:.4} after {} evaluations (first generation's scale)",
+            p.hypervolume, p.evaluations
+        ),
+        None => String::new(),
+    };
+    format!(
+        "search: {}, {} of {} evaluations proposed, {} generations{hv}",
+        s.strategy, s.proposed, s.budget, s.generations
+    )
+}
+
 /// Proposes, waits and tells until the budget is spent; then marks the
 /// run's "enumeration" complete, so that the run ends when its last jobs
 /// settle.
@@ -219,6 +256,18 @@ pub async fn drive(
         if let Ok(mut p) = progress.lock() {
             p.generations = search.generation();
             p.hypervolume.push((search.evaluations() as u64, hv));
+            if p.hypervolume.len() > 2 * HV_POINTS {
+                // Every other point goes, the last one kept: an even
+                // thinning that bounds the history whatever the budget.
+                let last = p.hypervolume.last().copied();
+                let kept: Vec<(u64, f64)> = p.hypervolume.iter().copied().step_by(2).collect();
+                p.hypervolume = kept;
+                if let Some(l) = last
+                    && p.hypervolume.last() != Some(&l)
+                {
+                    p.hypervolume.push(l);
+                }
+            }
         }
     }
     core.mark_enumeration_complete().await?;

@@ -4,7 +4,7 @@
 //! built (`cargo bench -p seeker --bench exhaustive_table`), the 100k FMTV
 //! space evaluated exhaustively. For each it runs this crate's NSGA-II and
 //! `refine`, and pymoo's NSGA-II on the same table with the same budget and
-//! population (`bench/pymoo/run.sh`), and prints for each, at 1, 2 and 5 %
+//! population (`bench/pymoo/run.sh`), and prints for each, at 0.5, 1, 2 and 5 %
 //! of the space's evaluations: the hypervolume of the front found relative
 //! to the exhaustive front's, the share of the true front recovered, and
 //! the IGD, all in objectives normalised by the true front's ideal and
@@ -21,7 +21,7 @@ use seeker_search::table::{Table, dtlz2_grid};
 use seeker_search::{Config, Evaluated, Search, Strategy};
 
 const POPULATION: usize = 100;
-const FRACTIONS: [f64; 3] = [0.01, 0.02, 0.05];
+const FRACTIONS: [f64; 4] = [0.005, 0.01, 0.02, 0.05];
 
 /// What one run found at one checkpoint.
 #[derive(Debug, Clone, Copy)]
@@ -233,6 +233,26 @@ fn main() {
         if with_pymoo {
             match run_pymoo(&root, path, &table, budget, &seeds) {
                 Ok(logs) => {
+                    let n = logs.len().max(1) as f64;
+                    let distinct: f64 = logs
+                        .iter()
+                        .map(|log| {
+                            let mut xs: Vec<&Vec<u32>> = log.iter().map(|e| &e.x).collect();
+                            xs.sort();
+                            xs.dedup();
+                            xs.len() as f64
+                        })
+                        .sum::<f64>()
+                        / n;
+                    let invalid: f64 = logs
+                        .iter()
+                        .map(|log| log.iter().filter(|e| e.violation.is_infinite()).count() as f64)
+                        .sum::<f64>()
+                        / n;
+                    println!(
+                        "  (pymoo's {budget} evaluations: {distinct:.0} distinct points on average, \
+                         {invalid:.0} of them not points of the space)"
+                    );
                     let runs: Vec<Vec<Point>> = logs
                         .iter()
                         .map(|log| checkpoints.iter().map(|&c| truth.judge(log, c)).collect())

@@ -330,6 +330,7 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64, live: bool) -> Stri
     let mut out = String::new();
     let enumerating = match (s.enumeration_complete, s.candidates) {
         (true, _) => String::new(),
+        (false, _) if s.search.is_some() => " (searching)".to_string(),
         (false, 0) => " (still enumerating)".to_string(),
         (false, n) => format!(
             " (still enumerating: {} of {n} candidates in the job table)",
@@ -349,6 +350,9 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64, live: bool) -> Stri
             out,
             "read from the database: no rate, and the workers below may have left"
         );
+    }
+    if let Some(search) = &s.search {
+        let _ = writeln!(out, "{}", crate::search_run::render(search));
     }
     let _ = writeln!(out, "survivors: {}", s.survivors);
     let _ = writeln!(out, "workers: {}", s.workers.len());
@@ -380,6 +384,13 @@ pub fn status_json(s: &proto::StatusResponse) -> String {
         "rate_per_s": s.rate_per_s,
         "enumeration_complete": s.enumeration_complete,
         "candidates": (s.candidates > 0).then_some(s.candidates),
+        "search": s.search.as_ref().map(|g| serde_json::json!({
+            "strategy": g.strategy,
+            "budget": g.budget,
+            "proposed": g.proposed,
+            "generations": g.generations,
+            "hypervolume": g.hypervolume.iter().map(|p| [p.evaluations as f64, p.hypervolume]).collect::<Vec<_>>(),
+        })),
         "workers": s.workers.iter().map(|w| serde_json::json!({
             "worker_id": w.worker_id,
             "name": w.name,
@@ -417,6 +428,7 @@ mod tests {
             }],
             enumeration_complete: true,
             candidates: 20,
+            search: None,
         };
         let text = render_status(&s, 10_000, true);
         // 10 + 1 + 2 = 13 settled of 5 + 2 + 10 + 1 + 2 = 20; heartbeat 1.5 s ago.

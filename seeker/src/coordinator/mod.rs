@@ -257,6 +257,8 @@ pub struct Coordinator<S: Store> {
     /// The space's candidates, for the enumeration's progress in `Status`;
     /// 0 when the caller did not say.
     candidates: AtomicU64,
+    /// A guided search's progress, for `Status`; none for a grid.
+    search: Mutex<Option<crate::search_run::SharedProgress>>,
     known_workers: RwLock<HashSet<u64>>,
     /// The quarantined workers and why, kept with the quarantine table,
     /// and the workers whose results have fitted the run's metrics.
@@ -321,6 +323,7 @@ impl<S: Store> Coordinator<S> {
             control: Mutex::new(info.control),
             enumeration_complete: std::sync::atomic::AtomicBool::new(info.enumeration_complete),
             candidates: AtomicU64::new(0),
+            search: Mutex::new(None),
             known_workers: RwLock::new(HashSet::new()),
             quarantined: quarantine::QuarantineCache::default(),
             admit: Box::new(AdmitAll),
@@ -387,6 +390,11 @@ impl<S: Store> Coordinator<S> {
     /// show how far the enumeration is.
     pub fn set_candidates(&self, candidates: u64) {
         self.candidates.store(candidates, Ordering::Relaxed);
+    }
+
+    /// Tells `Status` where a guided search reports its progress.
+    pub fn set_search_progress(&self, progress: crate::search_run::SharedProgress) {
+        *lock(&self.search) = Some(progress);
     }
 
     /// Whether every candidate is in the job table.
@@ -875,6 +883,9 @@ impl<S: Store> Coordinator<S> {
                 .enumeration_complete
                 .load(std::sync::atomic::Ordering::SeqCst),
             candidates: self.candidates.load(Ordering::Relaxed),
+            search: lock(&self.search)
+                .as_ref()
+                .map(|p| crate::search_run::status(&lock(p))),
         })
     }
 
