@@ -98,7 +98,7 @@ fn main() {
                             }
                         }
                         mine.push((i, row.join(",")));
-                        if i % 5000 == 0 {
+                        if i.is_multiple_of(5000) {
                             eprintln!("  {i}/{n} after {:.0} s", started.elapsed().as_secs_f64());
                         }
                     }

@@ -505,8 +505,8 @@ pub async fn start(
     // A space of one chunk takes a moment to write, and is whole in the
     // table before the port opens, so that its first status shows it all;
     // a bigger one is enumerated in the background once the port is open.
-    let enumerate_later = !info.enumeration_complete
-        && (guided.is_some() || space.size() > ENUMERATION_CHUNK as u64);
+    let enumerate_later =
+        !info.enumeration_complete && (guided.is_some() || space.size() > ENUMERATION_CHUNK as u64);
     if !info.enumeration_complete && !enumerate_later {
         enumerate(&store, &space).await?;
     }

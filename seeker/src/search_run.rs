@@ -100,7 +100,8 @@ pub struct SearchProgress {
     /// After each finished generation: the evaluations spent and the
     /// hypervolume of the front found, in the objectives scaled by the
     /// first generation's feasible range (0 at its best, 1 at its worst,
-    /// the reference at 1.1), so that the values of one run compare.
+    /// the reference at 1.1), so that the values of one run compare. Not
+    /// computed once the front has more than `HV_MAX_POINTS` points.
     pub hypervolume: Vec<(u64, f64)>,
     pub finished: bool,
 }
@@ -108,9 +109,10 @@ pub struct SearchProgress {
 /// Shared between the driver and whoever reports on it.
 pub type SharedProgress = Arc<Mutex<SearchProgress>>;
 
-/// The most front points the hypervolume over time is computed on: the
-/// exact computation grows steeply with the front on six objectives, and
-/// the progress figure must not hold up the search.
+/// The largest front whose hypervolume is computed after a generation: the
+/// exact computation grows steeply with the front on six objectives (9,042
+/// points took 9 to 34 s), and a progress figure must not hold up the
+/// search.
 const HV_MAX_POINTS: usize = 2_000;
 
 /// The most hypervolume points `Status` carries; the history is thinned
@@ -127,10 +129,12 @@ pub fn status(p: &SearchProgress) -> crate::proto::SearchStatus {
         hypervolume: p
             .hypervolume
             .iter()
-            .map(|&(evaluations, hypervolume)| crate::proto::HypervolumePoint {
-                evaluations,
-                hypervolume,
-            })
+            .map(
+                |&(evaluations, hypervolume)| crate::proto::HypervolumePoint {
+                    evaluations,
+                    hypervolume,
+                },
+            )
             .collect(),
     }
 }
@@ -237,25 +241,26 @@ pub async fn drive(
             .tell(&results)
             .map_err(|e| RunError::Search(e.to_string()))?;
         // The exact hypervolume on six objectives can take a while: off the
-        // runtime's threads.
+        // runtime's threads, and not at all past a front of HV_MAX_POINTS.
         let hv = match &scale {
-            Some(n) => {
+            Some(n) if search.front().len() <= HV_MAX_POINTS => {
                 let front: Vec<Vec<f64>> = search
                     .front()
                     .iter()
-                    .take(HV_MAX_POINTS)
                     .map(|e| n.apply(&e.objectives))
                     .collect();
                 let reference = vec![1.1; space.criteria.len()];
                 tokio::task::spawn_blocking(move || hypervolume(&front, &reference))
                     .await
-                    .unwrap_or(0.0)
+                    .ok()
             }
-            None => 0.0,
+            _ => None,
         };
         if let Ok(mut p) = progress.lock() {
             p.generations = search.generation();
-            p.hypervolume.push((search.evaluations() as u64, hv));
+            if let Some(hv) = hv {
+                p.hypervolume.push((search.evaluations() as u64, hv));
+            }
             if p.hypervolume.len() > 2 * HV_POINTS {
                 // Every other point goes, the last one kept: an even
                 // thinning that bounds the history whatever the budget.
@@ -292,4 +297,29 @@ async fn settled_results(store: &AnyStore) -> Result<BTreeMap<u64, Metrics>, Run
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn status_carries_and_renders_the_search() {
+        let p = SearchProgress {
+            strategy: "refine".into(),
+            budget: 5000,
+            proposed: 1200,
+            generations: 11,
+            hypervolume: vec![(100, 0.5), (1100, 0.81234)],
+            finished: false,
+        };
+        let s = status(&p);
+        assert_eq!(s.hypervolume.len(), 2);
+        assert_eq!(s.hypervolume[1].evaluations, 1100);
+        assert_eq!(
+            render(&s),
+            "search: refine, 1200 of 5000 evaluations proposed, 11 generations, \
+             hypervolume 0.8123 after 1100 evaluations (first generation's scale)"
+        );
+    }
 }

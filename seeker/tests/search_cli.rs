@@ -5,9 +5,9 @@
 //! seed; and a space past the candidate limit is refused with a hint to
 //! search it instead.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 const SEEKER: &str = env!("CARGO_BIN_EXE_seeker");
 
@@ -52,12 +52,11 @@ storage_type = "nimh"
 storage_parallel = 1
 
 [[tests]]
-name = "grade20"
+name = "accel"
 kind = "accel"
-grade_pct = 20
 
 [objectives]
-criteria = ["grade20.top_speed_mph:max", "grade20.distance_10s_m:max", "grade20.time_0_20mph_s:min"]
+criteria = ["accel.top_speed_mph:max", "accel.distance_10s_m:max", "accel.time_0_30mph_s:min"]
 
 [search]
 {search}
@@ -71,7 +70,7 @@ criteria = ["grade20.top_speed_mph:max", "grade20.distance_10s_m:max", "grade20.
 fn start(space: &Path) -> Command {
     let mut c = Command::new(SEEKER);
     c.args(["start", "--space", space.to_str().unwrap()])
-        .args(["--listen", "127.0.0.1:0"])
+        .args(["--listen", "127.0.0.1:0", "--http", "127.0.0.1:0"])
         .args(["--local-workers", "2", "--log-format", "json"])
         .env_remove("RUST_LOG");
     c
@@ -113,27 +112,43 @@ fn a_search_killed_with_sigkill_resumes_to_the_front_of_an_uninterrupted_run() {
 
     let killed_dir = fresh_dir("search-killed");
     let killed = write_space(&killed_dir, SEARCH);
-    let mut child = start(&killed).stderr(Stdio::piped()).spawn().unwrap();
-    // Killed once at least 60 jobs are settled: in the third generation
-    // or later, with a generation's jobs in flight.
-    let stderr = child.stderr.take().unwrap();
+    let mut child = start(&killed)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Killed once at least 60 jobs are settled, read from the job table
+    // as `seeker status` reads it: in the third generation or later.
     let mut settled_at_kill = 0;
-    for line in BufReader::new(stderr).lines() {
-        let line = line.unwrap();
-        let Ok(event) = serde_json::from_str::<serde_json::Value>(&line) else {
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_secs(300) {
+        std::thread::sleep(Duration::from_millis(50));
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        let out = Command::new(SEEKER)
+            .args(["status", "--space", killed.to_str().unwrap(), "--json"])
+            .output()
+            .unwrap();
+        let Ok(s) = serde_json::from_slice::<serde_json::Value>(&out.stdout) else {
             continue;
         };
-        if event["fields"]["message"] == "progress"
-            && let Some(settled) = event["fields"]["settled"].as_u64()
-            && settled >= 60
-        {
+        let settled = ["done", "rejected", "failed"]
+            .iter()
+            .map(|k| s[k].as_u64().unwrap_or(0))
+            .sum::<u64>();
+        if settled >= 60 {
             settled_at_kill = settled;
+            // SIGKILL: nothing of the seeker's shutdown runs.
             child.kill().unwrap();
             break;
         }
     }
     let status = child.wait().unwrap();
-    assert!(settled_at_kill >= 60, "the run ended before it could be killed");
+    assert!(
+        settled_at_kill >= 60,
+        "the run ended before it could be killed"
+    );
     assert!(!status.success(), "killed, not finished: {status:?}");
     // The rerun waits out the dead owner's lease and finishes the search.
     let summary = run_to_end(&killed);
@@ -144,9 +159,15 @@ fn a_search_killed_with_sigkill_resumes_to_the_front_of_an_uninterrupted_run() {
 #[test]
 fn another_seed_searches_other_candidates() {
     let a_dir = fresh_dir("search-seed-a");
-    let a = write_space(&a_dir, "strategy = \"nsga2\"\nbudget = 40\npopulation = 20\nseed = 1\n");
+    let a = write_space(
+        &a_dir,
+        "strategy = \"nsga2\"\nbudget = 40\npopulation = 20\nseed = 1\n",
+    );
     let b_dir = fresh_dir("search-seed-b");
-    let b = write_space(&b_dir, "strategy = \"nsga2\"\nbudget = 40\npopulation = 20\nseed = 2\n");
+    let b = write_space(
+        &b_dir,
+        "strategy = \"nsga2\"\nbudget = 40\npopulation = 20\nseed = 2\n",
+    );
     let sa = run_to_end(&a);
     let sb = run_to_end(&b);
     assert!(sa.contains("40 candidates: "), "{sa}");
@@ -180,7 +201,10 @@ fn a_space_past_the_limit_suggests_a_guided_search() {
         "{stderr}"
     );
     // Searched, the same space runs under the same limit.
-    let space = write_space(&dir, "strategy = \"refine\"\nbudget = 30\npopulation = 10\n");
+    let space = write_space(
+        &dir,
+        "strategy = \"refine\"\nbudget = 30\npopulation = 10\n",
+    );
     let out = start(&space)
         .args(["--max-candidates", "1000"])
         .output()

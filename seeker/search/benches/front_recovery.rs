@@ -4,7 +4,7 @@
 //! built (`cargo bench -p seeker --bench exhaustive_table`), the 100k FMTV
 //! space evaluated exhaustively. For each it runs this crate's NSGA-II and
 //! `refine`, and pymoo's NSGA-II on the same table with the same budget and
-//! population (`bench/pymoo/run.sh`), and prints for each, at 0.5, 1, 2 and 5 %
+//! population (`bench/pymoo/run.sh`), and prints for each, at 0.5, 1, 2, 5, 10 and 20 %
 //! of the space's evaluations: the hypervolume of the front found relative
 //! to the exhaustive front's, the share of the true front recovered, and
 //! the IGD, all in objectives normalised by the true front's ideal and
@@ -21,7 +21,7 @@ use seeker_search::table::{Table, dtlz2_grid};
 use seeker_search::{Config, Evaluated, Search, Strategy};
 
 const POPULATION: usize = 100;
-const FRACTIONS: [f64; 4] = [0.005, 0.01, 0.02, 0.05];
+const FRACTIONS: [f64; 6] = [0.005, 0.01, 0.02, 0.05, 0.1, 0.2];
 
 /// What one run found at one checkpoint.
 #[derive(Debug, Clone, Copy)]

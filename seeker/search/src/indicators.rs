@@ -86,7 +86,12 @@ fn wfg(mut pts: Vec<Vec<f64>>, reference: &[f64]) -> f64 {
         let head = &p[..d - 1];
         let limit: Vec<Vec<f64>> = pts[k + 1..]
             .iter()
-            .map(|q| head.iter().zip(&q[..d - 1]).map(|(a, b)| a.max(*b)).collect())
+            .map(|q| {
+                head.iter()
+                    .zip(&q[..d - 1])
+                    .map(|(a, b)| a.max(*b))
+                    .collect()
+            })
             .collect();
         let excl = box_volume(head, sub_ref) - wfg(nondominated(&limit), sub_ref);
         total += height * excl;
@@ -159,12 +164,7 @@ pub fn igd(found: &[Vec<f64>], truth: &[Vec<f64>]) -> f64 {
     for t in truth {
         let nearest = found
             .iter()
-            .map(|f| {
-                f.iter()
-                    .zip(t)
-                    .map(|(a, b)| (a - b) * (a - b))
-                    .sum::<f64>()
-            })
+            .map(|f| f.iter().zip(t).map(|(a, b)| (a - b) * (a - b)).sum::<f64>())
             .fold(f64::INFINITY, f64::min);
         sum += nearest.sqrt();
     }
@@ -258,7 +258,10 @@ mod tests {
             vec![0.5, 0.5, 0.0],
         ];
         let hv = hypervolume(&pts, &[1.0, 1.0, 1.0]);
-        assert!((hv - (3.0 * 0.25 - 3.0 * 0.125 + 0.125)).abs() < 1e-15, "{hv}");
+        assert!(
+            (hv - (3.0 * 0.25 - 3.0 * 0.125 + 0.125)).abs() < 1e-15,
+            "{hv}"
+        );
         // Dominated and out-of-reference points change nothing.
         let mut more = pts.clone();
         more.push(vec![0.6, 0.6, 0.6]);

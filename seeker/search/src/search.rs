@@ -235,10 +235,7 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
         if self.finished() {
             return vec![];
         }
-        let want = self
-            .cfg
-            .population
-            .min(self.cfg.budget - self.evaluations);
+        let want = self.cfg.population.min(self.cfg.budget - self.evaluations);
         let mut rng = Rng::new(self.cfg.seed, self.generation);
         let mut out: Vec<Vec<u32>> = Vec::with_capacity(want);
         let mut this_gen: HashSet<Vec<u32>> = HashSet::new();
@@ -250,12 +247,14 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
         while out.len() < want {
             let mut child = None;
             if !self.population.is_empty() {
+                if out.len() < refine_n {
+                    child = self.neighbour(&mut rng, &this_gen);
+                }
                 for _ in 0..CHILD_TRIES {
-                    let x = if out.len() < refine_n {
-                        self.neighbour(&mut rng)
-                    } else {
-                        self.offspring(&mut rng)
-                    };
+                    if child.is_some() {
+                        break;
+                    }
+                    let x = self.offspring(&mut rng);
                     if let Some(c) = self.domain.canonical(&x)
                         && !self.seen.contains(&c)
                         && !this_gen.contains(&c)
@@ -387,10 +386,7 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
                     continue;
                 }
                 let hi = (self.counts[j] - 1) as f64;
-                let (y1, y2) = (
-                    p1[j].min(p2[j]) as f64,
-                    p1[j].max(p2[j]) as f64,
-                );
+                let (y1, y2) = (p1[j].min(p2[j]) as f64, p1[j].max(p2[j]) as f64);
                 let (c1, c2) = sbx_pair(rng, y1, y2, 0.0, hi);
                 child[j] = if rng.chance(0.5) { c1 } else { c2 };
             }
@@ -416,29 +412,41 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
             .collect()
     }
 
-    /// A point next to one of the front: one or two variables a level up
-    /// or down (a category: another level).
-    fn neighbour(&self, rng: &mut Rng) -> Vec<u32> {
-        let base = &self.front[rng.below(self.front.len() as u64) as usize];
-        let mut x = base.x.clone();
-        let steps = if rng.chance(0.25) { 2 } else { 1 };
-        for _ in 0..steps {
-            let j = rng.below(self.counts.len() as u64) as usize;
-            let n = self.counts[j];
-            if n < 2 {
-                continue;
+    /// An unseen point next to one of the front: one variable a level up
+    /// or down (a category: another level), drawn among all such points of
+    /// a front member drawn at random; `None` when the members drawn have
+    /// no unseen neighbour left.
+    fn neighbour(&self, rng: &mut Rng, this_gen: &HashSet<Vec<u32>>) -> Option<Vec<u32>> {
+        for _ in 0..CHILD_TRIES {
+            let base = &self.front[rng.below(self.front.len() as u64) as usize].x;
+            let mut options: Vec<Vec<u32>> = vec![];
+            for (j, &n) in self.counts.iter().enumerate() {
+                let levels: Vec<u32> = if self.domain.ordered(j) {
+                    [base[j].checked_sub(1), Some(base[j] + 1).filter(|l| *l < n)]
+                        .into_iter()
+                        .flatten()
+                        .collect()
+                } else {
+                    (0..n).filter(|l| *l != base[j]).collect()
+                };
+                for l in levels {
+                    let mut x = base.clone();
+                    x[j] = l;
+                    if let Some(c) = self.domain.canonical(&x)
+                        && !self.seen.contains(&c)
+                        && !this_gen.contains(&c)
+                        && !options.contains(&c)
+                    {
+                        options.push(c);
+                    }
+                }
             }
-            if !self.domain.ordered(j) {
-                x[j] = (x[j] + 1 + rng.below((n - 1) as u64) as u32) % n;
-            } else if x[j] == 0 {
-                x[j] = 1;
-            } else if x[j] == n - 1 || rng.chance(0.5) {
-                x[j] -= 1;
-            } else {
-                x[j] += 1;
+            if !options.is_empty() {
+                let k = rng.below(options.len() as u64) as usize;
+                return Some(options.swap_remove(k));
             }
         }
-        x
+        None
     }
 }
 
@@ -472,7 +480,10 @@ fn constrained_dominates(a: &Member, b: &Member) -> bool {
 
 /// Adds a feasible point to a non-dominated set, dropping what it dominates.
 fn insert_front(front: &mut Vec<Evaluated>, r: &Evaluated) {
-    if front.iter().any(|q| dominates(&q.objectives, &r.objectives)) {
+    if front
+        .iter()
+        .any(|q| dominates(&q.objectives, &r.objectives))
+    {
         return;
     }
     front.retain(|q| !dominates(&r.objectives, &q.objectives));

@@ -213,10 +213,7 @@ pub fn dtlz2_grid() -> Table {
                         if a == 0 && c == 0 {
                             continue;
                         }
-                        let g: f64 = [c, d, e]
-                            .iter()
-                            .map(|&l| (dist(l) - 0.5).powi(2))
-                            .sum();
+                        let g: f64 = [c, d, e].iter().map(|&l| (dist(l) - 0.5).powi(2)).sum();
                         let (t1, t2) = (
                             pos(a) * std::f64::consts::FRAC_PI_2,
                             pos(b) * std::f64::consts::FRAC_PI_2,
@@ -301,9 +298,6 @@ mod tests {
         assert!(back.lookup(&[1, 0]).is_some());
         assert!(back.canonical(&[1, 1]).is_none());
         let e = Table::parse("a,obj:x,violation\n# levels,2\n5,1,0\n").unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            "line 3: a level out of its variable's range"
-        );
+        assert_eq!(e.to_string(), "line 3: a level out of its variable's range");
     }
 }

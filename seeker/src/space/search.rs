@@ -44,17 +44,26 @@ pub enum SearchSettings {
 pub const DEFAULT_POPULATION: usize = 100;
 
 /// Reads `[search]`; an error names the key at fault.
-pub(super) fn settings(file: Option<&SearchFile>) -> Result<SearchSettings, (&'static str, String)> {
+pub(super) fn settings(
+    file: Option<&SearchFile>,
+) -> Result<SearchSettings, (&'static str, String)> {
     let Some(f) = file else {
         return Ok(SearchSettings::Grid);
     };
     let strategy = match f.strategy.as_str() {
         "grid" => {
-            if let Some((key, _)) = [("budget", f.budget), ("seed", f.seed), ("population", f.population)]
-                .into_iter()
-                .find(|(_, v)| v.is_some())
+            if let Some((key, _)) = [
+                ("budget", f.budget),
+                ("seed", f.seed),
+                ("population", f.population),
+            ]
+            .into_iter()
+            .find(|(_, v)| v.is_some())
             {
-                return Err((key, "only a guided strategy (nsga2, refine) takes it".into()));
+                return Err((
+                    key,
+                    "only a guided strategy (nsga2, refine) takes it".into(),
+                ));
             }
             return Ok(SearchSettings::Grid);
         }
@@ -69,7 +78,10 @@ pub(super) fn settings(file: Option<&SearchFile>) -> Result<SearchSettings, (&'s
     ))?;
     let max = seeker_search::search::MAX_BUDGET as i64;
     if !(1..=max).contains(&budget) {
-        return Err(("budget", format!("must be between 1 and {max}, got {budget}")));
+        return Err((
+            "budget",
+            format!("must be between 1 and {max}, got {budget}"),
+        ));
     }
     let population = f.population.unwrap_or(DEFAULT_POPULATION as i64);
     let max = seeker_search::search::MAX_POPULATION as i64;
@@ -219,8 +231,7 @@ impl SearchEncoding<'_> {
     /// of its range or the candidate is excluded. Variables of arms not
     /// picked are ignored.
     pub fn index_of(&self, levels: &[u32]) -> Option<u64> {
-        if levels.len() != self.vars.len() || levels.iter().zip(&self.counts).any(|(l, n)| l >= n)
-        {
+        if levels.len() != self.vars.len() || levels.iter().zip(&self.counts).any(|(l, n)| l >= n) {
             return None;
         }
         let mut index = 0u64;
@@ -354,17 +365,25 @@ criteria = ["accel.time_0_30mph_s:min"]
     }
 
     fn with_search(section: &str) -> Result<Space, String> {
-        Space::parse(Path::new("space.toml"), &format!("{SPACE}\n[search]\n{section}\n"))
-            .map_err(|e| e.to_string())
+        Space::parse(
+            Path::new("space.toml"),
+            &format!("{SPACE}\n[search]\n{section}\n"),
+        )
+        .map_err(|e| e.to_string())
     }
 
     #[test]
     fn the_search_section_is_read_and_checked() {
         let plain = Space::parse(Path::new("space.toml"), SPACE).unwrap();
         assert_eq!(plain.search, SearchSettings::Grid);
-        assert_eq!(with_search("strategy = \"grid\"").unwrap().search, SearchSettings::Grid);
         assert_eq!(
-            with_search("strategy = \"refine\"\nbudget = 60\nseed = 7").unwrap().search,
+            with_search("strategy = \"grid\"").unwrap().search,
+            SearchSettings::Grid
+        );
+        assert_eq!(
+            with_search("strategy = \"refine\"\nbudget = 60\nseed = 7")
+                .unwrap()
+                .search,
             SearchSettings::Guided(seeker_search::Config {
                 strategy: seeker_search::Strategy::Refine,
                 population: DEFAULT_POPULATION,
@@ -373,15 +392,30 @@ criteria = ["accel.time_0_30mph_s:min"]
             })
         );
         let e = with_search("strategy = \"nsga2\"").unwrap_err();
-        assert!(e.ends_with("search.budget: a nsga2 search needs a budget of evaluations"), "{e}");
+        assert!(
+            e.ends_with("search.budget: a nsga2 search needs a budget of evaluations"),
+            "{e}"
+        );
         let e = with_search("strategy = \"annealing\"\nbudget = 5").unwrap_err();
-        assert!(e.ends_with("search.strategy: must be grid, nsga2 or refine, got \"annealing\""), "{e}");
+        assert!(
+            e.ends_with("search.strategy: must be grid, nsga2 or refine, got \"annealing\""),
+            "{e}"
+        );
         let e = with_search("strategy = \"nsga2\"\nbudget = 50\npopulation = 2").unwrap_err();
-        assert!(e.ends_with("search.population: must be between 4 and 100000, got 2"), "{e}");
+        assert!(
+            e.ends_with("search.population: must be between 4 and 100000, got 2"),
+            "{e}"
+        );
         let e = with_search("strategy = \"nsga2\"\nbudget = -1").unwrap_err();
-        assert!(e.ends_with("search.budget: must be between 1 and 100000000, got -1"), "{e}");
+        assert!(
+            e.ends_with("search.budget: must be between 1 and 100000000, got -1"),
+            "{e}"
+        );
         let e = with_search("strategy = \"grid\"\nbudget = 10").unwrap_err();
-        assert!(e.ends_with("search.budget: only a guided strategy (nsga2, refine) takes it"), "{e}");
+        assert!(
+            e.ends_with("search.budget: only a guided strategy (nsga2, refine) takes it"),
+            "{e}"
+        );
         assert!(with_search("strategy = \"nsga2\"\nbudget = 10\nrate = 1").is_err());
     }
 }
