@@ -447,6 +447,7 @@ pub async fn start(
         crate::space::SearchSettings::Guided(c) => Some(c.clone()),
         crate::space::SearchSettings::Grid => None,
     };
+    let search_progress = crate::search_run::SharedProgress::default();
     // A guided search puts its budget in the table, not the whole space.
     let planned = guided.as_ref().map_or(space.size(), |c| c.budget as u64);
     if planned > cfg.max_candidates {
@@ -570,7 +571,10 @@ pub async fn start(
             let at = listener
                 .local_addr()
                 .map_err(|error| RunError::Listen { addr: http, error })?;
-            let source = crate::view_source::StoreSource::new(store.clone(), &space);
+            let mut source = crate::view_source::StoreSource::new(store.clone(), &space);
+            if guided.is_some() {
+                source = source.with_search(Arc::clone(&search_progress));
+            }
             let app = crate::viewer::router(source, token.clone())
                 .merge(metrics_route(Arc::clone(&core)));
             let shutdown = stopped(stop_rx.clone());
@@ -609,7 +613,6 @@ pub async fn start(
     // what may be millions of rows; workers lease the jobs as they arrive.
     // A guided search proposes its generations into the table in the
     // enumeration's place (`search_run`).
-    let search_progress = crate::search_run::SharedProgress::default();
     if guided.is_some() {
         core.set_search_progress(Arc::clone(&search_progress));
     }

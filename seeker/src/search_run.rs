@@ -321,5 +321,20 @@ mod tests {
             "search: refine, 1200 of 5000 evaluations proposed, 11 generations, \
              hypervolume 0.8123 after 1100 evaluations (first generation's scale)"
         );
+        // The viewer's funnel carries it as the page reads it.
+        let funnel = crate::viewer::Funnel {
+            search: Some((&s).into()),
+            ..Default::default()
+        };
+        assert_eq!(
+            serde_json::to_value(&funnel).unwrap()["search"],
+            serde_json::json!({
+                "strategy": "refine",
+                "budget": 5000,
+                "proposed": 1200,
+                "generations": 11,
+                "hypervolume": [[100.0, 0.5], [1100.0, 0.81234]],
+            })
+        );
     }
 }

@@ -194,6 +194,7 @@ pub struct StoreSource {
     store: AnyStore,
     meta: ViewMeta,
     tally: Arc<Tally>,
+    search: Option<crate::search_run::SharedProgress>,
 }
 
 impl StoreSource {
@@ -203,7 +204,14 @@ impl StoreSource {
             store,
             meta: view_meta(space),
             tally: Tally::new(space),
+            search: None,
         }
+    }
+
+    /// Shows a guided search's progress with the funnel.
+    pub fn with_search(mut self, progress: crate::search_run::SharedProgress) -> Self {
+        self.search = Some(progress);
+        self
     }
 
     /// The metrics of every rejected result, a page at a time.
@@ -286,6 +294,11 @@ impl SurvivorSource for StoreSource {
             constraints,
             dominated: c.done.saturating_sub(front),
             front,
+            search: self.search.as_ref().and_then(|p| {
+                p.lock()
+                    .ok()
+                    .map(|p| (&crate::search_run::status(&p)).into())
+            }),
         })
     }
 
@@ -437,6 +450,7 @@ impl SurvivorSource for SeekerSource {
             constraints,
             dominated: c.done.saturating_sub(front),
             front,
+            search: status.search.as_ref().map(Into::into),
         })
     }
 

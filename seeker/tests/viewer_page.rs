@@ -219,6 +219,7 @@ fn funnel(pending: u64, running: u64, rejected_each: [u64; 2], dominated: u64) -
             .collect(),
         dominated,
         front,
+        search: None,
     }
 }
 

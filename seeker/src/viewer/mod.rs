@@ -292,6 +292,37 @@ pub struct Funnel {
     pub dominated: u64,
     /// On the Pareto front: the survivors.
     pub front: u64,
+    /// A guided search's progress; absent for a grid run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub search: Option<SearchView>,
+}
+
+/// A guided search as the page shows it: the strategy, the evaluations
+/// proposed of the budget, and the front's hypervolume over time as
+/// `[evaluations, hypervolume]` pairs (the scale of `seeker status`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct SearchView {
+    pub strategy: String,
+    pub budget: u64,
+    pub proposed: u64,
+    pub generations: u64,
+    pub hypervolume: Vec<[f64; 2]>,
+}
+
+impl From<&crate::proto::SearchStatus> for SearchView {
+    fn from(s: &crate::proto::SearchStatus) -> Self {
+        Self {
+            strategy: s.strategy.clone(),
+            budget: s.budget,
+            proposed: s.proposed,
+            generations: s.generations,
+            hypervolume: s
+                .hypervolume
+                .iter()
+                .map(|p| [p.evaluations as f64, p.hypervolume])
+                .collect(),
+        }
+    }
 }
 
 /// One constraint of the space and the rejected designs that violate it.

@@ -63,4 +63,37 @@ export function renderFunnel(f) {
   for (const c of f.constraints || []) item(c.failed + ' violate ' + c.constraint, 'sub');
   item(f.dominated + ' dominated');
   item(f.front + ' on the front');
+  if (f.search) renderSearch(list, f.search);
+}
+
+// A guided search: its strategy, the evaluations proposed of its budget,
+// and the front's hypervolume after each generation as a small line.
+function renderSearch(list, s) {
+  const hv = s.hypervolume || [];
+  const last = hv.length ? ', hypervolume ' + hv[hv.length - 1][1].toPrecision(4) : '';
+  const li = el('li', { className: 'search' }, [
+    'search: ' + s.strategy + ', ' + s.proposed + ' of ' + s.budget + ' evaluations, ' +
+      plural(s.generations, 'generation', 'generations') + last,
+  ]);
+  if (hv.length > 1) {
+    const NS = 'http://www.w3.org/2000/svg';
+    const w = 160, h = 32;
+    const x0 = hv[0][0], x1 = hv[hv.length - 1][0];
+    let y0 = Infinity, y1 = -Infinity;
+    for (const p of hv) { y0 = Math.min(y0, p[1]); y1 = Math.max(y1, p[1]); }
+    const sx = (x) => (x1 > x0 ? ((x - x0) / (x1 - x0)) * w : 0);
+    const sy = (y) => (y1 > y0 ? h - ((y - y0) / (y1 - y0)) * h : h / 2);
+    const svg = document.createElementNS(NS, 'svg');
+    svg.setAttribute('width', String(w));
+    svg.setAttribute('height', String(h));
+    svg.setAttribute('aria-label', 'hypervolume over evaluations');
+    const line = document.createElementNS(NS, 'polyline');
+    line.setAttribute('points', hv.map((p) => sx(p[0]).toFixed(1) + ',' + sy(p[1]).toFixed(1)).join(' '));
+    line.setAttribute('fill', 'none');
+    line.setAttribute('stroke', 'currentColor');
+    svg.appendChild(line);
+    li.appendChild(document.createElement('br'));
+    li.appendChild(svg);
+  }
+  list.appendChild(li);
 }
