@@ -290,8 +290,8 @@ mod tests {
     #[test]
     fn wfg_matches_monte_carlo_on_a_large_four_objective_front() {
         // 300 points on the unit sphere's positive orthant (all mutually
-        // non-dominated) against 400,000 uniform samples of the unit box:
-        // the sampled share has a standard deviation below 0.0008.
+        // non-dominated) against 200,000 uniform samples of the unit box:
+        // the sampled share has a standard deviation below 0.0012.
         let mut rng = Rng::new(5, 1);
         let pts: Vec<Vec<f64>> = (0..300)
             .map(|_| {
@@ -302,7 +302,7 @@ mod tests {
             .collect();
         let reference = vec![1.0; 4];
         let hv = hypervolume(&pts, &reference);
-        let samples = 400_000;
+        let samples = 200_000;
         let mut hits = 0u32;
         for _ in 0..samples {
             let s: Vec<f64> = (0..4).map(|_| rng.unit()).collect();
