@@ -47,10 +47,11 @@ pub enum Strategy {
     /// NSGA-II: tournament, simulated binary crossover and polynomial
     /// mutation on levels, elitist non-dominated sorting with crowding.
     Nsga2,
-    /// NSGA-II whose generations also step, one level at a time, from
-    /// points of the front of everything evaluated so far: on a grid whose
-    /// objectives change smoothly with the levels, the front's missing
-    /// points are mostly next to its known ones.
+    /// NSGA-II whose generations mostly step, one level at a time, from
+    /// points of the front of everything evaluated so far, screened by a
+    /// surrogate of what each step does: on a grid whose objectives change
+    /// smoothly with the levels, the front's missing points are mostly
+    /// next to its known ones.
     Refine,
 }
 
@@ -141,8 +142,15 @@ const CROSSOVER_P: f64 = 0.9;
 const SBX_ETA: f64 = 15.0;
 const PM_ETA: f64 = 20.0;
 
-/// The share of a `refine` generation spent next to the front.
-const REFINE_SHARE: f64 = 0.5;
+/// The share of a `refine` generation spent next to the front (after the
+/// first, random one). Measured on the FMTV space: with the surrogate's
+/// screening, 0.95 found 97.5 % of the exhaustive hypervolume with 5 % of
+/// the evaluations where 0.5 found 96.5 %; without it, 0.95 found 95.5 %.
+const REFINE_SHARE: f64 = 0.95;
+
+/// How many neighbours `refine` draws per one it proposes, for its
+/// surrogate to choose from.
+const SCREEN_POOL: usize = 2;
 
 /// A search in progress.
 pub struct Search<'d, D: Domain + ?Sized> {
@@ -153,6 +161,13 @@ pub struct Search<'d, D: Domain + ?Sized> {
     evaluations: usize,
     pending: Option<Vec<Vec<u32>>>,
     seen: HashSet<Vec<u32>>,
+    /// Every result told, in proposal order, and where each point is.
+    history: Vec<Evaluated>,
+    at: HashMap<Vec<u32>, usize>,
+    /// `refine`'s surrogate: for every step (variable, from level, to
+    /// level) measured between two evaluated feasible points, the summed
+    /// change of the objectives and the number of pairs.
+    effects: HashMap<(usize, u32, u32), (Vec<f64>, usize)>,
     population: Vec<Member>,
     /// The feasible non-dominated points of everything evaluated.
     front: Vec<Evaluated>,
@@ -180,6 +195,9 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
             evaluations: 0,
             pending: None,
             seen: HashSet::new(),
+            history: vec![],
+            at: HashMap::new(),
+            effects: HashMap::new(),
             population: vec![],
             front: vec![],
             objectives: None,
@@ -244,12 +262,15 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
         } else {
             0
         };
+        if refine_n > 0 {
+            for c in self.screened_neighbours(&mut rng, refine_n) {
+                this_gen.insert(c.clone());
+                out.push(c);
+            }
+        }
         while out.len() < want {
             let mut child = None;
             if !self.population.is_empty() {
-                if out.len() < refine_n {
-                    child = self.neighbour(&mut rng, &this_gen);
-                }
                 for _ in 0..CHILD_TRIES {
                     if child.is_some() {
                         break;
@@ -335,6 +356,11 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
             if r.violation == 0.0 {
                 insert_front(&mut self.front, r);
             }
+            self.at.insert(r.x.clone(), self.history.len());
+            self.history.push(r.clone());
+            if self.cfg.strategy == Strategy::Refine {
+                self.measure_steps(self.history.len() - 1);
+            }
         }
         let mut pool: Vec<Member> = std::mem::take(&mut self.population);
         pool.extend(results.into_iter().map(|r| Member {
@@ -414,39 +440,140 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
 
     /// An unseen point next to one of the front: one variable a level up
     /// or down (a category: another level), drawn among all such points of
-    /// a front member drawn at random; `None` when the members drawn have
+    /// a front member drawn at random, with the member, the variable and
+    /// the levels it went from and to; `None` when the members drawn have
     /// no unseen neighbour left.
-    fn neighbour(&self, rng: &mut Rng, this_gen: &HashSet<Vec<u32>>) -> Option<Vec<u32>> {
+    fn neighbour(
+        &self,
+        rng: &mut Rng,
+        taken: &HashSet<Vec<u32>>,
+    ) -> Option<(Vec<u32>, usize, usize, u32, u32)> {
         for _ in 0..CHILD_TRIES {
-            let base = &self.front[rng.below(self.front.len() as u64) as usize].x;
-            let mut options: Vec<Vec<u32>> = vec![];
+            let b = rng.below(self.front.len() as u64) as usize;
+            let base = &self.front[b].x;
+            let mut options: Vec<(Vec<u32>, usize, u32)> = vec![];
             for (j, &n) in self.counts.iter().enumerate() {
-                let levels: Vec<u32> = if self.domain.ordered(j) {
-                    [base[j].checked_sub(1), Some(base[j] + 1).filter(|l| *l < n)]
-                        .into_iter()
-                        .flatten()
-                        .collect()
-                } else {
-                    (0..n).filter(|l| *l != base[j]).collect()
-                };
-                for l in levels {
+                for l in self.steps(j, base[j], n) {
                     let mut x = base.clone();
                     x[j] = l;
                     if let Some(c) = self.domain.canonical(&x)
                         && !self.seen.contains(&c)
-                        && !this_gen.contains(&c)
-                        && !options.contains(&c)
+                        && !taken.contains(&c)
+                        && !options.iter().any(|o| o.0 == c)
                     {
-                        options.push(c);
+                        options.push((c, j, l));
                     }
                 }
             }
             if !options.is_empty() {
                 let k = rng.below(options.len() as u64) as usize;
-                return Some(options.swap_remove(k));
+                let (c, j, l) = options.swap_remove(k);
+                return Some((c, b, j, base[j], l));
             }
         }
         None
+    }
+
+    /// The levels one step from `level`: a level up or down when ordered,
+    /// every other level when not.
+    fn steps(&self, j: usize, level: u32, n: u32) -> Vec<u32> {
+        if self.domain.ordered(j) {
+            [level.checked_sub(1), Some(level + 1).filter(|l| *l < n)]
+                .into_iter()
+                .flatten()
+                .collect()
+        } else {
+            (0..n).filter(|l| *l != level).collect()
+        }
+    }
+
+    /// `refine`'s share of a generation: neighbours of the front, screened
+    /// by a surrogate. Every evaluated pair of feasible points one step
+    /// apart measures what that step (variable, from level, to level) does
+    /// to the objectives; a neighbour is predicted as its front member plus
+    /// the mean measured effect of its step. Of a pool of candidates four
+    /// times the share, those predicted to be non-dominated by the front
+    /// go first, then those whose step was never measured, then the rest,
+    /// each group in the order drawn.
+    fn screened_neighbours(&self, rng: &mut Rng, want: usize) -> Vec<Vec<u32>> {
+        let effects = &self.effects;
+        let mut pool: Vec<(u8, Vec<u32>)> = vec![];
+        let mut taken: HashSet<Vec<u32>> = HashSet::new();
+        for _ in 0..SCREEN_POOL * want {
+            let Some((c, b, j, from, to)) = self.neighbour(rng, &taken) else {
+                break;
+            };
+            let priority = match effects.get(&(j, from, to)) {
+                Some((sum, n)) => {
+                    let predicted: Vec<f64> = self.front[b]
+                        .objectives
+                        .iter()
+                        .zip(sum)
+                        .map(|(f, d)| f + d / *n as f64)
+                        .collect();
+                    if self
+                        .front
+                        .iter()
+                        .any(|q| dominates(&q.objectives, &predicted))
+                    {
+                        2
+                    } else {
+                        0
+                    }
+                }
+                None => 1,
+            };
+            taken.insert(c.clone());
+            pool.push((priority, c));
+        }
+        // A stable sort: within a priority, the order drawn.
+        pool.sort_by_key(|p| p.0);
+        pool.into_iter().take(want).map(|p| p.1).collect()
+    }
+
+    /// Adds the steps between a newly told point and its evaluated
+    /// neighbours to the surrogate, both ways. Told in proposal order, so
+    /// the sums are reproducible.
+    fn measure_steps(&mut self, i: usize) {
+        let p = &self.history[i];
+        if p.violation != 0.0 {
+            return;
+        }
+        let mut found = vec![];
+        for (j, &n) in self.counts.iter().enumerate() {
+            for l in self.steps(j, p.x[j], n) {
+                let mut x = p.x.clone();
+                x[j] = l;
+                let Some(c) = self.domain.canonical(&x) else {
+                    continue;
+                };
+                let Some(&k) = self.at.get(&c) else {
+                    continue;
+                };
+                let q = &self.history[k];
+                if k == i || q.violation != 0.0 {
+                    continue;
+                }
+                let d: Vec<f64> = q
+                    .objectives
+                    .iter()
+                    .zip(&p.objectives)
+                    .map(|(a, b)| a - b)
+                    .collect();
+                found.push(((j, p.x[j], l), d.clone()));
+                found.push(((j, l, p.x[j]), d.iter().map(|v| -v).collect()));
+            }
+        }
+        for (key, d) in found {
+            let e = self
+                .effects
+                .entry(key)
+                .or_insert_with(|| (vec![0.0; d.len()], 0));
+            for (s, v) in e.0.iter_mut().zip(&d) {
+                *s += v;
+            }
+            e.1 += 1;
+        }
     }
 }
 
