@@ -302,6 +302,94 @@ async fn settled_results(store: &AnyStore) -> Result<BTreeMap<u64, Metrics>, Run
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::design::Value;
+
+    const SPACE: &str = r#"
+vehicle = "fmtv.toml"
+powertrain = "series"
+[variables]
+axle_ratio = { start = 9.0, stop = 10.6, step = 0.4 }
+storage_parallel = { start = 1, stop = 3, step = 1 }
+storage_type = ["ultracapacitor", "nimh"]
+[[coupled]]
+engine_hp = [305, 330, 355]
+generator_kw = [265, 285, 305]
+[branch.storage_type.ultracapacitor]
+cell_resistance_ohm = [7e-4, 1e-3]
+[[exclude]]
+storage_type = "nimh"
+storage_parallel = 1
+[[tests]]
+name = "accel"
+kind = "accel"
+[objectives]
+criteria = ["accel.time_0_30mph_s:min"]
+"#;
+
+    #[test]
+    fn every_proposal_is_a_candidate_that_keeps_the_spaces_rules() {
+        let space = Space::parse(std::path::Path::new("space.toml"), SPACE).unwrap();
+        let domain = SpaceDomain::new(&space);
+        for strategy in [
+            seeker_search::Strategy::Nsga2,
+            seeker_search::Strategy::Refine,
+        ] {
+            let cfg = Config {
+                strategy,
+                population: 10,
+                budget: 1_000,
+                seed: 4,
+            };
+            let mut search = Search::new(cfg, &domain).unwrap();
+            let mut seen = std::collections::BTreeSet::new();
+            loop {
+                let proposals = search.propose();
+                if proposals.is_empty() {
+                    break;
+                }
+                let mut results = vec![];
+                for x in &proposals {
+                    let index = domain.index_of(x).expect("a candidate number");
+                    let c = space.candidate(index).expect("not excluded");
+                    assert!(seen.insert(index), "candidate {index} proposed twice");
+                    let get = |n: &str| {
+                        c.design
+                            .iter()
+                            .find(|(k, _)| *k == n)
+                            .map(|(_, v)| v.clone())
+                    };
+                    let pair = (get("engine_hp"), get("generator_kw"));
+                    assert!(
+                        [(305.0, 265.0), (330.0, 285.0), (355.0, 305.0)]
+                            .iter()
+                            .any(|(e, g)| {
+                                pair == (Some(Value::Number(*e)), Some(Value::Number(*g)))
+                            }),
+                        "{pair:?}"
+                    );
+                    let nimh = get("storage_type") == Some(Value::Text("nimh".into()));
+                    assert_eq!(get("cell_resistance_ohm").is_some(), !nimh);
+                    assert!(!(nimh && get("storage_parallel") == Some(Value::Number(1.0))));
+                    // A made-up criterion: lower axle ratios and more
+                    // strings are better, NiMH breaks a constraint.
+                    let ratio = match get("axle_ratio") {
+                        Some(Value::Number(r)) => r,
+                        _ => panic!("no axle ratio"),
+                    };
+                    results.push(Evaluated {
+                        x: x.clone(),
+                        objectives: vec![ratio, -(index as f64)],
+                        violation: if nimh { 1.0 } else { 0.0 },
+                    });
+                }
+                search.tell(&results).unwrap();
+            }
+            // 5 x 3 x 3 x (2 + 1) = 135 numbers, less 15 excluded: the
+            // search ends when all 120 candidates are used up.
+            assert!(seen.len() > 100 && seen.len() <= 120, "{}", seen.len());
+            assert!(search.front().iter().all(|e| e.violation == 0.0));
+        }
+    }
 
     #[test]
     fn status_carries_and_renders_the_search() {
