@@ -10,5 +10,6 @@ pub mod owner_status;
 pub mod results;
 pub mod retry;
 pub mod run;
+pub mod search_run;
 pub mod standby_view;
 pub mod terrain_cmd;

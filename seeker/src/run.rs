@@ -93,7 +93,8 @@ pub enum RunError {
     /// A space past the candidate limit, refused before anything is written.
     #[error(
         "{}: the space has {candidates} candidates, more than the {max} allowed; \
-         raise --max-candidates to run it",
+         raise --max-candidates to run it, or search it instead of enumerating it: \
+         add [search] with strategy = \"refine\" (or \"nsga2\") and a budget of evaluations",
         space.display()
     )]
     TooManyCandidates {
@@ -104,6 +105,9 @@ pub enum RunError {
     /// The background enumeration's task stopped without finishing.
     #[error("the enumeration of the space into the job table stopped: {0}")]
     Enumeration(String),
+    /// The guided search cannot go on.
+    #[error("the search: {0}")]
+    Search(String),
     #[error("the lease ttl must be between 1 s and 1 h, not {0:?}")]
     LeaseTtl(Duration),
     #[error("the owner lease must be between 1 s and 10 min, not {0:?}")]
@@ -252,7 +256,10 @@ pub async fn start(
         meta,
         token,
         serve_options,
+        guided,
+        planned,
     } = prepare(cfg)?;
+    let search_progress = seeker_model::search_progress::SharedProgress::default();
     let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
     let store = AnyStore::open(&db).await?;
     let view = StandbyView {
@@ -283,24 +290,36 @@ pub async fn start(
     // A space of one chunk takes a moment to write, and is whole in the
     // table before the port opens, so that its first status shows it all;
     // a bigger one is enumerated in the background once the port is open.
-    let enumerate_later = !info.enumeration_complete && space.size() > ENUMERATION_CHUNK as u64;
-    let core = coordinator(cfg, &store, &space, &info, enumerate_later).await?;
+    // A guided search proposes its generations into the table in the
+    // enumeration's place (`search_run`), always once the port is open.
+    let enumerate_later =
+        !info.enumeration_complete && (guided.is_some() || space.size() > ENUMERATION_CHUNK as u64);
+    let core = coordinator(cfg, &store, &space, &info, enumerate_later, planned).await?;
+    if guided.is_some() {
+        core.set_search_progress(Arc::clone(&search_progress));
+    }
     let serve_options = seeker_coordinator::ServeOptions {
         token: token.clone(),
         ..serve_options
     };
+    let search_view = guided.is_some().then(|| Arc::clone(&search_progress));
     let mut running = serve(
         cfg,
         (standby_listener, standby_viewer),
         core,
-        &space,
+        (&space, search_view),
         serve_options,
         lost,
     )
     .await?;
     announce_start(cfg, &space, &db, &running);
     if enumerate_later {
-        running.enumeration = Some(spawn_enumeration(&running.core, &space));
+        running.enumeration = Some(spawn_enumeration(
+            &running.core,
+            &space,
+            guided,
+            search_progress,
+        ));
     }
     running.start_local_workers(cfg, evaluator, token);
 
@@ -340,6 +359,11 @@ struct Prepared {
     meta: RunMeta,
     token: Option<String>,
     serve_options: seeker_coordinator::ServeOptions,
+    /// The guided search's settings, or `None` for the whole grid.
+    guided: Option<seeker_search::Config>,
+    /// How many candidates the run puts in the table: the space's, or the
+    /// search's budget.
+    planned: u64,
 }
 
 /// Checks `cfg` and reads the space before anything is written: the
@@ -369,7 +393,13 @@ fn prepare(cfg: &StartConfig) -> Result<Prepared, RunError> {
     let token = seeker_proto::token::load_token(cfg.token_file.as_deref())?;
     check_exposure(cfg, token.is_some())?;
     let (spec, space, evaluator) = RunSpec::prepare(&cfg.space)?;
-    if space.size() > cfg.max_candidates {
+    let guided = match &space.search {
+        seeker_model::space::SearchSettings::Guided(c) => Some(c.clone()),
+        seeker_model::space::SearchSettings::Grid => None,
+    };
+    // A guided search puts its budget in the table, not the whole space.
+    let planned = guided.as_ref().map_or(space.size(), |c| c.budget as u64);
+    if planned > cfg.max_candidates {
         return Err(RunError::TooManyCandidates {
             space: cfg.space.clone(),
             candidates: space.size(),
@@ -389,6 +419,8 @@ fn prepare(cfg: &StartConfig) -> Result<Prepared, RunError> {
         meta,
         token,
         serve_options,
+        guided,
+        planned,
     })
 }
 
@@ -458,6 +490,7 @@ async fn coordinator(
     space: &Space,
     info: &RunInfo,
     enumerate_later: bool,
+    planned: u64,
 ) -> Result<Arc<Coordinator<AnyStore>>, RunError> {
     let enumerate_now = !info.enumeration_complete && !enumerate_later;
     if enumerate_now {
@@ -478,7 +511,7 @@ async fn coordinator(
         .await?
         .with_admit(SpaceAdmit(space.constraints.clone()))
         .with_archive(archive);
-    core.set_candidates(space.size());
+    core.set_candidates(planned);
     if enumerate_now {
         core.mark_enumeration_complete().await?;
     }
@@ -551,7 +584,10 @@ async fn serve(
     cfg: &StartConfig,
     (standby_listener, standby_viewer): (Option<TcpListener>, Option<TcpListener>),
     core: Arc<Coordinator<AnyStore>>,
-    space: &Space,
+    (space, search): (
+        &Space,
+        Option<seeker_model::search_progress::SharedProgress>,
+    ),
     serve_options: seeker_coordinator::ServeOptions,
     lost: tokio::sync::oneshot::Receiver<String>,
 ) -> Result<Running, RunError> {
@@ -573,7 +609,9 @@ async fn serve(
         stopped(&stops.servers),
     ));
     let viewer = match cfg.http {
-        Some(http) => Some(serve_viewer(http, standby_viewer, &core, space, token, &stops).await?),
+        Some(http) => {
+            Some(serve_viewer(http, standby_viewer, &core, (space, search), token, &stops).await?)
+        }
         None => None,
     };
     Ok(Running {
@@ -593,7 +631,10 @@ async fn serve_viewer(
     http: SocketAddr,
     standby_viewer: Option<TcpListener>,
     core: &Arc<Coordinator<AnyStore>>,
-    space: &Space,
+    (space, search): (
+        &Space,
+        Option<seeker_model::search_progress::SharedProgress>,
+    ),
     token: Option<String>,
     stops: &Stops,
 ) -> Result<(SocketAddr, ViewerTask), RunError> {
@@ -608,7 +649,10 @@ async fn serve_viewer(
     let at = listener
         .local_addr()
         .map_err(|error| RunError::Listen { addr: http, error })?;
-    let source = seeker_viewer::source::StoreSource::new(core.store().clone(), space);
+    let mut source = seeker_viewer::source::StoreSource::new(core.store().clone(), space);
+    if let Some(search) = search {
+        source = source.with_search(search);
+    }
     let app = seeker_viewer::router(source, token)
         .merge(metrics_route(Arc::clone(core)))
         .merge(crate::standby_view::role_route(None));
@@ -652,15 +696,24 @@ fn announce_start(cfg: &StartConfig, space: &Space, db: &str, running: &Running)
 /// Enumerates a big space once the ports are open, so that the seeker
 /// answers (and `status` shows how far it got) while it writes what may be
 /// millions of rows; workers lease the jobs as they arrive.
+/// A guided search (`guided`) proposes its generations in the
+/// enumeration's place.
 fn spawn_enumeration(
     core: &Arc<Coordinator<AnyStore>>,
     space: &Space,
+    guided: Option<seeker_search::Config>,
+    progress: seeker_model::search_progress::SharedProgress,
 ) -> tokio::task::JoinHandle<Result<(), RunError>> {
     let core = Arc::clone(core);
     let space = space.clone();
     tokio::spawn(async move {
-        enumerate(core.store(), &space).await?;
-        core.mark_enumeration_complete().await?;
+        match guided {
+            Some(c) => crate::search_run::drive(core, space, c, progress).await?,
+            None => {
+                enumerate(core.store(), &space).await?;
+                core.mark_enumeration_complete().await?;
+            }
+        }
         Ok::<(), RunError>(())
     })
 }

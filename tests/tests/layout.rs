@@ -21,6 +21,7 @@ use seeker_deploy_tests::repo_root;
 const LAYERS: &[(&str, &[&str])] = &[
     ("sim-core", &[]),
     ("seeker/filter", &[]),
+    ("seeker/search", &[]),
     ("proto", &[]),
     (
         "seeker/model",
@@ -207,6 +208,7 @@ fn the_seeker_crates_modules_form_no_cycle() {
         "proto",
         "seeker",
         "seeker/filter",
+        "seeker/search",
         "seeker/model",
         "seeker/store",
         "seeker/coordinator",

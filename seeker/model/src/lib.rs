@@ -19,6 +19,7 @@ pub mod job;
 pub mod metrics;
 pub mod parse;
 pub mod ranges;
+pub mod search_progress;
 pub mod simulate;
 pub mod space;
 pub mod spec;

@@ -20,6 +20,9 @@ use serde::Deserialize;
 
 use crate::design::{VARIABLES, Value};
 
+mod search;
+pub use search::{SearchEncoding, SearchSettings};
+
 /// A space file that cannot be used; always names the file, and the line
 /// and field where it can.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -98,6 +101,8 @@ struct SpaceFile {
     exclude: Vec<BTreeMap<String, toml::Value>>,
     tests: Vec<TestSpecFile>,
     objectives: ObjectivesFile,
+    #[serde(default)]
+    search: Option<search::SearchFile>,
 }
 
 /// One test every candidate runs.
@@ -176,6 +181,8 @@ pub struct Space {
     pub tests: Vec<TestDef>,
     pub criteria: Vec<Criterion>,
     pub constraints: Vec<Constraint>,
+    /// How the run explores the space: every candidate, or a guided search.
+    pub search: search::SearchSettings,
     axes: Vec<Axis>,
     branchings: Vec<Branching>,
     exclusions: Vec<Vec<(&'static str, Value)>>,

@@ -192,6 +192,7 @@ pub struct StoreSource {
     store: AnyStore,
     meta: ViewMeta,
     tally: Arc<Tally>,
+    search: Option<seeker_model::search_progress::SharedProgress>,
 }
 
 impl StoreSource {
@@ -201,7 +202,14 @@ impl StoreSource {
             store,
             meta: view_meta(space),
             tally: Tally::new(space),
+            search: None,
         }
+    }
+
+    /// Shows a guided search's progress with the funnel.
+    pub fn with_search(mut self, progress: seeker_model::search_progress::SharedProgress) -> Self {
+        self.search = Some(progress);
+        self
     }
 
     /// The metrics of every rejected result, a page at a time.
@@ -284,6 +292,11 @@ impl SurvivorSource for StoreSource {
             constraints,
             dominated: c.done.saturating_sub(front),
             front,
+            search: self.search.as_ref().and_then(|p| {
+                p.lock()
+                    .ok()
+                    .map(|p| (&seeker_model::search_progress::status(&p)).into())
+            }),
         })
     }
 
@@ -422,6 +435,7 @@ impl SurvivorSource for SeekerSource {
             constraints,
             dominated: c.done.saturating_sub(front),
             front,
+            search: status.search.as_ref().map(Into::into),
         })
     }
 

@@ -39,6 +39,8 @@ pub(super) fn parse(path: &Path, text: &str) -> Result<Space, SpaceError> {
     let criteria = p.criteria(&file.objectives.criteria, &produced)?;
     let constraints = p.constraints(&file.objectives.constraints, &produced)?;
     let size = p.size(&layout.axes, &branchings)?;
+    let search = super::search::settings(file.search.as_ref())
+        .map_err(|(key, m)| p.error(Some("search"), key, format!("search.{key}"), m))?;
     Ok(Space {
         path: path.to_path_buf(),
         vehicle: dir.join(&file.vehicle),
@@ -47,6 +49,7 @@ pub(super) fn parse(path: &Path, text: &str) -> Result<Space, SpaceError> {
         tests,
         criteria,
         constraints,
+        search,
         axes: layout.axes,
         branchings,
         exclusions,
