@@ -122,147 +122,94 @@ fn count(outcome: &mut ExpireOutcome, state: Option<&str>) {
     }
 }
 
-impl Expiry for SqliteStore {
-    async fn expired_leases(&self, now_ms: i64, limit: u32) -> StoreResult<Vec<ExpiredLease>> {
-        let rows = sqlx::query(EXPIRED_SQL)
-            .bind(now_ms)
-            .bind(i64::from(limit))
-            .fetch_all(&self.pool)
-            .await?;
-        let leases = rows
-            .iter()
-            .map(|r| {
-                Ok((
-                    r.try_get("id")?,
-                    r.try_get("worker_id")?,
-                    r.try_get("lease_id")?,
-                ))
-            })
-            .collect::<StoreResult<Vec<_>>>()?;
-        let failers: Vec<(i64, i64)> = sqlx::query_as(FAILERS_SQL)
-            .bind(now_ms)
-            .bind(i64::from(limit))
-            .fetch_all(&self.pool)
-            .await?;
-        assemble(leases, failers)
-    }
-
-    async fn settle_expired(
-        &self,
-        decisions: &[ExpiryDecision],
-        now_ms: i64,
-        max_attempts: u32,
-    ) -> StoreResult<ExpireOutcome> {
-        let mut outcome = ExpireOutcome::default();
-        if decisions.is_empty() {
-            return Ok(outcome);
-        }
-        let mut tx = self.pool.begin().await?;
-        super::owner::check_fence_sqlite(&self.fence, &mut tx).await?;
-        for d in decisions {
-            let job = id_to_db(d.job_id)?;
-            let state: Option<String> = if d.charge {
-                sqlx::query_scalar(CHARGE_SQL)
-                    .bind(i64::from(max_attempts.max(1)))
-                    .bind(&d.error)
-                    .bind(job)
-                    .bind(&d.lease_id)
+/// One body for both backends: the statements are the same text (SQLite
+/// reads `$N` as PostgreSQL does); the store type, its fence check and the
+/// integer type of the attempts column are what differ.
+macro_rules! expiry_for {
+    ($store:ty, $fence_check:path, $attempts:expr) => {
+        impl Expiry for $store {
+            async fn expired_leases(
+                &self,
+                now_ms: i64,
+                limit: u32,
+            ) -> StoreResult<Vec<ExpiredLease>> {
+                let rows = sqlx::query(EXPIRED_SQL)
                     .bind(now_ms)
-                    .fetch_optional(&mut *tx)
-                    .await?
-            } else {
-                sqlx::query_scalar(UNCHARGED_SQL)
-                    .bind(&d.error)
-                    .bind(job)
-                    .bind(&d.lease_id)
-                    .bind(now_ms)
-                    .fetch_optional(&mut *tx)
-                    .await?
-            };
-            if let (Some(_), Some(worker)) = (&state, d.failer) {
-                sqlx::query(FAILER_SQL)
-                    .bind(job)
-                    .bind(id_to_db(worker)?)
-                    .execute(&mut *tx)
+                    .bind(i64::from(limit))
+                    .fetch_all(&self.pool)
                     .await?;
+                let leases = rows
+                    .iter()
+                    .map(|r| {
+                        Ok((
+                            r.try_get("id")?,
+                            r.try_get("worker_id")?,
+                            r.try_get("lease_id")?,
+                        ))
+                    })
+                    .collect::<StoreResult<Vec<_>>>()?;
+                let failers: Vec<(i64, i64)> = sqlx::query_as(FAILERS_SQL)
+                    .bind(now_ms)
+                    .bind(i64::from(limit))
+                    .fetch_all(&self.pool)
+                    .await?;
+                assemble(leases, failers)
             }
-            count(&mut outcome, state.as_deref());
+
+            async fn settle_expired(
+                &self,
+                decisions: &[ExpiryDecision],
+                now_ms: i64,
+                max_attempts: u32,
+            ) -> StoreResult<ExpireOutcome> {
+                let mut outcome = ExpireOutcome::default();
+                if decisions.is_empty() {
+                    return Ok(outcome);
+                }
+                let mut tx = self.pool.begin().await?;
+                $fence_check(&self.fence, &mut tx).await?;
+                for d in decisions {
+                    let job = id_to_db(d.job_id)?;
+                    let state: Option<String> = if d.charge {
+                        sqlx::query_scalar(CHARGE_SQL)
+                            .bind($attempts(max_attempts.max(1)))
+                            .bind(&d.error)
+                            .bind(job)
+                            .bind(&d.lease_id)
+                            .bind(now_ms)
+                            .fetch_optional(&mut *tx)
+                            .await?
+                    } else {
+                        sqlx::query_scalar(UNCHARGED_SQL)
+                            .bind(&d.error)
+                            .bind(job)
+                            .bind(&d.lease_id)
+                            .bind(now_ms)
+                            .fetch_optional(&mut *tx)
+                            .await?
+                    };
+                    if let (Some(_), Some(worker)) = (&state, d.failer) {
+                        sqlx::query(FAILER_SQL)
+                            .bind(job)
+                            .bind(id_to_db(worker)?)
+                            .execute(&mut *tx)
+                            .await?;
+                    }
+                    count(&mut outcome, state.as_deref());
+                }
+                tx.commit().await?;
+                Ok(outcome)
+            }
         }
-        tx.commit().await?;
-        Ok(outcome)
-    }
+    };
 }
 
-impl Expiry for PostgresStore {
-    async fn expired_leases(&self, now_ms: i64, limit: u32) -> StoreResult<Vec<ExpiredLease>> {
-        let rows = sqlx::query(EXPIRED_SQL)
-            .bind(now_ms)
-            .bind(i64::from(limit))
-            .fetch_all(&self.pool)
-            .await?;
-        let leases = rows
-            .iter()
-            .map(|r| {
-                Ok((
-                    r.try_get("id")?,
-                    r.try_get("worker_id")?,
-                    r.try_get("lease_id")?,
-                ))
-            })
-            .collect::<StoreResult<Vec<_>>>()?;
-        let failers: Vec<(i64, i64)> = sqlx::query_as(FAILERS_SQL)
-            .bind(now_ms)
-            .bind(i64::from(limit))
-            .fetch_all(&self.pool)
-            .await?;
-        assemble(leases, failers)
-    }
-
-    async fn settle_expired(
-        &self,
-        decisions: &[ExpiryDecision],
-        now_ms: i64,
-        max_attempts: u32,
-    ) -> StoreResult<ExpireOutcome> {
-        let mut outcome = ExpireOutcome::default();
-        if decisions.is_empty() {
-            return Ok(outcome);
-        }
-        let mut tx = self.pool.begin().await?;
-        super::owner::check_fence_postgres(&self.fence, &mut tx).await?;
-        for d in decisions {
-            let job = id_to_db(d.job_id)?;
-            let state: Option<String> = if d.charge {
-                sqlx::query_scalar(CHARGE_SQL)
-                    .bind(i32::try_from(max_attempts.max(1)).unwrap_or(i32::MAX))
-                    .bind(&d.error)
-                    .bind(job)
-                    .bind(&d.lease_id)
-                    .bind(now_ms)
-                    .fetch_optional(&mut *tx)
-                    .await?
-            } else {
-                sqlx::query_scalar(UNCHARGED_SQL)
-                    .bind(&d.error)
-                    .bind(job)
-                    .bind(&d.lease_id)
-                    .bind(now_ms)
-                    .fetch_optional(&mut *tx)
-                    .await?
-            };
-            if let (Some(_), Some(worker)) = (&state, d.failer) {
-                sqlx::query(FAILER_SQL)
-                    .bind(job)
-                    .bind(id_to_db(worker)?)
-                    .execute(&mut *tx)
-                    .await?;
-            }
-            count(&mut outcome, state.as_deref());
-        }
-        tx.commit().await?;
-        Ok(outcome)
-    }
-}
+expiry_for!(SqliteStore, super::owner::check_fence_sqlite, i64::from);
+expiry_for!(
+    PostgresStore,
+    super::owner::check_fence_postgres,
+    |n: u32| i32::try_from(n).unwrap_or(i32::MAX)
+);
 
 impl Expiry for AnyStore {
     async fn expired_leases(&self, now_ms: i64, limit: u32) -> StoreResult<Vec<ExpiredLease>> {
