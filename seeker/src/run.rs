@@ -106,8 +106,8 @@ pub enum RunError {
     #[error("the enumeration of the space into the job table stopped: {0}")]
     Enumeration(String),
     /// The guided search cannot go on.
-    #[error("the search: {0}")]
-    Search(String),
+    #[error(transparent)]
+    Search(#[from] crate::search_run::SearchError),
     #[error("the lease ttl must be between 1 s and 1 h, not {0:?}")]
     LeaseTtl(Duration),
     #[error("the owner lease must be between 1 s and 10 min, not {0:?}")]

@@ -21,12 +21,23 @@ use std::time::Duration;
 use seeker_search::indicators::{Normalizer, hypervolume};
 use seeker_search::{Config, Domain, Evaluated, Search};
 
-use crate::run::RunError;
 use seeker_coordinator::Coordinator;
 use seeker_model::job::{Design, Metrics};
 use seeker_model::search_progress::SharedProgress;
 use seeker_model::space::{SearchEncoding, Sense, Space};
 use seeker_store::{AnyStore, JobState, Store};
+
+/// Why a guided search could not go on. `run` folds it into its own
+/// error; it lives here so that the driver needs nothing of the run.
+#[derive(Debug, thiserror::Error)]
+pub enum SearchError {
+    #[error("the job table: {0}")]
+    Store(#[from] seeker_store::StoreError),
+    #[error(transparent)]
+    Coordinator(#[from] seeker_coordinator::SeekerError),
+    #[error("the search: {0}")]
+    Search(String),
+}
 
 /// How often the driver looks whether a generation is settled.
 const POLL: Duration = Duration::from_millis(200);
@@ -108,10 +119,10 @@ pub async fn drive(
     space: Space,
     cfg: Config,
     progress: SharedProgress,
-) -> Result<(), RunError> {
+) -> Result<(), SearchError> {
     let domain = SpaceDomain::new(&space);
     let mut search =
-        Search::new(cfg.clone(), &domain).map_err(|e| RunError::Search(e.to_string()))?;
+        Search::new(cfg.clone(), &domain).map_err(|e| SearchError::Search(e.to_string()))?;
     if let Ok(mut p) = progress.lock() {
         p.strategy = cfg.strategy.name().into();
         p.budget = cfg.budget as u64;
@@ -128,7 +139,7 @@ pub async fn drive(
             let candidate = domain
                 .index_of(x)
                 .and_then(|i| space.candidate(i))
-                .ok_or_else(|| RunError::Search("a proposal is not a candidate".into()))?;
+                .ok_or_else(|| SearchError::Search("a proposal is not a candidate".into()))?;
             ids.push(candidate.index);
             jobs.push((
                 candidate.index,
@@ -185,7 +196,7 @@ pub async fn drive(
         }
         search
             .tell(&results)
-            .map_err(|e| RunError::Search(e.to_string()))?;
+            .map_err(|e| SearchError::Search(e.to_string()))?;
         // The exact hypervolume on six objectives can take a while: off the
         // runtime's threads, and not at all past a front of HV_MAX_POINTS.
         let hv = match &scale {
@@ -229,7 +240,7 @@ pub async fn drive(
 }
 
 /// The metrics of every evaluated job (done or rejected), by job id.
-async fn settled_results(store: &AnyStore) -> Result<BTreeMap<u64, Metrics>, RunError> {
+async fn settled_results(store: &AnyStore) -> Result<BTreeMap<u64, Metrics>, SearchError> {
     let mut out = BTreeMap::new();
     let mut after = None;
     loop {

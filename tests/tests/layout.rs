@@ -25,7 +25,7 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("proto", &[]),
     (
         "seeker/model",
-        &["sim-core", "seeker-filter", "seeker-proto"],
+        &["sim-core", "seeker-filter", "seeker-search", "seeker-proto"],
     ),
     ("seeker/store", &["seeker-model"]),
     (
