@@ -491,8 +491,8 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
     /// by a surrogate. Every evaluated pair of feasible points one step
     /// apart measures what that step (variable, from level, to level) does
     /// to the objectives; a neighbour is predicted as its front member plus
-    /// the mean measured effect of its step. Of a pool of candidates four
-    /// times the share, those predicted to be non-dominated by the front
+    /// the mean measured effect of its step. Of a pool of `SCREEN_POOL` times
+    /// the share, those predicted to be non-dominated by the front
     /// go first, then those whose step was never measured, then the rest,
     /// each group in the order drawn.
     fn screened_neighbours(&self, rng: &mut Rng, want: usize) -> Vec<Vec<u32>> {
