@@ -9,10 +9,11 @@ use std::str::FromStr;
 use sqlx::postgres::{PgConnectOptions, PgPoolOptions};
 use sqlx::{PgPool, Postgres, QueryBuilder, Row};
 
+use super::shared::verdict_state;
 use super::{
     CompleteOutcome, Completion, Counts, ExpireOutcome, FailedJob, FailureOutcome,
     INSERT_CHUNK_ROWS, JobState, Lease, LeasedJob, Refusal, RunControl, RunInfo, RunMeta, Store,
-    StoreError, StoreResult, StoredResult, Verdict, WorkerRow, design_json, id_from_db, id_to_db,
+    StoreError, StoreResult, StoredResult, WorkerRow, design_json, id_from_db, id_to_db,
     new_lease_id, parse_design, parse_metrics, parse_names, to_json,
 };
 use seeker_model::job::Design;
@@ -128,36 +129,7 @@ impl PostgresStore {
     }
 }
 
-fn verdict_state(verdict: Verdict) -> &'static str {
-    match verdict {
-        Verdict::Done => JobState::Done.as_str(),
-        Verdict::Rejected => JobState::Rejected.as_str(),
-    }
-}
-
-fn run_info_from_row(row: &sqlx::postgres::PgRow) -> StoreResult<RunInfo> {
-    Ok(RunInfo {
-        meta: RunMeta {
-            space_digest: row.try_get("space_digest")?,
-            spec: row.try_get("spec")?,
-            tests: parse_names(&row.try_get::<String, _>("tests")?)?,
-            metric_names: parse_names(&row.try_get::<String, _>("metric_names")?)?,
-        },
-        control: RunControl::parse(&row.try_get::<String, _>("state")?)?,
-        enumeration_complete: row.try_get("enumeration_complete")?,
-    })
-}
-
-fn stored_result_from_row(row: &sqlx::postgres::PgRow) -> StoreResult<StoredResult> {
-    Ok(StoredResult {
-        job_id: id_from_db(row.try_get("id")?)?,
-        design: parse_design(&row.try_get::<String, _>("design")?)?,
-        state: JobState::parse(&row.try_get::<String, _>("state")?)?,
-        metrics: parse_metrics(&row.try_get::<String, _>("metrics")?)?,
-    })
-}
-
-const RUN_COLUMNS: &str = "SELECT space_digest, spec, tests, metric_names, state, enumeration_complete FROM run WHERE id = 1";
+super::shared::row_readers!(sqlx::postgres::PgRow);
 
 impl Store for PostgresStore {
     super::shared::same_sql_store_methods!();

@@ -1,9 +1,49 @@
-//! The store methods whose SQL is the same text on both backends, written
-//! once. SQLite reads `$N` as the N-th parameter as PostgreSQL does, so
+//! The store methods whose SQL is the same text on both backends, and the
+//! readers of the rows they return, written once. SQLite reads `$N` as the N-th parameter as PostgreSQL does, so
 //! these bodies differ between the backends only in the pool's type, which
 //! each macro call takes from the `impl` block it is written in. What
 //! differs (leasing, completion, counts, enumeration, the survivors'
 //! updates) stays in `sqlite.rs` and `postgres.rs`, beside its dialect.
+
+use super::{JobState, Verdict};
+
+/// The job state a verdict leaves its job in.
+pub(crate) fn verdict_state(verdict: Verdict) -> &'static str {
+    match verdict {
+        Verdict::Done => JobState::Done.as_str(),
+        Verdict::Rejected => JobState::Rejected.as_str(),
+    }
+}
+
+/// The readers of the run's row and of a stored result's, for a backend's
+/// row type, and the run's columns they read.
+macro_rules! row_readers {
+    ($row:ty) => {
+        fn run_info_from_row(row: &$row) -> StoreResult<RunInfo> {
+            Ok(RunInfo {
+                meta: RunMeta {
+                    space_digest: row.try_get("space_digest")?,
+                    spec: row.try_get("spec")?,
+                    tests: parse_names(&row.try_get::<String, _>("tests")?)?,
+                    metric_names: parse_names(&row.try_get::<String, _>("metric_names")?)?,
+                },
+                control: RunControl::parse(&row.try_get::<String, _>("state")?)?,
+                enumeration_complete: row.try_get("enumeration_complete")?,
+            })
+        }
+
+        fn stored_result_from_row(row: &$row) -> StoreResult<StoredResult> {
+            Ok(StoredResult {
+                job_id: id_from_db(row.try_get("id")?)?,
+                design: parse_design(&row.try_get::<String, _>("design")?)?,
+                state: JobState::parse(&row.try_get::<String, _>("state")?)?,
+                metrics: parse_metrics(&row.try_get::<String, _>("metrics")?)?,
+            })
+        }
+
+        const RUN_COLUMNS: &str = "SELECT space_digest, spec, tests, metric_names, state, enumeration_complete FROM run WHERE id = 1";
+    };
+}
 
 /// The `Store` methods both backends share, for their `impl Store` blocks.
 macro_rules! same_sql_store_methods {
@@ -187,4 +227,4 @@ macro_rules! complete_row_by_row {
     };
 }
 
-pub(crate) use {complete_row_by_row, same_sql_store_methods};
+pub(crate) use {complete_row_by_row, row_readers, same_sql_store_methods};

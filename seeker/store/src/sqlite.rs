@@ -15,10 +15,11 @@ use std::time::Duration;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{QueryBuilder, Row, Sqlite, SqlitePool};
 
+use super::shared::verdict_state;
 use super::{
     CompleteOutcome, Completion, Counts, ExpireOutcome, FailedJob, FailureOutcome,
     INSERT_CHUNK_ROWS, JobState, Lease, LeasedJob, Refusal, RunControl, RunInfo, RunMeta, Store,
-    StoreError, StoreResult, StoredResult, Verdict, WorkerRow, design_json, id_from_db, id_to_db,
+    StoreError, StoreResult, StoredResult, WorkerRow, design_json, id_from_db, id_to_db,
     new_lease_id, parse_design, parse_metrics, parse_names, to_json,
 };
 use seeker_model::job::Design;
@@ -151,36 +152,7 @@ struct BatchRow<'a> {
     m: String,
 }
 
-fn verdict_state(verdict: Verdict) -> &'static str {
-    match verdict {
-        Verdict::Done => JobState::Done.as_str(),
-        Verdict::Rejected => JobState::Rejected.as_str(),
-    }
-}
-
-fn run_info_from_row(row: &sqlx::sqlite::SqliteRow) -> StoreResult<RunInfo> {
-    Ok(RunInfo {
-        meta: RunMeta {
-            space_digest: row.try_get("space_digest")?,
-            spec: row.try_get("spec")?,
-            tests: parse_names(&row.try_get::<String, _>("tests")?)?,
-            metric_names: parse_names(&row.try_get::<String, _>("metric_names")?)?,
-        },
-        control: RunControl::parse(&row.try_get::<String, _>("state")?)?,
-        enumeration_complete: row.try_get("enumeration_complete")?,
-    })
-}
-
-fn stored_result_from_row(row: &sqlx::sqlite::SqliteRow) -> StoreResult<StoredResult> {
-    Ok(StoredResult {
-        job_id: id_from_db(row.try_get("id")?)?,
-        design: parse_design(&row.try_get::<String, _>("design")?)?,
-        state: JobState::parse(&row.try_get::<String, _>("state")?)?,
-        metrics: parse_metrics(&row.try_get::<String, _>("metrics")?)?,
-    })
-}
-
-const RUN_COLUMNS: &str = "SELECT space_digest, spec, tests, metric_names, state, enumeration_complete FROM run WHERE id = 1";
+super::shared::row_readers!(sqlx::sqlite::SqliteRow);
 
 impl Store for SqliteStore {
     super::shared::same_sql_store_methods!();
