@@ -146,11 +146,16 @@ const PM_ETA: f64 = 20.0;
 /// first, random one). Measured on the FMTV space: with the surrogate's
 /// screening, 0.95 found 97.5 % of the exhaustive hypervolume with 5 % of
 /// the evaluations where 0.5 found 96.5 %; without it, 0.95 found 95.5 %.
+/// With the present screening (seeds 1 to 5), 0.95 finds 99.0 % and 1.0
+/// finds 98.5 %: the few NSGA-II children still find what no step reaches.
 const REFINE_SHARE: f64 = 0.95;
 
 /// How many neighbours `refine` draws per one it proposes, for its
-/// surrogate to choose from.
-const SCREEN_POOL: usize = 2;
+/// surrogate to choose from. Measured on the FMTV space at 5 % of the
+/// evaluations (means of seeds 1 to 5, with the slack ranking, the local
+/// effects and the base drawn by crowding): 8 found 98.8 % of the
+/// exhaustive hypervolume, 16 found 99.0 %, 32 found 98.8 %.
+const SCREEN_POOL: usize = 16;
 
 /// A search in progress.
 pub struct Search<'d, D: Domain + ?Sized> {
@@ -165,9 +170,9 @@ pub struct Search<'d, D: Domain + ?Sized> {
     history: Vec<Evaluated>,
     at: HashMap<Vec<u32>, usize>,
     /// `refine`'s surrogate: for every step (variable, from level, to
-    /// level) measured between two evaluated feasible points, the summed
-    /// change of the objectives and the number of pairs.
-    effects: HashMap<(usize, u32, u32), (Vec<f64>, usize)>,
+    /// level), the pairs of evaluated feasible points it was measured
+    /// between, as indices into `history` (from, to).
+    effects: HashMap<(usize, u32, u32), Vec<(usize, usize)>>,
     population: Vec<Member>,
     /// The feasible non-dominated points of everything evaluated.
     front: Vec<Evaluated>,
@@ -440,16 +445,22 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
 
     /// An unseen point next to one of the front: one variable a level up
     /// or down (a category: another level), drawn among all such points of
-    /// a front member drawn at random, with the member, the variable and
-    /// the levels it went from and to; `None` when the members drawn have
-    /// no unseen neighbour left.
+    /// a front member, with the member, the variable and the levels it
+    /// went from and to; `None` when the members drawn have no unseen
+    /// neighbour left. The member is the winner of a binary tournament on
+    /// its crowding distance in the front (`spread`), so that sparse parts
+    /// of the front, where a new point adds the most hypervolume, are
+    /// stepped from more often.
     fn neighbour(
         &self,
         rng: &mut Rng,
         taken: &HashSet<Vec<u32>>,
+        spread: &[f64],
     ) -> Option<(Vec<u32>, usize, usize, u32, u32)> {
+        let n = self.front.len() as u64;
         for _ in 0..CHILD_TRIES {
-            let b = rng.below(self.front.len() as u64) as usize;
+            let (a, c) = (rng.below(n) as usize, rng.below(n) as usize);
+            let b = if spread[c] > spread[a] { c } else { a };
             let base = &self.front[b].x;
             let mut options: Vec<(Vec<u32>, usize, u32)> = vec![];
             for (j, &n) in self.counts.iter().enumerate() {
@@ -491,49 +502,84 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
     /// by a surrogate. Every evaluated pair of feasible points one step
     /// apart measures what that step (variable, from level, to level) does
     /// to the objectives; a neighbour is predicted as its front member plus
-    /// the mean measured effect of its step. Of a pool of `SCREEN_POOL` times
-    /// the share, those predicted to be non-dominated by the front
-    /// go first, then those whose step was never measured, then the rest,
-    /// each group in the order drawn.
+    /// the mean effect of its step measured nearest to that member (the
+    /// pairs whose starting point differs from it in the fewest variables),
+    /// since what a step does depends on where it is taken. Of a pool of
+    /// `SCREEN_POOL` times the share, those predicted to be non-dominated
+    /// by the front go first, the farthest out of the front first (by
+    /// [`slack`]), then those whose step was never measured, in the order
+    /// drawn, then the rest.
     fn screened_neighbours(&self, rng: &mut Rng, want: usize) -> Vec<Vec<u32>> {
-        let effects = &self.effects;
-        let mut pool: Vec<(u8, Vec<u32>)> = vec![];
+        let scale = front_scale(&self.front);
+        let spread = front_crowding(&self.front);
+        let mut pool: Vec<(u8, f64, Vec<u32>)> = vec![];
         let mut taken: HashSet<Vec<u32>> = HashSet::new();
         for _ in 0..SCREEN_POOL * want {
-            let Some((c, b, j, from, to)) = self.neighbour(rng, &taken) else {
+            let Some((c, b, j, from, to)) = self.neighbour(rng, &taken, &spread) else {
                 break;
             };
-            let priority = match effects.get(&(j, from, to)) {
-                Some((sum, n)) => {
-                    let predicted: Vec<f64> = self.front[b]
+            let base = &self.front[b];
+            let (priority, out) = match self.local_effect(&base.x, (j, from, to)) {
+                Some(effect) => {
+                    let predicted: Vec<f64> = base
                         .objectives
                         .iter()
-                        .zip(sum)
-                        .map(|(f, d)| f + d / *n as f64)
+                        .zip(&effect)
+                        .map(|(f, d)| f + d)
                         .collect();
                     if self
                         .front
                         .iter()
                         .any(|q| dominates(&q.objectives, &predicted))
                     {
-                        2
+                        (2, 0.0)
                     } else {
-                        0
+                        (0, slack(&self.front, &predicted, &scale))
                     }
                 }
-                None => 1,
+                None => (1, 0.0),
             };
             taken.insert(c.clone());
-            pool.push((priority, c));
+            pool.push((priority, out, c));
         }
-        // A stable sort: within a priority, the order drawn.
-        pool.sort_by_key(|p| p.0);
-        pool.into_iter().take(want).map(|p| p.1).collect()
+        // A stable sort: by priority, within the first the larger slack
+        // first; otherwise the order drawn.
+        pool.sort_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)));
+        pool.into_iter().take(want).map(|p| p.2).collect()
+    }
+
+    /// The mean change of the objectives the step `key` made in the pairs
+    /// whose starting point is nearest `x` (fewest variables different);
+    /// `None` when the step was never measured.
+    fn local_effect(&self, x: &[u32], key: (usize, u32, u32)) -> Option<Vec<f64>> {
+        let pairs = self.effects.get(&key)?;
+        let distance = |i: usize| {
+            self.history[i]
+                .x
+                .iter()
+                .zip(x)
+                .filter(|(a, b)| a != b)
+                .count()
+        };
+        let nearest = pairs.iter().map(|&(from, _)| distance(from)).min()?;
+        let mut sum = vec![0.0; self.history[pairs[0].0].objectives.len()];
+        let mut n = 0usize;
+        for &(from, to) in pairs {
+            if distance(from) != nearest {
+                continue;
+            }
+            let (p, q) = (&self.history[from], &self.history[to]);
+            for ((s, a), b) in sum.iter_mut().zip(&q.objectives).zip(&p.objectives) {
+                *s += a - b;
+            }
+            n += 1;
+        }
+        Some(sum.into_iter().map(|s| s / n as f64).collect())
     }
 
     /// Adds the steps between a newly told point and its evaluated
     /// neighbours to the surrogate, both ways. Told in proposal order, so
-    /// the sums are reproducible.
+    /// the pairs' order, and with it every mean, is reproducible.
     fn measure_steps(&mut self, i: usize) {
         let p = &self.history[i];
         if p.violation != 0.0 {
@@ -550,29 +596,15 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
                 let Some(&k) = self.at.get(&c) else {
                     continue;
                 };
-                let q = &self.history[k];
-                if k == i || q.violation != 0.0 {
+                if k == i || self.history[k].violation != 0.0 {
                     continue;
                 }
-                let d: Vec<f64> = q
-                    .objectives
-                    .iter()
-                    .zip(&p.objectives)
-                    .map(|(a, b)| a - b)
-                    .collect();
-                found.push(((j, p.x[j], l), d.clone()));
-                found.push(((j, l, p.x[j]), d.iter().map(|v| -v).collect()));
+                found.push(((j, p.x[j], l), (i, k)));
+                found.push(((j, l, p.x[j]), (k, i)));
             }
         }
-        for (key, d) in found {
-            let e = self
-                .effects
-                .entry(key)
-                .or_insert_with(|| (vec![0.0; d.len()], 0));
-            for (s, v) in e.0.iter_mut().zip(&d) {
-                *s += v;
-            }
-            e.1 += 1;
+        for (key, pair) in found {
+            self.effects.entry(key).or_default().push(pair);
         }
     }
 }
@@ -603,6 +635,60 @@ fn constrained_dominates(a: &Member, b: &Member) -> bool {
         (false, false) => a.cv < b.cv,
         (true, true) => dominates(&a.f, &b.f),
     }
+}
+
+/// The crowding distance of each member of a front, in its order (the
+/// extremes of each objective infinite), as NSGA-II's selection has it.
+fn front_crowding(front: &[Evaluated]) -> Vec<f64> {
+    let mut members: Vec<Member> = front
+        .iter()
+        .map(|q| Member {
+            x: vec![],
+            f: q.objectives.clone(),
+            cv: 0.0,
+            rank: 0,
+            crowding: 0.0,
+        })
+        .collect();
+    crowding(&mut members);
+    members.iter().map(|m| m.crowding).collect()
+}
+
+/// Each objective's range over a front (1 where the front is flat in it),
+/// so that objectives in different units can be compared.
+fn front_scale(front: &[Evaluated]) -> Vec<f64> {
+    let Some(first) = front.first() else {
+        return vec![];
+    };
+    (0..first.objectives.len())
+        .map(|k| {
+            let (lo, hi) = front
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), q| {
+                    (lo.min(q.objectives[k]), hi.max(q.objectives[k]))
+                });
+            if hi > lo { hi - lo } else { 1.0 }
+        })
+        .collect()
+}
+
+/// How far a point stands out of a front it is not dominated by: the
+/// least amount, in objectives divided by `scale`, by which some member
+/// would have to better every objective to dominate it (the additive
+/// epsilon indicator of the front against the point). The farther out, the
+/// more hypervolume the point would add.
+fn slack(front: &[Evaluated], p: &[f64], scale: &[f64]) -> f64 {
+    front
+        .iter()
+        .map(|q| {
+            q.objectives
+                .iter()
+                .zip(p)
+                .zip(scale)
+                .map(|((a, b), s)| (a - b) / s)
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Adds a feasible point to a non-dominated set, dropping what it dominates.
@@ -747,4 +833,57 @@ fn polynomial_mutation(rng: &mut Rng, y: f64, lo: f64, hi: f64) -> f64 {
         1.0 - v.powf(p)
     };
     (y + dq * span).clamp(lo, hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(objectives: &[f64]) -> Evaluated {
+        Evaluated {
+            x: vec![],
+            objectives: objectives.to_vec(),
+            violation: 0.0,
+        }
+    }
+
+    #[test]
+    fn slack_is_the_additive_epsilon_of_the_front_against_the_point() {
+        let front = [point(&[0.0, 1.0]), point(&[1.0, 0.0])];
+        let unit = [1.0, 1.0];
+        // Half a unit out of the knee of the front: either member must gain
+        // half a unit in one objective to dominate it.
+        assert!((slack(&front, &[0.5, 0.5], &unit) - 0.5).abs() < 1e-12);
+        // Scaled: gaining in the second objective now costs four times as
+        // much, 2 for the first member, so the second's half unit in the
+        // first objective is the least.
+        assert!((slack(&front, &[0.5, 0.5], &[1.0, 0.25]) - 0.5).abs() < 1e-12);
+        assert!((slack(&front[..1], &[0.5, 0.5], &[1.0, 0.25]) - 2.0).abs() < 1e-12);
+        // A dominated point has none: the first member beats it by 1.
+        assert!((slack(&front, &[1.0, 2.0], &unit) + 1.0).abs() < 1e-12);
+        assert!(slack(&front, &[0.0, 1.0], &unit).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_front_scale_is_each_objectives_range_and_one_where_flat() {
+        let front = [point(&[0.0, 3.0, 5.0]), point(&[2.0, -1.0, 5.0])];
+        assert_eq!(front_scale(&front), vec![2.0, 4.0, 1.0]);
+        assert!(front_scale(&[]).is_empty());
+    }
+
+    #[test]
+    fn crowding_marks_the_extremes_infinite_and_the_crowded_middle_small() {
+        let front = [
+            point(&[0.0, 4.0]),
+            point(&[1.0, 3.0]),
+            point(&[1.1, 2.9]),
+            point(&[4.0, 0.0]),
+        ];
+        let c = front_crowding(&front);
+        assert!(c[0].is_infinite() && c[3].is_infinite());
+        // (1.1 - 0) / 4 + (4 - 2.9) / 4 for the second, (4 - 1) / 4 twice
+        // for the third.
+        assert!((c[1] - (1.1 + 1.1) / 4.0).abs() < 1e-12);
+        assert!((c[2] - 6.0 / 4.0).abs() < 1e-12);
+    }
 }
