@@ -749,8 +749,11 @@ impl Running {
         shutdown: &mut (impl Future<Output = ()> + Unpin),
     ) -> Result<Ending, RunError> {
         loop {
+            // The flag before the counts: read after, it could be set by a
+            // last chunk the counts do not hold yet.
+            let complete = self.core.is_enumeration_complete();
             let counts = self.core.store().counts().await?;
-            if counts.all_settled() && self.core.is_enumeration_complete() {
+            if complete && counts.all_settled() {
                 return Ok(Ending::Finished);
             }
             // A cancelled run leases nothing for good: waiting on would only

@@ -448,6 +448,18 @@ impl<S: Store> Coordinator<S> {
         Ok(())
     }
 
+    /// The enumeration flag, then the counts, in that order. The flag is
+    /// set only after the last job is inserted, so counts read after a set
+    /// flag hold every job; counts read before it could miss the last
+    /// chunk and, beside a flag read after, make a run look finished while
+    /// that chunk waits.
+    async fn flag_then_counts(&self) -> Result<(bool, Counts), SeekerError> {
+        self.refresh_enumeration_flag().await?;
+        let complete = self.enumeration_complete.load(Ordering::SeqCst);
+        let counts = self.store.counts().await?;
+        Ok((complete, counts))
+    }
+
     fn derive_state(&self, counts: Option<&Counts>) -> proto::RunState {
         run_state(
             self.control(),
@@ -513,11 +525,10 @@ impl<S: Store> Coordinator<S> {
         self.release_if_quarantined(worker_id).await?;
         if lease.jobs.is_empty() {
             // Only now is it worth counting: the run may be over.
-            self.refresh_enumeration_flag().await?;
-            let counts = self.store.counts().await?;
+            let (complete, counts) = self.flag_then_counts().await?;
             return Ok(LeaseReply {
                 jobs: Vec::new(),
-                run_state: self.derive_state(Some(&counts)),
+                run_state: run_state(self.control(), complete, Some(&counts)),
                 retry_after_ms,
             });
         }
@@ -850,14 +861,13 @@ impl<S: Store> Coordinator<S> {
 
     /// The run's status.
     pub async fn status(&self) -> Result<proto::StatusResponse, SeekerError> {
-        self.refresh_enumeration_flag().await?;
-        let counts = self.store.counts().await?;
+        let (complete, counts) = self.flag_then_counts().await?;
         let survivors = self.store.survivor_count().await?;
         let workers = self.store.workers().await?;
         let rate = lock(&self.rate).rate_per_s(Instant::now());
         let mut quarantined = self.quarantine_reasons();
         Ok(proto::StatusResponse {
-            run_state: self.derive_state(Some(&counts)) as i32,
+            run_state: run_state(self.control(), complete, Some(&counts)) as i32,
             counts: Some(proto::Counts {
                 pending: counts.pending,
                 leased: counts.leased,
@@ -877,9 +887,7 @@ impl<S: Store> Coordinator<S> {
                     quarantine_reason: quarantined.remove(&w.worker_id).unwrap_or_default(),
                 })
                 .collect(),
-            enumeration_complete: self
-                .enumeration_complete
-                .load(std::sync::atomic::Ordering::SeqCst),
+            enumeration_complete: complete,
             candidates: self.candidates.load(Ordering::Relaxed),
             search: lock(&self.search)
                 .as_ref()

@@ -251,8 +251,12 @@ fn unavailable(e: impl std::fmt::Display) -> ViewerError {
 impl StoreSource {
     /// The run's state, its jobs counted, and whether it is all enumerated.
     async fn state(&self) -> Result<(RunStatus, seeker_store::Counts, bool), ViewerError> {
-        let counts = self.store.counts().await.map_err(unavailable)?;
+        // The run's row before the counts: its enumeration flag is set only
+        // after the last job is inserted, so counts read after it hold every
+        // job, where counts read first could miss a last chunk and make the
+        // run look finished.
         let info = self.store.run_info().await.map_err(unavailable)?;
+        let counts = self.store.counts().await.map_err(unavailable)?;
         let complete = info.as_ref().is_some_and(|i| i.enumeration_complete);
         let status = match info {
             Some(i) if i.control == seeker_store::RunControl::Cancelled => RunStatus::Stopped,
