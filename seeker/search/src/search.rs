@@ -561,11 +561,12 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
                 .filter(|(a, b)| a != b)
                 .count()
         };
-        let nearest = pairs.iter().map(|&(from, _)| distance(from)).min()?;
+        let distances: Vec<usize> = pairs.iter().map(|&(from, _)| distance(from)).collect();
+        let nearest = *distances.iter().min()?;
         let mut sum = vec![0.0; self.history[pairs[0].0].objectives.len()];
         let mut n = 0usize;
-        for &(from, to) in pairs {
-            if distance(from) != nearest {
+        for (&(from, to), &d) in pairs.iter().zip(&distances) {
+            if d != nearest {
                 continue;
             }
             let (p, q) = (&self.history[from], &self.history[to]);
