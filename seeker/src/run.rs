@@ -749,10 +749,7 @@ impl Running {
         shutdown: &mut (impl Future<Output = ()> + Unpin),
     ) -> Result<Ending, RunError> {
         loop {
-            // The flag before the counts: read after, it could be set by a
-            // last chunk the counts do not hold yet.
-            let complete = self.core.is_enumeration_complete();
-            let counts = self.core.store().counts().await?;
+            let (complete, counts) = self.core.flag_then_counts().await?;
             if complete && counts.all_settled() {
                 return Ok(Ending::Finished);
             }

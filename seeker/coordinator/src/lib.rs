@@ -397,11 +397,6 @@ impl<S: Store> Coordinator<S> {
         *lock(&self.search) = Some(progress);
     }
 
-    /// Whether every candidate is in the job table.
-    pub fn is_enumeration_complete(&self) -> bool {
-        self.enumeration_complete.load(Ordering::SeqCst)
-    }
-
     /// Whether the run has been cancelled (by a Cancel call, now or in an
     /// earlier start); a cancelled run stays cancelled.
     pub fn is_cancelled(&self) -> bool {
@@ -452,8 +447,8 @@ impl<S: Store> Coordinator<S> {
     /// set only after the last job is inserted, so counts read after a set
     /// flag hold every job; counts read before it could miss the last
     /// chunk and, beside a flag read after, make a run look finished while
-    /// that chunk waits.
-    async fn flag_then_counts(&self) -> Result<(bool, Counts), SeekerError> {
+    /// that chunk waits. Everything that decides from both reads them here.
+    pub async fn flag_then_counts(&self) -> Result<(bool, Counts), SeekerError> {
         self.refresh_enumeration_flag().await?;
         let complete = self.enumeration_complete.load(Ordering::SeqCst);
         let counts = self.store.counts().await?;
