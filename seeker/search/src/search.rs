@@ -527,15 +527,17 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
                         .zip(&effect)
                         .map(|(f, d)| f + d)
                         .collect();
-                    if self
-                        .front
-                        .iter()
-                        .any(|q| dominates(&q.objectives, &predicted))
-                    {
-                        (2, 0.0)
-                    } else {
-                        (0, slack(&self.front, &predicted, &scale))
-                    }
+                    // The slack's sign says whether the front dominates the
+                    // prediction (below 0) or not (above); only at 0, where
+                    // a member may equal it, is dominance looked up.
+                    let s = slack(&self.front, &predicted, &scale);
+                    let dominated = s < 0.0
+                        || (s == 0.0
+                            && self
+                                .front
+                                .iter()
+                                .any(|q| dominates(&q.objectives, &predicted)));
+                    if dominated { (2, 0.0) } else { (0, s) }
                 }
                 None => (1, 0.0),
             };
