@@ -12,12 +12,23 @@
 mod cli_common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use cli_common::write_space;
 
 const SEEKER: &str = env!("CARGO_BIN_EXE_seeker");
+
+/// A seeker killed and reaped when dropped, so that a failed assertion
+/// does not leave it running (one did, enumerating for forty minutes).
+struct Reaped(Child);
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
 
 fn fresh_dir(name: &str) -> PathBuf {
     let dir =
@@ -142,14 +153,16 @@ fn a_big_space_is_enumerated_after_the_port_opens_with_progress_in_status() {
         .local_addr()
         .unwrap()
         .port();
-    let mut seeker = Command::new(SEEKER)
-        .args(["start", "--space", space.to_str().unwrap(), "--quiet"])
-        .args(["--listen", &format!("127.0.0.1:{port}")])
-        .args(["--http", "127.0.0.1:0", "--local-workers", "0"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut seeker = Reaped(
+        Command::new(SEEKER)
+            .args(["start", "--space", space.to_str().unwrap(), "--quiet"])
+            .args(["--listen", &format!("127.0.0.1:{port}")])
+            .args(["--http", "127.0.0.1:0", "--local-workers", "0"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
     let url = format!("http://127.0.0.1:{port}");
     let deadline = Instant::now() + Duration::from_secs(60);
     let first = loop {
@@ -175,15 +188,14 @@ fn a_big_space_is_enumerated_after_the_port_opens_with_progress_in_status() {
     assert_eq!(total(&last), n, "{last}");
     assert_eq!(last["pending"], n, "{last}");
     let _ = Command::new("kill")
-        .args(["-TERM", &seeker.id().to_string()])
+        .args(["-TERM", &seeker.0.id().to_string()])
         .status();
     let deadline = Instant::now() + Duration::from_secs(30);
     let status = loop {
-        if let Some(s) = seeker.try_wait().unwrap() {
+        if let Some(s) = seeker.0.try_wait().unwrap() {
             break s;
         }
         if Instant::now() > deadline {
-            let _ = seeker.kill();
             panic!("the seeker did not stop on SIGTERM");
         }
         std::thread::sleep(Duration::from_millis(50));
