@@ -1,7 +1,8 @@
 //! The store methods whose SQL is the same text on both backends, and the
-//! readers of the rows they return, written once. SQLite reads `$N` as the N-th parameter as PostgreSQL does, so
-//! these bodies differ between the backends only in the pool's type, which
-//! each macro call takes from the `impl` block it is written in. What
+//! readers of the rows they return, written once. SQLite reads `$N` as the
+//! N-th parameter as PostgreSQL does, so these bodies differ between the
+//! backends only in the pool's type (or row type), which each macro call
+//! takes from where it is written. What
 //! differs (leasing, completion, counts, enumeration, the survivors'
 //! updates) stays in `sqlite.rs` and `postgres.rs`, beside its dialect.
 
