@@ -53,6 +53,90 @@ pub fn hypervolume(points: &[Vec<f64>], reference: &[f64]) -> f64 {
     wfg(nondominated(&inside), reference)
 }
 
+/// The hypervolume `p` adds to what `set` dominates up to `reference`, its
+/// exclusive contribution: its own box less the part of that box the set
+/// already covers, which is the hypervolume of the set limited to the box
+/// (each member raised component-wise to `p`). 0 when a member dominates
+/// or equals `p`, or when `p` is not inside the reference.
+///
+/// At most `max_limiting` of the set's non-dominated limited members, the
+/// largest boxes, are counted: beyond that the value is an upper bound (the
+/// box less the part the largest cover) and the exact cost, which grows
+/// steeply with their number, stays bounded.
+pub fn contribution(p: &[f64], set: &[Vec<f64>], reference: &[f64], max_limiting: usize) -> f64 {
+    let own = clipped_box(p, reference);
+    if own <= 0.0 {
+        return 0.0;
+    }
+    let d = p.len();
+    // The limited set, flat, with each box's volume. Taken largest box
+    // first, a point can never dominate one taken before it (dominating
+    // inside the reference means a strictly larger box), so the filter for
+    // the non-dominated ones only tests each point against those kept, and
+    // the large boxes kept first reject most points at their first test.
+    let mut flat: Vec<f64> = Vec::with_capacity(set.len() * d);
+    let mut boxes: Vec<(f64, usize)> = Vec::with_capacity(set.len());
+    for q in set.iter().filter(|q| q.len() == d) {
+        let at = flat.len();
+        flat.extend(q.iter().zip(p).map(|(a, b)| a.max(*b)));
+        let v = clipped_box(&flat[at..], reference);
+        if v > 0.0 {
+            boxes.push((v, at));
+        } else {
+            flat.truncate(at);
+        }
+    }
+    boxes.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut kept: Vec<usize> = vec![];
+    for &(_, at) in &boxes {
+        let r = &flat[at..at + d];
+        let covered = kept
+            .iter()
+            .any(|&k| flat[k..k + d].iter().zip(r).all(|(a, b)| a <= b));
+        if !covered {
+            kept.push(at);
+        }
+    }
+    kept.truncate(max_limiting);
+    if kept.is_empty() {
+        return own;
+    }
+    let limited: Vec<Vec<f64>> = kept.iter().map(|&k| flat[k..k + d].to_vec()).collect();
+    (own - wfg(limited, reference)).max(0.0)
+}
+
+/// An upper bound of [`contribution`] in one pass over the set: `p`'s box
+/// less the largest single limited box, since the set covers at least
+/// that much of it.
+pub fn contribution_bound(p: &[f64], set: &[Vec<f64>], reference: &[f64]) -> f64 {
+    let own = clipped_box(p, reference);
+    if own <= 0.0 {
+        return 0.0;
+    }
+    let covered = set
+        .iter()
+        .map(|q| {
+            // The box of `q` raised component-wise to `p`: the part of
+            // `p`'s box that `q`'s covers.
+            q.iter()
+                .zip(p)
+                .zip(reference)
+                .map(|((a, b), r)| (r - a.max(*b)).max(0.0))
+                .product::<f64>()
+        })
+        .fold(0.0, f64::max);
+    (own - covered).max(0.0)
+}
+
+/// The box between a point and the reference, 0 where the point is not
+/// below the reference.
+fn clipped_box(p: &[f64], reference: &[f64]) -> f64 {
+    p.iter()
+        .zip(reference)
+        .map(|(x, r)| (r - x).max(0.0))
+        .product()
+}
+
 /// The hypervolume of the box between one point and the reference.
 fn box_volume(p: &[f64], reference: &[f64]) -> f64 {
     p.iter().zip(reference).map(|(x, r)| r - x).product()
@@ -312,6 +396,55 @@ mod tests {
         }
         let mc = hits as f64 / samples as f64;
         assert!((hv - mc).abs() < 0.004, "wfg {hv} against monte carlo {mc}");
+    }
+
+    #[test]
+    fn a_contribution_is_the_hypervolume_a_point_adds_and_its_bound_holds() {
+        let mut rng = Rng::new(23, 0);
+        for d in 2..=6 {
+            for n in [0, 1, 4, 12, 40] {
+                let set = random_points(&mut rng, n, d);
+                let reference = vec![1.1; d];
+                for _ in 0..5 {
+                    let p: Vec<f64> = (0..d).map(|_| rng.unit()).collect();
+                    let mut with = set.clone();
+                    with.push(p.clone());
+                    let want = hypervolume(&with, &reference) - hypervolume(&set, &reference);
+                    let got = contribution(&p, &set, &reference, usize::MAX);
+                    assert!(
+                        (got - want).abs() < 1e-12,
+                        "d {d} n {n}: {got} against {want}"
+                    );
+                    let bound = contribution_bound(&p, &set, &reference);
+                    assert!(
+                        bound >= got - 1e-12,
+                        "d {d} n {n}: bound {bound} below {got}"
+                    );
+                    // Capped, it lies between the two; at one member it is
+                    // the bound.
+                    let capped = contribution(&p, &set, &reference, 3);
+                    assert!(capped >= got - 1e-12 && capped <= bound + 1e-12);
+                    let one = contribution(&p, &set, &reference, 1);
+                    assert!(
+                        (one - bound).abs() < 1e-12,
+                        "d {d} n {n}: {one} against {bound}"
+                    );
+                }
+            }
+        }
+        // Closed forms: alone, a point adds its box; beside (0, 1) with the
+        // reference (2, 2), the point (1, 0) adds the 1 x 1 square right of
+        // it and below the first's box; a dominated or equal point adds
+        // nothing, and so does one outside the reference.
+        let reference = [2.0, 2.0];
+        let all = usize::MAX;
+        assert!((contribution(&[0.5, 1.0], &[], &reference, all) - 1.5).abs() < 1e-15);
+        let set = [vec![0.0, 1.0]];
+        assert!((contribution(&[1.0, 0.0], &set, &reference, all) - 1.0).abs() < 1e-15);
+        assert!((contribution_bound(&[1.0, 0.0], &set, &reference) - 1.0).abs() < 1e-15);
+        assert_eq!(contribution(&[0.5, 1.5], &set, &reference, all), 0.0);
+        assert_eq!(contribution(&[0.0, 1.0], &set, &reference, all), 0.0);
+        assert_eq!(contribution(&[3.0, 0.0], &set, &reference, all), 0.0);
     }
 
     #[test]

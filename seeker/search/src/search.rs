@@ -1,7 +1,8 @@
 //! The guided search: NSGA-II (Deb, Pratap, Agarwal and Meyarivan 2002)
 //! with Deb's constrained domination, over a finite space of level vectors,
 //! and `refine`, the same search with part of every generation spent on the
-//! neighbours of the front found so far.
+//! neighbours of the front found so far, chosen by the hypervolume a
+//! surrogate predicts they add.
 //!
 //! A search runs in generations. [`Search::propose`] gives the next
 //! generation's level vectors, [`Search::tell`] takes their evaluations.
@@ -18,6 +19,7 @@
 
 use std::collections::{HashMap, HashSet};
 
+use crate::indicators::{contribution, contribution_bound};
 use crate::rng::Rng;
 
 /// The space a search moves in: variables with a finite number of ordered
@@ -156,6 +158,25 @@ const REFINE_SHARE: f64 = 0.95;
 /// effects and the base drawn by crowding): 8 found 98.8 % of the
 /// exhaustive hypervolume, 16 found 99.0 %, 32 found 98.8 %.
 const SCREEN_POOL: usize = 16;
+
+/// Of the neighbours predicted to stand out of the front, how many times
+/// the share wanted (the farthest out by [`slack`] first) `refine` chooses
+/// among by the hypervolume their predictions would add. Measured on the
+/// FMTV space at 5 % of the evaluations: ranked by slack alone, seeds 1 to
+/// 10 found 98.90 % of the exhaustive hypervolume; chosen by contribution
+/// among 6 times the share, 99.15 % (each seed better). Among 3, 4 and 8
+/// times, 99.0 %; among all of them, 99.0 %: the slack's first cut keeps
+/// out predictions whose large boxes are mostly the surrogate's error.
+const HV_SCREEN: usize = 6;
+
+/// How many front members a predicted contribution counts, the largest
+/// boxes first (more only where the front crowds around a prediction).
+/// Measured on the FMTV space: among the limiting members of 90,000
+/// contributions over a run of 20 % of the evaluations, the median was 11,
+/// the 99th percentile 117 and the largest 2,630, which alone took 1.8 s.
+/// Capped at 128, seeds 1 to 5 find the same hypervolume at 5 % of the
+/// evaluations as uncapped (99.13 % against 99.12 %); at 64, 99.02 %.
+const MAX_LIMITING: usize = 128;
 
 /// A search in progress.
 pub struct Search<'d, D: Domain + ?Sized> {
@@ -506,20 +527,22 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
     /// pairs whose starting point differs from it in the fewest variables),
     /// since what a step does depends on where it is taken. Of a pool of
     /// `SCREEN_POOL` times the share, those predicted to be non-dominated
-    /// by the front go first, the farthest out of the front first (by
-    /// [`slack`]), then those whose step was never measured, in the order
-    /// drawn, then the rest.
+    /// by the front go first: of them the `HV_SCREEN` times the share
+    /// farthest out of the front (by [`slack`]) in the greedy order of the
+    /// hypervolume their predictions add ([`by_contribution`]), then the
+    /// rest by slack; then those whose step was never measured, in the
+    /// order drawn, then the rest.
     fn screened_neighbours(&self, rng: &mut Rng, want: usize) -> Vec<Vec<u32>> {
         let scale = front_scale(&self.front);
         let spread = front_crowding(&self.front);
-        let mut pool: Vec<(u8, f64, Vec<u32>)> = vec![];
+        let mut pool: Vec<Screened> = vec![];
         let mut taken: HashSet<Vec<u32>> = HashSet::new();
         for _ in 0..SCREEN_POOL * want {
             let Some((c, b, j, from, to)) = self.neighbour(rng, &taken, &spread) else {
                 break;
             };
             let base = &self.front[b];
-            let (priority, out) = match self.local_effect(&base.x, (j, from, to)) {
+            let (priority, out, predicted) = match self.local_effect(&base.x, (j, from, to)) {
                 Some(effect) => {
                     let predicted: Vec<f64> = base
                         .objectives
@@ -537,17 +560,42 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
                                 .front
                                 .iter()
                                 .any(|q| dominates(&q.objectives, &predicted)));
-                    if dominated { (2, 0.0) } else { (0, s) }
+                    if dominated {
+                        (2, 0.0, predicted)
+                    } else {
+                        (0, s, predicted)
+                    }
                 }
-                None => (1, 0.0),
+                None => (1, 0.0, vec![]),
             };
             taken.insert(c.clone());
-            pool.push((priority, out, c));
+            pool.push(Screened {
+                priority,
+                slack: out,
+                x: c,
+                predicted,
+            });
         }
         // A stable sort: by priority, within the first the larger slack
         // first; otherwise the order drawn.
-        pool.sort_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)));
-        pool.into_iter().take(want).map(|p| p.2).collect()
+        pool.sort_by(|a, b| {
+            a.priority
+                .cmp(&b.priority)
+                .then(b.slack.total_cmp(&a.slack))
+        });
+        let standing_out = pool.iter().take_while(|p| p.priority == 0).count();
+        let k = standing_out.min(HV_SCREEN * want);
+        let predictions: Vec<&[f64]> = pool[..k].iter().map(|p| p.predicted.as_slice()).collect();
+        let order = by_contribution(&self.front, &scale, &predictions, want);
+        let mut head: Vec<Option<Screened>> = pool.drain(..k).map(Some).collect();
+        let mut out: Vec<Vec<u32>> = order
+            .into_iter()
+            .filter_map(|i| head[i].take())
+            .map(|p| p.x)
+            .collect();
+        out.extend(pool.into_iter().map(|p| p.x));
+        out.truncate(want);
+        out
     }
 
     /// The mean change of the objectives the step `key` made in the pairs
@@ -610,6 +658,87 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
             self.effects.entry(key).or_default().push(pair);
         }
     }
+}
+
+/// A neighbour `refine` drew, with what its surrogate said of it: 0 when
+/// predicted to stand out of the front (by `slack`), 1 when its step was
+/// never measured, 2 when predicted dominated.
+struct Screened {
+    priority: u8,
+    slack: f64,
+    x: Vec<u32>,
+    predicted: Vec<f64>,
+}
+
+/// The order to propose predicted points in: greedily, each the one whose
+/// prediction adds the most hypervolume to the front and to the picks
+/// before it, `want` of them, then the rest in their given order. The
+/// objectives are scaled by the front's best value and range (`scale`),
+/// with the reference at 1.1, where the benchmark puts it for the true
+/// front. Lazy: a contribution only shrinks as picks are added, so a value
+/// computed earlier (at first, [`contribution_bound`]) bounds it, and only
+/// the candidate with the largest bound is computed again. Ties go to the
+/// earlier candidate, so the order depends on the inputs alone.
+fn by_contribution(
+    front: &[Evaluated],
+    scale: &[f64],
+    predicted: &[&[f64]],
+    want: usize,
+) -> Vec<usize> {
+    let d = scale.len();
+    let best: Vec<f64> = (0..d)
+        .map(|k| {
+            front
+                .iter()
+                .map(|q| q.objectives[k])
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    let scaled = |v: &[f64]| -> Vec<f64> {
+        v.iter()
+            .zip(&best)
+            .zip(scale)
+            .map(|((x, b), s)| (x - b) / s)
+            .collect()
+    };
+    let reference = vec![1.1; d];
+    let mut set: Vec<Vec<f64>> = front.iter().map(|q| scaled(&q.objectives)).collect();
+    let points: Vec<Vec<f64>> = predicted.iter().map(|p| scaled(p)).collect();
+    // (bound, exact): the largest value known to be at least the
+    // contribution, and whether it is the contribution to the present set.
+    let mut known: Vec<Option<(f64, bool)>> = points
+        .iter()
+        .map(|p| Some((contribution_bound(p, &set, &reference), false)))
+        .collect();
+    let mut order = Vec::with_capacity(points.len());
+    while order.len() < want {
+        let mut top: Option<(usize, f64, bool)> = None;
+        for (i, k) in known.iter().enumerate() {
+            if let Some((v, exact)) = *k
+                && top.is_none_or(|t| v > t.1)
+            {
+                top = Some((i, v, exact));
+            }
+        }
+        let Some((i, _, exact)) = top else {
+            break;
+        };
+        if exact {
+            known[i] = None;
+            set.push(points[i].clone());
+            order.push(i);
+            // Every other contribution may have shrunk: what was exact is
+            // a bound now.
+            for (_, e) in known.iter_mut().flatten() {
+                *e = false;
+            }
+        } else {
+            let v = contribution(&points[i], &set, &reference, MAX_LIMITING);
+            known[i] = Some((v, true));
+        }
+    }
+    order.extend((0..points.len()).filter(|i| known[*i].is_some()));
+    order
 }
 
 /// A result with non-finite objectives or a violation that is not a
