@@ -19,7 +19,7 @@
 
 use std::collections::{HashMap, HashSet};
 
-use crate::indicators::{contribution, contribution_bound};
+use crate::indicators::{Normalizer, contribution, contribution_bound};
 use crate::rng::Rng;
 
 /// The space a search moves in: variables with a finite number of ordered
@@ -586,7 +586,7 @@ impl<'d, D: Domain + ?Sized> Search<'d, D> {
         let standing_out = pool.iter().take_while(|p| p.priority == 0).count();
         let k = standing_out.min(HV_SCREEN * want);
         let predictions: Vec<&[f64]> = pool[..k].iter().map(|p| p.predicted.as_slice()).collect();
-        let order = by_contribution(&self.front, &scale, &predictions, want);
+        let order = by_contribution(&self.front, &predictions, want);
         let mut head: Vec<Option<Screened>> = pool.drain(..k).map(Some).collect();
         let mut out: Vec<Vec<u32>> = order
             .into_iter()
@@ -673,37 +673,21 @@ struct Screened {
 /// The order to propose predicted points in: greedily, each the one whose
 /// prediction adds the most hypervolume to the front and to the picks
 /// before it, `want` of them, then the rest in their given order. The
-/// objectives are scaled by the front's best value and range (`scale`),
+/// objectives are scaled by the front's ideal and nadir ([`Normalizer`]),
 /// with the reference at 1.1, where the benchmark puts it for the true
 /// front. Lazy: a contribution only shrinks as picks are added, so a value
 /// computed earlier (at first, [`contribution_bound`]) bounds it, and only
 /// the candidate with the largest bound is computed again. Ties go to the
 /// earlier candidate, so the order depends on the inputs alone.
-fn by_contribution(
-    front: &[Evaluated],
-    scale: &[f64],
-    predicted: &[&[f64]],
-    want: usize,
-) -> Vec<usize> {
-    let d = scale.len();
-    let best: Vec<f64> = (0..d)
-        .map(|k| {
-            front
-                .iter()
-                .map(|q| q.objectives[k])
-                .fold(f64::INFINITY, f64::min)
-        })
-        .collect();
-    let scaled = |v: &[f64]| -> Vec<f64> {
-        v.iter()
-            .zip(&best)
-            .zip(scale)
-            .map(|((x, b), s)| (x - b) / s)
-            .collect()
+fn by_contribution(front: &[Evaluated], predicted: &[&[f64]], want: usize) -> Vec<usize> {
+    let objectives: Vec<Vec<f64>> = front.iter().map(|q| q.objectives.clone()).collect();
+    let Some(norm) = Normalizer::of_front(&objectives) else {
+        return (0..predicted.len()).collect();
     };
+    let d = norm.ideal.len();
     let reference = vec![1.1; d];
-    let mut set: Vec<Vec<f64>> = front.iter().map(|q| scaled(&q.objectives)).collect();
-    let points: Vec<Vec<f64>> = predicted.iter().map(|p| scaled(p)).collect();
+    let mut set = norm.apply_all(&objectives);
+    let points: Vec<Vec<f64>> = predicted.iter().map(|p| norm.apply(p)).collect();
     // (bound, exact): the largest value known to be at least the
     // contribution, and whether it is the contribution to the present set.
     let mut known: Vec<Option<(f64, bool)>> = points
