@@ -3,11 +3,13 @@
 //! series hybrid over a 3,600 s cycle, single thread, the hybrid once with
 //! the analytic machines and once with the ADVISOR machine maps of
 //! `data/components` (MC_AC187, GC_PM63) scaled to the example's sizes. Run with
-//! `cargo bench -p sim-core`; it prints the figures the README quotes.
+//! `cargo bench -p sim-core`; it prints the figures docs/performance.md quotes.
 //!
 //! The 3,600 s cycle is the public UDDS-HDV, Manhattan, CBD truck and EPA
 //! transient cycles of the repository's `data/cycles` back to back, cut at
-//! 3,600 s.
+//! 3,600 s. The same cycle resampled to 10 Hz gives the cost per simulated
+//! second at the rate of logged data, and the hybrid's fuel and distance
+//! missed at both rates (issue #26: at 10 Hz the genset could not start).
 
 #![allow(
     clippy::unwrap_used,
@@ -114,6 +116,20 @@ fn main() {
         let state = mapped.initial_state(0.0);
         black_box(drive(&vehicle, &mapped, state, black_box(&cycle), false));
     });
+    // The same cycle sampled at 10 Hz: the cost per simulated second, and
+    // whether the run is the same drive (fuel and distance missed).
+    let fine = cycle.resampled(10).unwrap();
+    let fine_runs = runs.div_ceil(4);
+    let per_sim_s = |secs: f64| secs / fine.duration_s() * 1e6;
+    let conv_fine_s = median_s(fine_runs, || {
+        black_box(drive(&vehicle, &conventional, (), black_box(&fine), false));
+    });
+    let series_fine_s = median_s(fine_runs, || {
+        let state = series.initial_state(0.0);
+        black_box(drive(&vehicle, &series, state, black_box(&fine), false));
+    });
+    let series_fine = drive(&vehicle, &series, series.initial_state(0.0), &fine, false);
+    let series_coarse = drive(&vehicle, &series, series.initial_state(0.0), &cycle, false);
     let build_s = median_s(runs, || {
         black_box(
             spec.series(&engine, &vehicle, ControllerKind::Ecms)
@@ -135,6 +151,17 @@ fn main() {
         mapped_s / steps * 1e6,
         mapped_s * 1e3
     );
+    println!(
+        "at 10 Hz: conventional {:.3} us, series hybrid with ECMS {:.3} us per simulated second",
+        per_sim_s(conv_fine_s),
+        per_sim_s(series_fine_s)
+    );
+    for (hz, out) in [(1, &series_coarse), (10, &series_fine)] {
+        println!(
+            "  hybrid at {hz:2} Hz: {:.3} kg fuel, {:.2} % of the distance missed",
+            out.metrics.fuel_kg, out.metrics.distance_error_pct
+        );
+    }
     println!(
         "building a hybrid design (genset optimum included): {:.3} ms",
         build_s * 1e3

@@ -1,4 +1,5 @@
-//! The README's benchmark table of the series hybrid's energy management:
+//! The benchmark table of the series hybrid's energy management in
+//! docs/validation.md:
 //! for every public cycle in `data/cycles`, the fuel of the conventional
 //! truck, and the fuel, charge-corrected fuel, genset starts and SOE swing of
 //! the thermostat, the ECMS and the dynamic-programming optimum, on the

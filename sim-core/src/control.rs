@@ -16,7 +16,9 @@
 //! steeply near the window's limits. Its cost over a step is integrated over
 //! the SOE the step moves through (evaluated at the mid-point, exact for the
 //! linear part), so a single step cannot overshoot the target the way a
-//! penalty frozen at the step's start would. The target falls with the
+//! penalty frozen at the step's start would; a step shorter than the
+//! genset's `spin_up_time_s` is judged over that time instead, so that the
+//! decision does not depend on the sampling rate. The target falls with the
 //! truck's kinetic energy, leaving room to recapture braking energy; a cycle
 //! that ends at its starting speed therefore aims at its starting SOE.
 //!
@@ -207,7 +209,26 @@ impl Controller {
             Controller::Thermostat(t) => {
                 let ress = pt.ress();
                 let (lo, hi) = ress.soe_limits();
-                let soe = ress.soe(state.stored_j);
+                // The thresholds are judged at the middle of the step, on
+                // the SOE the step would reach with the genset left as it
+                // is (at its best point if running): judged at the step's
+                // start, the genset switched up to a step late, past the
+                // threshold by up to a step's swing, 0.04 of the window a
+                // second here. At 1 Hz the storage then stood fuller when
+                // braking came and sent more of it to the friction brakes
+                // (0.56 MJ against 0.05 MJ at 10 Hz on the EPA phase 2
+                // transient, 2 % more fuel for the same starts and end SOE).
+                let best = pt.genset().best_point().electric_power_w;
+                let bus = demand_w - if state.genset_on { best } else { 0.0 };
+                let bus = bus.clamp(-chg_bus_w, dis_bus_w);
+                let eta_dcdc = pt.params().dcdc_efficiency;
+                let internal = if bus >= 0.0 {
+                    bus / eta_dcdc
+                } else {
+                    bus * eta_dcdc
+                };
+                let soe =
+                    ress.soe(state.stored_j) - 0.5 * internal * dt_s / ress.max_stored_energy_j();
                 let on = if soe < lo + t.on_position * (hi - lo) {
                     true
                 } else if soe > lo + t.off_position * (hi - lo) {
@@ -220,7 +241,6 @@ impl Controller {
                 }
                 // On: the best point if the bus and storage allow it,
                 // otherwise the nearest level that is feasible.
-                let best = pt.genset().best_point().electric_power_w;
                 options.nearest(best).map_or(Decision::Off, Decision::On)
             }
         }
@@ -259,7 +279,17 @@ impl Options {
         let points = pt.genset().points();
         // `need` is the least the genset must give.
         let need = demand_w - dis_bus_w;
-        let feasible = |p: f64| p >= need && p <= demand_w + chg_bus_w;
+        // Braking at the storage's charge limit, the motors' regeneration is
+        // solved to that limit and the demand lands on `-chg_bus_w` give or
+        // take a rounding (1e-13 to 1e-11 W): judged exactly, staying off was
+        // then infeasible, and the controller started the genset to sink the
+        // ulps into its cranking, a start and its fuel for nothing, once per
+        // step at the limit (4 of the thermostat's 16 starts on the UDDS HDV
+        // at 1 Hz, 16 of its 32 at 10 Hz). The slack, 1e-12 of the powers at
+        // stake, is far below the 1e-9 margin the bus limits keep from the
+        // storage's own, so the storage still takes what is decided.
+        let slack = 1e-12 * (demand_w.abs() + dis_bus_w.abs() + chg_bus_w.abs());
+        let feasible = |p: f64| p >= need - slack && p <= demand_w + chg_bus_w + slack;
         let may_switch = pt.may_switch(state);
         let mut net_w = [f64::NAN; crate::series::GENSET_LEVELS];
         let mut any_on = false;
@@ -397,7 +427,15 @@ fn ecms(
     // divisions are taken out of it.
     let inv_eta_dcdc = 1.0 / eta_dcdc;
     let x0 = (target - soe0) / half;
-    let x_per_internal = 0.5 * dt_s / (e_max * half);
+    // The penalty is integrated over the step, or over
+    // `genset.spin_up_time_s` if the step is shorter: the time a start or a
+    // speed change holds, and the public cycles' step. Over the step alone,
+    // the same state and demand were judged differently at every sampling
+    // rate; a knife-edge start just before a braking on Manhattan came and
+    // went with the rate (charge-corrected fuel 1.71 % apart between 5 and
+    // 1 Hz, 1.09 % with the fixed horizon).
+    let horizon_s = dt_s.max(pt.dynamics().params.spin_up_time_s);
+    let x_per_internal = 0.5 * horizon_s / (e_max * half);
     let (s_dis_kg, s_chg_kg) = (s_dis / lhv, s_chg / lhv);
     let cost = |genset_w: f64, fuel_kgps: f64| -> f64 {
         let bus = demand_w - genset_w;
@@ -428,14 +466,16 @@ fn ecms(
         };
         best = (Decision::Off, cost(0.0, 0.0) + coast_kgps);
     }
-    // A start burns its fuel to fire in this step; its cranking and the
-    // spin-up to idle are in the level's net output. A speed-up beyond
-    // that burns the fuel of the engine's extra torque, counted here, or,
-    // past full load, takes from the generator, which the net output shows.
+    // A start burns its fuel to fire over its duration (this step, or
+    // `genset.spin_up_time_s` if that is longer: the step pays its share);
+    // its cranking and the spin-up to idle are in the level's net output.
+    // A speed-up beyond that burns the fuel of the engine's extra torque,
+    // counted here, or, past full load, takes from the generator, which the
+    // net output shows.
     let start_fuel_kgps = if state.genset_on {
         0.0
     } else {
-        pt.dynamics().params.start_fuel_kg / dt_s
+        pt.dynamics().params.start_fuel_kg / horizon_s
     };
     let row = pt.genset_row(state, dt_s);
     // A start's spin-up draws the shaft's kinetic energy from the bus in its
@@ -457,7 +497,7 @@ fn ecms(
             let spin_up_j = pt.level_spin_up_j();
             for i in open_first..open_last {
                 ramp_buf[i] = pt.ramp_fuel_kgps(state, i, dt_s);
-                spin_buf[i] = spin_up_j[i] / dt_s;
+                spin_buf[i] = spin_up_j[i] / horizon_s;
             }
             (&ramp_buf[..n], &spin_buf[..n])
         }

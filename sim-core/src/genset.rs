@@ -33,6 +33,19 @@ pub const DEFAULT_START_FUEL_KG: f64 = 0.002;
 /// about 300 A for 1.5 s.
 pub const DEFAULT_CRANKING_ENERGY_J: f64 = 10_000.0;
 
+/// Default time a start or a change of the genset's speed takes, s: 1 s,
+/// the step of the public cycles, within which all of them always
+/// completed (issue #26). A start (cranking, spin-up and fuel to fire), a
+/// speed-up (the engine's spare torque into the shaft) and a slow-down (the
+/// shaft's kinetic energy back to the bus) are paid at the rates of a step
+/// this long; a shorter step carries its share of them and the genset
+/// carries the rest over as many steps as it takes, the controller not
+/// asked meanwhile ([`crate::series::SeriesState::spin_up_left_s`]), so that
+/// neither their cost nor which levels a step can reach depends on the
+/// sampling rate. A longer step completes them within itself. Assumption:
+/// a diesel genset reaches its speed within about a second of cranking.
+pub const DEFAULT_SPIN_UP_TIME_S: f64 = 1.0;
+
 /// Default minimum time the genset runs once started, s: 0 (no minimum).
 /// Assumption: the start cost is what keeps the genset from cycling; a
 /// minimum protects the aftertreatment's temperature and can be set here.
@@ -50,6 +63,9 @@ pub const DEFAULT_MIN_OFF_TIME_S: f64 = 0.0;
 pub struct GensetDynamicsParams {
     pub start_fuel_kg: f64,
     pub cranking_energy_j: f64,
+    /// How long a start or a speed change takes
+    /// ([`DEFAULT_SPIN_UP_TIME_S`]).
+    pub spin_up_time_s: f64,
     pub min_on_time_s: f64,
     pub min_off_time_s: f64,
     /// Rotating inertia of engine and generator together, kg·m²; if absent,
@@ -62,6 +78,7 @@ impl Default for GensetDynamicsParams {
         Self {
             start_fuel_kg: DEFAULT_START_FUEL_KG,
             cranking_energy_j: DEFAULT_CRANKING_ENERGY_J,
+            spin_up_time_s: DEFAULT_SPIN_UP_TIME_S,
             min_on_time_s: DEFAULT_MIN_ON_TIME_S,
             min_off_time_s: DEFAULT_MIN_OFF_TIME_S,
             inertia_kgm2: None,
@@ -74,6 +91,13 @@ impl GensetDynamicsParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         non_negative("genset.start_fuel_kg", self.start_fuel_kg)?;
         non_negative("genset.cranking_energy_j", self.cranking_energy_j)?;
+        positive("genset.spin_up_time_s", self.spin_up_time_s)?;
+        if self.spin_up_time_s > 60.0 {
+            return Err(ParamError::new(
+                "genset.spin_up_time_s",
+                "must be at most 60 s",
+            ));
+        }
         non_negative("genset.min_on_time_s", self.min_on_time_s)?;
         non_negative("genset.min_off_time_s", self.min_off_time_s)?;
         // Bounds keep a typo (hours for seconds) from silently freezing the
@@ -246,6 +270,12 @@ mod tests {
         p.min_on_time_s = f64::NAN;
         assert_eq!(p.validate().unwrap_err().field, "genset.min_on_time_s");
         p.min_on_time_s = 5.0;
+        for bad in [0.0, -1.0, f64::NAN, 61.0] {
+            p.spin_up_time_s = bad;
+            assert_eq!(p.validate().unwrap_err().field, "genset.spin_up_time_s");
+        }
+        p.spin_up_time_s = 0.5;
+        assert!(p.validate().is_ok());
         p.inertia_kgm2 = Some(0.0);
         assert_eq!(p.validate().unwrap_err().field, "genset.inertia_kgm2");
     }

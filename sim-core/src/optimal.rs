@@ -67,6 +67,10 @@ pub struct DpPolicy {
     steps: usize,
     /// Stored energy the cycle must end with at least.
     final_min_j: f64,
+    /// Bus demand and length of each step of the followed trace, for the
+    /// steps a start or speed change goes on over ([`committed`]).
+    demand_w: Vec<f64>,
+    dt_s: Vec<f64>,
 }
 
 impl DpPolicy {
@@ -116,38 +120,136 @@ impl DpPolicy {
     }
 }
 
-/// Where a decision takes the storage from `stored_j`, and what it burns:
-/// `None` if the storage cannot cover it.
+/// What the genset takes from the bus beyond the demand and burns in each
+/// step a decision commits it to: one step, or, for a start or a speed
+/// change decided in a step shorter than `genset.spin_up_time_s`, every
+/// step it goes on over, during which the drive does not ask for another
+/// decision ([`Series::step_deciding`]). The DP and its replay cost such a
+/// decision over all of them and land where it ends, so that a start is
+/// never cheaper to the DP than the drive makes it.
+#[derive(Debug, Clone, Default)]
+struct Committed {
+    /// Per step: its length, the bus power the storage must cover and the
+    /// fuel burnt.
+    steps: Vec<(f64, f64, f64)>,
+    /// Whether the genset runs in them (regeneration beyond the storage's
+    /// limit then makes the decision pointless in its first step).
+    on: bool,
+}
+
+/// A step of the cycle: its index, bus demand and length.
+#[derive(Debug, Clone, Copy)]
+struct StepAt {
+    k: usize,
+    demand_w: f64,
+    dt_s: f64,
+}
+
+/// The steps from `at` that `decision` from the settled `state` commits
+/// the genset to, the first with `at`'s demand, the later ones with those
+/// of `later` (bus demands and lengths of every step); `None` if the
+/// engine cannot carry it out.
+fn committed(
+    pt: &Series,
+    state: &SeriesState,
+    decision: Decision,
+    at: StepAt,
+    later: (&[f64], &[f64]),
+    out: &mut Committed,
+) -> Option<()> {
+    let StepAt { k, demand_w, dt_s } = at;
+    out.steps.clear();
+    out.on = matches!(decision, Decision::On(_));
+    let fuel = |g: &crate::series::GensetStep| {
+        g.point.fuel_rate_kgps + g.ramp_fuel_rate_kgps + g.transition.start_fuel_rate_kgps
+    };
+    let g = pt.genset_step(state, decision, dt_s)?;
+    out.steps
+        .push((dt_s, demand_w - g.net_bus_w(), fuel(&g) * dt_s));
+    let (mut left, from) = pt.spin_up_after(state, decision, dt_s);
+    let (demands, dts) = later;
+    let mut kk = k + 1;
+    while left > 0.0 && kk < dts.len() {
+        let under_way = SeriesState {
+            genset_on: true,
+            genset_level: match decision {
+                Decision::On(i) => i as u16,
+                Decision::Off => state.genset_level,
+            },
+            spin_up_left_s: left,
+            spin_up_from: from,
+            ..*state
+        };
+        let dt = dts[kk];
+        let g = pt.genset_step(&under_way, decision, dt)?;
+        out.steps
+            .push((dt, demands[kk] - g.net_bus_w(), fuel(&g) * dt));
+        left = pt.spin_up_after(&under_way, decision, dt).0;
+        kk += 1;
+    }
+    Some(())
+}
+
+/// Where the committed steps take the storage from `stored_j`, and what
+/// they burn: `None` if the storage cannot cover them. The first step's
+/// bus limits may be given (the backward pass has them per grid point).
+#[inline]
+fn land(
+    pt: &Series,
+    stored_j: f64,
+    c: &Committed,
+    first_limits: Option<(f64, f64)>,
+) -> Option<(f64, f64)> {
+    let eta = pt.params().dcdc_efficiency;
+    let (mut x, mut fuel_kg) = (stored_j, 0.0);
+    for (s, &(dt, bus_w, fuel)) in c.steps.iter().enumerate() {
+        let (dis_bus, chg_bus) = match (s, first_limits) {
+            (0, Some(l)) => l,
+            _ => pt.bus_limits(&SeriesState::settled(x, 0), dt),
+        };
+        let mut bus = bus_w;
+        if bus > dis_bus {
+            return None;
+        }
+        if bus < -chg_bus {
+            // Braking beyond what the storage takes goes to the friction
+            // brakes; a running genset adding to it is pointless, unless a
+            // start or speed change under way holds it on (the drive then
+            // trims its output: the fuel counted here is an upper bound).
+            if c.on && s == 0 {
+                return None;
+            }
+            bus = -chg_bus;
+        }
+        let terminal = if bus >= 0.0 { bus / eta } else { bus * eta };
+        x = pt.ress().step(x, terminal, dt).stored_after_j;
+        fuel_kg += fuel;
+    }
+    Some((x, fuel_kg))
+}
+
+/// Where a decision takes the storage from `state` over the steps it
+/// commits the genset to, what it burns, and the step it lands at: `None`
+/// if the storage cannot cover it.
 #[inline]
 fn transition(
     pt: &Series,
+    policy: &DpPolicy,
     state: &SeriesState,
-    demand_w: f64,
     decision: Decision,
-    dt_s: f64,
-) -> Option<(f64, f64)> {
-    let (dis_bus, chg_bus) = pt.bus_limits(state, dt_s);
-    let g = pt.genset_step(state, decision, dt_s)?;
-    let fuel_kgps = g.point.fuel_rate_kgps + g.ramp_fuel_rate_kgps;
-    let mut bus = demand_w - g.net_bus_w();
-    if bus > dis_bus {
-        return None;
-    }
-    if bus < -chg_bus {
-        // Braking beyond what the storage takes goes to the friction
-        // brakes; a running genset adding to it is pointless.
-        if matches!(decision, Decision::On(_)) {
-            return None;
-        }
-        bus = -chg_bus;
-    }
-    let eta = pt.params().dcdc_efficiency;
-    let terminal = if bus >= 0.0 { bus / eta } else { bus * eta };
-    let next = pt
-        .ress()
-        .step(state.stored_j, terminal, dt_s)
-        .stored_after_j;
-    Some((next, (fuel_kgps + g.transition.start_fuel_rate_kgps) * dt_s))
+    at: StepAt,
+    buf: &mut Committed,
+) -> Option<(f64, f64, usize)> {
+    committed(
+        pt,
+        state,
+        decision,
+        at,
+        (&policy.demand_w, &policy.dt_s),
+        buf,
+    )?;
+    let (next, fuel) = land(pt, state.stored_j, buf, None)?;
+    Some((next, fuel, at.k + buf.steps.len()))
 }
 
 /// The backward pass of the dynamic program for `pt` in `vehicle` over
@@ -214,6 +316,8 @@ pub fn solve(
         value: vec![f64::INFINITY; t * classes * n],
         steps: t,
         final_min_j: initial.stored_j,
+        demand_w: demand.clone(),
+        dt_s: steps.iter().map(|s| s.dt_s).collect(),
     };
     let decisions: Vec<Decision> = std::iter::once(Decision::Off)
         .chain((0..points.len()).map(Decision::On))
@@ -228,54 +332,73 @@ pub fn solve(
     let eta = pt.params().dcdc_efficiency;
     // Per step, what each (class, decision) pair draws from the bus beyond
     // the demand and what it burns: the same transition as the drive's.
+    // A start or speed change that goes on over later steps is costed over
+    // all of them (`committed`).
     let pairs = classes * decisions.len();
     let mut draw_w = vec![0.0; pairs];
     let mut fuel_kg = vec![0.0; pairs];
+    let mut longer: Vec<Option<Committed>> = vec![None; pairs];
+    let mut buf = Committed::default();
     let mut row = vec![0.0; classes * n];
     for k in (0..t).rev() {
         let dt = steps[k].dt_s;
-        for c in 0..classes {
+        for (c, &rep) in rep_level.iter().enumerate() {
             let from = SeriesState {
                 stored_j: x_lo,
                 genset_on: c != 0,
-                genset_level: rep_level[c] as u16,
+                genset_level: rep as u16,
                 since_switch_s: f64::INFINITY,
+                spin_up_left_s: 0.0,
+                spin_up_from: 0,
             };
             for (di, &d) in decisions.iter().enumerate() {
                 // A level the engine cannot reach from this class is closed:
                 // an infinite fuel skips it below.
-                let (draw, fuel) = match pt.genset_step(&from, d, dt) {
-                    Some(g) => (
-                        demand[k] - g.net_bus_w(),
-                        (g.point.fuel_rate_kgps
-                            + g.ramp_fuel_rate_kgps
-                            + g.transition.start_fuel_rate_kgps)
-                            * dt,
-                    ),
+                let pair = c * decisions.len() + di;
+                longer[pair] = None;
+                let later = (&policy.demand_w[..], &policy.dt_s[..]);
+                let at = StepAt {
+                    k,
+                    demand_w: demand[k],
+                    dt_s: dt,
+                };
+                let (draw, fuel) = match committed(pt, &from, d, at, later, &mut buf) {
+                    Some(()) if buf.steps.len() > 1 => {
+                        let fuel = buf.steps.iter().map(|s| s.2).sum();
+                        longer[pair] = Some(buf.clone());
+                        (buf.steps[0].1, fuel)
+                    }
+                    Some(()) => (buf.steps[0].1, buf.steps[0].2),
                     None => (f64::INFINITY, f64::INFINITY),
                 };
-                draw_w[c * decisions.len() + di] = draw;
-                fuel_kg[c * decisions.len() + di] = fuel;
+                draw_w[pair] = draw;
+                fuel_kg[pair] = fuel;
             }
         }
         for j in 0..n {
             let x = x_lo + dx * j as f64;
-            let probe = SeriesState {
-                stored_j: x,
-                genset_on: false,
-                genset_level: 0,
-                since_switch_s: f64::INFINITY,
-            };
-            let (dis_bus, chg_bus) = pt.bus_limits(&probe, dt);
+            let (dis_bus, chg_bus) = pt.bus_limits(&SeriesState::settled(x, 0), dt);
             for c in 0..classes {
                 let mut best = f64::INFINITY;
                 for (di, d) in decisions.iter().enumerate() {
-                    let fuel = fuel_kg[c * decisions.len() + di];
+                    let pair = c * decisions.len() + di;
+                    let fuel = fuel_kg[pair];
                     // The cost to go is never negative.
                     if fuel >= best {
                         continue;
                     }
-                    let mut bus = draw_w[c * decisions.len() + di];
+                    if let Some(long) = &longer[pair] {
+                        let Some((next, fuel)) = land(pt, x, long, Some((dis_bus, chg_bus))) else {
+                            continue;
+                        };
+                        let landing = k + long.steps.len();
+                        let v = fuel + policy.value_at(landing, next_class[di], next);
+                        if v < best {
+                            best = v;
+                        }
+                        continue;
+                    }
+                    let mut bus = draw_w[pair];
                     if bus > dis_bus {
                         continue;
                     }
@@ -322,15 +445,23 @@ impl Replay<'_> {
         // If nothing keeps a finite cost to go, charge the most: the way
         // back into the feasible set.
         let mut fallback = (Decision::Off, f64::NEG_INFINITY);
+        let mut buf = Committed::default();
         for d in std::iter::once(Decision::Off).chain((0..n_levels).map(Decision::On)) {
-            let Some((next, fuel)) = transition(pt, state, demand_w, d, dt_s) else {
+            let Some((next, fuel, landing)) = transition(
+                pt,
+                self.policy,
+                state,
+                d,
+                StepAt { k, demand_w, dt_s },
+                &mut buf,
+            ) else {
                 continue;
             };
             let class = match d {
                 Decision::Off => self.policy.class(false, 0),
                 Decision::On(i) => self.policy.class(true, i),
             };
-            let v = fuel + self.policy.value_at(k + 1, class, next);
+            let v = fuel + self.policy.value_at(landing, class, next);
             if v < best.1 {
                 best = (d, v);
             }

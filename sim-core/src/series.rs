@@ -113,6 +113,37 @@ pub struct GensetStep {
 }
 
 impl GensetStep {
+    /// `self` for a share `a` of a step and `rest` for the remainder: a
+    /// start or speed change that ends within the step, at the level it
+    /// reached after it. Every power is a rate, so the shares add.
+    fn blend(&self, rest: &GensetStep, a: f64) -> GensetStep {
+        let mix = |x: f64, y: f64| a * x + (1.0 - a) * y;
+        let (p, q) = (&self.point, &rest.point);
+        let (t, u) = (&self.transition, &rest.transition);
+        GensetStep {
+            point: GensetPoint {
+                electric_power_w: mix(p.electric_power_w, q.electric_power_w),
+                engine_speed_radps: q.engine_speed_radps,
+                engine_torque_nm: mix(p.engine_torque_nm, q.engine_torque_nm),
+                fuel_rate_kgps: mix(p.fuel_rate_kgps, q.fuel_rate_kgps),
+                fuel_power_w: mix(p.fuel_power_w, q.fuel_power_w),
+                engine_loss_w: mix(p.engine_loss_w, q.engine_loss_w),
+                generator_loss_w: mix(p.generator_loss_w, q.generator_loss_w),
+                inverter_loss_w: mix(p.inverter_loss_w, q.inverter_loss_w),
+            },
+            ramp_kinetic_w: mix(self.ramp_kinetic_w, rest.ramp_kinetic_w),
+            ramp_torque_nm: mix(self.ramp_torque_nm, rest.ramp_torque_nm),
+            ramp_fuel_rate_kgps: mix(self.ramp_fuel_rate_kgps, rest.ramp_fuel_rate_kgps),
+            transition: Transition {
+                kinetic_increase_w: mix(t.kinetic_increase_w, u.kinetic_increase_w),
+                bus_draw_w: mix(t.bus_draw_w, u.bus_draw_w),
+                start_fuel_rate_kgps: mix(t.start_fuel_rate_kgps, u.start_fuel_rate_kgps),
+                loss_w: mix(t.loss_w, u.loss_w),
+                started: t.started || u.started,
+            },
+        }
+    }
+
     /// What the decision gives the bus, net of what it takes from it.
     #[inline]
     pub fn net_bus_w(&self) -> f64 {
@@ -266,8 +297,10 @@ pub struct Series {
 
 /// Step lengths whose genset decisions each design tabulates when it is
 /// built: the 1 s of the public and mission cycles and the acceleration
-/// tests' step. Any other step length is computed as it comes, by the same
-/// function, so a table changes nothing but the time a step takes.
+/// tests' step, and `genset.spin_up_time_s`. Every step shorter than the
+/// spin-up time shares that time's table ([`Series::table`]); any other
+/// step length is computed as it comes, by the same function, so a table
+/// changes nothing but the time a step takes.
 const TABULATED_DT_S: [f64; 2] = [1.0, crate::accel::ACCEL_DT_S];
 
 /// [`Series::genset_step`] of every level from every genset state for one
@@ -318,6 +351,30 @@ pub struct SeriesState {
     /// Time since the genset last started or stopped, for the minimum on
     /// and off times (infinite before the first switch).
     pub since_switch_s: f64,
+    /// Time left of a start or a speed change to `genset_level` under way,
+    /// 0 when there is none: one that takes longer than the step it was
+    /// decided in (`genset.spin_up_time_s`) goes on over the steps after,
+    /// whatever the controller would ask.
+    pub spin_up_left_s: f64,
+    /// Where that start or speed change began: 0 at rest, `l + 1` at level
+    /// `l`.
+    pub spin_up_from: u16,
+}
+
+impl SeriesState {
+    /// Storage at `stored_j` and the genset settled in `row` (0 off, `l + 1`
+    /// running at level `l`, the rows of the genset tables and the encoding
+    /// of `spin_up_from`), with nothing under way and no switch yet.
+    pub fn settled(stored_j: f64, row: u16) -> Self {
+        Self {
+            stored_j,
+            genset_on: row > 0,
+            genset_level: row.saturating_sub(1),
+            since_switch_s: f64::INFINITY,
+            spin_up_left_s: 0.0,
+            spin_up_from: 0,
+        }
+    }
 }
 
 /// The operating point of the traction motors for one step.
@@ -458,10 +515,15 @@ impl Series {
             idle_kinetic_j,
             tables: vec![],
         };
-        series.tables = TABULATED_DT_S
-            .iter()
-            .map(|&dt| series.tabulate(dt))
-            .collect();
+        let spin_up_s = series.dynamics.params.spin_up_time_s;
+        let mut lengths: Vec<f64> = vec![];
+        for dt in TABULATED_DT_S.into_iter().chain([spin_up_s]) {
+            let dt = dt.max(spin_up_s);
+            if !lengths.iter().any(|l| l.to_bits() == dt.to_bits()) {
+                lengths.push(dt);
+            }
+        }
+        series.tables = lengths.iter().map(|&dt| series.tabulate(dt)).collect();
         Ok(series)
     }
 
@@ -499,12 +561,7 @@ impl Series {
             .p
             .controller
             .target_soe(&self.p.ress, speed_mps, self.vehicle_mass_kg());
-        SeriesState {
-            stored_j: self.p.ress.stored_at_soe(soe),
-            genset_on: false,
-            genset_level: 0,
-            since_switch_s: f64::INFINITY,
-        }
+        SeriesState::settled(self.p.ress.stored_at_soe(soe), 0)
     }
 
     /// Each level's shaft kinetic energy above the lowest level's, J.
@@ -542,6 +599,12 @@ impl Series {
     /// cannot reach in one step even with the generator unloaded is not
     /// open; the genset climbs to it through lower speeds over several
     /// steps.
+    ///
+    /// A start or a speed change is paid at the rates of a step of
+    /// `genset.spin_up_time_s` (which also decides which levels it can
+    /// reach); in a shorter step it is under way at its end, and goes on
+    /// over the next steps at those rates, `decision` aside
+    /// ([`SeriesState::spin_up_left_s`]).
     #[inline]
     pub fn genset_step(
         &self,
@@ -549,9 +612,97 @@ impl Series {
         decision: Decision,
         dt_s: f64,
     ) -> Option<GensetStep> {
+        if state.spin_up_left_s > 0.0 {
+            return self.spin_up_going_on(state, dt_s);
+        }
         match (decision, self.table(dt_s)) {
             (Decision::On(i), Some(t)) => t.steps[self.state_row(state) * self.levels() + i],
-            _ => self.genset_step_inner::<true>(state, decision, dt_s),
+            _ => self.decided_step::<true>(state, decision, dt_s),
+        }
+    }
+
+    /// Whether going to level `i` from `state` is a start or a change of
+    /// the shaft's speed, which take `genset.spin_up_time_s`.
+    ///
+    /// A slow-down too: returned within one short step, the shaft's kinetic
+    /// energy made a slow-down look to the controllers like a burst of
+    /// output (at 5 Hz, slowing from the top level to the third gave the
+    /// bus 222 kW, the best point's output, for one step), and the
+    /// thermostat, which picks the level whose output is nearest the best
+    /// point's, cycled the shaft up and down for minutes on the UDDS HDV.
+    #[inline]
+    fn spins_up(&self, state: &SeriesState, i: usize) -> bool {
+        !state.genset_on
+            || self.level_kinetic_j[i] != self.level_kinetic_j[state.genset_level as usize]
+    }
+
+    /// The step a decision from a settled `state` makes: a start or a
+    /// speed change at the rates of its own duration if the step is shorter.
+    #[inline]
+    fn decided_step<const FUEL: bool>(
+        &self,
+        state: &SeriesState,
+        decision: Decision,
+        dt_s: f64,
+    ) -> Option<GensetStep> {
+        let spin_up_s = self.dynamics.params.spin_up_time_s;
+        match decision {
+            Decision::On(i) if dt_s < spin_up_s && self.spins_up(state, i) => {
+                match (FUEL, self.table(spin_up_s)) {
+                    (true, Some(t)) => t.steps[self.state_row(state) * self.levels() + i],
+                    _ => self.genset_step_inner::<FUEL>(state, decision, spin_up_s),
+                }
+            }
+            _ => self.genset_step_inner::<FUEL>(state, decision, dt_s),
+        }
+    }
+
+    /// A step of a start or speed change under way: its rates for the time it
+    /// has left, the level it reaches for the rest of the step.
+    fn spin_up_going_on(&self, state: &SeriesState, dt_s: f64) -> Option<GensetStep> {
+        let level = state.genset_level as usize;
+        let from = SeriesState {
+            since_switch_s: state.since_switch_s,
+            ..SeriesState::settled(state.stored_j, state.spin_up_from)
+        };
+        let spin_up_s = self.dynamics.params.spin_up_time_s;
+        let mut g = self.decided_step::<true>(&from, Decision::On(level), spin_up_s)?;
+        // Counted in the step it began.
+        g.transition.started = false;
+        let a = (state.spin_up_left_s / dt_s).min(1.0);
+        if a >= 1.0 {
+            return Some(g);
+        }
+        let settled = SeriesState {
+            spin_up_left_s: 0.0,
+            spin_up_from: 0,
+            ..*state
+        };
+        let rest = self.genset_step_inner::<true>(&settled, Decision::On(level), dt_s)?;
+        Some(g.blend(&rest, a))
+    }
+
+    /// The start or speed change under way after a step of `dt_s` from `state`
+    /// with `decision`: time left and where it began.
+    #[inline]
+    pub(crate) fn spin_up_after(
+        &self,
+        state: &SeriesState,
+        decision: Decision,
+        dt_s: f64,
+    ) -> (f64, u16) {
+        // Within a nanosecond it is over: steps of a tenth of a second do
+        // not sum to a second exactly.
+        let left = |t: f64| if t > 1e-9 { t } else { 0.0 };
+        if state.spin_up_left_s > 0.0 {
+            return (left(state.spin_up_left_s - dt_s), state.spin_up_from);
+        }
+        let spin_up_s = self.dynamics.params.spin_up_time_s;
+        match decision {
+            Decision::On(i) if dt_s < spin_up_s && self.spins_up(state, i) => {
+                (left(spin_up_s - dt_s), self.state_row(state) as u16)
+            }
+            _ => (0.0, 0),
         }
     }
 
@@ -568,8 +719,16 @@ impl Series {
         }
     }
 
+    /// The table of a step length, if tabulated. A step shorter than
+    /// `genset.spin_up_time_s` has the spin-up time's, bit for bit: every
+    /// start and speed change in it is paid at that time's rates, and a
+    /// level held costs the same over any step. At 10 Hz, whose steps are
+    /// a tenth of a second give or take an ulp, the genset was computed at
+    /// every step otherwise (2.8 times the 1 Hz cost per step).
     #[inline]
     fn table(&self, dt_s: f64) -> Option<&StepTable> {
+        let spin_up_s = self.dynamics.params.spin_up_time_s;
+        let dt_s = if dt_s < spin_up_s { spin_up_s } else { dt_s };
         self.tables
             .iter()
             .find(|t| t.dt_s.to_bits() == dt_s.to_bits())
@@ -583,16 +742,12 @@ impl Series {
         let mut ramp_fuel_kgps = Vec::with_capacity((n + 1) * n);
         let mut reach = Vec::with_capacity(n + 1);
         for from in 0..=n {
-            let state = SeriesState {
-                stored_j: 0.0,
-                genset_on: from > 0,
-                genset_level: from.saturating_sub(1) as u16,
-                since_switch_s: f64::INFINITY,
-            };
+            // The levels are at most GENSET_LEVELS, so the row fits.
+            let state = SeriesState::settled(0.0, from as u16);
             let mut most = 0.0_f64;
             let (mut first, mut last) = (n, 0);
             for i in 0..n {
-                let g = self.genset_step_inner::<true>(&state, Decision::On(i), dt_s);
+                let g = self.decided_step::<true>(&state, Decision::On(i), dt_s);
                 if let Some(g) = &g {
                     most = most.max(g.net_bus_w());
                 }
@@ -609,7 +764,8 @@ impl Series {
             // The levels are at most GENSET_LEVELS, so both fit.
             reach.push((first.min(last) as u16, last as u16));
         }
-        let spin_up_w = self.level_spin_up_j.iter().map(|j| j / dt_s).collect();
+        let spin_up_s = dt_s.max(self.dynamics.params.spin_up_time_s);
+        let spin_up_w = self.level_spin_up_j.iter().map(|j| j / spin_up_s).collect();
         StepTable {
             dt_s,
             steps,
@@ -626,6 +782,9 @@ impl Series {
     /// controllers read a whole row at once.
     #[inline]
     pub(crate) fn genset_row(&self, state: &SeriesState, dt_s: f64) -> Option<GensetRow<'_>> {
+        if state.spin_up_left_s > 0.0 {
+            return None;
+        }
         let t = self.table(dt_s)?;
         let n = self.levels();
         let row = self.state_row(state);
@@ -647,9 +806,11 @@ impl Series {
             return 0.0;
         }
         match self.table(dt_s) {
-            Some(t) => t.ramp_fuel_kgps[self.state_row(state) * self.levels() + i],
-            None => self
-                .genset_step_inner::<true>(state, Decision::On(i), dt_s)
+            Some(t) if state.spin_up_left_s <= 0.0 => {
+                t.ramp_fuel_kgps[self.state_row(state) * self.levels() + i]
+            }
+            _ => self
+                .genset_step(state, Decision::On(i), dt_s)
                 .map_or(0.0, |g| g.ramp_fuel_rate_kgps),
         }
     }
@@ -676,13 +837,16 @@ impl Series {
         decision: Decision,
         dt_s: f64,
     ) -> Option<f64> {
+        if state.spin_up_left_s > 0.0 {
+            return self.spin_up_going_on(state, dt_s).map(|g| g.net_bus_w());
+        }
         match (decision, self.table(dt_s)) {
             (Decision::On(i), Some(t)) => {
                 let w = t.net_w[self.state_row(state) * self.levels() + i];
                 (!w.is_nan()).then_some(w)
             }
             _ => self
-                .genset_step_inner::<false>(state, decision, dt_s)
+                .decided_step::<false>(state, decision, dt_s)
                 .map(|g| g.net_bus_w()),
         }
     }
@@ -788,6 +952,12 @@ impl Series {
     /// The most the genset can give the bus over the next step from
     /// `state`, net of what a start or a speed change takes.
     pub fn max_genset_bus_w(&self, state: &SeriesState, dt_s: f64) -> f64 {
+        if state.spin_up_left_s > 0.0 {
+            // Under way, it goes on, giving or taking what it does.
+            return self
+                .spin_up_going_on(state, dt_s)
+                .map_or(0.0, |g| g.net_bus_w());
+        }
         if let Some(t) = self.table(dt_s) {
             return t.max_net_w[self.state_row(state)];
         }
@@ -985,7 +1155,14 @@ impl Series {
         let at = p.ress.at(state.stored_j, dt_s);
         let (traction, demand_w, dis_bus, chg_bus) =
             self.limits(state, &at, wheel_force_n, speed_mps, dt_s)?;
-        let decision = decide(demand_w, dis_bus, chg_bus, &at);
+        // A start or speed change under way goes on, whatever the controller
+        // would ask: it is not asked.
+        let decision = if state.spin_up_left_s > 0.0 {
+            Decision::On(state.genset_level as usize)
+        } else {
+            decide(demand_w, dis_bus, chg_bus, &at)
+        };
+        let (spin_up_left_s, spin_up_from) = self.spin_up_after(state, decision, dt_s);
         let (on, level) = match decision {
             Decision::Off => (false, state.genset_level),
             Decision::On(i) => (true, i as u16),
@@ -1102,6 +1279,8 @@ impl Series {
                 genset_on: on,
                 genset_level: level,
                 since_switch_s,
+                spin_up_left_s,
+                spin_up_from,
             },
         ))
     }
@@ -1129,6 +1308,8 @@ impl Powertrain for Series {
             genset_on: true,
             genset_level: slowest as u16,
             since_switch_s: f64::INFINITY,
+            spin_up_left_s: 0.0,
+            spin_up_from: 0,
             ..*state
         }
     }
@@ -1226,7 +1407,7 @@ mod tests {
     use crate::spec::{ControllerKind, TruckSpec};
 
     /// The tables give what computing each decision as it comes gives, bit
-    /// for bit, from every genset state.
+    /// for bit, from every settled genset state.
     #[test]
     fn tabulated_decisions_are_the_computed_ones() {
         let spec: TruckSpec =
@@ -1236,9 +1417,13 @@ mod tests {
         let pt = spec
             .series(&engine, &vehicle, ControllerKind::Ecms)
             .expect("series");
-        assert_eq!(pt.tables.len(), TABULATED_DT_S.len());
+        // The acceleration tests' 0.5 s shares the 1 s spin-up's table.
+        assert_eq!(pt.tables.len(), 1);
         let n = pt.levels();
-        for &dt in &TABULATED_DT_S {
+        // Every step shorter than the spin-up time, 10 Hz's included (a
+        // tenth of a second give or take an ulp), has a table.
+        let tenth = 0.30000000000001137 - 0.2;
+        for &dt in TABULATED_DT_S.iter().chain(&[0.1, tenth, 0.25]) {
             assert!(pt.table(dt).is_some());
             for from in 0..=n {
                 let state = SeriesState {
@@ -1246,11 +1431,20 @@ mod tests {
                     genset_on: from > 0,
                     genset_level: from.saturating_sub(1) as u16,
                     since_switch_s: 3.0,
+                    spin_up_left_s: 0.0,
+                    spin_up_from: 0,
                 };
                 let mut most = 0.0_f64;
                 for i in 0..n {
                     let d = Decision::On(i);
-                    let computed = pt.genset_step_inner::<true>(&state, d, dt);
+                    // A start or a speed change at the rates of its own
+                    // duration if the step is shorter.
+                    let spin_up_s = pt.dynamics.params.spin_up_time_s;
+                    let computed = if dt < spin_up_s && pt.spins_up(&state, i) {
+                        pt.genset_step_inner::<true>(&state, d, spin_up_s)
+                    } else {
+                        pt.genset_step_inner::<true>(&state, d, dt)
+                    };
                     assert_eq!(pt.genset_step(&state, d, dt), computed);
                     let net = computed.map(|g| g.net_bus_w());
                     assert_eq!(
@@ -1269,6 +1463,6 @@ mod tests {
             }
         }
         // A step length not tabulated is computed.
-        assert!(pt.table(0.25).is_none());
+        assert!(pt.table(1.5).is_none());
     }
 }

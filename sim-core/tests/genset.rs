@@ -21,6 +21,8 @@ fn running_at(level: u16, stored_j: f64) -> SeriesState {
         genset_on: true,
         genset_level: level,
         since_switch_s: f64::INFINITY,
+        spin_up_left_s: 0.0,
+        spin_up_from: 0,
     }
 }
 
@@ -46,8 +48,11 @@ fn a_speed_up_is_carried_by_the_engine_within_full_load() {
                 continue;
             }
             // The shaft's kinetic gain, all of it from the engine: the bus
-            // pays nothing for a running genset's speed-up.
-            let gain_w = 0.5 * j * (w * w - w0 * w0) / dt;
+            // pays nothing for a running genset's speed-up. It is paid at
+            // the rate of the speed-up's own duration where the step is
+            // shorter.
+            let spin_up_s = pt.dynamics().params.spin_up_time_s;
+            let gain_w = 0.5 * j * (w * w - w0 * w0) / dt.max(spin_up_s);
             assert!((g.transition.kinetic_increase_w - gain_w).abs() < 1e-6 * gain_w);
             assert!((g.ramp_kinetic_w - gain_w).abs() < 1e-6 * gain_w);
             assert_eq!(g.transition.bus_draw_w, 0.0);
@@ -82,8 +87,11 @@ fn a_speed_up_is_carried_by_the_engine_within_full_load() {
 }
 
 #[test]
-fn a_level_beyond_the_engines_reach_in_a_step_is_refused() {
-    let t = Trucks::new(fmtv());
+fn a_level_beyond_the_engines_reach_in_a_speed_up_is_refused() {
+    // A speed-up that must be over in 0.1 s.
+    let mut spec = fmtv();
+    spec.genset.spin_up_time_s = 0.1;
+    let t = Trucks::new(spec);
     let pt = t.series(ControllerKind::Ecms);
     let points = pt.genset().points();
     let top = points.len() - 1;
@@ -94,6 +102,18 @@ fn a_level_beyond_the_engines_reach_in_a_step_is_refused() {
     let gain_w = 0.5 * pt.dynamics().inertia_kgm2 * (w * w - w0 * w0) / 0.1;
     assert!(gain_w / w > pt.params().engine.max_torque_nm(w));
     assert_eq!(pt.genset_step(&from, Decision::On(top), 0.1), None);
+    // Given the default second, the same speed-up is open in a step of
+    // 0.1 s, which carries a tenth of it: the level a step can reach does
+    // not depend on the step's length.
+    let t1 = Trucks::new(fmtv());
+    let pt1 = t1.series(ControllerKind::Ecms);
+    let one_s = pt1
+        .genset_step(&from, Decision::On(top), 1.0)
+        .expect("open in a second");
+    let tenth = pt1
+        .genset_step(&from, Decision::On(top), 0.1)
+        .expect("open in a tenth of a second");
+    assert_eq!(tenth, one_s);
     // Slowing down is always possible: the generator returns the energy.
     let fast = running_at(top as u16, from.stored_j);
     let g = pt

@@ -127,6 +127,7 @@ pub const VEHICLE: &[(&str, Range)] = &[
     ("series.gearbox_mass_kg", r(0.0, 100_000.0, "kg")),
     ("genset.start_fuel_kg", r(0.0, 10.0, "kg")),
     ("genset.cranking_energy_j", r(0.0, 1e8, "J")),
+    ("genset.spin_up_time_s", r(0.001, 60.0, "s")),
     ("genset.min_on_time_s", r(0.0, 86_400.0, "s")),
     ("genset.min_off_time_s", r(0.0, 86_400.0, "s")),
     ("genset.inertia_kgm2", r(0.0, 10_000.0, "kg*m2")),
