@@ -9,6 +9,20 @@ use sim_core::drive::{CycleMetrics, HybridMetrics};
 
 use crate::units::{gal, gal_per_h, kwh, mi, mph};
 
+/// The least distance a fuel per distance is taken over, m. A truck that
+/// never moved is charged its fuel as if it had driven one metre, so that the
+/// figure stays finite (a result's metrics must be) and enormous; a stall
+/// that burns nothing at all is left to the trace-following constraint that
+/// every example space carries (`distance_error_pct`).
+pub const MIN_FUEL_DISTANCE_M: f64 = 1.0;
+
+/// Fuel per 100 miles driven, gal: what a missed trace cannot flatter. A
+/// truck that falls behind burns less per cycle because it drives less, but
+/// not less per mile; the shortfall is charged at the trip's own rate.
+fn gal_per_100mi(volume_m3: f64, distance_m: f64) -> f64 {
+    100.0 * gal(volume_m3) / mi(distance_m.max(MIN_FUEL_DISTANCE_M))
+}
+
 /// One metric: name (with unit suffix), value, unit label for tables.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Metric {
@@ -27,6 +41,11 @@ pub fn cycle_metrics(c: &CycleMetrics) -> Vec<Metric> {
     let mut out = vec![
         m("fuel_gal", gal(c.fuel_volume_m3), "gal"),
         m("fuel_gal_per_h", gal_per_h(c.fuel_rate_m3ps), "gal/h"),
+        m(
+            "fuel_gal_per_100mi",
+            gal_per_100mi(c.fuel_volume_m3, c.distance_m),
+            "gal/100 mi",
+        ),
         m("recovery_potential_pct", c.recovery_potential_pct, "%"),
         m("max_speed_error_mph", mph(c.max_speed_error_mps), "mph"),
         m("rms_speed_error_mph", mph(c.rms_speed_error_mps), "mph"),
@@ -51,6 +70,13 @@ pub fn cycle_metrics(c: &CycleMetrics) -> Vec<Metric> {
                 "equivalent_fuel_gal",
                 gal(h.equivalent_fuel_volume_m3),
                 "gal",
+            ),
+            // The study criterion of every example space (issue #26): the
+            // charge-corrected fuel per distance driven.
+            m(
+                "equivalent_fuel_gal_per_100mi",
+                gal_per_100mi(h.equivalent_fuel_volume_m3, c.distance_m),
+                "gal/100 mi",
             ),
             m(
                 "equivalent_gal_per_h",
@@ -175,4 +201,25 @@ pub fn metric_units(accel: bool, hybrid: bool) -> Vec<(&'static str, &'static st
         })
     };
     list.into_iter().map(|m| (m.name, m.unit)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::units::{M_PER_MI, M3_PER_GAL};
+
+    #[test]
+    fn fuel_per_distance_charges_a_shortfall_at_the_trips_rate() {
+        // 10 gal over 50 mi is 20 gal per 100 mi.
+        let whole = gal_per_100mi(10.0 * M3_PER_GAL, 50.0 * M_PER_MI);
+        assert!((whole - 20.0).abs() < 1e-12, "{whole}");
+        // The truck that drove 40 % of it at the same rate burned 40 % of
+        // the fuel: less per cycle, the same per mile.
+        let short = gal_per_100mi(4.0 * M3_PER_GAL, 20.0 * M_PER_MI);
+        assert!((short - whole).abs() < 1e-12, "{short}");
+        // One that never moved is charged over a metre: finite, and far
+        // worse than any truck that drove.
+        let stalled = gal_per_100mi(0.1 * M3_PER_GAL, 0.0);
+        assert!(stalled.is_finite() && stalled > 100.0 * whole, "{stalled}");
+    }
 }
