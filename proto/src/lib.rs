@@ -7,6 +7,7 @@
 //! speaks the protocol (the coordinator, the worker, the control client)
 //! agrees on it without pulling in anything else.
 
+pub mod flag_file;
 pub mod token;
 pub mod transport;
 

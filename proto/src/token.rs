@@ -5,6 +5,8 @@
 
 use std::path::Path;
 
+use crate::flag_file::{FlagFileError, MAX_TOKEN_FILE_BYTES, read_flag_file};
+
 use tonic::metadata::MetadataValue;
 use tonic::service::Interceptor;
 use tonic::{Request, Status};
@@ -15,14 +17,9 @@ pub const TOKEN_ENV: &str = "SEEKER_TOKEN";
 /// Why the token could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum TokenError {
-    /// The token file could not be read.
-    #[error("cannot read the token file {path}: {source}")]
-    Read {
-        /// The file.
-        path: String,
-        /// Why.
-        source: std::io::Error,
-    },
+    /// The token file could not be read, or is larger than any token.
+    #[error(transparent)]
+    File(#[from] FlagFileError),
     /// The token is empty, or not usable in a header.
     #[error("the token from {origin} is {problem}")]
     Invalid {
@@ -39,11 +36,17 @@ pub enum TokenError {
 pub fn load_token(file: Option<&Path>) -> Result<Option<String>, TokenError> {
     let (token, origin) = match file {
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| TokenError::Read {
-                path: path.display().to_string(),
-                source,
-            })?;
-            (text, format!("file {}", path.display()))
+            let bytes = read_flag_file("--token-file", "token file", path, MAX_TOKEN_FILE_BYTES)?;
+            let origin = format!("--token-file {}", path.display());
+            match String::from_utf8(bytes) {
+                Ok(text) => (text, origin),
+                Err(_) => {
+                    return Err(TokenError::Invalid {
+                        origin,
+                        problem: "not printable ASCII",
+                    });
+                }
+            }
         }
         None => match std::env::var(TOKEN_ENV) {
             Ok(text) => (text, format!("environment variable {TOKEN_ENV}")),
@@ -117,8 +120,17 @@ mod tests {
         assert!(err.to_string().contains("empty"), "{err}");
         std::fs::remove_file(&good).expect("remove");
         let err = load_token(Some(&good)).expect_err("missing file");
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "cannot read --token-file {}: no such file or directory (os error 2)",
+                good.display()
+            )
+        );
+        let err = load_token(Some(Path::new("/dev/zero"))).expect_err("endless");
         assert!(
-            err.to_string().contains("cannot read the token file"),
+            err.to_string()
+                .starts_with("--token-file /dev/zero is larger than 16384 bytes"),
             "{err}"
         );
     }

@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 
 use tonic::transport::{Certificate, ClientTlsConfig, Endpoint, Identity};
 
+use crate::flag_file::{FlagFileError, MAX_PEM_FILE_BYTES, read_flag_file};
+
 /// The seeker's TLS certificate (chain) and private key, PEM encoded.
 #[derive(Clone)]
 pub struct TlsIdentity {
@@ -30,19 +32,14 @@ impl std::fmt::Debug for TlsIdentity {
 /// Why a TLS file could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum TlsFileError {
-    /// The file cannot be read.
-    #[error("cannot read the {what} {path}: {source}")]
-    Read {
-        /// Which file (e.g. "TLS CA certificate").
-        what: &'static str,
-        /// Its path.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
+    /// The file cannot be read, or is larger than any PEM file.
+    #[error(transparent)]
+    File(#[from] FlagFileError),
     /// The file is not PEM: a DER file or the wrong file altogether.
-    #[error("the {what} {path} is not a PEM file (no `-----BEGIN` line)")]
+    #[error("the {what} {path} ({flag}) is not a PEM file (no `-----BEGIN` line)")]
     NotPem {
+        /// The flag that named it.
+        flag: &'static str,
         /// Which file.
         what: &'static str,
         /// Its path.
@@ -50,16 +47,18 @@ pub enum TlsFileError {
     },
 }
 
-/// Reads a PEM file, refusing one without a PEM block: rustls would only
-/// say much later that it found no certificate, without naming the file.
-pub fn read_pem(what: &'static str, path: &Path) -> Result<Vec<u8>, TlsFileError> {
-    let bytes = std::fs::read(path).map_err(|source| TlsFileError::Read {
-        what,
-        path: path.to_path_buf(),
-        source,
-    })?;
+/// Reads a PEM file that `flag` names, at most [`MAX_PEM_FILE_BYTES`],
+/// refusing one without a PEM block: rustls would only say much later that
+/// it found no certificate, without naming the file.
+pub fn read_pem(
+    flag: &'static str,
+    what: &'static str,
+    path: &Path,
+) -> Result<Vec<u8>, TlsFileError> {
+    let bytes = read_flag_file(flag, "PEM file", path, MAX_PEM_FILE_BYTES)?;
     if !bytes.windows(11).any(|w| w == b"-----BEGIN ") {
         return Err(TlsFileError::NotPem {
+            flag,
             what,
             path: path.to_path_buf(),
         });
@@ -67,11 +66,12 @@ pub fn read_pem(what: &'static str, path: &Path) -> Result<Vec<u8>, TlsFileError
     Ok(bytes)
 }
 
-/// Reads a certificate (chain) and its private key.
+/// Reads a certificate (chain) and its private key (`--tls-cert` and
+/// `--tls-key` on every command).
 pub fn read_identity(cert: &Path, key: &Path) -> Result<TlsIdentity, TlsFileError> {
     Ok(TlsIdentity {
-        cert_pem: read_pem("TLS certificate", cert)?,
-        key_pem: read_pem("TLS private key", key)?,
+        cert_pem: read_pem("--tls-cert", "TLS certificate", cert)?,
+        key_pem: read_pem("--tls-key", "TLS private key", key)?,
     })
 }
 
@@ -95,7 +95,7 @@ impl ServerTls {
         Ok(Self {
             identity: read_identity(cert, key)?,
             client_ca_pem: client_ca
-                .map(|p| read_pem("TLS client CA certificate", p))
+                .map(|p| read_pem("--tls-client-ca", "TLS client CA certificate", p))
                 .transpose()?,
         })
     }
@@ -119,7 +119,9 @@ impl ClientTls {
         key: Option<&Path>,
     ) -> Result<Self, TlsFileError> {
         Ok(Self {
-            ca_pem: ca.map(|p| read_pem("TLS CA certificate", p)).transpose()?,
+            ca_pem: ca
+                .map(|p| read_pem("--tls-ca", "TLS CA certificate", p))
+                .transpose()?,
             identity: match (cert, key) {
                 (Some(cert), Some(key)) => Some(read_identity(cert, key)?),
                 _ => None,
@@ -145,6 +147,10 @@ pub enum TlsFailure {
     ClosedAfterClientCertificate,
     /// Plaintext gRPC spoken to a seeker that serves TLS.
     PlaintextToTls,
+    /// A plaintext (`http://`) connection closed at once: what a seeker
+    /// that serves TLS does with a plaintext client, as often as it answers
+    /// with a TLS record the client can recognise ([`Self::PlaintextToTls`]).
+    ClosedOnPlaintext,
     /// Some other handshake failure (e.g. TLS spoken to a plaintext seeker).
     Handshake,
 }
@@ -179,10 +185,16 @@ impl TlsFailure {
     }
 
     /// Like [`TlsFailure::classify`], for a one-shot client that knows
-    /// whether it presented a certificate: a connection that closed at once
-    /// is then most likely the certificate refused. (A worker does not
-    /// guess so: for it a closed connection is also a seeker restarting.)
-    pub fn classify_presented(text: &str, presented_certificate: bool) -> Option<Self> {
+    /// whether it presented a certificate and whether it dialled plaintext
+    /// (`http://`): a connection that closed at once is then most likely
+    /// the certificate refused, or plaintext spoken to a TLS seeker. (A
+    /// worker does not guess so: for it a closed connection is also a
+    /// seeker restarting.)
+    pub fn classify_presented(
+        text: &str,
+        presented_certificate: bool,
+        plaintext: bool,
+    ) -> Option<Self> {
         Self::classify(text).or_else(|| {
             let t = text.to_ascii_lowercase();
             let closed = [
@@ -193,7 +205,12 @@ impl TlsFailure {
             ]
             .iter()
             .any(|w| t.contains(w));
-            (presented_certificate && closed).then_some(Self::ClosedAfterClientCertificate)
+            match (closed, presented_certificate, plaintext) {
+                (false, _, _) => None,
+                (true, true, _) => Some(Self::ClosedAfterClientCertificate),
+                (true, false, true) => Some(Self::ClosedOnPlaintext),
+                (true, false, false) => None,
+            }
         })
     }
 
@@ -216,6 +233,10 @@ impl TlsFailure {
                  the client certificate given with --tls-cert as not signed by its --tls-client-ca"
             }
             Self::PlaintextToTls => "the seeker serves TLS: dial https:// and give --tls-ca",
+            Self::ClosedOnPlaintext => {
+                "the seeker closed the connection at once: if it serves TLS (it printed \
+                 https://), dial https:// and give --tls-ca"
+            }
             Self::Handshake => "check that the seeker serves TLS (https://) with these files",
         }
     }
@@ -288,6 +309,25 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_closed_connection_is_read_by_what_the_client_dialled() {
+        let closed = "transport error: operation was canceled: connection closed";
+        assert_eq!(
+            TlsFailure::classify_presented(closed, true, false),
+            Some(TlsFailure::ClosedAfterClientCertificate)
+        );
+        assert_eq!(
+            TlsFailure::classify_presented(closed, false, true),
+            Some(TlsFailure::ClosedOnPlaintext)
+        );
+        assert_eq!(TlsFailure::classify_presented(closed, false, false), None);
+        // A refused connection is no seeker there, whatever was dialled.
+        assert_eq!(
+            TlsFailure::classify_presented("tcp connect error: connection refused", false, true),
+            None
+        );
+    }
+
+    #[test]
     fn rustls_failures_are_told_apart() {
         assert_eq!(
             TlsFailure::classify("transport error: invalid peer certificate: UnknownIssuer"),
@@ -315,12 +355,32 @@ mod tests {
     fn a_file_without_pem_is_refused_by_name() {
         let path = std::env::temp_dir().join(format!("seeker-tls-not-pem-{}", std::process::id()));
         std::fs::write(&path, b"\x30\x82\x01\x0a").expect("write");
-        let err = read_pem("TLS CA certificate", &path).expect_err("not pem");
+        let err = read_pem("--tls-ca", "TLS CA certificate", &path).expect_err("not pem");
         let _ = std::fs::remove_file(&path);
         assert!(
             err.to_string().starts_with("the TLS CA certificate "),
             "{err}"
         );
-        assert!(err.to_string().contains("not a PEM file"), "{err}");
+        assert!(
+            err.to_string().contains("(--tls-ca) is not a PEM file"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn dev_zero_as_any_tls_file_is_refused_by_its_flag() {
+        let zero = Path::new("/dev/zero");
+        let err = ClientTls::from_files(Some(zero), None, None).expect_err("endless ca");
+        assert!(
+            err.to_string()
+                .starts_with("--tls-ca /dev/zero is larger than"),
+            "{err}"
+        );
+        let err = ServerTls::from_files(zero, zero, None).expect_err("endless cert");
+        assert!(
+            err.to_string()
+                .starts_with("--tls-cert /dev/zero is larger than"),
+            "{err}"
+        );
     }
 }
