@@ -12,7 +12,7 @@ use sim_core::mission::{MicroTrip, MissionProfile, split_micro_trips};
 use sim_core::terrain::{Terrain, terrain_by_name};
 
 use crate::files::{Disk, Files, Kind};
-use crate::parse::{InputError, csv_rows, parse_toml};
+use crate::parse::{InputError, csv_header, csv_rows, parse_toml};
 
 /// Parses a distance-based cycle, `distance_m,speed_mps,grade_pct[,stop_s]`
 /// with a header line, into a time-based cycle on `terrain`.
@@ -33,22 +33,22 @@ pub fn parse_distance_cycle(
         line,
         message,
     };
-    let mut lines = text.lines().enumerate();
-    let (_, header) = lines.next().ok_or_else(|| {
+    let (header_line, header, records) = csv_header(path, text)?.ok_or_else(|| {
         line_err(
             1,
             "the file is empty; expected a header distance_m,speed_mps,grade_pct".into(),
         )
     })?;
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let cols: Vec<&str> = header.iter().map(String::as_str).collect();
     let has_stop = match cols.as_slice() {
         ["distance_m", "speed_mps", "grade_pct"] => false,
         ["distance_m", "speed_mps", "grade_pct", "stop_s"] => true,
         _ => {
             return Err(line_err(
-                1,
+                header_line,
                 format!(
-                    "expected the header distance_m,speed_mps,grade_pct[,stop_s], got {header:?}"
+                    "expected the header distance_m,speed_mps,grade_pct[,stop_s], got {:?}",
+                    header.join(",")
                 ),
             ));
         }
@@ -56,7 +56,7 @@ pub fn parse_distance_cycle(
     let (mut t, mut v, mut g) = (vec![], vec![], vec![]);
     // The previous row's distance and speed.
     let mut prev: Option<(f64, f64)> = None;
-    for row in csv_rows(path, lines, &cols) {
+    for row in csv_rows(path, records, &cols) {
         let row = row?;
         let line = row.line;
         let num = |k: usize| row.number(k);
@@ -108,7 +108,7 @@ pub fn parse_distance_cycle(
 }
 
 /// The time-based CSV with the terrain of each sample, which
-/// [`crate::inputs::parse_cycle`] reads back.
+/// [`parse_cycle`] reads back.
 pub fn cycle_csv(cycle: &Cycle) -> String {
     let mut out = String::from("time_s,speed_mps,grade_pct,terrain\n");
     let names: Vec<&str> = cycle.terrains().iter().map(|t| t.name.as_str()).collect();
@@ -213,14 +213,13 @@ pub fn parse_cycle(
         line,
         message,
     };
-    let mut lines = text.lines().enumerate();
-    let (_, header) = lines.next().ok_or_else(|| {
+    let (header_line, header, records) = csv_header(path, text)?.ok_or_else(|| {
         line_err(
             1,
             "the file is empty; expected a header time_s,speed_mps,grade_pct".into(),
         )
     })?;
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let cols: Vec<&str> = header.iter().map(String::as_str).collect();
     if cols.first() == Some(&"distance_m") {
         // A distance-based cycle, converted to time-based on reading.
         return parse_distance_cycle(path, text, default_terrain);
@@ -230,8 +229,11 @@ pub fn parse_cycle(
         ["time_s", "speed_mps", "grade_pct", "terrain"] => true,
         _ => {
             return Err(line_err(
-                1,
-                format!("expected the header time_s,speed_mps,grade_pct[,terrain], got {header:?}"),
+                header_line,
+                format!(
+                    "expected the header time_s,speed_mps,grade_pct[,terrain], got {:?}",
+                    header.join(",")
+                ),
             ));
         }
     };
@@ -239,7 +241,7 @@ pub fn parse_cycle(
     // The file line of each sample, to turn a sample index back into a line.
     let mut sample_lines = vec![];
     let mut terrains: Vec<Terrain> = vec![];
-    for row in csv_rows(path, lines, &cols) {
+    for row in csv_rows(path, records, &cols) {
         let row = row?;
         let line = row.line;
         let fields = &row.fields;
@@ -249,7 +251,7 @@ pub fn parse_cycle(
         v.push(num(1)?);
         g.push(num(2)?);
         if has_terrain {
-            let name = fields[3];
+            let name = &fields[3];
             let k = match terrains.iter().position(|x| x.name == name) {
                 Some(k) => k,
                 None => {
@@ -453,6 +455,40 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "c.csv, line 3: speed_mps must be between 0 and 60 m/s, got 1e308"
+        );
+    }
+
+    #[test]
+    fn a_spreadsheet_export_reads_as_the_plain_file() {
+        // Excel writes "CSV UTF-8" with a byte-order mark and CRLF line
+        // ends, and may quote any field.
+        let plain = "time_s,speed_mps,grade_pct\n0,0,0\n1,1.5,0\n2,3,1\n";
+        let excel = "\u{feff}time_s,speed_mps,grade_pct\r\n0,0,0\r\n\"1\",\"1.5\",0\r\n2,3,1\r\n";
+        let a = parse_cycle(Path::new("a.csv"), plain, &road()).unwrap();
+        let b = parse_cycle(Path::new("b.csv"), excel, &road()).unwrap();
+        assert_eq!(a.speed_mps(), b.speed_mps());
+        assert_eq!(a.len(), 3);
+        // Line numbers still count from the header, CRLF or not.
+        let e = parse_cycle(
+            Path::new("b.csv"),
+            "\u{feff}time_s,speed_mps,grade_pct\r\n0,0,0\r\n1,x,0\r\n",
+            &road(),
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "b.csv, line 3: speed_mps is not a number: \"x\""
+        );
+        // Old Mac line ends (CR alone) and a blank CRLF line count too.
+        let e = parse_cycle(
+            Path::new("c.csv"),
+            "time_s,speed_mps,grade_pct\r0,0,0\r\r\n1,x,0\r",
+            &road(),
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "c.csv, line 4: speed_mps is not a number: \"x\""
         );
     }
 }

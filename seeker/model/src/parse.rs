@@ -1,7 +1,8 @@
 //! The text formats every input file shares: TOML, small CSV tables (a
 //! header, then rows of numbers each checked against its column's physical
 //! range), and the error that names the file and, where it can, the line
-//! and field.
+//! and field. CSV is split by the `csv` crate, so quoted fields, CRLF line
+//! ends and the byte-order mark a spreadsheet writes read as they should.
 
 use std::path::{Path, PathBuf};
 
@@ -45,7 +46,7 @@ pub(crate) struct CsvRow<'a> {
     path: &'a Path,
     cols: &'a [&'a str],
     pub line: usize,
-    pub fields: Vec<&'a str>,
+    pub fields: csv::StringRecord,
 }
 
 impl CsvRow<'_> {
@@ -58,17 +59,12 @@ impl CsvRow<'_> {
             line: self.line,
             message,
         };
-        let x: f64 = self.fields[k].parse().map_err(|_| {
-            err(format!(
-                "{} is not a number: {:?}",
-                self.cols[k], self.fields[k]
-            ))
-        })?;
+        let field = &self.fields[k];
+        let x: f64 = field
+            .parse()
+            .map_err(|_| err(format!("{} is not a number: {field:?}", self.cols[k])))?;
         if !x.is_finite() {
-            return Err(err(format!(
-                "{} must be finite, got {}",
-                self.cols[k], self.fields[k]
-            )));
+            return Err(err(format!("{} must be finite, got {field}", self.cols[k])));
         }
         match crate::ranges::cycle_column(self.cols[k]) {
             Some(range) => range
@@ -79,32 +75,133 @@ impl CsvRow<'_> {
     }
 }
 
-/// The data rows after the header (`lines` numbered from 0), skipping blank
-/// lines and refusing a row whose field count differs from the header's.
+/// The records of a CSV table after the header [`csv_header`] read, with
+/// what numbers their lines.
+pub(crate) struct CsvRecords<'a> {
+    records: csv::StringRecordsIntoIter<&'a [u8]>,
+    lines: LineCounter<'a>,
+}
+
+/// Line numbers from byte offsets. The csv crate's own line count leaves
+/// out the blank lines it drops and the second half of a CRLF, so a file
+/// written by a spreadsheet would name the wrong line; counting the line
+/// ends before a record's first byte is right for LF, CRLF and CR. Offsets
+/// only grow, so the count is kept.
+struct LineCounter<'a> {
+    text: &'a [u8],
+    at: usize,
+    line: usize,
+}
+
+impl LineCounter<'_> {
+    /// The 1-based line of the byte at `offset`.
+    fn line_at(&mut self, offset: u64) -> usize {
+        let mut offset = usize::try_from(offset)
+            .unwrap_or(usize::MAX)
+            .min(self.text.len());
+        // The crate's offset of a record after a blank line or a CRLF is
+        // that of the line ends before it: the record begins past them.
+        while matches!(self.text.get(offset), Some(b'\r' | b'\n')) {
+            offset += 1;
+        }
+        if offset < self.at {
+            // A record before the last one counted: count afresh.
+            self.at = 0;
+            self.line = 1;
+        }
+        for i in self.at..offset {
+            // A LF ends a line, and so does a CR that no LF follows.
+            let ends = match self.text[i] {
+                b'\n' => true,
+                b'\r' => self.text.get(i + 1).copied() != Some(b'\n'),
+                _ => false,
+            };
+            if ends {
+                self.line += 1;
+            }
+        }
+        self.at = offset;
+        self.line
+    }
+}
+
+fn is_blank(record: &csv::StringRecord) -> bool {
+    record.iter().all(str::is_empty)
+}
+
+fn record_line(lines: &mut LineCounter<'_>, record: &csv::StringRecord) -> usize {
+    record.position().map_or(0, |p| lines.line_at(p.byte()))
+}
+
+fn csv_error(path: &Path, lines: &mut LineCounter<'_>, error: &csv::Error) -> InputError {
+    InputError::Line {
+        path: path.to_path_buf(),
+        line: error.position().map_or(0, |p| lines.line_at(p.byte())),
+        message: error.to_string(),
+    }
+}
+
+/// The first non-blank line of a CSV table as its trimmed column names,
+/// with its line number and the records after it; `None` for a file with
+/// no line that is not blank. A byte-order mark before it is dropped.
+pub(crate) fn csv_header<'a>(
+    path: &Path,
+    text: &'a str,
+) -> Result<Option<(usize, Vec<String>, CsvRecords<'a>)>, InputError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut records = CsvRecords {
+        records: csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes())
+            .into_records(),
+        lines: LineCounter {
+            text: text.as_bytes(),
+            at: 0,
+            line: 1,
+        },
+    };
+    while let Some(record) = records.records.next() {
+        let record = record.map_err(|e| csv_error(path, &mut records.lines, &e))?;
+        if !is_blank(&record) {
+            let cols = record.iter().map(str::to_string).collect();
+            let line = record_line(&mut records.lines, &record);
+            return Ok(Some((line, cols, records)));
+        }
+    }
+    Ok(None)
+}
+
+/// The data rows after the header, skipping blank lines and refusing a row
+/// whose field count differs from the header's.
 pub(crate) fn csv_rows<'a>(
     path: &'a Path,
-    lines: impl Iterator<Item = (usize, &'a str)> + 'a,
+    records: CsvRecords<'a>,
     cols: &'a [&'a str],
 ) -> impl Iterator<Item = Result<CsvRow<'a>, InputError>> + 'a {
-    lines.filter_map(move |(i, raw)| {
-        let raw = raw.trim();
-        if raw.is_empty() {
+    let CsvRecords { records, mut lines } = records;
+    records.filter_map(move |record| {
+        let record = match record {
+            Ok(r) => r,
+            Err(e) => return Some(Err(csv_error(path, &mut lines, &e))),
+        };
+        if is_blank(&record) {
             return None;
         }
-        let line = i + 1;
-        let fields: Vec<&str> = raw.split(',').map(str::trim).collect();
-        if fields.len() != cols.len() {
+        let line = record_line(&mut lines, &record);
+        if record.len() != cols.len() {
             return Some(Err(InputError::Line {
                 path: path.to_path_buf(),
                 line,
-                message: format!("expected {} fields, got {}", cols.len(), fields.len()),
+                message: format!("expected {} fields, got {}", cols.len(), record.len()),
             }));
         }
         Some(Ok(CsvRow {
             path,
             cols,
             line,
-            fields,
+            fields: record,
         }))
     })
 }
