@@ -3,7 +3,7 @@
 //! mission cycles built), then, for a few candidates, each test's time
 //! steps, calls of the powertrain's step solver and force limits, and time;
 //! and last the CPU time of evaluating every candidate of the space once on
-//! one thread, the figure the README quotes per candidate. Run with
+//! one thread, the figure docs/performance.md quotes per candidate. Run with
 //! `cargo bench -p seeker --bench candidate_cost`.
 
 #![allow(

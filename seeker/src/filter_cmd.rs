@@ -65,11 +65,13 @@ pub enum FilterCmdError {
     Constraint(#[from] ConstraintError),
     #[error("--epsilon entry {0:?} is not column=value with a number")]
     BadEpsilon(String),
-    #[error("cannot open {path}: {error}")]
+    #[error("cannot open --input {path}: {error}")]
     Open {
         path: PathBuf,
         error: std::io::Error,
     },
+    #[error("cannot read --input {path}: {message}")]
+    Read { path: PathBuf, message: String },
     #[error("{path}, line {line}: {message}")]
     Input {
         path: PathBuf,
@@ -113,17 +115,58 @@ impl FilterArgs {
     }
 }
 
-fn reader(path: &Path) -> Result<csv::Reader<File>, FilterCmdError> {
+/// The longest line of `--input` read, in bytes: a candidate's row of some
+/// hundred columns is a few KiB, so a longer line (or `/dev/zero`, which has
+/// none) is not a CSV of candidates and would only grow the record buffer.
+const MAX_LINE_BYTES: usize = 1024 * 1024;
+
+/// A reader that fails once a line grows past [`MAX_LINE_BYTES`]: the file
+/// is streamed row by row, so this bounds what one row can hold.
+struct LineBounded<R> {
+    inner: R,
+    line: usize,
+}
+
+impl<R: std::io::Read> std::io::Read for LineBounded<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        for &b in &buf[..n] {
+            if b == b'\n' {
+                self.line = 0;
+            } else {
+                self.line += 1;
+                if self.line > MAX_LINE_BYTES {
+                    return Err(std::io::Error::new(
+                        std::io::ErrorKind::InvalidData,
+                        format!("a line longer than {} MiB", MAX_LINE_BYTES >> 20),
+                    ));
+                }
+            }
+        }
+        Ok(n)
+    }
+}
+
+fn reader(path: &Path) -> Result<csv::Reader<LineBounded<File>>, FilterCmdError> {
     let file = File::open(path).map_err(|error| FilterCmdError::Open {
         path: path.to_path_buf(),
         error,
     })?;
     Ok(csv::ReaderBuilder::new()
         .has_headers(true)
-        .from_reader(file))
+        .from_reader(LineBounded {
+            inner: file,
+            line: 0,
+        }))
 }
 
 fn csv_error(path: &Path, e: &csv::Error) -> FilterCmdError {
+    if let csv::ErrorKind::Io(io) = e.kind() {
+        return FilterCmdError::Read {
+            path: path.to_path_buf(),
+            message: io.to_string(),
+        };
+    }
     let line = e.position().map_or(0, csv::Position::line);
     let message = match e.kind() {
         csv::ErrorKind::UnequalLengths {
@@ -268,8 +311,10 @@ pub fn report(config: &FilterConfig, s: &FilterSummary) {
         s.read, s.rejected, s.kept
     );
     if config.output.is_some() {
-        println!("{line}");
+        // A reader gone from standard output ends nothing either.
+        use std::io::Write;
+        let _ = writeln!(std::io::stdout().lock(), "{line}");
     } else {
-        eprintln!("{line}");
+        crate::say!("{line}");
     }
 }

@@ -4,6 +4,22 @@
 //! tests. Everything else lives in the crates it assembles: `seeker-model`,
 //! `seeker-store`, `seeker-coordinator`, `seeker-client` and `seeker-viewer`.
 
+#[doc(hidden)]
+pub use seeker_client::logging::stderr_line as __stderr_line;
+
+/// `eprintln!` for what the commands tell a person on standard error: a
+/// reader that went away (`2>&1 | head`, a `less` quit early) is ignored
+/// instead of ending the process with a panic, so a run goes on without it.
+#[macro_export]
+macro_rules! say {
+    () => {
+        $crate::__stderr_line("")
+    };
+    ($($arg:tt)*) => {
+        $crate::__stderr_line(&format!($($arg)*))
+    };
+}
+
 pub mod cycle_cmd;
 pub mod filter_cmd;
 pub mod owner_status;

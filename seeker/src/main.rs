@@ -25,7 +25,8 @@ use sim_core::spec::ControllerKind;
     name = "seeker",
     version,
     about,
-    after_help = "Exit status: 0 done; 1 an error; 2 a usage error; 3 `start` stopped \
+    after_help = "Exit status: 0 done (for `start`, every job settled, even when Ctrl-C or \
+                  SIGTERM came at the end); 1 an error; 2 a usage error; 3 `start` stopped \
                   (Ctrl-C or SIGTERM) before the run finished, resumable with the same command; \
                   4 and 5 `health`: not serving, unreachable (see `seeker health --help`); \
                   6 `start`: the run was cancelled (a Cancel call) and stays cancelled."
@@ -123,7 +124,9 @@ struct SimulateArgs {
     /// Grade of the acceleration test, percent.
     #[arg(long, default_value_t = 0.0, requires = "test")]
     grade_pct: f64,
-    /// Terrain of the acceleration test, and of a cycle without a terrain column.
+    /// Terrain of the acceleration test, and of a cycle without a terrain
+    /// column: hard_road, secondary_gravel, secondary_dirt, secondary_mud,
+    /// level_cross_country or hilly_cross_country (the paper's Table 1).
     #[arg(long, default_value = "hard_road")]
     terrain: String,
     /// Design variables, name=value,... (axle_ratio, engine_hp, generator_kw,
@@ -276,7 +279,8 @@ struct StartArgs {
     /// The job table [default: a SQLite file beside the space]; or postgres://...
     #[arg(long)]
     db: Option<String>,
-    /// gRPC address for workers and `seeker status`.
+    /// gRPC address for workers and `seeker status`; port 0 takes any
+    /// free port (the address is printed).
     #[arg(long, default_value = "127.0.0.1:50051")]
     listen: std::net::SocketAddr,
     /// Serve gRPC over TLS with this PEM certificate (chain); needs
@@ -291,11 +295,13 @@ struct StartArgs {
     /// present a certificate signed by this PEM CA (their --tls-cert).
     #[arg(long, value_name = "FILE", requires = "tls_cert")]
     tls_client_ca: Option<PathBuf>,
-    /// HTTP address of the viewer while the run goes on.
+    /// HTTP address of the viewer (and /metrics) while the run goes on;
+    /// port 0 takes any free port (the address is printed).
     #[arg(long, default_value = "127.0.0.1:8080")]
     http: std::net::SocketAddr,
-    /// Evaluation threads in this process [default: every core, or 0 with
-    /// --tls-cert]; 0 serves remote workers only.
+    /// Workers in this process, as evaluation threads of one local worker
+    /// [default: every core, or 0 with --tls-cert]; 0 serves remote workers
+    /// only.
     #[arg(long)]
     local_workers: Option<usize>,
     /// A file holding the shared token workers and clients must send (else SEEKER_TOKEN).
@@ -309,7 +315,7 @@ struct StartArgs {
     quiet: bool,
     /// Seconds a lease lasts without a heartbeat before its jobs go back to
     /// the queue (workers heartbeat every third of it).
-    #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0, value_parser = lease_ttl_s)]
     lease_ttl: f64,
     /// Wait as a standby while another seeker owns the run (serving health
     /// as NOT_SERVING), and take the run over when its owner's lease
@@ -322,7 +328,8 @@ struct StartArgs {
     #[arg(
         long,
         value_name = "SECONDS",
-        default_value_t = seeker::run::DEFAULT_OWNER_LEASE.as_secs_f64()
+        default_value_t = seeker::run::DEFAULT_OWNER_LEASE.as_secs_f64(),
+        value_parser = owner_lease_s
     )]
     owner_lease: f64,
     /// The most candidates a space may have; a bigger one is refused before
@@ -369,11 +376,17 @@ struct RetryFailedArgs {
 #[derive(Debug, clap::Args)]
 struct HealthArgs {
     /// The seeker's gRPC address: host:port (https:// when --tls-ca is
-    /// given, else http://), or a URL.
-    #[arg(long, value_name = "URL", default_value = "127.0.0.1:50051")]
+    /// given, else http://), or a URL. Also `--seeker`, as the other
+    /// commands call it.
+    #[arg(
+        long,
+        alias = "seeker",
+        value_name = "URL",
+        default_value = "127.0.0.1:50051"
+    )]
     addr: String,
     /// Seconds the connection and the check may take together.
-    #[arg(long, value_name = "SECONDS", default_value_t = 5.0)]
+    #[arg(long, value_name = "SECONDS", default_value_t = 5.0, value_parser = timeout_s)]
     timeout: f64,
     #[command(flatten)]
     tls: ClientTlsArgs,
@@ -425,8 +438,9 @@ struct ExportArgs {
 struct ViewArgs {
     #[command(flatten)]
     source: SourceArgs,
-    /// The HTTP address to serve the page on.
-    #[arg(long, default_value = "127.0.0.1:8080")]
+    /// The HTTP address to serve the page on, as `start --http`; port 0
+    /// takes any free port (the address is printed). Also `--listen`.
+    #[arg(long = "http", alias = "listen", default_value = "127.0.0.1:8080")]
     listen: std::net::SocketAddr,
     /// The token the page asks for (else SEEKER_TOKEN); with --seeker, also the one sent to it.
     #[arg(long)]
@@ -465,7 +479,9 @@ fn print_rows(
 }
 
 /// What `seeker start` prints at the end: the counts and where to look
-/// next, naming the run the way the user did.
+/// next, naming the run the way the user did, as commands that run as
+/// printed: after `cargo run` nothing is on `PATH`, so they then go through
+/// cargo too.
 fn start_summary(
     summary: &seeker::run::RunSummary,
     space: &std::path::Path,
@@ -475,12 +491,25 @@ fn start_summary(
         Some(url) => format!("--db {url}"),
         None => format!("--space {}", space.display()),
     };
-    format!(
+    let seeker = seeker_command(std::env::var_os("CARGO").is_some());
+    let next = [
+        (
+            format!("{seeker} survivors {source}"),
+            "the Pareto-optimal designs",
+        ),
+        (
+            format!("{seeker} view {source}"),
+            "explore them in a browser",
+        ),
+        (
+            format!("{seeker} export --all {source} > r.csv"),
+            "every result as CSV",
+        ),
+    ];
+    let width = next.iter().map(|(c, _)| c.len()).max().unwrap_or(0);
+    let mut text = format!(
         "{} candidates: {} done, {} rejected by constraints, {} failed; {} survivors ({:.1} s)\n\
-         results in {}\n\
-         \x20 seeker survivors {source}            the Pareto-optimal designs\n\
-         \x20 seeker view {source}                 explore them in a browser\n\
-         \x20 seeker export --all {source} > r.csv every result as CSV\n",
+         results in {}\n",
         summary.total,
         summary.done,
         summary.rejected,
@@ -488,7 +517,22 @@ fn start_summary(
         summary.survivors,
         summary.elapsed.as_secs_f64(),
         summary.db,
-    )
+    );
+    for (command, what) in next {
+        text.push_str(&format!("  {command:width$} {what}\n"));
+    }
+    text
+}
+
+/// How the user runs this binary: `seeker`, or through cargo when cargo
+/// started it (cargo sets `CARGO` in the environment of what it runs), with
+/// the profile this build is.
+fn seeker_command(under_cargo: bool) -> &'static str {
+    match (under_cargo, cfg!(debug_assertions)) {
+        (false, _) => "seeker",
+        (true, false) => "cargo run --release -p seeker --",
+        (true, true) => "cargo run -p seeker --",
+    }
 }
 
 /// What a command ended as: done, or with an exit status of its own
@@ -530,19 +574,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 None if tls.is_some() => 0,
                 None => std::thread::available_parallelism().map_or(1, |n| n.get()),
             };
-            if !(1.0..=3600.0).contains(&a.lease_ttl) {
-                anyhow::bail!(
-                    "--lease-ttl must be between 1 and 3600 seconds, not {}",
-                    a.lease_ttl
-                );
-            }
             let lease_ttl = std::time::Duration::from_secs_f64(a.lease_ttl);
-            if !(1.0..=600.0).contains(&a.owner_lease) {
-                anyhow::bail!(
-                    "--owner-lease must be between 1 and 600 seconds, not {}",
-                    a.owner_lease
-                );
-            }
             let owner_lease = std::time::Duration::from_secs_f64(a.owner_lease);
             let progress = match (a.quiet, cli.log_format) {
                 (true, _) => Progress::Off,
@@ -571,7 +603,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 seeker::run::start(&cfg, stop).await
             })?;
             if summary.cancelled {
-                eprintln!(
+                seeker::say!(
                     "seeker: the run was cancelled with {} of {} jobs settled, all kept in {}; a cancelled run stays cancelled",
                     summary.done + summary.rejected + summary.failed,
                     summary.total,
@@ -580,7 +612,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 return Ok(Ended::Status(EXIT_CANCELLED));
             }
             if !summary.finished {
-                eprintln!(
+                seeker::say!(
                     "seeker: stopped with {} of {} jobs settled, all kept in {}; the same command resumes the run",
                     summary.done + summary.rejected + summary.failed,
                     summary.total,
@@ -649,19 +681,17 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
             let token = load_token(a.token_file.as_deref())?;
             let source = a.source.into_source(a.token_file.as_deref(), &a.tls)?;
             runtime()?.block_on(async {
+                let stop = seeker_client::shutdown::stop_signal();
+                // The port first: a taken one is said before anything is read.
+                let listener = tokio::net::TcpListener::bind(a.listen).await.map_err(|e| {
+                    anyhow::anyhow!(seeker::run::listen_text("--http", a.listen, &e))
+                })?;
                 let (view, what) = seeker::results::open_view(&source).await?;
-                let listener = tokio::net::TcpListener::bind(a.listen).await?;
-                eprintln!(
+                seeker::say!(
                     "seeker: viewer of {what} at http://{}/",
                     listener.local_addr()?
                 );
-                seeker_viewer::serve(
-                    listener,
-                    view,
-                    token,
-                    seeker_client::shutdown::stop_signal(),
-                )
-                .await?;
+                seeker_viewer::serve(listener, view, token, stop).await?;
                 anyhow::Ok(())
             })?;
         }
@@ -686,19 +716,13 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
             }
         }
         Command::Health(a) => {
-            if !(a.timeout.is_finite() && a.timeout > 0.0 && a.timeout <= 3600.0) {
-                anyhow::bail!(
-                    "--timeout must be more than 0 and at most 3600 seconds, not {}",
-                    a.timeout
-                );
-            }
             let tls = a.tls.load()?;
             let timeout = std::time::Duration::from_secs_f64(a.timeout);
             let url = seeker_client::health::health_url(&a.addr, &tls);
             match runtime()?.block_on(seeker_client::health::check(&a.addr, &tls, timeout)) {
                 Ok(Health::Serving) => out("serving\n")?,
                 Ok(Health::NotServing(status)) => {
-                    eprintln!(
+                    seeker::say!(
                         "seeker: the seeker at {url} answered {}, not SERVING",
                         status.as_str_name()
                     );
@@ -706,7 +730,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 }
                 Err(e @ HealthError::BadUrl { .. }) => return Err(e.into()),
                 Err(e) => {
-                    eprintln!("error: {e}");
+                    seeker::say!("error: {e}");
                     return Ok(Ended::Status(EXIT_UNREACHABLE));
                 }
             }
@@ -788,6 +812,37 @@ fn is_broken_pipe(e: &anyhow::Error) -> bool {
     })
 }
 
+/// A number of seconds in `lo..=hi` (above 0 when `lo` is 0), read by clap,
+/// so that a value out of range is a usage error (status 2) naming the flag.
+fn seconds_within(text: &str, lo: f64, hi: f64) -> Result<f64, String> {
+    let x: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number of seconds"))?;
+    let low_ok = if lo == 0.0 { x > 0.0 } else { x >= lo };
+    if x.is_finite() && low_ok && x <= hi {
+        Ok(x)
+    } else if lo == 0.0 {
+        Err(format!(
+            "must be more than 0 and at most {hi} seconds, not {x}"
+        ))
+    } else {
+        Err(format!("must be between {lo} and {hi} seconds, not {x}"))
+    }
+}
+
+fn lease_ttl_s(text: &str) -> Result<f64, String> {
+    seconds_within(text, 1.0, 3600.0)
+}
+
+fn owner_lease_s(text: &str) -> Result<f64, String> {
+    seconds_within(text, 1.0, 600.0)
+}
+
+fn timeout_s(text: &str) -> Result<f64, String> {
+    seconds_within(text, 0.0, 3600.0)
+}
+
 fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(Ended::Done) => ExitCode::SUCCESS,
@@ -795,7 +850,8 @@ fn main() -> ExitCode {
         // `seeker survivors | head`: the reader has all it wanted.
         Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            // One line, each cause once; the worker ends the same way.
+            seeker::say!("{}", seeker_client::logging::error_text(e.chain()));
             ExitCode::FAILURE
         }
     }

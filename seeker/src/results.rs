@@ -11,6 +11,7 @@ use seeker_model::job::{Design, DesignValue, Metrics};
 use seeker_model::space::Space;
 use seeker_store::{AnyStore, JobState, Store, StoreError};
 use seeker_viewer::source::{RunView, SeekerSource, StoreSource, ViewSourceError};
+use unicode_width::UnicodeWidthStr;
 
 /// Where a run's results are read from.
 #[derive(Debug, Clone)]
@@ -46,6 +47,9 @@ pub enum ResultsError {
     Client(#[from] seeker_client::control::ClientError),
     #[error("{0} holds no run")]
     NoRun(String),
+    /// A `--space` that names no file, and no run's database beside it.
+    #[error("the space file {0} does not exist; give the one the run was started with")]
+    NoSpace(String),
     #[error("a survivor from the seeker has a malformed design: {0}")]
     Malformed(String),
     #[error("{0}")]
@@ -54,13 +58,43 @@ pub enum ResultsError {
     View(#[from] ViewSourceError),
 }
 
-async fn open(source: &RunSource) -> Result<Option<(AnyStore, String)>, ResultsError> {
+/// Where a read command reads: a run's database, opened, with its URL, or
+/// a running seeker to ask.
+enum Opened<'a> {
+    Store(AnyStore, String),
+    Seeker {
+        url: &'a str,
+        token: Option<&'a str>,
+        tls: &'a seeker_proto::transport::ClientTls,
+    },
+}
+
+async fn open(source: &RunSource) -> Result<Opened<'_>, ResultsError> {
     let url = match source {
-        RunSource::Space(p) => seeker_model::spec::default_db(p),
+        RunSource::Space(p) => space_db(p)?,
         RunSource::Db(u) => u.clone(),
-        RunSource::Seeker { .. } => return Ok(None),
+        RunSource::Seeker { url, token, tls } => {
+            return Ok(Opened::Seeker {
+                url,
+                token: token.as_deref(),
+                tls,
+            });
+        }
     };
-    Ok(Some((open_db(&url).await?, url)))
+    Ok(Opened::Store(open_db(&url).await?, url))
+}
+
+/// The database beside the space `p`; a space file that is missing is
+/// said to be, unless its database is there all the same.
+fn space_db(p: &std::path::Path) -> Result<String, ResultsError> {
+    let url = seeker_model::spec::default_db(p);
+    let db_missing = url
+        .strip_prefix("sqlite://")
+        .is_some_and(|path| !std::path::Path::new(path).exists());
+    if db_missing && !p.exists() {
+        return Err(ResultsError::NoSpace(p.display().to_string()));
+    }
+    Ok(url)
 }
 
 /// Opens the database at `url`, which must hold a run.
@@ -83,15 +117,15 @@ pub async fn open_db(url: &str) -> Result<AnyStore, ResultsError> {
 pub async fn status(
     source: &RunSource,
 ) -> Result<(seeker_proto::StatusResponse, bool), ResultsError> {
-    let Some((store, url)) = open(source).await? else {
-        let RunSource::Seeker { url, token, tls } = source else {
-            unreachable!("open returns a store for every other source")
-        };
-        let s = ControlClient::connect_with(url, token.as_deref(), tls)
-            .await?
-            .status()
-            .await?;
-        return Ok((s, true));
+    let (store, url) = match open(source).await? {
+        Opened::Store(store, url) => (store, url),
+        Opened::Seeker { url, token, tls } => {
+            let s = ControlClient::connect_with(url, token, tls)
+                .await?
+                .status()
+                .await?;
+            return Ok((s, true));
+        }
     };
     let info = store.run_info().await?.ok_or(ResultsError::NoRun(url))?;
     let counts = store.counts().await?;
@@ -139,19 +173,16 @@ pub async fn status(
 /// they are the run's even if the space file changed since.
 pub async fn criteria(source: &RunSource) -> Result<Vec<String>, ResultsError> {
     let (spec, origin) = match open(source).await? {
-        Some((store, url)) => {
+        Opened::Store(store, url) => {
             let info = store
                 .run_info()
                 .await?
                 .ok_or_else(|| ResultsError::NoRun(url.clone()))?;
             (info.meta.spec, url)
         }
-        None => {
-            let RunSource::Seeker { url, token, tls } = source else {
-                unreachable!("open returns a store for every other source")
-            };
-            let client = ControlClient::connect_with(url, token.as_deref(), tls).await?;
-            (client.spec().await?, url.clone())
+        Opened::Seeker { url, token, tls } => {
+            let client = ControlClient::connect_with(url, token, tls).await?;
+            (client.spec().await?, url.to_string())
         }
     };
     let space = seeker_model::spec::space_from_spec(&spec, &origin)
@@ -162,7 +193,7 @@ pub async fn criteria(source: &RunSource) -> Result<Vec<String>, ResultsError> {
 /// The current survivors.
 pub async fn survivors(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
     match open(source).await? {
-        Some((store, _)) => Ok(store
+        Opened::Store(store, _) => Ok(store
             .survivors()
             .await?
             .into_iter()
@@ -173,11 +204,8 @@ pub async fn survivors(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
                 metrics: r.metrics,
             })
             .collect()),
-        None => {
-            let RunSource::Seeker { url, token, tls } = source else {
-                unreachable!("open returns a store for every other source")
-            };
-            let reply = ControlClient::connect_with(url, token.as_deref(), tls)
+        Opened::Seeker { url, token, tls } => {
+            let reply = ControlClient::connect_with(url, token, tls)
                 .await?
                 .survivors()
                 .await?;
@@ -200,30 +228,31 @@ pub async fn survivors(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
 
 /// Every stored result, with whether it survives.
 pub async fn all_results(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
-    let Some((store, _)) = open(source).await? else {
-        let RunSource::Seeker { url, token, tls } = source else {
-            unreachable!("open returns a store for every other source")
-        };
-        let survivors: BTreeSet<u64> = survivors(source).await?.iter().map(|r| r.job_id).collect();
-        let results = ControlClient::connect_with(url, token.as_deref(), tls)
-            .await?
-            .results()
-            .await?;
-        let mut rows = vec![];
-        for r in results {
-            rows.push(Row {
-                job_id: r.job_id,
-                state: if survivors.contains(&r.job_id) {
-                    "survivor".into()
-                } else {
-                    r.state
-                },
-                design: seeker_model::job::design_from_proto(&r.design)
-                    .map_err(ResultsError::Malformed)?,
-                metrics: r.metrics.into_iter().collect(),
-            });
+    let store = match open(source).await? {
+        Opened::Store(store, _) => store,
+        Opened::Seeker { url, token, tls } => {
+            let survivors: BTreeSet<u64> =
+                survivors(source).await?.iter().map(|r| r.job_id).collect();
+            let results = ControlClient::connect_with(url, token, tls)
+                .await?
+                .results()
+                .await?;
+            let mut rows = vec![];
+            for r in results {
+                rows.push(Row {
+                    job_id: r.job_id,
+                    state: if survivors.contains(&r.job_id) {
+                        "survivor".into()
+                    } else {
+                        r.state
+                    },
+                    design: seeker_model::job::design_from_proto(&r.design)
+                        .map_err(ResultsError::Malformed)?,
+                    metrics: r.metrics.into_iter().collect(),
+                });
+            }
+            return Ok(rows);
         }
-        return Ok(rows);
     };
     let survivors: BTreeSet<u64> = store.survivors().await?.iter().map(|r| r.job_id).collect();
     let mut rows = vec![];
@@ -332,15 +361,17 @@ pub fn to_table(rows: &[Row], metrics: &[String]) -> String {
         );
         table.push(row);
     }
+    // Columns line up on a terminal by display width: a byte count
+    // misaligns `µ` or `Ä`, a char count wide (CJK) characters.
     let widths: Vec<usize> = (0..table[0].len())
-        .map(|i| table.iter().map(|r| r[i].len()).max().unwrap_or(0))
+        .map(|i| table.iter().map(|r| r[i].width()).max().unwrap_or(0))
         .collect();
     let mut out = String::new();
     for r in &table {
         let line: Vec<String> = r
             .iter()
             .zip(&widths)
-            .map(|(c, w)| format!("{c:>w$}"))
+            .map(|(c, w)| format!("{}{c}", " ".repeat(w.saturating_sub(c.width()))))
             .collect();
         out.push_str(line.join("  ").trim_end());
         out.push('\n');
@@ -373,5 +404,39 @@ pub async fn open_view(source: &RunSource) -> Result<(RunView, String), ResultsE
                 format!("the seeker at {url}"),
             ))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(job_id: u64, storage: &str, fuel: f64) -> Row {
+        Row {
+            job_id,
+            state: "survivor".into(),
+            design: Design::from([("storage".into(), DesignValue::Text(storage.into()))]),
+            metrics: Metrics::from([("fuel_gal".into(), fuel)]),
+        }
+    }
+
+    #[test]
+    fn a_table_aligns_non_ascii_values_by_display_width() {
+        // `µcap` is 5 bytes and 4 columns wide, `超级电容` 12 bytes and 8.
+        let rows = [
+            row(1, "µcap", 5.41),
+            row(2, "nimh", 5.86),
+            row(3, "超级电容", 5.5),
+        ];
+        let table = to_table(&rows, &[]);
+        let lines: Vec<&str> = table.lines().collect();
+        assert_eq!(lines.len(), 4, "{table}");
+        // Every line ends at the same column, the fuel's last digit.
+        let ends: Vec<usize> = lines.iter().map(|l| l.width()).collect();
+        assert!(ends.iter().all(|&w| w == ends[0]), "{ends:?}\n{table}");
+        // And the storage column's right edge is the same on every row.
+        let edge = |l: &str| l[..l.find(" 5.").unwrap_or(l.len())].width();
+        assert_eq!(edge(lines[1]), edge(lines[2]), "{table}");
+        assert_eq!(edge(lines[1]), edge(lines[3]), "{table}");
     }
 }

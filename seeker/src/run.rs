@@ -71,8 +71,10 @@ pub enum RunError {
     Store(#[from] StoreError),
     #[error(transparent)]
     Coordinator(#[from] SeekerError),
-    #[error("cannot listen on {addr}: {error}")]
+    /// A port that cannot be bound, named with the flag that sets it.
+    #[error("{}", listen_text(flag, *addr, error))]
     Listen {
+        flag: &'static str,
         addr: SocketAddr,
         error: std::io::Error,
     },
@@ -183,9 +185,13 @@ pub struct StartConfig {
     pub max_candidates: u64,
 }
 
+/// How long the seeker's own workers, once stopped, try to return their
+/// last results.
+const LOCAL_STOP_GRACE: Duration = Duration::from_secs(10);
+
 /// The default limit on a space's candidates: ten million rows are some
 /// 2.7 GB of job table (at the 265 bytes a row a 1.1-million-row table took
-/// in issue #15) and 16 CPU hours of FMTV simulation (at the README's
+/// in issue #15) and 16 CPU hours of FMTV simulation (at docs/performance.md's
 /// 5.77 ms a candidate): big, but not the months a typing slip can ask for.
 pub const DEFAULT_MAX_CANDIDATES: u64 = 10_000_000;
 
@@ -221,6 +227,83 @@ pub struct RunSummary {
     /// can be many, and `survivors` and `export` read them when asked.
     pub survivors: u64,
     pub elapsed: Duration,
+}
+
+/// Why `addr`, given with `flag`, cannot be listened on, and what to do
+/// about a port that is taken: another address, or port 0 for any free
+/// one (the address taken is printed).
+pub fn listen_text(flag: &str, addr: SocketAddr, error: &std::io::Error) -> String {
+    match error.kind() {
+        std::io::ErrorKind::AddrInUse => format!(
+            "cannot listen on {addr} ({flag}): another process is using that port; \
+             give another address with {flag} ADDR, or port 0 for any free one ({flag} {}:0)",
+            addr.ip()
+        ),
+        std::io::ErrorKind::AddrNotAvailable => format!(
+            "cannot listen on {addr} ({flag}): this machine has no such address; \
+             give one of its own with {flag} ADDR, e.g. {flag} 127.0.0.1:{}",
+            addr.port()
+        ),
+        _ => format!("cannot listen on {addr} ({flag}): {error}"),
+    }
+}
+
+/// The ports of a start, bound before the job table is opened: a port that
+/// is taken then leaves nothing written, not a run that reads `running`
+/// with nothing serving it.
+pub(crate) struct Ports {
+    /// gRPC, `--listen`; taken by a standby's server or the coordinator's.
+    pub(crate) grpc: Option<TcpListener>,
+    /// The viewer, `--http`, when it is served.
+    pub(crate) http: Option<TcpListener>,
+}
+
+impl Ports {
+    async fn bind(cfg: &StartConfig) -> Result<Self, RunError> {
+        let grpc = bind("--listen", cfg.listen).await?;
+        let http = match cfg.http {
+            Some(addr) => Some(bind("--http", addr).await?),
+            None => None,
+        };
+        Ok(Self {
+            grpc: Some(grpc),
+            http,
+        })
+    }
+}
+
+/// What a start refused a port says: that its run is owned already, when
+/// the port is taken most likely by that owner (a second `start` of the
+/// same run), and else the port's own error. Read only: the database is
+/// not created to find out.
+async fn owner_instead(cfg: &StartConfig, e: RunError) -> RunError {
+    let in_use = matches!(&e, RunError::Listen { error, .. } if error.kind() == std::io::ErrorKind::AddrInUse);
+    if !in_use || cfg.standby {
+        return e;
+    }
+    let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
+    // A database that does not answer soon is not worth the wait: the
+    // port's error is true either way.
+    let Ok(Ok(store)) =
+        tokio::time::timeout(Duration::from_secs(3), AnyStore::open_existing(&db)).await
+    else {
+        return e;
+    };
+    let now = seeker_coordinator::now_ms();
+    match store.owner().await {
+        Ok(Some(owner)) if !owner.lapsed(now) && !owner.process_gone() => RunError::Owned {
+            db,
+            owner: owner.describe(now),
+        },
+        _ => e,
+    }
+}
+
+/// Binds `addr`, given with `flag`.
+pub(crate) async fn bind(flag: &'static str, addr: SocketAddr) -> Result<TcpListener, RunError> {
+    TcpListener::bind(addr)
+        .await
+        .map_err(|error| RunError::Listen { flag, addr, error })
 }
 
 /// Refuses to serve gRPC or the viewer on a non-loopback address without a
@@ -259,32 +342,33 @@ pub async fn start(
         guided,
         planned,
     } = prepare(cfg)?;
+    let mut ports = match Ports::bind(cfg).await {
+        Ok(ports) => ports,
+        Err(e) => return Err(owner_instead(cfg, e).await),
+    };
     let search_progress = seeker_model::search_progress::SharedProgress::default();
     let db = cfg.db.clone().unwrap_or_else(|| default_db(&cfg.space));
     let store = AnyStore::open(&db).await?;
     let view = StandbyView {
+        options: &serve_options,
         db: &db,
         space: &space,
         token: token.clone(),
     };
-    let (fence, standby_listener, standby_viewer) = match claim(
-        cfg,
-        &store,
-        &db,
-        &meta,
-        &serve_options,
-        &view,
-        &mut shutdown,
-    )
-    .await?
-    {
-        Claim::Owner {
-            fence,
-            listener,
-            viewer,
-        } => (fence, listener, viewer),
-        Claim::Stopped => return stopped_waiting(&store, db, started).await,
-    };
+    let (fence, standby_listener, standby_viewer) =
+        match claim(cfg, &store, &db, &meta, &view, &mut ports, &mut shutdown).await? {
+            // A standby hands on the sockets it served while it waited.
+            Claim::Owner {
+                fence,
+                listener,
+                viewer,
+            } => (
+                fence,
+                listener.or(ports.grpc.take()),
+                viewer.or(ports.http.take()),
+            ),
+            Claim::Stopped => return stopped_waiting(&store, db, started).await,
+        };
     let (renewal, lost) = keep_ownership(store.clone(), fence.clone(), cfg.owner_lease);
     let info = init_run(&store, &meta, &db).await?;
     // A space of one chunk takes a moment to write, and is whole in the
@@ -328,7 +412,14 @@ pub async fn start(
     let mut progress = Reporter::new(cfg.progress, &running.core.store().counts().await?);
     let ending = running.wait(&mut progress, &mut shutdown).await?;
     let core = running.finish(&progress, ending).await?;
-    let counts = core.store().counts().await?;
+    let (complete, counts) = core.flag_then_counts().await?;
+    // A signal that came as the last jobs settled (or while the local
+    // workers returned them) stopped nothing: the run is over, and says so
+    // rather than offering to resume it.
+    let ending = match ending {
+        Ending::Stopped if complete && counts.all_settled() => Ending::Finished,
+        other => other,
+    };
     if cfg.progress != Progress::Off {
         let survivors = core.store().survivor_count().await.unwrap_or(0);
         progress.finish(&counts, survivors);
@@ -438,8 +529,8 @@ async fn claim(
     store: &AnyStore,
     db: &str,
     meta: &RunMeta,
-    serve_options: &seeker_coordinator::ServeOptions,
     view: &StandbyView<'_>,
+    ports: &mut Ports,
     shutdown: &mut (impl Future<Output = ()> + Unpin),
 ) -> Result<Claim, RunError> {
     if let Some(info) = store.run_info().await?
@@ -447,8 +538,15 @@ async fn claim(
     {
         return Err(RunError::OtherRun(db.to_string()));
     }
-    let owner = OwnerClaim::of_this_process(cfg.listen.to_string());
-    claim_run(cfg, store, &owner, db, serve_options, view, shutdown).await
+    // The address bound, so that with port 0 a standby's refusals name the
+    // port the workers can dial.
+    let address = ports
+        .grpc
+        .as_ref()
+        .and_then(|l| l.local_addr().ok())
+        .unwrap_or(cfg.listen);
+    let owner = OwnerClaim::of_this_process(address.to_string());
+    claim_run(cfg, store, &owner, db, view, ports, shutdown).await
 }
 
 /// The summary of a standby stopped before it took the run over.
@@ -578,8 +676,8 @@ struct Running {
     lost: tokio::sync::oneshot::Receiver<String>,
 }
 
-/// Opens the gRPC port (the standby's socket, if it was one) and the
-/// viewer's with `/metrics`.
+/// Serves gRPC and the viewer with `/metrics` on the sockets bound at the
+/// start (`Ports`) or handed on by a standby, binding only what is missing.
 async fn serve(
     cfg: &StartConfig,
     (standby_listener, standby_viewer): (Option<TcpListener>, Option<TcpListener>),
@@ -592,12 +690,13 @@ async fn serve(
     lost: tokio::sync::oneshot::Receiver<String>,
 ) -> Result<Running, RunError> {
     let listen_error = |error| RunError::Listen {
+        flag: "--listen",
         addr: cfg.listen,
         error,
     };
     let listener = match standby_listener {
         Some(listener) => listener,
-        None => TcpListener::bind(cfg.listen).await.map_err(listen_error)?,
+        None => bind("--listen", cfg.listen).await?,
     };
     let addr = listener.local_addr().map_err(listen_error)?;
     let stops = Stops::new();
@@ -642,13 +741,13 @@ async fn serve_viewer(
     // that the viewer's port never closes either.
     let listener = match standby_viewer {
         Some(listener) => listener,
-        None => TcpListener::bind(http)
-            .await
-            .map_err(|error| RunError::Listen { addr: http, error })?,
+        None => bind("--http", http).await?,
     };
-    let at = listener
-        .local_addr()
-        .map_err(|error| RunError::Listen { addr: http, error })?;
+    let at = listener.local_addr().map_err(|error| RunError::Listen {
+        flag: "--http",
+        addr: http,
+        error,
+    })?;
     let mut source = seeker_viewer::source::StoreSource::new(core.store().clone(), space);
     if let Some(search) = search {
         source = source.with_search(search);
@@ -675,10 +774,10 @@ fn announce_start(cfg: &StartConfig, space: &Space, db: &str, running: &Running)
         .map(|(at, _)| format!("http://{at}/"));
     match cfg.progress {
         Progress::Line | Progress::Lines => {
-            eprintln!("seeker: {} candidates, job table {db}", space.size());
-            eprintln!("seeker: workers connect to {scheme}://{addr}");
+            crate::say!("seeker: {} candidates, job table {db}", space.size());
+            crate::say!("seeker: workers connect to {scheme}://{addr}");
             if let Some(at) = &viewer_at {
-                eprintln!("seeker: viewer at {at}");
+                crate::say!("seeker: viewer at {at}");
             }
         }
         Progress::Log => tracing::info!(
@@ -733,6 +832,11 @@ impl Running {
         let mut opts = WorkerOptions::new(format!("http://{}", self.addr), cfg.local_workers);
         opts.token = token;
         opts.name = "local".into();
+        // The seeker waits for its own workers before it stops listening,
+        // so they may take as long as a loaded database needs to take
+        // their last results (a remote worker gives up sooner: its seeker
+        // may be gone).
+        opts.stop_grace = LOCAL_STOP_GRACE;
         self.workers.push(tokio::spawn(run_worker(
             opts,
             eval,

@@ -190,3 +190,16 @@ fn a_malformed_row_or_constraint_is_an_error() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("operator \"=\""));
 }
+
+#[test]
+fn an_endless_input_is_refused_at_the_line_bound() {
+    // /dev/zero has no line end: read whole, it would grow until killed.
+    let out = seeker(&["filter", "--input", "/dev/zero", "--criteria", "x:min"]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        stderr.trim(),
+        "error: cannot read --input /dev/zero: a line longer than 1 MiB",
+        "{stderr}"
+    );
+}

@@ -1,7 +1,10 @@
 //! `seeker start` as a user runs it, on a two-candidate space: JSON logs
 //! that a collector can parse line by line, with the run's progress as
 //! events, a clear refusal of a lease TTL it cannot honour, and of a
-//! non-loopback address without a token.
+//! non-loopback address without a token; a reader of its standard error
+//! that goes away early does not end the run; a port that is taken is
+//! named with what to do, before anything is written; and a run whose every
+//! job settled ends finished even when the stop signal came at its end.
 
 #![allow(
     clippy::unwrap_used,
@@ -12,8 +15,9 @@
 mod cli_common;
 
 use cli_common::write_space;
-use std::path::PathBuf;
-use std::process::Command;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 const SEEKER: &str = env!("CARGO_BIN_EXE_seeker");
 
@@ -77,10 +81,12 @@ fn a_lease_ttl_out_of_range_is_refused_by_name() {
         .args(["--lease-ttl", "0.2"])
         .output()
         .unwrap();
-    assert!(!out.status.success());
+    // A usage error, as clap's own are: status 2, naming the flag.
     let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(
-        stderr.contains("--lease-ttl must be between 1 and 3600 seconds, not 0.2"),
+        stderr.contains("--lease-ttl")
+            && stderr.contains("must be between 1 and 3600 seconds, not 0.2"),
         "{stderr}"
     );
     assert!(
@@ -125,18 +131,30 @@ fn a_non_loopback_listen_without_a_token_is_refused_unless_insecure() {
 /// Runs the two-candidate space to the end with text logs, its standard
 /// error a file (not a terminal), and returns (space, stdout, stderr).
 fn finished_run(name: &str) -> (PathBuf, String, String) {
+    finished_run_under(name, false)
+}
+
+/// A finished run of a small space; `under_cargo` says whether the seeker
+/// looks started by cargo (`CARGO` set, as `cargo run` and `cargo test`
+/// set it), which decides how it prints the next commands.
+fn finished_run_under(name: &str, under_cargo: bool) -> (PathBuf, String, String) {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join(format!("start-cli-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let space = write_space(&dir);
-    let out = Command::new(SEEKER)
+    let mut command = Command::new(SEEKER);
+    command
         .args(["start", "--space", space.to_str().unwrap()])
         .args(["--listen", "127.0.0.1:0", "--http", "127.0.0.1:0"])
         .args(["--local-workers", "1"])
         .env_remove("RUST_LOG")
-        .env_remove("SEEKER_LOG_FORMAT")
-        .output()
-        .unwrap();
+        .env_remove("SEEKER_LOG_FORMAT");
+    if under_cargo {
+        command.env("CARGO", "cargo");
+    } else {
+        command.env_remove("CARGO");
+    }
+    let out = command.output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(out.status.success(), "{stderr}");
@@ -169,6 +187,7 @@ fn start_ends_with_a_summary_and_plain_progress_lines_into_a_file() {
         );
     }
     assert!(stdout.lines().count() <= 6, "{stdout}");
+    assert!(!stdout.contains("cargo run"), "{stdout}");
     // Into a file: whole lines, no carriage returns, no ETA before a rate.
     assert!(!stderr.contains('\r'), "{stderr:?}");
     assert!(
@@ -178,6 +197,38 @@ fn start_ends_with_a_summary_and_plain_progress_lines_into_a_file() {
         "{stderr}"
     );
     assert!(!stderr.contains("ETA 0 s"), "{stderr}");
+}
+
+#[test]
+fn after_cargo_run_the_next_commands_go_through_cargo() {
+    // Nothing is on PATH after `cargo run`: the commands printed must run
+    // as printed, and stay aligned.
+    let (space, stdout, _) = finished_run_under("cargo", true);
+    let space = space.to_str().unwrap();
+    let profile = if cfg!(debug_assertions) {
+        "cargo run -p seeker --"
+    } else {
+        "cargo run --release -p seeker --"
+    };
+    let next: Vec<&str> = stdout.lines().filter(|l| l.starts_with("  ")).collect();
+    assert_eq!(next.len(), 3, "{stdout}");
+    for (line, command) in next.iter().zip(["survivors", "view", "export --all"]) {
+        assert!(
+            line.starts_with(&format!("  {profile} {command} --space {space}")),
+            "{line}"
+        );
+    }
+    // The descriptions start in one column.
+    let column = |l: &str| {
+        l.find(" the ")
+            .or_else(|| l.find(" explore"))
+            .or_else(|| l.find(" every"))
+    };
+    let columns: Vec<Option<usize>> = next.iter().map(|l| column(l)).collect();
+    assert!(
+        columns.iter().all(|c| c.is_some() && *c == columns[0]),
+        "{stdout}"
+    );
 }
 
 #[test]
@@ -288,5 +339,189 @@ fn every_option_of_every_command_says_what_it_is() {
                     && lines.get(i + 1).is_some_and(|n| text(n)));
             assert!(described, "seeker {cmd}: `{}` has no description", t.trim());
         }
+    }
+}
+
+/// The file of the space's default SQLite job table.
+fn default_db_file(space: &Path) -> PathBuf {
+    let url = seeker_model::spec::default_db(space);
+    PathBuf::from(url.trim_start_matches("sqlite://"))
+}
+
+#[test]
+fn a_reader_that_closes_standard_error_early_leaves_the_run_going() {
+    // `seeker start ... 2>&1 | head -1`: one line read, then the pipe is
+    // closed while the run still has lines to write.
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("start-cli-stderr-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let space = write_space(&dir);
+    let (reader, writer) = std::io::pipe().unwrap();
+    let mut child = Command::new(SEEKER)
+        .args(["start", "--space", space.to_str().unwrap()])
+        .args(["--listen", "127.0.0.1:0", "--http", "127.0.0.1:0"])
+        .args(["--local-workers", "1"])
+        .env_remove("RUST_LOG")
+        .env_remove("SEEKER_LOG_FORMAT")
+        .stdout(Stdio::null())
+        .stderr(writer)
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(reader), &mut first).unwrap();
+    assert!(first.starts_with("seeker: 2 candidates"), "{first}");
+    // The reader is gone: every later line (the progress, the final
+    // count) is written into a closed pipe.
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    let (ok, text, err) = seeker(&["status", "--space", space.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(text.starts_with("run: finished"), "{text}");
+    assert!(text.contains("jobs: 2 / 2 settled"), "{text}");
+}
+
+#[test]
+fn a_taken_port_is_named_with_what_to_do_before_anything_is_written() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("start-cli-port-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let space = write_space(&dir);
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let busy = taken.local_addr().unwrap().to_string();
+    for (flag, listen, http) in [
+        ("--http", "127.0.0.1:0", busy.as_str()),
+        ("--listen", busy.as_str(), "127.0.0.1:0"),
+    ] {
+        let out = Command::new(SEEKER)
+            .args(["start", "--space", space.to_str().unwrap()])
+            .args(["--listen", listen, "--http", http])
+            .args(["--local-workers", "1"])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{flag}: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{flag}: {stderr}");
+        for needed in [
+            format!("cannot listen on {busy} ({flag})"),
+            format!("{flag} ADDR"),
+            format!("{flag} 127.0.0.1:0"),
+        ] {
+            assert!(
+                stderr.contains(&needed),
+                "{flag}: no `{needed}` in {stderr}"
+            );
+        }
+        // No job table: `status` finds no run rather than one `running`.
+        assert!(
+            !default_db_file(&space).exists(),
+            "{flag}: the refused start wrote {}",
+            default_db_file(&space).display()
+        );
+    }
+    // The viewer on its own says the same, under its old flag name too.
+    for flag in ["--http", "--listen"] {
+        let out = Command::new(SEEKER)
+            .args(["view", "--space", space.to_str().unwrap(), flag, &busy])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "view {flag}: {stderr}");
+        assert!(
+            stderr.contains(&format!("cannot listen on {busy} (--http)"))
+                && stderr.contains("--http 127.0.0.1:0"),
+            "view {flag}: {stderr}"
+        );
+    }
+    drop(taken);
+}
+
+#[test]
+fn a_stop_that_comes_as_the_last_jobs_settle_ends_the_run_finished() {
+    use seeker::run::{DEFAULT_MAX_CANDIDATES, Progress, StartConfig, start};
+    use seeker_store::Store as _;
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("start-cli-late-stop-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let space = write_space(&dir);
+    let db = seeker_model::spec::default_db(&space);
+    let cfg = StartConfig {
+        space: space.clone(),
+        db: Some(db.clone()),
+        listen: "127.0.0.1:0".parse().unwrap(),
+        http: None,
+        local_workers: 1,
+        token_file: None,
+        tls: None,
+        insecure_no_token: false,
+        progress: Progress::Off,
+        lease_ttl: Duration::from_secs(30),
+        standby: false,
+        owner_lease: Duration::from_secs(2),
+        max_candidates: DEFAULT_MAX_CANDIDATES,
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let (summary, stopped_with) = rt.block_on(async {
+        // The stop comes once the local worker holds both jobs and has
+        // returned neither: the run is then stopped with nothing settled,
+        // and its worker settles both while it finishes the jobs in hand.
+        let watched = db.clone();
+        let stop = async move {
+            loop {
+                if let Ok(store) = seeker_store::AnyStore::open_existing(&watched).await {
+                    loop {
+                        if let Ok(c) = store.counts().await
+                            && c.leased == 2
+                        {
+                            return c;
+                        }
+                        tokio::time::sleep(Duration::from_millis(1)).await;
+                    }
+                }
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        };
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        let shutdown = async move {
+            let _ = tx.send(stop.await);
+        };
+        let summary = start(&cfg, shutdown).await.unwrap();
+        (summary, rx.await.ok())
+    });
+    let at_stop = stopped_with.expect("the stop never came: the jobs were not both leased at once");
+    assert_eq!(
+        at_stop.done + at_stop.rejected + at_stop.failed,
+        0,
+        "{at_stop:?}"
+    );
+    assert_eq!(summary.total, 2, "{summary:?}");
+    assert_eq!(
+        summary.done + summary.rejected + summary.failed,
+        2,
+        "{summary:?}"
+    );
+    assert!(summary.finished, "{summary:?}");
+    assert!(!summary.cancelled, "{summary:?}");
+}
+
+#[test]
+fn health_takes_the_seekers_address_as_every_other_command_does() {
+    // `--seeker` as status, survivors and view call it, beside `--addr`;
+    // nothing listens on port 1, so it is unreachable (5), not a usage
+    // error (2).
+    for flag in ["--seeker", "--addr"] {
+        let out = Command::new(SEEKER)
+            .args(["health", flag, "127.0.0.1:1", "--timeout", "2"])
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(5),
+            "{flag}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
 }

@@ -268,15 +268,18 @@ fn a_tls_run_is_served_to_a_worker_that_trusts_the_ca_and_refused_to_another_ca(
     let out = seeker(&["health", "--addr", &addr, "--tls-ca", other]);
     assert_eq!(out.status.code(), Some(5), "{}", stderr(&out));
     assert_clear_refusal(&out, &["--tls-ca"]);
-    // Plaintext to the TLS port: no answer. (What the client reads first,
-    // a TLS record or a closed connection, varies from run to run.)
+    // Plaintext to the TLS port: no answer, and told to dial https://.
+    // (What the client reads first, a TLS record or a closed connection,
+    // varies from run to run; both say so.)
     let out = seeker(&["health", "--addr", &addr]);
     assert_eq!(out.status.code(), Some(5), "{}", stderr(&out));
-    assert_clear_refusal(&out, &["the seeker at http://localhost:"]);
+    assert_clear_refusal(&out, &["the seeker at http://localhost:", "dial https://"]);
+    let plain = format!("http://localhost:{port}");
+    let out = seeker(&["status", "--seeker", &plain]);
+    assert_clear_refusal(&out, &["the seeker at http://localhost:", "dial https://"]);
     // https without a CA, or a CA for plaintext: refused before dialling.
     let out = seeker(&["status", "--seeker", &url]);
     assert_clear_refusal(&out, &["--tls-ca FILE"]);
-    let plain = format!("http://localhost:{port}");
     let out = seeker(&["status", "--seeker", &plain, "--tls-ca", path(&pki.ca)]);
     assert_clear_refusal(&out, &["is for an https:// seeker"]);
     // A worker trusting another CA stops at once, not after its outage
@@ -409,12 +412,15 @@ fn tls_flags_are_checked_before_a_run_starts() {
     );
 
     // `health` with nothing listening: unreachable, status 5; a bad
-    // timeout: an error, status 1.
+    // timeout: a usage error, status 2.
     let addr = format!("127.0.0.1:{}", free_port());
     let out = seeker(&["health", "--addr", &addr, "--timeout", "2"]);
     assert_eq!(out.status.code(), Some(5), "{}", stderr(&out));
     assert_clear_refusal(&out, &["cannot reach the seeker at http://127.0.0.1:"]);
     let out = seeker(&["health", "--addr", &addr, "--timeout", "0"]);
-    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
-    assert_clear_refusal(&out, &["--timeout must be"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert_clear_refusal(
+        &out,
+        &["--timeout", "must be more than 0 and at most 3600 seconds"],
+    );
 }

@@ -322,9 +322,12 @@ async fn the_viewer_of_a_running_seeker_shows_exactly_its_survivors_live() {
     let mut want = serde_json::to_value(view_meta(&space())).expect("meta json");
     want["status"] = "running".into();
     assert_eq!(meta, want);
-    assert_eq!(meta["metrics"][0]["name"], "on_road.equivalent_fuel_gal");
+    assert_eq!(
+        meta["metrics"][0]["name"],
+        "on_road.equivalent_fuel_gal_per_100mi"
+    );
     assert_eq!(meta["metrics"][0]["sense"], "min");
-    assert_eq!(meta["metrics"][0]["unit"], "gal");
+    assert_eq!(meta["metrics"][0]["unit"], "gal/100 mi");
     assert_eq!(meta["metrics"][3]["name"], "offroad_accel.top_speed_mph");
     assert_eq!(meta["metrics"][3]["sense"], "max");
     assert_eq!(meta["metrics"][3]["unit"], "mph");

@@ -4,6 +4,7 @@
 //! asks it to stop (then it finishes the jobs in hand and returns them).
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 use clap::Parser;
@@ -17,7 +18,30 @@ use seeker_proto::transport::ClientTls;
 /// Leases candidate powertrains from a seeker, evaluates them and returns the
 /// results.
 #[derive(Debug, Parser)]
-#[command(name = "worker", version, about)]
+#[command(
+    name = "worker",
+    version,
+    about,
+    after_help = "Signals: SIGTERM or SIGINT (Ctrl-C) stops the worker within about a \
+                  second: registering or waiting for an absent seeker, it leaves at once; \
+                  with jobs in hand, it stops leasing, finishes them (about half a second of \
+                  work with the adaptive lease; longer with a big --batch or evaluations \
+                  slower than that) and returns their results, trying for at most 0.5 s \
+                  more if the seeker does not answer.\n\
+                  \n\
+                  An absent seeker is retried with a backoff (0.1 s doubling to 5 s, or 1 s \
+                  between rounds over several seekers) for --max-outage, 600 s by default, \
+                  and then the worker gives up with an error.\n\
+                  \n\
+                  Exit status: 0 the run is over (finished or cancelled), or the worker was \
+                  stopped by SIGTERM or SIGINT; 1 an error, said on standard error (an \
+                  unreadable file, a refused token or TLS handshake, a run it cannot \
+                  evaluate, a quarantine, the seeker absent for longer than --max-outage); \
+                  2 a usage error.\n\
+                  \n\
+                  Example:\n  \
+                  worker --seeker http://10.0.0.5:50051 --token-file ~/.seeker/token --threads 8"
+)]
 struct Cli {
     /// The seeker's gRPC address, e.g. http://10.0.0.5:50051 (https:// with
     /// --tls-ca). Give the run's owner and its standbys (comma-separated,
@@ -49,6 +73,10 @@ struct Cli {
     /// The name shown in `seeker status` [default: host:pid].
     #[arg(long)]
     name: Option<String>,
+    /// Seconds the seeker may stay unreachable (retried with backoff)
+    /// before the worker gives up with an error, 1 to 86400.
+    #[arg(long, value_name = "SECONDS", default_value_t = seeker_client::worker::DEFAULT_MAX_OUTAGE.as_secs_f64())]
+    max_outage: f64,
     /// Benchmark mode: evaluate with a trivially cheap function of the design
     /// instead of the simulator, to measure the coordinator's throughput.
     #[arg(long)]
@@ -63,10 +91,20 @@ struct Cli {
     log_format: LogFormat,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> ExitCode {
     let cli = Cli::parse();
     seeker_client::logging::init(cli.log_format, "info");
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // The seeker's style: one line with its causes, no backtrace.
+            seeker_client::logging::stderr_line(&seeker_client::logging::error_text(e.chain()));
+            ExitCode::FAILURE
+        }
+    }
+}
 
+fn run(cli: Cli) -> anyhow::Result<()> {
     let threads = cli.threads.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
@@ -103,6 +141,13 @@ fn main() -> anyhow::Result<()> {
     if let Some(name) = cli.name {
         opts.name = name;
     }
+    if !(cli.max_outage.is_finite() && (1.0..=86_400.0).contains(&cli.max_outage)) {
+        bail!(
+            "--max-outage must be between 1 and 86400 seconds, not {}",
+            cli.max_outage
+        );
+    }
+    opts.max_outage = std::time::Duration::from_secs_f64(cli.max_outage);
 
     // The evaluation runs on the worker's own threads; the runtime only
     // carries the RPCs, so two runtime threads are plenty.
@@ -126,9 +171,9 @@ fn main() -> anyhow::Result<()> {
             }
         })
         .with_context(|| format!("worker for {} stopped", seekers.join(", ")))?;
-    eprintln!(
+    seeker_client::logging::stderr_line(&format!(
         "worker: evaluated {}, failed {}, accepted {}, refused {}, skipped {}",
         summary.evaluated, summary.failed, summary.accepted, summary.refused, summary.skipped
-    );
+    ));
     Ok(())
 }

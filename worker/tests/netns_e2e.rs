@@ -501,16 +501,17 @@ fn a_worker_host_cut_off_mid_run_loses_its_leases_then_rejoins() {
         .collect();
     // Registration may also have waited for the seeker to listen; only the
     // calls of the run itself count here.
-    let said = |prefix: &str| {
+    let said = |prefix: &str, and: &str| {
         events.iter().any(|e| {
             e["fields"]["message"]
                 .as_str()
-                .is_some_and(|m| m.starts_with(prefix))
+                .is_some_and(|m| m.starts_with(prefix) && m.contains(and))
                 && e["fields"]["what"] != "register"
         })
     };
     assert!(
-        said("seeker unreachable") && said("the seeker answers again"),
+        said("the seeker at http://", "does not answer; retrying in")
+            && said("the seeker answers again", ""),
         "host-b never found its connection dead and came back: {log}"
     );
 

@@ -275,7 +275,7 @@ fn a_stopped_run_keeps_its_results_and_a_restart_mends_the_survivors() {
     assert_eq!(
         table.count("SELECT count(*) FROM jobs WHERE state = 'leased'"),
         0,
-        "every job in hand was returned"
+        "every job in hand was returned: {stderr}"
     );
     let settled_at_stop =
         table.count("SELECT count(*) FROM jobs WHERE state IN ('done', 'rejected', 'failed')");

@@ -2,7 +2,10 @@
 //! loopback port: it refuses to start without an evaluator, three of them
 //! finish a run with every job recorded exactly once even when one is killed
 //! with SIGKILL, and SIGTERM makes one return every job it holds before it
-//! exits.
+//! exits. SIGTERM and SIGINT each stop a worker within a second, with exit
+//! status 0, in every state: registering with a seeker that does not
+//! answer, retrying one that is not there, leasing from a run with nothing
+//! to lease, retrying a lease after the seeker went away, and evaluating.
 
 #![allow(
     clippy::unwrap_used,
@@ -30,6 +33,12 @@ struct Seeker {
 }
 
 async fn start_seeker(n: u64, lease_ttl: Duration) -> Seeker {
+    start_seeker_with(n, lease_ttl, true).await
+}
+
+/// A seeker of `n` jobs; with `complete` false the run is still being
+/// enumerated, so that a worker finding no job waits and leases again.
+async fn start_seeker_with(n: u64, lease_ttl: Duration, complete: bool) -> Seeker {
     let store = SqliteStore::open_in_memory().await.expect("store");
     let meta = RunMeta {
         space_digest: "p".into(),
@@ -46,7 +55,9 @@ async fn start_seeker(n: u64, lease_ttl: Duration) -> Seeker {
         }))
         .await
         .expect("insert");
-    store.set_enumeration_complete().await.expect("flag");
+    if complete {
+        store.set_enumeration_complete().await.expect("flag");
+    }
     let config = CoordinatorConfig {
         lease_ttl,
         sweep_interval: Duration::from_millis(100),
@@ -174,37 +185,181 @@ async fn three_workers_finish_a_run_exactly_once_despite_a_sigkill() {
 }
 
 #[tokio::test]
-async fn sigterm_returns_every_job_in_hand_before_exit() {
-    // Large enough that the run cannot finish before the signal lands.
-    let s = start_seeker(200_000, Duration::from_secs(30)).await;
-    let child = spawn_worker(&s.url, &["--bench-eval", "--batch", "200"]);
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        let c = s.core.store().counts().await.expect("counts");
-        if c.done > 0 {
-            break;
+async fn a_signal_makes_an_evaluating_worker_return_every_job_in_hand_before_exit() {
+    for signal in ["TERM", "INT"] {
+        // Large enough that the run cannot finish before the signal lands.
+        let s = start_seeker(200_000, Duration::from_secs(30)).await;
+        let child = spawn_worker(&s.url, &["--bench-eval", "--batch", "200"]);
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let c = s.core.store().counts().await.expect("counts");
+            if c.done > 0 {
+                break;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "the worker never completed a job"
+            );
+            tokio::time::sleep(Duration::from_millis(20)).await;
         }
+        let stopped = stop_with(child, signal).await;
+        assert_stopped_promptly("evaluating", signal, &stopped);
+        let stderr = &stopped.1;
+        let counts = s.core.store().counts().await.expect("counts");
+        // Nothing left leased (so nothing waits for a 30 s expiry), work
+        // remains.
+        assert_eq!(counts.leased, 0, "SIG{signal}: {counts:?}");
+        assert!(counts.pending > 0, "SIG{signal}: {counts:?}");
         assert!(
-            Instant::now() < deadline,
-            "the worker never completed a job"
+            stderr.contains(&format!("accepted {}", counts.done)),
+            "SIG{signal}: {stderr}"
         );
-        tokio::time::sleep(Duration::from_millis(20)).await;
+        let _ = s.stop.send(());
+        s.server.await.expect("server");
     }
+}
+
+/// Sends `signal` (`TERM` or `INT`) to `child`.
+fn send(child: &Child, signal: &str) {
     let status = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
+        .args([&format!("-{signal}"), &child.id().to_string()])
         .status()
         .expect("kill");
-    assert!(status.success());
+    assert!(status.success(), "kill -{signal}");
+}
+
+/// Sends `signal` and waits for the worker to exit: its status, its
+/// standard error, and how long it took after the signal.
+async fn stop_with(child: Child, signal: &str) -> (std::process::ExitStatus, String, Duration) {
+    send(&child, signal);
+    let sent = Instant::now();
     let (status, stderr) = wait_exit(child, Duration::from_secs(30)).await;
-    assert!(status.success(), "{stderr}");
-    let counts = s.core.store().counts().await.expect("counts");
-    // Nothing left leased (so nothing waits for a 30 s expiry), work remains.
-    assert_eq!(counts.leased, 0, "{counts:?}");
-    assert!(counts.pending > 0, "{counts:?}");
+    (status, stderr, sent.elapsed())
+}
+
+/// The promise of `worker --help`: stopped within a second, exit status 0.
+fn assert_stopped_promptly(
+    state: &str,
+    signal: &str,
+    (status, stderr, took): &(std::process::ExitStatus, String, Duration),
+) {
     assert!(
-        stderr.contains(&format!("accepted {}", counts.done)),
-        "{stderr}"
+        status.success(),
+        "{state}, SIG{signal}: {status:?} {stderr}"
     );
+    assert!(
+        *took < Duration::from_secs(1),
+        "{state}, SIG{signal}: exited {took:?} after the signal: {stderr}"
+    );
+}
+
+/// An address nothing listens on.
+fn closed_url() -> String {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let url = format!("http://{}", l.local_addr().expect("addr"));
+    drop(l);
+    url
+}
+
+#[tokio::test]
+async fn a_signal_stops_a_worker_retrying_an_absent_seeker_at_once() {
+    for signal in ["TERM", "INT"] {
+        let url = closed_url();
+        let child = spawn_worker(&url, &["--bench-eval"]);
+        // Long enough for a few refused attempts and a backoff in progress.
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        let stopped = stop_with(child, signal).await;
+        assert_stopped_promptly("retrying", signal, &stopped);
+        // The retry line says where, and when the worker will give up.
+        let stderr = &stopped.1;
+        assert!(
+            stderr.contains(&format!("the seeker at {url} does not answer")),
+            "{stderr}"
+        );
+        assert!(stderr.contains("giving up in 9 min 5"), "{stderr}");
+    }
+}
+
+#[tokio::test]
+async fn a_signal_stops_a_worker_whose_registration_gets_no_answer() {
+    // A port that takes connections and never answers them: the
+    // registration waits on its call, not in a backoff.
+    let silent = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let url = format!("http://{}", silent.local_addr().expect("addr"));
+    let held = std::thread::spawn(move || {
+        let mut conns = vec![];
+        for conn in silent.incoming().take(4) {
+            conns.push(conn);
+        }
+        conns
+    });
+    for signal in ["TERM", "INT"] {
+        let child = spawn_worker(&url, &["--bench-eval"]);
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        let stopped = stop_with(child, signal).await;
+        assert_stopped_promptly("registering", signal, &stopped);
+        assert!(!stopped.1.contains("registered"), "{}", stopped.1);
+    }
+    drop(held);
+}
+
+#[tokio::test]
+async fn a_signal_stops_a_worker_leasing_from_a_run_with_nothing_to_lease() {
+    // Nothing in the table yet and the enumeration not over: the worker
+    // leases again and again.
+    let s = start_seeker_with(0, Duration::from_secs(30), false).await;
+    for signal in ["TERM", "INT"] {
+        let child = spawn_worker(&s.url, &["--bench-eval"]);
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        let stopped = stop_with(child, signal).await;
+        assert_stopped_promptly("leasing", signal, &stopped);
+        assert!(stopped.1.contains("registered"), "{}", stopped.1);
+    }
     let _ = s.stop.send(());
     s.server.await.expect("server");
+}
+
+#[tokio::test]
+async fn a_signal_stops_a_worker_retrying_a_lease_after_the_seeker_left() {
+    for signal in ["TERM", "INT"] {
+        let s = start_seeker_with(0, Duration::from_secs(30), false).await;
+        let child = spawn_worker(&s.url, &["--bench-eval"]);
+        tokio::time::sleep(Duration::from_millis(1000)).await;
+        let _ = s.stop.send(());
+        s.server.await.expect("server");
+        // The seeker is gone: the worker retries its lease with backoff.
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        let stopped = stop_with(child, signal).await;
+        assert_stopped_promptly("retrying a lease", signal, &stopped);
+        let stderr = &stopped.1;
+        assert!(stderr.contains("registered"), "{stderr}");
+        assert!(
+            stderr.contains("lease jobs") && stderr.contains("does not answer"),
+            "{stderr}"
+        );
+    }
+}
+
+#[tokio::test]
+async fn an_error_is_one_line_with_each_cause_once_and_no_backtrace() {
+    let missing = std::env::temp_dir().join(format!("no-such-token-{}", std::process::id()));
+    let out = Command::new(WORKER)
+        .args(["--seeker", &closed_url(), "--token-file"])
+        .arg(&missing)
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .expect("worker");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    // The seeker's style: `error: what: why`, not anyhow's `Error:` and
+    // `Caused by:` with a backtrace.
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.starts_with(&format!(
+            "error: cannot read --token-file {}",
+            missing.display()
+        )),
+        "{stderr}"
+    );
+    assert_eq!(stderr.matches("os error 2").count(), 1, "{stderr}");
 }

@@ -106,7 +106,8 @@ use seeker_proto::transport::{ClientTls, TlsFailure, chain, status_text};
 /// A connection or call that failed below gRPC: a TLS failure if its text
 /// tells of one, else the seeker is not there.
 fn unreachable(url: &str, reason: String, presents_certificate: bool) -> ClientError {
-    match TlsFailure::classify_presented(&reason, presents_certificate) {
+    match TlsFailure::classify_presented(&reason, presents_certificate, url.starts_with("http://"))
+    {
         Some(failure) => ClientError::Tls {
             url: url.to_string(),
             hint: failure.hint(),
@@ -181,7 +182,11 @@ impl ControlClient {
         // Under TLS 1.3 a refused handshake can surface only with the first
         // call; a seeker under mutual TLS refuses a call without a client
         // certificate by name.
-        if let Some(failure) = TlsFailure::classify_presented(&text, self.presents_certificate) {
+        if let Some(failure) = TlsFailure::classify_presented(
+            &text,
+            self.presents_certificate,
+            url.starts_with("http://"),
+        ) {
             return ClientError::Tls {
                 url,
                 hint: failure.hint(),
@@ -363,8 +368,11 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64, live: bool) -> Stri
         let ago_s = (now_ms - w.last_heartbeat_ms).max(0) as f64 / 1000.0;
         let _ = writeln!(
             out,
-            "  #{} {} ({} threads), last heartbeat {ago_s:.1} s ago",
-            w.worker_id, w.name, w.threads
+            "  #{} {} ({} thread{}), last heartbeat {ago_s:.1} s ago",
+            w.worker_id,
+            w.name,
+            w.threads,
+            if w.threads == 1 { "" } else { "s" }
         );
         if !w.quarantine_reason.is_empty() {
             let _ = writeln!(out, "    quarantined: {}", w.quarantine_reason);

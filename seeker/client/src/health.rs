@@ -73,7 +73,8 @@ pub fn health_url(addr: &str, tls: &ClientTls) -> String {
 }
 
 fn failed(url: &str, reason: String, presents_certificate: bool) -> HealthError {
-    match TlsFailure::classify_presented(&reason, presents_certificate) {
+    match TlsFailure::classify_presented(&reason, presents_certificate, url.starts_with("http://"))
+    {
         Some(failure) => HealthError::Tls {
             url: url.to_string(),
             hint: failure.hint(),

@@ -4,31 +4,40 @@
 use std::future::Future;
 
 /// Completes on the first SIGTERM or SIGINT. Call it inside the runtime,
-/// before any work starts: the handlers are installed when this is called,
-/// not when the future is first polled, so that a signal arriving while the
-/// process is busy cannot fall through to the default action and kill it
-/// with its jobs in hand.
+/// before any work starts: both handlers are installed when this is called,
+/// not when the future is first polled (`tokio::signal::ctrl_c` installs
+/// its handler only then), so that a signal arriving while the process is
+/// busy or before its first wait cannot fall through to the default action
+/// and kill it with its jobs in hand, nor be missed.
 pub fn stop_signal() -> impl Future<Output = ()> + Send {
     #[cfg(unix)]
-    let term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate());
-    async move {
-        let ctrl_c = tokio::signal::ctrl_c();
-        #[cfg(unix)]
-        match term {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = term.recv() => {}
-                    _ = ctrl_c => {}
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        let term = signal(SignalKind::terminate());
+        let int = signal(SignalKind::interrupt());
+        async move {
+            match (term, int) {
+                (Ok(mut term), Ok(mut int)) => {
+                    tokio::select! {
+                        _ = term.recv() => {}
+                        _ = int.recv() => {}
+                    }
+                }
+                (Ok(mut one), Err(e)) | (Err(e), Ok(mut one)) => {
+                    tracing::warn!(error = %e, "cannot listen for one of SIGTERM and SIGINT; only the other stops cleanly");
+                    let _ = one.recv().await;
+                }
+                (Err(e), Err(_)) => {
+                    tracing::warn!(error = %e, "cannot listen for SIGTERM or SIGINT");
+                    std::future::pending::<()>().await;
                 }
             }
-            Err(e) => {
-                tracing::warn!(error = %e, "cannot listen for SIGTERM; only SIGINT stops cleanly");
-                let _ = ctrl_c.await;
-            }
         }
-        #[cfg(not(unix))]
-        {
-            let _ = ctrl_c.await;
+    }
+    #[cfg(not(unix))]
+    {
+        async move {
+            let _ = tokio::signal::ctrl_c().await;
         }
     }
 }

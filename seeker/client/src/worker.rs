@@ -41,6 +41,18 @@ const REQUEST_TIMEOUT: Duration = Duration::from_secs(15);
 /// may take before the connection is dropped and made anew.
 const KEEPALIVE: Duration = Duration::from_secs(5);
 
+/// How long a worker waits for an absent seeker before it gives up, by
+/// default: long enough for a rolling restart of the seeker or a database
+/// failover, short enough that a worker started against the wrong address
+/// does not linger for the whole allocation.
+pub const DEFAULT_MAX_OUTAGE: Duration = Duration::from_secs(600);
+
+/// How long a stopped worker still tries to return the results it has
+/// finished. Past it the worker leaves, and their jobs go back to the queue
+/// when their leases expire: a stop asked for by SIGTERM must not wait on a
+/// seeker that does not answer.
+pub const STOP_GRACE: Duration = Duration::from_millis(500);
+
 /// How a worker runs.
 #[derive(Debug, Clone)]
 pub struct WorkerOptions {
@@ -65,6 +77,9 @@ pub struct WorkerOptions {
     pub flush_interval: Duration,
     /// How long the seeker may be unreachable before the worker gives up.
     pub max_outage: Duration,
+    /// Once stopped, how long the worker still tries to return the results
+    /// it finished before it leaves them to their leases' expiry.
+    pub stop_grace: Duration,
 }
 
 impl WorkerOptions {
@@ -82,7 +97,8 @@ impl WorkerOptions {
             name: default_name(),
             lease_size: LeaseSize::adaptive(),
             flush_interval: Duration::from_millis(50),
-            max_outage: Duration::from_secs(600),
+            max_outage: DEFAULT_MAX_OUTAGE,
+            stop_grace: STOP_GRACE,
         }
     }
 }
@@ -103,11 +119,13 @@ pub enum LeaseSize {
 }
 
 impl LeaseSize {
-    /// One second of work per lease, at most 1,000 jobs (the coordinator
-    /// benchmark's batch, where a lease's database work is amortized).
+    /// Half a second of work per lease, at most 1,000 jobs (the coordinator
+    /// benchmark's batch, where a lease's database work is amortized). Half
+    /// a second, so that a worker told to stop finishes the jobs in hand
+    /// (at most one and a half leases' worth) within about a second.
     pub fn adaptive() -> Self {
         Self::Adaptive {
-            window: Duration::from_secs(1),
+            window: Duration::from_millis(500),
             max: 1000,
         }
     }
@@ -228,6 +246,10 @@ pub enum WorkerError {
     /// The evaluation pool broke down.
     #[error("the evaluation threads stopped unexpectedly")]
     PoolGone,
+    /// The stop signal came while a call was waiting on the seeker; never
+    /// returned by [`run_worker`], which ends cleanly on it.
+    #[error("stopped before the seeker answered")]
+    Stopped,
 }
 
 /// One finished evaluation.
@@ -393,9 +415,49 @@ struct Session {
     worker_id: u64,
     ttl: Duration,
     max_outage: Duration,
+    stop_grace: Duration,
+    /// When the worker was told to stop, once it has been.
+    stop: StopRx,
     /// The seeker that answered last, to log when the worker follows the
     /// run to another.
     answered: Option<usize>,
+}
+
+/// When the worker was told to stop: `None` until it is.
+type StopRx = tokio::sync::watch::Receiver<Option<Instant>>;
+
+/// What a call does when the worker is told to stop while it waits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum OnStop {
+    /// Give up at once: a registration is not worth waiting for.
+    Abandon,
+    /// Keep trying for the stop grace: the call returns finished work.
+    Finish,
+}
+
+/// Completes once the worker is told to stop, and for `Finish` once the
+/// grace has passed after both the stop and `since` (when the call began):
+/// a call made after the stop (the last results, evaluated after it) gets
+/// its whole grace; never if the stop can no longer come.
+async fn stop_cutoff(mut stop: StopRx, on_stop: OnStop, grace: Duration, since: Instant) {
+    let Ok(at) = stop.wait_for(Option::is_some).await.map(|t| *t) else {
+        return std::future::pending().await;
+    };
+    if on_stop == OnStop::Finish
+        && let Some(at) = at
+    {
+        tokio::time::sleep_until((at.max(since) + grace).into()).await;
+    }
+}
+
+/// A duration for a person: `1.6 s`, `9 min 52 s`.
+fn duration_text(d: Duration) -> String {
+    let s = d.as_secs();
+    if s < 60 {
+        format!("{:.1} s", d.as_secs_f64())
+    } else {
+        format!("{} min {} s", s / 60, s % 60)
+    }
 }
 
 /// A client for the seeker at `url`.
@@ -430,7 +492,7 @@ fn client_for(url: &str, opts: &WorkerOptions) -> Result<Client, WorkerError> {
 }
 
 impl Session {
-    async fn connect(opts: &WorkerOptions) -> Result<Self, WorkerError> {
+    async fn connect(opts: &WorkerOptions, stop: StopRx) -> Result<Self, WorkerError> {
         if opts.seeker_urls.is_empty() {
             return Err(WorkerError::BadUrl {
                 url: String::new(),
@@ -454,6 +516,8 @@ impl Session {
             run_spec: String::new(),
             ttl: Duration::from_secs(30),
             max_outage: opts.max_outage,
+            stop_grace: opts.stop_grace,
+            stop,
             answered: None,
         };
         session.register().await?;
@@ -483,11 +547,22 @@ impl Session {
     /// longer knows this worker (a new database). With several seekers, one
     /// that is unreachable or answers UNAVAILABLE is left for the next at
     /// once, and the backoff (to at most 1 s) comes after each round.
+    ///
+    /// Told to stop, a registration gives up at once
+    /// (`WorkerError::Stopped`), and any other call keeps trying only for
+    /// the stop grace.
     async fn call<T, F, Fut>(&mut self, what: &str, mut f: F) -> Result<T, WorkerError>
     where
         F: FnMut(Client, u64) -> Fut,
         Fut: Future<Output = Result<Response<T>, Status>>,
     {
+        // A registration holds nothing; a lease in flight may hand this
+        // worker jobs, which it then returns rather than leaving them
+        // leased until they expire.
+        let on_stop = match what {
+            "register" => OnStop::Abandon,
+            _ => OnStop::Finish,
+        };
         let started = Instant::now();
         let mut backoff = Duration::from_millis(100);
         let many = self.seekers.urls.len() > 1;
@@ -502,7 +577,12 @@ impl Session {
         loop {
             let (at, client) = self.seekers.current();
             let url = self.seekers.urls[at].clone();
-            let outcome = f(client, self.worker_id).await;
+            let outcome = tokio::select! {
+                outcome = f(client, self.worker_id) => outcome,
+                () = stop_cutoff(self.stop.clone(), on_stop, self.stop_grace, started) => {
+                    return Err(WorkerError::Stopped);
+                }
+            };
             // Any answer, even a refusal (a lease lost while away), means
             // the seeker is reachable again.
             if !matches!(&outcome, Err(s) if transient(s)) {
@@ -549,9 +629,23 @@ impl Session {
                             continue;
                         }
                     } else {
-                        tracing::warn!(%what, error = %s.message(), "seeker unreachable; retrying in {:?}", backoff);
+                        let left = self.max_outage.saturating_sub(started.elapsed());
+                        tracing::warn!(
+                            %what,
+                            seeker = %url,
+                            error = %s.message(),
+                            "the seeker at {url} does not answer; retrying in {}, giving up in {} (after {} without an answer)",
+                            duration_text(backoff),
+                            duration_text(left),
+                            duration_text(self.max_outage),
+                        );
                     }
-                    tokio::time::sleep(backoff).await;
+                    tokio::select! {
+                        () = tokio::time::sleep(backoff) => {}
+                        () = stop_cutoff(self.stop.clone(), on_stop, self.stop_grace, started) => {
+                            return Err(WorkerError::Stopped);
+                        }
+                    }
                     backoff = (backoff * 2).min(max_backoff);
                 }
                 Err(s) if s.code() == Code::Unauthenticated => {
@@ -605,12 +699,49 @@ pub async fn run_worker(
 /// Like [`run_worker`], with the evaluator made from the run's spec that the
 /// seeker hands out at registration: how a worker on another machine learns
 /// what to evaluate.
+///
+/// `shutdown` is watched in every state: registering or waiting for an
+/// absent seeker, the worker leaves at once; leasing or evaluating, it
+/// stops leasing, finishes the jobs in hand (about half a second of work
+/// with the adaptive lease) and returns them, trying for at most the stop
+/// grace where the seeker does not answer.
 pub async fn run_worker_for_spec(
     opts: WorkerOptions,
     make_evaluator: impl FnOnce(&str) -> Result<Arc<dyn Evaluate>, String>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<WorkerSummary, WorkerError> {
-    let mut session = Session::connect(&opts).await?;
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(None);
+    let work = work(opts, make_evaluator, stop_rx);
+    tokio::pin!(work);
+    tokio::pin!(shutdown);
+    let mut told = false;
+    loop {
+        tokio::select! {
+            outcome = &mut work => return outcome,
+            () = &mut shutdown, if !told => {
+                told = true;
+                stop_tx.send_replace(Some(Instant::now()));
+            }
+        }
+    }
+}
+
+/// The worker's life from registration to its last result, stopping when
+/// `stop` says so.
+async fn work(
+    opts: WorkerOptions,
+    make_evaluator: impl FnOnce(&str) -> Result<Arc<dyn Evaluate>, String>,
+    stop: StopRx,
+) -> Result<WorkerSummary, WorkerError> {
+    let mut session = match Session::connect(&opts, stop.clone()).await {
+        Ok(session) => session,
+        Err(WorkerError::Stopped) => {
+            tracing::info!("stopped before the seeker answered a registration");
+            return Ok(WorkerSummary::default());
+        }
+        Err(e) => return Err(e),
+    };
+    let mut stop_watch = stop;
     let evaluator = make_evaluator(&session.run_spec).map_err(WorkerError::Spec)?;
     let held: Held = Arc::new(Mutex::new(HashMap::new()));
     let lost: Arc<Mutex<HashSet<String>>> = Arc::new(Mutex::new(HashSet::new()));
@@ -631,7 +762,6 @@ pub async fn run_worker_for_spec(
     let mut mean_eval_s: Option<f64> = None;
     let threads = opts.threads.max(1);
     let mut batch = opts.lease_size.jobs(threads, None, session.ttl);
-    tokio::pin!(shutdown);
 
     let outcome: Result<(), WorkerError> = async {
         loop {
@@ -648,7 +778,15 @@ pub async fn run_worker_for_spec(
                         })
                         .await
                     })
-                    .await?;
+                    .await;
+                let reply = match reply {
+                    Ok(reply) => reply,
+                    Err(WorkerError::Stopped) => {
+                        draining = true;
+                        continue;
+                    }
+                    Err(e) => return Err(e),
+                };
                 let state = proto::RunState::try_from(reply.run_state)
                     .unwrap_or(proto::RunState::Unspecified);
                 if reply.jobs.is_empty() {
@@ -743,7 +881,7 @@ pub async fn run_worker_for_spec(
                     }
                 }
                 _ = tokio::time::sleep_until(wake.into()) => {}
-                _ = &mut shutdown, if !draining => {
+                _ = stop_watch.wait_for(Option::is_some), if !draining => {
                     tracing::info!(outstanding, "shutting down: finishing the jobs in hand");
                     draining = true;
                 }
@@ -752,13 +890,36 @@ pub async fn run_worker_for_spec(
             let due = oldest_unsent.is_some_and(|t| t.elapsed() >= opts.flush_interval);
             let flush_max = usize::try_from(batch.max(1)).unwrap_or(usize::MAX);
             if results.len() >= flush_max || due || outstanding == 0 || draining {
-                flush(&mut session, &mut results, &mut failures, &mut summary).await?;
+                match flush(&mut session, &mut results, &mut failures, &mut summary).await {
+                    Ok(()) => {}
+                    Err(WorkerError::Stopped) => {
+                        tracing::warn!(
+                            outstanding,
+                            "stopping: the seeker did not take the finished results within {}; \
+                             their jobs go back to the queue when their leases expire",
+                            duration_text(opts.stop_grace)
+                        );
+                        return Ok(());
+                    }
+                    Err(e) => return Err(e),
+                }
                 oldest_unsent = None;
             }
         }
     }
     .await;
     heartbeat.abort();
+    // Jobs still queued for the threads are not started: the worker is
+    // leaving (stopped or failed), and their leases expire back to the queue.
+    {
+        let mut l = lost.lock().unwrap_or_else(|e| e.into_inner());
+        l.extend(
+            held.lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .keys()
+                .cloned(),
+        );
+    }
     drop(pool);
     outcome.map(|()| summary)
 }
@@ -917,8 +1078,8 @@ mod tests {
         let ttl = Duration::from_secs(30);
         // Nothing measured yet: twice the threads, as a slow evaluator needs.
         assert_eq!(size.jobs(2, None, ttl), 4);
-        // 3 ms a job on 2 threads: one second of work is about 666 jobs.
-        assert_eq!(size.jobs(2, Some(0.003), ttl), 666);
+        // 3 ms a job on 2 threads: half a second of work is about 333 jobs.
+        assert_eq!(size.jobs(2, Some(0.003), ttl), 333);
         // A trivial evaluator is capped; a slow one keeps the floor.
         assert_eq!(size.jobs(2, Some(1e-7), ttl), 1000);
         assert_eq!(size.jobs(2, Some(30.0), ttl), 4);

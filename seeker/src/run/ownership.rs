@@ -12,7 +12,7 @@ use seeker_coordinator::CoordinatorConfig;
 use seeker_store::{Acquired, AnyStore, Fence, OwnerClaim, Ownership};
 
 use super::progress::announce;
-use super::{RunError, StartConfig};
+use super::{Ports, RunError, StartConfig};
 
 /// How many renewals the owner makes per lease: a renewal every 2.5 s of a
 /// 10 s lease, so that three can fail in a row before the lease lapses.
@@ -57,9 +57,10 @@ struct Standby {
     )>,
 }
 
-/// What a standby's viewer reads: the run's database and space, and the
-/// token the viewer asks for.
+/// What a standby serves: its gRPC options, and what its viewer reads (the
+/// run's database and space, and the token the viewer asks for).
 pub(super) struct StandbyView<'a> {
+    pub(super) options: &'a seeker_coordinator::ServeOptions,
     pub(super) db: &'a str,
     pub(super) space: &'a seeker_model::space::Space,
     pub(super) token: Option<String>,
@@ -72,19 +73,21 @@ impl Standby {
     /// the port is closed or could be taken by another process.
     async fn start(
         cfg: &StartConfig,
-        options: &seeker_coordinator::ServeOptions,
         owner_address: &str,
         view: &StandbyView<'_>,
+        ports: &mut Ports,
     ) -> Result<Self, RunError> {
         let listen_error = |error| RunError::Listen {
+            flag: "--listen",
             addr: cfg.listen,
             error,
         };
-        let socket = TcpListener::bind(cfg.listen)
-            .await
-            .map_err(listen_error)?
-            .into_std()
-            .map_err(listen_error)?;
+        let socket = match ports.grpc.take() {
+            Some(bound) => bound,
+            None => super::bind("--listen", cfg.listen).await?,
+        }
+        .into_std()
+        .map_err(listen_error)?;
         let serving = TcpListener::from_std(socket.try_clone().map_err(listen_error)?)
             .map_err(listen_error)?;
         let refusal = Arc::new(std::sync::RwLock::new(
@@ -93,12 +96,18 @@ impl Standby {
         let (stop, mut stop_rx) = tokio::sync::watch::channel(false);
         let owner = Arc::new(std::sync::RwLock::new(owner_address.to_string()));
         let viewer = match cfg.http {
-            Some(http) => Some(Self::serve_viewer(http, view, &owner, &stop).await?),
+            Some(http) => {
+                let bound = match ports.http.take() {
+                    Some(bound) => bound,
+                    None => super::bind("--http", http).await?,
+                };
+                Some(Self::serve_viewer(http, bound, view, &owner, &stop).await?)
+            }
             None => None,
         };
         let task = tokio::spawn(seeker_coordinator::standby::serve_standby(
             serving,
-            options.clone(),
+            view.options.clone(),
             CoordinatorConfig::default().idle_timeout,
             Arc::clone(&refusal),
             async move {
@@ -120,6 +129,7 @@ impl Standby {
     /// owner's viewer, as the gRPC one is.
     async fn serve_viewer(
         http: SocketAddr,
+        bound: TcpListener,
         view: &StandbyView<'_>,
         owner: &crate::standby_view::OwnerAddress,
         stop: &tokio::sync::watch::Sender<bool>,
@@ -130,12 +140,12 @@ impl Standby {
         ),
         RunError,
     > {
-        let http_error = |error| RunError::Listen { addr: http, error };
-        let socket = TcpListener::bind(http)
-            .await
-            .map_err(http_error)?
-            .into_std()
-            .map_err(http_error)?;
+        let http_error = |error| RunError::Listen {
+            flag: "--http",
+            addr: http,
+            error,
+        };
+        let socket = bound.into_std().map_err(http_error)?;
         let serving =
             TcpListener::from_std(socket.try_clone().map_err(http_error)?).map_err(http_error)?;
         // A store of its own: the standby's single SQLite connection may be
@@ -190,7 +200,11 @@ impl Standby {
                     socket
                         .set_nonblocking(true)
                         .and_then(|()| TcpListener::from_std(socket))
-                        .map_err(|error| RunError::Listen { addr: at, error })?,
+                        .map_err(|error| RunError::Listen {
+                            flag: "--http",
+                            addr: at,
+                            error,
+                        })?,
                 )
             }
             None => None,
@@ -199,7 +213,11 @@ impl Standby {
             .socket
             .set_nonblocking(true)
             .and_then(|()| TcpListener::from_std(self.socket))
-            .map_err(|error| RunError::Listen { addr, error })?;
+            .map_err(|error| RunError::Listen {
+                flag: "--listen",
+                addr,
+                error,
+            })?;
         Ok((grpc, viewer))
     }
 }
@@ -214,8 +232,8 @@ pub(super) async fn claim_run(
     store: &AnyStore,
     claim: &OwnerClaim,
     db: &str,
-    options: &seeker_coordinator::ServeOptions,
     view: &StandbyView<'_>,
+    ports: &mut Ports,
     shutdown: &mut (impl std::future::Future<Output = ()> + Unpin),
 ) -> Result<Claim, RunError> {
     let lease_ms = ms(cfg.owner_lease);
@@ -293,7 +311,9 @@ pub(super) async fn claim_run(
             });
         }
         match &standby {
-            None => standby = Some(Standby::start(cfg, options, &owner.claim.address, view).await?),
+            None => {
+                standby = Some(Standby::start(cfg, &owner.claim.address, view, ports).await?);
+            }
             Some(s) => {
                 *s.refusal.write().unwrap_or_else(|e| e.into_inner()) =
                     seeker_coordinator::standby::refusal_text(&owner.claim.address);

@@ -109,7 +109,7 @@ impl Reporter {
                     });
                 }
             }
-            Progress::Lines => eprintln!("seeker: {text}"),
+            Progress::Lines => crate::say!("seeker: {text}"),
             Progress::Log => tracing::info!(
                 settled,
                 total,
@@ -137,7 +137,7 @@ impl Reporter {
             // The bar leaves the cursor at the end of its line; what is
             // printed next starts on a line of its own.
             if !bar.is_hidden() {
-                eprintln!();
+                crate::say!();
             }
         }
     }
@@ -147,8 +147,8 @@ impl Reporter {
     /// too when the progress is off.
     pub(super) fn say(&self, text: &str) {
         match (self.style, &self.bar) {
-            (Progress::Line, Some(bar)) => bar.suspend(|| eprintln!("seeker: {text}")),
-            (Progress::Line | Progress::Lines, _) => eprintln!("seeker: {text}"),
+            (Progress::Line, Some(bar)) => bar.suspend(|| crate::say!("seeker: {text}")),
+            (Progress::Line | Progress::Lines, _) => crate::say!("seeker: {text}"),
             (Progress::Log | Progress::Off, _) => tracing::info!("{text}"),
         }
     }
@@ -184,7 +184,7 @@ fn duration_text(s: f64) -> String {
 /// Says `text` the way the start reports its progress.
 pub(super) fn announce(progress: Progress, text: &str) {
     match progress {
-        Progress::Line | Progress::Lines => eprintln!("seeker: {text}"),
+        Progress::Line | Progress::Lines => crate::say!("seeker: {text}"),
         Progress::Log => tracing::info!("{text}"),
         Progress::Off => {}
     }

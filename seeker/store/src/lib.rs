@@ -104,6 +104,10 @@ pub enum StoreError {
         /// Migrations this build has.
         expected: u64,
     },
+    /// The database server cannot be reached or has no such database: what
+    /// is wrong and what to do, in one line.
+    #[error("{0}")]
+    Unreachable(String),
 }
 
 /// Shorthand for store results.

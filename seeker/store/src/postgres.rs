@@ -7,7 +7,7 @@ use std::collections::HashSet;
 use std::str::FromStr;
 
 use sqlx::postgres::{PgConnectOptions, PgPoolOptions};
-use sqlx::{PgPool, Postgres, QueryBuilder, Row};
+use sqlx::{Connection, PgPool, Postgres, QueryBuilder, Row};
 
 use super::shared::verdict_state;
 use super::{
@@ -24,6 +24,34 @@ static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations/post
 /// Connections in the pool: enough for the gRPC handlers and the sweeper to
 /// overlap without starving the server of connections.
 const POOL_SIZE: u32 = 8;
+
+/// How long the first connection may take before the server is said not to
+/// answer: a server on the same network answers in milliseconds.
+const FIRST_CONNECT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// The first connection's failure, said with what to do where that is
+/// known: a missing database (SQLSTATE 3D000) gets the `createdb` that
+/// makes it, a refused connection the address that refused it.
+fn connect_error(options: &PgConnectOptions, e: sqlx::Error) -> StoreError {
+    let (host, port) = (options.get_host(), options.get_port());
+    if let sqlx::Error::Database(db) = &e
+        && db.code().as_deref() == Some("3D000")
+    {
+        let name = options.get_database().unwrap_or("");
+        return StoreError::Unreachable(format!(
+            "the PostgreSQL server at {host}:{port} has no database {name:?}; create it with \
+             `createdb -h {host} -p {port} -U {} {name}` or name another in the URL",
+            options.get_username()
+        ));
+    }
+    if let sqlx::Error::Io(io) = &e {
+        return StoreError::Unreachable(format!(
+            "cannot connect to the PostgreSQL server at {host}:{port}: {io}; is it running, \
+             and is that its address?"
+        ));
+    }
+    StoreError::Database(e)
+}
 
 /// The advisory lock under which one reader at a time folds the counts
 /// ledger (an arbitrary key, "SEEKCNT" in ASCII).
@@ -54,6 +82,28 @@ impl PostgresStore {
             "idle_in_transaction_session_timeout",
             super::owner::STALLED_TRANSACTION_TIMEOUT,
         )]);
+        // One connection first, within a bound: the pool would retry a
+        // server that is down for its whole 30 s acquire timeout and then
+        // say only that it timed out, where this says why at once.
+        match tokio::time::timeout(
+            FIRST_CONNECT_TIMEOUT,
+            sqlx::PgConnection::connect_with(&options),
+        )
+        .await
+        {
+            Ok(Ok(first)) => {
+                let _ = first.close().await;
+            }
+            Ok(Err(e)) => return Err(connect_error(&options, e)),
+            Err(_) => {
+                return Err(StoreError::Unreachable(format!(
+                    "the PostgreSQL server at {}:{} did not answer within {} s",
+                    options.get_host(),
+                    options.get_port(),
+                    FIRST_CONNECT_TIMEOUT.as_secs()
+                )));
+            }
+        }
         let pool = PgPoolOptions::new()
             .max_connections(POOL_SIZE)
             .connect_with(options)

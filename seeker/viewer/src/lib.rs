@@ -9,7 +9,7 @@
 //! script checks (`vendor_check.rs`), so nothing is fetched at run time.
 //!
 //! The data comes through the [`SurvivorSource`] trait: the run's job table
-//! (`seeker::source::StoreSource`) and a running seeker over gRPC
+//! (`seeker_viewer::source::StoreSource`) and a running seeker over gRPC
 //! (`seeker::source::SeekerSource`) implement it, and [`MemorySource`] is
 //! an in-memory implementation for tests and notebooks. [`serve`] runs the server until a shutdown future
 //! resolves; [`router`] gives the same routes to be merged into another server.
@@ -721,17 +721,16 @@ fn parse_query<T: serde::de::DeserializeOwned>(uri: &axum::http::Uri) -> Result<
     })
 }
 
+/// Every byte outside the URL-unreserved set (RFC 3986, section 2.3).
+const NOT_UNRESERVED: &percent_encoding::AsciiSet = &percent_encoding::NON_ALPHANUMERIC
+    .remove(b'-')
+    .remove(b'_')
+    .remove(b'.')
+    .remove(b'~');
+
 /// Percent-encodes every byte outside the URL-unreserved set.
 fn percent_encode(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    for b in s.bytes() {
-        if b.is_ascii_alphanumeric() || matches!(b, b'-' | b'_' | b'.' | b'~') {
-            out.push(b as char);
-        } else {
-            out.push_str(&format!("%{b:02X}"));
-        }
-    }
-    out
+    percent_encoding::utf8_percent_encode(s, NOT_UNRESERVED).to_string()
 }
 
 async fn index<S: SurvivorSource>(State(app): State<Arc<App<S>>>, req: Request) -> Response {

@@ -462,7 +462,7 @@ impl SurvivorSource for SeekerSource {
     }
 
     /// One `Survivors` call: the control service carries no version of the
-    /// set, and only the set itself cannot go stale (see [`ids_version`]).
+    /// set, and only the set itself cannot go stale (see `ids_version`).
     async fn version(&self) -> Result<u64, ViewerError> {
         let reply = self.client.survivors().await.map_err(unavailable)?;
         Ok(ids_version(reply.survivors.iter().map(|s| &s.job_id)))

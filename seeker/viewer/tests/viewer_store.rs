@@ -220,8 +220,9 @@ async fn a_page_polling_through_interleaved_writes_ends_current(store: AnyStore)
 }
 
 /// Six jobs: one feasible survivor, three rejected (by the gradability
-/// constraint, by both, by the acceleration constraint's metric missing),
-/// one failed for good, one still leased.
+/// constraint, by it and acceleration, by the acceleration constraint's
+/// metric missing and the off-road trace), one failed for good, one still
+/// leased.
 async fn the_funnel_counts_each_constraint(store: AnyStore) {
     let space = space();
     assert_eq!(
@@ -230,13 +231,18 @@ async fn the_funnel_counts_each_constraint(store: AnyStore) {
             .iter()
             .map(ToString::to_string)
             .collect::<Vec<_>>(),
-        ["grade60.can_move == 1", "accel.reached_30mph == 1"]
+        [
+            "grade60.can_move == 1",
+            "accel.reached_30mph == 1",
+            "on_road.distance_error_pct <= 2",
+            "off_road.distance_error_pct <= 2"
+        ]
     );
     seed(&store, &space, 6).await;
     let server = viewer(store.clone(), &space).await;
     let w = store.register_worker("w", 1, 0).await.expect("worker");
     let lease = store.lease(w, 6, 0, 60_000).await.expect("lease");
-    let result = |id: u64, grade: Option<f64>, accel: Option<f64>, verdict| {
+    let result = |id: u64, grade: Option<f64>, accel: Option<f64>, off_road_miss: f64, verdict| {
         let mut metrics = Metrics::new();
         if let Some(g) = grade {
             metrics.insert("grade60.can_move".into(), g);
@@ -244,6 +250,8 @@ async fn the_funnel_counts_each_constraint(store: AnyStore) {
         if let Some(a) = accel {
             metrics.insert("accel.reached_30mph".into(), a);
         }
+        metrics.insert("on_road.distance_error_pct".into(), 0.0);
+        metrics.insert("off_road.distance_error_pct".into(), off_road_miss);
         Completion {
             job_id: id,
             lease_id: lease.lease_id.clone(),
@@ -255,10 +263,11 @@ async fn the_funnel_counts_each_constraint(store: AnyStore) {
         .complete(
             w,
             &[
-                result(0, Some(1.0), Some(1.0), Verdict::Done),
-                result(1, Some(0.0), Some(1.0), Verdict::Rejected),
-                result(2, Some(0.0), Some(0.0), Verdict::Rejected),
-                result(3, Some(1.0), None, Verdict::Rejected),
+                result(0, Some(1.0), Some(1.0), 0.5, Verdict::Done),
+                result(1, Some(0.0), Some(1.0), 0.0, Verdict::Rejected),
+                result(2, Some(0.0), Some(0.0), 0.0, Verdict::Rejected),
+                // 3 % behind off-road as well.
+                result(3, Some(1.0), None, 3.0, Verdict::Rejected),
             ],
             1,
         )
@@ -289,6 +298,8 @@ async fn the_funnel_counts_each_constraint(store: AnyStore) {
             "constraints": [
                 {"constraint": "grade60.can_move == 1", "failed": 2},
                 {"constraint": "accel.reached_30mph == 1", "failed": 2},
+                {"constraint": "on_road.distance_error_pct <= 2", "failed": 0},
+                {"constraint": "off_road.distance_error_pct <= 2", "failed": 1},
             ],
             "dominated": 0,
             "front": 1,

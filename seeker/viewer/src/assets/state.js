@@ -90,7 +90,7 @@ export function unitText(unit) {
 
 // The unit suffixes metric names carry (`fuel_gal`, `top_speed_mph`), which
 // the label states as its unit instead.
-const NAME_UNITS = ['_gal_per_h', '_pct', '_gal', '_mph', '_kg', '_kwh', '_mi', '_kw', '_hp', '_nm', '_ohm', '_s', '_m'];
+const NAME_UNITS = ['_gal_per_100mi', '_gal_per_h', '_pct', '_gal', '_mph', '_kg', '_kwh', '_mi', '_kw', '_hp', '_nm', '_ohm', '_s', '_m'];
 
 function sentence(text) {
   return text ? text.charAt(0).toUpperCase() + text.slice(1) : text;
