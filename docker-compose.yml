@@ -11,7 +11,7 @@
 # can be changed with SEEKER_TOKEN_FILE); nothing secret is written here.
 # Validate this file with `docker-compose -f docker-compose.yml config -q`.
 #
-# TLS (off here; deploy/README.md says how to make the files): add compose
+# TLS (off here; docs/operations.md says how to make the files): add compose
 # secrets for the PEM files beside seeker_token, e.g.
 #
 #     secrets:

@@ -1,6 +1,6 @@
 # The default Seeker deployment: the coordinator with its Service, the
 # workers and the database URL. The token Secret `seeker-token` is made
-# beforehand with kubectl (see deploy/README.md), so no token lives in the
+# beforehand with kubectl (see docs/operations.md), so no token lives in the
 # repository. Optional extras, applied by hand when wanted:
 #   postgres-trial.yaml  a one-replica PostgreSQL for trials
 #   worker-hpa.yaml      a Horizontal Pod Autoscaler for the workers
