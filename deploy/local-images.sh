@@ -3,7 +3,7 @@
 # Debian archive but no image registry, from binaries cargo already built:
 #
 #   seeker-local-base:HASH      a Debian bookworm root file system made with
-#                               debootstrap (tini, ca-certificates, libssl3
+#                               debootstrap (tini and ca-certificates
 #                               included) and turned into an image with
 #                               `docker import`
 #   seeker-local:HASH           deploy/Dockerfile's `runtime-prebuilt` target
@@ -73,7 +73,7 @@ step_done() { echo "local-images: done in $((SECONDS - step_started)) s" >&2; }
 # The packages the runtime stage would otherwise install with apt-get, so
 # that building on this base needs no network.
 suite=bookworm
-include=tini,ca-certificates,libssl3
+include=tini,ca-certificates
 base_hash=$(printf 'debootstrap --variant=minbase --include=%s %s %s\n' \
   "$include" "$suite" "$mirror" | short_hash)
 base_image=seeker-local-base:$base_hash

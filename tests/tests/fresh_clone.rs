@@ -16,24 +16,98 @@ fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// Repository-relative paths the text names under the folders a user is
-/// pointed to: `examples/…`, `data/…`, `deploy/…`.
+/// The folders a user is pointed to, whose paths the documents name as
+/// repository-relative words (`examples/fmtv.toml`, `sim-core/src/drive.rs`).
+const ROOTS: [&str; 11] = [
+    "examples/",
+    "data/",
+    "deploy/",
+    "docs/",
+    "sim-core/",
+    "seeker/",
+    "worker/",
+    "proto/",
+    "migrations/",
+    "bench/",
+    "tests/",
+];
+
+/// Repository-relative paths the text names under [`ROOTS`]: a word that
+/// starts with one of them, not `a/examples/x`, and is not a pattern
+/// (`*`, `<`, `{`) or a placeholder in capitals (`examples/OTHER.toml`).
 fn named_paths(text: &str) -> Vec<String> {
     let mut out = vec![];
     for word in text.split(|c: char| c.is_whitespace() || "`()[],;:\"'".contains(c)) {
-        for root in ["examples/", "data/", "deploy/"] {
-            if let Some(at) = word.find(root) {
-                // Only a word that starts the path there, not a/examples/x.
-                if at == 0 {
-                    let path = word.trim_end_matches(['.', '|']);
-                    if path.len() > root.len() && !path.contains(['*', '<', '{']) {
-                        out.push(path.to_string());
-                    }
-                }
-            }
+        let path = word.trim_end_matches(['.', '|']);
+        let Some(root) = ROOTS.iter().find(|r| path.starts_with(**r)) else {
+            continue;
+        };
+        let placeholder = path
+            .split(['/', '.'])
+            .any(|part| part.len() > 1 && part.chars().all(|c| c.is_ascii_uppercase() || c == '_'));
+        if path.len() > root.len() && !path.contains(['*', '<', '{', '#', '…']) && !placeholder {
+            out.push(path.to_string());
         }
     }
     out
+}
+
+/// GitHub's anchor of a heading: lower case, punctuation but `-` and `_`
+/// dropped, spaces as hyphens.
+fn anchor(heading: &str) -> String {
+    heading
+        .trim()
+        .to_lowercase()
+        .chars()
+        .filter(|c| c.is_alphanumeric() || matches!(c, ' ' | '-' | '_'))
+        .map(|c| if c == ' ' { '-' } else { c })
+        .collect()
+}
+
+fn anchors(markdown: &str) -> Vec<String> {
+    markdown
+        .lines()
+        .filter_map(|l| l.strip_prefix('#'))
+        .map(|l| anchor(l.trim_start_matches('#')))
+        .collect()
+}
+
+/// The targets of the markdown links `[text](target)` that are not URLs.
+fn link_targets(markdown: &str) -> Vec<String> {
+    let mut out = vec![];
+    let mut rest = markdown;
+    while let Some(at) = rest.find("](") {
+        rest = &rest[at + 2..];
+        let Some(end) = rest.find(')') else { break };
+        let target = &rest[..end];
+        if !target.contains("://") && !target.starts_with("mailto:") {
+            out.push(target.to_string());
+        }
+    }
+    out
+}
+
+/// The documents a newcomer reads: the README, ARCHITECTURE.md, the
+/// CHANGELOG, everything in docs/ and deploy/README.md.
+fn documents(root: &Path) -> Vec<PathBuf> {
+    let mut docs: Vec<PathBuf> = [
+        "README.md",
+        "ARCHITECTURE.md",
+        "CHANGELOG.md",
+        "deploy/README.md",
+    ]
+    .iter()
+    .map(|p| root.join(p))
+    .collect();
+    let mut in_docs: Vec<PathBuf> = std::fs::read_dir(root.join("docs"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "md"))
+        .collect();
+    in_docs.sort();
+    docs.extend(in_docs);
+    docs
 }
 
 #[test]
@@ -45,10 +119,69 @@ fn every_file_the_readme_names_is_in_the_repository() {
         paths.iter().any(|p| p.starts_with("data/cycles/")),
         "the README should name a cycle in data/cycles: {paths:?}"
     );
-    let missing: Vec<&String> = paths.iter().filter(|p| !root.join(p).exists()).collect();
+    let docs = documents(&root);
+    assert!(docs.len() >= 8, "docs/ should hold the guides: {docs:?}");
+    // What a command makes and git ignores (`deploy/secrets/`) is named
+    // before it exists.
+    let generated: Vec<String> = read(&root.join(".gitignore"))
+        .lines()
+        .filter_map(|l| l.strip_prefix('/'))
+        .map(str::to_string)
+        .collect();
+    let mut missing = vec![];
+    for doc in &docs {
+        let text = read(doc);
+        for p in named_paths(&text) {
+            if !root.join(&p).exists() && !generated.iter().any(|g| p.starts_with(g.as_str())) {
+                missing.push(format!("{}: {p}", doc.display()));
+            }
+        }
+    }
     assert!(
         missing.is_empty(),
-        "the README names files the repository lacks: {missing:?}"
+        "the documents name files the repository lacks:\n{}",
+        missing.join("\n")
+    );
+}
+
+#[test]
+fn every_link_of_the_documents_leads_somewhere() {
+    let root = repo_root();
+    let mut broken = vec![];
+    for doc in documents(&root) {
+        let text = read(&doc);
+        let dir = doc.parent().unwrap();
+        for target in link_targets(&text) {
+            let (file, fragment) = match target.split_once('#') {
+                Some((f, a)) => (f, Some(a)),
+                None => (target.as_str(), None),
+            };
+            let path = if file.is_empty() {
+                doc.clone()
+            } else {
+                dir.join(file)
+            };
+            if !path.exists() {
+                broken.push(format!("{}: {target} (no such file)", doc.display()));
+                continue;
+            }
+            if let Some(fragment) = fragment
+                && !anchors(&read(&path)).iter().any(|a| a == fragment)
+            {
+                broken.push(format!("{}: {target} (no such heading)", doc.display()));
+            }
+        }
+    }
+    assert!(broken.is_empty(), "broken links:\n{}", broken.join("\n"));
+}
+
+#[test]
+fn the_readme_is_a_front_door() {
+    let readme = read(&repo_root().join("README.md"));
+    let lines = readme.lines().count();
+    assert!(
+        lines <= 200,
+        "the README has {lines} lines: guides belong in docs/, history in CHANGELOG.md"
     );
 }
 
