@@ -101,6 +101,15 @@ enum ControllerArg {
     Dp,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum EvaluatorArg {
+    /// The simulator.
+    #[value(name = "sim-core")]
+    SimCore,
+    /// Every metric invented from a hash of the design, without simulating.
+    Bench,
+}
+
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum TestArg {
     /// Full power from rest: top speed, 0-30 and 0-50 mph, distance in 10 s.
@@ -310,6 +319,12 @@ struct StartArgs {
     /// Serve a non-loopback --listen or --http without a token.
     #[arg(long)]
     insecure_no_token: bool,
+    /// What evaluates the candidates: `sim-core`, the simulator, or
+    /// `bench`, which invents every metric without simulating (for
+    /// benchmarks of the seeker itself). A run admits only workers of its
+    /// own evaluator: `worker --bench-eval` joins only a bench run.
+    #[arg(long, value_enum, default_value_t = EvaluatorArg::SimCore)]
+    evaluator: EvaluatorArg,
     /// No progress line.
     #[arg(long)]
     quiet: bool,
@@ -591,6 +606,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 token_file: a.token_file,
                 tls,
                 insecure_no_token: a.insecure_no_token,
+                bench_eval: a.evaluator == EvaluatorArg::Bench,
                 progress,
                 lease_ttl,
                 standby: a.standby,

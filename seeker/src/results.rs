@@ -162,6 +162,8 @@ pub async fn status(
             enumeration_complete: info.enumeration_complete,
             candidates: 0,
             search: None,
+            // Kept by the seeker that refused them, not in the database.
+            refused_workers: Vec::new(),
         },
         false,
     ))

@@ -32,11 +32,11 @@ use tokio::net::TcpListener;
 
 use seeker_client::worker::{WorkerError, WorkerOptions, WorkerSummary, run_worker};
 use seeker_coordinator::{Coordinator, CoordinatorConfig, SeekerError};
-use seeker_model::evaluate::{Evaluator, SetupError};
+use seeker_model::evaluate::SetupError;
 use seeker_model::job::{Design, Evaluate};
 use seeker_model::space::{Space, SpaceError};
 use seeker_model::spec::{
-    RunSpec, SpaceEval, SpecError, default_db, legacy_digest, result_metric_names,
+    RunSpec, SpaceBenchEval, SpaceEval, SpecError, default_db, legacy_digest, result_metric_names,
 };
 use seeker_store::{AnyStore, OwnerClaim, Ownership, RunInfo, RunMeta, Store, StoreError};
 
@@ -169,6 +169,11 @@ pub struct StartConfig {
     pub tls: Option<seeker_proto::transport::ServerTls>,
     /// Serve a non-loopback address without a token all the same.
     pub insecure_no_token: bool,
+    /// Evaluate with the bench evaluator (every metric invented, for
+    /// benchmarks of the seeker's machinery), in the local workers and on
+    /// every remote one: the run then admits only `worker --bench-eval`,
+    /// and a real run never admits it.
+    pub bench_eval: bool,
     /// How progress is reported.
     pub progress: Progress,
     /// How long a lease lasts without a heartbeat before its jobs go back to
@@ -446,7 +451,7 @@ pub async fn start(
 /// What the checks of a start make ready before the job table is opened.
 struct Prepared {
     space: Space,
-    evaluator: Evaluator,
+    evaluator: Arc<dyn Evaluate>,
     meta: RunMeta,
     token: Option<String>,
     serve_options: seeker_coordinator::ServeOptions,
@@ -483,7 +488,12 @@ fn prepare(cfg: &StartConfig) -> Result<Prepared, RunError> {
     // anything is read or written.
     let token = seeker_proto::token::load_token(cfg.token_file.as_deref())?;
     check_exposure(cfg, token.is_some())?;
-    let (spec, space, evaluator) = RunSpec::prepare(&cfg.space)?;
+    let (spec, space, simulator) = RunSpec::prepare(&cfg.space)?;
+    let evaluator: Arc<dyn Evaluate> = if cfg.bench_eval {
+        Arc::new(SpaceBenchEval::new(&space))
+    } else {
+        Arc::new(SpaceEval(simulator))
+    };
     let guided = match &space.search {
         seeker_model::space::SearchSettings::Guided(c) => Some(c.clone()),
         seeker_model::space::SearchSettings::Grid => None,
@@ -579,6 +589,16 @@ async fn init_run(store: &AnyStore, meta: &RunMeta, db: &str) -> Result<RunInfo,
     }
 }
 
+/// The evaluator the run admits: this build's simulator, or its bench
+/// evaluator for a run started with `--evaluator bench`.
+fn run_identity(cfg: &StartConfig) -> seeker_model::job::Identity {
+    if cfg.bench_eval {
+        seeker_model::job::bench_identity()
+    } else {
+        seeker_model::job::simulator_identity()
+    }
+}
+
 /// The coordinator of the run: the space's verdict and its archive rebuilt
 /// from the stored results, over a job table that holds the whole space
 /// unless `enumerate_later`.
@@ -607,6 +627,7 @@ async fn coordinator(
     };
     let core = Coordinator::new(store.clone(), config)
         .await?
+        .with_evaluator(run_identity(cfg))
         .with_admit(SpaceAdmit(space.constraints.clone()))
         .with_archive(archive);
     core.set_candidates(planned);
@@ -822,13 +843,12 @@ impl Running {
     fn start_local_workers(
         &mut self,
         cfg: &StartConfig,
-        evaluator: Evaluator,
+        eval: Arc<dyn Evaluate>,
         token: Option<String>,
     ) {
         if cfg.local_workers == 0 {
             return;
         }
-        let eval: Arc<dyn Evaluate> = Arc::new(SpaceEval(evaluator));
         let mut opts = WorkerOptions::new(format!("http://{}", self.addr), cfg.local_workers);
         opts.token = token;
         opts.name = "local".into();

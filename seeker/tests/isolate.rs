@@ -31,6 +31,10 @@ const METRICS: [&str; 2] = ["fuel_l_per_100km", "range_km"];
 struct SpaceEval;
 
 impl Evaluate for SpaceEval {
+    fn identity(&self) -> seeker_model::job::Identity {
+        seeker_model::job::bench_identity()
+    }
+
     fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
         let x = match job.design.get("x") {
             Some(DesignValue::Number(x)) => *x,
@@ -207,6 +211,10 @@ async fn a_worker_of_another_space_is_quarantined_and_a_good_one_finishes_the_ru
 struct OddResultOnThree;
 
 impl Evaluate for OddResultOnThree {
+    fn identity(&self) -> seeker_model::job::Identity {
+        seeker_model::job::bench_identity()
+    }
+
     fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
         let mut m = SpaceEval.evaluate(job)?;
         if job.job_id == 3 {
@@ -263,8 +271,8 @@ async fn a_failure_counts_against_a_job_only_when_another_worker_fails_it() {
     let core = Coordinator::new(prepare(1).await, config())
         .await
         .expect("coordinator");
-    let (a, _, _) = core.register("a", 1).await.expect("register");
-    let (b, _, _) = core.register("b", 1).await.expect("register");
+    let (a, _, _) = core.register("a", 1, None).await.expect("register");
+    let (b, _, _) = core.register("b", 1, None).await.expect("register");
     // Worker a fails the job five times: one attempt is charged, the job
     // stays in the queue for another worker.
     for _ in 0..5 {
@@ -345,7 +353,7 @@ async fn retry_failed_requeues_the_failed_jobs_of_a_run_on_its_database() {
     let core = Coordinator::new(store.clone(), config())
         .await
         .expect("coordinator");
-    let (w, _, _) = core.register("only", 1).await.expect("register");
+    let (w, _, _) = core.register("only", 1, None).await.expect("register");
     // The one worker fails job 0 three times: failed for good.
     for _ in 0..2 {
         assert!(!lease_and_fail(&core, w).await);

@@ -453,6 +453,7 @@ fn a_stop_that_comes_as_the_last_jobs_settle_ends_the_run_finished() {
         token_file: None,
         tls: None,
         insecure_no_token: false,
+        bench_eval: false,
         progress: Progress::Off,
         lease_ttl: Duration::from_secs(30),
         standby: false,

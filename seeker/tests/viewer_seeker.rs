@@ -173,6 +173,7 @@ async fn complete(seeker: &Seeker, n: u32) -> Vec<u64> {
         .register(proto::RegisterRequest {
             name: "test".into(),
             threads: 1,
+            evaluator: None,
         })
         .await
         .expect("register")

@@ -204,6 +204,7 @@ fn main() {
         .args(["--db", &db_url])
         .args(["--listen", &format!("127.0.0.1:{port}")])
         .args(["--http", "127.0.0.1:0", "--local-workers", "0"])
+        .args(["--evaluator", if bench_eval { "bench" } else { "sim-core" }])
         .stdout(stdout)
         .spawn()
         .expect("start the seeker");

@@ -11,6 +11,7 @@ use clap::Parser;
 use seeker_client::logging::LogFormat;
 use seeker_client::shutdown::stop_signal;
 use seeker_client::worker::{LeaseSize, WorkerOptions, run_worker_for_spec};
+use seeker_model::job::{bench_identity, simulator_identity};
 use seeker_model::spec::{bench_evaluator_from_spec, evaluator_from_spec};
 use seeker_proto::token::load_token;
 use seeker_proto::transport::ClientTls;
@@ -79,6 +80,7 @@ struct Cli {
     max_outage: f64,
     /// Benchmark mode: evaluate with a trivially cheap function of the design
     /// instead of the simulator, to measure the coordinator's throughput.
+    /// Only a run started with `seeker start --evaluator bench` admits it.
     #[arg(long)]
     bench_eval: bool,
     /// Log lines as `text`, or `json` (one object per line) for a log collector.
@@ -163,11 +165,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if cli.bench_eval {
                 // BenchEval for a run without a space, every declared
                 // metric of a space's run otherwise.
-                run_worker_for_spec(opts, bench_evaluator_from_spec, stop).await
+                // It declares itself a bench worker, which only a run
+                // started with `--evaluator bench` admits.
+                run_worker_for_spec(opts, bench_identity(), bench_evaluator_from_spec, stop).await
             } else {
                 // The run's spec, handed out at registration, carries the
                 // space and every file it names.
-                run_worker_for_spec(opts, evaluator_from_spec, stop).await
+                run_worker_for_spec(opts, simulator_identity(), evaluator_from_spec, stop).await
             }
         })
         .with_context(|| format!("worker for {} stopped", seekers.join(", ")))?;

@@ -47,6 +47,9 @@ fn a_worker_of_the_wrong_metrics_is_quarantined_and_a_good_one_finishes_the_run(
     let mut seeker = Reaped(
         Command::new(seeker_bin())
             .args(["start", "--space", space.to_str().unwrap(), "--quiet"])
+            // A bench run, so that both workers are admitted and the bad
+            // one is told apart by its results alone.
+            .args(["--evaluator", "bench"])
             .args(["--listen", &format!("127.0.0.1:{port}")])
             .args(["--http", "127.0.0.1:0", "--local-workers", "0"])
             .stdout(Stdio::null())
@@ -157,4 +160,60 @@ fn a_worker_of_the_wrong_metrics_is_quarantined_and_a_good_one_finishes_the_run(
         charged, 0,
         "attempts were charged for the bad worker's jobs"
     );
+}
+
+/// Issue #27's bench worker at a real run, as processes: `worker
+/// --bench-eval` beside a `seeker start` of the FMTV space is refused at
+/// registration with what to do, writes nothing, and `status` lists it;
+/// the run's own workers are untouched.
+#[test]
+fn a_bench_worker_is_refused_by_a_real_run_and_listed_in_status() {
+    let base = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("refuse-bench-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let space = copy_fmtv_space(&base);
+    let port = free_port();
+    let url = format!("http://127.0.0.1:{port}");
+    let mut seeker = Reaped(
+        Command::new(seeker_bin())
+            .args(["start", "--space", space.to_str().unwrap(), "--quiet"])
+            .args(["--listen", &format!("127.0.0.1:{port}")])
+            .args(["--http", "127.0.0.1:0", "--local-workers", "0"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let bench = Command::new(WORKER)
+        .args(["--seeker", &url, "--bench-eval", "--threads", "1"])
+        .args(["--max-outage", "60"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&bench.stderr);
+    assert!(!bench.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("the seeker refused this worker") && stderr.contains("--evaluator bench"),
+        "{stderr}"
+    );
+    let out = Command::new(seeker_bin())
+        .args(["status", "--seeker", &url])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("workers: 0\n"), "{text}");
+    assert!(
+        text.contains("refused at registration (another evaluator than the run's): 1 time\n"),
+        "{text}"
+    );
+    // Nothing was computed: every candidate still waits for a real worker.
+    assert!(text.contains(" 0 done,"), "{text}");
+    let _ = Command::new("kill")
+        .args(["-TERM", &seeker.id().to_string()])
+        .status();
+    wait(&mut seeker, Duration::from_secs(60));
 }

@@ -378,6 +378,25 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64, live: bool) -> Stri
             let _ = writeln!(out, "    quarantined: {}", w.quarantine_reason);
         }
     }
+    if !s.refused_workers.is_empty() {
+        let times: u64 = s.refused_workers.iter().map(|r| r.times).sum();
+        let _ = writeln!(
+            out,
+            "refused at registration (another evaluator than the run's): {times} time{}",
+            if times == 1 { "" } else { "s" }
+        );
+        for r in &s.refused_workers {
+            let ago_s = (now_ms - r.last_ms).max(0) as f64 / 1000.0;
+            let _ = writeln!(
+                out,
+                "  {} ({} time{}, last {ago_s:.1} s ago): {}",
+                r.name,
+                r.times,
+                if r.times == 1 { "" } else { "s" },
+                r.reason
+            );
+        }
+    }
     out
 }
 
@@ -408,6 +427,12 @@ pub fn status_json(s: &proto::StatusResponse) -> String {
             "threads": w.threads,
             "last_heartbeat_ms": w.last_heartbeat_ms,
             "quarantine_reason": (!w.quarantine_reason.is_empty()).then_some(&w.quarantine_reason),
+        })).collect::<Vec<_>>(),
+        "refused_workers": s.refused_workers.iter().map(|r| serde_json::json!({
+            "name": r.name,
+            "reason": r.reason,
+            "times": r.times,
+            "last_ms": r.last_ms,
         })).collect::<Vec<_>>(),
     })
     .to_string()
@@ -455,8 +480,20 @@ mod tests {
             enumeration_complete: true,
             candidates: 20,
             search: None,
+            refused_workers: vec![proto::RefusedWorker {
+                name: "node-b".into(),
+                reason: "the worker evaluates with \"bench\", this run with \"sim-core\"".into(),
+                times: 3,
+                last_ms: 9_000,
+            }],
         };
         let text = render_status(&s, 10_000, true);
+        assert!(
+            text.contains("refused at registration (another evaluator than the run's): 3 times\n  node-b (3 times, last 1.0 s ago): the worker evaluates with \"bench\""),
+            "{text}"
+        );
+        let json: serde_json::Value = serde_json::from_str(&status_json(&s)).unwrap();
+        assert_eq!(json["refused_workers"][0]["times"], 3);
         // 10 + 1 + 2 = 13 settled of 5 + 2 + 10 + 1 + 2 = 20; heartbeat 1.5 s ago.
         assert!(text.contains("run: running\n"), "{text}");
         assert!(text.contains("jobs: 13 / 20 settled"), "{text}");

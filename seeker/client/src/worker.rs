@@ -236,6 +236,10 @@ pub enum WorkerError {
         /// The status, code and message.
         status: String,
     },
+    /// The run evaluates with another evaluator than this worker's (a
+    /// bench worker at a real run, or a build of other model code).
+    #[error("the seeker refused this worker: {0}")]
+    OtherEvaluator(String),
     /// The seeker quarantined this worker: its results do not fit the run
     /// (the wrong evaluator or space), so it gets no more jobs.
     #[error("the seeker quarantined this worker: {0}")]
@@ -412,6 +416,8 @@ struct Session {
     run_spec: String,
     name: String,
     threads: u32,
+    /// What the worker declares it evaluates with at every registration.
+    identity: seeker_model::job::Identity,
     worker_id: u64,
     ttl: Duration,
     max_outage: Duration,
@@ -492,7 +498,11 @@ fn client_for(url: &str, opts: &WorkerOptions) -> Result<Client, WorkerError> {
 }
 
 impl Session {
-    async fn connect(opts: &WorkerOptions, stop: StopRx) -> Result<Self, WorkerError> {
+    async fn connect(
+        opts: &WorkerOptions,
+        identity: seeker_model::job::Identity,
+        stop: StopRx,
+    ) -> Result<Self, WorkerError> {
         if opts.seeker_urls.is_empty() {
             return Err(WorkerError::BadUrl {
                 url: String::new(),
@@ -512,6 +522,7 @@ impl Session {
             }),
             name: opts.name.clone(),
             threads: u32::try_from(opts.threads).unwrap_or(u32::MAX),
+            identity,
             worker_id: 0,
             run_spec: String::new(),
             ttl: Duration::from_secs(30),
@@ -528,6 +539,7 @@ impl Session {
         let req = proto::RegisterRequest {
             name: self.name.clone(),
             threads: self.threads,
+            evaluator: Some(self.identity.clone()),
         };
         let reply = self
             .call("register", |mut c, _| {
@@ -656,6 +668,11 @@ impl Session {
                 Err(s) if s.code() == Code::PermissionDenied => {
                     return Err(WorkerError::Quarantined(s.message().to_string()));
                 }
+                // A run refuses a worker that evaluates with another
+                // evaluator for as long as both run.
+                Err(s) if s.code() == Code::FailedPrecondition && what == "register" => {
+                    return Err(WorkerError::OtherEvaluator(s.message().to_string()));
+                }
                 Err(s) if s.code() == Code::NotFound && what != "register" && !reregistered => {
                     reregistered = true;
                     Box::pin(self.register()).await?;
@@ -693,7 +710,8 @@ pub async fn run_worker(
     evaluator: Arc<dyn Evaluate>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<WorkerSummary, WorkerError> {
-    run_worker_for_spec(opts, move |_| Ok(evaluator), shutdown).await
+    let identity = evaluator.identity();
+    run_worker_for_spec(opts, identity, move |_| Ok(evaluator), shutdown).await
 }
 
 /// Like [`run_worker`], with the evaluator made from the run's spec that the
@@ -705,13 +723,17 @@ pub async fn run_worker(
 /// stops leasing, finishes the jobs in hand (about half a second of work
 /// with the adaptive lease) and returns them, trying for at most the stop
 /// grace where the seeker does not answer.
+///
+/// `identity` is what the worker declares at registration; the evaluator
+/// made from the spec must be that one.
 pub async fn run_worker_for_spec(
     opts: WorkerOptions,
+    identity: seeker_model::job::Identity,
     make_evaluator: impl FnOnce(&str) -> Result<Arc<dyn Evaluate>, String>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<WorkerSummary, WorkerError> {
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(None);
-    let work = work(opts, make_evaluator, stop_rx);
+    let work = work(opts, identity, make_evaluator, stop_rx);
     tokio::pin!(work);
     tokio::pin!(shutdown);
     let mut told = false;
@@ -730,10 +752,11 @@ pub async fn run_worker_for_spec(
 /// `stop` says so.
 async fn work(
     opts: WorkerOptions,
+    identity: seeker_model::job::Identity,
     make_evaluator: impl FnOnce(&str) -> Result<Arc<dyn Evaluate>, String>,
     stop: StopRx,
 ) -> Result<WorkerSummary, WorkerError> {
-    let mut session = match Session::connect(&opts, stop.clone()).await {
+    let mut session = match Session::connect(&opts, identity.clone(), stop.clone()).await {
         Ok(session) => session,
         Err(WorkerError::Stopped) => {
             tracing::info!("stopped before the seeker answered a registration");
@@ -743,6 +766,15 @@ async fn work(
     };
     let mut stop_watch = stop;
     let evaluator = make_evaluator(&session.run_spec).map_err(WorkerError::Spec)?;
+    if evaluator.identity() != identity {
+        return Err(WorkerError::Spec(format!(
+            "the evaluator made from the run's spec is {} ({}), not the {} ({}) this worker registered as",
+            evaluator.identity().kind,
+            evaluator.identity().model,
+            identity.kind,
+            identity.model
+        )));
+    }
     let held: Held = Arc::new(Mutex::new(HashMap::new()));
     let lost: Arc<Mutex<HashSet<String>>> = Arc::new(Mutex::new(HashSet::new()));
     let (done_tx, mut done_rx) = tokio::sync::mpsc::unbounded_channel();
@@ -1118,6 +1150,10 @@ mod tests {
 
     struct Panics;
     impl Evaluate for Panics {
+        fn identity(&self) -> seeker_model::job::Identity {
+            seeker_model::job::bench_identity()
+        }
+
         fn evaluate(&self, _job: &JobSpec) -> Result<Metrics, String> {
             panic!("boom")
         }
@@ -1125,6 +1161,10 @@ mod tests {
 
     struct NotFinite;
     impl Evaluate for NotFinite {
+        fn identity(&self) -> seeker_model::job::Identity {
+            seeker_model::job::bench_identity()
+        }
+
         fn evaluate(&self, _job: &JobSpec) -> Result<Metrics, String> {
             Ok([("fuel_l".to_string(), f64::NAN)].into_iter().collect())
         }

@@ -29,6 +29,10 @@ pub enum SeekerError {
         /// Why.
         reason: String,
     },
+    /// The worker evaluates with another evaluator than the run's: the
+    /// message says what differs.
+    #[error("{0}")]
+    OtherEvaluator(String),
     /// The request conflicts with the run's state (e.g. resuming a cancelled run).
     #[error("{0}")]
     RunState(String),
@@ -82,6 +86,7 @@ fn status_of(err: SeekerError) -> Status {
         SeekerError::NotLeased(msg) => Status::new(Code::FailedPrecondition, msg),
         e @ SeekerError::UnknownWorker(_) => Status::new(Code::NotFound, e.to_string()),
         SeekerError::RunState(msg) => Status::new(Code::FailedPrecondition, msg),
+        SeekerError::OtherEvaluator(msg) => Status::new(Code::FailedPrecondition, msg),
         e @ SeekerError::Quarantined { .. } => Status::new(Code::PermissionDenied, e.to_string()),
         e @ SeekerError::NoRun => Status::new(Code::FailedPrecondition, e.to_string()),
         // An id past the database's range is the caller's mistake, not

@@ -50,6 +50,7 @@ mod expiry;
 mod idle;
 pub mod pages;
 mod quarantine;
+mod refused;
 pub mod server;
 mod services;
 pub mod standby;
@@ -260,6 +261,12 @@ pub struct Coordinator<S: Store> {
     /// A guided search's progress, for `Status`; none for a grid.
     search: Mutex<Option<seeker_model::search_progress::SharedProgress>>,
     known_workers: RwLock<HashSet<u64>>,
+    /// The evaluator the run admits, when the caller said
+    /// ([`Coordinator::with_evaluator`]); `None` admits any.
+    evaluator: Option<seeker_model::job::Identity>,
+    /// Registrations refused for their evaluator, by worker name and
+    /// reason, for `Status`.
+    refused: Mutex<refused::RefusedWorkers>,
     /// The quarantined workers and why, kept with the quarantine table,
     /// and the workers whose results have fitted the run's metrics.
     quarantined: quarantine::QuarantineCache,
@@ -325,6 +332,8 @@ impl<S: Store> Coordinator<S> {
             candidates: AtomicU64::new(0),
             search: Mutex::new(None),
             known_workers: RwLock::new(HashSet::new()),
+            evaluator: None,
+            refused: Mutex::new(refused::RefusedWorkers::default()),
             quarantined: quarantine::QuarantineCache::default(),
             admit: Box::new(AdmitAll),
             archive: None,
@@ -339,6 +348,15 @@ impl<S: Store> Coordinator<S> {
         };
         core.load_quarantine().await?;
         Ok(core)
+    }
+
+    /// Admits only workers that declare `evaluator` at registration: the
+    /// run's own (the simulator of this build, or the bench evaluator of a
+    /// run that asked for it). Without it any worker is admitted, which
+    /// only tests of the coordinator alone rely on.
+    pub fn with_evaluator(mut self, evaluator: seeker_model::job::Identity) -> Self {
+        self.evaluator = Some(evaluator);
+        self
     }
 
     /// Uses `admit` for the constraint verdict.
@@ -469,6 +487,7 @@ impl<S: Store> Coordinator<S> {
         &self,
         name: &str,
         threads: u32,
+        evaluator: Option<&seeker_model::job::Identity>,
     ) -> Result<(u64, u32, String), SeekerError> {
         if threads == 0 {
             return Err(SeekerError::InvalidArgument(
@@ -486,6 +505,14 @@ impl<S: Store> Coordinator<S> {
             name.trim()
         };
         let name: String = name.chars().take(MAX_WORKER_NAME_CHARS).collect();
+        // Before the worker is written: a refused worker holds no id.
+        if let Some(run) = &self.evaluator
+            && let Some(reason) = seeker_model::job::identity_difference(run, evaluator)
+        {
+            tracing::warn!(name = %name, %reason, "worker refused");
+            lock(&self.refused).record(&name, &reason, now_ms());
+            return Err(SeekerError::OtherEvaluator(reason));
+        }
         let id = self.store.register_worker(&name, threads, now_ms()).await?;
         self.known_workers
             .write()
@@ -887,6 +914,7 @@ impl<S: Store> Coordinator<S> {
             search: lock(&self.search)
                 .as_ref()
                 .map(|p| seeker_model::search_progress::status(&lock(p))),
+            refused_workers: lock(&self.refused).list(),
         })
     }
 

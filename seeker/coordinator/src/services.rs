@@ -34,7 +34,10 @@ impl<S: Store> WorkerService for WorkerSvc<S> {
         request: Request<proto::RegisterRequest>,
     ) -> Result<Response<proto::RegisterResponse>, Status> {
         let r = request.into_inner();
-        let (worker_id, lease_ttl_ms, run_spec) = self.core.register(&r.name, r.threads).await?;
+        let (worker_id, lease_ttl_ms, run_spec) = self
+            .core
+            .register(&r.name, r.threads, r.evaluator.as_ref())
+            .await?;
         Ok(Response::new(proto::RegisterResponse {
             worker_id,
             lease_ttl_ms,

@@ -17,7 +17,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use seeker_client::worker::{LeaseSize, WorkerOptions, run_worker};
+use seeker_client::worker::{LeaseSize, WorkerError, WorkerOptions, run_worker};
 use seeker_coordinator::{Archive, Coordinator, CoordinatorConfig, SurvivorChange, serve};
 use seeker_model::job::{Design, DesignValue, Evaluate, JobSpec, Metrics};
 use seeker_model::spec::{BENCH_METRICS, BenchEval};
@@ -140,6 +140,7 @@ async fn register(c: &mut WorkerServiceClient<Channel>) -> u64 {
     c.register(proto::RegisterRequest {
         name: "t".into(),
         threads: 1,
+        evaluator: None,
     })
     .await
     .expect("register")
@@ -177,6 +178,7 @@ async fn lease_and_complete_over_grpc() {
         .register(proto::RegisterRequest {
             name: "w".into(),
             threads: 2,
+            evaluator: None,
         })
         .await
         .expect("register")
@@ -282,6 +284,10 @@ struct FailsOnTwo {
 }
 
 impl Evaluate for FailsOnTwo {
+    fn identity(&self) -> seeker_model::job::Identity {
+        seeker_model::job::bench_identity()
+    }
+
     fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
         if job.design.get("x") == Some(&DesignValue::Number(2.0)) {
             self.attempts.fetch_add(1, Ordering::SeqCst);
@@ -367,6 +373,7 @@ async fn wrong_token_is_unauthenticated_and_changes_nothing() {
             .register(proto::RegisterRequest {
                 name: "intruder".into(),
                 threads: 1,
+                evaluator: None,
             })
             .await
             .expect_err("must be refused");
@@ -458,6 +465,7 @@ async fn malformed_and_wrong_lease_requests_get_clear_statuses_and_change_nothin
         .register(proto::RegisterRequest {
             name: "w".into(),
             threads: 0,
+            evaluator: None,
         })
         .await
         .expect_err("threads 0");
@@ -467,6 +475,7 @@ async fn malformed_and_wrong_lease_requests_get_clear_statuses_and_change_nothin
         .register(proto::RegisterRequest {
             name: "w".into(),
             threads: u32::MAX,
+            evaluator: None,
         })
         .await
         .expect_err("threads u32::MAX");
@@ -901,6 +910,10 @@ async fn worker_waits_for_an_absent_seeker_and_finishes_when_it_comes() {
 struct Slow;
 
 impl Evaluate for Slow {
+    fn identity(&self) -> seeker_model::job::Identity {
+        seeker_model::job::bench_identity()
+    }
+
     fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
         std::thread::sleep(Duration::from_millis(20));
         BenchEval.evaluate(job)
@@ -966,6 +979,7 @@ async fn status_client_fetches_and_renders_a_running_seeker() {
         .register(proto::RegisterRequest {
             name: "node-a".into(),
             threads: 3,
+            evaluator: None,
         })
         .await
         .expect("register")
@@ -1081,6 +1095,10 @@ async fn worker_rides_out_a_seeker_restart_on_the_same_database() {
 struct Slowish;
 
 impl Evaluate for Slowish {
+    fn identity(&self) -> seeker_model::job::Identity {
+        seeker_model::job::bench_identity()
+    }
+
     fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
         std::thread::sleep(Duration::from_millis(1));
         BenchEval.evaluate(job)
@@ -1091,6 +1109,10 @@ impl Evaluate for Slowish {
 struct ExtraMetricOnFive;
 
 impl Evaluate for ExtraMetricOnFive {
+    fn identity(&self) -> seeker_model::job::Identity {
+        seeker_model::job::bench_identity()
+    }
+
     fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
         let mut m = BenchEval.evaluate(job)?;
         if job.job_id == 5 {
@@ -1559,4 +1581,90 @@ async fn a_quiet_progress_stream_outlives_the_idle_timeout() {
     drop(stream);
     drop(ctl);
     h.stop().await;
+}
+
+/// A worker of another evaluator than the run's is refused before it holds
+/// an id (issue #27): a bench worker at a real run, a build of other model
+/// code, an older build that does not say; each refusal is in `Status`,
+/// and a worker of the run's own evaluator works on, through the client.
+#[tokio::test]
+async fn only_the_runs_own_evaluator_registers_and_each_refusal_is_in_status() {
+    use seeker_model::job::{Identity, bench_identity, simulator_identity};
+    let core = Coordinator::new(prepare(3).await, fast_config())
+        .await
+        .expect("coordinator")
+        .with_evaluator(bench_identity());
+    let h = start_with(core, None).await;
+    let mut c = h.worker_client().await;
+    let attempt = |name: &str, evaluator: Option<Identity>| proto::RegisterRequest {
+        name: name.into(),
+        threads: 1,
+        evaluator,
+    };
+    let other_build = Identity {
+        model: "seeker-model 0.1.0 with sim-core fnv1a64:0000000000000000".into(),
+        ..bench_identity()
+    };
+    let cases = [
+        ("old", None, "does not say what it evaluates with"),
+        (
+            "sim",
+            Some(simulator_identity()),
+            "this run admits only bench workers",
+        ),
+        ("other", Some(other_build), "fnv1a64:0000000000000000"),
+    ];
+    for (name, evaluator, says) in cases {
+        let e = c.register(attempt(name, evaluator)).await.unwrap_err();
+        assert_eq!(e.code(), Code::FailedPrecondition, "{name}: {e:?}");
+        assert!(e.message().contains(says), "{name}: {}", e.message());
+    }
+    // None of them was written as a worker.
+    let status = h
+        .control_client()
+        .await
+        .status(proto::StatusRequest {})
+        .await
+        .expect("status")
+        .into_inner();
+    assert!(status.workers.is_empty(), "{:?}", status.workers);
+    let mut refused: Vec<(&str, u64)> = status
+        .refused_workers
+        .iter()
+        .map(|r| (r.name.as_str(), r.times))
+        .collect();
+    refused.sort_unstable();
+    assert_eq!(refused, [("old", 1), ("other", 1), ("sim", 1)]);
+
+    // The real evaluator's worker client is refused for good, not retried.
+    let mut opts = WorkerOptions::new(h.url(), 1);
+    opts.max_outage = Duration::from_secs(5);
+    let err = run_worker(opts.clone(), Arc::new(RealNamed), std::future::pending())
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(&err, WorkerError::OtherEvaluator(m) if m.contains("--bench-eval")),
+        "{err}"
+    );
+    // The bench worker the run asked for settles every job.
+    let summary = run_worker(opts, Arc::new(BenchEval), std::future::pending())
+        .await
+        .expect("bench worker");
+    assert_eq!(summary.accepted, 3);
+    assert_eq!(h.counts().await.done, 3);
+    h.stop().await;
+}
+
+/// The benchmark evaluator under the simulator's name: what a worker of
+/// the real evaluator declares.
+struct RealNamed;
+
+impl Evaluate for RealNamed {
+    fn identity(&self) -> seeker_model::job::Identity {
+        seeker_model::job::simulator_identity()
+    }
+
+    fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
+        BenchEval.evaluate(job)
+    }
 }

@@ -30,6 +30,10 @@ use tonic::Code;
 struct FailsOnSeven;
 
 impl Evaluate for FailsOnSeven {
+    fn identity(&self) -> seeker_model::job::Identity {
+        seeker_model::job::bench_identity()
+    }
+
     fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
         if job.design.get("x") == Some(&DesignValue::Number(7.0)) {
             return Err("regenerative braking map out of range".into());
@@ -88,6 +92,7 @@ async fn a_run_on_postgres_survives_a_stalled_worker_and_a_failing_job() {
         .register(proto::RegisterRequest {
             name: "stalled".into(),
             threads: 1,
+            evaluator: None,
         })
         .await
         .expect("register")
@@ -217,6 +222,7 @@ async fn on_postgres_only_the_lease_holder_completes_and_big_ids_are_invalid() {
             .register(proto::RegisterRequest {
                 name: name.into(),
                 threads: 1,
+                evaluator: None,
             })
             .await
             .expect("register");

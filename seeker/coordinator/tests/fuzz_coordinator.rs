@@ -495,6 +495,7 @@ async fn send(
             let m = proto::RegisterRequest {
                 name: seen.text(name),
                 threads: *threads,
+                evaluator: None,
             };
             let reply = judge("register", auth, t(worker.register(request(m, auth))).await)?;
             if let Some(r) = reply {
@@ -801,6 +802,7 @@ fn typed_requests_get_a_clear_answer_and_leave_the_table_consistent() {
                     proto::RegisterRequest {
                         name: "seed".into(),
                         threads: 2,
+                        evaluator: None,
                     },
                     &Auth::Good,
                 ))
@@ -983,6 +985,7 @@ fn valid_message(path: &str) -> Vec<u8> {
         "Register" => proto::RegisterRequest {
             name: "raw".into(),
             threads: 1,
+            evaluator: None,
         }
         .encode_to_vec(),
         "Lease" => proto::LeaseRequest {
@@ -1221,6 +1224,7 @@ fn raw_frames_get_a_status_and_the_server_stays_up() {
                 proto::RegisterRequest {
                     name: "after".into(),
                     threads: 1,
+                    evaluator: None,
                 },
                 &Auth::Good,
             ))

@@ -78,6 +78,7 @@ async fn a_worker_that_trusts_the_ca_finishes_a_run_over_tls() {
         c.register(proto::RegisterRequest {
             name: "plain".into(),
             threads: 1,
+            evaluator: None,
         })
         .await?;
         Ok::<_, Box<dyn std::error::Error>>(())

@@ -46,6 +46,96 @@ pub struct JobSpec {
 pub trait Evaluate: Send + Sync + 'static {
     /// Evaluates `job`.
     fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String>;
+
+    /// What this evaluator is, as the worker declares it at registration:
+    /// [`simulator_identity`] or [`bench_identity`]. Required, so that no
+    /// evaluator passes for the simulator by default.
+    fn identity(&self) -> Identity;
+}
+
+/// What an evaluator is (its kind and model), in the wire form a worker
+/// declares at registration.
+pub use proto::Evaluator as Identity;
+
+/// The kind of the real evaluator: the simulator, `sim-core`.
+pub const SIMULATOR_KIND: &str = "sim-core";
+
+/// The kind of the benchmark evaluators, which invent their metrics.
+pub const BENCH_KIND: &str = "bench";
+
+/// The model a result of this build is computed by: seeker-model's version
+/// and the digest of its sources and sim-core's
+/// ([`crate::MODEL_DIGEST`]), so that a worker built from another checkout
+/// is told apart from one built from the seeker's.
+pub fn model_identity() -> String {
+    format!(
+        "seeker-model {} with sim-core {}",
+        env!("CARGO_PKG_VERSION"),
+        crate::MODEL_DIGEST
+    )
+}
+
+/// The identity of this build's simulator.
+pub fn simulator_identity() -> Identity {
+    Identity {
+        kind: SIMULATOR_KIND.to_string(),
+        model: model_identity(),
+    }
+}
+
+/// The identity of this build's benchmark evaluators.
+pub fn bench_identity() -> Identity {
+    Identity {
+        kind: BENCH_KIND.to_string(),
+        model: model_identity(),
+    }
+}
+
+/// The longest part of a worker's declared identity quoted back in a
+/// refusal, in characters: the field is the peer's to fill.
+const MAX_QUOTED_IDENTITY_CHARS: usize = 200;
+
+fn quoted(s: &str) -> String {
+    let cut: String = s.chars().take(MAX_QUOTED_IDENTITY_CHARS).collect();
+    if cut.len() < s.len() {
+        format!("{cut:?}...")
+    } else {
+        format!("{cut:?}")
+    }
+}
+
+/// How a worker's declared evaluator differs from the run's, or `None`
+/// when it is the run's own: the reason a registration is refused, in
+/// words an operator can act on.
+pub fn identity_difference(run: &Identity, worker: Option<&Identity>) -> Option<String> {
+    let Some(worker) = worker else {
+        return Some(format!(
+            "the worker does not say what it evaluates with (a build older than the seeker's); this run evaluates with {} ({}): build the worker from the seeker's version",
+            run.kind, run.model
+        ));
+    };
+    if worker.kind != run.kind {
+        let how = if run.kind == BENCH_KIND {
+            "this run admits only bench workers (`worker --bench-eval`)".to_string()
+        } else if worker.kind == BENCH_KIND {
+            "a bench worker (`worker --bench-eval`) invents its metrics and joins only a run started with `seeker start --evaluator bench`".to_string()
+        } else {
+            "the worker and the seeker must evaluate with the same evaluator".to_string()
+        };
+        return Some(format!(
+            "the worker evaluates with {}, this run with {}: {how}",
+            quoted(&worker.kind),
+            quoted(&run.kind)
+        ));
+    }
+    if worker.model != run.model {
+        return Some(format!(
+            "the worker's model is {}, this run's is {}: build the worker from the same version as the seeker that started the run",
+            quoted(&worker.model),
+            quoted(&run.model)
+        ));
+    }
+    None
 }
 
 /// Converts a design to its wire form.

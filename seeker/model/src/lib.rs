@@ -24,3 +24,8 @@ pub mod simulate;
 pub mod space;
 pub mod spec;
 pub mod units;
+
+/// The digest of the sources that compute a result, seeker-model's and
+/// sim-core's, taken by `build.rs`: two builds agree on it exactly when
+/// they compute results from the same code.
+pub const MODEL_DIGEST: &str = env!("SEEKER_MODEL_DIGEST");

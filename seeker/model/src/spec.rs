@@ -145,6 +145,10 @@ impl Evaluate for SpaceEval {
             .collect();
         self.0.evaluate(&design)
     }
+
+    fn identity(&self) -> crate::job::Identity {
+        crate::job::simulator_identity()
+    }
 }
 
 /// The evaluator a worker makes from the spec it received at registration.
@@ -207,6 +211,10 @@ impl Evaluate for SpaceBenchEval {
             })
             .collect())
     }
+
+    fn identity(&self) -> crate::job::Identity {
+        crate::job::bench_identity()
+    }
 }
 
 fn fnv1a(text: &str, seed: u64) -> u64 {
@@ -242,6 +250,10 @@ impl Evaluate for BenchEval {
         m.insert("bench_sum".to_string(), sum);
         m.insert("bench_len".to_string(), len as f64);
         Ok(m)
+    }
+
+    fn identity(&self) -> crate::job::Identity {
+        crate::job::bench_identity()
     }
 }
 
