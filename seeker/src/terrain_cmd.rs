@@ -69,11 +69,8 @@ pub enum TerrainCmdError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("cannot parse soil file {path}: {source}")]
-    ParseSoilFile {
-        path: PathBuf,
-        source: Box<toml::de::Error>,
-    },
+    #[error("cannot parse soil file {path}: {message}")]
+    ParseSoilFile { path: PathBuf, message: String },
     #[error("{0}")]
     Invalid(#[from] ParamError),
     #[error("give either --wheel-load-n with --diameter-m, or --track-load-n")]
@@ -121,9 +118,9 @@ pub fn read_soil_file(path: &Path) -> Result<Soil, TerrainCmdError> {
                 source,
             }
         })?;
-    let soil: Soil = toml::from_str(&text).map_err(|source| TerrainCmdError::ParseSoilFile {
+    let soil: Soil = toml::from_str(&text).map_err(|e| TerrainCmdError::ParseSoilFile {
         path: path.to_path_buf(),
-        source: Box::new(source),
+        message: seeker_model::parse::toml_message(&e),
     })?;
     soil.validate()?;
     Ok(soil)

@@ -37,8 +37,34 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(
 ) -> Result<T, InputError> {
     toml::from_str(text).map_err(|e| InputError::Parse {
         path: path.to_path_buf(),
-        message: e.to_string().trim_end().to_string(),
+        message: toml_message(&e),
     })
+}
+
+/// The longest line of a parse error quoted back, in characters: the toml
+/// crate quotes the offending line whole, and one line of a file can be
+/// megabytes long.
+pub const MAX_QUOTED_LINE_CHARS: usize = 160;
+
+/// The toml crate's message for `e` with each line cut to
+/// [`MAX_QUOTED_LINE_CHARS`]: the line and column it names still say where
+/// the fault is.
+pub fn toml_message(e: &toml::de::Error) -> String {
+    clip_lines(e.to_string().trim_end(), MAX_QUOTED_LINE_CHARS)
+}
+
+fn clip_lines(text: &str, max: usize) -> String {
+    text.lines()
+        .map(|line| match line.char_indices().nth(max) {
+            Some((cut, _)) => format!(
+                "{}... ({} more characters)",
+                &line[..cut],
+                line[cut..].chars().count()
+            ),
+            None => line.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 /// One data row of a small CSV file: its line number and trimmed fields.

@@ -391,6 +391,45 @@ constraints = ["grade60.can_move == 1"]
     }
 
     #[test]
+    fn a_value_listed_twice_is_refused_but_a_coupled_group_may_repeat_one() {
+        let (line, field, msg) = field_error(&FMTV.replace("[748, 844, 941]", "[748, 844, 748]"));
+        assert_eq!(
+            (line, field.as_str()),
+            (7, "variables.motor_peak_torque_nm")
+        );
+        assert!(msg.contains("lists 748 twice"), "{msg}");
+        let (_, field, msg) = field_error(&FMTV.replace("[7e-4, 1e-3]", "[7e-4, 0.0007]"));
+        assert_eq!(
+            field,
+            "branch.storage_type.ultracapacitor.cell_resistance_ohm"
+        );
+        assert!(msg.contains("lists 0.0007 twice"), "{msg}");
+        let (_, field, msg) =
+            field_error(&FMTV.replace("[\"ultracapacitor\", \"nimh\"]", "[\"nimh\", \"nimh\"]"));
+        assert_eq!(field, "variables.storage_type");
+        assert!(msg.contains("lists nimh twice"), "{msg}");
+        // Two engines with one generator size are two choices, not one twice.
+        let s = parse(&FMTV.replace("[265, 285, 305]", "[265, 265, 305]")).unwrap();
+        assert_eq!(s.size(), 405);
+    }
+
+    #[test]
+    fn a_syntax_error_on_a_huge_line_quotes_only_an_excerpt_of_it() {
+        // One line of 200 KB with a fault at its end.
+        let line = format!("axle_ratio = [{}1.0,, 2.0]", "9.0, ".repeat(40_000));
+        let text = FMTV.replace(
+            "axle_ratio = { start = 9.0, stop = 10.6, step = 0.4 }",
+            &line,
+        );
+        let Err(SpaceError::Syntax { message, .. }) = parse(&text) else {
+            panic!("expected a syntax error");
+        };
+        assert!(message.len() < 2_000, "{} bytes", message.len());
+        assert!(message.contains("line 6"), "{message}");
+        assert!(message.contains("more characters)"), "{message}");
+    }
+
+    #[test]
     fn exclusions_remove_their_candidates() {
         let text = FMTV.replace(
             "[[tests]]\nname = \"grade60\"",

@@ -22,7 +22,7 @@ use crate::design::{self, PowertrainKind, VARIABLES, Value};
 pub(super) fn parse(path: &Path, text: &str) -> Result<Space, SpaceError> {
     let file: SpaceFile = toml::from_str(text).map_err(|e| SpaceError::Syntax {
         path: path.to_path_buf(),
-        message: e.to_string().trim_end().to_string(),
+        message: crate::parse::toml_message(&e),
     })?;
     let p = Parser { path, text };
     let dir = path.parent().unwrap_or(Path::new("."));
@@ -205,6 +205,32 @@ impl Parser<'_> {
         Ok(vals)
     }
 
+    /// Refuses a value listed twice for one axis: every candidate with it
+    /// would be enumerated, evaluated and stored twice (`[250, 250]` made
+    /// 810 jobs of 405 designs). A coupled group may repeat a variable's
+    /// value, since its other variables tell the choices apart.
+    fn once_each(
+        &self,
+        vals: &[Value],
+        var: &'static str,
+        field: &str,
+        section: Option<&str>,
+    ) -> Result<(), SpaceError> {
+        for (i, v) in vals.iter().enumerate() {
+            if vals[..i].contains(v) {
+                return Err(self.error(
+                    section,
+                    var,
+                    field.to_string(),
+                    format!(
+                        "lists {v} twice; list each value once (every candidate with it would be evaluated twice)"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// `[variables]`: each an axis of its own, or the arms of a branch when
     /// `[branch.NAME]` splits on it.
     fn plain_variables(&self, file: &SpaceFile, layout: &mut Layout) -> Result<(), SpaceError> {
@@ -214,6 +240,7 @@ impl Parser<'_> {
             let var = self.known_var(name, field.clone(), section)?;
             layout.seen.insert(var, "variables".into());
             let vals = self.values(spec, var, &field, section)?;
+            self.once_each(&vals, var, &field, section)?;
             if file.branch.contains_key(name) {
                 layout.branch_values.insert(var, vals);
             } else {
@@ -369,6 +396,7 @@ impl Parser<'_> {
             let var = self.known_var(n, field.clone(), section)?;
             self.not_taken(common, var, &field, section)?;
             let vals = self.values(spec, var, &field, section)?;
+            self.once_each(&vals, var, &field, section)?;
             extra.push(Axis {
                 choices: vals.into_iter().map(|x| vec![(var, x)]).collect(),
             });
