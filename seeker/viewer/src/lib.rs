@@ -31,7 +31,8 @@
 //!   [`SurvivorSource::survivors`]). The response
 //!   carries `ETag: "V"`; a request with `If-None-Match: "V"` or `?since=V`
 //!   for the current version gets `304 Not Modified` with no body, so a page
-//!   or notebook can poll cheaply.
+//!   or notebook can poll cheaply. A client that accepts gzip or brotli gets
+//!   the body so compressed, tagged `"V-gzip"` or `"V-br"`.
 //! - `GET /api/survivors.csv` — the same survivors as CSV: a header
 //!   `id,<variables>,<metrics>` and one row per survivor; a non-finite metric
 //!   is an empty field.
@@ -568,8 +569,19 @@ pub fn router<S: SurvivorSource>(source: S, token: Option<String>) -> Router {
     }
     routes
         .route("/api/meta", get(api_meta::<S>))
-        .route("/api/survivors", get(api_survivors::<S>))
-        .route("/api/survivors.csv", get(api_survivors_csv::<S>))
+        // The survivors are the one big answer (23.5 MB of JSON for 20,000,
+        // 9.2 MB gzipped), compressed as the assets are, with the coding in
+        // the tag.
+        .route(
+            "/api/survivors",
+            get(api_survivors::<S>)
+                .layer(CompressionLayer::new())
+                .layer(middleware::from_fn(tag_coding)),
+        )
+        .route(
+            "/api/survivors.csv",
+            get(api_survivors_csv::<S>).layer(CompressionLayer::new()),
+        )
         .route("/api/funnel", get(api_funnel::<S>))
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
@@ -882,11 +894,9 @@ fn client_version(query: &SurvivorsQuery, headers: &HeaderMap) -> Option<u64> {
         return query.since;
     }
     let tag = headers.get(header::IF_NONE_MATCH)?.to_str().ok()?;
-    tag.trim()
-        .trim_start_matches("W/")
-        .trim_matches('"')
-        .parse()
-        .ok()
+    let inner = tag.trim().trim_start_matches("W/").trim_matches('"');
+    // `"V-gzip"` names the compressed body of version V.
+    inner.split('-').next()?.parse().ok()
 }
 
 fn not_modified(version: u64) -> Response {
@@ -941,7 +951,14 @@ async fn api_survivors<S: SurvivorSource>(
         metrics: meta.metrics.iter().map(|m| m.name.as_str()).collect(),
         survivors: &set.survivors,
     };
-    let mut resp = ([(header::CACHE_CONTROL, "no-cache")], axum::Json(body)).into_response();
+    let mut resp = (
+        [
+            (header::CACHE_CONTROL, "no-cache"),
+            (header::VARY, "accept-encoding"),
+        ],
+        axum::Json(body),
+    )
+        .into_response();
     if let Ok(v) = HeaderValue::from_str(&etag(set.version)) {
         resp.headers_mut().insert(header::ETAG, v);
     }

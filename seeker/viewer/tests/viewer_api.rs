@@ -423,3 +423,71 @@ fn memory_source_refuses_inconsistent_survivors() {
     assert!(src.is_empty());
     assert_eq!(src.current_version(), 0);
 }
+
+/// `/api/survivors` is compressed for a client that accepts it (the one big
+/// answer: 23.5 MB for 20,000 survivors), decodes to the plain body, and a
+/// poll with the compressed body's tag or `?since=` still gets a 304.
+#[tokio::test]
+async fn the_survivors_are_compressed_and_still_revalidate() {
+    use std::io::Read as _;
+    let server = start(source(2000), None).await;
+    let plain = get(server.addr, "/api/survivors").await;
+    assert_eq!(plain.status, 200);
+    assert_eq!(plain.header("content-encoding"), None);
+    let gz = request(
+        server.addr,
+        "GET",
+        "/api/survivors",
+        &[("accept-encoding", "gzip")],
+    )
+    .await;
+    assert_eq!(gz.status, 200);
+    assert_eq!(gz.header("content-encoding"), Some("gzip"));
+    assert!(
+        gz.bytes.len() * 3 < plain.bytes.len(),
+        "{} bytes gzip of {}",
+        gz.bytes.len(),
+        plain.bytes.len()
+    );
+    let mut decoded = Vec::new();
+    flate2::read::GzDecoder::new(gz.bytes.as_slice())
+        .read_to_end(&mut decoded)
+        .expect("gzip body");
+    assert!(
+        decoded == plain.bytes,
+        "the gzip body decodes to the plain one"
+    );
+    let tag = gz.header("etag").expect("etag").to_string();
+    let plain_tag = plain.header("etag").expect("etag").to_string();
+    assert_eq!(
+        tag,
+        format!("{}-gzip\"", plain_tag.trim_end_matches('"')),
+        "the compressed body has a tag of its own"
+    );
+    let again = request(
+        server.addr,
+        "GET",
+        "/api/survivors",
+        &[("accept-encoding", "gzip"), ("if-none-match", &tag)],
+    )
+    .await;
+    assert_eq!(again.status, 304);
+    assert!(again.bytes.is_empty());
+    let version = plain_tag.trim_matches('"');
+    let since = request(
+        server.addr,
+        "GET",
+        &format!("/api/survivors?since={version}"),
+        &[("accept-encoding", "gzip")],
+    )
+    .await;
+    assert_eq!(since.status, 304);
+    let csv = request(
+        server.addr,
+        "GET",
+        "/api/survivors.csv",
+        &[("accept-encoding", "gzip")],
+    )
+    .await;
+    assert_eq!(csv.header("content-encoding"), Some("gzip"));
+}

@@ -975,3 +975,96 @@ async fn parallel_coordinates_of_many_candidates_wait_to_be_opened() {
     .await;
     c.close().await.expect("close the browser");
 }
+
+/// The paper's Table 3 path: the preferred designs follow the active
+/// selection, and offer the intersection and the current candidates, so
+/// after narrowing to the intersection the designs left are one choice
+/// away; an export of nothing says so instead of saving a bare header.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_preferred_designs_follow_the_active_selection_and_offer_the_intersection() {
+    let src = source(300);
+    let server = start(src.clone(), None).await;
+    let _one = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("preferred");
+    let c = browser(&driver, &profile).await;
+    c.goto(&server.url("/")).await.expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+    let rows = "document.querySelectorAll('#preferred tbody tr').length";
+    let note = "return document.getElementById('preferred-note').textContent";
+    let choose = |v: &str| {
+        format!(
+            "const s = document.getElementById('preferred-selection'); s.value = '{v}';
+             s.dispatchEvent(new Event('change')); return s.value"
+        )
+    };
+
+    // Fuel 13..=17 by top speed 53..=57, then a second selection over
+    // 15..=19 by 55..=59: 25 designs each, 9 in both (see `survivor`).
+    let [a, b] = screen(&c, 0, [(12.5, 52.5), (17.5, 57.5)]).await;
+    drag(&c, &[a, mid(a, b), b]).await;
+    wait_for(&c, &format!("{rows} === 25"), 10).await;
+    js(
+        &c,
+        "window.seekerViewer.newSelection('second'); return null",
+    )
+    .await;
+    // Drawn from the corner outside the first box: a drag that starts
+    // inside the first box's outline moves that outline instead.
+    let [a, b] = screen(&c, 0, [(19.5, 59.5), (14.5, 54.5)]).await;
+    drag(&c, &[a, mid(a, b), b]).await;
+    // The table follows the active selection, not the one it showed first.
+    wait_for(&c, &format!("{rows} === 25"), 10).await;
+    let said = js(&c, note).await;
+    assert_eq!(
+        said, "25 designs in second (the active selection)",
+        "{said}"
+    );
+
+    assert_eq!(js(&c, &choose("intersection")).await, "intersection");
+    wait_for(&c, &format!("{rows} === 9"), 10).await;
+
+    // Narrowed to the intersection, the selections and the intersection
+    // are empty; exporting it says so, and the current candidates are the
+    // nine designs, in the CSV too.
+    js(
+        &c,
+        "window.seekerViewer.narrowToIntersection(); return null",
+    )
+    .await;
+    wait_for(&c, "window.seekerViewer.counts().candidates === 9", 20).await;
+    wait_for(&c, &format!("{rows} === 0"), 10).await;
+    c.find(fantoccini::Locator::Id("export-preferred"))
+        .await
+        .expect("export button")
+        .click()
+        .await
+        .expect("click export");
+    let said = js(&c, note).await;
+    assert!(
+        said.as_str()
+            .unwrap_or("")
+            .starts_with("nothing exported: the intersection of the selections holds no designs"),
+        "{said}"
+    );
+    assert_eq!(js(&c, &choose("candidates")).await, "candidates");
+    wait_for(&c, &format!("{rows} === 9"), 10).await;
+    let csv = js(&c, "return window.seekerViewer.preferredCsv()").await;
+    let (_, data) = parse_csv(csv.as_str().expect("csv"));
+    assert_eq!(data.len(), 9);
+    assert_eq!(
+        js(&c, "return window.seekerViewer.exportPreferred()").await,
+        true
+    );
+
+    // A new selection becomes the active one the picker names.
+    js(&c, &choose("active")).await;
+    js(&c, "window.seekerViewer.newSelection('third'); return null").await;
+    wait_for(
+        &c,
+        "document.getElementById('preferred-selection').options[0].textContent === 'the active selection (third)'",
+        10,
+    )
+    .await;
+    c.close().await.expect("close");
+}

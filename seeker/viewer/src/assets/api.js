@@ -10,7 +10,7 @@ import { undo, redo, goTo, narrowToSelection, narrowToIntersection, addConstrain
 import { renderTable, csv } from './table.js';
 import { layoutChanged } from './controls.js';
 import { setDragmode, resetAxes } from './modes.js';
-import { inspect, pin, unpin, shownIds, preferredCsv, preferredColumns, setPreferredColumns } from './inspector.js';
+import { inspect, pin, unpin, shownIds, preferredCsv, exportPreferred, preferredColumns, setPreferredColumns } from './inspector.js';
 
 export function installApi() {
   window.seekerViewer = {
@@ -37,6 +37,7 @@ export function installApi() {
     pin,
     unpin,
     preferredCsv,
+    exportPreferred,
     preferredColumns,
     setPreferredColumns,
     get timings() { return Object.assign({}, S.timings); },

@@ -1,13 +1,15 @@
 // The candidate inspector: every design variable and metric of a candidate
 // with its label and unit, for the one last clicked (a point in a scatter
 // plot or a row of the table) and for every pinned one, side by side; and
-// the "preferred designs" table of a selection's members with the columns
-// the user chooses (design variables first, like the paper's Table 3),
-// exported as CSV with a column saying which selections hold each row.
+// the "preferred designs" table with the columns the user chooses (design
+// variables first, like the paper's Table 3) of the active selection (which
+// it follows), a named one, the gold intersection or the current
+// candidates, exported as CSV with a column saying which selections hold
+// each row; an export of nothing says so instead of saving a bare header.
 
 import { S, value, columnGroups } from './state.js';
 import { $, el, fmt, escapeHtml } from './dom.js';
-import { members } from './selections.js';
+import { members, intersection } from './selections.js';
 
 // The rows the inspector shows: the design variables, the criteria, the
 // other metrics.
@@ -99,22 +101,33 @@ export function setPreferredColumns(names) {
   renderPreferred();
 }
 
-function preferredSelection() {
-  const j = Number($('preferred-selection').value);
-  return S.selections[Number.isInteger(j) && S.selections[j] ? j : S.active] || null;
+// What the table shows: `active` follows the active selection, a number
+// is that selection, `intersection` the candidates in every non-empty
+// selection (gold), `candidates` every current candidate.
+function preferredSource() {
+  const v = $('preferred-selection').value || 'active';
+  if (v === 'candidates') return { name: 'the current candidates', rows: S.candidates };
+  if (v === 'intersection') return { name: 'the intersection of the selections', rows: intersection() };
+  const j = v === 'active' ? S.active : Number(v);
+  const sel = Number.isInteger(j) ? S.selections[j] : null;
+  if (!sel) return { name: 'no selection', rows: [] };
+  return { name: sel.name + (v === 'active' ? ' (the active selection)' : ''), rows: members(sel) };
 }
 
 function preferredRows() {
-  const sel = preferredSelection();
-  return sel ? members(sel) : [];
+  return preferredSource().rows;
 }
 
 export function renderPreferred() {
   const picker = $('preferred-selection');
-  const was = picker.value;
+  const was = picker.value || 'active';
   picker.innerHTML = '';
+  const active = S.selections[S.active];
+  picker.appendChild(el('option', { value: 'active', textContent: 'the active selection' + (active ? ' (' + active.name + ')' : '') }));
   S.selections.forEach((sel, j) => picker.appendChild(el('option', { value: String(j), textContent: sel.name })));
-  picker.value = was !== '' && S.selections[Number(was)] ? was : String(S.active);
+  picker.appendChild(el('option', { value: 'intersection', textContent: 'the intersection (gold)' }));
+  picker.appendChild(el('option', { value: 'candidates', textContent: 'the current candidates' }));
+  picker.value = [...picker.options].some((o) => o.value === was) ? was : 'active';
 
   const chooser = $('preferred-columns');
   const chosen = new Set(preferredColumns());
@@ -133,7 +146,8 @@ export function renderPreferred() {
   for (const cb of chooser.querySelectorAll('input')) cb.checked = chosen.has(cb.value);
 
   const cols = preferredColumns().map((n) => S.colByName.get(n));
-  const rows = preferredRows();
+  const source = preferredSource();
+  const rows = source.rows;
   const shown = rows.slice(0, PREFERRED_ROWS);
   let html = '<thead><tr><th>id</th>';
   for (const c of cols) html += '<th data-col="' + escapeHtml(c.name) + '">' + escapeHtml(c.label) + '</th>';
@@ -144,9 +158,20 @@ export function renderPreferred() {
     html += '</tr>';
   }
   $('preferred').innerHTML = html + '</tbody>';
-  const sel = preferredSelection();
-  $('preferred-note').textContent = !sel ? ''
-    : rows.length + ' designs in ' + sel.name + (rows.length > shown.length ? ', showing ' + shown.length + ' (the CSV holds all)' : '');
+  $('preferred-note').textContent = rows.length + ' designs in ' + source.name
+    + (rows.length > shown.length ? ', showing ' + shown.length + ' (the CSV holds all)' : '');
+}
+
+// Saves the preferred designs' CSV, or says why there is nothing to save.
+export function exportPreferred() {
+  const source = preferredSource();
+  if (source.rows.length === 0) {
+    $('preferred-note').textContent = 'nothing exported: ' + source.name
+      + ' holds no designs; choose another in "of", or widen the selection';
+    return false;
+  }
+  download(preferredCsv(), 'preferred-designs.csv');
+  return true;
 }
 
 function csvField(v) {
@@ -194,5 +219,5 @@ export function bindInspector() {
   };
   $('clear-pins').onclick = () => { S.pinned = []; renderInspector(); };
   $('preferred-selection').onchange = () => renderPreferred();
-  $('export-preferred').onclick = () => download(preferredCsv(), 'preferred-designs.csv');
+  $('export-preferred').onclick = () => exportPreferred();
 }

@@ -76,7 +76,12 @@ export function csv() {
 }
 
 export function exportCsv() {
+  if (S.candidates.length === 0) {
+    $('table-note').textContent = 'nothing exported: no candidate is left; undo a narrowing step or clear a constraint';
+    return false;
+  }
   download(csv(), 'candidates.csv');
+  return true;
 }
 
 let tableTimer = null;
