@@ -50,20 +50,39 @@ struct Cli {
 enum Command {
     /// Run a design space: enumerate it into the job table, evaluate every
     /// candidate on local (and remote) workers, keep the Pareto-optimal ones.
+    #[command(
+        after_help = "Example: the paper's 405-candidate study on every core, the viewer at \
+                            http://127.0.0.1:8080/ while it runs:\n  \
+                            seeker start --space examples/fmtv-space.toml"
+    )]
     Start(StartArgs),
     /// Counts by state, survivors and workers of a run: live from a running
     /// seeker (with its rate), or from the run's database.
+    #[command(
+        after_help = "Examples:\n  seeker status --space examples/fmtv-space.toml\n  \
+                            seeker status --seeker http://127.0.0.1:50051 --json"
+    )]
     Status(StatusArgs),
     /// The surviving designs of a finished or running run.
+    #[command(after_help = "Example:\n  seeker survivors --space examples/fmtv-space.toml")]
     Survivors(SurvivorsArgs),
     /// A run's survivors, or with --all every result, as CSV or JSON for
     /// pandas or a spreadsheet.
+    #[command(
+        after_help = "Example: every result of the study, for a spreadsheet:\n  \
+                            seeker export --space examples/fmtv-space.toml --all > results.csv"
+    )]
     Export(ExportArgs),
     /// Serve the viewer of a run's survivors.
+    #[command(
+        after_help = "Example: the study's survivors on another port, the address printed:\n  \
+                            seeker view --space examples/fmtv-space.toml --http 127.0.0.1:0"
+    )]
     View(ViewArgs),
     /// Put a run's failed jobs back in the queue, on its database: a
     /// running seeker leases them again, a finished run's `seeker start`
     /// (the same command) evaluates them.
+    #[command(after_help = "Example:\n  seeker retry-failed --space examples/fmtv-space.toml")]
     RetryFailed(RetryFailedArgs),
     /// Ask a running seeker whether it serves (standard gRPC health
     /// checking, grpc.health.v1): the probe of compose, Kubernetes and Slurm.
@@ -71,18 +90,43 @@ enum Command {
         after_help = "Exit status: 0 serving; 1 an error (an unreadable TLS file, a bad \
                             address or --timeout); 2 a usage error; 4 the seeker answered but \
                             is not serving; 5 no answer (unreachable, refused TLS handshake, \
-                            or no answer within --timeout)."
+                            or no answer within --timeout).\n\nExample:\n  \
+                            seeker health --seeker http://127.0.0.1:50051"
     )]
     Health(HealthArgs),
     /// Simulate one design on a driving cycle or an acceleration test.
+    #[command(
+        after_help = "Examples: the paper's hybrid on the UDDS truck cycle, then its 0-50 mph \
+                            test on a 10 % grade:\n  \
+                            seeker simulate --vehicle examples/fmtv.toml --powertrain series \
+                            --cycle data/cycles/uddshdv.csv\n  \
+                            seeker simulate --vehicle examples/fmtv.toml --powertrain series \
+                            --test accel --grade-pct 10"
+    )]
     Simulate(SimulateArgs),
     /// Keep the Pareto-optimal (non-dominated) rows of a CSV of candidates.
+    #[command(
+        after_help = "Example: the front of two of the study's criteria, from its results \
+                            (seeker export --space examples/fmtv-space.toml --all > results.csv):\n  \
+                            seeker filter --input results.csv --criteria \
+                            on_road.equivalent_fuel_gal_per_100mi:min,accel.time_0_30mph_s:min"
+    )]
     Filter(FilterArgs),
     /// Bekker terramechanics of one wheel or track on a soil: sinkage,
     /// resistances, thrust, drawbar pull and whether it is immobilized.
+    #[command(
+        after_help = "Example: a 20 kN wheel 1.1 m across and 0.4 m wide on a heavy clay (Wong's table):\n  \
+                            seeker terrain --soil heavy_clay_25 --wheel-load-n 20000 --diameter-m 1.1 \
+                            --width-m 0.4"
+    )]
     Terrain(TerrainArgs),
     /// Build a driving cycle from a mission profile within the truck's
     /// attainable speed and acceleration on each terrain.
+    #[command(
+        after_help = "Example: a half-hour linear-mode cycle of the example mission:\n  \
+                            seeker cycle --vehicle examples/fmtv.toml --mission examples/mission.toml \
+                            --duration-s 1800 --kind linear --out cycle.csv"
+    )]
     Cycle(CycleArgs),
 }
 
