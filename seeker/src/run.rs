@@ -630,6 +630,14 @@ async fn coordinator(
         .with_evaluator(run_identity(cfg))
         .with_admit(SpaceAdmit(space.constraints.clone()))
         .with_archive(archive);
+    // The run is this process's now: what the dead seeker's own workers
+    // held goes back at once, and its crash costs the jobs no attempt.
+    let released = core.release_dead_local_leases().await?;
+    if released > 0 && matches!(cfg.progress, Progress::Line | Progress::Lines) {
+        crate::say!(
+            "seeker: {released} jobs the previous seeker's own workers held are pending again, no attempt charged"
+        );
+    }
     core.set_candidates(planned);
     if enumerate_now {
         core.mark_enumeration_complete().await?;
@@ -852,6 +860,7 @@ impl Running {
         let mut opts = WorkerOptions::new(format!("http://{}", self.addr), cfg.local_workers);
         opts.token = token;
         opts.name = "local".into();
+        opts.local_key = Some(self.core.local_key().to_string());
         // The seeker waits for its own workers before it stops listening,
         // so they may take as long as a loaded database needs to take
         // their last results (a remote worker gives up sooner: its seeker

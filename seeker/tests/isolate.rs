@@ -271,8 +271,8 @@ async fn a_failure_counts_against_a_job_only_when_another_worker_fails_it() {
     let core = Coordinator::new(prepare(1).await, config())
         .await
         .expect("coordinator");
-    let (a, _, _) = core.register("a", 1, None).await.expect("register");
-    let (b, _, _) = core.register("b", 1, None).await.expect("register");
+    let (a, _, _) = core.register("a", 1, None, "").await.expect("register");
+    let (b, _, _) = core.register("b", 1, None, "").await.expect("register");
     // Worker a fails the job five times: one attempt is charged, the job
     // stays in the queue for another worker.
     for _ in 0..5 {
@@ -353,7 +353,7 @@ async fn retry_failed_requeues_the_failed_jobs_of_a_run_on_its_database() {
     let core = Coordinator::new(store.clone(), config())
         .await
         .expect("coordinator");
-    let (w, _, _) = core.register("only", 1, None).await.expect("register");
+    let (w, _, _) = core.register("only", 1, None, "").await.expect("register");
     // The one worker fails job 0 three times: failed for good.
     for _ in 0..2 {
         assert!(!lease_and_fail(&core, w).await);

@@ -174,6 +174,7 @@ async fn complete(seeker: &Seeker, n: u32) -> Vec<u64> {
             name: "test".into(),
             threads: 1,
             evaluator: None,
+            local_key: String::new(),
         })
         .await
         .expect("register")

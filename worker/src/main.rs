@@ -37,7 +37,9 @@ use seeker_proto::transport::ClientTls;
                   Exit status: 0 the run is over (finished or cancelled), or the worker was \
                   stopped by SIGTERM or SIGINT; 1 an error, said on standard error (an \
                   unreadable file, a refused token or TLS handshake, a run it cannot \
-                  evaluate, a quarantine, the seeker absent for longer than --max-outage); \
+                  evaluate, a quarantine, a refusal of its evaluator by the run (a bench \
+                  worker at a real run, or a build of other model code), the seeker absent \
+                  for longer than --max-outage); \
                   2 a usage error.\n\
                   \n\
                   Example:\n  \

@@ -160,8 +160,23 @@ fn runs_with_local_workers_remote_workers_and_restarts_agree() {
         (before as u64) < FINER_JOBS,
         "the run finished before it could be interrupted"
     );
+    // The dead seeker's own worker held jobs under leases of 30 s; the
+    // restart puts them back at once and charges none of them (issue #27).
+    let held = JobTable::open(&space).count("SELECT COUNT(*) FROM jobs WHERE state = 'leased'");
+    assert!(held > 0, "the killed seeker's worker held no job");
     let mut s = start(&space, port, 2);
     finish_and_check(&mut s, &mut [], &on(&space), &expected, FINER_JOBS);
+    let table = JobTable::open(&space);
+    assert_eq!(
+        table.count("SELECT COALESCE(SUM(attempts), 0) FROM jobs"),
+        0,
+        "the seeker's crash was charged to its jobs"
+    );
+    assert!(
+        log_of(&space).contains("put back the jobs an earlier seeker's own workers held"),
+        "{}",
+        log_of(&space)
+    );
 }
 
 /// Rolling restart: the seeker is stopped with SIGTERM (as Docker,

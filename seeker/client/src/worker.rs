@@ -80,6 +80,10 @@ pub struct WorkerOptions {
     /// Once stopped, how long the worker still tries to return the results
     /// it finished before it leaves them to their leases' expiry.
     pub stop_grace: Duration,
+    /// The key a seeker gives the workers it runs in its own process
+    /// (`Coordinator::local_key`), so that the next seeker of the run can
+    /// release their jobs when that process dies; `None` for every other.
+    pub local_key: Option<String>,
 }
 
 impl WorkerOptions {
@@ -99,6 +103,7 @@ impl WorkerOptions {
             flush_interval: Duration::from_millis(50),
             max_outage: DEFAULT_MAX_OUTAGE,
             stop_grace: STOP_GRACE,
+            local_key: None,
         }
     }
 }
@@ -418,6 +423,8 @@ struct Session {
     threads: u32,
     /// What the worker declares it evaluates with at every registration.
     identity: seeker_model::job::Identity,
+    /// The key of the seeker this worker runs inside, or empty.
+    local_key: String,
     worker_id: u64,
     ttl: Duration,
     max_outage: Duration,
@@ -523,6 +530,7 @@ impl Session {
             name: opts.name.clone(),
             threads: u32::try_from(opts.threads).unwrap_or(u32::MAX),
             identity,
+            local_key: opts.local_key.clone().unwrap_or_default(),
             worker_id: 0,
             run_spec: String::new(),
             ttl: Duration::from_secs(30),
@@ -540,6 +548,7 @@ impl Session {
             name: self.name.clone(),
             threads: self.threads,
             evaluator: Some(self.identity.clone()),
+            local_key: self.local_key.clone(),
         };
         let reply = self
             .call("register", |mut c, _| {

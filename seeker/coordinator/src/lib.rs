@@ -264,6 +264,10 @@ pub struct Coordinator<S: Store> {
     /// The evaluator the run admits, when the caller said
     /// ([`Coordinator::with_evaluator`]); `None` admits any.
     evaluator: Option<seeker_model::job::Identity>,
+    /// The key this coordinator gives its own local workers (a fresh
+    /// UUID), recorded with them so that the next seeker of the run can
+    /// release what they held when this process dies.
+    local_key: String,
     /// Registrations refused for their evaluator, by worker name and
     /// reason, for `Status`.
     refused: Mutex<refused::RefusedWorkers>,
@@ -333,6 +337,7 @@ impl<S: Store> Coordinator<S> {
             search: Mutex::new(None),
             known_workers: RwLock::new(HashSet::new()),
             evaluator: None,
+            local_key: uuid::Uuid::new_v4().to_string(),
             refused: Mutex::new(refused::RefusedWorkers::default()),
             quarantined: quarantine::QuarantineCache::default(),
             admit: Box::new(AdmitAll),
@@ -357,6 +362,31 @@ impl<S: Store> Coordinator<S> {
     pub fn with_evaluator(mut self, evaluator: seeker_model::job::Identity) -> Self {
         self.evaluator = Some(evaluator);
         self
+    }
+
+    /// The key to give this process's own local workers
+    /// (`WorkerOptions::local_key`).
+    pub fn local_key(&self) -> &str {
+        &self.local_key
+    }
+
+    /// Puts back in the queue, uncharged, every job that the local workers
+    /// of an earlier seeker process of this run held: they died with it
+    /// (a crash, a SIGKILL, a lost run), so their leases would only run
+    /// out and charge each job an attempt for the seeker's fault. Called
+    /// once the run is this process's, before serving; returns how many.
+    pub async fn release_dead_local_leases(&self) -> Result<u64, SeekerError> {
+        let n = self
+            .store
+            .release_dead_local_leases(&self.local_key)
+            .await?;
+        if n > 0 {
+            tracing::info!(
+                jobs = n,
+                "put back the jobs an earlier seeker's own workers held, no attempt charged"
+            );
+        }
+        Ok(n)
     }
 
     /// Uses `admit` for the constraint verdict.
@@ -488,6 +518,7 @@ impl<S: Store> Coordinator<S> {
         name: &str,
         threads: u32,
         evaluator: Option<&seeker_model::job::Identity>,
+        local_key: &str,
     ) -> Result<(u64, u32, String), SeekerError> {
         if threads == 0 {
             return Err(SeekerError::InvalidArgument(
@@ -514,6 +545,16 @@ impl<S: Store> Coordinator<S> {
             return Err(SeekerError::OtherEvaluator(reason));
         }
         let id = self.store.register_worker(&name, threads, now_ms()).await?;
+        // Constant-time: the key is what tells this process's own workers
+        // from any other.
+        if !local_key.is_empty()
+            && bool::from(subtle::ConstantTimeEq::ct_eq(
+                local_key.as_bytes(),
+                self.local_key.as_bytes(),
+            ))
+        {
+            self.store.mark_local(id, &self.local_key).await?;
+        }
         self.known_workers
             .write()
             .unwrap_or_else(|e| e.into_inner())

@@ -36,7 +36,7 @@ impl<S: Store> WorkerService for WorkerSvc<S> {
         let r = request.into_inner();
         let (worker_id, lease_ttl_ms, run_spec) = self
             .core
-            .register(&r.name, r.threads, r.evaluator.as_ref())
+            .register(&r.name, r.threads, r.evaluator.as_ref(), &r.local_key)
             .await?;
         Ok(Response::new(proto::RegisterResponse {
             worker_id,

@@ -141,6 +141,7 @@ async fn register(c: &mut WorkerServiceClient<Channel>) -> u64 {
         name: "t".into(),
         threads: 1,
         evaluator: None,
+        local_key: String::new(),
     })
     .await
     .expect("register")
@@ -179,6 +180,7 @@ async fn lease_and_complete_over_grpc() {
             name: "w".into(),
             threads: 2,
             evaluator: None,
+            local_key: String::new(),
         })
         .await
         .expect("register")
@@ -374,6 +376,7 @@ async fn wrong_token_is_unauthenticated_and_changes_nothing() {
                 name: "intruder".into(),
                 threads: 1,
                 evaluator: None,
+                local_key: String::new(),
             })
             .await
             .expect_err("must be refused");
@@ -466,6 +469,7 @@ async fn malformed_and_wrong_lease_requests_get_clear_statuses_and_change_nothin
             name: "w".into(),
             threads: 0,
             evaluator: None,
+            local_key: String::new(),
         })
         .await
         .expect_err("threads 0");
@@ -476,6 +480,7 @@ async fn malformed_and_wrong_lease_requests_get_clear_statuses_and_change_nothin
             name: "w".into(),
             threads: u32::MAX,
             evaluator: None,
+            local_key: String::new(),
         })
         .await
         .expect_err("threads u32::MAX");
@@ -980,6 +985,7 @@ async fn status_client_fetches_and_renders_a_running_seeker() {
             name: "node-a".into(),
             threads: 3,
             evaluator: None,
+            local_key: String::new(),
         })
         .await
         .expect("register")
@@ -1600,6 +1606,7 @@ async fn only_the_runs_own_evaluator_registers_and_each_refusal_is_in_status() {
         name: name.into(),
         threads: 1,
         evaluator,
+        local_key: String::new(),
     };
     let other_build = Identity {
         model: "seeker-model 0.1.0 with sim-core fnv1a64:0000000000000000".into(),
@@ -1667,4 +1674,43 @@ impl Evaluate for RealNamed {
     fn evaluate(&self, job: &JobSpec) -> Result<Metrics, String> {
         BenchEval.evaluate(job)
     }
+}
+
+/// Only a worker that presents the serving coordinator's own key is taken
+/// for its local worker; when that process is gone, the next coordinator of
+/// the run puts back what its local workers held, uncharged, and leaves a
+/// remote worker's leases (one that sent a wrong key among them) alone.
+#[tokio::test]
+async fn the_next_seeker_releases_what_the_dead_ones_local_workers_held() {
+    let store = prepare(8).await;
+    let first = Coordinator::new(store.clone(), fast_config())
+        .await
+        .expect("coordinator");
+    let key = first.local_key().to_string();
+    let (local, _, _) = first
+        .register("local", 1, None, &key)
+        .await
+        .expect("register");
+    let (forger, _, _) = first
+        .register("remote", 1, None, "not-the-key")
+        .await
+        .expect("register");
+    for w in [local, forger] {
+        assert_eq!(first.lease(w, 3).await.expect("lease").jobs.len(), 3);
+    }
+    // Its own start found nothing of its own to release.
+    assert_eq!(first.release_dead_local_leases().await.expect("release"), 0);
+    drop(first);
+
+    let next = Coordinator::new(store.clone(), fast_config())
+        .await
+        .expect("coordinator");
+    assert_ne!(next.local_key(), key);
+    assert_eq!(next.release_dead_local_leases().await.expect("release"), 3);
+    let c = store.counts().await.expect("counts");
+    assert_eq!((c.pending, c.leased), (5, 3));
+    assert!(
+        store.failed_jobs().await.expect("failed").is_empty(),
+        "nothing failed"
+    );
 }

@@ -93,6 +93,7 @@ async fn a_run_on_postgres_survives_a_stalled_worker_and_a_failing_job() {
             name: "stalled".into(),
             threads: 1,
             evaluator: None,
+            local_key: String::new(),
         })
         .await
         .expect("register")
@@ -223,6 +224,7 @@ async fn on_postgres_only_the_lease_holder_completes_and_big_ids_are_invalid() {
                 name: name.into(),
                 threads: 1,
                 evaluator: None,
+                local_key: String::new(),
             })
             .await
             .expect("register");

@@ -66,8 +66,8 @@ async fn expiry_follows_the_rule_of_failures<S: Store>(store: S) {
     let core = Coordinator::new(store, config())
         .await
         .expect("coordinator");
-    let (a, _, _) = core.register("a", 1, None).await.expect("register");
-    let (b, _, _) = core.register("b", 1, None).await.expect("register");
+    let (a, _, _) = core.register("a", 1, None, "").await.expect("register");
+    let (b, _, _) = core.register("b", 1, None, "").await.expect("register");
     let requeued = ExpireOutcome {
         requeued: 1,
         failed: 0,
@@ -110,7 +110,7 @@ async fn a_lone_worker_is_charged_every_loss<S: Store>(store: S) {
     let core = Coordinator::new(store, config())
         .await
         .expect("coordinator");
-    let (a, _, _) = core.register("a", 1, None).await.expect("register");
+    let (a, _, _) = core.register("a", 1, None, "").await.expect("register");
     for expected in [(1, 0), (1, 0), (0, 1)] {
         assert_eq!(
             lose(&core, a, [a, a]).await,

@@ -496,6 +496,7 @@ async fn send(
                 name: seen.text(name),
                 threads: *threads,
                 evaluator: None,
+                local_key: String::new(),
             };
             let reply = judge("register", auth, t(worker.register(request(m, auth))).await)?;
             if let Some(r) = reply {
@@ -803,6 +804,7 @@ fn typed_requests_get_a_clear_answer_and_leave_the_table_consistent() {
                         name: "seed".into(),
                         threads: 2,
                         evaluator: None,
+                        local_key: String::new(),
                     },
                     &Auth::Good,
                 ))
@@ -986,6 +988,7 @@ fn valid_message(path: &str) -> Vec<u8> {
             name: "raw".into(),
             threads: 1,
             evaluator: None,
+            local_key: String::new(),
         }
         .encode_to_vec(),
         "Lease" => proto::LeaseRequest {
@@ -1225,6 +1228,7 @@ fn raw_frames_get_a_status_and_the_server_stays_up() {
                     name: "after".into(),
                     threads: 1,
                     evaluator: None,
+                    local_key: String::new(),
                 },
                 &Auth::Good,
             ))

@@ -79,6 +79,7 @@ async fn a_worker_that_trusts_the_ca_finishes_a_run_over_tls() {
             name: "plain".into(),
             threads: 1,
             evaluator: None,
+            local_key: String::new(),
         })
         .await?;
         Ok::<_, Box<dyn std::error::Error>>(())

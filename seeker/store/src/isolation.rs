@@ -2,8 +2,9 @@
 //! do not fit the run's metrics, the record of which workers failed which
 //! job (so that a failure counts against a job only when another worker
 //! fails it too), and the re-queueing of failed jobs by `seeker
-//! retry-failed`. The tables are those of migration 0005; the rules that
-//! use them are the coordinator's (`coordinator/quarantine.rs`).
+//! retry-failed`, and the release of the jobs a dead seeker's own local
+//! workers held. The tables are those of migrations 0005 and 0006; the
+//! rules that use them are the coordinator's (`coordinator/quarantine.rs`).
 
 use std::future::Future;
 
@@ -64,6 +65,27 @@ pub trait Isolation: Send + Sync + 'static {
     /// Puts every failed job back in the queue with its attempts and its
     /// record of failing workers cleared; returns how many.
     fn retry_failed(&self) -> impl Future<Output = StoreResult<u64>> + Send;
+
+    /// Records that `worker_id` is a local worker of the seeker process
+    /// whose key is `seeker_key`: it lives and dies with that process.
+    fn mark_local(
+        &self,
+        worker_id: u64,
+        seeker_key: &str,
+    ) -> impl Future<Output = StoreResult<()>> + Send;
+
+    /// Puts every job leased to a local worker of another seeker process
+    /// than `seeker_key` back in the queue with no attempt charged, and
+    /// returns how many. Called by a seeker that has just taken the run:
+    /// the seekers before it are dead or deposed (and a deposed one stops
+    /// its workers), so their local workers will never return those jobs,
+    /// and waiting for the leases to run out would charge each job for the
+    /// seeker's crash. Fenced: a seeker that has lost the run changes
+    /// nothing.
+    fn release_dead_local_leases(
+        &self,
+        seeker_key: &str,
+    ) -> impl Future<Output = StoreResult<u64>> + Send;
 }
 
 /// The workers of `workers` that count as present at `now_ms`: heard from
@@ -85,7 +107,7 @@ pub fn present_workers(
 /// One body for both backends: the statements are the same text (SQLite reads
 /// `$N` as PostgreSQL does), so only the store type differs.
 macro_rules! isolation_for {
-    ($store:ty) => {
+    ($store:ty, $check_fence:path) => {
         impl Isolation for $store {
             async fn quarantine_worker(
                 &self,
@@ -191,12 +213,36 @@ macro_rules! isolation_for {
                 tx.commit().await?;
                 Ok(done.rows_affected())
             }
+
+            async fn mark_local(&self, worker_id: u64, seeker_key: &str) -> StoreResult<()> {
+                sqlx::query("UPDATE workers SET local_of = $1 WHERE id = $2")
+                    .bind(seeker_key)
+                    .bind(id_to_db(worker_id)?)
+                    .execute(&self.pool)
+                    .await?;
+                Ok(())
+            }
+
+            async fn release_dead_local_leases(&self, seeker_key: &str) -> StoreResult<u64> {
+                let mut tx = self.pool.begin().await?;
+                $check_fence(&self.fence, &mut tx).await?;
+                let released = sqlx::query(
+                    "UPDATE jobs SET state = 'pending', lease_id = NULL, lease_expiry_ms = NULL \
+                     WHERE state = 'leased' AND worker_id IN \
+                       (SELECT id FROM workers WHERE local_of IS NOT NULL AND local_of <> $1)",
+                )
+                .bind(seeker_key)
+                .execute(&mut *tx)
+                .await?;
+                tx.commit().await?;
+                Ok(released.rows_affected())
+            }
         }
     };
 }
 
-isolation_for!(SqliteStore);
-isolation_for!(PostgresStore);
+isolation_for!(SqliteStore, super::owner::check_fence_sqlite);
+isolation_for!(PostgresStore, super::owner::check_fence_postgres);
 
 /// Dispatches a call to whichever backend `self` is.
 macro_rules! either {
@@ -237,5 +283,11 @@ impl Isolation for AnyStore {
     }
     async fn retry_failed(&self) -> StoreResult<u64> {
         either!(self, s => s.retry_failed())
+    }
+    async fn mark_local(&self, worker_id: u64, seeker_key: &str) -> StoreResult<()> {
+        either!(self, s => s.mark_local(worker_id, seeker_key))
+    }
+    async fn release_dead_local_leases(&self, seeker_key: &str) -> StoreResult<u64> {
+        either!(self, s => s.release_dead_local_leases(seeker_key))
     }
 }

@@ -540,6 +540,48 @@ pub(super) async fn failures_requeue_until_attempts_run_out<S: Store>(s: &S) {
     );
 }
 
+/// The jobs a dead seeker's own workers held go back at once, uncharged;
+/// a remote worker's and the new seeker's own workers' stay leased.
+pub(super) async fn a_dead_seekers_local_leases_are_released_uncharged<S: Store>(s: &S) {
+    setup(s, 9).await;
+    let dead = s.register_worker("local", 2, 0).await.expect("worker");
+    s.mark_local(dead, "seeker-a").await.expect("mark");
+    let remote = s.register_worker("remote", 2, 0).await.expect("worker");
+    let mine = s.register_worker("local", 2, 0).await.expect("worker");
+    s.mark_local(mine, "seeker-b").await.expect("mark");
+    for w in [dead, remote, mine] {
+        assert_eq!(s.lease(w, 3, 0, 1000).await.expect("lease").jobs.len(), 3);
+    }
+    assert_eq!(
+        s.release_dead_local_leases("seeker-b")
+            .await
+            .expect("release"),
+        3
+    );
+    let c = s.counts().await.expect("counts");
+    assert_eq!((c.pending, c.leased), (3, 6));
+    // Released, not expired: nothing charged, and a second call finds
+    // nothing more.
+    assert_eq!(s.expire_leases(500, 3).await.expect("sweep").requeued, 0);
+    assert_eq!(
+        s.release_dead_local_leases("seeker-b")
+            .await
+            .expect("release"),
+        0
+    );
+    let again = s.lease(remote, 9, 600, 1000).await.expect("lease");
+    assert_eq!(
+        again.jobs.iter().map(|j| j.job_id).collect::<Vec<_>>(),
+        [0, 1, 2],
+        "the dead workers' jobs are pending again"
+    );
+    // Expired now, every job is charged once: the release charged none.
+    s.expire_leases(5000, 1).await.expect("sweep");
+    let failed = s.failed_jobs().await.expect("failed");
+    assert_eq!(failed.len(), 9);
+    assert!(failed.iter().all(|f| f.attempts == 1), "{failed:?}");
+}
+
 pub(super) async fn expired_leases_count_as_attempts<S: Store>(s: &S) {
     setup(s, 1).await;
     let w = s.register_worker("w", 1, 0).await.expect("worker");
@@ -956,6 +998,7 @@ suite!(
     metrics_round_trip_bit_for_bit,
     concurrent_leases_are_disjoint,
     maintained_counts_match_a_recount,
+    a_dead_seekers_local_leases_are_released_uncharged,
 );
 
 #[tokio::test]
