@@ -9,7 +9,11 @@
 //! SEEKER_BENCH_WORKERS (default 2), SEEKER_BENCH_BATCH (jobs per lease,
 //! default 1000; `adaptive` runs the workers with their default lease size,
 //! sized to the measured evaluation time as real workers do), SEEKER_BENCH_DB (a postgres:// URL to measure PostgreSQL,
-//! in a schema of its own that is dropped afterwards; default a SQLite file).
+//! in a schema of its own that is dropped afterwards; default a SQLite file),
+//! SEEKER_BENCH_FLOOD (default 0: clients in this process that register
+//! and heartbeat in a tight loop with 1,024 made-up lease ids each while
+//! the workers run, issue #27's flood; it prints how many of their
+//! heartbeats were admitted and refused).
 
 #![allow(
     clippy::unwrap_used,
@@ -88,6 +92,43 @@ fn design(i: u64) -> Design {
     d
 }
 
+/// One client of the flood: registers, then heartbeats with 1,024 lease
+/// ids of its own making until `flooding` is cleared; returns how many of
+/// its heartbeats were admitted and how many refused.
+async fn heartbeat_flood(
+    url: String,
+    i: u64,
+    flooding: Arc<std::sync::atomic::AtomicBool>,
+) -> (u64, u64) {
+    use seeker_proto::worker_service_client::WorkerServiceClient;
+    let mut c = WorkerServiceClient::connect(url).await.expect("connect");
+    let worker_id = c
+        .register(seeker_proto::RegisterRequest {
+            name: format!("flood-{i}"),
+            threads: 1,
+            evaluator: Some(seeker_model::job::bench_identity()),
+            local_key: String::new(),
+        })
+        .await
+        .expect("register")
+        .into_inner()
+        .worker_id;
+    // 64 bytes each, the most a lease id may have.
+    let lease_ids: Vec<String> = (0..1024).map(|k| format!("flood-{i:04}-{k:053}")).collect();
+    let (mut admitted, mut refused) = (0, 0);
+    while flooding.load(std::sync::atomic::Ordering::Relaxed) {
+        let beat = seeker_proto::HeartbeatRequest {
+            worker_id,
+            lease_ids: lease_ids.clone(),
+        };
+        match c.heartbeat(beat).await {
+            Ok(_) => admitted += 1,
+            Err(_) => refused += 1,
+        }
+    }
+    (admitted, refused)
+}
+
 fn main() {
     let jobs = knob("SEEKER_BENCH_JOBS", 200_000);
     let workers = knob("SEEKER_BENCH_WORKERS", 2);
@@ -97,6 +138,7 @@ fn main() {
         _ => Some(knob("SEEKER_BENCH_BATCH", 1000)),
     };
     let batch_label = batch.map_or("adaptive".to_string(), |b| b.to_string());
+    let flood = knob("SEEKER_BENCH_FLOOD", 0);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
@@ -150,6 +192,10 @@ fn main() {
             let _ = rx.await;
         }));
 
+        let flooding = Arc::new(std::sync::atomic::AtomicBool::new(true));
+        let flooders: Vec<_> = (0..flood)
+            .map(|i| tokio::spawn(heartbeat_flood(url.clone(), i, Arc::clone(&flooding))))
+            .collect();
         let cpu_before = cpu_seconds();
         let t = Instant::now();
         let children: Vec<_> = (0..workers)
@@ -172,6 +218,13 @@ fn main() {
         }
         let run_s = t.elapsed().as_secs_f64();
         let cpu_after = cpu_seconds();
+        flooding.store(false, std::sync::atomic::Ordering::Relaxed);
+        let (mut admitted, mut refused) = (0u64, 0u64);
+        for f in flooders {
+            let (a, r) = f.await.expect("join flooder");
+            admitted += a;
+            refused += r;
+        }
         let counts = core.store().counts().await.expect("counts");
         assert_eq!(counts.done, jobs, "every job must be done: {counts:?}");
         println!(
@@ -179,6 +232,13 @@ fn main() {
              (lease batch {batch_label}) in {run_s:.2} s = {:.0} jobs/s (target >= 20000 on SQLite)",
             jobs as f64 / run_s
         );
+        if flood > 0 {
+            println!(
+                "flood: {flood} clients heartbeating 1024 made-up lease ids each in a tight loop: \
+                 {admitted} heartbeats admitted, {refused} refused ({:.0} calls/s)",
+                (admitted + refused) as f64 / run_s
+            );
+        }
         if let Some(mib) = peak_rss_mib() {
             println!("memory: peak resident {mib:.0} MiB after the run (seeker and bench harness)");
         }

@@ -29,6 +29,9 @@ pub enum SeekerError {
         /// Why.
         reason: String,
     },
+    /// The caller sends a call more often than its budget allows.
+    #[error("{0}")]
+    TooFrequent(String),
     /// The worker evaluates with another evaluator than the run's: the
     /// message says what differs.
     #[error("{0}")]
@@ -87,6 +90,7 @@ fn status_of(err: SeekerError) -> Status {
         e @ SeekerError::UnknownWorker(_) => Status::new(Code::NotFound, e.to_string()),
         SeekerError::RunState(msg) => Status::new(Code::FailedPrecondition, msg),
         SeekerError::OtherEvaluator(msg) => Status::new(Code::FailedPrecondition, msg),
+        SeekerError::TooFrequent(msg) => Status::new(Code::ResourceExhausted, msg),
         e @ SeekerError::Quarantined { .. } => Status::new(Code::PermissionDenied, e.to_string()),
         e @ SeekerError::NoRun => Status::new(Code::FailedPrecondition, e.to_string()),
         // An id past the database's range is the caller's mistake, not

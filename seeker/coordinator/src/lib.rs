@@ -47,6 +47,7 @@
 pub mod auth;
 pub mod error;
 mod expiry;
+mod heartbeat_budget;
 mod idle;
 pub mod pages;
 mod quarantine;
@@ -264,6 +265,8 @@ pub struct Coordinator<S: Store> {
     /// The evaluator the run admits, when the caller said
     /// ([`Coordinator::with_evaluator`]); `None` admits any.
     evaluator: Option<seeker_model::job::Identity>,
+    /// Each worker's budget of heartbeats.
+    heartbeats: Mutex<heartbeat_budget::HeartbeatBudget>,
     /// The key this coordinator gives its own local workers (a fresh
     /// UUID), recorded with them so that the next seeker of the run can
     /// release what they held when this process dies.
@@ -338,6 +341,7 @@ impl<S: Store> Coordinator<S> {
             known_workers: RwLock::new(HashSet::new()),
             evaluator: None,
             local_key: uuid::Uuid::new_v4().to_string(),
+            heartbeats: Mutex::new(heartbeat_budget::HeartbeatBudget::new(config.lease_ttl)),
             refused: Mutex::new(refused::RefusedWorkers::default()),
             quarantined: quarantine::QuarantineCache::default(),
             admit: Box::new(AdmitAll),
@@ -628,6 +632,27 @@ impl<S: Store> Coordinator<S> {
             check_lease_id(id, "a heartbeat")?;
         }
         self.check_worker(worker_id).await?;
+        // Before the database: a flood costs a map lookup, not a statement.
+        let admitted = {
+            let mut budget = lock(&self.heartbeats);
+            let interval = budget.interval();
+            budget
+                .admit(worker_id, Instant::now())
+                .map_err(|wait| (interval, wait))
+        };
+        if let Err((interval, wait)) = admitted {
+            // The refusal waits until the next heartbeat would be admitted
+            // (at most the budget's interval): a client that heartbeats in
+            // a loop, awaiting each answer, then sends one a few seconds
+            // instead of hundreds a second, each a message to decode.
+            tokio::time::sleep(wait.min(interval)).await;
+            return Err(SeekerError::TooFrequent(format!(
+                "worker {worker_id} heartbeats more often than once every {:.1} s (with a burst of {}); this one was held {:.1} s and refused",
+                interval.as_secs_f64(),
+                heartbeat_budget::HEARTBEAT_BURST,
+                wait.min(interval).as_secs_f64()
+            )));
+        }
         let lost = self
             .store
             .heartbeat(worker_id, lease_ids, now_ms(), self.ttl_ms())

@@ -53,6 +53,15 @@ impl Harness {
             .expect("connect")
     }
 
+    async fn status(&self) -> proto::StatusResponse {
+        self.control_client()
+            .await
+            .status(proto::StatusRequest {})
+            .await
+            .expect("status")
+            .into_inner()
+    }
+
     async fn counts(&self) -> Counts {
         self.core.store().counts().await.expect("counts")
     }
@@ -338,13 +347,7 @@ async fn a_job_that_always_fails_ends_failed_and_the_run_completes() {
         "{}",
         failed[0].last_error
     );
-    let status = h
-        .control_client()
-        .await
-        .status(proto::StatusRequest {})
-        .await
-        .expect("status")
-        .into_inner();
+    let status = h.status().await;
     assert_eq!(status.run_state, proto::RunState::Finished as i32);
     h.stop().await;
 }
@@ -1627,13 +1630,7 @@ async fn only_the_runs_own_evaluator_registers_and_each_refusal_is_in_status() {
         assert!(e.message().contains(says), "{name}: {}", e.message());
     }
     // None of them was written as a worker.
-    let status = h
-        .control_client()
-        .await
-        .status(proto::StatusRequest {})
-        .await
-        .expect("status")
-        .into_inner();
+    let status = h.status().await;
     assert!(status.workers.is_empty(), "{:?}", status.workers);
     let mut refused: Vec<(&str, u64)> = status
         .refused_workers
@@ -1713,4 +1710,82 @@ async fn the_next_seeker_releases_what_the_dead_ones_local_workers_held() {
         store.failed_jobs().await.expect("failed").is_empty(),
         "nothing failed"
     );
+}
+
+/// A worker that heartbeats in a tight loop is held to its budget (a burst
+/// of five, then one every tenth of the lease lifetime) before the
+/// database is asked; its leases stay current, another worker's budget is
+/// its own, and a heartbeat on an honest schedule always goes through.
+#[tokio::test]
+async fn heartbeats_past_the_budget_are_refused_without_touching_the_leases() {
+    let config = CoordinatorConfig {
+        lease_ttl: Duration::from_secs(2),
+        ..fast_config()
+    };
+    let h = start(4, config).await;
+    let mut c = h.worker_client().await;
+    let flooder = register(&mut c).await;
+    let honest = register(&mut c).await;
+    let held = lease(&mut c, flooder, 2).await;
+    let ids: Vec<String> = held.jobs.iter().map(|j| j.lease_id.clone()).collect();
+    let beat = |worker_id: u64, lease_ids: Vec<String>| proto::HeartbeatRequest {
+        worker_id,
+        lease_ids,
+    };
+    // A client looping on its answers for one second.
+    let (mut admitted, mut refused) = (0u32, 0u32);
+    let flood_started = std::time::Instant::now();
+    while flood_started.elapsed() < Duration::from_secs(1) {
+        match c.heartbeat(beat(flooder, ids.clone())).await {
+            Ok(r) => {
+                assert!(r.into_inner().lost_lease_ids.is_empty());
+                admitted += 1;
+            }
+            Err(e) => {
+                assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+                assert!(
+                    e.message().contains(
+                        "more often than once every 0.2 s (with a burst of 5); this one was held"
+                    ),
+                    "{}",
+                    e.message()
+                );
+                refused += 1;
+            }
+        }
+    }
+    let took = flood_started.elapsed().as_secs_f64();
+    // The burst, then one each 0.2 s, and no sooner (a slow machine only
+    // makes fewer calls).
+    assert!(
+        admitted >= 5 && f64::from(admitted) <= 5.0 + (took / 0.2).ceil(),
+        "{admitted} admitted in {took} s"
+    );
+    assert!(
+        f64::from(admitted - 5) <= 1.0 + took / 0.2,
+        "{admitted} admitted in {took} s"
+    );
+    // Each refusal is held until the next would be admitted, so the loop
+    // made a few calls, not hundreds: at most about two per interval.
+    assert!(refused > 0, "nothing refused in {took} s");
+    assert!(
+        admitted + refused <= 5 + 2 * ((took / 0.2).ceil() as u32) + 2,
+        "{admitted} admitted and {refused} refused in {took} s"
+    );
+    // The other worker is not held to the flooder's budget.
+    c.heartbeat(beat(honest, Vec::new()))
+        .await
+        .expect("another worker's heartbeat");
+    // The flooder's leases are as they were, and on an honest schedule (a
+    // third of the lease lifetime) its heartbeats go through again.
+    assert_eq!(h.counts().await.leased, 2);
+    for _ in 0..3 {
+        tokio::time::sleep(Duration::from_millis(700)).await;
+        let r = c
+            .heartbeat(beat(flooder, ids.clone()))
+            .await
+            .expect("a heartbeat on schedule");
+        assert!(r.into_inner().lost_lease_ids.is_empty());
+    }
+    h.stop().await;
 }
