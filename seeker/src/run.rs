@@ -498,9 +498,12 @@ fn prepare(cfg: &StartConfig) -> Result<Prepared, RunError> {
         seeker_model::space::SearchSettings::Guided(c) => Some(c.clone()),
         seeker_model::space::SearchSettings::Grid => None,
     };
-    // A guided search puts its budget in the table, not the whole space.
-    let planned = guided.as_ref().map_or(space.size(), |c| c.budget as u64);
-    if planned > cfg.max_candidates {
+    // A guided search puts its budget in the table, not the whole space;
+    // a grid the candidates its exclusions leave, where they are counted.
+    let planned = guided
+        .as_ref()
+        .map_or(space.stated_size(), |c| c.budget as u64);
+    if guided.as_ref().map_or(space.size(), |c| c.budget as u64) > cfg.max_candidates {
         return Err(RunError::TooManyCandidates {
             space: cfg.space.clone(),
             candidates: space.size(),
@@ -793,6 +796,17 @@ async fn serve_viewer(
     Ok((at, task))
 }
 
+/// The space's candidates for people: after its exclusions, with the count
+/// before them where they removed some, or before them where they were not
+/// counted (a space past `COUNT_EXCLUSIONS_UP_TO`).
+fn candidates_text(space: &Space) -> String {
+    match space.admitted() {
+        Some(n) if n == space.size() => format!("{n} candidates"),
+        Some(n) => format!("{n} candidates ({} before exclusions)", space.size()),
+        None => format!("{} candidates before exclusions", space.size()),
+    }
+}
+
 /// Says where the run is served, the way the start reports its progress.
 fn announce_start(cfg: &StartConfig, space: &Space, db: &str, running: &Running) {
     let scheme = if cfg.tls.is_some() { "https" } else { "http" };
@@ -803,14 +817,15 @@ fn announce_start(cfg: &StartConfig, space: &Space, db: &str, running: &Running)
         .map(|(at, _)| format!("http://{at}/"));
     match cfg.progress {
         Progress::Line | Progress::Lines => {
-            crate::say!("seeker: {} candidates, job table {db}", space.size());
+            crate::say!("seeker: {}, job table {db}", candidates_text(space));
             crate::say!("seeker: workers connect to {scheme}://{addr}");
             if let Some(at) = &viewer_at {
                 crate::say!("seeker: viewer at {at}");
             }
         }
         Progress::Log => tracing::info!(
-            candidates = space.size(),
+            candidates = space.stated_size(),
+            before_exclusions = space.size(),
             db = %db,
             grpc = %format!("{scheme}://{addr}"),
             viewer = viewer_at.as_deref().unwrap_or("none"),

@@ -187,7 +187,16 @@ pub struct Space {
     branchings: Vec<Branching>,
     exclusions: Vec<Vec<(&'static str, Value)>>,
     size: u64,
+    /// The candidates left after the exclusions, when counted (a space of
+    /// at most [`COUNT_EXCLUSIONS_UP_TO`]).
+    admitted: Option<u64>,
 }
+
+/// A space of at most this many candidates is counted after its exclusions
+/// when it is read (about a second for a million in an optimized build),
+/// so that one its exclusions empty is refused and the count it states is
+/// the one it runs; a bigger one says its size before exclusions.
+pub const COUNT_EXCLUSIONS_UP_TO: u64 = 1_000_000;
 
 /// A candidate design: its number in the space and its assignments, in the
 /// order of [`crate::design::VARIABLES`].
@@ -252,11 +261,46 @@ impl Space {
         self.size
     }
 
+    /// Number of candidates after the exclusions, when known: always for a
+    /// space without exclusions, and for one of at most
+    /// [`COUNT_EXCLUSIONS_UP_TO`] candidates.
+    pub fn admitted(&self) -> Option<u64> {
+        if self.exclusions.is_empty() {
+            Some(self.size)
+        } else {
+            self.admitted
+        }
+    }
+
+    /// The number of candidates to state: after the exclusions when known,
+    /// else before them.
+    pub fn stated_size(&self) -> u64 {
+        self.admitted().unwrap_or(self.size)
+    }
+
+    /// How many candidates are left when only `rules` exclude.
+    fn count_admitted_by(&self, rules: &[Vec<(&'static str, Value)>]) -> u64 {
+        (0..self.size)
+            .filter(|&i| !excluded(rules, &self.design_of(i)))
+            .count() as u64
+    }
+
     /// Candidate `index`, or `None` if it is excluded or out of range.
     pub fn candidate(&self, index: u64) -> Option<Candidate> {
         if index >= self.size {
             return None;
         }
+        let mut design = self.design_of(index);
+        if excluded(&self.exclusions, &design) {
+            return None;
+        }
+        design.sort_by_key(|(n, _)| VARIABLES.iter().position(|v| v.name == *n));
+        Some(Candidate { index, design })
+    }
+
+    /// The assignments of candidate `index` (in range), exclusions aside,
+    /// in axis order.
+    fn design_of(&self, index: u64) -> Vec<(&'static str, Value)> {
         let mut rest = index;
         let mut design: Vec<(&'static str, Value)> = vec![];
         for axis in &self.axes {
@@ -280,21 +324,22 @@ impl Space {
                 k -= count;
             }
         }
-        let excluded = self.exclusions.iter().any(|rule| {
-            rule.iter()
-                .all(|(n, v)| design.iter().any(|(dn, dv)| dn == n && dv == v))
-        });
-        if excluded {
-            return None;
-        }
-        design.sort_by_key(|(n, _)| VARIABLES.iter().position(|v| v.name == *n));
-        Some(Candidate { index, design })
+        design
     }
 
     /// Every candidate, lazily, in index order.
     pub fn candidates(&self) -> impl Iterator<Item = Candidate> + '_ {
         (0..self.size).filter_map(|i| self.candidate(i))
     }
+}
+
+/// Whether any rule of `rules` excludes `design`: a rule excludes the
+/// designs that have every assignment it lists.
+fn excluded(rules: &[Vec<(&'static str, Value)>], design: &[(&'static str, Value)]) -> bool {
+    rules.iter().any(|rule| {
+        rule.iter()
+            .all(|(n, v)| design.iter().any(|(dn, dv)| dn == n && dv == v))
+    })
 }
 
 #[cfg(test)]
@@ -438,6 +483,26 @@ constraints = ["grade60.can_move == 1"]
         let s = parse(&text).unwrap();
         // 5 x 3 x 3 NiMH candidates with one string go: 405 - 45.
         assert_eq!(s.candidates().count(), 360);
+        assert_eq!(
+            (s.size(), s.admitted(), s.stated_size()),
+            (405, Some(360), 360)
+        );
+        assert_eq!(parse(FMTV).unwrap().admitted(), Some(405));
+    }
+
+    #[test]
+    fn exclusions_that_leave_nothing_are_refused_naming_the_rule() {
+        // The first rule removes the NiMH designs, the second the rest.
+        let text = FMTV.replace(
+            "[[tests]]\nname = \"grade60\"",
+            "[[exclude]]\nstorage_type = \"nimh\"\n\n[[exclude]]\nstorage_type = \"ultracapacitor\"\n\n[[tests]]\nname = \"grade60\"",
+        );
+        let (_, field, msg) = field_error(&text);
+        assert_eq!(field, "exclude[1]");
+        assert!(
+            msg.contains("leaves no candidate") && msg.contains("all 405 candidates"),
+            "{msg}"
+        );
     }
 
     #[test]

@@ -41,7 +41,7 @@ pub(super) fn parse(path: &Path, text: &str) -> Result<Space, SpaceError> {
     let size = p.size(&layout.axes, &branchings)?;
     let search = super::search::settings(file.search.as_ref())
         .map_err(|(key, m)| p.error(Some("search"), key, format!("search.{key}"), m))?;
-    Ok(Space {
+    let mut space = Space {
         path: path.to_path_buf(),
         vehicle: dir.join(&file.vehicle),
         powertrain,
@@ -54,7 +54,10 @@ pub(super) fn parse(path: &Path, text: &str) -> Result<Space, SpaceError> {
         branchings,
         exclusions,
         size,
-    })
+        admitted: None,
+    };
+    p.count_exclusions(&mut space, &file.exclude)?;
+    Ok(space)
 }
 
 /// The file being parsed, for the errors: every error names the file and
@@ -402,6 +405,41 @@ impl Parser<'_> {
             });
         }
         Ok(extra)
+    }
+
+    /// Counts what the exclusions leave of a space small enough
+    /// ([`super::COUNT_EXCLUSIONS_UP_TO`]), refusing one they leave empty
+    /// with the rule after which nothing is left.
+    fn count_exclusions(
+        &self,
+        space: &mut Space,
+        exclude: &[BTreeMap<String, toml::Value>],
+    ) -> Result<(), SpaceError> {
+        if space.exclusions.is_empty() || space.size > super::COUNT_EXCLUSIONS_UP_TO {
+            return Ok(());
+        }
+        let left = space.count_admitted_by(&space.exclusions);
+        space.admitted = Some(left);
+        if left > 0 {
+            return Ok(());
+        }
+        // The first rule with which the rules up to it leave nothing.
+        let k = (0..space.exclusions.len())
+            .find(|&k| space.count_admitted_by(&space.exclusions[..=k]) == 0)
+            .unwrap_or(space.exclusions.len() - 1);
+        let key = exclude
+            .get(k)
+            .and_then(|rule| rule.keys().next())
+            .map_or("", String::as_str);
+        Err(self.error(
+            Some("exclude"),
+            key,
+            format!("exclude[{k}]"),
+            format!(
+                "leaves no candidate: with the rules before it, it excludes all {} candidates of the space; narrow or remove it",
+                space.size
+            ),
+        ))
     }
 
     /// `[[exclude]]`: each rule the assignments a skipped candidate has.
