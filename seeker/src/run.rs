@@ -82,6 +82,14 @@ pub enum RunError {
         "the database holds a run of another space (or another version of its files); use a new --db or delete {0}"
     )]
     OtherRun(String),
+    #[error(
+        "the run in {db} was evaluated by {stored}; this seeker evaluates by {ours}, and one front must not mix two models' results: resume it with the seeker that started it, or start afresh with another --db"
+    )]
+    OtherEvaluator {
+        db: String,
+        stored: String,
+        ours: String,
+    },
     #[error(transparent)]
     Token(#[from] seeker_proto::token::TokenError),
     #[error(transparent)]
@@ -376,6 +384,10 @@ pub async fn start(
         };
     let (renewal, lost) = keep_ownership(store.clone(), fence.clone(), cfg.owner_lease);
     let info = init_run(&store, &meta, &db).await?;
+    // A run begun before its evaluator was recorded takes this one's.
+    store
+        .record_run_evaluator(&identity_text(&run_identity(cfg)))
+        .await?;
     // A space of one chunk takes a moment to write, and is whole in the
     // table before the port opens, so that its first status shows it all;
     // a bigger one is enumerated in the background once the port is open.
@@ -551,6 +563,16 @@ async fn claim(
     {
         return Err(RunError::OtherRun(db.to_string()));
     }
+    let ours = identity_text(&run_identity(cfg));
+    if let Some(stored) = store.run_evaluator().await?
+        && stored != ours
+    {
+        return Err(RunError::OtherEvaluator {
+            db: db.to_string(),
+            stored,
+            ours,
+        });
+    }
     // The address bound, so that with port 0 a standby's refusals name the
     // port the workers can dial.
     let address = ports
@@ -590,6 +612,11 @@ async fn init_run(store: &AnyStore, meta: &RunMeta, db: &str) -> Result<RunInfo,
         Some(info) => Ok(info),
         None => Ok(store.init_run(meta, seeker_coordinator::now_ms()).await?),
     }
+}
+
+/// An evaluator as the run records it: `KIND (MODEL)`.
+fn identity_text(e: &seeker_model::job::Identity) -> String {
+    format!("{} ({})", e.kind, e.model)
 }
 
 /// The evaluator the run admits: this build's simulator, or its bench

@@ -526,3 +526,46 @@ fn health_takes_the_seekers_address_as_every_other_command_does() {
         );
     }
 }
+
+/// A run records the evaluator its results are computed by, and a start of
+/// it with another one is refused before anything is touched (issue #27):
+/// here a real start of a bench run, as a seeker of another build would be.
+#[test]
+fn a_run_is_resumed_only_by_its_own_evaluator() {
+    let (space, _, _) = finished_run("evaluator");
+    let space = space.to_str().unwrap();
+    let (ok, _, stderr) = seeker(&[
+        "start",
+        "--space",
+        space,
+        "--evaluator",
+        "bench",
+        "--listen",
+        "127.0.0.1:0",
+        "--http",
+        "127.0.0.1:0",
+    ]);
+    assert!(!ok, "a bench start of a simulated run must be refused");
+    assert!(
+        stderr.contains("was evaluated by sim-core (seeker-model ")
+            && stderr.contains("this seeker evaluates by bench (")
+            && stderr.contains("another --db"),
+        "{stderr}"
+    );
+    // Nothing was touched: the run still reads finished, and its own
+    // evaluator resumes it.
+    let (ok, status, _) = seeker(&["status", "--space", space]);
+    assert!(ok && status.contains("run: finished"), "{status}");
+    let (ok, _, stderr) = seeker(&[
+        "start",
+        "--space",
+        space,
+        "--listen",
+        "127.0.0.1:0",
+        "--http",
+        "127.0.0.1:0",
+        "--local-workers",
+        "1",
+    ]);
+    assert!(ok, "{stderr}");
+}

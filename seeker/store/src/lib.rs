@@ -399,6 +399,16 @@ pub trait Store: Isolation + Paging + Expiry + Send + Sync + 'static {
     /// The stored run, if any.
     fn run_info(&self) -> impl Future<Output = StoreResult<Option<RunInfo>>> + Send;
 
+    /// The evaluator the run's results are computed by, once recorded
+    /// (migration 0007; only a migrated database has it, so only `seeker
+    /// start` asks).
+    fn run_evaluator(&self) -> impl Future<Output = StoreResult<Option<String>>> + Send;
+
+    /// Records the run's evaluator if none is recorded yet; an evaluator
+    /// already recorded is kept.
+    fn record_run_evaluator(&self, evaluator: &str)
+    -> impl Future<Output = StoreResult<()>> + Send;
+
     /// Sets the run's control state.
     fn set_run_control(&self, control: RunControl) -> impl Future<Output = StoreResult<()>> + Send;
 
@@ -625,6 +635,12 @@ impl Store for AnyStore {
     }
     async fn run_info(&self) -> StoreResult<Option<RunInfo>> {
         dispatch!(self, s => s.run_info())
+    }
+    async fn run_evaluator(&self) -> StoreResult<Option<String>> {
+        dispatch!(self, s => s.run_evaluator())
+    }
+    async fn record_run_evaluator(&self, evaluator: &str) -> StoreResult<()> {
+        dispatch!(self, s => s.record_run_evaluator(evaluator))
     }
     async fn set_run_control(&self, control: RunControl) -> StoreResult<()> {
         dispatch!(self, s => s.set_run_control(control))

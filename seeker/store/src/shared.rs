@@ -91,6 +91,24 @@ macro_rules! same_sql_store_methods {
         row.as_ref().map(run_info_from_row).transpose()
     }
 
+    async fn run_evaluator(&self) -> StoreResult<Option<String>> {
+        let v: Option<Option<String>> = sqlx::query_scalar("SELECT evaluator FROM run WHERE id = 1")
+            .fetch_optional(&self.pool)
+            .await?;
+        Ok(v.flatten())
+    }
+
+    async fn record_run_evaluator(&self, evaluator: &str) -> StoreResult<()> {
+        let done = sqlx::query("UPDATE run SET evaluator = COALESCE(evaluator, $1) WHERE id = 1")
+            .bind(evaluator)
+            .execute(&self.pool)
+            .await?;
+        if done.rows_affected() == 0 {
+            return Err(StoreError::NoRun);
+        }
+        Ok(())
+    }
+
     async fn set_run_control(&self, control: RunControl) -> StoreResult<()> {
         let done = sqlx::query("UPDATE run SET state = $1 WHERE id = 1")
             .bind(control.as_str())

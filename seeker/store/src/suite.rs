@@ -540,6 +540,24 @@ pub(super) async fn failures_requeue_until_attempts_run_out<S: Store>(s: &S) {
     );
 }
 
+/// A run's evaluator is recorded once; a later record keeps the first.
+pub(super) async fn the_first_recorded_evaluator_is_kept<S: Store>(s: &S) {
+    assert!(matches!(
+        s.record_run_evaluator("sim-core: a").await,
+        Err(StoreError::NoRun)
+    ));
+    setup(s, 1).await;
+    assert_eq!(s.run_evaluator().await.expect("read"), None);
+    s.record_run_evaluator("sim-core: a").await.expect("record");
+    s.record_run_evaluator("bench: b")
+        .await
+        .expect("record again");
+    assert_eq!(
+        s.run_evaluator().await.expect("read").as_deref(),
+        Some("sim-core: a")
+    );
+}
+
 /// The jobs a dead seeker's own workers held go back at once, uncharged;
 /// a remote worker's and the new seeker's own workers' stay leased.
 pub(super) async fn a_dead_seekers_local_leases_are_released_uncharged<S: Store>(s: &S) {
@@ -999,6 +1017,7 @@ suite!(
     concurrent_leases_are_disjoint,
     maintained_counts_match_a_recount,
     a_dead_seekers_local_leases_are_released_uncharged,
+    the_first_recorded_evaluator_is_kept,
 );
 
 #[tokio::test]
