@@ -363,6 +363,11 @@ struct StartArgs {
     /// Serve a non-loopback --listen or --http without a token.
     #[arg(long)]
     insecure_no_token: bool,
+    /// Serve /metrics without the token even when one is set (it tells the
+    /// run's job counts, workers and archive size); by default a scraper
+    /// sends the token as a bearer token.
+    #[arg(long)]
+    metrics_without_token: bool,
     /// What evaluates the candidates: `sim-core`, the simulator, or
     /// `bench`, which invents every metric without simulating (for
     /// benchmarks of the seeker itself). A run admits only workers of its
@@ -650,6 +655,7 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 token_file: a.token_file,
                 tls,
                 insecure_no_token: a.insecure_no_token,
+                metrics_without_token: a.metrics_without_token,
                 bench_eval: a.evaluator == EvaluatorArg::Bench,
                 progress,
                 lease_ttl,

@@ -177,6 +177,9 @@ pub struct StartConfig {
     pub tls: Option<seeker_proto::transport::ServerTls>,
     /// Serve a non-loopback address without a token all the same.
     pub insecure_no_token: bool,
+    /// Serve `/metrics` without the token even when one is set, for a
+    /// scraper that cannot send it.
+    pub metrics_without_token: bool,
     /// Evaluate with the bench evaluator (every metric invented, for
     /// benchmarks of the seeker's machinery), in the local workers and on
     /// every remote one: the run then admits only `worker --bench-eval`,
@@ -767,9 +770,17 @@ async fn serve(
         stopped(&stops.servers),
     ));
     let viewer = match cfg.http {
-        Some(http) => {
-            Some(serve_viewer(http, standby_viewer, &core, (space, search), token, &stops).await?)
-        }
+        Some(http) => Some(
+            serve_viewer(
+                http,
+                standby_viewer,
+                &core,
+                (space, search),
+                (token, cfg.metrics_without_token),
+                &stops,
+            )
+            .await?,
+        ),
         None => None,
     };
     Ok(Running {
@@ -793,7 +804,7 @@ async fn serve_viewer(
         &Space,
         Option<seeker_model::search_progress::SharedProgress>,
     ),
-    token: Option<String>,
+    (token, metrics_open): (Option<String>, bool),
     stops: &Stops,
 ) -> Result<(SocketAddr, ViewerTask), RunError> {
     // A standby that took the run over hands its viewer's socket on, so
@@ -811,8 +822,11 @@ async fn serve_viewer(
     if let Some(search) = search {
         source = source.with_search(search);
     }
+    // `/metrics` tells the run's counts and workers: behind the token when
+    // there is one, unless it was asked to stay open for a scraper.
+    let metrics_token = token.clone().filter(|_| !metrics_open);
     let app = seeker_viewer::router(source, token)
-        .merge(metrics_route(Arc::clone(core)))
+        .merge(metrics_route(Arc::clone(core), metrics_token))
         .merge(crate::standby_view::role_route(None));
     let shutdown = stopped(&stops.servers);
     let task = tokio::spawn(async move {
@@ -1039,31 +1053,39 @@ pub async fn enumerate(store: &AnyStore, space: &Space) -> Result<(), RunError> 
     Ok(())
 }
 
-/// `GET /metrics`: the coordinator's counters for Prometheus. Like gRPC
-/// health it needs no token, since scrapers are configured per target and it
-/// tells only counts.
-pub fn metrics_route(core: Arc<Coordinator<AnyStore>>) -> axum::Router {
-    axum::Router::new().route(
-        "/metrics",
-        axum::routing::get(move || {
-            let core = Arc::clone(&core);
-            async move {
-                match core.prometheus().await {
-                    Ok(text) => (
-                        axum::http::StatusCode::OK,
-                        [(
-                            axum::http::header::CONTENT_TYPE,
-                            "text/plain; version=0.0.4",
-                        )],
-                        text,
-                    ),
-                    Err(e) => (
-                        axum::http::StatusCode::SERVICE_UNAVAILABLE,
-                        [(axum::http::header::CONTENT_TYPE, "text/plain")],
-                        format!("{e}\n"),
-                    ),
+/// `GET /metrics`: the coordinator's counters for Prometheus, behind
+/// `token` when one is given (a scraper sends it as a bearer token:
+/// Prometheus's `authorization` with a `credentials_file`).
+pub fn metrics_route(core: Arc<Coordinator<AnyStore>>, token: Option<String>) -> axum::Router {
+    let token: Option<Arc<str>> = token.map(Arc::from);
+    axum::Router::new()
+        .route(
+            "/metrics",
+            axum::routing::get(move || {
+                let core = Arc::clone(&core);
+                async move {
+                    match core.prometheus().await {
+                        Ok(text) => (
+                            axum::http::StatusCode::OK,
+                            [(
+                                axum::http::header::CONTENT_TYPE,
+                                "text/plain; version=0.0.4",
+                            )],
+                            text,
+                        ),
+                        Err(e) => (
+                            axum::http::StatusCode::SERVICE_UNAVAILABLE,
+                            [(axum::http::header::CONTENT_TYPE, "text/plain")],
+                            format!("{e}\n"),
+                        ),
+                    }
                 }
-            }
-        }),
-    )
+            }),
+        )
+        .layer(axum::middleware::from_fn(
+            move |req: axum::extract::Request, next: axum::middleware::Next| {
+                let token = token.clone();
+                async move { seeker_viewer::check_token(token.as_deref(), req, next).await }
+            },
+        ))
 }

@@ -69,6 +69,7 @@ fn config(space: &std::path::Path, db: &str, http: SocketAddr, standby: bool) ->
         token_file: None,
         tls: None,
         insecure_no_token: false,
+        metrics_without_token: false,
         bench_eval: false,
         progress: Progress::Off,
         lease_ttl: Duration::from_secs(30),

@@ -453,6 +453,7 @@ fn a_stop_that_comes_as_the_last_jobs_settle_ends_the_run_finished() {
         token_file: None,
         tls: None,
         insecure_no_token: false,
+        metrics_without_token: false,
         bench_eval: false,
         progress: Progress::Off,
         lease_ttl: Duration::from_secs(30),
@@ -568,4 +569,79 @@ fn a_run_is_resumed_only_by_its_own_evaluator() {
         "1",
     ]);
     assert!(ok, "{stderr}");
+}
+
+/// The status line and body of `GET path` on `port`, with `bearer` sent as
+/// the token when given; `None` while nothing answers.
+fn http_get(port: u16, path: &str, bearer: Option<&str>) -> Option<(u16, String)> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
+    s.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    let auth = bearer.map_or(String::new(), |t| format!("Authorization: Bearer {t}\r\n"));
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n{auth}Connection: close\r\n\r\n"
+    )
+    .ok()?;
+    let mut text = String::new();
+    s.read_to_string(&mut text).ok()?;
+    let code = text.split_whitespace().nth(1)?.parse().ok()?;
+    Some((code, text))
+}
+
+/// With a token set, `/metrics` (the run's counts, workers and archive
+/// size) wants it like the viewer, unless `--metrics-without-token`
+/// (issue #27).
+#[test]
+fn metrics_want_the_token_when_one_is_set_unless_kept_open() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("start-cli-metrics-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let space = write_space(&dir);
+    let token_file = dir.join("token");
+    std::fs::write(&token_file, "s3cret-token\n").unwrap();
+    for open in [false, true] {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let mut cmd = Command::new(SEEKER);
+        cmd.args(["start", "--space", space.to_str().unwrap(), "--quiet"])
+            .args(["--listen", "127.0.0.1:0", "--local-workers", "0"])
+            .args(["--http", &format!("127.0.0.1:{port}")])
+            .arg("--token-file")
+            .arg(&token_file)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null());
+        if open {
+            cmd.arg("--metrics-without-token");
+        }
+        let mut seeker = cmd.spawn().unwrap();
+        let deadline = std::time::Instant::now() + Duration::from_secs(60);
+        let bare = loop {
+            if let Some(answer) = http_get(port, "/metrics", None) {
+                break answer;
+            }
+            assert!(std::time::Instant::now() < deadline, "no answer on {port}");
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        let with = http_get(port, "/metrics", Some("s3cret-token")).unwrap();
+        let wrong = http_get(port, "/metrics", Some("guess")).unwrap();
+        let _ = seeker.kill();
+        let _ = seeker.wait();
+        assert_eq!(with.0, 200, "{}", with.1);
+        assert!(
+            with.1.contains("seeker_jobs{state=\"pending\"}"),
+            "{}",
+            with.1
+        );
+        if open {
+            assert_eq!(bare.0, 200, "{}", bare.1);
+        } else {
+            assert_eq!(bare.0, 401, "{}", bare.1);
+            assert!(bare.1.contains("a valid token is required"), "{}", bare.1);
+            assert_eq!(wrong.0, 401, "{}", wrong.1);
+        }
+    }
 }

@@ -654,8 +654,11 @@ fn check_live(seeker: &Seeker, url: &str, token_file: &Path, token: &str, http_p
         http_get(http_port, &format!("/api/survivors?token={token}")).expect("the viewer answers");
     assert_eq!(code, 200, "the viewer's API with the token: {api}");
     assert!(api.contains("\"survivors\""), "survivors JSON: {api}");
-    let (code, metrics) = http_get(http_port, "/metrics").expect("/metrics answers");
-    assert_eq!(code, 200, "/metrics: {metrics}");
+    let (code, _) = http_get(http_port, "/metrics").expect("/metrics answers");
+    assert_eq!(code, 401, "/metrics wants the run's token");
+    let (code, metrics) =
+        http_get(http_port, &format!("/metrics?token={token}")).expect("/metrics answers");
+    assert_eq!(code, 200, "/metrics with the token: {metrics}");
     assert!(
         metrics.contains("seeker_jobs{state=\"done\"}"),
         "/metrics counts jobs by state: {metrics}"

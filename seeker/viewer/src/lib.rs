@@ -676,7 +676,15 @@ async fn require_token<S: SurvivorSource>(
     req: Request,
     next: Next,
 ) -> Response {
-    let Some(expected) = &app.token else {
+    check_token(app.token.as_deref(), req, next).await
+}
+
+/// Passes `req` on when `expected` is `None` or the request carries it
+/// (`Authorization: Bearer` or `?token=`, compared in constant time), and
+/// answers 401 otherwise: the check of the viewer's routes, and of any
+/// route served beside them (the seeker's `/metrics`).
+pub async fn check_token(expected: Option<&str>, req: Request, next: Next) -> Response {
+    let Some(expected) = expected else {
         return next.run(req).await;
     };
     let ok = presented_token(&req)
