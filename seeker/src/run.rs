@@ -371,6 +371,10 @@ pub async fn start(
         space: &space,
         token: token.clone(),
     };
+    // The evaluator the run admits is the local workers' own: this build's
+    // simulator, or its bench evaluator under `--evaluator bench`.
+    let identity = evaluator.identity();
+    check_evaluator(&store, &db, &identity).await?;
     let (fence, standby_listener, standby_viewer) =
         match claim(cfg, &store, &db, &meta, &view, &mut ports, &mut shutdown).await? {
             // A standby hands on the sockets it served while it waited.
@@ -389,7 +393,7 @@ pub async fn start(
     let info = init_run(&store, &meta, &db).await?;
     // A run begun before its evaluator was recorded takes this one's.
     store
-        .record_run_evaluator(&identity_text(&run_identity(cfg)))
+        .record_run_evaluator(&identity_text(&identity))
         .await?;
     // A space of one chunk takes a moment to write, and is whole in the
     // table before the port opens, so that its first status shows it all;
@@ -398,7 +402,15 @@ pub async fn start(
     // enumeration's place (`search_run`), always once the port is open.
     let enumerate_later =
         !info.enumeration_complete && (guided.is_some() || space.size() > ENUMERATION_CHUNK as u64);
-    let core = coordinator(cfg, &store, &space, &info, enumerate_later, planned).await?;
+    let core = coordinator(
+        cfg,
+        &store,
+        &space,
+        &info,
+        (enumerate_later, planned),
+        identity,
+    )
+    .await?;
     if guided.is_some() {
         core.set_search_progress(Arc::clone(&search_progress));
     }
@@ -566,16 +578,6 @@ async fn claim(
     {
         return Err(RunError::OtherRun(db.to_string()));
     }
-    let ours = identity_text(&run_identity(cfg));
-    if let Some(stored) = store.run_evaluator().await?
-        && stored != ours
-    {
-        return Err(RunError::OtherEvaluator {
-            db: db.to_string(),
-            stored,
-            ours,
-        });
-    }
     // The address bound, so that with port 0 a standby's refusals name the
     // port the workers can dial.
     let address = ports
@@ -622,13 +624,21 @@ fn identity_text(e: &seeker_model::job::Identity) -> String {
     format!("{} ({})", e.kind, e.model)
 }
 
-/// The evaluator the run admits: this build's simulator, or its bench
-/// evaluator for a run started with `--evaluator bench`.
-fn run_identity(cfg: &StartConfig) -> seeker_model::job::Identity {
-    if cfg.bench_eval {
-        seeker_model::job::bench_identity()
-    } else {
-        seeker_model::job::simulator_identity()
+/// Refuses a run whose results another evaluator computed, before its
+/// owner row is touched: one front must not mix two models' results.
+async fn check_evaluator(
+    store: &AnyStore,
+    db: &str,
+    identity: &seeker_model::job::Identity,
+) -> Result<(), RunError> {
+    let ours = identity_text(identity);
+    match store.run_evaluator().await? {
+        Some(stored) if stored != ours => Err(RunError::OtherEvaluator {
+            db: db.to_string(),
+            stored,
+            ours,
+        }),
+        _ => Ok(()),
     }
 }
 
@@ -640,8 +650,8 @@ async fn coordinator(
     store: &AnyStore,
     space: &Space,
     info: &RunInfo,
-    enumerate_later: bool,
-    planned: u64,
+    (enumerate_later, planned): (bool, u64),
+    identity: seeker_model::job::Identity,
 ) -> Result<Arc<Coordinator<AnyStore>>, RunError> {
     let enumerate_now = !info.enumeration_complete && !enumerate_later;
     if enumerate_now {
@@ -660,7 +670,7 @@ async fn coordinator(
     };
     let core = Coordinator::new(store.clone(), config)
         .await?
-        .with_evaluator(run_identity(cfg))
+        .with_evaluator(identity)
         .with_admit(SpaceAdmit(space.constraints.clone()))
         .with_archive(archive);
     // The run is this process's now: what the dead seeker's own workers

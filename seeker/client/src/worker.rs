@@ -775,13 +775,11 @@ async fn work(
     };
     let mut stop_watch = stop;
     let evaluator = make_evaluator(&session.run_spec).map_err(WorkerError::Spec)?;
-    if evaluator.identity() != identity {
+    let made = evaluator.identity();
+    if made != identity {
         return Err(WorkerError::Spec(format!(
             "the evaluator made from the run's spec is {} ({}), not the {} ({}) this worker registered as",
-            evaluator.identity().kind,
-            evaluator.identity().model,
-            identity.kind,
-            identity.model
+            made.kind, made.model, identity.kind, identity.model
         )));
     }
     let held: Held = Arc::new(Mutex::new(HashMap::new()));
