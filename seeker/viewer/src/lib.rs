@@ -896,15 +896,14 @@ fn etag(version: u64) -> String {
     format!("\"{version}\"")
 }
 
-/// The version a client already has, from `?since=` or `If-None-Match`.
-fn client_version(query: &SurvivorsQuery, headers: &HeaderMap) -> Option<u64> {
-    if query.since.is_some() {
-        return query.since;
+/// Whether the client already has `version`: `?since=V`, or an
+/// `If-None-Match` naming its tag, plain or with a coding (`"V-gzip"`),
+/// matched as the assets' tags are.
+fn client_has(query: &SurvivorsQuery, headers: &HeaderMap, version: u64) -> bool {
+    match query.since {
+        Some(since) => since == version,
+        None => matching_tag(headers, &etag(version)).is_some(),
     }
-    let tag = headers.get(header::IF_NONE_MATCH)?.to_str().ok()?;
-    let inner = tag.trim().trim_start_matches("W/").trim_matches('"');
-    // `"V-gzip"` names the compressed body of version V.
-    inner.split('-').next()?.parse().ok()
 }
 
 fn not_modified(version: u64) -> Response {
@@ -942,9 +941,9 @@ async fn api_survivors<S: SurvivorSource>(
         Ok(q) => q,
         Err(resp) => return resp,
     };
-    if let Some(have) = client_version(&query, req.headers()) {
+    if query.since.is_some() || req.headers().contains_key(header::IF_NONE_MATCH) {
         match app.source.version().await {
-            Ok(v) if v == have => return not_modified(v),
+            Ok(v) if client_has(&query, req.headers(), v) => return not_modified(v),
             Ok(_) => {}
             Err(e) => return source_error(e),
         }
