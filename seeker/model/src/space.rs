@@ -193,7 +193,9 @@ pub struct Space {
 }
 
 /// A space of at most this many candidates is counted after its exclusions
-/// when it is read (about a second for a million in an optimized build),
+/// when it is read (measured 2026-12-25 on this 2-core machine: `seeker
+/// start` of an FMTV space of 987,876 candidates with one rule took 0.32 s
+/// to its first line against 0.11 s without the rule, in a release build),
 /// so that one its exclusions empty is refused and the count it states is
 /// the one it runs; a bigger one says its size before exclusions.
 pub const COUNT_EXCLUSIONS_UP_TO: u64 = 1_000_000;
