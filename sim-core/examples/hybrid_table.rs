@@ -14,19 +14,11 @@
 
 mod public_cycles;
 
-use public_cycles::cycle;
+use public_cycles::{OTHER, TEST_URBAN, TUNING, cycle};
 use sim_core::Engine;
 use sim_core::drive::{DriveOutcome, drive};
 use sim_core::optimal::{DpGrid, optimal_drive};
 use sim_core::spec::{ControllerKind, TruckSpec};
-
-const CYCLES: [&str; 5] = [
-    "uddshdv",
-    "manhattan",
-    "cbdtruck",
-    "epa_ph2_transient",
-    "epa_ph2_urban_55mph",
-];
 
 /// Charge-corrected fuel, starts and net storage energy over fuel energy
 /// (SAE J2711's charge-sustaining measure).
@@ -51,11 +43,19 @@ fn main() {
         .series(&engine, &vehicle, ControllerKind::Thermostat)
         .unwrap();
     println!(
-        "| cycle | conventional kg | thermostat kg (starts) | ECMS kg (starts) | DP kg (starts) | ECMS over DP | ECMS net storage, % of fuel energy |"
+        "| cycle | set | conventional kg | thermostat kg (starts) | ECMS kg (starts) | DP kg (starts) | ECMS over DP | ECMS net storage, % of fuel energy |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     let mut dp_grid = None;
-    for name in CYCLES {
+    let sets = [
+        ("tuning", &TUNING[..]),
+        ("test", &TEST_URBAN[..]),
+        ("other", &OTHER[..]),
+    ];
+    for (set, name) in sets
+        .iter()
+        .flat_map(|(set, names)| names.iter().map(move |n| (*set, *n)))
+    {
         let c = cycle(name);
         let conv = drive(&vehicle, &conventional, (), &c, false);
         let e = hybrid(&drive(
@@ -76,7 +76,7 @@ fn main() {
         let dp = hybrid(&dp_out);
         dp_grid = Some((policy.grid().soe_points, policy.speed_classes()));
         println!(
-            "| {name} | {:.3} | {:.3} ({}) | {:.3} ({}) | {:.3} ({}) | {:+.1} % | {:+.2} |",
+            "| {name} | {set} | {:.3} | {:.3} ({}) | {:.3} ({}) | {:.3} ({}) | {:+.1} % | {:+.2} |",
             conv.metrics.fuel_kg,
             t.0,
             t.1,
