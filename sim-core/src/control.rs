@@ -86,32 +86,47 @@ pub struct EcmsParams {
     /// down. Smaller than `soe_band_up` by the sweep's choice: the storage's
     /// loss grows as its SOE (and so its voltage) falls.
     pub soe_band_down: f64,
+    /// The adaptive part (A-ECMS), per second: the equivalence is scaled
+    /// further by this gain times the time integral of the SOE's shortfall
+    /// below its target (in half-windows), so that on a cycle that keeps
+    /// drawing the storage down (or filling it) the factor drifts until the
+    /// SOE holds its target on average, whatever the cycle. 0 turns it off.
+    pub adapt_gain_per_s: f64,
+    /// The most the adaptive part may add to or take from the penalty's
+    /// scale: the integral stops growing there (anti-windup), so a long
+    /// stretch the storage cannot follow (a climb, a stop) is not paid back
+    /// for minutes after.
+    pub adapt_limit: f64,
 }
 
 /// The defaults of `penalty_linear`, `penalty_cubic`, `kinetic_share`,
-/// `rest_position`, `coast_horizon_s`, `soe_band_up` and `soe_band_down` are
-/// the set of `sim-core/examples/ecms_sweep.rs` with the least worst-case
-/// excess fuel over the dynamic-programming optimum on the four urban public
-/// cycles among those that keep every one of them charge-sustaining by SAE
-/// J2711 (net storage energy within 1 % of the fuel energy) and start the
-/// genset at most twice as often as the optimum, on the example FMTV: one
-/// set for every cycle, chosen once. `recovered_share` (0, the earlier
-/// sweep's choice) and `storage_path_efficiency` are assumptions. The
-/// defaults before the hysteresis (no bands, `penalty_linear` 2, rest at
-/// 0.6 of the window, a 5 s horizon) used up to 5.6 % more fuel than the
-/// optimum and up to 2.9 times its starts.
+/// `rest_position`, `coast_horizon_s`, `soe_band_up`, `soe_band_down` and
+/// `adapt_gain_per_s` are the set of `sim-core/examples/ecms_sweep.rs` with
+/// the least worst-case excess fuel over the dynamic-programming optimum on
+/// the tuning set of urban public cycles (UDDS-HDV, Manhattan, CBD truck,
+/// EPA transient) among those that keep every one of them
+/// charge-sustaining by SAE J2711 (net storage energy within 1 % of the
+/// fuel energy), start the genset at most twice as often as the optimum and
+/// give the same results at 10, 5, 2 and 1 Hz, on the example FMTV: one set
+/// for every cycle, chosen once, and judged on a test set of five other
+/// urban cycles in docs/validation.md. The adaptive part's best gains on
+/// the tuning set made the starts depend on the sampling rate, so it is
+/// off. `recovered_share` (0, an earlier sweep's choice),
+/// `storage_path_efficiency` and `adapt_limit` are assumptions.
 impl Default for EcmsParams {
     fn default() -> Self {
         Self {
             recovered_share: 0.0,
             storage_path_efficiency: 0.92,
-            penalty_linear: 1.0,
-            penalty_cubic: 2.0,
+            penalty_linear: 0.5,
+            penalty_cubic: 4.0,
             kinetic_share: 0.5,
             rest_position: 0.8,
             coast_horizon_s: 10.0,
             soe_band_up: 0.25,
             soe_band_down: 0.05,
+            adapt_gain_per_s: 0.0,
+            adapt_limit: 0.5,
         }
     }
 }
@@ -159,6 +174,8 @@ impl Controller {
                 in_range("ecms.coast_horizon_s", e.coast_horizon_s, 0.0, 3600.0)?;
                 in_range("ecms.soe_band_up", e.soe_band_up, 0.0, 0.4)?;
                 in_range("ecms.soe_band_down", e.soe_band_down, 0.0, 0.4)?;
+                in_range("ecms.adapt_gain_per_s", e.adapt_gain_per_s, 0.0, 1.0)?;
+                in_range("ecms.adapt_limit", e.adapt_limit, 0.0, 1.0)?;
             }
             Controller::Thermostat(t) => {
                 in_range("thermostat.on_position", t.on_position, 0.0, 1.0)?;
@@ -180,6 +197,36 @@ impl Controller {
         match self {
             Controller::Ecms(e) => e.target_soe(ress, speed_mps, vehicle_mass_kg),
             Controller::Thermostat(t) => lo + 0.5 * (t.on_position + t.off_position) * (hi - lo),
+        }
+    }
+
+    /// The adaptive ECMS's integral of the SOE's shortfall after a step of
+    /// `dt_s` from `state` that leaves `stored_after_j` in the storage: the
+    /// shortfall below the target without its hysteresis (the bands are a
+    /// swing the ECMS means to make), at the step's mid-point, times the
+    /// step, so that it is the same integral at any sampling rate. Bounded
+    /// where the adaptive part reaches its limit; 0 for the thermostat and
+    /// an ECMS without adaptation, which compute nothing for it in the step
+    /// loop.
+    pub fn soe_shortfall_after(
+        &self,
+        pt: &Series,
+        state: &crate::series::SeriesState,
+        stored_after_j: f64,
+        speed_mps: f64,
+        dt_s: f64,
+    ) -> f64 {
+        match self {
+            Controller::Ecms(e) if e.adapt_gain_per_s > 0.0 => {
+                let ress = pt.ress();
+                let (lo, hi) = ress.soe_limits();
+                let target = e.target_soe(ress, speed_mps, pt.vehicle_mass_kg());
+                let mid = 0.5 * (ress.soe(state.stored_j) + ress.soe(stored_after_j));
+                let x = (target - mid) / (0.5 * (hi - lo));
+                let bound = e.adapt_limit / e.adapt_gain_per_s;
+                (state.soe_shortfall_s + x * dt_s).clamp(-bound, bound)
+            }
+            _ => 0.0,
         }
     }
 
@@ -437,6 +484,9 @@ fn ecms(
     let horizon_s = dt_s.max(pt.dynamics().params.spin_up_time_s);
     let x_per_internal = 0.5 * horizon_s / (e_max * half);
     let (s_dis_kg, s_chg_kg) = (s_dis / lhv, s_chg / lhv);
+    // The adaptive part: the equivalence the SOE's history says this cycle
+    // needs, on top of the penalty's answer to where the SOE is now.
+    let adapted = 1.0 + e.adapt_gain_per_s * state.soe_shortfall_s;
     let cost = |genset_w: f64, fuel_kgps: f64| -> f64 {
         let bus = demand_w - genset_w;
         let term = if bus >= 0.0 {
@@ -446,7 +496,8 @@ fn ecms(
         };
         let internal = term + term * term * if term >= 0.0 { k_dis } else { k_chg };
         let x = x0 + internal * x_per_internal;
-        let penalty = neutral * (1.0 + e.penalty_linear * x + e.penalty_cubic * x * x * x).max(0.0);
+        let penalty =
+            neutral * (adapted + e.penalty_linear * x + e.penalty_cubic * x * x * x).max(0.0);
         let s = if internal >= 0.0 { s_dis_kg } else { s_chg_kg };
         fuel_kgps + s * penalty * internal
     };

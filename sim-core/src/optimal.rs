@@ -350,6 +350,7 @@ pub fn solve(
                 since_switch_s: f64::INFINITY,
                 spin_up_left_s: 0.0,
                 spin_up_from: 0,
+                soe_shortfall_s: 0.0,
             };
             for (di, &d) in decisions.iter().enumerate() {
                 // A level the engine cannot reach from this class is closed:

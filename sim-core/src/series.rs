@@ -359,6 +359,11 @@ pub struct SeriesState {
     /// Where that start or speed change began: 0 at rest, `l + 1` at level
     /// `l`.
     pub spin_up_from: u16,
+    /// The adaptive ECMS's memory: the time integral of the SOE's shortfall
+    /// below its target, in half-windows times seconds
+    /// ([`crate::control::Controller::soe_shortfall_after`]); 0 for every
+    /// other controller.
+    pub soe_shortfall_s: f64,
 }
 
 impl SeriesState {
@@ -373,6 +378,7 @@ impl SeriesState {
             since_switch_s: f64::INFINITY,
             spin_up_left_s: 0.0,
             spin_up_from: 0,
+            soe_shortfall_s: 0.0,
         }
     }
 }
@@ -1136,6 +1142,35 @@ impl Series {
         Some(self.n_motors * tm * ratio * p.driveline_efficiency / p.wheel_radius_m)
     }
 
+    /// The running genset's `point` with its generator taking less torque
+    /// at the same shaft speed, so that it gives the bus at most `target_w`:
+    /// the engine's fuel is its map's at the lower torque, its pumps still
+    /// turning. Scaling the point's fuel down with its output, as this once
+    /// did, ran the engine on nothing at no output, a saving a controller
+    /// could aim for.
+    fn trimmed(&self, point: &GensetPoint, target_w: f64) -> GensetPoint {
+        let p = &self.p;
+        let w = point.engine_speed_radps;
+        let at = |gen_torque_nm: f64| {
+            GensetPoint::at(
+                &p.engine,
+                &p.generator,
+                p.mechanical_accessory_power_w,
+                w,
+                gen_torque_nm,
+            )
+        };
+        let full_nm = (point.engine_torque_nm - p.mechanical_accessory_power_w / w).max(0.0);
+        // At no torque the generator's own losses draw from the bus, so the
+        // bracket holds at 0 for any `target_w` the caller can give (at
+        // least 0); it fails at the point's own torque, which gave more.
+        let target_w = target_w.max(0.0);
+        let (nm, _) = crate::solve::false_position(0.0, full_nm, 1e-9 * full_nm.max(1.0), |t| {
+            at(t).electric_power_w - target_w
+        });
+        at(nm)
+    }
+
     /// One step as [`Powertrain::step`] solves it, with the genset's
     /// decision taken by `decide` from the bus demand and the storage's bus
     /// limits (discharge, charge): the energy management's hook, which the
@@ -1178,27 +1213,13 @@ impl Series {
         // A decision the storage cannot balance (the controllers' last resort
         // when no level lands within the storage's limits): a shortfall makes
         // the step infeasible, and the drive loop saturates the trace; a
-        // surplus is trimmed from the genset, whose point is scaled down
-        // (fuel, losses and output alike) so that the storage takes exactly
-        // its limit and every joule stays accounted for.
-        let mut mech_share = 1.0;
+        // surplus is trimmed from the genset, whose generator takes less
+        // torque at the same shaft speed so that the storage takes its limit.
         if ress_bus_w > dis_bus {
             return None;
         }
         if ress_bus_w < -chg_bus && genset.electric_power_w > 0.0 {
-            let g =
-                ((demand_w + tr.bus_draw_w + chg_bus) / genset.electric_power_w).clamp(0.0, 1.0);
-            genset = GensetPoint {
-                electric_power_w: genset.electric_power_w * g,
-                engine_torque_nm: genset.engine_torque_nm * g,
-                fuel_rate_kgps: genset.fuel_rate_kgps * g,
-                fuel_power_w: genset.fuel_power_w * g,
-                engine_loss_w: genset.engine_loss_w * g,
-                generator_loss_w: genset.generator_loss_w * g,
-                inverter_loss_w: genset.inverter_loss_w * g,
-                ..genset
-            };
-            mech_share = g;
+            genset = self.trimmed(&genset, demand_w + tr.bus_draw_w + chg_bus);
             ress_bus_w = demand_w + tr.bus_draw_w - genset.electric_power_w;
         }
         // What the shaft returns as it slows beyond what the storage takes
@@ -1219,7 +1240,7 @@ impl Series {
         let rs = p.ress.step_at(&at, terminal_w);
         let stored_decrease_w = (state.stored_j - rs.stored_after_j) / dt_s;
         let mech_acc = if on {
-            p.mechanical_accessory_power_w * mech_share
+            p.mechanical_accessory_power_w
         } else {
             0.0
         };
@@ -1272,6 +1293,9 @@ impl Series {
         } else {
             dt_s
         };
+        let soe_shortfall_s =
+            p.controller
+                .soe_shortfall_after(self, state, rs.stored_after_j, speed_mps, dt_s);
         Some((
             powers,
             SeriesState {
@@ -1281,6 +1305,7 @@ impl Series {
                 since_switch_s,
                 spin_up_left_s,
                 spin_up_from,
+                soe_shortfall_s,
             },
         ))
     }
@@ -1433,6 +1458,7 @@ mod tests {
                     since_switch_s: 3.0,
                     spin_up_left_s: 0.0,
                     spin_up_from: 0,
+                    soe_shortfall_s: 0.0,
                 };
                 let mut most = 0.0_f64;
                 for i in 0..n {

@@ -37,6 +37,40 @@ pub struct TruckSpec {
     /// minimum on and off times (every field optional; see `crate::genset`).
     #[serde(default)]
     pub genset: GensetDynamicsParams,
+    /// The truck's accessory demand, one for both powertrains.
+    #[serde(default)]
+    pub accessories: AccessorySpec,
+}
+
+/// The accessory demand of the truck, the same whichever powertrain serves
+/// it, so that a comparison of the two is like for like: a conventional
+/// truck drives all of it from the engine, by belts and its alternator; a
+/// series hybrid drives `electric_w` from its bus, always, and `engine_w`
+/// from its genset engine while that runs. `[conventional]
+/// accessory_power_w` and `[series] electric_accessory_power_w` and
+/// `mechanical_accessory_power_w` override it for one powertrain.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AccessorySpec {
+    /// Loads a hybrid electrifies: cooling fan, air compressor, power
+    /// steering and the 24 V loads an alternator carries, W.
+    pub electric_w: f64,
+    /// Loads that stay on the engine in either truck (water and oil
+    /// pumps), carried only while the engine runs, W.
+    pub engine_w: f64,
+}
+
+/// 8 kW in all, the middle of the 6-10 kW a medium truck's fan, air
+/// compressor, power steering and alternator average over a cycle (an
+/// assumption, as `examples/fmtv.toml` says): 6 kW of it electrified in a
+/// hybrid, 2 kW of water and oil pumps left on the engine.
+impl Default for AccessorySpec {
+    fn default() -> Self {
+        Self {
+            electric_w: 6000.0,
+            engine_w: 2000.0,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -94,7 +128,10 @@ pub struct ConventionalSpec {
     pub final_drive_ratio: f64,
     pub final_drive_efficiency: f64,
     pub converter_stall_ratio: f64,
-    pub accessory_power_w: f64,
+    /// The accessories on the engine; without it, the whole of the truck's
+    /// `[accessories]` demand.
+    #[serde(default)]
+    pub accessory_power_w: Option<f64>,
     pub min_shift_speed_radps: f64,
     pub shift_torque_share: f64,
     pub transmission_mass_kg: f64,
@@ -209,8 +246,13 @@ pub struct SeriesSpec {
     /// own resistance curves.
     pub cell_resistance_ohm: f64,
     pub dcdc_efficiency: f64,
-    pub electric_accessory_power_w: f64,
-    pub mechanical_accessory_power_w: f64,
+    /// The accessories on the bus; without it, `[accessories] electric_w`.
+    #[serde(default)]
+    pub electric_accessory_power_w: Option<f64>,
+    /// The accessories on the genset engine while it runs; without it,
+    /// `[accessories] engine_w`.
+    #[serde(default)]
+    pub mechanical_accessory_power_w: Option<f64>,
     pub electronics_mass_kg: f64,
     pub gearbox_mass_kg: f64,
     /// ADVISOR-style traction motor map (`mc_*` data in SI), relative to
@@ -343,7 +385,9 @@ impl TruckSpec {
             converter,
             lockup_from_gear: c.lockup_from_gear.unwrap_or(DEFAULT_LOCKUP_FROM_GEAR),
             lockup_speed_radps: c.lockup_speed_radps.unwrap_or(DEFAULT_LOCKUP_SPEED_RADPS),
-            accessory_power_w: c.accessory_power_w,
+            accessory_power_w: c
+                .accessory_power_w
+                .unwrap_or(self.accessories.electric_w + self.accessories.engine_w),
             min_shift_speed_radps: c.min_shift_speed_radps,
             shift_torque_share: c.shift_torque_share,
             transmission_mass_kg: c.transmission_mass_kg,
@@ -485,8 +529,12 @@ impl TruckSpec {
                 driveline_efficiency: s.driveline_efficiency,
                 ress,
                 dcdc_efficiency: s.dcdc_efficiency,
-                electric_accessory_power_w: s.electric_accessory_power_w,
-                mechanical_accessory_power_w: s.mechanical_accessory_power_w,
+                electric_accessory_power_w: s
+                    .electric_accessory_power_w
+                    .unwrap_or(self.accessories.electric_w),
+                mechanical_accessory_power_w: s
+                    .mechanical_accessory_power_w
+                    .unwrap_or(self.accessories.engine_w),
                 electronics_mass_kg: s.electronics_mass_kg,
                 gearbox_mass_kg: s.gearbox_mass_kg,
                 wheel_radius_m: self.vehicle.wheel_radius_m,

@@ -1,6 +1,7 @@
 //! The genset's speed changes on the FMTV example: a speed-up is the
-//! engine's work within its full load, every joule of it accounted for, and
-//! a level out of the engine's reach within a step is refused.
+//! engine's work within its full load, every joule of it accounted for, a
+//! level out of the engine's reach within a step is refused, and a genset
+//! trimmed to what a full store can take burns its map's fuel.
 
 #![allow(
     clippy::unwrap_used,
@@ -23,6 +24,7 @@ fn running_at(level: u16, stored_j: f64) -> SeriesState {
         since_switch_s: f64::INFINITY,
         spin_up_left_s: 0.0,
         spin_up_from: 0,
+        soe_shortfall_s: 0.0,
     }
 }
 
@@ -121,4 +123,52 @@ fn a_level_beyond_the_engines_reach_in_a_speed_up_is_refused() {
         .expect("slowing down");
     assert!(g.transition.bus_draw_w < 0.0);
     assert_eq!(g.ramp_kinetic_w, 0.0);
+}
+
+/// A running genset whose output the storage cannot take (full, and the
+/// motors regenerating) is trimmed at its shaft speed: it gives the bus
+/// nothing, and its engine still burns what its map says turning its own
+/// pumps at that speed (issue #26). Its fuel used to be scaled down with its
+/// output, to nothing: an engine running for free.
+#[test]
+fn a_trimmed_genset_burns_its_maps_fuel_at_the_lower_torque() {
+    let t = Trucks::new(fmtv());
+    let pt = t.series(ControllerKind::Ecms);
+    let points = pt.genset().points();
+    let top = points.len() - 1;
+    let (_, hi) = pt.ress().soe_limits();
+    let full = running_at(top as u16, pt.ress().stored_at_soe(hi));
+    let (powers, after) = pt
+        .step_deciding(&full, -20_000.0, 10.0, 1.0, |_, _, _, _| Decision::On(top))
+        .expect("a surplus is trimmed, not refused");
+    let w = points[top].engine_speed_radps;
+    let engine = &pt.params().engine;
+    let pumps_w = pt.params().mechanical_accessory_power_w;
+    // What the bus took from the genset: nothing (the generator's own loss
+    // at no torque at most).
+    assert!(powers.genset_power_w <= 1e-6, "{} W", powers.genset_power_w);
+    assert!(powers.genset_power_w > -0.02 * points[top].electric_power_w);
+    // The engine's fuel is its map's at the torque it still carries, at
+    // least the pumps' alone, and far from nothing.
+    let idle_kgps = engine.fuel_rate_kgps(w, pumps_w / w);
+    assert!(
+        powers.fuel_rate_kgps >= idle_kgps * (1.0 - 1e-9),
+        "{} kg/s against {idle_kgps} kg/s for the pumps alone",
+        powers.fuel_rate_kgps
+    );
+    assert!(
+        (powers.fuel_rate_kgps - engine.fuel_rate_kgps(w, powers.engine_torque_nm)).abs() < 1e-12,
+        "{} kg/s at {} N m",
+        powers.fuel_rate_kgps,
+        powers.engine_torque_nm
+    );
+    println!(
+        "trimmed: {} kg/s, pumps alone {idle_kgps} kg/s, full output {} kg/s",
+        powers.fuel_rate_kgps, points[top].fuel_rate_kgps
+    );
+    assert!(idle_kgps > 0.02 * points[top].fuel_rate_kgps);
+    assert!(
+        (powers.accessory_power_w - pt.params().electric_accessory_power_w - pumps_w).abs() < 1e-9
+    );
+    assert!(after.genset_on);
 }

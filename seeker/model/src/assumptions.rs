@@ -11,7 +11,7 @@ use sim_core::control::{EcmsParams, ThermostatParams};
 use sim_core::converter::{DEFAULT_COUPLING_SPEED_RATIO, DEFAULT_SPEED_RATIOS};
 use sim_core::engine::{SPECIFIC_INERTIA_M2, SPECIFIC_MASS_KGPW};
 use sim_core::spec::{
-    ControllerKind, DEFAULT_LOCKUP_FROM_GEAR, DEFAULT_LOCKUP_SPEED_RADPS,
+    AccessorySpec, ControllerKind, DEFAULT_LOCKUP_FROM_GEAR, DEFAULT_LOCKUP_SPEED_RADPS,
     DEFAULT_STALL_SPEED_SHARE, MachineMaps, StorageType, TruckSpec,
 };
 
@@ -76,11 +76,40 @@ pub fn applied(
             "sim-core engine model",
         ));
     }
+    accessories(raw, powertrain, &mut out);
     match powertrain {
         PowertrainKind::Conventional => conventional(raw, &mut out),
         PowertrainKind::Series => series(raw, spec, maps, controller, &mut out),
     }
     out
+}
+
+/// The parts of the shared accessory demand the file leaves to the default
+/// and the powertrain does not override.
+fn accessories(raw: &toml::Table, powertrain: PowertrainKind, out: &mut Vec<Assumption>) {
+    let d = AccessorySpec::default();
+    let overrides = |key: &str| match powertrain {
+        PowertrainKind::Conventional => has(raw, "conventional", "accessory_power_w"),
+        PowertrainKind::Series => has(
+            raw,
+            "series",
+            if key == "electric_w" {
+                "electric_accessory_power_w"
+            } else {
+                "mechanical_accessory_power_w"
+            },
+        ),
+    };
+    for (key, value) in [("electric_w", d.electric_w), ("engine_w", d.engine_w)] {
+        if !has(raw, "accessories", key) && !overrides(key) {
+            out.push(a(
+                &format!("accessories.{key}"),
+                format!("{value} W"),
+                "sim-core spec.rs AccessorySpec::default (8 kW in all for both trucks, an \
+                 assumption: a medium truck's accessories average 6-10 kW)",
+            ));
+        }
+    }
 }
 
 fn conventional(raw: &toml::Table, out: &mut Vec<Assumption>) {
@@ -189,6 +218,8 @@ fn series(
                 ("coast_horizon_s", d.coast_horizon_s),
                 ("soe_band_up", d.soe_band_up),
                 ("soe_band_down", d.soe_band_down),
+                ("adapt_gain_per_s", d.adapt_gain_per_s),
+                ("adapt_limit", d.adapt_limit),
             ] {
                 if !has(raw, "ecms", key) {
                     out.push(a(
@@ -256,11 +287,51 @@ mod tests {
             .iter()
             .filter(|a| a.name.starts_with("ecms."))
             .collect();
-        assert_eq!(ecms.len(), 9, "{hybrid:?}");
+        assert_eq!(ecms.len(), 11, "{hybrid:?}");
+        assert!(!names.iter().any(|n| n.starts_with("accessories.")));
         assert!(
             ecms.iter()
                 .any(|a| a.name == "ecms.recovered_share" && a.value == "0")
         );
+    }
+
+    #[test]
+    fn the_shared_accessory_demand_is_listed_where_the_default_applies() {
+        let text = include_str!("../../../examples/fmtv.toml")
+            .replace("electric_w = 6000.0", "")
+            .replace("engine_w = 2000.0", "");
+        let (spec, raw) = spec_and_raw(&text);
+        let listed = |raw: &toml::Table, powertrain| -> Vec<String> {
+            applied(
+                raw,
+                &spec,
+                &MachineMaps::default(),
+                powertrain,
+                ControllerKind::Ecms,
+            )
+            .into_iter()
+            .filter(|a| a.name.starts_with("accessories."))
+            .map(|a| format!("{} = {}", a.name, a.value))
+            .collect()
+        };
+        let both = [
+            "accessories.electric_w = 6000 W",
+            "accessories.engine_w = 2000 W",
+        ];
+        assert_eq!(listed(&raw, PowertrainKind::Conventional), both);
+        assert_eq!(listed(&raw, PowertrainKind::Series), both);
+        // A powertrain's own key replaces the part of the default it covers.
+        let (_, raw) = spec_and_raw(&text.replace(
+            "[conventional]\n",
+            "[conventional]\naccessory_power_w = 9000.0\n",
+        ));
+        assert!(listed(&raw, PowertrainKind::Conventional).is_empty());
+        let with_series_key = text.replace(
+            "[series]\n",
+            "[series]\nelectric_accessory_power_w = 4000.0\n",
+        );
+        let (_, raw) = spec_and_raw(&with_series_key);
+        assert_eq!(listed(&raw, PowertrainKind::Series), both[1..]);
     }
 
     #[test]

@@ -125,6 +125,8 @@ pub const VEHICLE: &[(&str, Range)] = &[
     ("series.mechanical_accessory_power_w", r(0.0, 1e6, "W")),
     ("series.electronics_mass_kg", r(0.0, 100_000.0, "kg")),
     ("series.gearbox_mass_kg", r(0.0, 100_000.0, "kg")),
+    ("accessories.electric_w", r(0.0, 1e6, "W")),
+    ("accessories.engine_w", r(0.0, 1e6, "W")),
     ("genset.start_fuel_kg", r(0.0, 10.0, "kg")),
     ("genset.cranking_energy_j", r(0.0, 1e8, "J")),
     ("genset.spin_up_time_s", r(0.001, 60.0, "s")),
