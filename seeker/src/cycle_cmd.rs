@@ -63,7 +63,8 @@ pub struct CycleArgs {
     #[arg(long, value_enum, default_value = "conventional")]
     pub powertrain: PowertrainArg,
     /// Tire pressure, kPa, instead of the vehicle file's (central tire
-    /// inflation); simulate the cycle with the same pressure
+    /// inflation); simulate the cycle with the same pressure (`seeker
+    /// simulate --inflation-kpa`)
     #[arg(long)]
     pub inflation_kpa: Option<f64>,
     /// Where to write the cycle: time_s,speed_mps,grade_pct,terrain

@@ -187,6 +187,10 @@ struct SimulateArgs {
     /// motor_peak_torque_nm, payload_kg).
     #[arg(long)]
     design: Option<String>,
+    /// Tire pressure, kPa, instead of the vehicle file's (central tire
+    /// inflation), as `seeker cycle --inflation-kpa` built a cycle with.
+    #[arg(long)]
+    inflation_kpa: Option<f64>,
     /// The hybrid's energy management.
     #[arg(long, value_enum, default_value = "ecms")]
     controller: ControllerArg,
@@ -250,6 +254,12 @@ impl SimulateArgs {
             test,
             terrain: self.terrain,
             design: seeker_model::design::parse_assignments(self.design.as_deref().unwrap_or(""))?,
+            inflation_pressure_pa: match self.inflation_kpa {
+                Some(kpa) => Some(
+                    seeker_model::ranges::inflation_pressure_pa(kpa).map_err(anyhow::Error::msg)?,
+                ),
+                None => None,
+            },
             controller: match self.controller {
                 ControllerArg::Ecms | ControllerArg::Dp => ControllerKind::Ecms,
                 ControllerArg::Thermostat => ControllerKind::Thermostat,

@@ -135,6 +135,19 @@ pub const VEHICLE: &[(&str, Range)] = &[
     ("genset.inertia_kgm2", r(0.0, 10_000.0, "kg*m2")),
 ];
 
+/// A tire pressure given on the command line in kPa, checked against the
+/// vehicle file's range for it, in Pa.
+pub fn inflation_pressure_pa(kpa: f64) -> Result<f64, String> {
+    let key = "vehicle.tires.inflation_pressure_pa";
+    let range = VEHICLE
+        .iter()
+        .find(|(k, _)| *k == key)
+        .map_or(UNLISTED, |(_, r)| *r);
+    range
+        .check(kpa * 1e3)
+        .map_err(|e| format!("--inflation-kpa (as {key}): {e}"))
+}
+
 /// The range of a cycle CSV's column. Grades beyond ±100 % (45°) are no
 /// road; 60 m/s (216 km/h) is past any truck; eleven days (1e6 s) or
 /// 10,000 km is past any cycle a simulation runs; a stop longer than a day
@@ -206,6 +219,18 @@ fn check_value(path: &str, field: &str, value: &toml::Value) -> Result<(), Strin
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_command_line_tire_pressure_is_checked_as_the_files_is() {
+        assert_eq!(inflation_pressure_pa(170.0), Ok(170_000.0));
+        for bad in [f64::NAN, 0.0, 5.0, 1e9] {
+            let e = inflation_pressure_pa(bad).unwrap_err();
+            assert!(
+                e.starts_with("--inflation-kpa (as vehicle.tires.inflation_pressure_pa): "),
+                "{e}"
+            );
+        }
+    }
 
     #[test]
     fn the_fmtv_file_is_within_every_range() {

@@ -38,6 +38,8 @@ pub struct SimulateConfig {
     /// acceleration test.
     pub terrain: String,
     pub design: Vec<(String, Value)>,
+    /// The tires' pressure instead of the vehicle file's, Pa.
+    pub inflation_pressure_pa: Option<f64>,
     pub controller: ControllerKind,
     /// Drive a series hybrid's cycle by the dynamic-programming optimum on
     /// this grid instead of `controller`.
@@ -122,6 +124,9 @@ pub fn simulate(cfg: &SimulateConfig) -> Result<Report, SimulateError> {
     let mut truck = load_truck(&cfg.vehicle)?;
     for (name, value) in &cfg.design {
         design::apply(&mut truck.spec, name, value)?;
+    }
+    if let Some(p) = cfg.inflation_pressure_pa {
+        truck.spec.vehicle.tires.inflation_pressure_pa = p;
     }
     let param = |error| SimulateError::Param {
         path: cfg.vehicle.clone(),

@@ -70,6 +70,7 @@ fn evaluation_matches_simulate_for_the_same_design() {
         test: TestSpec::Cycle(root().join("data/cycles/cbdtruck.csv")),
         terrain: "hard_road".into(),
         design: design.clone(),
+        inflation_pressure_pa: None,
         controller: ControllerKind::Ecms,
         optimal: None,
         trace: None,
@@ -260,6 +261,7 @@ criteria = ["accel.time_0_30mph_s:min", "accel.top_speed_mph:max"]
             test: TestSpec::Accel { grade_pct: 0.0 },
             terrain: "hard_road".into(),
             design,
+            inflation_pressure_pa: None,
             controller: ControllerKind::Ecms,
             optimal: None,
             trace: None,
@@ -300,5 +302,41 @@ fn the_study_scale_space_has_its_103320_candidates() {
     assert!(
         (lo - 9.0).abs() < 1e-9 && (hi - 10.6).abs() < 1e-9,
         "{lo} {hi}"
+    );
+}
+
+/// `simulate --inflation-kpa` (issue #26): the pressure a `seeker cycle`
+/// was built with. The file's own pressure changes nothing; a lower one
+/// cross-country sinks the tires less, so the truck goes further in the
+/// first 10 s (measured 2026-12-25: 41.1 m at 170 kPa, 21.3 m at 414 kPa).
+#[test]
+fn simulate_takes_the_tire_pressure_a_cycle_was_built_with() {
+    let accel_off_road = |inflation_pressure_pa| {
+        let report = simulate(&SimulateConfig {
+            vehicle: root().join("examples/fmtv.toml"),
+            powertrain: PowertrainKind::Conventional,
+            test: TestSpec::Accel { grade_pct: 0.0 },
+            terrain: "level_cross_country".into(),
+            design: vec![],
+            inflation_pressure_pa,
+            controller: ControllerKind::Ecms,
+            optimal: None,
+            trace: None,
+            json: true,
+        })
+        .unwrap();
+        report
+            .metrics
+            .iter()
+            .find(|m| m.name == "distance_10s_m")
+            .map(|m| m.value)
+            .unwrap()
+    };
+    let file = accel_off_road(None);
+    assert_eq!(accel_off_road(Some(414_000.0)), file);
+    let soft = accel_off_road(Some(170_000.0));
+    assert!(
+        soft > 1.5 * file,
+        "{soft} m at 170 kPa, {file} m at 414 kPa"
     );
 }
