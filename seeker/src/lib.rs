@@ -21,6 +21,7 @@ macro_rules! say {
 }
 
 pub mod cycle_cmd;
+pub mod export;
 pub mod filter_cmd;
 pub mod owner_status;
 pub mod results;

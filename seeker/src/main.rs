@@ -538,18 +538,30 @@ fn out(text: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Rows as `format`; a table shows the design variables and `columns`
-/// (every metric when `columns` is empty).
+/// Writes the rows `which` of a run to standard output as `format`, a page
+/// at a time; a table shows the design variables and `columns` (every
+/// metric when `columns` is empty).
 fn print_rows(
-    rows: &[seeker::results::Row],
+    rt: &tokio::runtime::Runtime,
+    source: &seeker::results::RunSource,
+    which: seeker::export::Which,
     format: Format,
     columns: &[String],
 ) -> anyhow::Result<()> {
-    match format {
-        Format::Table => out(&seeker::results::to_table(rows, columns)),
-        Format::Csv => out(&seeker::results::to_csv(rows)),
-        Format::Json => out(&format!("{}\n", seeker::results::to_json(rows))),
-    }
+    let format = match format {
+        Format::Table => seeker::export::Format::Table,
+        Format::Csv => seeker::export::Format::Csv,
+        Format::Json => seeker::export::Format::Json,
+    };
+    let mut stdout = std::io::BufWriter::new(std::io::stdout().lock());
+    rt.block_on(seeker::export::write_rows(
+        source,
+        which,
+        format,
+        columns,
+        &mut stdout,
+    ))?;
+    Ok(())
 }
 
 /// What `seeker start` prints at the end: the counts and where to look
@@ -736,22 +748,27 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
         Command::Survivors(a) => {
             let source = a.source.into_source(a.token_file.as_deref(), &a.tls)?;
             let rt = runtime()?;
-            let rows = rt.block_on(seeker::results::survivors(&source))?;
             let columns = match (a.format, a.all_columns) {
                 (Format::Table, false) => rt.block_on(seeker::results::criteria(&source))?,
                 _ => vec![],
             };
-            print_rows(&rows, a.format, &columns)?;
+            print_rows(
+                &rt,
+                &source,
+                seeker::export::Which::Survivors,
+                a.format,
+                &columns,
+            )?;
         }
         Command::Export(a) => {
             let source = a.source.into_source(a.token_file.as_deref(), &a.tls)?;
             let rt = runtime()?;
-            let rows = if a.all {
-                rt.block_on(seeker::results::all_results(&source))?
+            let which = if a.all {
+                seeker::export::Which::All
             } else {
-                rt.block_on(seeker::results::survivors(&source))?
+                seeker::export::Which::Survivors
             };
-            print_rows(&rows, a.format, &[])?;
+            print_rows(&rt, &source, which, a.format, &[])?;
         }
         Command::View(a) => {
             let token = load_token(a.token_file.as_deref())?;

@@ -1,17 +1,14 @@
-//! Reading a run's results back: the survivors (or, for an export, every
-//! result) of a finished or running run, from the space's default database,
-//! any database URL, or a running seeker over gRPC; written as a table, CSV
-//! or JSON with design variables and metrics in user units.
+//! Reading a run back: where its results are (the space's default
+//! database, any database URL, or a running seeker over gRPC), its status,
+//! its criteria and the viewer's source for it. `export` writes its rows.
 
-use std::collections::BTreeSet;
 use std::path::PathBuf;
 
 use seeker_client::control::ControlClient;
-use seeker_model::job::{Design, DesignValue, Metrics};
+use seeker_model::job::{Design, Metrics};
 use seeker_model::space::Space;
-use seeker_store::{AnyStore, JobState, Store, StoreError};
+use seeker_store::{AnyStore, Store, StoreError};
 use seeker_viewer::source::{RunView, SeekerSource, StoreSource, ViewSourceError};
-use unicode_width::UnicodeWidthStr;
 
 /// Where a run's results are read from.
 #[derive(Debug, Clone)]
@@ -56,11 +53,15 @@ pub enum ResultsError {
     Spec(String),
     #[error(transparent)]
     View(#[from] ViewSourceError),
+    /// Writing the rows out: a reader that went away is one (`main` ends
+    /// quietly on a closed pipe).
+    #[error("writing the rows: {0}")]
+    Write(#[from] std::io::Error),
 }
 
 /// Where a read command reads: a run's database, opened, with its URL, or
 /// a running seeker to ask.
-enum Opened<'a> {
+pub(crate) enum Opened<'a> {
     Store(AnyStore, String),
     Seeker {
         url: &'a str,
@@ -69,7 +70,7 @@ enum Opened<'a> {
     },
 }
 
-async fn open(source: &RunSource) -> Result<Opened<'_>, ResultsError> {
+pub(crate) async fn open(source: &RunSource) -> Result<Opened<'_>, ResultsError> {
     let url = match source {
         RunSource::Space(p) => space_db(p)?,
         RunSource::Db(u) => u.clone(),
@@ -192,195 +193,6 @@ pub async fn criteria(source: &RunSource) -> Result<Vec<String>, ResultsError> {
     Ok(space.criteria.iter().map(|c| c.metric.clone()).collect())
 }
 
-/// The current survivors.
-pub async fn survivors(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
-    match open(source).await? {
-        Opened::Store(store, _) => Ok(store
-            .survivors()
-            .await?
-            .into_iter()
-            .map(|r| Row {
-                job_id: r.job_id,
-                state: "survivor".into(),
-                design: r.design,
-                metrics: r.metrics,
-            })
-            .collect()),
-        Opened::Seeker { url, token, tls } => {
-            let reply = ControlClient::connect_with(url, token, tls)
-                .await?
-                .survivors()
-                .await?;
-            let mut rows = vec![];
-            for s in reply.survivors {
-                let design = seeker_model::job::design_from_proto(&s.design)
-                    .map_err(ResultsError::Malformed)?;
-                rows.push(Row {
-                    job_id: s.job_id,
-                    state: "survivor".into(),
-                    design,
-                    metrics: s.metrics.into_iter().collect(),
-                });
-            }
-            rows.sort_by_key(|r| r.job_id);
-            Ok(rows)
-        }
-    }
-}
-
-/// Every stored result, with whether it survives.
-pub async fn all_results(source: &RunSource) -> Result<Vec<Row>, ResultsError> {
-    let store = match open(source).await? {
-        Opened::Store(store, _) => store,
-        Opened::Seeker { url, token, tls } => {
-            let survivors: BTreeSet<u64> =
-                survivors(source).await?.iter().map(|r| r.job_id).collect();
-            let results = ControlClient::connect_with(url, token, tls)
-                .await?
-                .results()
-                .await?;
-            let mut rows = vec![];
-            for r in results {
-                rows.push(Row {
-                    job_id: r.job_id,
-                    state: if survivors.contains(&r.job_id) {
-                        "survivor".into()
-                    } else {
-                        r.state
-                    },
-                    design: seeker_model::job::design_from_proto(&r.design)
-                        .map_err(ResultsError::Malformed)?,
-                    metrics: r.metrics.into_iter().collect(),
-                });
-            }
-            return Ok(rows);
-        }
-    };
-    let survivors: BTreeSet<u64> = store.survivors().await?.iter().map(|r| r.job_id).collect();
-    let mut rows = vec![];
-    let mut after = None;
-    loop {
-        let page = store.results_page(after, 10_000).await?;
-        let Some(last) = page.last() else { break };
-        after = Some(last.job_id);
-        rows.extend(page.into_iter().map(|r| Row {
-            job_id: r.job_id,
-            state: if survivors.contains(&r.job_id) {
-                "survivor".into()
-            } else if r.state == JobState::Rejected {
-                "rejected".into()
-            } else {
-                "done".into()
-            },
-            design: r.design,
-            metrics: r.metrics,
-        }));
-    }
-    Ok(rows)
-}
-
-fn columns(rows: &[Row]) -> (Vec<String>, Vec<String>) {
-    let vars: BTreeSet<&String> = rows.iter().flat_map(|r| r.design.keys()).collect();
-    // Design variables in the order tables show them.
-    let mut vars: Vec<String> = vars.into_iter().cloned().collect();
-    vars.sort_by_key(|n| {
-        seeker_model::design::VARIABLES
-            .iter()
-            .position(|v| v.name == n)
-            .unwrap_or(usize::MAX)
-    });
-    let metrics: BTreeSet<&String> = rows.iter().flat_map(|r| r.metrics.keys()).collect();
-    (vars, metrics.into_iter().cloned().collect())
-}
-
-fn cell(v: Option<&DesignValue>) -> String {
-    v.map_or(String::new(), |v| v.to_string())
-}
-
-/// CSV with a header: `job_id,state,<design variables>,<metrics>`; a
-/// variable a candidate does not set is left empty.
-pub fn to_csv(rows: &[Row]) -> String {
-    let (vars, metrics) = columns(rows);
-    let mut w = csv::Writer::from_writer(vec![]);
-    let mut header = vec!["job_id".to_string(), "state".to_string()];
-    header.extend(vars.iter().cloned());
-    header.extend(metrics.iter().cloned());
-    // Writing into a Vec cannot fail.
-    let _ = w.write_record(&header);
-    for r in rows {
-        let mut rec = vec![r.job_id.to_string(), r.state.clone()];
-        rec.extend(vars.iter().map(|v| cell(r.design.get(v))));
-        rec.extend(
-            metrics
-                .iter()
-                .map(|m| r.metrics.get(m).map_or(String::new(), |x| x.to_string())),
-        );
-        let _ = w.write_record(&rec);
-    }
-    String::from_utf8(w.into_inner().unwrap_or_default()).unwrap_or_default()
-}
-
-/// One JSON object per row, in an array.
-pub fn to_json(rows: &[Row]) -> String {
-    let list: Vec<serde_json::Value> = rows
-        .iter()
-        .map(|r| {
-            serde_json::json!({
-                "job_id": r.job_id,
-                "state": r.state,
-                "design": r.design,
-                "metrics": r.metrics,
-            })
-        })
-        .collect();
-    serde_json::Value::Array(list).to_string()
-}
-
-/// An aligned table of the design variables and the chosen metrics (all
-/// metrics if `metrics` is empty).
-pub fn to_table(rows: &[Row], metrics: &[String]) -> String {
-    let (vars, all) = columns(rows);
-    let metrics = if metrics.is_empty() {
-        all
-    } else {
-        metrics.to_vec()
-    };
-    let mut table: Vec<Vec<String>> = vec![];
-    let mut header = vec!["job".to_string()];
-    header.extend(vars.iter().cloned());
-    header.extend(metrics.iter().cloned());
-    table.push(header);
-    for r in rows {
-        let mut row = vec![r.job_id.to_string()];
-        row.extend(vars.iter().map(|v| {
-            let c = cell(r.design.get(v));
-            if c.is_empty() { "-".into() } else { c }
-        }));
-        row.extend(
-            metrics
-                .iter()
-                .map(|m| r.metrics.get(m).map_or("-".into(), |x| format!("{x:.4}"))),
-        );
-        table.push(row);
-    }
-    // Columns line up on a terminal by display width: a byte count
-    // misaligns `µ` or `Ä`, a char count wide (CJK) characters.
-    let widths: Vec<usize> = (0..table[0].len())
-        .map(|i| table.iter().map(|r| r[i].width()).max().unwrap_or(0))
-        .collect();
-    let mut out = String::new();
-    for r in &table {
-        let line: Vec<String> = r
-            .iter()
-            .zip(&widths)
-            .map(|(c, w)| format!("{}{c}", " ".repeat(w.saturating_sub(c.width()))))
-            .collect();
-        out.push_str(line.join("  ").trim_end());
-        out.push('\n');
-    }
-    out
-}
-
 /// Opens the viewer's source for a run: for a space, its default database described by the
 /// space file; for a database, the run it holds described by the spec
 /// recorded with it; for a seeker, its control service. Returns the
@@ -406,39 +218,5 @@ pub async fn open_view(source: &RunSource) -> Result<(RunView, String), ResultsE
                 format!("the seeker at {url}"),
             ))
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn row(job_id: u64, storage: &str, fuel: f64) -> Row {
-        Row {
-            job_id,
-            state: "survivor".into(),
-            design: Design::from([("storage".into(), DesignValue::Text(storage.into()))]),
-            metrics: Metrics::from([("fuel_gal".into(), fuel)]),
-        }
-    }
-
-    #[test]
-    fn a_table_aligns_non_ascii_values_by_display_width() {
-        // `µcap` is 5 bytes and 4 columns wide, `超级电容` 12 bytes and 8.
-        let rows = [
-            row(1, "µcap", 5.41),
-            row(2, "nimh", 5.86),
-            row(3, "超级电容", 5.5),
-        ];
-        let table = to_table(&rows, &[]);
-        let lines: Vec<&str> = table.lines().collect();
-        assert_eq!(lines.len(), 4, "{table}");
-        // Every line ends at the same column, the fuel's last digit.
-        let ends: Vec<usize> = lines.iter().map(|l| l.width()).collect();
-        assert!(ends.iter().all(|&w| w == ends[0]), "{ends:?}\n{table}");
-        // And the storage column's right edge is the same on every row.
-        let edge = |l: &str| l[..l.find(" 5.").unwrap_or(l.len())].width();
-        assert_eq!(edge(lines[1]), edge(lines[2]), "{table}");
-        assert_eq!(edge(lines[1]), edge(lines[3]), "{table}");
     }
 }

@@ -106,8 +106,14 @@ impl Seeker {
 /// A seeker holding `jobs` candidates of the space under `spec`, with the
 /// token, on a free port.
 async fn start_seeker(jobs: u64, spec: String) -> Seeker {
-    let space = space();
     let store = SqliteStore::open_in_memory().await.expect("store");
+    start_seeker_on(store, jobs, spec).await
+}
+
+/// [`start_seeker`] on `store`; past the space's every tenth candidate the
+/// designs repeat.
+async fn start_seeker_on(store: SqliteStore, jobs: u64, spec: String) -> Seeker {
+    let space = space();
     let meta = RunMeta {
         space_digest: "viewer-test".into(),
         spec,
@@ -117,14 +123,17 @@ async fn start_seeker(jobs: u64, spec: String) -> Seeker {
     store.init_run(&meta, 0).await.expect("init run");
     // Every tenth candidate, so that both storage types are among them
     // (the NiMH designs come last in the enumeration).
-    let designs = space.candidates().step_by(10).zip(0..jobs).map(|(c, id)| {
-        let d: Design = c
-            .design
-            .iter()
-            .map(|(k, v)| (k.to_string(), v.clone()))
-            .collect();
-        (id, d)
-    });
+    let pool: Vec<Design> = space
+        .candidates()
+        .step_by(10)
+        .map(|c| {
+            c.design
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.clone()))
+                .collect()
+        })
+        .collect();
+    let designs = (0..jobs).zip(pool.iter().cycle().cloned());
     store.insert_jobs(designs).await.expect("insert jobs");
     let core = Coordinator::new(store, CoordinatorConfig::default())
         .await
@@ -611,5 +620,76 @@ async fn a_database_alone_is_described_by_the_spec_recorded_with_it() {
         "{err}"
     );
     assert!(!dir.join("lone-space.db").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `seeker survivors --seeker` and `seeker export --seeker` (issue #27)
+/// write exactly what the same commands write from the run's database,
+/// though they read a page at a time: 2,500 results, more than a page of
+/// survivors and of results, in every format.
+#[tokio::test]
+async fn a_seekers_rows_are_written_page_by_page_as_its_databases_are() {
+    use seeker::export::{Format, Which, write_rows};
+    use seeker::results::RunSource;
+
+    let dir = std::env::temp_dir().join(format!("seeker-export-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join("run.db");
+    let store = SqliteStore::open(&path).await.expect("store");
+    let seeker = start_seeker_on(store, 2_500, spec_json()).await;
+    assert_eq!(complete(&seeker, 2_500).await.len(), 2_500);
+    let from_seeker = RunSource::Seeker {
+        url: seeker.url(),
+        token: Some(TOKEN.into()),
+        tls: Default::default(),
+    };
+    let from_db = RunSource::Db(format!("sqlite://{}", path.display()));
+    let mut survivors = 0;
+    for (which, format) in [
+        (Which::Survivors, Format::Csv),
+        (Which::Survivors, Format::Table),
+        (Which::Survivors, Format::Json),
+        (Which::All, Format::Csv),
+        (Which::All, Format::Json),
+    ] {
+        let mut a = vec![];
+        let n_seeker = write_rows(&from_seeker, which, format, &[], &mut a)
+            .await
+            .expect("from the seeker");
+        let mut b = vec![];
+        let n_db = write_rows(&from_db, which, format, &[], &mut b)
+            .await
+            .expect("from the database");
+        assert_eq!(n_seeker, n_db, "{which:?} {format:?}");
+        assert!(
+            a == b,
+            "{which:?} {format:?}: the seeker's rows differ from the database's"
+        );
+        match which {
+            Which::Survivors => survivors = n_db,
+            Which::All => assert_eq!(n_db, 2_500),
+        }
+    }
+    // A page holds at most 1,000 rows (and 4 MiB), so these took several.
+    assert!(survivors > 1_000, "{survivors} survivors");
+    let text = {
+        let mut out = vec![];
+        write_rows(&from_seeker, Which::All, Format::Csv, &[], &mut out)
+            .await
+            .expect("csv");
+        String::from_utf8(out).expect("utf-8")
+    };
+    let header = text.lines().next().expect("header");
+    let names = seeker_model::spec::result_metric_names(&space());
+    assert!(header.starts_with("job_id,state,"), "{header}");
+    assert!(header.ends_with(&names.join(",")), "{header}");
+    let ids: Vec<u64> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().expect("id").parse().expect("an id"))
+        .collect();
+    assert_eq!(ids, (0..2_500).collect::<Vec<u64>>());
+    seeker.stop().await;
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -221,19 +221,10 @@ impl ControlClient {
         // Page by page, each within the message limit, after the last job
         // id of the one before; a seeker without paging sends them all in
         // one page without `more`.
-        let mut client = self.inner.clone();
         let mut all = proto::SurvivorsResponse::default();
         let mut after = None;
         loop {
-            let page = client
-                .survivors(proto::SurvivorsRequest {
-                    after_job_id: after.unwrap_or(0),
-                    has_after: after.is_some(),
-                    limit: 0,
-                })
-                .await
-                .map(tonic::Response::into_inner)
-                .map_err(|s| self.answer_error("Survivors", s))?;
+            let page = self.survivors_page(after).await?;
             let last = page.survivors.last().map(|s| s.job_id);
             all.survivors.extend(page.survivors);
             match last {
@@ -242,6 +233,26 @@ impl ControlClient {
             }
         }
         Ok(all)
+    }
+
+    /// One page of the survivors, in job order, after job `after` (from
+    /// the first without it), as many as the seeker's page holds; `more`
+    /// says whether another may follow. A reader that writes each page as
+    /// it comes holds one page at a time.
+    pub async fn survivors_page(
+        &self,
+        after: Option<u64>,
+    ) -> Result<proto::SurvivorsResponse, ClientError> {
+        self.inner
+            .clone()
+            .survivors(proto::SurvivorsRequest {
+                after_job_id: after.unwrap_or(0),
+                has_after: after.is_some(),
+                limit: 0,
+            })
+            .await
+            .map(tonic::Response::into_inner)
+            .map_err(|s| self.answer_error("Survivors", s))
     }
 
     /// The run's spec, as workers receive it.
@@ -256,19 +267,10 @@ impl ControlClient {
 
     /// Every recorded result, page by page.
     pub async fn results(&self) -> Result<Vec<proto::StoredResult>, ClientError> {
-        let mut client = self.inner.clone();
         let mut out = vec![];
         let mut after = None;
         loop {
-            let page = client
-                .results(proto::ResultsRequest {
-                    after_job_id: after.unwrap_or(0),
-                    has_after: after.is_some(),
-                    limit: 10_000,
-                })
-                .await
-                .map(tonic::Response::into_inner)
-                .map_err(|s| self.answer_error("Results", s))?;
+            let page = self.results_page(after, 10_000).await?;
             let Some(last) = page.results.last() else {
                 break;
             };
@@ -276,6 +278,26 @@ impl ControlClient {
             out.extend(page.results);
         }
         Ok(out)
+    }
+
+    /// One page of the recorded results, in job order, after job `after`
+    /// (from the first without it), at most `limit` (the seeker caps it
+    /// further, by count and by size); an empty page is the end.
+    pub async fn results_page(
+        &self,
+        after: Option<u64>,
+        limit: u32,
+    ) -> Result<proto::ResultsResponse, ClientError> {
+        self.inner
+            .clone()
+            .results(proto::ResultsRequest {
+                after_job_id: after.unwrap_or(0),
+                has_after: after.is_some(),
+                limit,
+            })
+            .await
+            .map(tonic::Response::into_inner)
+            .map_err(|s| self.answer_error("Results", s))
     }
 }
 
