@@ -184,8 +184,8 @@ struct SimulateArgs {
     terrain: String,
     /// Design variables, name=value,... (axle_ratio, engine_hp, generator_kw,
     /// storage_type, storage_parallel, storage_series, cell_resistance_ohm,
-    /// motor_peak_torque_nm, payload_kg).
-    #[arg(long)]
+    /// motor_peak_torque_nm, payload_kg; `--help` gives units and ranges).
+    #[arg(long, long_help = design_help())]
     design: Option<String>,
     /// Tire pressure, kPa, instead of the vehicle file's (central tire
     /// inflation), as `seeker cycle --inflation-kpa` built a cycle with.
@@ -521,6 +521,33 @@ struct ViewArgs {
     token_file: Option<PathBuf>,
     #[command(flatten)]
     tls: ClientTlsArgs,
+}
+
+/// `simulate --design`'s long help: every design variable with its unit
+/// and the range a value is checked against, from the one table of them.
+fn design_help() -> String {
+    let vars: Vec<String> = seeker_model::design::VARIABLES
+        .iter()
+        .map(|v| {
+            if v.textual {
+                format!("{}: {}", v.name, v.description)
+            } else {
+                let unit = if v.unit == "-" {
+                    String::new()
+                } else {
+                    format!(" {}", v.unit)
+                };
+                format!(
+                    "{}: {}, {} to {}{unit}",
+                    v.name, v.description, v.min, v.max
+                )
+            }
+        })
+        .collect();
+    format!(
+        "Design variables, name=value,...: {}. Example: --design axle_ratio=9.8,storage_type=nimh",
+        vars.join("; ")
+    )
 }
 
 fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {

@@ -100,3 +100,33 @@ fn the_examples_that_need_no_run_run_as_printed() {
     assert_eq!(ran, 4, "the simulate, terrain and cycle examples");
     assert!(scratch.join("cycle.csv").is_file());
 }
+
+/// `simulate --design` (issue #29): every design variable with its unit and
+/// the range a value is checked against, from the same table the check
+/// reads, so the help cannot drift from it.
+#[test]
+fn simulate_help_gives_every_design_variables_unit_and_range() {
+    let out = Command::new(env!("CARGO_BIN_EXE_seeker"))
+        .args(["simulate", "--help"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8(out.stdout).unwrap();
+    // clap wraps long help at the terminal's width: compare words.
+    let flat = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    for v in seeker_model::design::VARIABLES {
+        let want = if v.textual {
+            format!("{}: {}", v.name, v.description)
+        } else {
+            format!("{} to {}", v.min, v.max)
+        };
+        assert!(
+            flat.contains(&format!("{}: ", v.name)) && flat.contains(&want),
+            "{} ({want}) is not in:\n{text}",
+            v.name
+        );
+    }
+    assert!(
+        flat.contains("payload_kg: payload, 0 to 500000 kg"),
+        "{text}"
+    );
+}
