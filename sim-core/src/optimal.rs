@@ -438,14 +438,20 @@ struct ReplayState {
 }
 
 impl Replay<'_> {
-    /// The decision at step `k` from `state`: least fuel plus cost to go.
+    /// The decision at step `k` from `state`: least fuel plus cost to go,
+    /// among the decisions the genset's minimum on and off times allow if
+    /// any of them is feasible (the physics of the step comes first, as
+    /// for the controllers): the policy does not carry the time since the
+    /// last switch as state, so its replay keeps the minimums itself.
     fn decide(&self, state: &SeriesState, k: usize, demand_w: f64, dt_s: f64) -> Decision {
         let pt = self.pt;
         let n_levels = pt.genset().points().len();
-        let mut best = (Decision::Off, f64::INFINITY);
-        // If nothing keeps a finite cost to go, charge the most: the way
-        // back into the feasible set.
-        let mut fallback = (Decision::Off, f64::NEG_INFINITY);
+        let may_switch = pt.may_switch(state);
+        // [the minimums allowed, any]: the least fuel plus cost to go, and,
+        // if nothing keeps a finite cost to go, the decision that charges
+        // the most, the way back into the feasible set.
+        let mut best = [(Decision::Off, f64::INFINITY); 2];
+        let mut fallback = [(Decision::Off, f64::NEG_INFINITY); 2];
         let mut buf = Committed::default();
         for d in std::iter::once(Decision::Off).chain((0..n_levels).map(Decision::On)) {
             let Some((next, fuel, landing)) = transition(
@@ -463,22 +469,32 @@ impl Replay<'_> {
                 Decision::On(i) => self.policy.class(true, i),
             };
             let v = fuel + self.policy.value_at(landing, class, next);
-            if v < best.1 {
-                best = (d, v);
-            }
-            if next > fallback.1 {
-                fallback = (d, next);
+            let switches = matches!(d, Decision::On(_)) != state.genset_on;
+            let sets: &[usize] = if may_switch || !switches {
+                &[0, 1]
+            } else {
+                &[1]
+            };
+            for &i in sets {
+                if v < best[i].1 {
+                    best[i] = (d, v);
+                }
+                if next > fallback[i].1 {
+                    fallback[i] = (d, next);
+                }
             }
         }
-        if best.1.is_finite() {
-            best.0
-        } else if fallback.1.is_finite() {
-            fallback.0
-        } else {
-            // No decision is feasible by the DP's rules (a demand admitted at
-            // the margin): the controller's own choice.
-            Decision::On(n_levels - 1)
+        for i in 0..2 {
+            if best[i].1.is_finite() {
+                return best[i].0;
+            }
+            if fallback[i].1.is_finite() {
+                return fallback[i].0;
+            }
         }
+        // No decision is feasible by the DP's rules (a demand admitted at
+        // the margin): the controller's own choice.
+        Decision::On(n_levels - 1)
     }
 }
 

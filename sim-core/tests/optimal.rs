@@ -225,8 +225,32 @@ fn minimum_on_and_off_times_hold() {
     let mut spec = fmtv();
     spec.genset.min_on_time_s = 12.0;
     spec.genset.min_off_time_s = 8.0;
-    for c in [ControllerKind::Ecms, ControllerKind::Thermostat] {
-        let out = controlled(spec.clone(), "manhattan", c, true);
+    let dp = {
+        let t = Trucks::new(spec.clone());
+        let pt = t.series(ControllerKind::Ecms);
+        let (_, out) = optimal_drive(
+            &t.vehicle,
+            &pt,
+            &shared_cycle("manhattan"),
+            DpGrid { soe_points: 101 },
+            true,
+        );
+        out
+    };
+    let runs = [
+        (
+            "ecms",
+            controlled(spec.clone(), "manhattan", ControllerKind::Ecms, true),
+        ),
+        (
+            "thermostat",
+            controlled(spec.clone(), "manhattan", ControllerKind::Thermostat, true),
+        ),
+        // The optimum's replay too (issue #26): it used to break them, four
+        // runs of 9 s under a 10 s minimum on this cycle.
+        ("dp", dp),
+    ];
+    for (c, out) in runs {
         let (on, off) = periods(&out);
         println!("{c:?}: on periods {on:?}, off periods {off:?}");
         assert!(!on.is_empty());
