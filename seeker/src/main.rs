@@ -620,7 +620,16 @@ fn start_summary(
         ),
     ];
     let width = next.iter().map(|(c, _)| c.len()).max().unwrap_or(0);
-    let mut text = format!(
+    // A guided search's counts are of what it proposed: said as such,
+    // with the space they came from.
+    let searched = summary.search.as_ref().map_or(String::new(), |s| {
+        format!(
+            "a guided search ({}, budget {}) evaluated {} of the space's {} candidates\n",
+            s.strategy, s.budget, summary.total, s.space
+        )
+    });
+    let mut text = searched;
+    text += &format!(
         "{} candidates: {} done, {} rejected by constraints, {} failed; {} survivors ({:.1} s)\n\
          results in {}\n",
         summary.total,

@@ -243,6 +243,20 @@ pub struct RunSummary {
     /// can be many, and `survivors` and `export` read them when asked.
     pub survivors: u64,
     pub elapsed: Duration,
+    /// For a guided search, what it searched: `total` counts only the
+    /// candidates it proposed.
+    pub search: Option<SearchSummary>,
+}
+
+/// What a guided search searched, for its final line.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SearchSummary {
+    /// `refine` or `nsga2`.
+    pub strategy: String,
+    /// The evaluations it was allowed.
+    pub budget: u64,
+    /// The space's candidates, after its exclusions when they are counted.
+    pub space: u64,
 }
 
 /// Why `addr`, given with `flag`, cannot be listened on, and what to do
@@ -358,6 +372,11 @@ pub async fn start(
         guided,
         planned,
     } = prepare(cfg)?;
+    let search_summary = guided.as_ref().map(|c| SearchSummary {
+        strategy: c.strategy.name().to_string(),
+        budget: c.budget as u64,
+        space: space.stated_size(),
+    });
     let mut ports = match Ports::bind(cfg).await {
         Ok(ports) => ports,
         Err(e) => return Err(owner_instead(cfg, e).await),
@@ -441,7 +460,7 @@ pub async fn start(
 
     // The rate counts only what this start settles: after a resume, the
     // jobs settled before it were not done in this process's time.
-    let mut progress = Reporter::new(cfg.progress, &running.core.store().counts().await?);
+    let mut progress = Reporter::new(cfg.progress, &running.core.store().counts().await?, planned);
     let ending = running.wait(&mut progress, &mut shutdown).await?;
     let core = running.finish(&progress, ending).await?;
     let (complete, counts) = core.flag_then_counts().await?;
@@ -454,7 +473,7 @@ pub async fn start(
     };
     if cfg.progress != Progress::Off {
         let survivors = core.store().survivor_count().await.unwrap_or(0);
-        progress.finish(&counts, survivors);
+        progress.finish(&counts, survivors, ending == Ending::Finished);
     }
     // Released on a clean exit, so that the next start need not wait for
     // the lease to lapse.
@@ -472,6 +491,7 @@ pub async fn start(
         failed: counts.failed,
         survivors: core.store().survivor_count().await?,
         elapsed: started.elapsed(),
+        search: search_summary,
     })
 }
 
@@ -527,9 +547,25 @@ fn prepare(cfg: &StartConfig) -> Result<Prepared, RunError> {
     };
     // A guided search puts its budget in the table, not the whole space;
     // a grid the candidates its exclusions leave, where they are counted.
-    let planned = guided
-        .as_ref()
-        .map_or(space.stated_size(), |c| c.budget as u64);
+    // A budget past the space's size is spent when every candidate is
+    // evaluated: the progress counts to the space's size then, and the
+    // user is told why.
+    let planned = guided.as_ref().map_or(space.stated_size(), |c| {
+        (c.budget as u64).min(space.stated_size())
+    });
+    if let Some(c) = &guided
+        && c.budget as u64 > space.stated_size()
+    {
+        let text = format!(
+            "the search's budget of {} is more than the space's {} candidates; it ends when it has evaluated every one it can reach",
+            c.budget,
+            space.stated_size()
+        );
+        match cfg.progress {
+            Progress::Line | Progress::Lines => crate::say!("seeker: {text}"),
+            Progress::Log | Progress::Off => tracing::warn!("{text}"),
+        }
+    }
     if guided.as_ref().map_or(space.size(), |c| c.budget as u64) > cfg.max_candidates {
         return Err(RunError::TooManyCandidates {
             space: cfg.space.clone(),
@@ -606,6 +642,7 @@ async fn stopped_waiting(
         survivors: store.survivor_count().await?,
         elapsed: started.elapsed(),
         cancelled: false,
+        search: None,
     })
 }
 

@@ -177,6 +177,13 @@ fn another_seed_searches_other_candidates() {
     let sb = run_to_end(&b);
     assert!(sa.contains("40 candidates: "), "{sa}");
     assert!(sb.contains("40 candidates: "), "{sb}");
+    // The final line says it was a search, and of what (issue #32).
+    assert!(
+        sa.contains(
+            "a guided search (nsga2, budget 40) evaluated 40 of the space's 4305 candidates"
+        ),
+        "{sa}"
+    );
     let all = |space: &Path| {
         let out = Command::new(SEEKER)
             .args(["export", "--all", "--space", space.to_str().unwrap()])
@@ -217,4 +224,40 @@ fn a_space_past_the_limit_suggests_a_guided_search() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     assert!(String::from_utf8_lossy(&out.stdout).contains("30 candidates: "));
+}
+
+/// A budget past the space's size (issue #32) is said, and the search ends
+/// having evaluated the space: 1 axle ratio x 3 motors x 7 engines x 5
+/// storages, 105 candidates, for a budget of 500.
+#[test]
+fn a_budget_past_the_space_is_said_and_the_search_ends_with_the_space() {
+    let dir = fresh_dir("search-budget");
+    let space = write_space(
+        &dir,
+        "strategy = \"refine\"\nbudget = 500\npopulation = 20\n",
+    );
+    let text = std::fs::read_to_string(&space).unwrap();
+    let text = text.replace(
+        "axle_ratio = { start = 9.0, stop = 10.6, step = 0.04 }",
+        "axle_ratio = [9.8]",
+    );
+    std::fs::write(&space, text).unwrap();
+    let out = start(&space).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(
+            "the search's budget of 500 is more than the space's 105 candidates; \
+             it ends when it has evaluated every one it can reach"
+        ),
+        "{stderr}"
+    );
+    assert!(
+        stdout.contains(
+            "a guided search (refine, budget 500) evaluated 105 of the space's 105 candidates"
+        ),
+        "{stdout}"
+    );
+    assert!(stdout.contains("105 candidates: 105 done"), "{stdout}");
 }

@@ -43,6 +43,10 @@ pub(super) struct Reporter {
     last: Option<Instant>,
     /// The live bar, for [`Progress::Line`] only.
     bar: Option<ProgressBar>,
+    /// The jobs the run will have in all: a guided search's budget (or the
+    /// space, if smaller) while the table holds only what it proposed so
+    /// far, a grid's candidates while it is still being enumerated.
+    planned: u64,
 }
 
 /// The bar's look: the bar, then the same text a plain line has, cut at
@@ -52,16 +56,23 @@ const BAR_TEMPLATE: &str = "{bar:20} {wide_msg}";
 impl Reporter {
     /// A reporter whose rate starts from `counts`: after a resume, the jobs
     /// settled before this start were not done in this process's time.
-    pub(super) fn new(style: Progress, counts: &Counts) -> Self {
+    /// `planned` is the jobs the run will have in all, if the table does
+    /// not hold them yet.
+    pub(super) fn new(style: Progress, counts: &Counts, planned: u64) -> Self {
         // `stderr()` draws nothing when standard error is not a terminal,
         // so that a `Line` style sent to a file by mistake writes no
         // escape codes into it.
-        Self::with_target(style, counts, ProgressDrawTarget::stderr())
+        Self::with_target(style, counts, planned, ProgressDrawTarget::stderr())
     }
 
-    fn with_target(style: Progress, counts: &Counts, target: ProgressDrawTarget) -> Self {
+    fn with_target(
+        style: Progress,
+        counts: &Counts,
+        planned: u64,
+        target: ProgressDrawTarget,
+    ) -> Self {
         let bar = (style == Progress::Line).then(|| {
-            let bar = ProgressBar::with_draw_target(Some(counts.total()), target);
+            let bar = ProgressBar::with_draw_target(Some(counts.total().max(planned)), target);
             // The template is a constant the tests draw; were it refused,
             // the default bar would still show the counts.
             bar.set_style(
@@ -80,6 +91,7 @@ impl Reporter {
             every,
             last: None,
             bar,
+            planned,
         }
     }
 
@@ -92,11 +104,11 @@ impl Reporter {
     pub(super) fn report(&mut self, c: &Counts, survivors: u64) {
         self.last = Some(Instant::now());
         let settled = c.settled();
-        let total = c.total();
+        let total = c.total().max(self.planned);
         let per_s = self.rate.per_s(c, Instant::now());
         let left = total.saturating_sub(settled);
         let eta_s = per_s.filter(|_| left > 0).map(|r| left as f64 / r);
-        let text = progress_text(c, survivors, per_s, eta_s);
+        let text = progress_text(c, total, survivors, per_s, eta_s);
         match self.style {
             Progress::Line => {
                 if let Some(bar) = &self.bar {
@@ -127,8 +139,13 @@ impl Reporter {
         }
     }
 
-    /// The last report, the bar left drawn as it ends.
-    pub(super) fn finish(&mut self, c: &Counts, survivors: u64) {
+    /// The last report, the bar left drawn as it ends: against the jobs
+    /// the run had when it `finished` (a search that ran out of candidates
+    /// before its budget ends at 100 %), else against those it would have.
+    pub(super) fn finish(&mut self, c: &Counts, survivors: u64, finished: bool) {
+        if finished {
+            self.planned = 0;
+        }
         self.report(c, survivors);
         if let Some(bar) = &self.bar {
             // Abandoned, not finished: `finish` would fill the bar of a run
@@ -156,9 +173,14 @@ impl Reporter {
 
 /// The progress in words: `12/405 jobs (3 %), 4.2 jobs/s, ETA 1 min 33 s,
 /// 7 survivors, 1 rejected, 0 failed`. No ETA before there is a rate.
-fn progress_text(c: &Counts, survivors: u64, per_s: Option<f64>, eta_s: Option<f64>) -> String {
+fn progress_text(
+    c: &Counts,
+    total: u64,
+    survivors: u64,
+    per_s: Option<f64>,
+    eta_s: Option<f64>,
+) -> String {
     let settled = c.settled();
-    let total = c.total();
     let percent = 100.0 * settled as f64 / total.max(1) as f64;
     let speed = match (per_s, eta_s) {
         (Some(r), Some(eta)) => format!("{r:.1} jobs/s, ETA {}", duration_text(eta)),
@@ -271,7 +293,7 @@ mod tests {
     fn a_terminal_gets_a_bar_with_the_counts_left_as_the_run_ends() {
         let screen = Screen::default();
         let target = ProgressDrawTarget::term_like(Box::new(screen.clone()));
-        let mut reporter = Reporter::with_target(Progress::Line, &counts(0, 4), target);
+        let mut reporter = Reporter::with_target(Progress::Line, &counts(0, 4), 4, target);
         let c = Counts {
             done: 1,
             rejected: 1,
@@ -290,13 +312,31 @@ mod tests {
         assert!(!drawn.contains(&"█".repeat(11)), "{drawn:?}");
         // A run stopped at three of four jobs ends with the bar at three
         // quarters, not full.
-        reporter.finish(&counts(3, 1), 2);
+        reporter.finish(&counts(3, 1), 2, false);
         let drawn = screen.text();
         let last = drawn.rsplit("<clear>").next().unwrap_or("");
         assert!(last.contains(&"█".repeat(15)), "{drawn:?}");
         assert!(!last.contains(&"█".repeat(16)), "{drawn:?}");
         assert!(last.contains("3/4 jobs (75 %)"), "{drawn:?}");
         assert!(last.contains("2 survivors"), "{drawn:?}");
+    }
+
+    /// A guided search's table holds only what it proposed so far (issue
+    /// #32): the bar counts to its budget, and a search that ran out of
+    /// candidates first ends full.
+    #[test]
+    fn a_search_counts_to_its_budget_and_ends_full_when_done() {
+        let screen = Screen::default();
+        let target = ProgressDrawTarget::term_like(Box::new(screen.clone()));
+        let mut reporter = Reporter::with_target(Progress::Line, &counts(0, 100), 1_000, target);
+        reporter.report(&counts(50, 50), 7);
+        let drawn = screen.text();
+        assert!(drawn.contains("50/1000 jobs (5 %)"), "{drawn:?}");
+        reporter.finish(&counts(980, 0), 9, true);
+        let last = screen.text();
+        let last = last.rsplit("<clear>").next().unwrap_or("");
+        assert!(last.contains("980/980 jobs (100 %)"), "{last:?}");
+        assert!(last.contains(&"█".repeat(20)), "{last:?}");
     }
 
     #[test]
@@ -307,7 +347,7 @@ mod tests {
             (Progress::Log, false, 10),
             (Progress::Off, false, 1),
         ] {
-            let reporter = Reporter::new(style, &counts(0, 1));
+            let reporter = Reporter::new(style, &counts(0, 1), 1);
             assert_eq!(reporter.bar.is_some(), bar, "{style:?}");
             assert_eq!(reporter.every, Duration::from_secs(every_s), "{style:?}");
             assert_eq!(reporter.due(), style != Progress::Off, "{style:?}");
@@ -323,15 +363,15 @@ mod tests {
             ..Counts::default()
         };
         assert_eq!(
-            progress_text(&c, 3, None, None),
+            progress_text(&c, 100, 3, None, None),
             "12/100 jobs (12 %), measuring the rate, 3 survivors, 0 rejected, 2 failed"
         );
         assert_eq!(
-            progress_text(&c, 3, Some(2.0), Some(44.0)),
+            progress_text(&c, 100, 3, Some(2.0), Some(44.0)),
             "12/100 jobs (12 %), 2.0 jobs/s, ETA 44 s, 3 survivors, 0 rejected, 2 failed"
         );
         assert_eq!(
-            progress_text(&counts(100, 0), 3, Some(2.0), None),
+            progress_text(&counts(100, 0), 100, 3, Some(2.0), None),
             "100/100 jobs (100 %), 2.0 jobs/s, 3 survivors, 0 rejected, 0 failed"
         );
     }
