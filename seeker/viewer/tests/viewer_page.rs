@@ -935,6 +935,89 @@ async fn parallel_coordinates_brush_the_active_selection_and_colour_by_any_colum
     c.close().await.expect("close the browser");
 }
 
+/// Issue #30: a design without a variable (a NiMH design has no cell
+/// resistance) keeps its line, drawn at "n/a" on that axis, where plotly
+/// dropped it; an axis on which every candidate is the same is named in
+/// the note and not drawn.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn parallel_coordinates_keep_every_design_and_leave_out_constant_axes() {
+    let mut meta = meta();
+    for name in ["cell_resistance_ohm", "storage_series"] {
+        meta.variables.push(seeker_viewer::VariableInfo::from(
+            seeker_model::design::variable(name).expect("known variable"),
+        ));
+    }
+    let source = seeker_viewer::MemorySource::new(meta);
+    let survivors = (0..40)
+        .map(|i| {
+            let mut s = survivor(i);
+            // The even designs are ultracapacitors (see `survivor`).
+            let resistance = if i % 2 == 0 {
+                [7e-4, 1e-3][(i / 2 % 2) as usize]
+            } else {
+                f64::NAN
+            };
+            s.design
+                .push(seeker_viewer::DesignValue::Number(resistance));
+            s.design.push(seeker_viewer::DesignValue::Number(250.0));
+            s
+        })
+        .collect();
+    source.replace_all(survivors).expect("consistent survivors");
+    let server = start(source, None).await;
+    let _one = ONE_BROWSER.lock().await;
+    let driver = start_driver().await;
+    let profile = fresh_profile("parcoords-missing");
+    let c = browser(&driver, &profile).await;
+    c.goto(&server.url("/?poll=60000"))
+        .await
+        .expect("open the page");
+    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
+    // Four criteria and five of the six variables: the string length is
+    // 250 for every design.
+    wait_for(
+        &c,
+        "window.seekerViewer.parcoordsDiv().data && window.seekerViewer.parcoordsDiv().data[0].dimensions.length === 9",
+        60,
+    )
+    .await;
+    let dims = js(
+        &c,
+        "return window.seekerViewer.parcoordsDiv().data[0].dimensions.map((d) => ({
+           label: d.label, n: d.values.length, finite: d.values.every(Number.isFinite),
+           first: d.ticktext ? d.ticktext[0] : null }))",
+    )
+    .await;
+    let dims = dims.as_array().expect("dimensions");
+    for d in dims {
+        assert_eq!(d["n"], 40, "{d}");
+        assert_eq!(d["finite"], true, "every line is drawn on every axis: {d}");
+    }
+    let cell = dims
+        .iter()
+        .find(|d| {
+            d["label"]
+                .as_str()
+                .is_some_and(|l| l.starts_with("Ultracapacitor cell resistance"))
+        })
+        .expect("the cell resistance axis");
+    assert_eq!(cell["first"], "n/a", "{cell}");
+    assert!(
+        !dims.iter().any(|d| d["label"]
+            .as_str()
+            .is_some_and(|l| l.starts_with("Storage cells in series"))),
+        "{dims:?}"
+    );
+    let note = text(&c, "parcoords-note").await;
+    assert!(
+        note.contains(
+            "the same for every candidate, so not drawn: Storage cells in series per string"
+        ) && note.contains("= 250"),
+        "{note}"
+    );
+    c.close().await.expect("close the browser");
+}
+
 /// Above 5,000 candidates the parallel coordinates are closed at first and
 /// not drawn (their lines would keep a page without a GPU busy for many
 /// seconds); opening the panel draws them.

@@ -16,6 +16,9 @@ import { setActivePredicate } from './selections.js';
 
 const AUTO_OPEN = 5000;
 
+// What the note under the panel says when it has nothing else to say.
+const HINT = 'drag along an axis to select; the selection is the active one, linked to the plots';
+
 // The predicate this view last set on the active selection.
 let ownPred = null;
 
@@ -26,17 +29,50 @@ function axesColumns() {
   return (groups.get('Criteria') || []).concat(groups.get('Design variables') || []);
 }
 
+// About five round values from lo to hi, for an axis's ticks.
+function niceTicks(lo, hi) {
+  if (!(hi > lo)) return [lo];
+  const raw = (hi - lo) / 4;
+  const mag = 10 ** Math.floor(Math.log10(raw));
+  const step = [1, 2, 5, 10].map((m) => m * mag).find((st) => st >= raw) || raw;
+  const ticks = [];
+  for (let t = Math.ceil(lo / step) * step; t <= hi + step * 1e-9; t += step) ticks.push(Number(t.toPrecision(12)));
+  return ticks;
+}
+
 // A column's values as positions on its axis, with the names of a textual
-// column as ticks.
+// column as ticks. A numeric column some candidates lack (a NiMH design
+// has no cell resistance) puts them at "n/a" below its values: plotly
+// drops a line with a missing value, and with it the design.
 function dimension(col) {
   if (!col.textual) {
-    return { col, dim: { label: col.label, values: S.candidates.map((s) => { const v = value(s, col); return typeof v === 'number' ? v : NaN; }) } };
+    const values = S.candidates.map((s) => { const v = value(s, col); return typeof v === 'number' && Number.isFinite(v) ? v : NaN; });
+    const dim = { label: col.label, values };
+    let lo = Infinity;
+    let hi = -Infinity;
+    let missing = 0;
+    for (const v of values) {
+      if (Number.isFinite(v)) { lo = Math.min(lo, v); hi = Math.max(hi, v); } else missing += 1;
+    }
+    if (missing > 0 && missing < values.length) {
+      const span = hi > lo ? hi - lo : Math.abs(hi) || 1;
+      const na = lo - 0.2 * span;
+      const ticks = niceTicks(lo, hi);
+      Object.assign(dim, {
+        values: values.map((v) => (Number.isFinite(v) ? v : na)),
+        range: [na - 0.05 * span, Math.max(hi, ticks[ticks.length - 1])],
+        tickvals: [na].concat(ticks),
+        ticktext: ['n/a'].concat(ticks.map((t) => String(t))),
+      });
+    }
+    return { col, dim, distinct: missing === values.length ? 0 : (hi > lo ? 2 : 1) + (missing > 0 ? 1 : 0) };
   }
   const names = [...new Set(S.candidates.map((s) => value(s, col)).filter((v) => v !== null).map(String))].sort();
   const index = new Map(names.map((n, k) => [n, k]));
   return {
     col,
     names,
+    distinct: names.length + (S.candidates.some((s) => value(s, col) === null) ? 1 : 0),
     dim: {
       label: col.label,
       values: S.candidates.map((s) => { const v = value(s, col); return v === null ? NaN : index.get(String(v)); }),
@@ -67,7 +103,14 @@ export function renderParcoords() {
   }
   drawnFor = key;
   ownPred = null;
-  dims = axesColumns().map(dimension);
+  // An axis on which every candidate has the same value tells nothing and
+  // crowds the others: it is named in the note instead of drawn.
+  const all = axesColumns().map(dimension);
+  dims = S.candidates.length > 1 ? all.filter((d) => d.distinct > 1) : all;
+  const constant = all.filter((d) => !dims.includes(d));
+  $('parcoords-note').textContent = HINT + (constant.length
+    ? '; the same for every candidate, so not drawn: ' + constant.map((d) => d.col.label + ' = ' + (d.names ? d.names[0] : d.dim.values[0])).join(', ')
+    : '');
   // Colour by a number as it is, by a name as its index among the names.
   let line = { color: '#1f77b4' };
   if (colour) {
@@ -76,9 +119,10 @@ export function renderParcoords() {
     if (c.names) Object.assign(colorbar, { tickvals: c.dim.tickvals, ticktext: c.dim.ticktext });
     line = { color: c.dim.values.map((v) => (Number.isFinite(v) ? v : 0)), colorscale: 'Viridis', showscale: true, colorbar };
   }
-  const trace = { type: 'parcoords', dimensions: dims.map((d) => d.dim), line };
+  // Slanted axis titles, so that fourteen of them do not run together.
+  const trace = { type: 'parcoords', dimensions: dims.map((d) => d.dim), line, labelangle: -20, labelside: 'top' };
   S.rendering += 1;
-  return Plotly.react(box, [trace], { margin: { l: 80, r: 120, t: 60, b: 20 }, height: 360 }, { responsive: true, displaylogo: false })
+  return Plotly.react(box, [trace], { margin: { l: 80, r: 120, t: 110, b: 20 }, height: 400 }, { responsive: true, displaylogo: false })
     .then(bindEvents)
     .finally(() => { S.rendering -= 1; });
 }
