@@ -1018,12 +1018,12 @@ async fn parallel_coordinates_keep_every_design_and_leave_out_constant_axes() {
     c.close().await.expect("close the browser");
 }
 
-/// Above 5,000 candidates the parallel coordinates are closed at first and
+/// Above 1,000 candidates the parallel coordinates are closed at first and
 /// not drawn (their lines would keep a page without a GPU busy for many
 /// seconds); opening the panel draws them.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn parallel_coordinates_of_many_candidates_wait_to_be_opened() {
-    let server = start(source(6000), None).await;
+    let server = start(source(1500), None).await;
     let _one = ONE_BROWSER.lock().await;
     let driver = start_driver().await;
     let profile = fresh_profile("parcoords-many");
@@ -1044,7 +1044,7 @@ async fn parallel_coordinates_of_many_candidates_wait_to_be_opened() {
         json!([false, false])
     );
     let note = text(&c, "parcoords-note").await;
-    assert!(note.contains("5000"), "{note}");
+    assert!(note.contains("1000"), "{note}");
     js(
         &c,
         "document.querySelector('#parcoords-box summary').click(); return null",
@@ -1052,7 +1052,7 @@ async fn parallel_coordinates_of_many_candidates_wait_to_be_opened() {
     .await;
     wait_for(
         &c,
-        "window.seekerViewer.parcoordsDiv().data && window.seekerViewer.parcoordsDiv().data[0].dimensions[0].values.length === 6000",
+        "window.seekerViewer.parcoordsDiv().data && window.seekerViewer.parcoordsDiv().data[0].dimensions[0].values.length === 1500",
         120,
     )
     .await;

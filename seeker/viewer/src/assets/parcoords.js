@@ -8,13 +8,15 @@
 // that brushing in the plots does not wait for its WebGL lines; and only
 // while its panel is open, which it is at first for up to AUTO_OPEN
 // candidates: without a GPU, 20,000 lines take Chromium tens of seconds of
-// the page's time (benches/viewer_brush.rs saw 25 s).
+// the page's time (benches/viewer_brush.rs saw 25 s), and during a live run
+// 3,300 to 4,200 of them, redrawn at every poll, froze the page for tens
+// of seconds (issue #30).
 
 import { S, value, columnGroups } from './state.js';
 import { $, options } from './dom.js';
 import { setActivePredicate } from './selections.js';
 
-const AUTO_OPEN = 5000;
+const AUTO_OPEN = 1000;
 
 // What the note under the panel says when it has nothing else to say.
 const HINT = 'drag along an axis to select; the selection is the active one, linked to the plots';
