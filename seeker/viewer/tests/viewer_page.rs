@@ -835,7 +835,55 @@ async fn selections_are_predicates_that_follow_the_survivors_and_a_reload() {
     assert_eq!(k["selections"][0]["name"], "Selection 1");
     js(&c, "window.seekerViewer.redo(); return null").await;
     wait_for(&c, "window.seekerViewer.counts().candidates === 9", 20).await;
+    // The keys do what the buttons do (issue #30): Ctrl+Z, then Ctrl+Y and
+    // Ctrl+Shift+Z, pressed on the keyboard; in a text field they are the
+    // field's own.
+    js(&c, "document.activeElement.blur(); return null").await;
+    ctrl_key(&c, 'z', false).await;
+    wait_for(&c, "window.seekerViewer.counts().candidates === 299", 20).await;
+    ctrl_key(&c, 'y', false).await;
+    wait_for(&c, "window.seekerViewer.counts().candidates === 9", 20).await;
+    ctrl_key(&c, 'z', false).await;
+    wait_for(&c, "window.seekerViewer.counts().candidates === 299", 20).await;
+    ctrl_key(&c, 'z', true).await;
+    wait_for(&c, "window.seekerViewer.counts().candidates === 9", 20).await;
+    js(
+        &c,
+        "(document.getElementById('constraint-min') || document.querySelector('input')).focus(); return null",
+    )
+    .await;
+    ctrl_key(&c, 'z', false).await;
+    // A redraw the key had asked for would be over by now.
+    tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+    assert_eq!(counts(&c).await["candidates"], 9);
     c.close().await.expect("close the browser");
+}
+
+/// Presses Ctrl (and Shift) with `key` on the keyboard, as a person does.
+async fn ctrl_key(c: &Client, key: char, shift: bool) {
+    use fantoccini::actions::{InputSource, KeyAction, KeyActions};
+    use fantoccini::key::Key;
+    let mut keys = KeyActions::new("keyboard".into()).then(KeyAction::Down {
+        value: Key::Control.into(),
+    });
+    if shift {
+        keys = keys.then(KeyAction::Down {
+            value: Key::Shift.into(),
+        });
+    }
+    keys = keys
+        .then(KeyAction::Down { value: key })
+        .then(KeyAction::Up { value: key });
+    if shift {
+        keys = keys.then(KeyAction::Up {
+            value: Key::Shift.into(),
+        });
+    }
+    keys = keys.then(KeyAction::Up {
+        value: Key::Control.into(),
+    });
+    c.perform_actions(keys).await.expect("keys");
+    c.release_actions().await.expect("release");
 }
 
 /// The parallel coordinates show every candidate on the criteria and

@@ -163,6 +163,17 @@ export function bindControls() {
   $('narrow-intersection').onclick = narrowToIntersection;
   $('undo').onclick = undo;
   $('redo').onclick = redo;
+  // Ctrl+Z and Ctrl+Y (or Ctrl+Shift+Z; Cmd on a Mac) step the narrowing
+  // history, as the buttons do, except in a text field, whose own undo
+  // they are there.
+  document.addEventListener('keydown', (ev) => {
+    if (!(ev.ctrlKey || ev.metaKey) || ev.altKey) return;
+    const t = ev.target;
+    if (t && (t.isContentEditable || ['INPUT', 'TEXTAREA', 'SELECT'].includes(t.tagName))) return;
+    const key = ev.key.toLowerCase();
+    if (key === 'z' && !ev.shiftKey) { ev.preventDefault(); undo(); }
+    else if (key === 'y' || (key === 'z' && ev.shiftKey)) { ev.preventDefault(); redo(); }
+  });
   $('constraint-column').onchange = renderConstraintInputs;
   $('constraint-apply').onclick = applyConstraintForm;
   $('export-csv').onclick = exportCsv;
