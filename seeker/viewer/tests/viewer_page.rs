@@ -335,6 +335,9 @@ async fn the_funnel_and_progress_follow_the_run_to_its_end() {
         20,
     )
     .await;
+    // The header no longer says it runs (issue #30).
+    let status = text(&c, "status").await;
+    assert!(status.starts_with("not answering since "), "{status}");
     assert!(
         !js(&c, "return window.seekerViewer.pollingStopped")
             .await

@@ -15,7 +15,14 @@ export function showStatus(status, gone) {
   S.status = status;
   const s = $('status');
   let text = STATUS_TEXT[status] || String(status);
-  if (gone) text += status === 'running' ? '' : ' (the seeker has exited; the page keeps its last data)';
+  // A running run whose seeker stopped answering (stopped, killed, or the
+  // network) is not said to be running: the page's figures are as they
+  // were when it last answered.
+  if (gone) {
+    text = status === 'running'
+      ? 'not answering since ' + (S.silentSince || new Date()).toLocaleTimeString() + ' (the page keeps its last data and tries again)'
+      : text + ' (the seeker has exited; the page keeps its last data)';
+  }
   s.textContent = text;
   s.className = gone && status === 'running' ? 'gone' : status;
 }

@@ -73,7 +73,11 @@ export async function poll() {
       return;
     }
     if (!S.silentSince) S.silentSince = new Date();
+    showStatus(S.status || 'running', true);
     showError('the seeker is not answering (since ' + S.silentSince.toLocaleTimeString() + '; still trying): ' + e.message);
   }
-  setTimeout(poll, pollMs);
+  // While the seeker is silent the page asks less often, up to every 10 s,
+  // rather than failing a request every poll.
+  const silentMs = S.silentSince ? Date.now() - S.silentSince.getTime() : 0;
+  setTimeout(poll, S.silentSince ? Math.min(10000, Math.max(pollMs, silentMs / 2)) : pollMs);
 }
