@@ -889,26 +889,39 @@ async fn ctrl_key(c: &Client, key: char, shift: bool) {
     c.release_actions().await.expect("release");
 }
 
-/// The parallel coordinates show every candidate on the criteria and
-/// design variables; ranges on its axes make the active selection, linked
-/// to the plots, and it colours by any column.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn parallel_coordinates_brush_the_active_selection_and_colour_by_any_column() {
-    let server = start(source(300), None).await;
-    let _one = ONE_BROWSER.lock().await;
+/// The page over `source` in a fresh browser profile `profile`, once its
+/// parallel coordinates are drawn on `axes` axes; the guard keeps the other
+/// browser tests out while it lives.
+async fn parcoords_page(
+    source: seeker_viewer::MemorySource,
+    profile: &str,
+    axes: usize,
+) -> (Server, tokio::sync::MutexGuard<'static, ()>, Driver, Client) {
+    let server = start(source, None).await;
+    let one = ONE_BROWSER.lock().await;
     let driver = start_driver().await;
-    let profile = fresh_profile("parcoords");
-    let c = browser(&driver, &profile).await;
+    let c = browser(&driver, &fresh_profile(profile)).await;
     c.goto(&server.url("/?poll=60000"))
         .await
         .expect("open the page");
     wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
     wait_for(
         &c,
-        "window.seekerViewer.parcoordsDiv().data && window.seekerViewer.parcoordsDiv().data[0].dimensions.length === 8",
+        &format!(
+            "window.seekerViewer.parcoordsDiv().data && window.seekerViewer.parcoordsDiv().data[0].dimensions.length === {axes}"
+        ),
         60,
     )
     .await;
+    (server, one, driver, c)
+}
+
+/// The parallel coordinates show every candidate on the criteria and
+/// design variables; ranges on its axes make the active selection, linked
+/// to the plots, and it colours by any column.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn parallel_coordinates_brush_the_active_selection_and_colour_by_any_column() {
+    let (_server, _one, _driver, c) = parcoords_page(source(300), "parcoords", 8).await;
     let labels = js(
         &c,
         "return window.seekerViewer.parcoordsDiv().data[0].dimensions.map((d) => d.label)",
@@ -1015,23 +1028,9 @@ async fn parallel_coordinates_keep_every_design_and_leave_out_constant_axes() {
         })
         .collect();
     source.replace_all(survivors).expect("consistent survivors");
-    let server = start(source, None).await;
-    let _one = ONE_BROWSER.lock().await;
-    let driver = start_driver().await;
-    let profile = fresh_profile("parcoords-missing");
-    let c = browser(&driver, &profile).await;
-    c.goto(&server.url("/?poll=60000"))
-        .await
-        .expect("open the page");
-    wait_for(&c, "window.seekerViewer && window.seekerViewer.ready", 60).await;
     // Four criteria and five of the six variables: the string length is
     // 250 for every design.
-    wait_for(
-        &c,
-        "window.seekerViewer.parcoordsDiv().data && window.seekerViewer.parcoordsDiv().data[0].dimensions.length === 9",
-        60,
-    )
-    .await;
+    let (_server, _one, _driver, c) = parcoords_page(source, "parcoords-missing", 9).await;
     let dims = js(
         &c,
         "return window.seekerViewer.parcoordsDiv().data[0].dimensions.map((d) => ({
