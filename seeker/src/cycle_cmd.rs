@@ -103,6 +103,8 @@ pub enum CycleCmdError {
     NoMicroTripDir,
     #[error("--micro-trips is only used with --kind real")]
     UnusedMicroTripDir,
+    #[error("{0}")]
+    Pressure(String),
     #[error(transparent)]
     Input(#[from] InputError),
     #[error("{path}: {error}")]
@@ -139,8 +141,13 @@ impl CycleArgs {
             (KindArg::Linear, Some(_)) => return Err(CycleCmdError::UnusedMicroTripDir),
             (KindArg::Linear, None) => None,
         };
+        // The same check as `simulate --inflation-kpa`, so that a cycle is
+        // never built for a pressure the test run on it would refuse.
         let inflation_pressure_pa = match self.inflation_kpa {
-            Some(p) => Some(sim_core::error::positive("--inflation-kpa", p)? * 1e3),
+            Some(kpa) => Some(
+                seeker_model::ranges::inflation_pressure_pa(kpa)
+                    .map_err(CycleCmdError::Pressure)?,
+            ),
             None => None,
         };
         Ok(CycleConfig {

@@ -233,6 +233,24 @@ fn bad_requests_are_refused_with_a_reason() {
         "{}",
         text(&o.stderr)
     );
+    // A pressure `simulate --inflation-kpa` would refuse is refused here
+    // too, by the same range: 5 kPa is below a flat tire's 10.
+    let o = run(&[
+        "--duration-s",
+        "600",
+        "--kind",
+        "linear",
+        "--inflation-kpa",
+        "5",
+        "--out",
+        out,
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o.stderr).contains("--inflation-kpa (as vehicle.tires.inflation_pressure_pa): "),
+        "{}",
+        text(&o.stderr)
+    );
     let empty = out_path("bad_empty", "x");
     let empty_dir = empty.parent().unwrap().to_str().unwrap();
     let o = run(&[
