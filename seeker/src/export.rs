@@ -49,15 +49,12 @@ pub struct Columns {
 impl Columns {
     /// The columns of the run `space` describes.
     pub fn of(space: &Space) -> Self {
-        let mut vars: Vec<String> = space.variables().into_iter().map(String::from).collect();
-        vars.sort_by_key(|n| {
-            seeker_model::design::VARIABLES
-                .iter()
-                .position(|v| v.name == n)
-                .unwrap_or(usize::MAX)
-        });
         Self {
-            vars,
+            vars: space
+                .variables_in_order()
+                .into_iter()
+                .map(|v| v.name.to_string())
+                .collect(),
             metrics: seeker_model::spec::result_metric_names(space),
         }
     }

@@ -239,6 +239,14 @@ impl Space {
         parse::parse(path, text)
     }
 
+    /// [`Space::variables`] in the order of [`crate::design::VARIABLES`],
+    /// which tables, exports and the viewer show them in (every variable a
+    /// space may name is listed there).
+    pub fn variables_in_order(&self) -> Vec<&'static crate::design::Variable> {
+        let set = self.variables();
+        VARIABLES.iter().filter(|v| set.contains(v.name)).collect()
+    }
+
     /// The design variables some candidate of the space sets.
     pub fn variables(&self) -> BTreeSet<&'static str> {
         let axis_names = |a: &Axis| {

@@ -15,7 +15,6 @@ use crate::{
     SurvivorSource, VariableInfo, ViewMeta, ViewerError,
 };
 use seeker_client::control::{ClientError, ControlClient};
-use seeker_model::design::VARIABLES;
 use seeker_model::job::{Design, Metrics};
 use seeker_model::space::{Sense, Space, SpaceError, TestKind};
 use seeker_model::spec::space_from_spec;
@@ -56,10 +55,9 @@ pub fn view_meta(space: &Space) -> ViewMeta {
             }
         }
     }
-    let set = space.variables();
-    let variables = VARIABLES
-        .iter()
-        .filter(|v| set.contains(v.name))
+    let variables = space
+        .variables_in_order()
+        .into_iter()
         .map(VariableInfo::from)
         .collect();
     ViewMeta {

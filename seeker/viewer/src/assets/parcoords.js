@@ -85,6 +85,12 @@ function dimension(col) {
   };
 }
 
+// The one value an axis not drawn has for every candidate.
+function sharedValue(d) {
+  const v = d.names ? d.names[0] : d.dim.values[0];
+  return v === undefined || (typeof v === 'number' && !Number.isFinite(v)) ? 'n/a' : String(v);
+}
+
 let dims = [];
 
 function colourColumn() {
@@ -111,7 +117,7 @@ export function renderParcoords() {
   dims = S.candidates.length > 1 ? all.filter((d) => d.distinct > 1) : all;
   const constant = all.filter((d) => !dims.includes(d));
   $('parcoords-note').textContent = HINT + (constant.length
-    ? '; the same for every candidate, so not drawn: ' + constant.map((d) => d.col.label + ' = ' + (d.names ? d.names[0] : d.dim.values[0])).join(', ')
+    ? '; the same for every candidate, so not drawn: ' + constant.map((d) => d.col.label + ' = ' + sharedValue(d)).join(', ')
     : '');
   // Colour by a number as it is, by a name as its index among the names.
   let line = { color: '#1f77b4' };
