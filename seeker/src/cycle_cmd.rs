@@ -415,7 +415,8 @@ mod tests {
         .into_config()
         .unwrap_err();
         assert!(
-            err.to_string().starts_with("invalid --inflation-kpa"),
+            err.to_string()
+                .starts_with("--inflation-kpa (as vehicle.tires.inflation_pressure_pa): "),
             "{err}"
         );
         let c = CycleArgs {
