@@ -27,8 +27,8 @@ pub struct QuarantinedWorker {
 pub trait Isolation: Send + Sync + 'static {
     /// Quarantines `worker_id` (a second quarantine keeps the first reason)
     /// and returns every job leased to it to the queue without charging an
-    /// attempt: the fault is the worker's, not the jobs'. Returns how many
-    /// jobs went back.
+    /// attempt: the fault is the worker's, not the jobs'. The spot checks it
+    /// holds are opened again. Returns how many jobs went back.
     fn quarantine_worker(
         &self,
         worker_id: u64,
@@ -129,6 +129,13 @@ macro_rules! isolation_for {
                 let released = sqlx::query(
                     "UPDATE jobs SET state = 'pending', lease_id = NULL, lease_expiry_ms = NULL \
                      WHERE state = 'leased' AND worker_id = $1",
+                )
+                .bind(worker)
+                .execute(&mut *tx)
+                .await?;
+                sqlx::query(
+                    "UPDATE spot_checks SET checker = NULL, lease_id = NULL, lease_expiry_ms = NULL \
+                     WHERE checker = $1 AND stage <> 'closed'",
                 )
                 .bind(worker)
                 .execute(&mut *tx)

@@ -26,6 +26,7 @@
 //!   nothing. A result is recorded at most once per job: a job leaves `leased`
 //!   only once per lease, and the results table is unique on the job id.
 
+mod checks;
 mod expiry;
 mod isolation;
 pub mod owner;
@@ -36,6 +37,7 @@ mod sqlite;
 
 use std::future::Future;
 
+pub use checks::{CheckOutcome, CheckReason, CheckSummary, MAX_CHECK_NOTES, SpotChecks};
 pub use expiry::{ExpiredLease, Expiry, ExpiryDecision};
 pub use isolation::{Isolation, QuarantinedWorker, present_workers};
 pub use owner::{Acquired, Fence, Owner, OwnerClaim, Ownership};
@@ -385,8 +387,9 @@ pub struct FailedJob {
 
 /// The run's database. Every method is atomic: it either happens whole or
 /// changes nothing. Worker isolation's part is in [`Isolation`], paged
-/// reads in [`Paging`], the expiry rule's in [`Expiry`].
-pub trait Store: Isolation + Paging + Expiry + Send + Sync + 'static {
+/// reads in [`Paging`], the expiry rule's in [`Expiry`], spot checks' in
+/// [`SpotChecks`].
+pub trait Store: Isolation + Paging + Expiry + SpotChecks + Send + Sync + 'static {
     /// Stores the run's description if the database holds no run yet, and
     /// returns the stored run. A database holding a run with another
     /// `space_digest` is refused with `RunMismatch`.
@@ -758,6 +761,9 @@ impl SurvivorsVersion for AnyStore {
 
 #[cfg(test)]
 mod suite;
+
+#[cfg(test)]
+mod checks_suite;
 
 #[cfg(test)]
 mod owner_suite;

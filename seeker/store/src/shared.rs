@@ -156,7 +156,20 @@ macro_rules! same_sql_store_methods {
             .bind(worker)
             .execute(&mut *tx)
             .await?;
-            if done.rows_affected() == 0 {
+            if done.rows_affected() > 0 {
+                continue;
+            }
+            // A spot check's lease (`checks.rs`) is held in its own table.
+            let check = sqlx::query(
+                "UPDATE spot_checks SET lease_expiry_ms = $1 \
+                 WHERE lease_id = $2 AND checker = $3 AND stage <> 'closed'",
+            )
+            .bind(expires_ms)
+            .bind(lease_id)
+            .bind(worker)
+            .execute(&mut *tx)
+            .await?;
+            if check.rows_affected() == 0 {
                 lost.push(lease_id.clone());
             }
         }

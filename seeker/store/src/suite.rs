@@ -18,7 +18,7 @@ use seeker_model::job::DesignValue;
 
 const DEFAULT_PG_URL: &str = "postgres://postgres@127.0.0.1:5432/test";
 
-fn design(i: u64) -> Design {
+pub(crate) fn design(i: u64) -> Design {
     let mut d = Design::new();
     // Exactly representable values, so equality after a JSON round trip is
     // exact: 9.0 + 0.5 i.
@@ -40,7 +40,7 @@ fn design(i: u64) -> Design {
     d
 }
 
-fn metrics(i: u64) -> Metrics {
+pub(crate) fn metrics(i: u64) -> Metrics {
     let mut m = Metrics::new();
     m.insert("fuel_l".into(), 10.0 + i as f64);
     m.insert("mass_kg".into(), 1500.0);
@@ -56,7 +56,7 @@ fn meta() -> RunMeta {
     }
 }
 
-async fn setup<S: Store>(s: &S, n: u64) {
+pub(crate) async fn setup<S: Store>(s: &S, n: u64) {
     s.init_run(&meta(), 0).await.expect("init run");
     let inserted = s
         .insert_jobs((0..n).map(|i| (i, design(i))))
@@ -65,7 +65,7 @@ async fn setup<S: Store>(s: &S, n: u64) {
     assert_eq!(inserted, n);
 }
 
-fn completion(job_id: u64, lease_id: &str) -> Completion {
+pub(crate) fn completion(job_id: u64, lease_id: &str) -> Completion {
     Completion {
         job_id,
         lease_id: lease_id.to_string(),
@@ -996,6 +996,8 @@ macro_rules! suite {
         }
     };
 }
+
+pub(crate) use suite;
 
 suite!(
     init_run_is_idempotent_and_refuses_another_space,
