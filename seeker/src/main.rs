@@ -391,6 +391,15 @@ struct StartArgs {
     /// the queue (workers heartbeat every third of it).
     #[arg(long, value_name = "SECONDS", default_value_t = 30.0, value_parser = lease_ttl_s)]
     lease_ttl: f64,
+    /// The share of results evaluated a second time by another worker, to
+    /// catch a worker that computes the wrong thing (0 to 1; 0 checks only
+    /// what `--check-front` asks). The two results must agree bit for bit.
+    #[arg(long, value_name = "SHARE", default_value_t = 0.01, value_parser = check_share)]
+    spot_checks: f64,
+    /// Whether every result that enters the surviving set is checked too
+    /// (`on` or `off`).
+    #[arg(long, value_name = "ON|OFF", default_value = "on", value_parser = on_off, action = clap::ArgAction::Set)]
+    check_front: bool,
     /// Wait as a standby while another seeker owns the run (serving health
     /// as NOT_SERVING), and take the run over when its owner's lease
     /// lapses; without it such a start is refused.
@@ -640,10 +649,44 @@ fn start_summary(
         summary.elapsed.as_secs_f64(),
         summary.db,
     );
+    text += &checks_line(&summary.checks);
     for (command, what) in next {
         text.push_str(&format!("  {command:width$} {what}\n"));
     }
     text
+}
+
+/// The spot checks in one line, or nothing when none was chosen.
+fn checks_line(c: &seeker_store::CheckSummary) -> String {
+    if c.chosen == 0 {
+        return String::new();
+    }
+    if c.unchecked == c.chosen {
+        return format!(
+            "spot checks: none made ({} chosen): no worker but one took part, and a worker does not check itself\n",
+            c.chosen
+        );
+    }
+    let mut line = format!(
+        "spot checks: {} of {} agreed bit for bit",
+        c.agreed, c.chosen
+    );
+    if c.convicted > 0 {
+        line += &format!(
+            ", {} convicted a worker whose results were evaluated again (seeker status says which)",
+            c.convicted
+        );
+    }
+    if c.unresolved > 0 {
+        line += &format!(", {} unresolved", c.unresolved);
+    }
+    if c.open > 0 {
+        line += &format!(", {} open", c.open);
+    }
+    if c.unchecked > 0 {
+        line += &format!(", {} unchecked: no other worker was present", c.unchecked);
+    }
+    line + "\n"
 }
 
 /// How the user runs this binary: `seeker`, or through cargo when cargo
@@ -720,6 +763,10 @@ fn run(cli: Cli) -> anyhow::Result<Ended> {
                 standby: a.standby,
                 owner_lease,
                 max_candidates: a.max_candidates,
+                spot_checks: seeker_coordinator::CheckPolicy {
+                    share: a.spot_checks,
+                    front: a.check_front,
+                },
             };
             let rt = runtime()?;
             let summary = rt.block_on(async {
@@ -962,6 +1009,24 @@ fn seconds_within(text: &str, lo: f64, hi: f64) -> Result<f64, String> {
 
 fn lease_ttl_s(text: &str) -> Result<f64, String> {
     seconds_within(text, 1.0, 3600.0)
+}
+
+fn check_share(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(x) if (0.0..=1.0).contains(&x) => Ok(x),
+        Ok(x) => Err(format!("{x} is not a share: give a number from 0 to 1")),
+        Err(_) => Err(format!(
+            "`{text}` is not a number: give a share from 0 to 1"
+        )),
+    }
+}
+
+fn on_off(text: &str) -> Result<bool, String> {
+    match text.trim() {
+        "on" => Ok(true),
+        "off" => Ok(false),
+        other => Err(format!("`{other}` is neither `on` nor `off`")),
+    }
 }
 
 fn owner_lease_s(text: &str) -> Result<f64, String> {

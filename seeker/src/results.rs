@@ -165,6 +165,11 @@ pub async fn status(
             search: None,
             // Kept by the seeker that refused them, not in the database.
             refused_workers: Vec::new(),
+            // The policy is the running seeker's and is not stored.
+            checks: Some(seeker_coordinator::spot_check_status(
+                seeker_store::SpotChecks::check_summary(&store).await?,
+                None,
+            )),
         },
         false,
     ))

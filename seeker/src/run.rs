@@ -44,7 +44,7 @@ mod archive;
 mod ownership;
 mod progress;
 
-use archive::{SpaceAdmit, SpaceArchive, rebuild_archive, reconcile_survivors};
+use archive::{SpaceAdmit, SpaceArchive};
 use ownership::{Claim, StandbyView, claim_run, keep_ownership};
 use progress::Reporter;
 
@@ -196,6 +196,8 @@ pub struct StartConfig {
     /// The lease on the run's ownership, renewed a few times within it: a
     /// standby takes over within about this long of the owner's death.
     pub owner_lease: Duration,
+    /// Which results are evaluated again by another worker.
+    pub spot_checks: seeker_coordinator::CheckPolicy,
     /// The most candidates a space may have ([`DEFAULT_MAX_CANDIDATES`]
     /// unless raised): a bigger one is refused before anything is written.
     pub max_candidates: u64,
@@ -246,6 +248,8 @@ pub struct RunSummary {
     /// For a guided search, what it searched: `total` counts only the
     /// candidates it proposed.
     pub search: Option<SearchSummary>,
+    /// The spot checks of the run so far.
+    pub checks: seeker_store::CheckSummary,
 }
 
 /// What a guided search searched, for its final line.
@@ -463,12 +467,12 @@ pub async fn start(
     let mut progress = Reporter::new(cfg.progress, &running.core.store().counts().await?, planned);
     let ending = running.wait(&mut progress, &mut shutdown).await?;
     let core = running.finish(&progress, ending).await?;
-    let (complete, counts) = core.flag_then_counts().await?;
+    let (over, counts) = core.finished().await?;
     // A signal that came as the last jobs settled (or while the local
     // workers returned them) stopped nothing: the run is over, and says so
     // rather than offering to resume it.
     let ending = match ending {
-        Ending::Stopped if complete && counts.all_settled() => Ending::Finished,
+        Ending::Stopped if over => Ending::Finished,
         other => other,
     };
     if cfg.progress != Progress::Off {
@@ -492,6 +496,7 @@ pub async fn start(
         survivors: core.store().survivor_count().await?,
         elapsed: started.elapsed(),
         search: search_summary,
+        checks: seeker_store::SpotChecks::check_summary(core.store()).await?,
     })
 }
 
@@ -643,6 +648,7 @@ async fn stopped_waiting(
         elapsed: started.elapsed(),
         cancelled: false,
         search: None,
+        checks: seeker_store::SpotChecks::check_summary(store).await?,
     })
 }
 
@@ -694,15 +700,14 @@ async fn coordinator(
     if enumerate_now {
         enumerate(store, space).await?;
     }
-    let mut archive = SpaceArchive::new(space)?;
-    rebuild_archive(store, &mut archive).await?;
-    reconcile_survivors(store, &archive).await?;
+    let archive = SpaceArchive::new(space)?;
     // Expired leases are swept at least twice per TTL, so a lost worker's
     // jobs wait at most one and a half TTLs before going back to the queue.
     let defaults = CoordinatorConfig::default();
     let config = CoordinatorConfig {
         lease_ttl: cfg.lease_ttl,
         sweep_interval: defaults.sweep_interval.min(cfg.lease_ttl / 2),
+        spot_checks: cfg.spot_checks,
         ..defaults
     };
     let core = Coordinator::new(store.clone(), config)
@@ -710,6 +715,7 @@ async fn coordinator(
         .with_evaluator(identity)
         .with_admit(SpaceAdmit(space.constraints.clone()))
         .with_archive(archive);
+    core.rebuild_front().await?;
     // The run is this process's now: what the dead seeker's own workers
     // held goes back at once, and its crash costs the jobs no attempt.
     let released = core.release_dead_local_leases().await?;
@@ -985,8 +991,8 @@ impl Running {
         shutdown: &mut (impl Future<Output = ()> + Unpin),
     ) -> Result<Ending, RunError> {
         loop {
-            let (complete, counts) = self.core.flag_then_counts().await?;
-            if complete && counts.all_settled() {
+            let (over, counts) = self.core.finished().await?;
+            if over {
                 return Ok(Ending::Finished);
             }
             // A cancelled run leases nothing for good: waiting on would only

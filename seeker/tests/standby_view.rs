@@ -76,6 +76,7 @@ fn config(space: &std::path::Path, db: &str, http: SocketAddr, standby: bool) ->
         standby,
         owner_lease: Duration::from_secs(2),
         max_candidates: DEFAULT_MAX_CANDIDATES,
+        spot_checks: seeker_coordinator::CheckPolicy::default(),
     }
 }
 

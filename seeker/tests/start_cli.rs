@@ -460,6 +460,7 @@ fn a_stop_that_comes_as_the_last_jobs_settle_ends_the_run_finished() {
         standby: false,
         owner_lease: Duration::from_secs(2),
         max_candidates: DEFAULT_MAX_CANDIDATES,
+        spot_checks: seeker_coordinator::CheckPolicy::default(),
     };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

@@ -81,6 +81,14 @@ impl Archive for ByRule {
         }
         change
     }
+
+    // The rule's set cannot be rebuilt from nothing; these tests make no
+    // spot checks, so no result is ever withdrawn.
+    fn reset(&mut self) {}
+
+    fn members(&self) -> Vec<u64> {
+        Vec::new()
+    }
 }
 
 struct Seeker {
@@ -135,7 +143,12 @@ async fn start_seeker_on(store: SqliteStore, jobs: u64, spec: String) -> Seeker 
         .collect();
     let designs = (0..jobs).zip(pool.iter().cycle().cloned());
     store.insert_jobs(designs).await.expect("insert jobs");
-    let core = Coordinator::new(store, CoordinatorConfig::default())
+    // No spot checks: the test leases and counts exact batches of jobs.
+    let config = CoordinatorConfig {
+        spot_checks: seeker_coordinator::CheckPolicy::off(),
+        ..CoordinatorConfig::default()
+    };
+    let core = Coordinator::new(store, config)
         .await
         .expect("coordinator")
         .with_archive(ByRule);

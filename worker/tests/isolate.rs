@@ -14,26 +14,14 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::time::Duration;
 
-use common::{Reaped, WORKER, free_port, root, seeker_bin, wait};
+use common::{Reaped, WORKER, copy_fmtv_space, free_port, seeker_bin, wait};
 use seeker_client::worker::{LeaseSize, WorkerError, WorkerOptions, run_worker};
 use seeker_model::spec::BenchEval;
-
-/// The example space and the files it names, copied to `dir`.
-fn copy_fmtv_space(dir: &Path) -> PathBuf {
-    std::fs::create_dir_all(dir).unwrap();
-    for entry in std::fs::read_dir(root().join("examples")).unwrap() {
-        let path = entry.unwrap().path();
-        if path.is_file() {
-            std::fs::copy(&path, dir.join(path.file_name().unwrap())).unwrap();
-        }
-    }
-    dir.join("fmtv-space.toml")
-}
 
 #[test]
 fn a_worker_of_the_wrong_metrics_is_quarantined_and_a_good_one_finishes_the_run() {

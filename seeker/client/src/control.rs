@@ -385,6 +385,9 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64, live: bool) -> Stri
         let _ = writeln!(out, "{}", render_search(search));
     }
     let _ = writeln!(out, "survivors: {}", s.survivors);
+    if let Some(checks) = &s.checks {
+        out.push_str(&render_checks(checks, live));
+    }
     let _ = writeln!(out, "workers: {}", s.workers.len());
     for w in &s.workers {
         let ago_s = (now_ms - w.last_heartbeat_ms).max(0) as f64 / 1000.0;
@@ -422,6 +425,33 @@ pub fn render_status(s: &proto::StatusResponse, now_ms: i64, live: bool) -> Stri
     out
 }
 
+/// The spot checks' lines of a status: what is checked (known only to a
+/// running seeker), the verdicts so far, and what each mismatch found.
+pub fn render_checks(c: &proto::SpotCheckStatus, live: bool) -> String {
+    let mut out = String::new();
+    let policy = if !live {
+        String::new()
+    } else if c.share == 0.0 && !c.front {
+        " (off)".to_string()
+    } else {
+        let share = format!("{:.3} % of results", c.share * 100.0);
+        if c.front {
+            format!(" ({share} and every one that entered the front)")
+        } else {
+            format!(" ({share})")
+        }
+    };
+    let _ = writeln!(
+        out,
+        "spot checks{policy}: {} chosen, {} agreed bit for bit, {} open ({} disputed), {} convicted, {} unresolved, {} unchecked",
+        c.chosen, c.agreed, c.open, c.disputed, c.convicted, c.unresolved, c.unchecked
+    );
+    for note in &c.notes {
+        let _ = writeln!(out, "  mismatch: {note}");
+    }
+    out
+}
+
 /// A status as one JSON object with stable snake_case names.
 pub fn status_json(s: &proto::StatusResponse) -> String {
     let c = s.counts.unwrap_or_default();
@@ -450,6 +480,18 @@ pub fn status_json(s: &proto::StatusResponse) -> String {
             "last_heartbeat_ms": w.last_heartbeat_ms,
             "quarantine_reason": (!w.quarantine_reason.is_empty()).then_some(&w.quarantine_reason),
         })).collect::<Vec<_>>(),
+        "checks": s.checks.as_ref().map(|c| serde_json::json!({
+            "share": c.share,
+            "front": c.front,
+            "chosen": c.chosen,
+            "agreed": c.agreed,
+            "open": c.open,
+            "disputed": c.disputed,
+            "convicted": c.convicted,
+            "unresolved": c.unresolved,
+            "unchecked": c.unchecked,
+            "notes": c.notes,
+        })),
         "refused_workers": s.refused_workers.iter().map(|r| serde_json::json!({
             "name": r.name,
             "reason": r.reason,
@@ -508,14 +550,32 @@ mod tests {
                 times: 3,
                 last_ms: 9_000,
             }],
+            checks: Some(proto::SpotCheckStatus {
+                share: 0.01,
+                front: true,
+                chosen: 9,
+                agreed: 6,
+                open: 2,
+                disputed: 1,
+                convicted: 1,
+                unresolved: 0,
+                unchecked: 0,
+                notes: vec!["job 4: worker 2's result differed".into()],
+            }),
         };
         let text = render_status(&s, 10_000, true);
+        assert!(
+            text.contains("spot checks (1.000 % of results and every one that entered the front): 9 chosen, 6 agreed bit for bit, 2 open (1 disputed), 1 convicted, 0 unresolved, 0 unchecked\n  mismatch: job 4: worker 2's result differed\n"),
+            "{text}"
+        );
+        assert!(!render_status(&s, 10_000, false).contains("(1.000 %"));
         assert!(
             text.contains("refused at registration (another evaluator than the run's): 3 times\n  node-b (3 times, last 1.0 s ago): the worker evaluates with \"bench\""),
             "{text}"
         );
         let json: serde_json::Value = serde_json::from_str(&status_json(&s)).unwrap();
         assert_eq!(json["refused_workers"][0]["times"], 3);
+        assert_eq!(json["checks"]["convicted"], 1);
         // 10 + 1 + 2 = 13 settled of 5 + 2 + 10 + 1 + 2 = 20; heartbeat 1.5 s ago.
         assert!(text.contains("run: running\n"), "{text}");
         assert!(text.contains("jobs: 13 / 20 settled"), "{text}");

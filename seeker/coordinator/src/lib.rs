@@ -45,6 +45,7 @@
 //! ```
 
 pub mod auth;
+mod checks;
 pub mod error;
 mod expiry;
 mod heartbeat_budget;
@@ -61,6 +62,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, RwLock};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+pub use checks::{CheckPolicy, spot_check_status};
 pub use error::SeekerError;
 pub use server::{ServeError, ServeOptions, check_tls, serve, serve_with};
 
@@ -121,6 +123,9 @@ pub struct CoordinatorConfig {
     /// How long a connection may send nothing before it is closed; the
     /// server pings every third of it, so only a silent peer reaches it.
     pub idle_timeout: Duration,
+    /// Which results are evaluated a second time by another worker
+    /// (`checks.rs`).
+    pub spot_checks: CheckPolicy,
 }
 
 impl Default for CoordinatorConfig {
@@ -135,6 +140,7 @@ impl Default for CoordinatorConfig {
             // Well past a worker's heartbeat interval (a third of the lease
             // lifetime of 30 s) and the server's pings (20 s).
             idle_timeout: Duration::from_secs(60),
+            spot_checks: CheckPolicy::default(),
         }
     }
 }
@@ -172,6 +178,12 @@ pub struct SurvivorChange {
 pub trait Archive: Send + 'static {
     /// Offers a batch of `(job id, metrics)`.
     fn offer(&mut self, batch: &[(u64, Metrics)]) -> SurvivorChange;
+
+    /// Empties the archive, for a rebuild from the stored results.
+    fn reset(&mut self);
+
+    /// The job ids of the archive's members.
+    fn members(&self) -> Vec<u64>;
 }
 
 /// Completions counted over the recent window, for the rate in `Status`.
@@ -277,6 +289,11 @@ pub struct Coordinator<S: Store> {
     /// The quarantined workers and why, kept with the quarantine table,
     /// and the workers whose results have fitted the run's metrics.
     quarantined: quarantine::QuarantineCache,
+    /// The spot-check leases this coordinator handed out.
+    check_leases: checks::CheckLeases,
+    /// Completions being recorded now: a completion settles its jobs before
+    /// it chooses their checks, so the run is not over while one is.
+    completing: AtomicU64,
     admit: Box<dyn Admit>,
     archive: Option<tokio::sync::Mutex<Box<dyn Archive>>>,
     rate: Mutex<RateWindow>,
@@ -295,6 +312,23 @@ pub struct LeaseReply {
     pub run_state: proto::RunState,
     /// How long to wait before asking again when `jobs` is empty.
     pub retry_after_ms: u32,
+}
+
+/// Counts a completion in flight for as long as it lives, whichever way
+/// the completion ends.
+struct InFlight<'a>(&'a AtomicU64);
+
+impl<'a> InFlight<'a> {
+    fn enter(n: &'a AtomicU64) -> Self {
+        n.fetch_add(1, Ordering::SeqCst);
+        Self(n)
+    }
+}
+
+impl Drop for InFlight<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::SeqCst);
+    }
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -344,6 +378,8 @@ impl<S: Store> Coordinator<S> {
             heartbeats: Mutex::new(heartbeat_budget::HeartbeatBudget::new(config.lease_ttl)),
             refused: Mutex::new(refused::RefusedWorkers::default()),
             quarantined: quarantine::QuarantineCache::default(),
+            check_leases: checks::CheckLeases::default(),
+            completing: AtomicU64::new(0),
             admit: Box::new(AdmitAll),
             archive: None,
             rate: Mutex::new(RateWindow {
@@ -388,6 +424,14 @@ impl<S: Store> Coordinator<S> {
             tracing::info!(
                 jobs = n,
                 "put back the jobs an earlier seeker's own workers held, no attempt charged"
+            );
+        }
+        // Only the seeker that leased a check knows its lease is a check's.
+        let checks = self.store.release_check_leases().await?;
+        if checks > 0 {
+            tracing::info!(
+                checks,
+                "opened again the spot checks an earlier seeker had leased"
             );
         }
         Ok(n)
@@ -507,6 +551,20 @@ impl<S: Store> Coordinator<S> {
         Ok((complete, counts))
     }
 
+    /// Whether the run is over (every candidate enumerated and settled,
+    /// every spot check closed), with the counts it was decided from.
+    pub async fn finished(&self) -> Result<(bool, Counts), SeekerError> {
+        let (complete, counts) = self.flag_then_counts().await?;
+        // In this order: every completion that settled a job counted above
+        // entered before its commit, so once none is in flight, its checks
+        // are in the table the next read sees.
+        let over = complete
+            && counts.all_settled()
+            && self.completing.load(Ordering::SeqCst) == 0
+            && self.checks_closed(&counts).await?;
+        Ok((over, counts))
+    }
+
     fn derive_state(&self, counts: Option<&Counts>) -> proto::RunState {
         run_state(
             self.control(),
@@ -585,30 +643,31 @@ impl<S: Store> Coordinator<S> {
             });
         }
         let max = max_jobs.min(self.config.max_lease_batch);
-        let lease = self
-            .store
-            .lease(worker_id, max, now_ms(), self.ttl_ms())
-            .await?;
-        self.release_if_quarantined(worker_id).await?;
-        if lease.jobs.is_empty() {
-            // Only now is it worth counting: the run may be over.
-            let (complete, counts) = self.flag_then_counts().await?;
-            return Ok(LeaseReply {
-                jobs: Vec::new(),
-                run_state: run_state(self.control(), complete, Some(&counts)),
-                retry_after_ms,
-            });
-        }
-        let jobs = lease
-            .jobs
-            .iter()
-            .map(|j| proto::Job {
+        // Checks first: they are few, and a run waits for them at its end.
+        let mut jobs = self.lease_checks(worker_id, max).await?;
+        let rest = max.saturating_sub(u32::try_from(jobs.len()).unwrap_or(u32::MAX));
+        if rest > 0 {
+            let lease = self
+                .store
+                .lease(worker_id, rest, now_ms(), self.ttl_ms())
+                .await?;
+            jobs.extend(lease.jobs.iter().map(|j| proto::Job {
                 job_id: j.job_id,
                 lease_id: lease.lease_id.clone(),
                 design: design_to_proto(&j.design),
                 tests: self.tests.clone(),
-            })
-            .collect();
+            }));
+        }
+        self.release_if_quarantined(worker_id).await?;
+        if jobs.is_empty() {
+            // Only now is it worth counting: the run may be over.
+            let (over, counts) = self.finished().await?;
+            return Ok(LeaseReply {
+                jobs: Vec::new(),
+                run_state: run_state(self.control(), over, Some(&counts)),
+                retry_after_ms,
+            });
+        }
         Ok(LeaseReply {
             jobs,
             run_state: proto::RunState::Running,
@@ -739,11 +798,32 @@ impl<S: Store> Coordinator<S> {
         worker_id: u64,
         results: &[proto::JobResult],
     ) -> Result<proto::CompleteResponse, SeekerError> {
+        let _in_flight = InFlight::enter(&self.completing);
         self.check_worker(worker_id).await?;
         if let Some(reason) = self.misfit(worker_id, results) {
             return Err(self.quarantine(worker_id, reason).await);
         }
         self.validate(results)?;
+        let (checks, results): (Vec<&proto::JobResult>, Vec<&proto::JobResult>) = results
+            .iter()
+            .partition(|r| self.is_check_lease(&r.lease_id));
+        let (checked, mut check_refusals) = if checks.is_empty() {
+            (0, Vec::new())
+        } else {
+            self.complete_checks(worker_id, &checks).await?
+        };
+        if results.is_empty() {
+            if let (0, Some(first)) = (checked, check_refusals.first()) {
+                return Err(SeekerError::NotLeased(format!(
+                    "the result for job {} was refused: {}",
+                    first.job_id, first.reason
+                )));
+            }
+            return Ok(proto::CompleteResponse {
+                accepted: checked,
+                refused: check_refusals,
+            });
+        }
         let completions: Vec<Completion> = results
             .iter()
             .map(|r| {
@@ -760,7 +840,11 @@ impl<S: Store> Coordinator<S> {
             .store
             .complete(worker_id, &completions, now_ms())
             .await?;
-        if let (true, Some((id, why))) = (outcome.accepted.is_empty(), outcome.refused.first()) {
+        if let (true, 0, Some((id, why))) = (
+            outcome.accepted.is_empty(),
+            checked,
+            outcome.refused.first(),
+        ) {
             let more = outcome.refused.len() - 1;
             let tail = if more > 0 {
                 format!(" (and {more} more results refused)")
@@ -774,6 +858,7 @@ impl<S: Store> Coordinator<S> {
         lock(&self.rate).record(Instant::now(), outcome.accepted.len() as u64);
         self.completions_total
             .fetch_add(outcome.accepted.len() as u64, Ordering::Relaxed);
+        let mut entered = Vec::new();
         if let Some(archive) = &self.archive {
             let accepted: HashSet<u64> = outcome.accepted.iter().copied().collect();
             let batch: Vec<(u64, Metrics)> = completions
@@ -781,10 +866,21 @@ impl<S: Store> Coordinator<S> {
                 .filter(|c| c.verdict == Verdict::Done && accepted.contains(&c.job_id))
                 .map(|c| (c.job_id, c.metrics))
                 .collect();
+            // Held across the store update so the persisted set follows
+            // the archive's changes in the order they were made.
+            let mut archive = archive.lock().await;
+            if self.refuse_quarantined(worker_id).is_err() {
+                // Convicted while this completion was stored: a rebuild
+                // after the withdrawal may have run already, so these
+                // results are withdrawn here and never offered.
+                drop(archive);
+                self.withdraw(worker_id).await?;
+                return Err(self
+                    .refuse_quarantined(worker_id)
+                    .err()
+                    .unwrap_or(SeekerError::UnknownWorker(worker_id)));
+            }
             if !batch.is_empty() {
-                // Held across the store update so the persisted set follows
-                // the archive's changes in the order they were made.
-                let mut archive = archive.lock().await;
                 let change = archive.offer(&batch);
                 tracing::debug!(offered = ?batch.iter().map(|(id, _)| *id).collect::<Vec<_>>(), insert = ?change.insert, delete = ?change.delete, "archive change");
                 if !change.insert.is_empty() || !change.delete.is_empty() {
@@ -792,18 +888,20 @@ impl<S: Store> Coordinator<S> {
                         .update_survivors(&change.insert, &change.delete)
                         .await?;
                 }
+                entered = change.insert;
             }
         }
+        self.choose_checks(worker_id, &outcome.accepted, &entered)
+            .await?;
+        check_refusals.extend(outcome.refused.iter().map(|(id, why)| proto::Refusal {
+            job_id: *id,
+            reason: why.to_string(),
+        }));
         Ok(proto::CompleteResponse {
-            accepted: u32::try_from(outcome.accepted.len()).unwrap_or(u32::MAX),
-            refused: outcome
-                .refused
-                .iter()
-                .map(|(id, why)| proto::Refusal {
-                    job_id: *id,
-                    reason: why.to_string(),
-                })
-                .collect(),
+            accepted: u32::try_from(outcome.accepted.len())
+                .unwrap_or(u32::MAX)
+                .saturating_add(checked),
+            refused: check_refusals,
         })
     }
 
@@ -823,6 +921,26 @@ impl<S: Store> Coordinator<S> {
         } else {
             error.chars().take(MAX_ERROR_CHARS).collect()
         };
+        if self.is_check_lease(lease_id) {
+            // A check that fails where the result it checks succeeded: open
+            // again for another worker, or unchecked after the attempts.
+            if self
+                .store
+                .fail_check(
+                    worker_id,
+                    job_id,
+                    lease_id,
+                    &error,
+                    self.config.max_attempts,
+                )
+                .await?
+            {
+                return Ok(false);
+            }
+            return Err(SeekerError::NotLeased(format!(
+                "the failure report for job {job_id} was refused: the check is not held under this lease"
+            )));
+        }
         match self
             .record_failure(worker_id, job_id, lease_id, &error)
             .await?
@@ -842,6 +960,10 @@ impl<S: Store> Coordinator<S> {
     /// charging attempts by the rule of failures (`expiry.rs`).
     pub async fn sweep(&self) -> Result<ExpireOutcome, StoreError> {
         let outcome = self.expire_by_rule(now_ms()).await?;
+        let checks = self.store.expire_check_leases(now_ms()).await?;
+        if checks > 0 {
+            tracing::info!(checks, "spot checks whose lease expired are open again");
+        }
         self.lease_expiries_total
             .fetch_add(outcome.requeued + outcome.failed, Ordering::Relaxed);
         self.retries_total
@@ -950,12 +1072,14 @@ impl<S: Store> Coordinator<S> {
     /// The run's status.
     pub async fn status(&self) -> Result<proto::StatusResponse, SeekerError> {
         let (complete, counts) = self.flag_then_counts().await?;
+        let over = complete && self.checks_closed(&counts).await?;
+        let checks = self.check_status().await?;
         let survivors = self.store.survivor_count().await?;
         let workers = self.store.workers().await?;
         let rate = lock(&self.rate).rate_per_s(Instant::now());
         let mut quarantined = self.quarantine_reasons();
         Ok(proto::StatusResponse {
-            run_state: run_state(self.control(), complete, Some(&counts)) as i32,
+            run_state: run_state(self.control(), over, Some(&counts)) as i32,
             counts: Some(proto::Counts {
                 pending: counts.pending,
                 leased: counts.leased,
@@ -981,6 +1105,7 @@ impl<S: Store> Coordinator<S> {
                 .as_ref()
                 .map(|p| seeker_model::search_progress::status(&lock(p))),
             refused_workers: lock(&self.refused).list(),
+            checks: Some(checks),
         })
     }
 

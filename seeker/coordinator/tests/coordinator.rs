@@ -789,6 +789,14 @@ impl Archive for KeepMin {
         change.delete.retain(|d| !change.insert.contains(d));
         change
     }
+
+    fn reset(&mut self) {
+        self.best = None;
+    }
+
+    fn members(&self) -> Vec<u64> {
+        self.best.map(|(id, _)| id).into_iter().collect()
+    }
 }
 
 #[tokio::test]

@@ -1,13 +1,13 @@
 //! The run's verdict and archive over the space: the constraints that
-//! admit a result, the criteria's incremental Pareto archive, and its
-//! rebuilding from the stored results when a run resumes.
+//! admit a result and the criteria's incremental Pareto archive (which the
+//! coordinator rebuilds from the stored results when a run resumes).
 
 use std::collections::BTreeSet;
 
 use seeker_coordinator::{Admit, Archive, SurvivorChange};
 use seeker_model::job::Metrics;
 use seeker_model::space::{Sense, Space};
-use seeker_store::{AnyStore, Store, Verdict};
+use seeker_store::Verdict;
 
 use super::RunError;
 
@@ -80,59 +80,12 @@ impl Archive for SpaceArchive {
             delete: left.into_iter().collect(),
         }
     }
-}
 
-/// Offers every stored feasible result to a fresh archive, so that a
-/// restarted run goes on from the survivors it had.
-pub(super) async fn rebuild_archive(
-    store: &AnyStore,
-    archive: &mut SpaceArchive,
-) -> Result<(), RunError> {
-    let mut after = None;
-    let mut offered = 0usize;
-    loop {
-        let page = store.results_page(after, 10_000).await?;
-        let Some(last) = page.last() else { break };
-        after = Some(last.job_id);
-        let batch: Vec<(u64, Metrics)> = page
-            .into_iter()
-            .filter(|r| r.state == seeker_store::JobState::Done)
-            .map(|r| (r.job_id, r.metrics))
-            .collect();
-        offered += batch.len();
-        archive.offer(&batch);
+    fn reset(&mut self) {
+        self.archive = seeker_filter::Archive::new(self.archive.criteria().clone());
     }
-    if offered > 0 {
-        tracing::info!(
-            results = offered,
-            survivors = archive.archive.len(),
-            "the archive is rebuilt from the stored results"
-        );
-    }
-    Ok(())
-}
 
-/// Makes the stored survivors exactly the rebuilt archive's members. A
-/// result and the survivor change it causes are two writes; a seeker killed
-/// between them leaves the table behind the results, and since later
-/// changes only name archive members, the difference would last. The
-/// results are the truth and the archive is rebuilt from them, so the table
-/// follows the archive.
-pub(super) async fn reconcile_survivors(
-    store: &AnyStore,
-    archive: &SpaceArchive,
-) -> Result<(), RunError> {
-    let front: BTreeSet<u64> = archive.archive.ids().into_iter().collect();
-    let stored: BTreeSet<u64> = store.survivors().await?.iter().map(|r| r.job_id).collect();
-    let insert: Vec<u64> = front.difference(&stored).copied().collect();
-    let delete: Vec<u64> = stored.difference(&front).copied().collect();
-    if !insert.is_empty() || !delete.is_empty() {
-        tracing::warn!(
-            added = insert.len(),
-            removed = delete.len(),
-            "the stored survivors disagreed with the stored results; corrected"
-        );
-        store.update_survivors(&insert, &delete).await?;
+    fn members(&self) -> Vec<u64> {
+        self.archive.ids()
     }
-    Ok(())
 }

@@ -281,6 +281,11 @@ pub struct Funnel {
     /// A guided search's progress; absent for a grid run.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub search: Option<SearchView>,
+    /// The spot checks (results evaluated again by another worker), as
+    /// `seeker status` counts them; absent where the source does not know
+    /// them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub checks: Option<seeker_store::CheckSummary>,
 }
 
 /// A guided search as the page shows it: the strategy, the evaluations

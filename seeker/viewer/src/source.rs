@@ -294,6 +294,11 @@ impl SurvivorSource for StoreSource {
             constraints,
             dominated: c.done.saturating_sub(front),
             front,
+            checks: Some(
+                seeker_store::SpotChecks::check_summary(&self.store)
+                    .await
+                    .map_err(unavailable)?,
+            ),
             search: self.search.as_ref().and_then(|p| {
                 p.lock()
                     .ok()
@@ -324,6 +329,20 @@ impl SurvivorSource for StoreSource {
     /// One row: the counter every change of the surviving set increments.
     async fn version(&self) -> Result<u64, ViewerError> {
         self.store.survivors_version().await.map_err(unavailable)
+    }
+}
+
+/// The spot checks of a seeker's status, as the store counts them.
+fn checks_from_proto(c: &proto::SpotCheckStatus) -> seeker_store::CheckSummary {
+    seeker_store::CheckSummary {
+        chosen: c.chosen,
+        agreed: c.agreed,
+        open: c.open,
+        disputed: c.disputed,
+        convicted: c.convicted,
+        unresolved: c.unresolved,
+        unchecked: c.unchecked,
+        notes: c.notes.clone(),
     }
 }
 
@@ -438,6 +457,7 @@ impl SurvivorSource for SeekerSource {
             dominated: c.done.saturating_sub(front),
             front,
             search: status.search.as_ref().map(Into::into),
+            checks: status.checks.as_ref().map(checks_from_proto),
         })
     }
 

@@ -226,6 +226,14 @@ fn funnel(pending: u64, running: u64, rejected_each: [u64; 2], dominated: u64) -
         dominated,
         front,
         search: None,
+        checks: Some(seeker_store::CheckSummary {
+            chosen: 40,
+            agreed: 38,
+            convicted: 1,
+            unchecked: 1,
+            notes: vec!["job 17: worker 1's result differed from worker 2's".into()],
+            ..Default::default()
+        }),
     }
 }
 
@@ -267,6 +275,8 @@ async fn the_funnel_and_progress_follow_the_run_to_its_end() {
         "8 violate accel.reached_30mph == 1",
         "100 dominated",
         "300 on the front",
+        "spot checks: 38 of 40 agreed bit for bit, 1 worker convicted, 1 unchecked (no other worker)",
+        "mismatch: job 17: worker 1's result differed from worker 2's",
     ] {
         assert!(list.contains(want), "the funnel lacks `{want}`: {list}");
     }

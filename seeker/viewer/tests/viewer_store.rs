@@ -282,6 +282,10 @@ async fn the_funnel_counts_each_constraint(store: AnyStore) {
         FailureOutcome::Failed
     );
     store.update_survivors(&[0], &[]).await.expect("survivor");
+    // The survivor is chosen for a spot check no one has made yet.
+    seeker_store::SpotChecks::add_checks(&store, w, &[(0, seeker_store::CheckReason::Front)], 1)
+        .await
+        .expect("check");
     let reply = get(server.addr, "/api/funnel").await;
     assert_eq!(reply.status, 200, "{}", reply.body);
     assert_eq!(
@@ -303,6 +307,10 @@ async fn the_funnel_counts_each_constraint(store: AnyStore) {
             ],
             "dominated": 0,
             "front": 1,
+            "checks": {
+                "chosen": 1, "agreed": 0, "open": 1, "disputed": 0, "convicted": 0,
+                "unresolved": 0, "unchecked": 0, "notes": [],
+            },
         })
     );
     server.stop().await.expect("viewer");

@@ -31,6 +31,18 @@ pub fn root() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
+/// The example space and the files it names, copied to `dir`.
+pub fn copy_fmtv_space(dir: &Path) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    for entry in std::fs::read_dir(root().join("examples")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_file() {
+            std::fs::copy(&path, dir.join(path.file_name().unwrap())).unwrap();
+        }
+    }
+    dir.join("fmtv-space.toml")
+}
+
 /// A 72-candidate space with a gradability constraint and three criteria.
 pub fn write_space(dir: &Path) -> PathBuf {
     std::fs::create_dir_all(dir).unwrap();

@@ -70,7 +70,21 @@ export function renderFunnel(f) {
   for (const c of f.constraints || []) item(c.failed + ' violate ' + c.constraint, 'sub');
   item(f.dominated + ' dominated');
   item(f.front + ' on the front');
+  if (f.checks && f.checks.chosen) renderChecks(item, f.checks);
   if (f.search) renderSearch(list, f.search);
+}
+
+// The spot checks: results evaluated again by another worker, which must
+// agree bit for bit; a mismatch is shown with what it found, since it means
+// a worker was quarantined and its results evaluated again.
+function renderChecks(item, c) {
+  let text = 'spot checks: ' + c.agreed + ' of ' + c.chosen + ' agreed bit for bit';
+  if (c.open) text += ', ' + c.open + ' open' + (c.disputed ? ' (' + c.disputed + ' disputed)' : '');
+  if (c.convicted) text += ', ' + plural(c.convicted, 'worker convicted', 'workers convicted');
+  if (c.unresolved) text += ', ' + c.unresolved + ' unresolved';
+  if (c.unchecked) text += ', ' + c.unchecked + ' unchecked (no other worker)';
+  item(text, c.convicted || c.unresolved ? 'checks mismatch' : 'checks');
+  for (const n of c.notes || []) item('mismatch: ' + n, 'sub mismatch');
 }
 
 // A guided search: its strategy, the evaluations proposed of its budget,
