@@ -950,10 +950,18 @@ fn cluster_script_drained_and_resumed(b: &mut Bench) {
     assert_eq!(count(&status, "leased"), 0, "no job left leased: {status}");
     let summaries = worker_summaries(&output);
     assert_eq!(summaries.len(), 2, "both workers drained: {output}");
+    // Beside the results, the seeker accepts the spot checks the two
+    // workers made of each other's results: honest workers agree on each.
+    let checks = &status["checks"];
+    assert_eq!(
+        (count(checks, "disputed"), count(checks, "convicted")),
+        (0, 0),
+        "honest workers agree: {status}"
+    );
     assert_eq!(
         summaries.iter().map(|s| s.0).sum::<u64>(),
-        drained,
-        "the workers' accepted results are the recorded ones: {output}"
+        drained + count(checks, "agreed"),
+        "the workers' accepted results are the recorded ones and the checks they made: {output}"
     );
     assert!(
         summaries.iter().all(|s| s.1 == 0),
@@ -1056,10 +1064,26 @@ fn workers_only_script(b: &mut Bench) {
     assert_eq!(b.cluster.job_field(job, "NumNodes").as_deref(), Some("2"));
     let summaries = worker_summaries(&output);
     assert_eq!(summaries.len(), 2, "a worker on each node: {output}");
+    // The two workers also checked each other's results (spot checks),
+    // and honest workers agree on every one.
+    let status = b
+        .seeker
+        .status(&["--db", &db])
+        .expect("status of the database");
+    let checks = &status["checks"];
+    assert_eq!(
+        (
+            count(checks, "open"),
+            count(checks, "disputed"),
+            count(checks, "convicted")
+        ),
+        (0, 0, 0),
+        "every check closed, none disputed: {status}"
+    );
     assert_eq!(
         summaries.iter().map(|s| s.0).sum::<u64>(),
-        JOBS,
-        "the workers' accepted results are the whole run: {output}"
+        JOBS + count(checks, "agreed"),
+        "the workers' accepted results are the whole run and the checks they made: {output}"
     );
     let (survivors, all) = b.seeker.read_back(&db);
     assert_eq!(all, every_job(), "every job recorded exactly once");
