@@ -81,6 +81,11 @@ const MAX_ERROR_CHARS: usize = 4000;
 /// handful.
 pub const MAX_HEARTBEAT_LEASES: usize = 1024;
 
+/// How many leases a heartbeat may name before the seeker counts what the
+/// worker holds: an honest worker holds one lease per lease call in flight
+/// (two or three), and names a few more only when some were just lost.
+pub const FREE_HEARTBEAT_LEASES: usize = 16;
+
 /// The longest lease id accepted, in bytes: the seeker's own are UUIDs of
 /// 36 characters, so a longer one cannot be a lease and would only be
 /// carried into statements and echoed back.
@@ -711,6 +716,20 @@ impl<S: Store> Coordinator<S> {
                 heartbeat_budget::HEARTBEAT_BURST,
                 wait.min(interval).as_secs_f64()
             )));
+        }
+        // Each named lease is a statement: past a few, the worker must hold
+        // about as many as it names, which one count tells.
+        if lease_ids.len() > FREE_HEARTBEAT_LEASES {
+            let held = self.store.held_leases(worker_id).await?;
+            let allowed = usize::try_from(held)
+                .unwrap_or(usize::MAX)
+                .saturating_add(FREE_HEARTBEAT_LEASES);
+            if lease_ids.len() > allowed {
+                return Err(SeekerError::InvalidArgument(format!(
+                    "a heartbeat of worker {worker_id} names {} leases, and it holds {held}:                      a heartbeat names the leases its worker holds (at most {FREE_HEARTBEAT_LEASES} more)",
+                    lease_ids.len()
+                )));
+            }
         }
         let lost = self
             .store

@@ -1725,6 +1725,47 @@ async fn the_next_seeker_releases_what_the_dead_ones_local_workers_held() {
 /// database is asked; its leases stay current, another worker's budget is
 /// its own, and a heartbeat on an honest schedule always goes through.
 #[tokio::test]
+async fn a_heartbeat_names_no_more_leases_than_its_worker_holds() {
+    let h = start(4, fast_config()).await;
+    let mut c = h.worker_client().await;
+    let w = register(&mut c).await;
+    let held = lease(&mut c, w, 2).await;
+    let real = held.jobs[0].lease_id.clone();
+    let fake = |n: usize| (0..n).map(|i| format!("fake-{i}")).collect::<Vec<_>>();
+    // A few lost ones beside the real lease: answered, the fakes lost.
+    let mut ids = fake(16);
+    ids.push(real.clone());
+    let reply = c
+        .heartbeat(proto::HeartbeatRequest {
+            worker_id: w,
+            lease_ids: ids,
+        })
+        .await
+        .expect("within the allowance")
+        .into_inner();
+    assert_eq!(reply.lost_lease_ids, fake(16));
+    // Past the lease it holds and the allowance: refused, nothing extended.
+    let mut ids = fake(17);
+    ids.push(real);
+    let e = c
+        .heartbeat(proto::HeartbeatRequest {
+            worker_id: w,
+            lease_ids: ids,
+        })
+        .await
+        .expect_err("past the allowance");
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    assert!(
+        e.message().contains(&format!(
+            "a heartbeat of worker {w} names 18 leases, and it holds 1"
+        )),
+        "{}",
+        e.message()
+    );
+    h.stop().await;
+}
+
+#[tokio::test]
 async fn heartbeats_past_the_budget_are_refused_without_touching_the_leases() {
     let config = CoordinatorConfig {
         lease_ttl: Duration::from_secs(2),

@@ -74,6 +74,9 @@ pub trait Isolation: Send + Sync + 'static {
         seeker_key: &str,
     ) -> impl Future<Output = StoreResult<()>> + Send;
 
+    /// How many leases `worker_id` holds now: of jobs and of spot checks.
+    fn held_leases(&self, worker_id: u64) -> impl Future<Output = StoreResult<u64>> + Send;
+
     /// Puts every job leased to a local worker of another seeker process
     /// than `seeker_key` back in the queue with no attempt charged, and
     /// returns how many. Called by a seeker that has just taken the run:
@@ -230,6 +233,19 @@ macro_rules! isolation_for {
                 Ok(())
             }
 
+            async fn held_leases(&self, worker_id: u64) -> StoreResult<u64> {
+                let n: i64 = sqlx::query_scalar(
+                    "SELECT (SELECT COUNT(DISTINCT lease_id) FROM jobs \
+                       WHERE state = 'leased' AND worker_id = $1) \
+                     + (SELECT COUNT(DISTINCT lease_id) FROM spot_checks \
+                       WHERE lease_id IS NOT NULL AND checker = $1)",
+                )
+                .bind(id_to_db(worker_id)?)
+                .fetch_one(&self.pool)
+                .await?;
+                id_from_db(n)
+            }
+
             async fn release_dead_local_leases(&self, seeker_key: &str) -> StoreResult<u64> {
                 let mut tx = self.pool.begin().await?;
                 $check_fence(&self.fence, &mut tx).await?;
@@ -293,6 +309,9 @@ impl Isolation for AnyStore {
     }
     async fn mark_local(&self, worker_id: u64, seeker_key: &str) -> StoreResult<()> {
         either!(self, s => s.mark_local(worker_id, seeker_key))
+    }
+    async fn held_leases(&self, worker_id: u64) -> StoreResult<u64> {
+        either!(self, s => s.held_leases(worker_id))
     }
     async fn release_dead_local_leases(&self, seeker_key: &str) -> StoreResult<u64> {
         either!(self, s => s.release_dead_local_leases(seeker_key))
