@@ -888,16 +888,13 @@ impl<S: Store> Coordinator<S> {
             // Held across the store update so the persisted set follows
             // the archive's changes in the order they were made.
             let mut archive = archive.lock().await;
-            if self.refuse_quarantined(worker_id).is_err() {
+            if let Err(quarantined) = self.refuse_quarantined(worker_id) {
                 // Convicted while this completion was stored: a rebuild
                 // after the withdrawal may have run already, so these
                 // results are withdrawn here and never offered.
                 drop(archive);
                 self.withdraw(worker_id).await?;
-                return Err(self
-                    .refuse_quarantined(worker_id)
-                    .err()
-                    .unwrap_or(SeekerError::UnknownWorker(worker_id)));
+                return Err(quarantined);
             }
             if !batch.is_empty() {
                 let change = archive.offer(&batch);
